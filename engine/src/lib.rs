@@ -1,1 +1,25 @@
-//! placeholder
+//! # mpscript engine
+//!
+//! Everything that is the motion engine of the upside-down Solo-12 motion
+//! platform, as a library:
+//!
+//! - [`robot`]: the robot description (TOML → validated [`robot::RobotModel`]);
+//! - [`pose`], [`units`]: platform poses over `Isometry3<f64>`, mm/deg ⇄ SI;
+//! - [`backend`]: the [`backend::Backend`] contract of simulator and hardware,
+//!   and the `kinematic` test backend;
+//! - [`stream`]: the lock-free pose stream between script and control threads.
+//!
+//! ```
+//! use engine::robot::RobotModel;
+//! let model = RobotModel::default_model();
+//! assert_eq!(model.legs.len(), 4);
+//! ```
+
+#![forbid(unsafe_code)]
+
+pub mod backend;
+pub mod log;
+pub mod pose;
+pub mod robot;
+pub mod stream;
+pub mod units;

@@ -1,0 +1,231 @@
+//! Run records: the fixed-size [`TickRecord`] the control thread produces once
+//! per tick, and the CSV layout of a run log.
+//!
+//! One row per tick, nothing skipped. Units are in the header names. Pose
+//! columns are relative to home in mm and degrees; joints in rad and rad/s,
+//! robot joint names; currents in A. Optional column groups (true pose, IMU)
+//! are present only when the backend provides them; a reader finds columns by
+//! name ([`Columns`]).
+
+use crate::robot::{Joints, JOINT_NAMES, NJ};
+
+/// Record flag: the pose stream was empty; the last setpoint was held.
+pub const F_UNDERRUN: u32 = 1 << 0;
+/// Record flag: the safety filter limited velocity.
+pub const F_CLAMP_VEL: u32 = 1 << 1;
+/// Record flag: the safety filter limited acceleration.
+pub const F_CLAMP_ACC: u32 = 1 << 2;
+/// Record flag: a setpoint was rejected (workspace, IK or NaN) and the last good one held.
+pub const F_REJECTED: u32 = 1 << 3;
+/// Record flag: the stop ramp is running.
+pub const F_STOPPING: u32 = 1 << 4;
+/// Record flag: at rest after a stop (holding).
+pub const F_HOLD: u32 = 1 << 5;
+/// Record flag: the backend is in its safe (damping) mode.
+pub const F_SAFE: u32 = 1 << 6;
+/// Record flag: this tick started later than its deadline by more than one period.
+pub const F_DEADLINE_MISS: u32 = 1 << 7;
+/// Record flag: a motor current is at its saturation.
+pub const F_SATURATED: u32 = 1 << 8;
+/// Record flag: the backend reported a fault.
+pub const F_FAULT: u32 = 1 << 9;
+/// Record flag: moving from the initial state to the script's first pose.
+pub const F_APPROACH: u32 = 1 << 10;
+/// Record flag: `--park`: returning home.
+pub const F_PARK: u32 = 1 << 11;
+
+/// Names of the flag bits, for logs and reports.
+pub const FLAG_NAMES: [(u32, &str); 12] = [
+    (F_UNDERRUN, "underrun"),
+    (F_CLAMP_VEL, "clamp_vel"),
+    (F_CLAMP_ACC, "clamp_acc"),
+    (F_REJECTED, "rejected"),
+    (F_STOPPING, "stopping"),
+    (F_HOLD, "hold"),
+    (F_SAFE, "safe"),
+    (F_DEADLINE_MISS, "deadline_miss"),
+    (F_SATURATED, "saturated"),
+    (F_FAULT, "fault"),
+    (F_APPROACH, "approach"),
+    (F_PARK, "park"),
+];
+
+/// Everything one control tick saw and did. Fixed-size and `Copy`.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TickRecord {
+    /// Tick number from 0.
+    pub tick: u64,
+    /// Time since the start of the run (s): `tick · period`.
+    pub t: f64,
+    /// Label id of the setpoint (0 = none).
+    pub label: u16,
+    /// The script's target pose relative to home (m, rad).
+    pub target: [f64; 6],
+    /// The setpoint after the safety filter (m, rad): what was commanded.
+    pub setpoint: [f64; 6],
+    /// Joint position references sent (rad).
+    pub q_ref: Joints,
+    /// Measured joint positions (rad).
+    pub q: Joints,
+    /// Measured joint velocities (rad/s).
+    pub v: Joints,
+    /// Measured motor currents (A).
+    pub current: Joints,
+    /// Pose estimated from `q` by forward kinematics, relative to home (m, rad).
+    pub estimate: [f64; 6],
+    /// Rigid-fit residual of the estimate (m, RMS over the four ball joints).
+    pub residual: f64,
+    /// True pose relative to home (m, rad), when `has_true`.
+    pub true_pose: [f64; 6],
+    pub has_true: bool,
+    /// IMU specific force (m/s²) and gyro (rad/s), when `has_imu`.
+    pub imu: [f64; 6],
+    pub has_imu: bool,
+    /// `F_*` bits.
+    pub flags: u32,
+    /// How late this tick started against its deadline (s).
+    pub period_error: f64,
+    /// Compute time of the tick (s).
+    pub compute: f64,
+}
+
+const POSE_AXES: [&str; 6] = ["x_mm", "y_mm", "z_mm", "roll_deg", "pitch_deg", "yaw_deg"];
+const IMU_AXES: [&str; 6] = [
+    "imu_fx_m_s2",
+    "imu_fy_m_s2",
+    "imu_fz_m_s2",
+    "imu_gx_rad_s",
+    "imu_gy_rad_s",
+    "imu_gz_rad_s",
+];
+
+/// The CSV header of a run log, given which optional groups are present.
+pub fn header(has_true: bool, has_imu: bool) -> Vec<String> {
+    let mut h = vec!["tick".to_string(), "t_s".to_string(), "label".to_string()];
+    let pose = |h: &mut Vec<String>, prefix: &str| {
+        for a in POSE_AXES {
+            h.push(format!("{prefix}_{a}"));
+        }
+    };
+    let joints = |h: &mut Vec<String>, prefix: &str, unit: &str| {
+        for n in JOINT_NAMES {
+            h.push(format!("{prefix}_{n}_{unit}"));
+        }
+    };
+    pose(&mut h, "target");
+    pose(&mut h, "setpoint");
+    joints(&mut h, "qref", "rad");
+    joints(&mut h, "q", "rad");
+    joints(&mut h, "v", "rad_s");
+    joints(&mut h, "i", "A");
+    pose(&mut h, "est");
+    h.push("fit_residual_mm".to_string());
+    if has_true {
+        pose(&mut h, "true");
+    }
+    if has_imu {
+        h.extend(IMU_AXES.iter().map(|s| s.to_string()));
+    }
+    h.push("flags".to_string());
+    h.push("period_error_us".to_string());
+    h.push("compute_us".to_string());
+    h
+}
+
+/// Column indices of a run log, found by header name.
+#[derive(Clone, Debug)]
+pub struct Columns {
+    pub tick: usize,
+    pub t: usize,
+    pub label: usize,
+    pub target: [usize; 6],
+    pub setpoint: [usize; 6],
+    pub q_ref: [usize; NJ],
+    pub q: [usize; NJ],
+    pub v: [usize; NJ],
+    pub current: [usize; NJ],
+    pub estimate: [usize; 6],
+    pub residual: usize,
+    pub true_pose: Option<[usize; 6]>,
+    pub imu: Option<[usize; 6]>,
+    pub flags: usize,
+    pub period_error: usize,
+    pub compute: usize,
+}
+
+impl Columns {
+    /// Find every column in `header`; the error names the first one missing.
+    pub fn find(header: &[&str]) -> Result<Columns, String> {
+        let idx = |name: &str| -> Result<usize, String> {
+            header
+                .iter()
+                .position(|h| *h == name)
+                .ok_or_else(|| format!("the log has no column `{name}`"))
+        };
+        let pose = |prefix: &str| -> Result<[usize; 6], String> {
+            let mut out = [0; 6];
+            for (i, a) in POSE_AXES.iter().enumerate() {
+                out[i] = idx(&format!("{prefix}_{a}"))?;
+            }
+            Ok(out)
+        };
+        let joints = |prefix: &str, unit: &str| -> Result<[usize; NJ], String> {
+            let mut out = [0; NJ];
+            for (i, n) in JOINT_NAMES.iter().enumerate() {
+                out[i] = idx(&format!("{prefix}_{n}_{unit}"))?;
+            }
+            Ok(out)
+        };
+        let imu = if header.contains(&IMU_AXES[0]) {
+            let mut out = [0; 6];
+            for (i, a) in IMU_AXES.iter().enumerate() {
+                out[i] = idx(a)?;
+            }
+            Some(out)
+        } else {
+            None
+        };
+        Ok(Columns {
+            tick: idx("tick")?,
+            t: idx("t_s")?,
+            label: idx("label")?,
+            target: pose("target")?,
+            setpoint: pose("setpoint")?,
+            q_ref: joints("qref", "rad")?,
+            q: joints("q", "rad")?,
+            v: joints("v", "rad_s")?,
+            current: joints("i", "A")?,
+            estimate: pose("est")?,
+            residual: idx("fit_residual_mm")?,
+            true_pose: if header.contains(&"true_x_mm") {
+                Some(pose("true")?)
+            } else {
+                None
+            },
+            imu,
+            flags: idx("flags")?,
+            period_error: idx("period_error_us")?,
+            compute: idx("compute_us")?,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn header_and_columns_agree() {
+        for (t, i) in [(false, false), (true, false), (true, true)] {
+            let h = header(t, i);
+            let refs: Vec<&str> = h.iter().map(|s| s.as_str()).collect();
+            let c = Columns::find(&refs).unwrap();
+            assert_eq!(c.true_pose.is_some(), t);
+            assert_eq!(c.imu.is_some(), i);
+            assert_eq!(refs[c.q[11]], "q_HR_KFE_rad");
+            assert_eq!(refs[c.estimate[3]], "est_roll_deg");
+            assert_eq!(c.compute, h.len() - 1);
+        }
+        assert_eq!(header(false, false).len(), 3 + 12 + 48 + 6 + 1 + 3);
+    }
+}

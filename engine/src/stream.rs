@@ -1,0 +1,86 @@
+//! The lock-free pose stream between the script thread (producer) and the
+//! 1 kHz control thread (consumer): a bounded single-producer single-consumer
+//! `ringbuf` ring of fixed-size [`Setpoint`]s.
+//!
+//! The ring's depth sets the latency from script to motion (default 20
+//! setpoints ≈ 20 ms at 1 kHz). The producer blocks politely when it is full
+//! (backpressure); the consumer only ever calls `try_pop`.
+
+use ringbuf::traits::{Consumer, Observer, Producer, Split};
+use ringbuf::{HeapCons, HeapProd, HeapRb};
+
+/// Setpoint flag: a velocity step here is intended (a `step` motion).
+pub const SP_STEP: u8 = 1 << 0;
+/// Setpoint flag: first sample of a played motion.
+pub const SP_SEGMENT_START: u8 = 1 << 1;
+/// Setpoint flag: last sample of the script (a clean end follows).
+pub const SP_END: u8 = 1 << 2;
+
+/// One platform setpoint, sampled by the script thread at the control rate.
+///
+/// Poses are relative to home, `[x, y, z, roll, pitch, yaw]` in m and rad;
+/// `vel` and `acc` are the time derivatives of those coordinates.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Setpoint {
+    /// Motion time (s) since the start of the script.
+    pub t: f64,
+    /// Pose relative to home (m, rad).
+    pub pose: [f64; 6],
+    /// Coordinate rates (m/s, rad/s).
+    pub vel: [f64; 6],
+    /// Coordinate accelerations (m/s², rad/s²).
+    pub acc: [f64; 6],
+    /// Label id (index in the run's label table; 0 = no label).
+    pub label: u16,
+    /// Script location id (index in the run's location table; 0 = unknown).
+    pub origin: u32,
+    /// `SP_*` bits.
+    pub flags: u8,
+}
+
+/// Producer half of the pose stream.
+pub type SetpointProducer = HeapProd<Setpoint>;
+/// Consumer half of the pose stream.
+pub type SetpointConsumer = HeapCons<Setpoint>;
+
+/// A new pose stream of `depth` setpoints.
+pub fn pose_stream(depth: usize) -> (SetpointProducer, SetpointConsumer) {
+    HeapRb::<Setpoint>::new(depth.max(1)).split()
+}
+
+/// Take one setpoint if there is one.
+///
+/// # Real-time
+/// Lock-free, no allocation.
+#[inline]
+pub fn take(cons: &mut SetpointConsumer) -> Option<Setpoint> {
+    cons.try_pop()
+}
+
+/// Number of setpoints waiting.
+pub fn queued(cons: &SetpointConsumer) -> usize {
+    cons.occupied_len()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bounded_fifo() {
+        let (mut p, mut c) = pose_stream(3);
+        for i in 0..3 {
+            let sp = Setpoint {
+                t: i as f64,
+                ..Setpoint::default()
+            };
+            assert!(p.try_push(sp).is_ok());
+        }
+        assert!(p.try_push(Setpoint::default()).is_err(), "full ring refuses");
+        assert_eq!(queued(&c), 3);
+        assert_eq!(take(&mut c).map(|s| s.t), Some(0.0));
+        assert_eq!(take(&mut c).map(|s| s.t), Some(1.0));
+        assert_eq!(take(&mut c).map(|s| s.t), Some(2.0));
+        assert_eq!(take(&mut c), None);
+    }
+}
