@@ -6,7 +6,7 @@
 //! setpoints ≈ 20 ms at 1 kHz). The producer blocks politely when it is full
 //! (backpressure); the consumer only ever calls `try_pop`.
 
-use ringbuf::traits::{Consumer, Observer, Producer, Split};
+use ringbuf::traits::{Consumer, Observer, Split};
 use ringbuf::{HeapCons, HeapProd, HeapRb};
 
 /// Setpoint flag: a velocity step here is intended (a `step` motion).
@@ -65,6 +65,7 @@ pub fn queued(cons: &SetpointConsumer) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ringbuf::traits::Producer;
 
     #[test]
     fn bounded_fifo() {
