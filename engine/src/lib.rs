@@ -18,8 +18,11 @@
 #![forbid(unsafe_code)]
 
 pub mod backend;
+pub mod clock;
+pub mod filter;
 pub mod log;
 pub mod pose;
 pub mod robot;
+pub mod status;
 pub mod stream;
 pub mod units;

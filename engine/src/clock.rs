@@ -1,0 +1,227 @@
+//! Time for the control loop, injected: a [`WallClock`] that paces ticks at
+//! absolute deadlines, and a [`VirtualClock`] that runs them as fast as the
+//! backend allows (`--fast`). The same tick code runs under both.
+//!
+//! The wall clock sleeps with `clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME)`
+//! until shortly before the deadline, then spins for the last stretch, so the
+//! wake-up jitter of the kernel is absorbed by the spin. [`realtime_setup`]
+//! asks for SCHED_FIFO, a pinned core and locked memory, and reports what was
+//! granted.
+
+use nix::sys::time::TimeSpec;
+use nix::time::{clock_gettime, clock_nanosleep, ClockId, ClockNanosleepFlags};
+use std::time::Duration;
+
+/// A source of tick deadlines.
+pub trait Clock: Send {
+    /// Start counting: the first deadline is now.
+    fn start(&mut self);
+
+    /// Wait for the next tick's deadline. Returns how late the tick starts
+    /// against its deadline (s, ≥ 0 for the wall clock; 0 for a virtual clock).
+    ///
+    /// # Real-time
+    /// No allocation, lock or formatting; blocks only until the deadline.
+    fn wait_next(&mut self) -> f64;
+
+    /// Seconds since `start` (wall or virtual).
+    fn elapsed(&self) -> f64;
+
+    /// Whether ticks are paced by real time.
+    fn is_wall(&self) -> bool;
+}
+
+fn now_ns() -> i64 {
+    let t = clock_gettime(ClockId::CLOCK_MONOTONIC).expect("CLOCK_MONOTONIC is always there");
+    t.tv_sec() * 1_000_000_000 + t.tv_nsec()
+}
+
+/// Paces ticks every `period` at absolute deadlines.
+pub struct WallClock {
+    period_ns: i64,
+    spin_ns: i64,
+    start_ns: i64,
+    next_ns: i64,
+}
+
+impl WallClock {
+    /// A clock of `period` seconds that spins the last `spin` seconds before each deadline.
+    pub fn new(period: f64, spin: f64) -> Self {
+        WallClock {
+            period_ns: (period * 1e9).round() as i64,
+            spin_ns: (spin * 1e9).round() as i64,
+            start_ns: 0,
+            next_ns: 0,
+        }
+    }
+}
+
+impl Clock for WallClock {
+    fn start(&mut self) {
+        self.start_ns = now_ns();
+        self.next_ns = self.start_ns;
+    }
+
+    fn wait_next(&mut self) -> f64 {
+        let deadline = self.next_ns;
+        let wake = deadline - self.spin_ns;
+        if now_ns() < wake {
+            let ts = TimeSpec::new(wake / 1_000_000_000, wake % 1_000_000_000);
+            // EINTR only shortens the sleep; the spin below finishes the wait.
+            let _ = clock_nanosleep(
+                ClockId::CLOCK_MONOTONIC,
+                ClockNanosleepFlags::TIMER_ABSTIME,
+                &ts,
+            );
+        }
+        let mut now = now_ns();
+        while now < deadline {
+            std::hint::spin_loop();
+            now = now_ns();
+        }
+        let late = now - deadline;
+        // Keep the absolute schedule; after a long stall (more than 10 periods
+        // behind) start afresh instead of racing through the backlog.
+        self.next_ns = if late > 10 * self.period_ns {
+            now + self.period_ns
+        } else {
+            deadline + self.period_ns
+        };
+        late as f64 * 1e-9
+    }
+
+    fn elapsed(&self) -> f64 {
+        (now_ns() - self.start_ns) as f64 * 1e-9
+    }
+
+    fn is_wall(&self) -> bool {
+        true
+    }
+}
+
+/// Runs ticks back to back; time advances by one period per tick.
+pub struct VirtualClock {
+    period: f64,
+    ticks: u64,
+}
+
+impl VirtualClock {
+    pub fn new(period: f64) -> Self {
+        VirtualClock { period, ticks: 0 }
+    }
+}
+
+impl Clock for VirtualClock {
+    fn start(&mut self) {
+        self.ticks = 0;
+    }
+
+    fn wait_next(&mut self) -> f64 {
+        self.ticks += 1;
+        0.0
+    }
+
+    fn elapsed(&self) -> f64 {
+        self.ticks as f64 * self.period
+    }
+
+    fn is_wall(&self) -> bool {
+        false
+    }
+}
+
+/// What the operating system granted the control thread.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct RealtimeGrant {
+    /// SCHED_FIFO priority obtained.
+    pub fifo: bool,
+    /// Pinned to this core.
+    pub core: Option<usize>,
+    /// Memory locked (`mlockall`).
+    pub mlock: bool,
+}
+
+impl RealtimeGrant {
+    /// One line for the user: what was and was not granted, and how to get it.
+    pub fn describe(&self) -> String {
+        let yes_no = |b: bool| if b { "yes" } else { "no" };
+        let mut s = format!(
+            "real-time: SCHED_FIFO {}, core pinning {}, mlockall {}",
+            yes_no(self.fifo),
+            self.core
+                .map(|c| format!("core {c}"))
+                .unwrap_or_else(|| "no".into()),
+            yes_no(self.mlock)
+        );
+        if !self.fifo || !self.mlock {
+            s.push_str(" (grant CAP_SYS_NICE and CAP_IPC_LOCK, or run as root, for all three)");
+        }
+        s
+    }
+}
+
+/// Ask for real-time scheduling on the calling thread: SCHED_FIFO at
+/// priority 80, pinned to the last core, all memory locked. Degrades
+/// gracefully: whatever is refused is reported, nothing fails.
+pub fn realtime_setup(want_fifo: bool) -> RealtimeGrant {
+    use thread_priority::{
+        set_thread_priority_and_policy, thread_native_id, RealtimeThreadSchedulePolicy,
+        ThreadPriority, ThreadPriorityValue, ThreadSchedulePolicy,
+    };
+    let mut grant = RealtimeGrant::default();
+    if want_fifo {
+        if let Ok(p) = ThreadPriorityValue::try_from(80u8) {
+            grant.fifo = set_thread_priority_and_policy(
+                thread_native_id(),
+                ThreadPriority::Crossplatform(p),
+                ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
+            )
+            .is_ok();
+        }
+    }
+    if let Some(cores) = core_affinity::get_core_ids() {
+        if let Some(last) = cores.last() {
+            if core_affinity::set_for_current(*last) {
+                grant.core = Some(last.id);
+            }
+        }
+    }
+    use nix::sys::mman::{mlockall, MlockAllFlags};
+    grant.mlock = mlockall(MlockAllFlags::MCL_CURRENT | MlockAllFlags::MCL_FUTURE).is_ok();
+    grant
+}
+
+/// Sleep for `d` (for non-real-time threads).
+pub fn sleep(d: Duration) {
+    std::thread::sleep(d)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn virtual_clock_counts_ticks() {
+        let mut c = VirtualClock::new(1e-3);
+        c.start();
+        for _ in 0..250 {
+            assert_eq!(c.wait_next(), 0.0);
+        }
+        assert!((c.elapsed() - 0.25).abs() < 1e-12);
+        assert!(!c.is_wall());
+    }
+
+    #[test]
+    fn wall_clock_keeps_absolute_deadlines() {
+        // 50 ticks of 2 ms take at least 98 ms (the first is immediate) and
+        // every tick starts at or after its deadline.
+        let mut c = WallClock::new(2e-3, 2e-4);
+        c.start();
+        let t0 = std::time::Instant::now();
+        for _ in 0..50 {
+            let late = c.wait_next();
+            assert!(late >= 0.0);
+        }
+        assert!(t0.elapsed().as_secs_f64() >= 0.098);
+    }
+}
