@@ -4,6 +4,8 @@
 //! platform, as a library:
 //!
 //! - [`robot`]: the robot description (TOML → validated [`robot::RobotModel`]);
+//! - [`kinematics`]: inverse, forward and differential kinematics of the
+//!   platform, and the limits of a pose;
 //! - [`pose`], [`units`]: platform poses over `Isometry3<f64>`, mm/deg ⇄ SI;
 //! - [`backend`]: the [`backend::Backend`] contract of simulator and hardware,
 //!   and the `kinematic` test backend;
@@ -18,6 +20,7 @@
 #![forbid(unsafe_code)]
 
 pub mod backend;
+pub mod kinematics;
 pub mod log;
 pub mod pose;
 pub mod robot;

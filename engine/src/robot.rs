@@ -19,7 +19,7 @@
 //! ```
 
 use crate::pose::Pose;
-use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Unit, Vector3};
+use nalgebra::{Isometry3, Matrix3, Translation3, Unit, UnitQuaternion, Vector3};
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::fmt;
@@ -314,6 +314,12 @@ pub struct LegModel {
     pub reference_home: [f64; 3],
     /// HAA position in W (m).
     pub haa_world: Vector3<f64>,
+    /// The exact home solution `[HAA, HFE, KFE]` of the closed-form IK (rad).
+    pub home_joints: [f64; 3],
+    /// The ball joint's bearing axis, fixed in the lower leg, expressed in the
+    /// robot frame at zero joint angles: the platform normal at home carried
+    /// into the lower-leg frame, so the pivot angle is 0 at home.
+    pub bearing_axis: Vector3<f64>,
 }
 
 /// Mass properties of a rigid body, in the frame of its link.
@@ -570,7 +576,10 @@ impl Checker<'_> {
         if r[0] < r[1] {
             Ok(r)
         } else {
-            Err(self.err(key, format!("lower limit {} must be below upper {}", r[0], r[1])))
+            Err(self.err(
+                key,
+                format!("lower limit {} must be below upper {}", r[0], r[1]),
+            ))
         }
     }
 
@@ -740,10 +749,18 @@ impl RobotModel {
                 knee_sign,
                 reference_home,
                 haa_world: (mount * nalgebra::Point3::from(haa_position)).coords,
+                home_joints: [0.0; 3],
+                bearing_axis: Vector3::z(),
             });
         }
         // Every leg named once (checked above) and there are four: all present.
-        let legs = legs.map(|l| l.expect("four distinct legs"));
+        let mut legs = legs.map(|l| l.expect("four distinct legs"));
+        for leg in legs.iter_mut() {
+            let (q, bearing) = crate::kinematics::inverse::home_leg(&mount, &home, leg)
+                .map_err(|e| c.err("home.pose", format!("the home pose is unreachable: {e}")))?;
+            leg.home_joints = q;
+            leg.bearing_axis = bearing;
+        }
 
         let jl = &raw.joint_limits;
         let haa = c.range("joint_limits.haa", jl.haa)?;
@@ -809,8 +826,10 @@ impl RobotModel {
             current_limit: c.positive("actuator.current_limit", a.current_limit)?,
             safety_damping: c.non_negative("actuator.safety_damping", a.safety_damping)?,
             driver_rate_hz: c.positive("actuator.driver_rate_hz", a.driver_rate_hz)?,
-            encoder_counts_per_turn: c
-                .positive("actuator.encoder_counts_per_turn", a.encoder_counts_per_turn)?,
+            encoder_counts_per_turn: c.positive(
+                "actuator.encoder_counts_per_turn",
+                a.encoder_counts_per_turn,
+            )?,
         };
 
         let mut gain_sets = BTreeMap::new();
@@ -962,7 +981,14 @@ mod tests {
             assert!((l.haa_world.z - 0.031).abs() < 1e-12);
         }
         assert!((m.home.position().z - 0.25).abs() < 1e-12);
-        assert_eq!(m.joint_max[Joint { leg: Leg::HR, kind: JointKind::Kfe }.index()], 2.8);
+        assert_eq!(
+            m.joint_max[Joint {
+                leg: Leg::HR,
+                kind: JointKind::Kfe
+            }
+            .index()],
+            2.8
+        );
     }
 
     #[test]
@@ -992,8 +1018,14 @@ mod tests {
 
     #[test]
     fn non_unit_axis_is_named() {
-        let e = with(|s| s.replacen("haa_axis = [1.0, 0.0, 0.0]", "haa_axis = [2.0, 0.0, 0.0]", 1))
-            .unwrap_err();
+        let e = with(|s| {
+            s.replacen(
+                "haa_axis = [1.0, 0.0, 0.0]",
+                "haa_axis = [2.0, 0.0, 0.0]",
+                1,
+            )
+        })
+        .unwrap_err();
         assert_eq!(e.key, "legs[0].haa_axis");
         assert!(e.message.contains("unit vector"), "{e}");
     }

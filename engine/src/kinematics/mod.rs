@@ -1,0 +1,29 @@
+//! Exact kinematics of the platform.
+//!
+//! - [`inverse`](mod@inverse): closed-form IK per leg (HAA, then the planar
+//!   HFE/KFE pair) on the home branch, with typed errors ([`IkError`]);
+//! - [`forward`](mod@forward): joints → ball-joint centres ([`feet`]) → the
+//!   platform pose by a least-squares rigid fit ([`forward`](fn@forward)),
+//!   and the paper's diagonal method ([`forward_paper`]).
+//!
+//! Poses are absolute (P in W, SI); joint vectors use the robot's names,
+//! order and sign convention ([`crate::robot::JOINT_NAMES`]).
+//!
+//! ```
+//! use engine::kinematics::{forward, inverse};
+//! use engine::pose::Pose;
+//! use engine::robot::RobotModel;
+//! let model = RobotModel::default_model();
+//! let pose = Pose::from_relative_mm_deg(&model.home, [10.0, 0.0, -5.0, 0.0, 3.0, 0.0]);
+//! let q = inverse(&model, &pose).unwrap();
+//! let est = forward(&model, &q);
+//! assert!((est.pose.position() - pose.position()).norm() < 1e-9);
+//! assert!(est.residual < 1e-9);
+//! ```
+
+pub mod forward;
+pub mod inverse;
+
+pub use crate::robot::{Joint, Joints, Leg};
+pub use forward::{feet, forward, forward_paper, Estimate};
+pub use inverse::{inverse, inverse_unchecked, IkError};
