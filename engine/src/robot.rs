@@ -314,6 +314,12 @@ pub struct LegModel {
     pub reference_home: [f64; 3],
     /// HAA position in W (m).
     pub haa_world: Vector3<f64>,
+    /// The exact home solution `[HAA, HFE, KFE]` of the closed-form IK (rad).
+    pub home_joints: [f64; 3],
+    /// The ball joint's bearing axis, fixed in the lower leg, expressed in the
+    /// robot frame at zero joint angles: the platform normal at home carried
+    /// into the lower-leg frame, so the pivot angle is 0 at home.
+    pub bearing_axis: Vector3<f64>,
 }
 
 /// Mass properties of a rigid body, in the frame of its link.
@@ -743,10 +749,18 @@ impl RobotModel {
                 knee_sign,
                 reference_home,
                 haa_world: (mount * nalgebra::Point3::from(haa_position)).coords,
+                home_joints: [0.0; 3],
+                bearing_axis: Vector3::z(),
             });
         }
         // Every leg named once (checked above) and there are four: all present.
-        let legs = legs.map(|l| l.expect("four distinct legs"));
+        let mut legs = legs.map(|l| l.expect("four distinct legs"));
+        for leg in legs.iter_mut() {
+            let (q, bearing) = crate::kinematics::inverse::home_leg(&mount, &home, leg)
+                .map_err(|e| c.err("home.pose", format!("the home pose is unreachable: {e}")))?;
+            leg.home_joints = q;
+            leg.bearing_axis = bearing;
+        }
 
         let jl = &raw.joint_limits;
         let haa = c.range("joint_limits.haa", jl.haa)?;
