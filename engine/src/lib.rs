@@ -21,11 +21,13 @@
 
 pub mod backend;
 pub mod clock;
+pub mod control;
 pub mod filter;
 pub mod kinematics;
 pub mod log;
 pub mod pose;
 pub mod robot;
+pub mod runner;
 pub mod status;
 pub mod stream;
 pub mod units;

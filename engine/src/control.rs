@@ -1,0 +1,663 @@
+//! The 1 kHz control tick: one staged pipeline, the same under the wall clock
+//! and the virtual clock.
+//!
+//! Each [`Controller::tick`] runs, in order, and times each stage:
+//!
+//! 1. **read** — the backend's state (joint positions, velocities, currents, …);
+//! 2. **take** — one setpoint from the pose stream (an empty stream is an
+//!    *underrun*: the last target is held, counted, and the commanded motion
+//!    brakes on the jerk-limited ramp; held longer than the robot's
+//!    `underrun_timeout` it stops the run);
+//! 3. **filter** — NaN/inf rejected, the workspace box checked, per-axis
+//!    velocity and acceleration limited ([`SafetyFilter`]); during a stop the
+//!    jerk-limited [`StopRamp`] replaces the stream;
+//! 4. **ik** — exact inverse kinematics of the filtered pose with every limit,
+//!    and joint velocity references from the Jacobian; a pose the IK rejects is
+//!    never commanded (the last good one is held and the run stops);
+//! 5. **write** — the joint command (position, velocity, gains, current limit);
+//! 6. **estimate** — the pose from the measured joints (rigid-fit FK);
+//! 7. **record** — a fixed-size [`TickRecord`] and the [`Status`] snapshot.
+//!
+//! # Real-time
+//! Nothing reachable from [`Controller::tick`] allocates, locks, formats or
+//! blocks; a test with a counting global allocator runs 10 000 ticks and
+//! asserts zero allocations (`tests/no_alloc.rs` of this crate).
+
+use crate::backend::{Backend, BackendState, Fault, JointCommand};
+use crate::filter::{AxisState, MinJerkMove, SafetyFilter, StopRamp};
+use crate::kinematics::{forward, inverse, joint_velocities, IkError};
+use crate::log::*;
+use crate::pose::{coord_rates_to_twist, Pose};
+use crate::robot::{Joints, RobotModel, NJ};
+use crate::status::{Phase, Status, StatusCell};
+use crate::stream::{take, Setpoint, SetpointConsumer, SP_END};
+use std::fmt;
+use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
+use std::time::Instant;
+
+/// Stage names, in pipeline order.
+pub const STAGES: [&str; 7] = [
+    "read", "take", "filter", "ik", "write", "estimate", "record",
+];
+
+/// Why the motion stopped. Small and `Copy`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum StopReason {
+    /// The script ended.
+    EndOfScript,
+    /// Ctrl-C.
+    Interrupted,
+    /// A stop was requested (by the script thread or an operator).
+    Requested,
+    /// The script failed (its message is with the script thread).
+    ScriptError,
+    /// The pose stream stayed empty for `ms`.
+    Underrun { ms: u32 },
+    /// A setpoint the IK or the workspace rejects, at run time `t`, from script location `origin`.
+    Unreachable { error: IkError, t: f64, origin: u32 },
+    /// A setpoint with NaN or infinity.
+    NonFinite { t: f64, origin: u32 },
+    /// The backend latched a fault.
+    Fault(Fault),
+    /// Immediate safe stop (second Ctrl-C, `estop`).
+    EmergencyStop,
+}
+
+impl StopReason {
+    /// Whether the run ended as it should (exit status 0).
+    pub fn is_clean(&self) -> bool {
+        matches!(self, StopReason::EndOfScript | StopReason::Requested)
+    }
+}
+
+impl fmt::Display for StopReason {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            StopReason::EndOfScript => write!(f, "end of script"),
+            StopReason::Interrupted => write!(f, "interrupted (Ctrl-C): smooth stop"),
+            StopReason::Requested => write!(f, "stop requested"),
+            StopReason::ScriptError => write!(f, "script error"),
+            StopReason::Underrun { ms } => write!(
+                f,
+                "the script fell behind: no setpoint for {ms} ms (make the script's closures cheaper, or raise limits.underrun_timeout)"
+            ),
+            StopReason::Unreachable { error, t, .. } => {
+                write!(f, "pose at t = {t:.3} s is unreachable: {error}")
+            }
+            StopReason::NonFinite { t, .. } => write!(
+                f,
+                "the script produced a NaN or infinite pose at t = {t:.3} s"
+            ),
+            StopReason::Fault(fault) => write!(f, "backend fault: {fault}"),
+            StopReason::EmergencyStop => write!(f, "emergency stop: safe mode (damping)"),
+        }
+    }
+}
+
+/// Flags shared between the threads of a run.
+#[derive(Debug, Default)]
+pub struct Signals {
+    /// Ctrl-C count: 1 = smooth stop, 2 = immediate safe stop.
+    pub interrupts: AtomicU32,
+    /// A smooth stop is requested.
+    pub stop: AtomicBool,
+    /// The script failed (set with `stop`).
+    pub script_error: AtomicBool,
+    /// Immediate safe stop.
+    pub estop: AtomicBool,
+    /// The producer will send no more setpoints.
+    pub producer_done: AtomicBool,
+    /// The control loop has finished.
+    pub control_done: AtomicBool,
+}
+
+/// Settings of the control loop.
+#[derive(Clone, Copy, Debug)]
+pub struct ControlConfig {
+    /// Control period (s), typically 0.001.
+    pub period: f64,
+    /// Joint position gain (N·m/rad).
+    pub kp: f64,
+    /// Joint velocity gain (N·m·s/rad).
+    pub kd: f64,
+    /// Current limit (A).
+    pub i_max: f64,
+    /// Send joint velocity references from the Jacobian (else 0).
+    pub velocity_feedforward: bool,
+    /// Return home after stopping.
+    pub park: bool,
+    /// Hold at rest this long before finishing (s).
+    pub hold_after: f64,
+    /// Shortest approach move to the first pose (s).
+    pub approach_min: f64,
+    /// Stay in safe mode this long before finishing (s).
+    pub safe_duration: f64,
+}
+
+impl ControlConfig {
+    /// Defaults from the robot description.
+    pub fn from_model(model: &RobotModel) -> Self {
+        ControlConfig {
+            period: 1e-3,
+            kp: model.gains.kp,
+            kd: model.gains.kd,
+            i_max: model
+                .gains
+                .torque_limit
+                .map(|t| t / model.actuator.torque_per_amp())
+                .unwrap_or(model.actuator.current_limit),
+            velocity_feedforward: true,
+            park: false,
+            hold_after: 0.2,
+            approach_min: 0.5,
+            safe_duration: 0.5,
+        }
+    }
+}
+
+/// Counters of a run.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Counters {
+    pub ticks: u64,
+    pub underruns: u64,
+    pub clamps: u64,
+    pub rejected: u64,
+    pub deadline_misses: u64,
+    pub saturated_ticks: u64,
+}
+
+/// Per-stage timing (s): worst and total.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StageTimes {
+    pub max: [f64; 7],
+    pub sum: [f64; 7],
+}
+
+enum Mode {
+    Start,
+    Approach(MinJerkMove),
+    Track,
+    Stopping(StopRamp),
+    Park(MinJerkMove),
+    Hold { until: u64 },
+    Safe { until: u64 },
+    Done,
+}
+
+/// The control loop's state. Built off the real-time thread; every buffer
+/// allocated here.
+pub struct Controller {
+    model: RobotModel,
+    cfg: ControlConfig,
+    mode: Mode,
+    filter: SafetyFilter,
+    state: BackendState,
+    cmd: JointCommand,
+    last_q: Joints,
+    target: [f64; 6],
+    label: u16,
+    pending: Option<Setpoint>,
+    end_after_tick: bool,
+    underrun_ticks: u64,
+    underrun_ramp: Option<StopRamp>,
+    reason: Option<StopReason>,
+    tick: u64,
+    pub counters: Counters,
+    pub stages: StageTimes,
+    worst_late: f64,
+    worst_compute: f64,
+}
+
+impl Controller {
+    /// A controller for `model`; the first tick reads where the robot is.
+    pub fn new(model: &RobotModel, cfg: ControlConfig) -> Self {
+        let home_q = model.reference_home();
+        Controller {
+            model: model.clone(),
+            cfg,
+            mode: Mode::Start,
+            filter: SafetyFilter::new(&model.limits, cfg.period, [0.0; 6]),
+            state: BackendState::default(),
+            cmd: JointCommand::track(home_q, [0.0; NJ], cfg.kp, cfg.kd, cfg.i_max),
+            last_q: home_q,
+            target: [0.0; 6],
+            label: 0,
+            pending: None,
+            end_after_tick: false,
+            underrun_ticks: 0,
+            underrun_ramp: None,
+            reason: None,
+            tick: 0,
+            counters: Counters::default(),
+            stages: StageTimes::default(),
+            worst_late: 0.0,
+            worst_compute: 0.0,
+        }
+    }
+
+    /// Whether the run is over.
+    pub fn done(&self) -> bool {
+        matches!(self.mode, Mode::Done)
+    }
+
+    /// Why it stopped (None while running).
+    pub fn reason(&self) -> Option<StopReason> {
+        self.reason
+    }
+
+    /// Current phase.
+    pub fn phase(&self) -> Phase {
+        match self.mode {
+            Mode::Start => Phase::Idle,
+            Mode::Approach(_) => Phase::Approach,
+            Mode::Track => Phase::Track,
+            Mode::Stopping(_) => Phase::Stopping,
+            Mode::Park(_) => Phase::Park,
+            Mode::Hold { .. } => Phase::Hold,
+            Mode::Safe { .. } => Phase::Safe,
+            Mode::Done => Phase::Done,
+        }
+    }
+
+    fn begin_stop(&mut self, reason: StopReason) {
+        if self.reason.is_none() {
+            self.reason = Some(reason);
+        }
+        if matches!(
+            self.mode,
+            Mode::Stopping(_) | Mode::Safe { .. } | Mode::Done
+        ) {
+            return;
+        }
+        self.mode = Mode::Stopping(StopRamp::new(
+            &self.model.limits,
+            self.cfg.period,
+            self.filter.state,
+        ));
+    }
+
+    fn begin_safe(&mut self, reason: StopReason) {
+        if self.reason.is_none() || reason == StopReason::EmergencyStop {
+            self.reason = Some(reason);
+        }
+        if !matches!(self.mode, Mode::Safe { .. } | Mode::Done) {
+            let ticks = (self.cfg.safe_duration / self.cfg.period).ceil() as u64;
+            self.mode = Mode::Safe {
+                until: self.tick + ticks,
+            };
+        }
+    }
+
+    fn rest_after_stop(&mut self) {
+        let at = self.filter.state.p;
+        if self.cfg.park && MinJerkMove::distance(&at, &[0.0; 6]) > 1e-7 {
+            self.mode = Mode::Park(MinJerkMove::new(
+                at,
+                [0.0; 6],
+                &self.model.limits.park_speed,
+                self.cfg.approach_min,
+                self.cfg.period,
+            ));
+        } else {
+            self.enter_hold();
+        }
+    }
+
+    fn enter_hold(&mut self) {
+        let ticks = (self.cfg.hold_after / self.cfg.period).ceil() as u64;
+        self.mode = Mode::Hold {
+            until: self.tick + ticks,
+        };
+    }
+
+    /// One control tick. `late` is how late the tick started (s).
+    ///
+    /// # Real-time
+    /// No allocation, lock, formatting or blocking.
+    pub fn tick(
+        &mut self,
+        backend: &mut dyn Backend,
+        stream: &mut SetpointConsumer,
+        signals: &Signals,
+        status: &StatusCell,
+        late: f64,
+    ) -> TickRecord {
+        let t_start = Instant::now();
+        let mut stamp = t_start;
+        let mut stage = |k: usize, stages: &mut StageTimes| {
+            let now = Instant::now();
+            let dt = now.duration_since(stamp).as_secs_f64();
+            stamp = now;
+            stages.max[k] = stages.max[k].max(dt);
+            stages.sum[k] += dt;
+        };
+        let period = self.cfg.period;
+        let mut flags = 0u32;
+        if late > period {
+            flags |= F_DEADLINE_MISS;
+            self.counters.deadline_misses += 1;
+        }
+        self.worst_late = self.worst_late.max(late);
+
+        // Operator and thread signals.
+        let interrupts = signals.interrupts.load(Ordering::Relaxed);
+        if signals.estop.load(Ordering::Relaxed) {
+            self.begin_safe(StopReason::EmergencyStop);
+        } else if interrupts >= 2 && !matches!(self.mode, Mode::Done) {
+            self.begin_safe(StopReason::EmergencyStop);
+        } else if interrupts == 1 {
+            self.begin_stop(StopReason::Interrupted);
+        } else if signals.stop.load(Ordering::Relaxed) {
+            let r = if signals.script_error.load(Ordering::Relaxed) {
+                StopReason::ScriptError
+            } else {
+                StopReason::Requested
+            };
+            self.begin_stop(r);
+        }
+
+        // 1. read
+        if let Err(fault) = backend.read(&mut self.state) {
+            flags |= F_FAULT;
+            self.begin_safe(StopReason::Fault(fault));
+        }
+        if let Some(fault) = backend.fault() {
+            flags |= F_FAULT;
+            self.begin_safe(StopReason::Fault(fault));
+        }
+        stage(0, &mut self.stages);
+
+        // 2. take, 3. filter
+        let mut origin = 0u32;
+        let mut sp_time = self.tick as f64 * period;
+        match &mut self.mode {
+            Mode::Start => {
+                let est = forward(&self.model, &self.state.q);
+                let here = est.pose.relative(&self.model.home);
+                self.last_q = self.state.q;
+                self.filter.reset(AxisState {
+                    p: here,
+                    ..AxisState::default()
+                });
+                match self.pending.take().or_else(|| take(stream)) {
+                    Some(sp) => {
+                        self.pending = Some(sp);
+                        self.target = sp.pose;
+                        if MinJerkMove::distance(&here, &sp.pose) > 1e-7
+                            && sp.pose.iter().all(|v| v.is_finite())
+                        {
+                            self.mode = Mode::Approach(MinJerkMove::new(
+                                here,
+                                sp.pose,
+                                &self.model.limits.park_speed,
+                                self.cfg.approach_min,
+                                period,
+                            ));
+                            flags |= F_APPROACH;
+                        } else {
+                            self.mode = Mode::Track;
+                        }
+                    }
+                    None if signals.producer_done.load(Ordering::Relaxed) => {
+                        self.begin_stop(StopReason::EndOfScript);
+                    }
+                    None => {}
+                }
+            }
+            Mode::Approach(mv) => {
+                flags |= F_APPROACH;
+                let (st, complete) = mv.step();
+                self.filter.reset(st);
+                if complete {
+                    self.mode = Mode::Track;
+                }
+            }
+            _ => {}
+        }
+        if matches!(self.mode, Mode::Track) {
+            // The approach's last tick does not consume the stream.
+            if flags & F_APPROACH == 0 {
+                match self.pending.take().or_else(|| take(stream)) {
+                    Some(sp) => {
+                        self.underrun_ticks = 0;
+                        self.underrun_ramp = None;
+                        origin = sp.origin;
+                        sp_time = sp.t;
+                        self.label = sp.label;
+                        if !sp.pose.iter().all(|v| v.is_finite()) {
+                            flags |= F_REJECTED;
+                            self.counters.rejected += 1;
+                            self.begin_stop(StopReason::NonFinite { t: sp.t, origin });
+                        } else if let Some(err) = workspace_error(&self.model, &sp.pose) {
+                            flags |= F_REJECTED;
+                            self.counters.rejected += 1;
+                            self.target = sp.pose;
+                            self.begin_stop(StopReason::Unreachable {
+                                error: err,
+                                t: sp.t,
+                                origin,
+                            });
+                        } else {
+                            self.target = sp.pose;
+                            if sp.flags & SP_END != 0 {
+                                self.end_after_tick = true;
+                            }
+                        }
+                    }
+                    None if signals.producer_done.load(Ordering::Relaxed) => {
+                        self.begin_stop(StopReason::EndOfScript);
+                    }
+                    None => {
+                        flags |= F_UNDERRUN;
+                        self.counters.underruns += 1;
+                        self.underrun_ticks += 1;
+                        // Brake smoothly while waiting; tracking resumes when data comes.
+                        let ramp = self.underrun_ramp.get_or_insert_with(|| {
+                            StopRamp::new(&self.model.limits, period, self.filter.state)
+                        });
+                        ramp.step();
+                        self.filter.reset(ramp.state);
+                        let held = self.underrun_ticks as f64 * period;
+                        if held > self.model.limits.underrun_timeout {
+                            self.begin_stop(StopReason::Underrun {
+                                ms: (held * 1e3).round() as u32,
+                            });
+                        }
+                    }
+                }
+            }
+            if matches!(self.mode, Mode::Track) && self.underrun_ramp.is_none() {
+                let clamp = self.filter.step(&self.target);
+                if clamp != 0 {
+                    self.counters.clamps += 1;
+                }
+                flags |= clamp;
+            }
+        }
+        stage(1, &mut self.stages);
+        match &mut self.mode {
+            Mode::Stopping(ramp) => {
+                flags |= F_STOPPING;
+                let at_rest = ramp.step();
+                let st = ramp.state;
+                self.filter.reset(st);
+                if at_rest {
+                    self.rest_after_stop();
+                }
+            }
+            Mode::Park(mv) => {
+                flags |= F_PARK;
+                let (st, complete) = mv.step();
+                self.filter.reset(st);
+                if complete {
+                    self.enter_hold();
+                }
+            }
+            Mode::Hold { until } => {
+                flags |= F_HOLD;
+                self.filter.state.v = [0.0; 6];
+                self.filter.state.a = [0.0; 6];
+                if self.tick >= *until {
+                    self.mode = Mode::Done;
+                }
+            }
+            _ => {}
+        }
+        stage(2, &mut self.stages);
+
+        // 4. ik
+        let safe = matches!(self.mode, Mode::Safe { .. });
+        if !safe {
+            let s = self.filter.state;
+            let pose = Pose::from_relative(&self.model.home, s.p);
+            match inverse(&self.model, &pose) {
+                Ok(q) => {
+                    let v = if self.cfg.velocity_feedforward {
+                        let twist = coord_rates_to_twist(&s.p, &s.v);
+                        joint_velocities(&self.model, &pose, &q, &twist)
+                    } else {
+                        [0.0; NJ]
+                    };
+                    self.last_q = q;
+                    self.cmd.q = q;
+                    self.cmd.v = v;
+                }
+                Err(error) => {
+                    // Never command a rejected pose: hold the last good joints.
+                    flags |= F_REJECTED;
+                    self.counters.rejected += 1;
+                    self.cmd.q = self.last_q;
+                    self.cmd.v = [0.0; NJ];
+                    if matches!(self.mode, Mode::Track | Mode::Approach(_)) {
+                        self.begin_stop(StopReason::Unreachable {
+                            error,
+                            t: sp_time,
+                            origin,
+                        });
+                    }
+                }
+            }
+        }
+        stage(3, &mut self.stages);
+
+        // 5. write
+        if let Mode::Safe { until } = self.mode {
+            flags |= F_SAFE;
+            backend.safe();
+            if self.tick >= until {
+                self.mode = Mode::Done;
+            }
+        } else {
+            self.cmd.kp = [self.cfg.kp; NJ];
+            self.cmd.kd = [self.cfg.kd; NJ];
+            self.cmd.i_max = [self.cfg.i_max; NJ];
+            if let Err(fault) = backend.write(&self.cmd) {
+                flags |= F_FAULT;
+                self.begin_safe(StopReason::Fault(fault));
+            }
+        }
+        stage(4, &mut self.stages);
+
+        // 6. estimate
+        let est = forward(&self.model, &self.state.q);
+        let estimate = est.pose.relative(&self.model.home);
+        stage(5, &mut self.stages);
+
+        // 7. record
+        let applied = backend.applied();
+        let mut saturated = false;
+        for j in 0..NJ {
+            if self.state.current[j].abs() >= applied.i_max[j] * 0.999 {
+                saturated = true;
+            }
+        }
+        if saturated {
+            flags |= F_SATURATED;
+            self.counters.saturated_ticks += 1;
+        }
+        let (true_pose, has_true) = match self.state.true_pose {
+            Some(c) => (Pose::from_coords(c).relative(&self.model.home), true),
+            None => ([0.0; 6], false),
+        };
+        let (imu, has_imu) = match self.state.imu {
+            Some(i) => (
+                [
+                    i.specific_force[0],
+                    i.specific_force[1],
+                    i.specific_force[2],
+                    i.gyro[0],
+                    i.gyro[1],
+                    i.gyro[2],
+                ],
+                true,
+            ),
+            None => ([0.0; 6], false),
+        };
+        let rec = TickRecord {
+            tick: self.tick,
+            t: self.tick as f64 * period,
+            label: self.label,
+            target: self.target,
+            setpoint: self.filter.state.p,
+            q_ref: self.cmd.q,
+            q: self.state.q,
+            v: self.state.v,
+            current: self.state.current,
+            estimate,
+            residual: est.residual,
+            true_pose,
+            has_true,
+            imu,
+            has_imu,
+            flags,
+            period_error: late,
+            compute: t_start.elapsed().as_secs_f64(),
+        };
+        self.worst_compute = self.worst_compute.max(rec.compute);
+        status.write(&Status {
+            tick: self.tick,
+            t: rec.t,
+            phase: self.phase(),
+            target: rec.target,
+            setpoint: rec.setpoint,
+            estimate,
+            true_pose,
+            has_true,
+            current: rec.current,
+            q: rec.q,
+            queued: crate::stream::queued(stream) as u64,
+            underruns: self.counters.underruns,
+            rejected: self.counters.rejected,
+            clamps: self.counters.clamps,
+            deadline_misses: self.counters.deadline_misses,
+            worst_late: self.worst_late,
+            worst_compute: self.worst_compute,
+            flags,
+        });
+        stage(6, &mut self.stages);
+
+        if self.end_after_tick && matches!(self.mode, Mode::Track) {
+            self.end_after_tick = false;
+            self.begin_stop(StopReason::EndOfScript);
+        }
+        self.tick += 1;
+        self.counters.ticks = self.tick;
+        rec
+    }
+}
+
+/// The workspace box check of a relative pose.
+///
+/// # Real-time
+fn workspace_error(model: &RobotModel, p: &[f64; 6]) -> Option<IkError> {
+    let l = &model.limits;
+    (0..6).find_map(|axis| {
+        let v = p[axis];
+        (v < l.workspace_min[axis] || v > l.workspace_max[axis]).then_some(IkError::Workspace {
+            axis,
+            value: v,
+            min: l.workspace_min[axis],
+            max: l.workspace_max[axis],
+        })
+    })
+}

@@ -1,0 +1,673 @@
+//! A run: the three threads and their contracts.
+//!
+//! ```text
+//!  script thread ──Setpoint ring (SPSC, ≈20 ms)──▶ control thread (1 kHz) ──TickRecord ring──▶ logger thread ──▶ CSV
+//!   (Producer)         backpressure when full        read→take→filter→IK→write→estimate→record     summary statistics
+//!       ▲                                                   │                ▲
+//!       └── ControlMsg (crossbeam) ◀── CLI / REPL ──reads── StatusCell ◀─────┘ (seqlock, never blocks)
+//! ```
+//!
+//! [`start`] connects and arms the backend, then spawns the threads and
+//! returns a [`RunHandle`]: the REPL keeps it and drives the live engine;
+//! `mpscript run` waits on [`RunHandle::join`] for the [`RunSummary`].
+
+use crate::backend::{Backend, BackendError};
+use crate::clock::{realtime_setup, Clock, RealtimeGrant, VirtualClock, WallClock};
+use crate::control::{
+    ControlConfig, Controller, Counters, Signals, StageTimes, StopReason, STAGES,
+};
+use crate::log::{header, TickRecord, F_APPROACH, F_HOLD, F_PARK, F_SAFE, F_STOPPING};
+use crate::robot::{RobotModel, NJ};
+use crate::status::StatusCell;
+use crate::stream::{pose_stream, Setpoint, SetpointProducer};
+use crate::units::coords_from_si;
+use crossbeam::channel::{unbounded, Receiver, Sender};
+use hdrhistogram::Histogram;
+use ringbuf::traits::{Consumer, Observer, Producer as _, Split};
+use ringbuf::HeapRb;
+use std::fmt;
+use std::fmt::Write as _;
+use std::path::PathBuf;
+use std::sync::atomic::Ordering;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// Label names by id (id 0 = no label). Appended by the script thread, read by the logger.
+pub type Labels = Arc<Mutex<Vec<String>>>;
+
+/// A new label table holding only "no label".
+pub fn new_labels() -> Labels {
+    Arc::new(Mutex::new(vec![String::new()]))
+}
+
+/// Intern `name` in `labels`, returning its id.
+pub fn intern_label(labels: &Labels, name: &str) -> u16 {
+    let mut l = labels.lock().expect("label table");
+    if let Some(i) = l.iter().position(|n| n == name) {
+        return i as u16;
+    }
+    l.push(name.to_string());
+    (l.len() - 1).min(u16::MAX as usize) as u16
+}
+
+/// Messages to the script thread (from the CLI or the REPL).
+#[derive(Clone, Debug, PartialEq)]
+pub enum ControlMsg {
+    /// Smooth stop: end the motion and empty the queue.
+    Stop,
+    /// Pause the motion smoothly (time holds).
+    Pause,
+    /// Resume after a pause.
+    Resume,
+    /// Replace the running program with this source (smooth hand-over).
+    Replace { source: String, name: String },
+    /// Evaluate one line of script against the live engine.
+    Eval(String),
+    /// Jog: a relative move `[x, y, z, roll, pitch, yaw]` (m, rad) over `duration` s.
+    Jog { delta: [f64; 6], duration: f64 },
+    /// Scale the speed of every following motion.
+    Speed(f64),
+    /// Finish: no more input.
+    Quit,
+}
+
+/// The producer end of the pose stream, with backpressure.
+pub struct RingSink {
+    prod: SetpointProducer,
+    signals: Arc<Signals>,
+    fast: bool,
+    pushed: u64,
+}
+
+/// The run is stopping: the producer should return.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Stopped;
+
+impl RingSink {
+    /// Push one setpoint, waiting while the ring is full. Returns `Err(Stopped)`
+    /// as soon as the run stops.
+    pub fn push(&mut self, sp: Setpoint) -> Result<(), Stopped> {
+        let mut sp = sp;
+        loop {
+            if self.stopping() {
+                return Err(Stopped);
+            }
+            match self.prod.try_push(sp) {
+                Ok(()) => {
+                    self.pushed += 1;
+                    return Ok(());
+                }
+                Err(back) => {
+                    sp = back;
+                    if self.fast {
+                        std::thread::yield_now();
+                    } else {
+                        std::thread::sleep(Duration::from_micros(200));
+                    }
+                }
+            }
+        }
+    }
+
+    /// Whether the run is stopping (the producer should return).
+    pub fn stopping(&self) -> bool {
+        let s = &self.signals;
+        s.control_done.load(Ordering::Relaxed)
+            || s.stop.load(Ordering::Relaxed)
+            || s.estop.load(Ordering::Relaxed)
+            || s.interrupts.load(Ordering::Relaxed) > 0
+    }
+
+    /// Setpoints pushed so far.
+    pub fn pushed(&self) -> u64 {
+        self.pushed
+    }
+
+    /// Free places in the ring.
+    pub fn vacant(&self) -> usize {
+        self.prod.vacant_len()
+    }
+}
+
+/// What the script thread gets.
+pub struct ProducerContext {
+    pub sink: RingSink,
+    pub control: Receiver<ControlMsg>,
+    pub labels: Labels,
+    pub signals: Arc<Signals>,
+}
+
+/// The script thread's body: produce setpoints until done. An `Err` is the
+/// script's error message (with its location); the run then stops smoothly.
+pub type Producer = Box<dyn FnOnce(ProducerContext) -> Result<(), String> + Send>;
+
+/// How to run.
+#[derive(Clone, Debug)]
+pub struct RunOptions {
+    pub control: ControlConfig,
+    /// Pose stream depth in setpoints (≈ ms of latency at 1 kHz).
+    pub ring_depth: usize,
+    /// Virtual clock: as fast as the backend allows.
+    pub fast: bool,
+    /// Ask for SCHED_FIFO, core pinning and mlockall (wall clock only).
+    pub realtime: bool,
+    /// Where to write the CSV log.
+    pub log_path: Option<PathBuf>,
+    /// Record ring depth (ticks buffered for the logger).
+    pub record_depth: usize,
+}
+
+impl RunOptions {
+    pub fn new(model: &RobotModel) -> Self {
+        RunOptions {
+            control: ControlConfig::from_model(model),
+            ring_depth: 20,
+            fast: false,
+            realtime: true,
+            log_path: None,
+            record_depth: 8192,
+        }
+    }
+}
+
+/// Loop timing statistics (µs).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Timing {
+    pub p50_us: f64,
+    pub p99_us: f64,
+    pub p999_us: f64,
+    pub max_us: f64,
+    pub compute_p99_us: f64,
+    pub compute_max_us: f64,
+}
+
+/// The end of a run.
+#[derive(Clone, Debug)]
+pub struct RunSummary {
+    pub backend: &'static str,
+    pub reason: StopReason,
+    /// The script's error message, if it failed.
+    pub script_error: Option<String>,
+    pub duration: f64,
+    pub ticks: u64,
+    pub counters: Counters,
+    pub stages: StageTimes,
+    /// RMSE of estimate vs target while tracking `[x, y, z, roll, pitch, yaw]` (mm, deg).
+    pub rmse_estimate: [f64; 6],
+    /// RMSE of true pose vs target while tracking, on a simulator (mm, deg).
+    pub rmse_true: Option<[f64; 6]>,
+    /// Peak |current| per leg FL, FR, HL, HR (A).
+    pub peak_current: [f64; 4],
+    pub timing: Timing,
+    /// Records lost because the logger fell behind (0 in a normal run).
+    pub dropped_records: u64,
+    pub log_path: Option<PathBuf>,
+    pub log_error: Option<String>,
+    pub grant: RealtimeGrant,
+    pub wall_clock: bool,
+}
+
+impl RunSummary {
+    /// Whether the run ended as it should.
+    pub fn ok(&self) -> bool {
+        self.reason.is_clean() && self.script_error.is_none() && self.log_error.is_none()
+    }
+}
+
+impl fmt::Display for RunSummary {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let axes = ["x", "y", "z", "roll", "pitch", "yaw"];
+        writeln!(f, "run summary ({} backend)", self.backend)?;
+        writeln!(f, "  stopped:    {}", self.reason)?;
+        if let Some(e) = &self.script_error {
+            writeln!(f, "  script:     {e}")?;
+        }
+        writeln!(
+            f,
+            "  duration:   {:.3} s ({} ticks)",
+            self.duration, self.ticks
+        )?;
+        let rmse = |f: &mut fmt::Formatter<'_>, name: &str, r: &[f64; 6]| {
+            write!(f, "  RMSE {name}:")?;
+            for i in 0..6 {
+                let unit = if i < 3 { "mm" } else { "°" };
+                write!(f, " {} {:.3} {unit}", axes[i], r[i])?;
+            }
+            writeln!(f)
+        };
+        rmse(f, "est ", &self.rmse_estimate)?;
+        if let Some(t) = &self.rmse_true {
+            rmse(f, "true", t)?;
+        }
+        writeln!(
+            f,
+            "  peak current: FL {:.2} A, FR {:.2} A, HL {:.2} A, HR {:.2} A",
+            self.peak_current[0], self.peak_current[1], self.peak_current[2], self.peak_current[3]
+        )?;
+        let t = &self.timing;
+        if self.wall_clock {
+            writeln!(
+                f,
+                "  loop timing: period error p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs, max {:.1} µs; {} deadline misses",
+                t.p50_us, t.p99_us, t.p999_us, t.max_us, self.counters.deadline_misses
+            )?;
+        } else {
+            writeln!(f, "  loop timing: virtual clock (--fast)")?;
+        }
+        let (worst, worst_t) =
+            self.stages
+                .max
+                .iter()
+                .enumerate()
+                .fold(
+                    (0, 0.0),
+                    |(k, m), (i, v)| if *v > m { (i, *v) } else { (k, m) },
+                );
+        writeln!(
+            f,
+            "  tick compute: p99 {:.1} µs, max {:.1} µs; worst stage {} ({:.1} µs)",
+            t.compute_p99_us,
+            t.compute_max_us,
+            STAGES[worst],
+            worst_t * 1e6
+        )?;
+        writeln!(
+            f,
+            "  events:     {} underruns, {} clamped ticks, {} rejected setpoints, {} ticks at the current limit, {} dropped records",
+            self.counters.underruns,
+            self.counters.clamps,
+            self.counters.rejected,
+            self.counters.saturated_ticks,
+            self.dropped_records
+        )?;
+        match (&self.log_path, &self.log_error) {
+            (_, Some(e)) => writeln!(f, "  log:        FAILED: {e}")?,
+            (Some(p), None) => writeln!(f, "  log:        {}", p.display())?,
+            (None, None) => writeln!(f, "  log:        none")?,
+        }
+        Ok(())
+    }
+}
+
+/// A live run.
+pub struct RunHandle {
+    pub signals: Arc<Signals>,
+    pub status: Arc<StatusCell>,
+    pub labels: Labels,
+    pub control: Sender<ControlMsg>,
+    backend_name: &'static str,
+    wall: bool,
+    log_path: Option<PathBuf>,
+    control_thread: std::thread::JoinHandle<ControlOutcome>,
+    script_thread: std::thread::JoinHandle<Result<(), String>>,
+    logger_thread: std::thread::JoinHandle<LogOutcome>,
+}
+
+struct ControlOutcome {
+    reason: StopReason,
+    counters: Counters,
+    stages: StageTimes,
+    dropped: u64,
+    grant: RealtimeGrant,
+}
+
+/// Connect and arm `backend`, then start the script, control and logger threads.
+pub fn start(
+    model: &RobotModel,
+    mut backend: Box<dyn Backend>,
+    opts: RunOptions,
+    producer: Producer,
+) -> Result<RunHandle, BackendError> {
+    let period = opts.control.period;
+    backend.connect(period)?;
+    backend.arm()?;
+    let backend_name = backend.name();
+    let signals = Arc::new(Signals::default());
+    let status = Arc::new(StatusCell::default());
+    let labels = new_labels();
+    let (control_tx, control_rx) = unbounded();
+    let (sp_prod, mut sp_cons) = pose_stream(opts.ring_depth);
+    let (mut rec_prod, rec_cons) = HeapRb::<TickRecord>::new(opts.record_depth.max(16)).split();
+
+    let script_thread = {
+        let ctx = ProducerContext {
+            sink: RingSink {
+                prod: sp_prod,
+                signals: signals.clone(),
+                fast: opts.fast,
+                pushed: 0,
+            },
+            control: control_rx,
+            labels: labels.clone(),
+            signals: signals.clone(),
+        };
+        let signals = signals.clone();
+        std::thread::Builder::new()
+            .name("mpscript-script".into())
+            .spawn(move || {
+                let r = producer(ctx);
+                if r.is_err() {
+                    signals.script_error.store(true, Ordering::SeqCst);
+                    signals.stop.store(true, Ordering::SeqCst);
+                }
+                signals.producer_done.store(true, Ordering::SeqCst);
+                r
+            })
+            .expect("spawn the script thread")
+    };
+
+    let logger_thread = {
+        let signals = signals.clone();
+        let labels = labels.clone();
+        let path = opts.log_path.clone();
+        let fast = opts.fast;
+        let model = model.clone();
+        std::thread::Builder::new()
+            .name("mpscript-log".into())
+            .spawn(move || logger(rec_cons, path, labels, signals, fast, &model))
+            .expect("spawn the logger thread")
+    };
+
+    let control_thread = {
+        let signals = signals.clone();
+        let status = status.clone();
+        let model = model.clone();
+        let opts = opts.clone();
+        std::thread::Builder::new()
+            .name("mpscript-control".into())
+            .spawn(move || {
+                let grant = if opts.realtime && !opts.fast {
+                    realtime_setup(true)
+                } else {
+                    RealtimeGrant::default()
+                };
+                let mut clock: Box<dyn Clock> = if opts.fast {
+                    Box::new(VirtualClock::new(period))
+                } else {
+                    Box::new(WallClock::new(period, 2e-4))
+                };
+                let mut ctl = Controller::new(&model, opts.control);
+                let mut dropped = 0u64;
+                // Under the virtual clock, time stands still while the script
+                // is computing: wait for data instead of counting an underrun,
+                // up to a wall-time watchdog for a stalled script.
+                let watchdog = Duration::from_secs_f64(model.limits.underrun_timeout.max(1.0));
+                clock.start();
+                loop {
+                    let late = clock.wait_next();
+                    if opts.fast && ctl.wants_setpoint() {
+                        let t0 = Instant::now();
+                        while sp_cons.is_empty()
+                            && !signals.producer_done.load(Ordering::Acquire)
+                            && t0.elapsed() < watchdog
+                        {
+                            std::thread::yield_now();
+                        }
+                    }
+                    let rec = ctl.tick(backend.as_mut(), &mut sp_cons, &signals, &status, late);
+                    if rec_prod.try_push(rec).is_err() {
+                        dropped += 1;
+                    }
+                    if ctl.done() {
+                        break;
+                    }
+                }
+                backend.disarm();
+                signals.control_done.store(true, Ordering::SeqCst);
+                ControlOutcome {
+                    reason: ctl.reason().unwrap_or(StopReason::EndOfScript),
+                    counters: ctl.counters,
+                    stages: ctl.stages,
+                    dropped,
+                    grant,
+                }
+            })
+            .expect("spawn the control thread")
+    };
+
+    Ok(RunHandle {
+        signals,
+        status,
+        labels,
+        control: control_tx,
+        backend_name,
+        wall: !opts.fast,
+        log_path: opts.log_path,
+        control_thread,
+        script_thread,
+        logger_thread,
+    })
+}
+
+impl RunHandle {
+    /// Whether the control loop has finished.
+    pub fn finished(&self) -> bool {
+        self.signals.control_done.load(Ordering::Relaxed)
+    }
+
+    /// Wait for the end of the run.
+    pub fn join(self) -> RunSummary {
+        let ctl = self.control_thread.join().expect("control thread");
+        let script = self
+            .script_thread
+            .join()
+            .unwrap_or_else(|_| Err("the script thread panicked".into()));
+        let log = self.logger_thread.join().expect("logger thread");
+        RunSummary {
+            backend: self.backend_name,
+            reason: ctl.reason,
+            script_error: script.err(),
+            duration: log.duration,
+            ticks: ctl.counters.ticks,
+            counters: ctl.counters,
+            stages: ctl.stages,
+            rmse_estimate: log.rmse_estimate,
+            rmse_true: log.rmse_true,
+            peak_current: log.peak_current,
+            timing: log.timing,
+            dropped_records: ctl.dropped,
+            log_path: self.log_path,
+            log_error: log.error,
+            grant: ctl.grant,
+            wall_clock: self.wall,
+        }
+    }
+}
+
+impl Controller {
+    /// Whether the next tick would take a setpoint from the stream.
+    pub fn wants_setpoint(&self) -> bool {
+        matches!(
+            self.phase(),
+            crate::status::Phase::Idle | crate::status::Phase::Track
+        )
+    }
+}
+
+struct LogOutcome {
+    duration: f64,
+    rmse_estimate: [f64; 6],
+    rmse_true: Option<[f64; 6]>,
+    peak_current: [f64; 4],
+    timing: Timing,
+    error: Option<String>,
+}
+
+struct CsvLog {
+    writer: csv::Writer<std::io::BufWriter<std::fs::File>>,
+    field: String,
+}
+
+impl CsvLog {
+    fn open(path: &PathBuf, has_true: bool, has_imu: bool) -> Result<CsvLog, String> {
+        let file = std::fs::File::create(path)
+            .map_err(|e| format!("cannot create the log {}: {e}", path.display()))?;
+        let mut writer = csv::Writer::from_writer(std::io::BufWriter::with_capacity(1 << 20, file));
+        writer
+            .write_record(header(has_true, has_imu))
+            .map_err(|e| e.to_string())?;
+        Ok(CsvLog {
+            writer,
+            field: String::with_capacity(32),
+        })
+    }
+
+    fn num(&mut self, v: f64) -> Result<(), String> {
+        self.field.clear();
+        let _ = write!(self.field, "{v}");
+        self.writer
+            .write_field(self.field.as_bytes())
+            .map_err(|e| e.to_string())
+    }
+
+    fn row(&mut self, r: &TickRecord, label: &str, fast: bool) -> Result<(), String> {
+        self.field.clear();
+        let _ = write!(self.field, "{}", r.tick);
+        let w = |e: csv::Error| e.to_string();
+        self.writer.write_field(self.field.as_bytes()).map_err(w)?;
+        self.num(r.t)?;
+        self.writer.write_field(label.as_bytes()).map_err(w)?;
+        for v in coords_from_si(r.target) {
+            self.num(v)?;
+        }
+        for v in coords_from_si(r.setpoint) {
+            self.num(v)?;
+        }
+        for group in [&r.q_ref, &r.q, &r.v, &r.current] {
+            for v in group.iter() {
+                self.num(*v)?;
+            }
+        }
+        for v in coords_from_si(r.estimate) {
+            self.num(v)?;
+        }
+        self.num(r.residual * 1e3)?;
+        if r.has_true {
+            for v in coords_from_si(r.true_pose) {
+                self.num(v)?;
+            }
+        }
+        if r.has_imu {
+            for v in r.imu {
+                self.num(v)?;
+            }
+        }
+        self.field.clear();
+        let _ = write!(self.field, "{}", r.flags);
+        self.writer.write_field(self.field.as_bytes()).map_err(w)?;
+        // Timing is real only under the wall clock; virtual-clock logs stay reproducible.
+        let (pe, ct) = if fast {
+            (0.0, 0.0)
+        } else {
+            (r.period_error * 1e6, r.compute * 1e6)
+        };
+        self.num(pe)?;
+        self.num(ct)?;
+        self.writer.write_record(None::<&[u8]>).map_err(w)
+    }
+}
+
+fn logger(
+    mut cons: ringbuf::HeapCons<TickRecord>,
+    path: Option<PathBuf>,
+    labels: Labels,
+    signals: Arc<Signals>,
+    fast: bool,
+    model: &RobotModel,
+) -> LogOutcome {
+    let _ = model;
+    let mut csv: Option<CsvLog> = None;
+    let mut error: Option<String> = None;
+    let mut names: Vec<String> = Vec::new();
+    let mut sq_est = [0.0; 6];
+    let mut sq_true = [0.0; 6];
+    let mut n_track = 0u64;
+    let mut any_true = false;
+    let mut peak = [0.0f64; 4];
+    let mut duration = 0.0;
+    let mut period_hist = Histogram::<u64>::new_with_bounds(1, 10_000_000, 3).expect("histogram");
+    let mut compute_hist = Histogram::<u64>::new_with_bounds(1, 10_000_000, 3).expect("histogram");
+    loop {
+        let done = signals.control_done.load(Ordering::Acquire);
+        let mut got = false;
+        while let Some(r) = cons.try_pop() {
+            got = true;
+            duration = r.t;
+            if csv.is_none() && error.is_none() {
+                if let Some(p) = &path {
+                    match CsvLog::open(p, r.has_true, r.has_imu) {
+                        Ok(c) => csv = Some(c),
+                        Err(e) => error = Some(e),
+                    }
+                }
+            }
+            let label_id = r.label as usize;
+            if label_id >= names.len() {
+                names = labels.lock().expect("label table").clone();
+            }
+            if let Some(c) = csv.as_mut() {
+                let label = names.get(label_id).map(String::as_str).unwrap_or("");
+                if let Err(e) = c.row(&r, label, fast) {
+                    error = Some(format!("writing the log failed: {e}"));
+                    csv = None;
+                }
+            }
+            let moving_on_its_own = F_APPROACH | F_STOPPING | F_PARK | F_HOLD | F_SAFE;
+            if r.flags & moving_on_its_own == 0 {
+                n_track += 1;
+                let e = coords_from_si(std::array::from_fn(|i| r.estimate[i] - r.target[i]));
+                for i in 0..6 {
+                    sq_est[i] += e[i] * e[i];
+                }
+                if r.has_true {
+                    any_true = true;
+                    let e = coords_from_si(std::array::from_fn(|i| r.true_pose[i] - r.target[i]));
+                    for i in 0..6 {
+                        sq_true[i] += e[i] * e[i];
+                    }
+                }
+            }
+            for j in 0..NJ {
+                peak[j / 3] = peak[j / 3].max(r.current[j].abs());
+            }
+            let _ = period_hist.record(((r.period_error * 1e9) as u64).max(1));
+            let _ = compute_hist.record(((r.compute * 1e9) as u64).max(1));
+        }
+        if done && !got && cons.is_empty() {
+            break;
+        }
+        if !got {
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+    if let Some(mut c) = csv.take() {
+        if let Err(e) = c.writer.flush() {
+            error = Some(format!("flushing the log failed: {e}"));
+        }
+    }
+    let rms = |sq: &[f64; 6]| -> [f64; 6] {
+        std::array::from_fn(|i| {
+            if n_track > 0 {
+                (sq[i] / n_track as f64).sqrt()
+            } else {
+                0.0
+            }
+        })
+    };
+    let us = |h: &Histogram<u64>, q: f64| h.value_at_quantile(q) as f64 / 1e3;
+    LogOutcome {
+        duration,
+        rmse_estimate: rms(&sq_est),
+        rmse_true: any_true.then(|| rms(&sq_true)),
+        peak_current: peak,
+        timing: Timing {
+            p50_us: us(&period_hist, 0.5),
+            p99_us: us(&period_hist, 0.99),
+            p999_us: us(&period_hist, 0.999),
+            max_us: period_hist.max() as f64 / 1e3,
+            compute_p99_us: us(&compute_hist, 0.99),
+            compute_max_us: compute_hist.max() as f64 / 1e3,
+        },
+        error,
+    }
+}

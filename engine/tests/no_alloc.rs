@@ -1,0 +1,90 @@
+//! The 1 kHz tick never allocates: a counting global allocator watches
+//! 10 000 ticks of the control loop on the kinematic backend, through every
+//! stage (read, take, filter, IK with velocity references, write, FK
+//! estimate, record), including a stop ramp and the hold after it.
+
+use engine::backend::{Backend, KinematicBackend};
+use engine::control::{ControlConfig, Controller, Signals};
+use engine::robot::RobotModel;
+use engine::status::StatusCell;
+use engine::stream::{pose_stream, Setpoint, SP_END};
+use ringbuf::traits::Producer;
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+
+struct Counting;
+
+static COUNTING: AtomicBool = AtomicBool::new(false);
+static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        if COUNTING.load(Ordering::Relaxed) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
+        // SAFETY: forwarding the caller's layout to the system allocator.
+        unsafe { System.alloc(layout) }
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: `ptr` came from `System.alloc` with this layout.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        if COUNTING.load(Ordering::Relaxed) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
+        // SAFETY: `ptr` came from `System.alloc` with this layout.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn ten_thousand_ticks_allocate_nothing() {
+    let model = RobotModel::default_model();
+    let mut backend = KinematicBackend::new(&model, model.reference_home());
+    backend.connect(1e-3).unwrap();
+    backend.arm().unwrap();
+    let n = 10_000;
+    let (mut prod, mut cons) = pose_stream(n + 10);
+    for k in 0..n {
+        let t = k as f64 * 1e-3;
+        let w = std::f64::consts::TAU * 2.0;
+        let mut sp = Setpoint {
+            t,
+            pose: [0.0, 0.0, 0.01 * (1.0 - (w * t).cos()), 0.05 * (1.0 - (w * t).cos()), 0.0, 0.0],
+            vel: [0.0, 0.0, 0.01 * w * (w * t).sin(), 0.05 * w * (w * t).sin(), 0.0, 0.0],
+            label: 1,
+            ..Setpoint::default()
+        };
+        if k == n - 3000 {
+            sp.flags |= SP_END;
+        }
+        assert!(prod.try_push(sp).is_ok());
+    }
+    let signals = Signals::default();
+    let status = StatusCell::default();
+    let mut ctl = Controller::new(&model, ControlConfig::from_model(&model));
+    let mut sum = 0.0;
+
+    COUNTING.store(true, Ordering::SeqCst);
+    let mut ticks = 0;
+    while ticks < n {
+        let rec = ctl.tick(&mut backend, &mut cons, &signals, &status, 0.0);
+        sum += rec.q_ref[2];
+        ticks += 1;
+        if ctl.done() {
+            break;
+        }
+    }
+    COUNTING.store(false, Ordering::SeqCst);
+
+    assert!(sum.is_finite());
+    assert!(ticks >= 7000, "the loop ran through the motion ({ticks} ticks)");
+    assert!(ctl.done(), "the stop ramp and the hold ran too");
+    assert_eq!(ALLOCATIONS.load(Ordering::SeqCst), 0, "allocations on the 1 kHz path");
+}

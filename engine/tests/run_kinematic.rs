@@ -1,0 +1,237 @@
+//! The real-time engine end to end on the kinematic backend, with setpoints
+//! produced by Rust closures (the script host has its own tests): complete
+//! logs, exact tracking, every way a run can stop, and reproducibility.
+
+use engine::backend::KinematicBackend;
+use engine::control::StopReason;
+use engine::log::{Columns, F_STOPPING};
+use engine::robot::RobotModel;
+use engine::runner::{start, Producer, ProducerContext, RunOptions, RunSummary};
+use engine::stream::{Setpoint, SP_END};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::Ordering;
+
+fn tmp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("mpscript-engine-tests-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+/// z sine of `amp` m at `f` Hz, smooth start (1 − cos), for `duration` s;
+/// `poison(t)` may replace the pose.
+fn producer(duration: f64, amp: f64, f: f64, poison: fn(f64) -> Option<[f64; 6]>) -> Producer {
+    Box::new(move |mut ctx: ProducerContext| {
+        let label = engine::runner::intern_label(&ctx.labels, "z-wave");
+        let n = (duration * 1000.0).round() as usize;
+        let w = std::f64::consts::TAU * f;
+        for k in 0..=n {
+            let t = k as f64 * 1e-3;
+            let mut pose = [0.0, 0.0, amp * (1.0 - (w * t).cos()), 0.0, 0.0, 0.0];
+            if let Some(p) = poison(t) {
+                pose = p;
+            }
+            let sp = Setpoint {
+                t,
+                pose,
+                vel: [0.0, 0.0, amp * w * (w * t).sin(), 0.0, 0.0, 0.0],
+                label,
+                flags: if k == n { SP_END } else { 0 },
+                ..Setpoint::default()
+            };
+            if ctx.sink.push(sp).is_err() {
+                return Ok(());
+            }
+        }
+        Ok(())
+    })
+}
+
+fn run(p: Producer, fast: bool, log: &Path) -> RunSummary {
+    let model = RobotModel::default_model();
+    let backend = Box::new(KinematicBackend::new(&model, model.reference_home()));
+    let mut opts = RunOptions::new(&model);
+    opts.fast = fast;
+    opts.realtime = false;
+    opts.log_path = Some(log.to_path_buf());
+    start(&model, backend, opts, p).unwrap().join()
+}
+
+struct Log {
+    cols: Columns,
+    rows: Vec<Vec<String>>,
+}
+
+fn read_log(path: &Path) -> Log {
+    let mut r = csv::Reader::from_path(path).unwrap();
+    let header: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
+    let refs: Vec<&str> = header.iter().map(String::as_str).collect();
+    let cols = Columns::find(&refs).unwrap();
+    let rows = r
+        .records()
+        .map(|x| x.unwrap().iter().map(String::from).collect())
+        .collect();
+    Log { cols, rows }
+}
+
+impl Log {
+    fn f(&self, row: usize, col: usize) -> f64 {
+        self.rows[row][col].parse().unwrap()
+    }
+
+    /// Every tick present, in order.
+    fn assert_complete(&self) {
+        for (i, _) in self.rows.iter().enumerate() {
+            assert_eq!(self.f(i, self.cols.tick) as usize, i, "tick {i} missing");
+        }
+        for i in 1..self.rows.len() {
+            assert!(self.f(i, self.cols.t) > self.f(i - 1, self.cols.t));
+        }
+    }
+
+    /// Largest jerk of the commanded setpoint (mm/s³ or deg/s³ per axis).
+    fn max_jerk(&self, axis: usize) -> f64 {
+        let p: Vec<f64> = (0..self.rows.len())
+            .map(|i| self.f(i, self.cols.setpoint[axis]))
+            .collect();
+        let dt3 = 1e-9;
+        (3..p.len())
+            .map(|i| ((p[i] - 3.0 * p[i - 1] + 3.0 * p[i - 2] - p[i - 3]) / dt3).abs())
+            .fold(0.0, f64::max)
+    }
+}
+
+#[test]
+fn kinematic_run_tracks_exactly_and_logs_every_tick() {
+    let log = tmp("exact.csv");
+    let s = run(producer(1.5, 0.01, 2.0, |_| None), true, &log);
+    assert_eq!(s.reason, StopReason::EndOfScript, "{s}");
+    assert!(s.ok());
+    assert_eq!(s.dropped_records, 0);
+    assert_eq!(s.counters.underruns, 0);
+    let l = read_log(&log);
+    l.assert_complete();
+    assert_eq!(l.rows.len() as u64, s.ticks);
+    for i in 0..l.rows.len() {
+        for a in 0..6 {
+            let e = l.f(i, l.cols.estimate[a]) - l.f(i, l.cols.target[a]);
+            // mm and degrees: 1e-6 mm = 1e-9 m.
+            assert!(e.abs() < 1e-6, "row {i} axis {a}: estimate off target by {e}");
+        }
+    }
+    assert_eq!(l.rows[100][l.cols.label], "z-wave");
+    for r in s.rmse_estimate {
+        assert!(r < 1e-6);
+    }
+}
+
+#[test]
+fn same_run_twice_in_fast_mode_gives_identical_logs() {
+    let a = tmp("det-a.csv");
+    let b = tmp("det-b.csv");
+    run(producer(1.0, 0.01, 3.0, |_| None), true, &a);
+    run(producer(1.0, 0.01, 3.0, |_| None), true, &b);
+    assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+}
+
+#[test]
+fn stalled_script_underruns_then_stops_smoothly() {
+    let log = tmp("stall.csv");
+    let p: Producer = Box::new(|mut ctx: ProducerContext| {
+        let w = std::f64::consts::TAU * 2.0;
+        for k in 0..500 {
+            let t = k as f64 * 1e-3;
+            let sp = Setpoint {
+                t,
+                pose: [0.0, 0.0, 0.01 * (1.0 - (w * t).cos()), 0.0, 0.0, 0.0],
+                ..Setpoint::default()
+            };
+            if ctx.sink.push(sp).is_err() {
+                return Ok(());
+            }
+        }
+        // The script hangs (a slow closure): wait until the engine gives up.
+        while !ctx.signals.control_done.load(Ordering::Relaxed) {
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        Ok(())
+    });
+    let s = run(p, false, &log);
+    match s.reason {
+        StopReason::Underrun { ms } => assert!((50..60).contains(&ms), "{ms} ms"),
+        r => panic!("expected an underrun stop, got {r}"),
+    }
+    assert!(s.counters.underruns >= 50);
+    let l = read_log(&log);
+    l.assert_complete();
+    // Braking through the underrun and the stop ramp are jerk-limited
+    // (limits.stop_jerk = 2000 m/s³ = 2e6 mm/s³); the sine before is smooth.
+    assert!(l.max_jerk(2) < 2.02e6, "jerk {} mm/s³", l.max_jerk(2));
+}
+
+#[test]
+fn interrupt_mid_run_ramps_to_rest_and_keeps_the_log() {
+    let log = tmp("sigint.csv");
+    let model = RobotModel::default_model();
+    let backend = Box::new(KinematicBackend::new(&model, model.reference_home()));
+    let mut opts = RunOptions::new(&model);
+    opts.realtime = false;
+    opts.log_path = Some(log.clone());
+    let h = start(&model, backend, opts, producer(10.0, 0.01, 2.0, |_| None)).unwrap();
+    while h.status.read().t < 0.6 {
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    h.signals.interrupts.fetch_add(1, Ordering::SeqCst);
+    let s = h.join();
+    assert_eq!(s.reason, StopReason::Interrupted);
+    assert!(s.duration < 2.0, "stopped promptly: {}", s.duration);
+    let l = read_log(&log);
+    l.assert_complete();
+    let stopping = (0..l.rows.len())
+        .filter(|i| l.f(*i, l.cols.flags) as u32 & F_STOPPING != 0)
+        .count();
+    assert!(stopping > 0, "a stop ramp ran");
+    // The ramp is jerk-limited (limits.stop_jerk = 2000 m/s³ = 2e6 mm/s³),
+    // and the sine before it is smooth.
+    assert!(l.max_jerk(2) < 2.02e6, "jerk {} mm/s³", l.max_jerk(2));
+}
+
+#[test]
+fn out_of_reach_pose_is_never_commanded() {
+    let log = tmp("reach.csv");
+    // At t = 0.5 s the script asks for z + 150 mm: beyond the legs' reach.
+    let s = run(
+        producer(2.0, 0.01, 2.0, |t| (t >= 0.5).then_some([0.0, 0.0, 0.15, 0.0, 0.0, 0.0])),
+        true,
+        &log,
+    );
+    match s.reason {
+        StopReason::Unreachable { t, .. } => assert!((t - 0.5).abs() < 1e-9, "t = {t}"),
+        r => panic!("expected unreachable, got {r}"),
+    }
+    let l = read_log(&log);
+    l.assert_complete();
+    for i in 0..l.rows.len() {
+        assert!(l.f(i, l.cols.setpoint[2]) < 30.0, "row {i} commanded z {}", l.f(i, l.cols.setpoint[2]));
+    }
+}
+
+#[test]
+fn nan_from_the_script_stops_the_run() {
+    let log = tmp("nan.csv");
+    let s = run(
+        producer(2.0, 0.01, 2.0, |t| (t >= 0.8).then_some([f64::NAN; 6])),
+        true,
+        &log,
+    );
+    match s.reason {
+        StopReason::NonFinite { t, .. } => assert!((t - 0.8).abs() < 1e-9),
+        r => panic!("expected NaN stop, got {r}"),
+    }
+    let l = read_log(&log);
+    l.assert_complete();
+    for i in 0..l.rows.len() {
+        for a in 0..6 {
+            assert!(l.f(i, l.cols.setpoint[a]).is_finite());
+        }
+    }
+}
