@@ -159,3 +159,111 @@ fn crossing(
     let t = (a * e - b * d) / den;
     ((p1 + u * s) + (p3 + v * t)) / 2.0
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kinematics::inverse::inverse;
+    use proptest::prelude::*;
+
+    /// A reachable pose from a random offset: halved towards home until `inverse` accepts it.
+    fn reachable(m: &RobotModel, mut off: [f64; 6]) -> (Pose, Joints) {
+        loop {
+            let pose = Pose::from_relative(&m.home, off);
+            if let Ok(q) = inverse(m, &pose) {
+                return (pose, q);
+            }
+            off = off.map(|v| v * 0.5);
+        }
+    }
+
+    fn offset() -> impl Strategy<Value = [f64; 6]> {
+        (
+            -0.12..0.12f64,
+            -0.13..0.13f64,
+            -0.14..0.10f64,
+            -0.6..0.6f64,
+            -0.6..0.6f64,
+            -0.6..0.6f64,
+        )
+            .prop_map(|(x, y, z, r, p, w)| [x, y, z, r, p, w])
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(10_000))]
+
+        /// IK then FK returns the pose, over the reachable workspace.
+        #[test]
+        fn inverse_then_forward_is_identity(off in offset()) {
+            let m = RobotModel::default_model();
+            let (pose, q) = reachable(&m, off);
+            prop_assert!(q.iter().all(|v| v.is_finite()));
+            let est = forward(&m, &q);
+            let err = est.pose.0.inverse() * pose.0;
+            prop_assert!(err.translation.vector.norm() < 1e-9, "{:?}: {}", off, err.translation.vector.norm());
+            prop_assert!(err.rotation.angle() < 1e-9, "{:?}: {}", off, err.rotation.angle());
+            prop_assert!(est.residual < 1e-9, "{:?}: residual {}", off, est.residual);
+        }
+    }
+
+    #[test]
+    fn feet_at_home_match_the_reference_positions() {
+        // platform-facts: the feet at (±0.18165, ±0.11889, −0.22573) m in the robot frame.
+        let m = RobotModel::default_model();
+        let f = feet(&m, &m.reference_home());
+        for (i, leg) in m.legs.iter().enumerate() {
+            let p = m.mount.inverse_transform_point(&f[i].into());
+            assert!((p.x.abs() - 0.18165).abs() < 2e-6, "{} {p}", leg.name);
+            assert!((p.y.abs() - 0.11889).abs() < 2e-6, "{} {p}", leg.name);
+            assert!((p.z + 0.22573).abs() < 2e-6, "{} {p}", leg.name);
+            assert_eq!(p.x.signum(), leg.haa_position.x.signum());
+        }
+    }
+
+    #[test]
+    fn residual_reveals_an_inconsistent_leg() {
+        let m = RobotModel::default_model();
+        let mut q = inverse(&m, &m.home).unwrap();
+        q[2] += 0.01; // FL knee misread by 10 mrad
+        let est = forward(&m, &q);
+        assert!(est.residual > 1e-4, "{}", est.residual);
+    }
+
+    #[test]
+    fn paper_method_agrees_without_tilt_and_errs_with_it() {
+        let m = RobotModel::default_model();
+        let level = Pose::from_relative_mm_deg(&m.home, [20.0, -10.0, 15.0, 0.0, 0.0, 12.0]);
+        let p = forward_paper(&m, &inverse(&m, &level).unwrap());
+        assert!((p.position() - level.position()).norm() < 1e-9);
+        assert!((p.0.rotation.angle_to(&level.0.rotation)) < 1e-9);
+        // Tilted: the unrotated offset of the crossing point shifts the position.
+        let tilted = Pose::from_relative_mm_deg(&m.home, [0.0, 0.0, 0.0, 0.0, 15.0, 0.0]);
+        let p = forward_paper(&m, &inverse(&m, &tilted).unwrap());
+        let e = (p.position() - tilted.position()).norm();
+        assert!(e > 1e-3 && e < 3e-3, "{e}");
+        assert!((p.0.rotation.angle_to(&tilted.0.rotation)) < 1e-9);
+    }
+
+    #[test]
+    fn ik_is_continuous_along_paths() {
+        let m = RobotModel::default_model();
+        let step = 1e-4; // 0.1 mm and 0.1 mrad per step
+        for axis in 0..6 {
+            let mut prev = inverse(&m, &m.home).unwrap();
+            for k in 1..800 {
+                let mut off = [0.0; 6];
+                off[axis] = k as f64 * step;
+                let Ok(q) = inverse(&m, &Pose::from_relative(&m.home, off)) else {
+                    break;
+                };
+                for j in 0..12 {
+                    assert!(
+                        (q[j] - prev[j]).abs() < 100.0 * step,
+                        "axis {axis} step {k} joint {j}"
+                    );
+                }
+                prev = q;
+            }
+        }
+    }
+}

@@ -136,14 +136,14 @@ impl fmt::Display for IkError {
             } => {
                 let name = AXIS_NAMES.get(axis).copied().unwrap_or("?");
                 let (v, lo, hi, unit) = if axis < 3 {
-                    (m_to_mm(value), m_to_mm(min), m_to_mm(max), "mm")
+                    (m_to_mm(value), m_to_mm(min), m_to_mm(max), " mm")
                 } else {
                     (rad_to_deg(value), rad_to_deg(min), rad_to_deg(max), "°")
                 };
                 write!(
                     f,
-                    "{name} = {v:.1} {unit} relative to home is outside the workspace \
-                     [{lo:.1}, {hi:.1}] {unit}: reduce the amplitude or the offset"
+                    "{name} = {v:.1}{unit} relative to home is outside the workspace \
+                     [{lo:.1}, {hi:.1}]{unit}: reduce the amplitude or the offset"
                 )
             }
         }
@@ -173,7 +173,6 @@ pub fn inverse_unchecked(model: &RobotModel, pose: &Pose) -> Result<Joints, IkEr
 
 /// Which limits [`solve`] checks.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-#[allow(dead_code)] // Machine: the workspace probe's mode
 pub(crate) enum Checks {
     /// Only that every leg has a solution on the home branch.
     Solvability,
@@ -185,7 +184,6 @@ pub(crate) enum Checks {
 
 /// One leg's solution and what the limit checks need.
 #[derive(Clone, Copy, Debug)]
-#[allow(dead_code)] // margins: read by the limit checks
 pub(crate) struct LegSolution {
     /// HAA, HFE, KFE (rad).
     pub q: [f64; 3],
@@ -197,7 +195,6 @@ pub(crate) struct LegSolution {
 
 /// The full solution.
 #[derive(Clone, Copy, Debug)]
-#[allow(dead_code)] // legs: read by the limit checks
 pub(crate) struct Solution {
     pub q: Joints,
     /// By robot leg.

@@ -4,7 +4,11 @@
 //!   HFE/KFE pair) on the home branch, with typed errors ([`IkError`]);
 //! - [`forward`](mod@forward): joints → ball-joint centres ([`feet`]) → the
 //!   platform pose by a least-squares rigid fit ([`forward`](fn@forward)),
-//!   and the paper's diagonal method ([`forward_paper`]).
+//!   and the paper's diagonal method ([`forward_paper`]);
+//! - [`differential`]: the 12×6 Jacobian `∂q/∂twist` ([`jacobian`]), joint
+//!   velocities from a twist and back;
+//! - [`limits`]: every limit of a pose with its margin ([`check`]) and the
+//!   reachable range along each axis ([`workspace_probe`]).
 //!
 //! Poses are absolute (P in W, SI); joint vectors use the robot's names,
 //! order and sign convention ([`crate::robot::JOINT_NAMES`]).
@@ -21,9 +25,13 @@
 //! assert!(est.residual < 1e-9);
 //! ```
 
+pub mod differential;
 pub mod forward;
 pub mod inverse;
+pub mod limits;
 
 pub use crate::robot::{Joint, Joints, Leg};
+pub use differential::{jacobian, joint_velocities, twist_from_joint_velocities};
 pub use forward::{feet, forward, forward_paper, Estimate};
 pub use inverse::{inverse, inverse_unchecked, IkError};
+pub use limits::{check, workspace_probe, Limit, Margins};
