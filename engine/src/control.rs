@@ -211,7 +211,7 @@ pub struct Controller {
 impl Controller {
     /// A controller for `model`; the first tick reads where the robot is.
     pub fn new(model: &RobotModel, cfg: ControlConfig) -> Self {
-        let home_q = model.reference_home();
+        let home_q = model.home_joints();
         Controller {
             model: model.clone(),
             cfg,
@@ -263,10 +263,9 @@ impl Controller {
         if self.reason.is_none() {
             self.reason = Some(reason);
         }
-        if matches!(
-            self.mode,
-            Mode::Stopping(_) | Mode::Safe { .. } | Mode::Done
-        ) {
+        // Only a moving platform starts a stop; a stop, a park or a hold in
+        // progress goes on undisturbed.
+        if !matches!(self.mode, Mode::Start | Mode::Approach(_) | Mode::Track) {
             return;
         }
         self.mode = Mode::Stopping(StopRamp::new(

@@ -122,14 +122,14 @@ impl StopRamp {
             // the velocity this tick would reach; aim at zero acceleration
             // once that velocity crosses zero.
             let v_pred = v + a * dt;
-            let a_target = if v != 0.0 && v_pred.signum() != v.signum() {
+            let a_target = if v != 0.0 && sgn(v_pred) != sgn(v) {
                 0.0
             } else {
-                -v_pred.signum() * self.a_max[i].min((2.0 * self.j_max[i] * v_pred.abs()).sqrt())
+                -sgn(v_pred) * self.a_max[i].min((2.0 * self.j_max[i] * v_pred.abs()).sqrt())
             };
             let a_new = a + (a_target - a).clamp(-jdt, jdt);
             let mut v_new = v + 0.5 * (a + a_new) * dt;
-            if v != 0.0 && v_new.signum() != v.signum() {
+            if v != 0.0 && sgn(v_new) != sgn(v) {
                 v_new = 0.0;
             }
             let a_out = a_new;
@@ -138,6 +138,17 @@ impl StopRamp {
             s.a[i] = a_out;
         }
         at_rest
+    }
+}
+
+/// Sign with `sgn(0) = 0` (unlike `f64::signum`).
+fn sgn(x: f64) -> f64 {
+    if x > 0.0 {
+        1.0
+    } else if x < 0.0 {
+        -1.0
+    } else {
+        0.0
     }
 }
 

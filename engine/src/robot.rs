@@ -943,6 +943,15 @@ impl RobotModel {
         }
     }
 
+    /// The exact home solution of the IK as a joint vector (rad).
+    pub fn home_joints(&self) -> Joints {
+        let mut q = [0.0; NJ];
+        for l in &self.legs {
+            q[3 * l.name.index()..3 * l.name.index() + 3].copy_from_slice(&l.home_joints);
+        }
+        q
+    }
+
     /// The reference home solution as a joint vector.
     pub fn reference_home(&self) -> Joints {
         let mut q = [0.0; NJ];

@@ -582,6 +582,7 @@ fn logger(
     let mut sq_est = [0.0; 6];
     let mut sq_true = [0.0; 6];
     let mut n_track = 0u64;
+    let mut prev_target: Option<[f64; 6]> = None;
     let mut any_true = false;
     let mut peak = [0.0f64; 4];
     let mut duration = 0.0;
@@ -612,21 +613,26 @@ fn logger(
                     csv = None;
                 }
             }
+            // The state read at tick k answers the command of tick k − 1:
+            // errors compare it with the previous tick's target.
             let moving_on_its_own = F_APPROACH | F_STOPPING | F_PARK | F_HOLD | F_SAFE;
-            if r.flags & moving_on_its_own == 0 {
-                n_track += 1;
-                let e = coords_from_si(std::array::from_fn(|i| r.estimate[i] - r.target[i]));
-                for i in 0..6 {
-                    sq_est[i] += e[i] * e[i];
-                }
-                if r.has_true {
-                    any_true = true;
-                    let e = coords_from_si(std::array::from_fn(|i| r.true_pose[i] - r.target[i]));
+            if let Some(prev) = prev_target {
+                if r.flags & moving_on_its_own == 0 {
+                    n_track += 1;
+                    let e = coords_from_si(std::array::from_fn(|i| r.estimate[i] - prev[i]));
                     for i in 0..6 {
-                        sq_true[i] += e[i] * e[i];
+                        sq_est[i] += e[i] * e[i];
+                    }
+                    if r.has_true {
+                        any_true = true;
+                        let e = coords_from_si(std::array::from_fn(|i| r.true_pose[i] - prev[i]));
+                        for i in 0..6 {
+                            sq_true[i] += e[i] * e[i];
+                        }
                     }
                 }
             }
+            prev_target = Some(r.target);
             for j in 0..NJ {
                 peak[j / 3] = peak[j / 3].max(r.current[j].abs());
             }
