@@ -10,6 +10,8 @@ use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
 mod common;
+mod fk;
+mod ik;
 
 /// Real-time motion engine for the upside-down Solo-12 6-DoF motion platform.
 #[derive(Parser)]
@@ -20,10 +22,18 @@ struct Cli {
 }
 
 #[derive(Subcommand)]
-enum Command {}
+enum Command {
+    /// Inverse kinematics: poses (CSV on stdin) → joint angles (CSV on stdout).
+    Ik(ik::IkArgs),
+    /// Forward kinematics: joint angles (CSV on stdin) → poses (CSV on stdout).
+    Fk(fk::FkArgs),
+}
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let result: Result<(), common::Failure> = match cli.command {};
+    let result: Result<(), common::Failure> = match &cli.command {
+        Command::Ik(a) => ik::run(a),
+        Command::Fk(a) => fk::run(a),
+    };
     common::exit(result)
 }

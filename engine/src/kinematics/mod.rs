@@ -8,7 +8,8 @@
 //! - [`differential`]: the 12×6 Jacobian `∂q/∂twist` ([`jacobian`]), joint
 //!   velocities from a twist and back;
 //! - [`limits`]: every limit of a pose with its margin ([`check`]) and the
-//!   reachable range along each axis ([`workspace_probe`]).
+//!   reachable range along each axis ([`workspace_probe`]);
+//! - [`table`]: CSV tables of poses and joints (`mpscript ik`, `mpscript fk`).
 //!
 //! Poses are absolute (P in W, SI); joint vectors use the robot's names,
 //! order and sign convention ([`crate::robot::JOINT_NAMES`]).
@@ -29,6 +30,7 @@ pub mod differential;
 pub mod forward;
 pub mod inverse;
 pub mod limits;
+pub mod table;
 
 pub use crate::robot::{Joint, Joints, Leg};
 pub use differential::{jacobian, joint_velocities, twist_from_joint_velocities};
