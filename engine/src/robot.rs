@@ -320,6 +320,10 @@ pub struct LegModel {
     /// robot frame at zero joint angles: the platform normal at home carried
     /// into the lower-leg frame, so the pivot angle is 0 at home.
     pub bearing_axis: Vector3<f64>,
+    /// The leg's axes, offsets and link lengths as the closed-form IK uses
+    /// them, derived from the fields above at validation (edit the
+    /// description, not these derived fields).
+    pub geometry: crate::kinematics::inverse::LegGeometry,
 }
 
 /// Mass properties of a rigid body, in the frame of its link.
@@ -751,11 +755,13 @@ impl RobotModel {
                 haa_world: (mount * nalgebra::Point3::from(haa_position)).coords,
                 home_joints: [0.0; 3],
                 bearing_axis: Vector3::z(),
+                geometry: Default::default(),
             });
         }
         // Every leg named once (checked above) and there are four: all present.
         let mut legs = legs.map(|l| l.expect("four distinct legs"));
         for leg in legs.iter_mut() {
+            leg.geometry = crate::kinematics::inverse::LegGeometry::of(leg);
             let (q, bearing) = crate::kinematics::inverse::home_leg(&mount, &home, leg)
                 .map_err(|e| c.err("home.pose", format!("the home pose is unreachable: {e}")))?;
             leg.home_joints = q;

@@ -31,7 +31,7 @@ pub fn jacobian(model: &RobotModel, pose: &Pose, q: &Joints) -> SMatrix<f64, 12,
         .transpose();
     let origin = pose.position();
     for (i, leg) in model.legs.iter().enumerate() {
-        let g = LegGeometry::of(leg);
+        let g = leg.geometry;
         let ql = &q[3 * i..3 * i + 3];
         let j = leg_jacobian(leg, &g, ql);
         let Some(j_inv) = j.try_inverse() else {

@@ -4,7 +4,8 @@
 //! [`forward`] fits the platform's four ball points (known in P) to the four
 //! leg ends (in W) by least squares over rigid motions, Horn's quaternion
 //! method: the rotation is the eigenvector of the largest eigenvalue of a
-//! 4×4 symmetric matrix built from the points' cross-covariance. It works for
+//! 4×4 symmetric matrix built from the points' cross-covariance, found in
+//! closed form by Newton's method on its characteristic polynomial. It works for
 //! the coplanar ball points (a rank-2 cross-covariance) where a plain
 //! Newton polar decomposition would not. The RMS distance of the fit is the
 //! [`Estimate::residual`]: near zero when the joint angles are consistent
@@ -18,7 +19,7 @@ use crate::pose::Pose;
 use crate::robot::{Joints, Leg, LegModel, RobotModel};
 use nalgebra::{
     Isometry3, Matrix3, Matrix4, Quaternion, Rotation3, SymmetricEigen, Translation3,
-    UnitQuaternion, Vector3,
+    UnitQuaternion, Vector3, Vector4,
 };
 
 /// A pose estimate from joint angles.
@@ -49,7 +50,7 @@ pub(crate) fn leg_foot(leg: &LegModel, g: &LegGeometry, q: &[f64]) -> Vector3<f6
 pub fn feet(model: &RobotModel, q: &Joints) -> [Vector3<f64>; 4] {
     let mut out = [Vector3::zeros(); 4];
     for (i, leg) in model.legs.iter().enumerate() {
-        let g = LegGeometry::of(leg);
+        let g = leg.geometry;
         let p = leg_foot(leg, &g, &q[3 * i..3 * i + 3]);
         out[i] = model.mount.transform_point(&p.into()).coords;
     }
@@ -90,9 +91,9 @@ pub fn fit(a: &[Vector3<f64>; 4], b: &[Vector3<f64>; 4]) -> Estimate {
         szx - sxz,       sxy + syx,       -sxx + syy - szz, syz + szy,
         sxy - syx,       szx + sxz,       syz + szy,        -sxx - syy + szz,
     );
-    let eig = SymmetricEigen::new(n);
-    let k = eig.eigenvalues.imax();
-    let v = eig.eigenvectors.column(k);
+    let ga: f64 = a.iter().map(|p| (p - ca).norm_squared()).sum();
+    let gb: f64 = b.iter().map(|p| (p - cb).norm_squared()).sum();
+    let v = top_eigenvector(&n, 0.5 * (ga + gb));
     let rot = UnitQuaternion::from_quaternion(Quaternion::new(v[0], v[1], v[2], v[3]));
     let t = cb - rot * ca;
     let mut sum = 0.0;
@@ -103,6 +104,101 @@ pub fn fit(a: &[Vector3<f64>; 4], b: &[Vector3<f64>; 4]) -> Estimate {
         pose: Pose(Isometry3::from_parts(Translation3::from(t), rot)),
         residual: (sum / 4.0).sqrt(),
     }
+}
+
+/// The eigenvector of the largest eigenvalue of Horn's traceless symmetric
+/// 4×4 matrix `n`, `upper` an upper bound of that eigenvalue.
+///
+/// The eigenvalue by Newton's method on the characteristic polynomial
+/// `λ⁴ + p2 λ² + p1 λ + p0` from the bound (monotone: the polynomial is
+/// increasing and convex beyond its largest root), the eigenvector as the
+/// largest column of the adjugate of `n − λI` (Theobald's QCP approach).
+/// Falls back to a full symmetric eigendecomposition if the largest
+/// eigenvalue is (nearly) repeated, which four non-collinear points never give.
+///
+/// # Real-time
+/// No allocation.
+fn top_eigenvector(n: &Matrix4<f64>, upper: f64) -> Vector4<f64> {
+    let n2 = n * n;
+    let p2 = -0.5 * n2.trace();
+    let p1 = -(n2.component_mul(&n.transpose())).sum() / 3.0;
+    let p0 = det4(n);
+    let mut lambda = upper;
+    for _ in 0..50 {
+        let l2 = lambda * lambda;
+        let f = (l2 + p2) * l2 + p1 * lambda + p0;
+        let df = 4.0 * l2 * lambda + 2.0 * p2 * lambda + p1;
+        if df <= 0.0 {
+            break;
+        }
+        let step = f / df;
+        lambda -= step;
+        if step.abs() <= 1e-15 * upper.max(f64::MIN_POSITIVE) {
+            break;
+        }
+    }
+    let m = n - Matrix4::identity() * lambda;
+    // Diagonal cofactors: the largest picks the best-conditioned adjugate column.
+    let mut best = 0;
+    let mut best_val = 0.0f64;
+    for j in 0..4 {
+        let c = minor3(&m, j, j).abs();
+        if c > best_val {
+            best_val = c;
+            best = j;
+        }
+    }
+    let scale = m.norm().max(f64::MIN_POSITIVE);
+    if best_val <= 1e-12 * scale * scale * scale {
+        let eig = SymmetricEigen::new(*n);
+        return eig.eigenvectors.column(eig.eigenvalues.imax()).into_owned();
+    }
+    let mut v = Vector4::zeros();
+    for i in 0..4 {
+        let sign = if (i + best) % 2 == 0 { 1.0 } else { -1.0 };
+        v[i] = sign * minor3(&m, best, i);
+    }
+    v.normalize()
+}
+
+/// Determinant of `m` without row `r` and column `c`.
+#[inline]
+fn minor3(m: &Matrix4<f64>, r: usize, c: usize) -> f64 {
+    let mut rows = [0usize; 3];
+    let mut cols = [0usize; 3];
+    let (mut ri, mut ci) = (0, 0);
+    for k in 0..4 {
+        if k != r {
+            rows[ri] = k;
+            ri += 1;
+        }
+        if k != c {
+            cols[ci] = k;
+            ci += 1;
+        }
+    }
+    let e = |i: usize, j: usize| m[(rows[i], cols[j])];
+    e(0, 0) * (e(1, 1) * e(2, 2) - e(1, 2) * e(2, 1))
+        - e(0, 1) * (e(1, 0) * e(2, 2) - e(1, 2) * e(2, 0))
+        + e(0, 2) * (e(1, 0) * e(2, 1) - e(1, 1) * e(2, 0))
+}
+
+/// Determinant of a 4×4 matrix by its 2×2 minors.
+#[inline]
+fn det4(m: &Matrix4<f64>) -> f64 {
+    let s0 = m[(0, 0)] * m[(1, 1)] - m[(1, 0)] * m[(0, 1)];
+    let s1 = m[(0, 0)] * m[(1, 2)] - m[(1, 0)] * m[(0, 2)];
+    let s2 = m[(0, 0)] * m[(1, 3)] - m[(1, 0)] * m[(0, 3)];
+    let s3 = m[(0, 1)] * m[(1, 2)] - m[(1, 1)] * m[(0, 2)];
+    let s4 = m[(0, 1)] * m[(1, 3)] - m[(1, 1)] * m[(0, 3)];
+    let s5 = m[(0, 2)] * m[(1, 3)] - m[(1, 2)] * m[(0, 3)];
+    let c5 = m[(2, 2)] * m[(3, 3)] - m[(3, 2)] * m[(2, 3)];
+    let c4 = m[(2, 1)] * m[(3, 3)] - m[(3, 1)] * m[(2, 3)];
+    let c3 = m[(2, 1)] * m[(3, 2)] - m[(3, 1)] * m[(2, 2)];
+    let c2 = m[(2, 0)] * m[(3, 3)] - m[(3, 0)] * m[(2, 3)];
+    let c1 = m[(2, 0)] * m[(3, 2)] - m[(3, 0)] * m[(2, 2)];
+    let c0 = m[(2, 0)] * m[(3, 1)] - m[(3, 0)] * m[(2, 1)];
+    s0 * c5 - s1 * c4 + s2 * c3 + s3 * c2 - s4 * c1 + s5 * c0
 }
 
 /// The paper's diagonal method: P's position from the (closest) crossing of
@@ -218,6 +314,38 @@ mod tests {
             assert!((p.z + 0.22573).abs() < 2e-6, "{} {p}", leg.name);
             assert_eq!(p.x.signum(), leg.haa_position.x.signum());
         }
+    }
+
+    #[test]
+    fn fit_matches_a_full_eigendecomposition() {
+        // Noisy, non-rigid correspondences: the fast eigenvector equals nalgebra's.
+        let m = RobotModel::default_model();
+        let a = m.platform.ball_joints;
+        let truth = Pose::from_coords([0.01, -0.02, 0.26, 0.2, -0.1, 0.7]);
+        let noise = [
+            Vector3::new(1e-3, -2e-3, 0.5e-3),
+            Vector3::new(-1.5e-3, 0.2e-3, 1e-3),
+            Vector3::new(0.3e-3, 1e-3, -2e-3),
+            Vector3::new(2e-3, -0.7e-3, 0.1e-3),
+        ];
+        let b = [0, 1, 2, 3].map(|i| truth.transform(&a[i]) + noise[i]);
+        let est = fit(&a, &b);
+        // Reference: Kabsch by SVD.
+        let ca = (a[0] + a[1] + a[2] + a[3]) / 4.0;
+        let cb = (b[0] + b[1] + b[2] + b[3]) / 4.0;
+        let h: Matrix3<f64> = (0..4).map(|i| (b[i] - cb) * (a[i] - ca).transpose()).sum();
+        let svd = h.svd(true, true);
+        let (u, vt) = (svd.u.unwrap(), svd.v_t.unwrap());
+        let d = (u * vt).determinant().signum();
+        let r = u * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * vt;
+        let want = UnitQuaternion::from_matrix(&r);
+        assert!(est.pose.0.rotation.angle_to(&want) < 1e-12);
+        assert!((est.pose.position() - (cb - want * ca)).norm() < 1e-12);
+        assert!(
+            est.residual > 5e-4 && est.residual < 3e-3,
+            "{}",
+            est.residual
+        );
     }
 
     #[test]

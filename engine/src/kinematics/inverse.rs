@@ -28,7 +28,7 @@
 use crate::pose::Pose;
 use crate::robot::{Joint, JointKind, Joints, Leg, LegModel, RobotModel};
 use crate::units::{m_to_mm, rad_to_deg};
-use nalgebra::Vector3;
+use nalgebra::{Isometry3, Matrix3, Vector3};
 use std::f64::consts::PI;
 use std::fmt;
 
@@ -201,28 +201,39 @@ pub(crate) struct Solution {
     pub legs: [LegSolution; 4],
 }
 
-/// The geometry of one leg, in its own axes (see the module docs).
-#[derive(Clone, Copy, Debug)]
-pub(crate) struct LegGeometry {
+/// The geometry of one leg in its own axes (see the module docs), derived
+/// once from the [`LegModel`] fields when the robot description is validated
+/// (`LegModel::geometry`).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct LegGeometry {
+    /// HAA axis, HFE axis, and `c = a × b` (robot frame).
     pub a: Vector3<f64>,
     pub b: Vector3<f64>,
     pub c: Vector3<f64>,
     /// Lateral offset along `b` (m).
     pub d: f64,
-    /// In-plane HAA → HFE offset, `(c, a)` coordinates.
+    /// In-plane HAA → HFE offset, `(c, a)` coordinates (m).
     pub o: [f64; 2],
-    /// Link vector HFE → KFE, `(c, a)` coordinates.
-    pub l1: [f64; 2],
+    /// Unit direction of the link HFE → KFE, `(c, a)` coordinates: `(cos φ1, sin φ1)`.
+    pub dir1: [f64; 2],
+    /// Link lengths HFE → KFE and KFE → ball centre (m).
     pub len1: f64,
     pub len2: f64,
-    /// `φ2 − φ1`: the lower link's angle relative to the upper at KFE = 0.
+    /// `φ2 − φ1`: the lower link's angle relative to the upper at KFE = 0,
+    /// and its cosine and sine.
     pub phi21: f64,
+    pub cos_phi21: f64,
+    pub sin_phi21: f64,
     /// Sign of `w_c` on the home branch (−1: the leg hangs towards −c).
     pub side: f64,
+    /// Leg-plane distances HFE → ball at which the knee is [`MIN_KNEE_BEND`]
+    /// from straight and from fully folded (m).
+    pub r_max: f64,
+    pub r_min: f64,
 }
 
 impl LegGeometry {
-    #[inline]
+    /// Derive the geometry from a leg's offsets and axes.
     pub fn of(leg: &LegModel) -> LegGeometry {
         let a = leg.haa_axis.into_inner();
         let b = leg.hfe_axis.into_inner();
@@ -235,18 +246,25 @@ impl LegGeometry {
         let len2 = l2[0].hypot(l2[1]);
         let phi1 = l1[1].atan2(l1[0]);
         let phi2 = l2[1].atan2(l2[0]);
+        let phi21 = wrap(phi2 - phi1);
         let down = o[0] + l1[0] + l2[0];
+        let cb = MIN_KNEE_BEND.cos();
+        let sum2 = len1 * len1 + len2 * len2;
         LegGeometry {
             a,
             b,
             c,
             d: b.dot(&(leg.hfe_offset + leg.kfe_offset + leg.foot_offset)),
             o,
-            l1,
+            dir1: [phi1.cos(), phi1.sin()],
             len1,
             len2,
-            phi21: phi2 - phi1,
+            phi21,
+            cos_phi21: phi21.cos(),
+            sin_phi21: phi21.sin(),
             side: if down <= 0.0 { -1.0 } else { 1.0 },
+            r_max: (sum2 + 2.0 * len1 * len2 * cb).sqrt(),
+            r_min: (sum2 - 2.0 * len1 * len2 * cb).max(0.0).sqrt(),
         }
     }
 }
@@ -302,7 +320,6 @@ pub(crate) fn solve_leg(
     let dist2 = t[0] * t[0] + t[1] * t[1];
     let dist = dist2.sqrt();
     let reach = g.len1 + g.len2;
-    let min = (g.len1 - g.len2).abs();
     if dist > reach {
         return Err(IkError::OutOfReach {
             leg: leg.name,
@@ -310,6 +327,7 @@ pub(crate) fn solve_leg(
             reach,
         });
     }
+    let min = (g.len1 - g.len2).abs();
     if dist < min {
         return Err(IkError::TooClose {
             leg: leg.name,
@@ -317,35 +335,31 @@ pub(crate) fn solve_leg(
             min,
         });
     }
-    let cos_g = (dist2 - g.len1 * g.len1 - g.len2 * g.len2) / (2.0 * g.len1 * g.len2);
-    let bend = cos_g.clamp(-1.0, 1.0).acos();
-    if !(MIN_KNEE_BEND..=PI - MIN_KNEE_BEND).contains(&bend) {
+    if dist > g.r_max || dist < g.r_min {
         return Err(IkError::Singular { leg: leg.name });
     }
-    let gamma = leg.knee_sign * bend;
-    let q2 = wrap(gamma - g.phi21);
-    let (sg, cg) = gamma.sin_cos();
-    // m = L1 + R(γ − φ21) L2 = L1 + |L2| (cos, sin)(φ1 + γ).
-    let (sp, cp) = (g.l1[1] / g.len1, g.l1[0] / g.len1);
-    let m = [
-        g.l1[0] + g.len2 * (cp * cg - sp * sg),
-        g.l1[1] + g.len2 * (sp * cg + cp * sg),
-    ];
-    // q1 = angle(t) − angle(m), as one atan2.
-    let q1 = (m[0] * t[1] - m[1] * t[0]).atan2(m[0] * t[0] + m[1] * t[1]);
-    // Margins: distance to the stretched / folded singular circles and to the HAA singularity.
-    let cb = MIN_KNEE_BEND.cos();
     let l12 = 2.0 * g.len1 * g.len2;
-    let r_max = (g.len1 * g.len1 + g.len2 * g.len2 + l12 * cb).sqrt();
-    let r_min = (g.len1 * g.len1 + g.len2 * g.len2 - l12 * cb)
-        .max(0.0)
-        .sqrt();
-    let reach_margin = (r_max - dist)
-        .min(dist - r_min)
+    let cos_g = ((dist2 - g.len1 * g.len1 - g.len2 * g.len2) / l12).clamp(-1.0, 1.0);
+    let gamma = leg.knee_sign * cos_g.acos();
+    let sin_g = leg.knee_sign * (1.0 - cos_g * cos_g).sqrt();
+    let q2 = wrap(gamma - g.phi21);
+    // m = L1 + R(q2) L2 = L1 + |L2| (cos, sin)(φ1 + γ).
+    let [cp, sp] = g.dir1;
+    let m = [
+        g.len1 * cp + g.len2 * (cp * cos_g - sp * sin_g),
+        g.len1 * sp + g.len2 * (sp * cos_g + cp * sin_g),
+    ];
+    // R(q1) m = t, |m| = |t|.
+    let (c1, s1) = (m[0] * t[0] + m[1] * t[1], m[0] * t[1] - m[1] * t[0]);
+    let q1 = s1.atan2(c1);
+    let (c1, s1) = (c1 / dist2, s1 / dist2);
+    let reach_margin = (g.r_max - dist)
+        .min(dist - g.r_min)
         .min(wc.abs() - MIN_HAA_LEVER);
-    // Pivot: the bearing axis turned by HAA about a and by HFE + KFE about b.
-    let s = q1 + q2;
-    let (ss, cs) = s.sin_cos();
+    // Pivot: the bearing axis turned by HFE + KFE about b, then by HAA about a.
+    let c2 = cos_g * g.cos_phi21 + sin_g * g.sin_phi21;
+    let s2 = sin_g * g.cos_phi21 - cos_g * g.sin_phi21;
+    let (cs, ss) = (c1 * c2 - s1 * s2, s1 * c2 + c1 * s2);
     // Rotation about b by s in (c, a) coordinates, then about a by q0 in (b, c).
     let (nc, na, nb) = (g.c.dot(bearing), g.a.dot(bearing), g.b.dot(bearing));
     let (nc1, na1) = (cs * nc - ss * na, ss * nc + cs * na);
@@ -385,8 +399,8 @@ pub(crate) fn solve(model: &RobotModel, pose: &Pose, checks: Checks) -> Result<S
             }
         }
     }
-    let inv_mount = model.mount.inverse();
-    let normal = inv_mount.rotation * (iso.rotation * Vector3::z());
+    let (rot, shift) = to_robot(&model.mount, pose);
+    let normal = rot.column(2).into_owned();
     let cos_max = model.max_pivot.cos();
     let mut q = [0.0; 12];
     let mut legs = [LegSolution {
@@ -395,9 +409,8 @@ pub(crate) fn solve(model: &RobotModel, pose: &Pose, checks: Checks) -> Result<S
         pivot_cos: 1.0,
     }; 4];
     for (i, leg) in model.legs.iter().enumerate() {
-        let g = LegGeometry::of(leg);
-        let foot = inv_mount.transform_point(&iso.transform_point(&leg.ball_in_platform.into()));
-        let s = solve_leg(leg, &g, &foot.coords, &normal, &leg.bearing_axis)?;
+        let foot = rot * leg.ball_in_platform + shift;
+        let s = solve_leg(leg, &leg.geometry, &foot, &normal, &leg.bearing_axis)?;
         if checks != Checks::Solvability {
             for (k, kind) in JointKind::ALL.iter().enumerate() {
                 let j = 3 * i + k;
@@ -428,18 +441,29 @@ pub(crate) fn solve(model: &RobotModel, pose: &Pose, checks: Checks) -> Result<S
     Ok(Solution { q, legs })
 }
 
+/// P → the robot frame, as a rotation matrix and a shift: applied to the
+/// four ball points and the platform normal.
+#[inline]
+fn to_robot(mount: &Isometry3<f64>, pose: &Pose) -> (Matrix3<f64>, Vector3<f64>) {
+    let to_robot = mount.inverse() * pose.0;
+    (
+        to_robot.rotation.to_rotation_matrix().into_inner(),
+        to_robot.translation.vector,
+    )
+}
+
 /// Solve the home pose of a leg, for the robot description's precomputed
 /// fields (`home_joints`, `bearing_axis`). Off the real-time path.
 pub(crate) fn home_leg(
-    model_mount: &nalgebra::Isometry3<f64>,
+    model_mount: &Isometry3<f64>,
     home: &Pose,
     leg: &LegModel,
 ) -> Result<([f64; 3], Vector3<f64>), IkError> {
     let g = LegGeometry::of(leg);
-    let inv_mount = model_mount.inverse();
-    let foot = inv_mount.transform_point(&home.0.transform_point(&leg.ball_in_platform.into()));
-    let normal = inv_mount.rotation * (home.0.rotation * Vector3::z());
-    let s = solve_leg(leg, &g, &foot.coords, &normal, &normal)?;
+    let (rot, shift) = to_robot(model_mount, home);
+    let normal = rot.column(2).into_owned();
+    let foot = rot * leg.ball_in_platform + shift;
+    let s = solve_leg(leg, &g, &foot, &normal, &normal)?;
     let [q0, q1, q2] = s.q;
     // The normal expressed in the lower-leg frame: undo HAA, then HFE + KFE.
     let n = rotate(&g.b, -(q1 + q2), &rotate(&g.a, -q0, &normal));
