@@ -8,8 +8,8 @@
 //! [`jacobian`] is `∂q/∂twist`; its transpose maps joint torques to the
 //! wrench on the platform, which gravity compensation uses.
 
-use super::forward::leg_foot;
-use super::inverse::{rotate, LegGeometry};
+use super::forward::leg_chain;
+use super::inverse::LegGeometry;
 use crate::pose::Pose;
 use crate::robot::{Joints, RobotModel};
 use nalgebra::{Matrix3, SMatrix, SVector};
@@ -57,14 +57,11 @@ pub(crate) fn leg_jacobian(
     g: &LegGeometry,
     q: &[f64],
 ) -> Matrix3<f64> {
-    let foot = leg_foot(leg, g, q);
-    let hfe = leg.haa_position + rotate(&g.a, q[0], &leg.hfe_offset);
-    let kfe = hfe + rotate(&g.a, q[0], &rotate(&g.b, q[1], &leg.kfe_offset));
-    let b1 = rotate(&g.a, q[0], &g.b);
+    let ch = leg_chain(leg, g, q);
     Matrix3::from_columns(&[
-        g.a.cross(&(foot - leg.haa_position)),
-        b1.cross(&(foot - hfe)),
-        b1.cross(&(foot - kfe)),
+        g.a.cross(&(ch.foot - leg.haa_position)),
+        ch.b1.cross(&(ch.foot - ch.hfe)),
+        ch.b1.cross(&(ch.foot - ch.kfe)),
     ])
 }
 

@@ -14,7 +14,7 @@
 //! [`forward_paper`] is the paper's method, kept for comparison: position
 //! from the crossing of the diagonals, orientation from two edges.
 
-use super::inverse::{rotate, LegGeometry};
+use super::inverse::{rotate_sc, LegGeometry};
 use crate::pose::Pose;
 use crate::robot::{Joints, Leg, LegModel, RobotModel};
 use nalgebra::{
@@ -31,16 +31,36 @@ pub struct Estimate {
     pub residual: f64,
 }
 
-/// The ball-joint centre of one leg in the robot frame, from its three joint angles.
+/// One leg's joint positions and the turned flexion axis, robot frame.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct LegChain {
+    pub hfe: Vector3<f64>,
+    pub kfe: Vector3<f64>,
+    /// The ball-joint centre.
+    pub foot: Vector3<f64>,
+    /// The HFE/KFE axis after HAA.
+    pub b1: Vector3<f64>,
+}
+
+/// The chain of one leg from its three joint angles (three `sin_cos`).
 ///
 /// # Real-time
 /// No allocation.
 #[inline]
-pub(crate) fn leg_foot(leg: &LegModel, g: &LegGeometry, q: &[f64]) -> Vector3<f64> {
-    let v = leg.hfe_offset
-        + rotate(&g.b, q[1], &leg.kfe_offset)
-        + rotate(&g.b, q[1] + q[2], &leg.foot_offset);
-    leg.haa_position + rotate(&g.a, q[0], &v)
+pub(crate) fn leg_chain(leg: &LegModel, g: &LegGeometry, q: &[f64]) -> LegChain {
+    let (s0, c0) = q[0].sin_cos();
+    let (s1, c1) = q[1].sin_cos();
+    let (s12, c12) = (q[1] + q[2]).sin_cos();
+    let haa = |v: &Vector3<f64>| rotate_sc(&g.a, s0, c0, v);
+    let hfe = leg.haa_position + haa(&leg.hfe_offset);
+    let kfe = hfe + haa(&rotate_sc(&g.b, s1, c1, &leg.kfe_offset));
+    let foot = kfe + haa(&rotate_sc(&g.b, s12, c12, &leg.foot_offset));
+    LegChain {
+        hfe,
+        kfe,
+        foot,
+        b1: haa(&g.b),
+    }
 }
 
 /// Ball-joint centres in W, by ROBOT leg index, from joints.
@@ -51,7 +71,7 @@ pub fn feet(model: &RobotModel, q: &Joints) -> [Vector3<f64>; 4] {
     let mut out = [Vector3::zeros(); 4];
     for (i, leg) in model.legs.iter().enumerate() {
         let g = leg.geometry;
-        let p = leg_foot(leg, &g, &q[3 * i..3 * i + 3]);
+        let p = leg_chain(leg, &g, &q[3 * i..3 * i + 3]).foot;
         out[i] = model.mount.transform_point(&p.into()).coords;
     }
     out

@@ -285,6 +285,12 @@ pub(crate) fn wrap(x: f64) -> f64 {
 #[inline]
 pub(crate) fn rotate(axis: &Vector3<f64>, angle: f64, v: &Vector3<f64>) -> Vector3<f64> {
     let (s, c) = angle.sin_cos();
+    rotate_sc(axis, s, c, v)
+}
+
+/// Rotate `v` about the unit `axis` by the angle of sine `s` and cosine `c`.
+#[inline]
+pub(crate) fn rotate_sc(axis: &Vector3<f64>, s: f64, c: f64, v: &Vector3<f64>) -> Vector3<f64> {
     v * c + axis.cross(v) * s + axis * (axis.dot(v) * (1.0 - c))
 }
 
