@@ -19,6 +19,7 @@
 
 pub mod backend;
 pub mod log;
+pub mod motion;
 pub mod pose;
 pub mod robot;
 pub mod stream;
