@@ -22,5 +22,6 @@ pub mod log;
 pub mod motion;
 pub mod pose;
 pub mod robot;
+pub mod script;
 pub mod stream;
 pub mod units;

@@ -1,0 +1,32 @@
+//! Motion scripts: the only part of the engine that knows Rhai.
+//!
+//! - [`host`]: [`build_engine`] — the sandboxed engine, its limits and the
+//!   API modules ([`pose_mod`], [`motion_mod`], [`play_mod`]);
+//! - [`resolver`]: imports from the script folder, `stdlib/` and `MPSCRIPT_PATH` only;
+//! - [`producer`]: sampling played motions into setpoints for a [`SetpointSink`];
+//! - [`program`]: [`Program`] — compile, run into a sink, evaluate lines;
+//! - [`error`]: [`ScriptError`] with `file:line:col`, caret and hint.
+//!
+//! ```
+//! use engine::script::{Program, ScriptConfig, VecSink};
+//! let src = r#"play(sine(#{ axis: "z", amplitude: 10, freq: 1, duration: 2 }));"#;
+//! let mut p = Program::compile("demo.rhai", src, ScriptConfig::default()).unwrap();
+//! let (sink, r) = p.run(VecSink::default());
+//! assert_eq!(r.unwrap().setpoints, 2001);
+//! assert_eq!(sink.setpoints.len(), 2001);
+//! ```
+
+pub mod error;
+pub mod host;
+pub mod motion_mod;
+pub mod play_mod;
+pub mod pose_mod;
+pub mod producer;
+pub mod program;
+pub mod resolver;
+pub mod value;
+
+pub use error::{ErrorKind, ScriptError};
+pub use host::{build_engine, ScriptConfig};
+pub use producer::{CountSink, NameTable, ProducerConfig, RingSink, SetpointSink, SharedTable, Stop, VecSink};
+pub use program::{Program, RunSummary};

@@ -1,0 +1,348 @@
+//! Script module `motion`: motion primitives, user closures and combinators.
+//!
+//! Primitives take the paper's generator parameters in mm, degrees, Hz and
+//! seconds (see `docs/scripting.md`): `sine(#{...})`, `circle(#{...})`,
+//! `step(target, hold)`, `move_to(target, duration)`,
+//! `waypoints([[pose, t], ...])`, `hold(duration)`, `hold(pose, duration)`,
+//! and `motion(duration, |t| pose(...))` for poses computed on the fly.
+//! Combinators: `a.then(b)`, `a + b`, `a.scale(k)`, `a.repeat(n)`,
+//! `a.speed(k)`, `a.reverse()`, `a.blend(b, s)`, `a.about(point)`,
+//! `a.label(name)`, `a.duration`.
+
+use super::error::{from_eval, LimitFigures};
+use super::host::Session;
+use super::value::{
+    check_keys, err, finite, non_negative, opt_num, opt_str, point_of, pose_of, positive, HostResult, ScriptMotion,
+    ScriptPose,
+};
+use crate::motion::{CircleSpec, CustomFn, Motion, MotionError, SineSpec};
+use rhai::{Array, Dynamic, Engine, EvalAltResult, FnPtr, FuncRegistration, Map, Module, INT};
+use std::sync::Arc;
+
+macro_rules! reg {
+    ($m:expr, $name:expr, $params:expr, $doc:expr, $f:expr) => {
+        FuncRegistration::new($name)
+            .with_params_info($params)
+            .with_comments([concat!("/// ", $doc)])
+            .set_into_module($m, $f);
+    };
+}
+
+fn wrap(m: Motion) -> HostResult<ScriptMotion> {
+    HostResult::Ok(ScriptMotion::new(m))
+}
+
+/// Parameters of `sine`.
+pub const SINE_KEYS: [&str; 7] = ["axis", "amplitude", "freq", "duration", "phase", "ramp", "pivot"];
+/// Parameters of `circle`.
+pub const CIRCLE_KEYS: [&str; 7] = ["radius", "angle", "freq", "rounds", "translate", "rotate", "ramp"];
+
+fn axis_index(name: &str) -> HostResult<usize> {
+    match super::value::AXES.iter().position(|a| *a == name) {
+        Some(i) => Ok(i),
+        None => {
+            let hint = super::value::closest(name, super::value::AXES.into_iter())
+                .map(|s| format!(": did you mean `{s}`?"))
+                .unwrap_or_default();
+            err(format!("sine: unknown axis \"{name}\"{hint} (axes: x, y, z, roll, pitch, yaw)"))
+        }
+    }
+}
+
+/// `sine(#{ axis, amplitude, freq, duration, phase, ramp, pivot })`.
+pub fn sine(p: &Map) -> HostResult<Motion> {
+    check_keys(p, &SINE_KEYS, "sine")?;
+    let axis = axis_index(&opt_str(p, "axis", "sine")?.unwrap_or_else(|| "z".into()))?;
+    let amplitude = opt_num(p, "amplitude", "sine")?.unwrap_or(10.0);
+    let freq = match p.get("freq") {
+        Some(v) => positive(v, "sine: freq")?,
+        None => 1.0,
+    };
+    let duration = match p.get("duration") {
+        Some(v) => positive(v, "sine: duration")?,
+        None => 4.0,
+    };
+    let ramp = match p.get("ramp") {
+        Some(v) => non_negative(v, "sine: ramp")?,
+        None => (1.0 / freq).min(duration / 4.0),
+    };
+    if 2.0 * ramp > duration {
+        return err(format!(
+            "sine: the ramps (2 × {ramp} s) are longer than the duration ({duration} s)"
+        ));
+    }
+    let phase = opt_num(p, "phase", "sine")?.unwrap_or(0.0).to_radians();
+    let pivot = match p.get("pivot") {
+        Some(v) => point_of(v, "sine: pivot")?,
+        None => [0.0; 3],
+    };
+    if axis < 3 && pivot != [0.0; 3] {
+        return err("sine: a pivot applies to rotation axes (roll, pitch, yaw) only");
+    }
+    let amplitude = if axis < 3 { amplitude * 1e-3 } else { amplitude.to_radians() };
+    HostResult::Ok(Motion::sine(SineSpec {
+        axis,
+        amplitude,
+        freq,
+        phase,
+        duration,
+        ramp,
+        pivot,
+    }))
+}
+
+fn direction(v: Option<String>, key: &str) -> HostResult<f64> {
+    match v.as_deref() {
+        None | Some("cw") => Ok(1.0),
+        Some("ccw") => Ok(-1.0),
+        Some("off") => Ok(0.0),
+        Some(o) => err(format!("circle: {key} must be \"cw\", \"ccw\" or \"off\", not \"{o}\"")),
+    }
+}
+
+/// `circle(#{ radius, angle, freq, rounds, translate, rotate, ramp })`.
+pub fn circle(p: &Map) -> HostResult<Motion> {
+    check_keys(p, &CIRCLE_KEYS, "circle")?;
+    let radius = opt_num(p, "radius", "circle")?.unwrap_or(30.0) * 1e-3;
+    let angle = opt_num(p, "angle", "circle")?.unwrap_or(15.0).to_radians();
+    let freq = match p.get("freq") {
+        Some(v) => positive(v, "circle: freq")?,
+        None => 1.0,
+    };
+    let rounds = match p.get("rounds") {
+        Some(v) => positive(v, "circle: rounds")?,
+        None => 10.0,
+    };
+    let ramp = match p.get("ramp") {
+        Some(v) => non_negative(v, "circle: ramp")?,
+        None => 1.0,
+    };
+    HostResult::Ok(Motion::Circle(CircleSpec {
+        radius,
+        angle,
+        freq,
+        rounds,
+        translate: direction(opt_str(p, "translate", "circle")?, "translate")?,
+        rotate: direction(opt_str(p, "rotate", "circle")?, "rotate")?,
+        ramp,
+    }))
+}
+
+fn waypoints(list: &Array) -> HostResult<Motion> {
+    if list.is_empty() {
+        return err("waypoints: the list is empty; give [[pose, seconds], ...]");
+    }
+    let mut pts = Vec::with_capacity(list.len());
+    for (i, item) in list.iter().enumerate() {
+        let what = format!("waypoints[{i}]");
+        let pair = item
+            .read_lock::<Array>()
+            .map(|a| a.clone())
+            .filter(|a| a.len() == 2);
+        let Some(pair) = pair else {
+            return err(format!("{what} must be [pose, seconds]"));
+        };
+        let p = pose_of(&pair[0], &what)?;
+        let t = positive(&pair[1], &format!("{what}: seconds"))?;
+        pts.push((p.0, t));
+    }
+    HostResult::Ok(Motion::Waypoints {
+        from: None,
+        points: Arc::new(pts),
+    })
+}
+
+/// Turn a rhai error raised inside a closure into a motion error.
+fn closure_error(e: &EvalAltResult, t: f64, file: &str) -> MotionError {
+    let inner = e.unwrap_inner();
+    let pos = inner.position();
+    let message = match inner {
+        EvalAltResult::ErrorRuntime(d, _) => d.to_string(),
+        other => super::error::clean(other),
+    };
+    MotionError::Closure {
+        t,
+        message,
+        file: Some(file.to_string()),
+        line_col: pos.line().map(|l| (l, pos.position().unwrap_or(1))),
+    }
+}
+
+fn closure_motion(session: &Arc<Session>, duration: f64, f: FnPtr) -> HostResult<Motion> {
+    let Some(ast) = session.ast.lock().ok().and_then(|a| a.clone()) else {
+        return err("motion(): closures can be made only while a program runs, not in a module's top level");
+    };
+    let engine = session.engine.get().cloned();
+    let sess = session.clone();
+    let file = ast.source().unwrap_or("").to_string();
+    let cb: CustomFn = Arc::new(move |t: f64| {
+        let engine = engine.as_ref().and_then(|w| w.upgrade()).ok_or(MotionError::Stopped)?;
+        sess.guard.set_in_closure(true);
+        let r = f.call::<Dynamic>(&engine, &ast, (t,));
+        sess.guard.set_in_closure(false);
+        match r {
+            HostResult::Ok(d) => pose_of(&d, "the closure's result")
+                .map(|p| p.0)
+                .map_err(|e| closure_error(&e, t, &file)),
+            Err(e) => {
+                if let EvalAltResult::ErrorTerminated(tok, _) = e.unwrap_inner() {
+                    if tok.to_string() == "stop" {
+                        return Err(MotionError::Stopped);
+                    }
+                    if tok.to_string() == "sample-ops" {
+                        let lim: LimitFigures = sess.config.figures();
+                        let se = from_eval(&e, &file, &sess.sources, &Vec::new, &lim);
+                        return Err(MotionError::Closure {
+                            t,
+                            message: se.message,
+                            file: Some(file.clone()),
+                            line_col: (se.line > 0).then_some((se.line, se.col)),
+                        });
+                    }
+                }
+                Err(closure_error(&e, t, &file))
+            }
+        }
+    });
+    HostResult::Ok(Motion::custom(duration, cb))
+}
+
+/// Build the `motion` module.
+pub fn module(session: &Arc<Session>) -> Module {
+    let mut m = Module::new();
+    let m_ = &mut m;
+    reg!(
+        m_,
+        "sine",
+        ["params: Map", "Motion"],
+        "Sine on one axis: #{ axis: \"z\", amplitude: 20 (mm|deg), freq: 2 (Hz), duration: 3 (s), phase: 0 (deg), ramp: 1/freq (s), pivot: [0, 0, 50] (mm) }.",
+        |p: Map| wrap(sine(&p)?)
+    );
+    reg!(
+        m_,
+        "circle",
+        ["params: Map", "Motion"],
+        "Circular translation and wobble: #{ radius: 30 (mm), angle: 15 (deg), freq: 1 (Hz), rounds: 10, translate: \"cw\", rotate: \"cw\", ramp: 1 (s) }.",
+        |p: Map| wrap(circle(&p)?)
+    );
+    reg!(
+        m_,
+        "step",
+        ["target: Pose", "hold: s", "Motion"],
+        "Jump to target (an intended step) and hold it for `hold` s.",
+        |target: Dynamic, hold: Dynamic| wrap(Motion::Step {
+            target: pose_of(&target, "step: target")?.0,
+            hold: positive(&hold, "step: hold")?,
+        })
+    );
+    reg!(
+        m_,
+        "move_to",
+        ["target: Pose", "duration: s", "Motion"],
+        "Minimum-jerk move from where the platform is to target.",
+        |target: Dynamic, d: Dynamic| wrap(Motion::MoveTo {
+            from: None,
+            target: pose_of(&target, "move_to: target")?.0,
+            duration: positive(&d, "move_to: duration")?,
+        })
+    );
+    reg!(
+        m_,
+        "waypoints",
+        ["points: Array", "Motion"],
+        "Through [[pose, seconds], ...] from where the platform is, with smooth blends; seconds is each segment's time.",
+        |a: Array| wrap(waypoints(&a)?)
+    );
+    reg!(m_, "hold", ["duration: s", "Motion"], "Stay where the platform is.", |d: Dynamic| wrap(Motion::Hold {
+        pose: None,
+        duration: non_negative(&d, "hold: duration")?,
+    }));
+    reg!(
+        m_,
+        "hold",
+        ["pose: Pose", "duration: s", "Motion"],
+        "Stay at a pose (joined smoothly from where the platform is).",
+        |p: Dynamic, d: Dynamic| wrap(Motion::Hold {
+            pose: Some(pose_of(&p, "hold: pose")?.0),
+            duration: non_negative(&d, "hold: duration")?,
+        })
+    );
+    let s = session.clone();
+    reg!(
+        m_,
+        "motion",
+        ["duration: s", "f: |t| -> Pose", "Motion"],
+        "A motion computed on the fly: f(t) gives the pose at motion time t (s) in [0, duration].",
+        move |d: Dynamic, f: FnPtr| wrap(closure_motion(&s, positive(&d, "motion: duration")?, f)?)
+    );
+    reg!(m_, "then", ["a: Motion", "b: Motion", "Motion"], "a, then b (joined smoothly).", |a: ScriptMotion, b: ScriptMotion| wrap(a.0.then(&b.0)));
+    reg!(m_, "+", ["a: Motion", "b: Motion", "Motion"], "Superposition of offsets (the shorter holds its end).", |a: ScriptMotion, b: ScriptMotion| wrap(Motion::Sum(a.0, b.0)));
+    reg!(m_, "scale", ["m: Motion", "k: number", "Motion"], "Every coordinate scaled by k.", |a: ScriptMotion, k: Dynamic| wrap(Motion::Scale(a.0, finite(&k, "scale: k")?)));
+    reg!(m_, "*", ["m: Motion", "k: number", "Motion"], "Same as m.scale(k).", |a: ScriptMotion, k: Dynamic| wrap(Motion::Scale(a.0, finite(&k, "scale: k")?)));
+    reg!(m_, "repeat", ["m: Motion", "n: int", "Motion"], "m, n times in a row.", |a: ScriptMotion, n: INT| {
+        if !(1..=1_000_000).contains(&n) {
+            return err(format!("repeat: n must be between 1 and 1000000, not {n}"));
+        }
+        wrap(Motion::Repeat(a.0, n as u32))
+    });
+    reg!(m_, "speed", ["m: Motion", "k: number", "Motion"], "Time scaled: k = 2 plays twice as fast.", |a: ScriptMotion, k: Dynamic| wrap(Motion::Speed(a.0, positive(&k, "speed: k")?)));
+    reg!(m_, "reverse", ["m: Motion", "Motion"], "Played backwards.", |a: ScriptMotion| wrap(Motion::Reverse(a.0)));
+    reg!(
+        m_,
+        "blend",
+        ["a: Motion", "b: Motion", "seconds: s", "Motion"],
+        "a, handing over smoothly to b during the last `seconds` of a.",
+        |a: ScriptMotion, b: ScriptMotion, s: Dynamic| {
+            let s = positive(&s, "blend: seconds")?;
+            let (da, db) = (a.0.duration(), b.0.duration());
+            if s > da || s > db {
+                return err(format!(
+                    "blend: the hand-over ({s} s) is longer than a motion ({da:.3} s and {db:.3} s)"
+                ));
+            }
+            wrap(Motion::Blend(a.0, b.0, s))
+        }
+    );
+    reg!(
+        m_,
+        "about",
+        ["m: Motion", "point: [x, y, z] mm", "Motion"],
+        "The motion's rotations taken about a point of the platform (mm).",
+        |a: ScriptMotion, p: Dynamic| wrap(Motion::About(a.0, point_of(&p, "about: point")?))
+    );
+    let s = session.clone();
+    reg!(
+        m_,
+        "label",
+        ["m: Motion", "name: string", "Motion"],
+        "A label carried into the log (for reports per segment).",
+        move |a: ScriptMotion, name: &str| {
+            let id = s.labels.lock().map(|mut t| t.intern(name)).unwrap_or(0);
+            if id > u32::from(u16::MAX) {
+                return err("label: too many different labels (65535)");
+            }
+            wrap(Motion::Label(a.0, id as u16, name.into()))
+        }
+    );
+    reg!(m_, "duration", ["m: Motion", "float"], "Duration (s).", |a: ScriptMotion| a.0.duration());
+    m_.set_getter_fn("duration", |a: &mut ScriptMotion| HostResult::Ok(a.0.duration()));
+    m_.set_native_fn("to_string", |a: &mut ScriptMotion| HostResult::Ok(format!("motion({})", a.0.describe())));
+    m_.set_native_fn("to_debug", |a: &mut ScriptMotion| HostResult::Ok(format!("motion({})", a.0.describe())));
+    reg!(
+        m_,
+        "pose_at",
+        ["m: Motion", "t: s", "Pose"],
+        "The motion's pose at time t (relative starts taken from home).",
+        |a: ScriptMotion, t: Dynamic| {
+            let t = finite(&t, "pose_at: t")?;
+            a.0.pose(t).map(ScriptPose).or_else(|e| err(e.to_string()))
+        }
+    );
+    m
+}
+
+/// Register the `motion` module and the `Motion` type.
+pub fn register(engine: &mut Engine, session: &Arc<Session>) {
+    engine.register_type_with_name::<ScriptMotion>("Motion");
+    engine.register_global_module(module(session).into());
+}

@@ -1,0 +1,295 @@
+//! The producer side of the pose stream: sampling played motions at the
+//! control rate into [`Setpoint`]s and handing them to a [`SetpointSink`].
+//!
+//! The sampler runs on the script thread, never on the real-time one: a
+//! played motion is resolved against the state the previous one ended in
+//! (binding relative starts, inserting a minimum-jerk transition where they do
+//! not meet), then sampled at `k · dt` and pushed one setpoint at a time. A
+//! sink that blocks when its ring is full (backpressure, [`RingSink`]) makes
+//! the script run ahead of the platform by exactly the ring's depth, so
+//! open-ended programs (`loop { play(...) }`) stream.
+//!
+//! Three sinks share this code: [`VecSink`] (tests, `check`), [`RingSink`]
+//! (the real-time engine's ring) and any sink of the caller's.
+
+use crate::motion::{transition, JoinConfig, Kin, Motion, MotionError};
+use crate::stream::{Setpoint, SetpointProducer, SP_END, SP_SEGMENT_START, SP_STEP};
+use ringbuf::traits::Producer as _;
+use std::any::Any;
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+/// Why a sink refused a setpoint.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum Stop {
+    /// A stop was requested (stop flag, Ctrl-C, the consumer went away).
+    #[error("stopped by request")]
+    Requested,
+    /// The sink refused the setpoint (e.g. a limit violation found by `check`).
+    #[error("{0}")]
+    Refused(String),
+}
+
+/// Where sampled setpoints go.
+pub trait SetpointSink: Send {
+    /// Take one setpoint; may block (backpressure). `Err` ends the program.
+    fn push(&mut self, sp: Setpoint) -> Result<(), Stop>;
+}
+
+/// A sink that can be given back to its owner as its own type.
+pub(crate) trait AnySink: SetpointSink {
+    fn into_any(self: Box<Self>) -> Box<dyn Any>;
+}
+
+impl<T: SetpointSink + 'static> AnySink for T {
+    fn into_any(self: Box<Self>) -> Box<dyn Any> {
+        self
+    }
+}
+
+/// Collects every setpoint (tests, `check --dump`).
+#[derive(Debug, Default)]
+pub struct VecSink {
+    /// Setpoints in order.
+    pub setpoints: Vec<Setpoint>,
+}
+
+impl SetpointSink for VecSink {
+    fn push(&mut self, sp: Setpoint) -> Result<(), Stop> {
+        self.setpoints.push(sp);
+        Ok(())
+    }
+}
+
+/// Counts setpoints and keeps the last one (benchmarks, open-ended runs).
+#[derive(Debug, Default)]
+pub struct CountSink {
+    /// Setpoints seen.
+    pub count: u64,
+    /// The last one.
+    pub last: Setpoint,
+}
+
+impl SetpointSink for CountSink {
+    fn push(&mut self, sp: Setpoint) -> Result<(), Stop> {
+        self.count += 1;
+        self.last = sp;
+        Ok(())
+    }
+}
+
+/// Pushes into the real-time engine's ring, waiting while it is full
+/// (backpressure) and giving up when the stop flag is raised.
+pub struct RingSink {
+    prod: SetpointProducer,
+    stop: Arc<AtomicBool>,
+    /// Sleep between attempts while the ring is full.
+    pub poll: Duration,
+}
+
+impl RingSink {
+    /// A sink over a ring producer and a stop flag.
+    pub fn new(prod: SetpointProducer, stop: Arc<AtomicBool>) -> Self {
+        RingSink {
+            prod,
+            stop,
+            poll: Duration::from_micros(200),
+        }
+    }
+    /// Give the producer back.
+    pub fn into_inner(self) -> SetpointProducer {
+        self.prod
+    }
+}
+
+impl SetpointSink for RingSink {
+    fn push(&mut self, sp: Setpoint) -> Result<(), Stop> {
+        let mut sp = sp;
+        loop {
+            match self.prod.try_push(sp) {
+                Ok(()) => return Ok(()),
+                Err(back) => sp = back,
+            }
+            if self.stop.load(Ordering::Relaxed) {
+                return Err(Stop::Requested);
+            }
+            std::thread::sleep(self.poll);
+        }
+    }
+}
+
+/// An id → name table (labels, script locations); id 0 is "none".
+#[derive(Debug, Clone)]
+pub struct NameTable {
+    names: Vec<String>,
+    index: HashMap<String, u32>,
+}
+
+impl Default for NameTable {
+    fn default() -> Self {
+        NameTable {
+            names: vec![String::new()],
+            index: HashMap::new(),
+        }
+    }
+}
+
+impl NameTable {
+    /// The id of `name`, adding it if new.
+    pub fn intern(&mut self, name: &str) -> u32 {
+        if let Some(&i) = self.index.get(name) {
+            return i;
+        }
+        let i = self.names.len() as u32;
+        self.names.push(name.to_string());
+        self.index.insert(name.to_string(), i);
+        i
+    }
+    /// The name of an id ("" for 0 or an unknown id).
+    pub fn name(&self, id: u32) -> &str {
+        self.names.get(id as usize).map(String::as_str).unwrap_or("")
+    }
+    /// Every name, by id (index 0 is "").
+    pub fn names(&self) -> &[String] {
+        &self.names
+    }
+}
+
+/// A table shared between the script thread and the log writer.
+pub type SharedTable = Arc<Mutex<NameTable>>;
+
+/// How the producer samples.
+#[derive(Clone, Debug)]
+pub struct ProducerConfig {
+    /// Sample rate (Hz); the control rate, 1000.
+    pub rate_hz: f64,
+    /// Limits of the transitions inserted between motions.
+    pub join: JoinConfig,
+}
+
+impl Default for ProducerConfig {
+    fn default() -> Self {
+        ProducerConfig {
+            rate_hz: 1000.0,
+            join: JoinConfig::default(),
+        }
+    }
+}
+
+/// Why playing a motion failed.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum PlayError {
+    /// The motion could not be evaluated.
+    #[error(transparent)]
+    Motion(#[from] MotionError),
+    /// The sink refused.
+    #[error(transparent)]
+    Stop(#[from] Stop),
+}
+
+/// Samples motions into a sink, keeping time and the state the last one ended in.
+pub struct Producer {
+    pub(crate) sink: Box<dyn AnySink>,
+    cfg: ProducerConfig,
+    dt: f64,
+    k: u64,
+    last: Kin,
+    stop: Arc<AtomicBool>,
+}
+
+impl Producer {
+    pub(crate) fn new(sink: Box<dyn AnySink>, cfg: ProducerConfig, stop: Arc<AtomicBool>) -> Self {
+        let dt = 1.0 / cfg.rate_hz;
+        let mut cfg = cfg;
+        cfg.join.dt = dt;
+        Producer {
+            sink,
+            cfg,
+            dt,
+            k: 0,
+            last: Kin::default(),
+            stop,
+        }
+    }
+
+    /// Program time of the next setpoint (s).
+    pub fn time(&self) -> f64 {
+        self.k as f64 * self.dt
+    }
+
+    /// Setpoints produced so far.
+    pub fn count(&self) -> u64 {
+        self.k
+    }
+
+    /// The state the last motion ended in.
+    pub fn last(&self) -> Kin {
+        self.last
+    }
+
+    /// Continue from `state` (e.g. the platform's present pose in a REPL).
+    pub fn set_last(&mut self, state: Kin) {
+        self.last = state;
+    }
+
+    /// Play a motion: resolve it against the last state, join smoothly,
+    /// sample and push. Blocks while the sink does.
+    pub fn play(&mut self, m: &Motion, origin: u32) -> Result<(), PlayError> {
+        let r = m.resolve(&self.last, &self.cfg.join)?;
+        if !r.starts_with_step() {
+            if let Some(tr) = transition(&self.last, &r.eval(0.0)?, &self.cfg.join) {
+                self.sample(&tr, origin)?;
+            }
+        }
+        self.sample(&r, origin)
+    }
+
+    fn sample(&mut self, m: &Motion, origin: u32) -> Result<(), PlayError> {
+        let n = (m.duration() / self.dt).round().max(0.0) as u64;
+        for j in 0..n {
+            if self.stop.load(Ordering::Relaxed) {
+                return Err(Stop::Requested.into());
+            }
+            let kin = m.eval(j as f64 * self.dt)?;
+            let mut flags = if j == 0 { SP_SEGMENT_START } else { 0 };
+            if kin.step {
+                flags |= SP_STEP;
+            }
+            self.sink.push(Setpoint {
+                t: self.time(),
+                pose: kin.p,
+                vel: kin.v,
+                acc: kin.a,
+                label: kin.label,
+                origin,
+                flags,
+            })?;
+            self.k += 1;
+        }
+        let end = m.end()?;
+        self.last = Kin { label: 0, ..end };
+        if n > 0 {
+            // Remember the label for the end sample.
+            self.last.label = end.label;
+        }
+        Ok(())
+    }
+
+    /// The last setpoint of a program: the end state, flagged `SP_END`.
+    pub fn finish(&mut self, origin: u32) -> Result<(), Stop> {
+        let sp = Setpoint {
+            t: self.time(),
+            pose: self.last.p,
+            vel: self.last.v,
+            acc: self.last.a,
+            label: self.last.label,
+            origin,
+            flags: SP_END,
+        };
+        self.sink.push(sp)?;
+        self.k += 1;
+        Ok(())
+    }
+}

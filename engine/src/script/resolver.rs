@@ -1,0 +1,146 @@
+//! The sandboxed module resolver: `import "name" as m;` finds `name.rhai`
+//! only in the script's own folder, `stdlib/`, and the folders of
+//! `MPSCRIPT_PATH` — in that order. Absolute paths, `..`, and files that
+//! resolve (through links) outside those folders are refused.
+
+use rhai::{Dynamic, Engine, EvalAltResult, Module, ModuleResolver, Position, Scope, Shared};
+use std::collections::HashMap;
+use std::path::{Component, Path, PathBuf};
+use std::sync::{Arc, Mutex};
+
+/// An import that was refused or not found (carried in a runtime error).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ImportError {
+    /// What was wrong.
+    pub message: String,
+    /// What to do.
+    pub hint: String,
+}
+
+/// Source texts by display name, for error messages.
+pub type Sources = Arc<Mutex<HashMap<String, String>>>;
+
+/// Serves modules from the allowed folders only.
+pub struct SandboxResolver {
+    roots: Vec<PathBuf>,
+    cache: Mutex<HashMap<PathBuf, Shared<Module>>>,
+    sources: Sources,
+}
+
+impl SandboxResolver {
+    /// A resolver over `roots` (searched in order), recording module sources in `sources`.
+    pub fn new(roots: Vec<PathBuf>, sources: Sources) -> Self {
+        SandboxResolver {
+            roots,
+            cache: Mutex::new(HashMap::new()),
+            sources,
+        }
+    }
+
+    /// The search path.
+    pub fn roots(&self) -> &[PathBuf] {
+        &self.roots
+    }
+
+    fn path_list(&self) -> String {
+        self.roots
+            .iter()
+            .map(|r| r.display().to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+
+    /// The file a module name stands for, as (canonical file, display name).
+    pub fn locate(&self, name: &str) -> Result<(PathBuf, String), ImportError> {
+        let rel = Path::new(name);
+        let bad = name.is_empty()
+            || name.contains('\\')
+            || rel.is_absolute()
+            || rel
+                .components()
+                .any(|c| !matches!(c, Component::Normal(_)));
+        if bad {
+            return Err(ImportError {
+                message: format!("import \"{name}\" refused: it leaves the module search path"),
+                hint: format!(
+                    "import a module by name, e.g. import \"paper\" as p; the search path is: {}",
+                    self.path_list()
+                ),
+            });
+        }
+        let file = if name.ends_with(".rhai") {
+            rel.to_path_buf()
+        } else {
+            PathBuf::from(format!("{name}.rhai"))
+        };
+        for root in &self.roots {
+            let cand = root.join(&file);
+            if cand.is_file() {
+                let (Ok(canon), Ok(root_c)) = (cand.canonicalize(), root.canonicalize()) else {
+                    continue;
+                };
+                if !canon.starts_with(&root_c) {
+                    return Err(ImportError {
+                        message: format!(
+                            "import \"{name}\" refused: {} resolves outside the module search path",
+                            cand.display()
+                        ),
+                        hint: "copy the module into the script's folder, stdlib/ or a folder of MPSCRIPT_PATH".into(),
+                    });
+                }
+                return Ok((canon, cand.display().to_string()));
+            }
+        }
+        Err(ImportError {
+            message: format!("module \"{name}\" not found"),
+            hint: format!(
+                "searched: {}; put {} in one of them or add its folder to MPSCRIPT_PATH",
+                self.path_list(),
+                file.display()
+            ),
+        })
+    }
+}
+
+fn import_error(e: ImportError, pos: Position) -> Box<EvalAltResult> {
+    Box::new(EvalAltResult::ErrorRuntime(Dynamic::from(e), pos))
+}
+
+impl ModuleResolver for SandboxResolver {
+    fn resolve(
+        &self,
+        engine: &Engine,
+        _source: Option<&str>,
+        path: &str,
+        pos: Position,
+    ) -> Result<Shared<Module>, Box<EvalAltResult>> {
+        let (file, display) = self.locate(path).map_err(|e| import_error(e, pos))?;
+        if let Some(m) = self.cache.lock().ok().and_then(|c| c.get(&file).cloned()) {
+            return Ok(m);
+        }
+        let text = std::fs::read_to_string(&file).map_err(|e| {
+            import_error(
+                ImportError {
+                    message: format!("cannot read module {display}: {e}"),
+                    hint: "check the file's permissions".into(),
+                },
+                pos,
+            )
+        })?;
+        if let Ok(mut s) = self.sources.lock() {
+            s.insert(display.clone(), text.clone());
+        }
+        let wrap = |e: Box<EvalAltResult>| Box::new(EvalAltResult::ErrorInModule(display.clone(), e, pos));
+        let mut ast = engine
+            .compile(&text)
+            .map_err(|e| wrap(Box::new(EvalAltResult::ErrorParsing(*e.0, e.1))))?;
+        ast.set_source(display.as_str());
+        let module: Shared<Module> = Module::eval_ast_as_new(Scope::new(), &ast, engine)
+            .map_err(wrap)?
+            .into();
+        if let Ok(mut c) = self.cache.lock() {
+            c.insert(file, module.clone());
+        }
+        Ok(module)
+    }
+}
