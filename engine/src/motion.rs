@@ -106,7 +106,11 @@ impl Kin {
     }
 
     fn check_finite(&self, t: f64) -> Result<(), MotionError> {
-        for (what, c) in [("pose", &self.p), ("velocity", &self.v), ("acceleration", &self.a)] {
+        for (what, c) in [
+            ("pose", &self.p),
+            ("velocity", &self.v),
+            ("acceleration", &self.a),
+        ] {
             if c.iter().any(|x| !x.is_finite()) {
                 return Err(MotionError::NotFinite { t, what });
             }
@@ -358,7 +362,16 @@ fn enveloped_sine(amp: f64, w: f64, phase: f64, t: f64, e: (f64, f64, f64)) -> (
 }
 
 /// Quintic from `(p0, v0, a0)` to `(p1, v1, a1)` over `T`, evaluated at `t`.
-fn quintic(p0: f64, v0: f64, a0: f64, p1: f64, v1: f64, a1: f64, big_t: f64, t: f64) -> (f64, f64, f64) {
+fn quintic(
+    p0: f64,
+    v0: f64,
+    a0: f64,
+    p1: f64,
+    v1: f64,
+    a1: f64,
+    big_t: f64,
+    t: f64,
+) -> (f64, f64, f64) {
     let t = t.clamp(0.0, big_t);
     let tt = big_t;
     let h = p1 - p0;
@@ -384,7 +397,12 @@ fn skew(w: &Vector3<f64>) -> Matrix3<f64> {
 
 /// Translation `c − R·c` of a rotation about pivot `c`, with its two time
 /// derivatives, given the Euler angles and their rates and accelerations.
-fn pivot_offset(c: &Vector3<f64>, ang: [f64; 3], dang: [f64; 3], ddang: [f64; 3]) -> [Vector3<f64>; 3] {
+fn pivot_offset(
+    c: &Vector3<f64>,
+    ang: [f64; 3],
+    dang: [f64; 3],
+    ddang: [f64; 3],
+) -> [Vector3<f64>; 3] {
     let (r, p, y) = (ang[0], ang[1], ang[2]);
     let rot = Rotation3::from_euler_angles(r, p, y);
     let rc = rot * c;
@@ -461,7 +479,10 @@ impl Motion {
             Motion::Waypoints { points, .. } => points.iter().map(|p| p.1).sum(),
             Motion::Seq(parts) => parts.iter().map(|m| m.duration()).sum(),
             Motion::Sum(a, b) => a.duration().max(b.duration()),
-            Motion::Scale(a, _) | Motion::Reverse(a) | Motion::About(a, _) | Motion::Label(a, ..) => a.duration(),
+            Motion::Scale(a, _)
+            | Motion::Reverse(a)
+            | Motion::About(a, _)
+            | Motion::Label(a, ..) => a.duration(),
             Motion::Repeat(a, n) => a.duration() * f64::from(*n),
             Motion::Speed(a, k) => a.duration() / k,
             Motion::Blend(a, b, s) => a.duration() + b.duration() - s,
@@ -503,7 +524,13 @@ impl Motion {
     /// end at its end, at rest only if it ends at rest).
     pub fn eval(&self, t: f64) -> Result<Kin, MotionError> {
         let d = self.duration();
-        let t = if t < 0.0 { 0.0 } else if t > d { d } else { t };
+        let t = if t < 0.0 {
+            0.0
+        } else if t > d {
+            d
+        } else {
+            t
+        };
         let k = self.eval_in(t)?;
         k.check_finite(t)?;
         Ok(k)
@@ -538,7 +565,10 @@ impl Motion {
                     k.a[i] = a;
                 };
                 // x = r cos ωt, y = ∓r sin ωt, roll = θ sin ωt, pitch = ±θ cos ωt.
-                set(0, enveloped_sine(c.radius * c.translate.abs(), w, PI / 2.0, t, e));
+                set(
+                    0,
+                    enveloped_sine(c.radius * c.translate.abs(), w, PI / 2.0, t, e),
+                );
                 set(1, enveloped_sine(-c.radius * c.translate, w, 0.0, t, e));
                 set(3, enveloped_sine(c.angle * c.rotate.abs(), w, 0.0, t, e));
                 set(4, enveloped_sine(c.angle * c.rotate, w, PI / 2.0, t, e));
@@ -548,7 +578,11 @@ impl Motion {
                 step: t < STEP_WINDOW,
                 ..Kin::rest(*target)
             },
-            Motion::MoveTo { from, target, duration } => {
+            Motion::MoveTo {
+                from,
+                target,
+                duration,
+            } => {
                 let from = from.unwrap_or_default();
                 let (s, ds, dds) = min_jerk(t / duration);
                 let mut k = Kin::default();
@@ -560,11 +594,15 @@ impl Motion {
                 }
                 k
             }
-            Motion::Waypoints { from, points } => waypoints_eval(from.unwrap_or_default(), points, t),
+            Motion::Waypoints { from, points } => {
+                waypoints_eval(from.unwrap_or_default(), points, t)
+            }
             Motion::Quintic { from, to, duration } => {
                 let mut k = Kin::default();
                 for i in 0..6 {
-                    let (p, v, a) = quintic(from.p[i], from.v[i], from.a[i], to.p[i], to.v[i], to.a[i], *duration, t);
+                    let (p, v, a) = quintic(
+                        from.p[i], from.v[i], from.a[i], to.p[i], to.v[i], to.a[i], *duration, t,
+                    );
                     k.p[i] = p;
                     k.v[i] = v;
                     k.a[i] = a;
@@ -587,8 +625,16 @@ impl Motion {
             Motion::Sum(a, b) => {
                 let ka = a.eval_in(t.min(a.duration()))?;
                 let kb = b.eval_in(t.min(b.duration()))?;
-                let ka = if t > a.duration() { at_rest_end(ka) } else { ka };
-                let kb = if t > b.duration() { at_rest_end(kb) } else { kb };
+                let ka = if t > a.duration() {
+                    at_rest_end(ka)
+                } else {
+                    ka
+                };
+                let kb = if t > b.duration() {
+                    at_rest_end(kb)
+                } else {
+                    kb
+                };
                 Kin {
                     p: add6(&ka.p, &kb.p),
                     v: add6(&ka.v, &kb.v),
@@ -608,7 +654,11 @@ impl Motion {
             }
             Motion::Repeat(m, _) => {
                 let d = m.duration();
-                let local = if d > 0.0 { t - (t / d).floor() * d } else { 0.0 };
+                let local = if d > 0.0 {
+                    t - (t / d).floor() * d
+                } else {
+                    0.0
+                };
                 // The very end of the last repetition is its end, not its start.
                 let local = if t >= self.duration() { d } else { local };
                 m.eval_in(local)?
@@ -649,7 +699,10 @@ impl Motion {
                         let dp = kb.p[i] - ka.p[i];
                         k.p[i] = ka.p[i] + w * dp;
                         k.v[i] = (1.0 - w) * ka.v[i] + w * kb.v[i] + dw * dp;
-                        k.a[i] = (1.0 - w) * ka.a[i] + w * kb.a[i] + 2.0 * dw * (kb.v[i] - ka.v[i]) + ddw * dp;
+                        k.a[i] = (1.0 - w) * ka.a[i]
+                            + w * kb.a[i]
+                            + 2.0 * dw * (kb.v[i] - ka.v[i])
+                            + ddw * dp;
                     }
                     k
                 }
@@ -702,11 +755,18 @@ impl Motion {
     pub fn resolve(&self, start: &Kin, cfg: &JoinConfig) -> Result<Motion, MotionError> {
         let rest = Kin::default();
         Ok(match self {
-            Motion::Hold { pose: None, duration } => Motion::Hold {
+            Motion::Hold {
+                pose: None,
+                duration,
+            } => Motion::Hold {
                 pose: Some(start.p),
                 duration: *duration,
             },
-            Motion::MoveTo { from: None, target, duration } => Motion::MoveTo {
+            Motion::MoveTo {
+                from: None,
+                target,
+                duration,
+            } => Motion::MoveTo {
                 from: Some(start.p),
                 target: *target,
                 duration: *duration,
@@ -715,11 +775,18 @@ impl Motion {
                 from: Some(start.p),
                 points: points.clone(),
             },
-            Motion::Seq(parts) => Motion::Seq(Arc::new(resolve_seq(parts.iter().cloned(), start, cfg)?)),
-            Motion::Repeat(m, n) => {
-                Motion::Seq(Arc::new(resolve_seq((0..*n).map(|_| (**m).clone()), start, cfg)?))
+            Motion::Seq(parts) => {
+                Motion::Seq(Arc::new(resolve_seq(parts.iter().cloned(), start, cfg)?))
             }
-            Motion::Sum(a, b) => Motion::Sum(Arc::new(a.resolve(start, cfg)?), Arc::new(b.resolve(&rest, cfg)?)),
+            Motion::Repeat(m, n) => Motion::Seq(Arc::new(resolve_seq(
+                (0..*n).map(|_| (**m).clone()),
+                start,
+                cfg,
+            )?)),
+            Motion::Sum(a, b) => Motion::Sum(
+                Arc::new(a.resolve(start, cfg)?),
+                Arc::new(b.resolve(&rest, cfg)?),
+            ),
             Motion::Scale(m, k) => {
                 let s = if *k != 0.0 {
                     Kin {
@@ -748,14 +815,19 @@ impl Motion {
                 Motion::Blend(Arc::new(a), Arc::new(b), *s)
             }
             Motion::About(m, c) => Motion::About(Arc::new(m.resolve(start, cfg)?), *c),
-            Motion::Label(m, id, n) => Motion::Label(Arc::new(m.resolve(start, cfg)?), *id, n.clone()),
+            Motion::Label(m, id, n) => {
+                Motion::Label(Arc::new(m.resolve(start, cfg)?), *id, n.clone())
+            }
             other => other.clone(),
         })
     }
 }
 
 fn crate_axis_name(i: usize) -> &'static str {
-    ["x", "y", "z", "roll", "pitch", "yaw"].get(i).copied().unwrap_or("?")
+    ["x", "y", "z", "roll", "pitch", "yaw"]
+        .get(i)
+        .copied()
+        .unwrap_or("?")
 }
 
 /// After its end a part of a sum holds its end pose.
@@ -806,7 +878,11 @@ pub fn transition(from: &Kin, to: &Kin, cfg: &JoinConfig) -> Option<Motion> {
     })
 }
 
-fn resolve_seq(parts: impl Iterator<Item = Motion>, start: &Kin, cfg: &JoinConfig) -> Result<Vec<Motion>, MotionError> {
+fn resolve_seq(
+    parts: impl Iterator<Item = Motion>,
+    start: &Kin,
+    cfg: &JoinConfig,
+) -> Result<Vec<Motion>, MotionError> {
     let mut out = Vec::new();
     let mut cur = *start;
     let mut first = true;
@@ -864,7 +940,12 @@ fn waypoints_eval(from: Coords, points: &[(Coords, f64)], t: f64) -> Kin {
     k
 }
 
-fn custom_eval(duration: f64, f: &CustomFn, memo: &Mutex<Memo>, t: f64) -> Result<Kin, MotionError> {
+fn custom_eval(
+    duration: f64,
+    f: &CustomFn,
+    memo: &Mutex<Memo>,
+    t: f64,
+) -> Result<Kin, MotionError> {
     let call = |t: f64| -> Result<Coords, MotionError> {
         if let Some(c) = memo.lock().ok().and_then(|m| m.get(t)) {
             return Ok(c);
@@ -929,8 +1010,18 @@ mod tests {
             let k = m.eval(t).unwrap();
             let (v, a) = fd(m, t);
             for i in 0..6 {
-                assert!((k.v[i] - v[i]).abs() < tol, "{m:?} v[{i}] at {t}: {} vs {}", k.v[i], v[i]);
-                assert!((k.a[i] - a[i]).abs() < tol * 100.0, "{m:?} a[{i}] at {t}: {} vs {}", k.a[i], a[i]);
+                assert!(
+                    (k.v[i] - v[i]).abs() < tol,
+                    "{m:?} v[{i}] at {t}: {} vs {}",
+                    k.v[i],
+                    v[i]
+                );
+                assert!(
+                    (k.a[i] - a[i]).abs() < tol * 100.0,
+                    "{m:?} a[{i}] at {t}: {} vs {}",
+                    k.a[i],
+                    a[i]
+                );
             }
         }
     }
@@ -1001,7 +1092,16 @@ mod tests {
         let c = [0.01, -0.02, 0.05];
         let inner = Motion::custom(
             2.0,
-            Arc::new(|t: f64| Ok([0.0, 0.0, 0.0, 0.2 * t.sin(), 0.3 * (2.0 * t).sin(), 0.1 * t * t])),
+            Arc::new(|t: f64| {
+                Ok([
+                    0.0,
+                    0.0,
+                    0.0,
+                    0.2 * t.sin(),
+                    0.3 * (2.0 * t).sin(),
+                    0.1 * t * t,
+                ])
+            }),
         );
         // Analytic inner for an exact comparison: use a sum of sines instead.
         let s = |axis, f: f64| {
@@ -1013,7 +1113,13 @@ mod tests {
                 ..SineSpec::default()
             })
         };
-        let m = Motion::About(Arc::new(Motion::Sum(Arc::new(Motion::Sum(Arc::new(s(3, 0.7)), Arc::new(s(4, 1.1)))), Arc::new(s(5, 0.4)))), c);
+        let m = Motion::About(
+            Arc::new(Motion::Sum(
+                Arc::new(Motion::Sum(Arc::new(s(3, 0.7)), Arc::new(s(4, 1.1)))),
+                Arc::new(s(5, 0.4)),
+            )),
+            c,
+        );
         assert_derivatives(&m, &[0.2, 0.9, 1.6], 1e-6);
         assert!(inner.eval(1.0).is_ok());
     }
@@ -1228,22 +1334,39 @@ mod tests {
         let m = transition(&from, &to, &JoinConfig::default()).unwrap();
         let (k0, k1) = (m.eval(0.0).unwrap(), m.end().unwrap());
         for i in 0..6 {
-            assert!((k0.p[i] - from.p[i]).abs() < TOL && (k0.v[i] - from.v[i]).abs() < TOL && (k0.a[i] - from.a[i]).abs() < 1e-9);
-            assert!((k1.p[i] - to.p[i]).abs() < TOL && (k1.v[i] - to.v[i]).abs() < 1e-11 && (k1.a[i] - to.a[i]).abs() < 1e-9);
+            assert!(
+                (k0.p[i] - from.p[i]).abs() < TOL
+                    && (k0.v[i] - from.v[i]).abs() < TOL
+                    && (k0.a[i] - from.a[i]).abs() < 1e-9
+            );
+            assert!(
+                (k1.p[i] - to.p[i]).abs() < TOL
+                    && (k1.v[i] - to.v[i]).abs() < 1e-11
+                    && (k1.a[i] - to.a[i]).abs() < 1e-9
+            );
         }
         assert_derivatives(&m, &[0.05, 0.1], 1e-6);
     }
 
     #[test]
     fn closure_derivatives_by_differences() {
-        let m = Motion::custom(2.0, Arc::new(|t: f64| Ok([0.0, 0.0, 0.01 * t * t * t, 0.0, 0.0, 0.0])));
+        let m = Motion::custom(
+            2.0,
+            Arc::new(|t: f64| Ok([0.0, 0.0, 0.01 * t * t * t, 0.0, 0.0, 0.0])),
+        );
         for t in [0.0, 0.5, 1.999, 2.0] {
             let k = m.eval(t).unwrap();
             assert!((k.p[2] - 0.01 * t * t * t).abs() < TOL);
             assert!((k.v[2] - 0.03 * t * t).abs() < 1e-7, "v at {t}: {}", k.v[2]);
             assert!((k.a[2] - 0.06 * t).abs() < 1e-3, "a at {t}: {}", k.a[2]);
         }
-        let bad = Motion::custom(1.0, Arc::new(|t: f64| Ok([f64::NAN * t, 0.0, 0.0, 0.0, 0.0, 0.0])));
-        assert!(matches!(bad.eval(0.5), Err(MotionError::NotFinite { what: "pose", .. })));
+        let bad = Motion::custom(
+            1.0,
+            Arc::new(|t: f64| Ok([f64::NAN * t, 0.0, 0.0, 0.0, 0.0, 0.0])),
+        );
+        assert!(matches!(
+            bad.eval(0.5),
+            Err(MotionError::NotFinite { what: "pose", .. })
+        ));
     }
 }

@@ -90,10 +90,10 @@ impl ScriptError {
         if let (Some(l), c) = (pos.line(), pos.position()) {
             self.line = l;
             self.col = c.unwrap_or(1);
-            self.source_line = sources
-                .lock()
-                .ok()
-                .and_then(|s| s.get(&self.file).and_then(|t| t.lines().nth(l - 1).map(str::to_string)));
+            self.source_line = sources.lock().ok().and_then(|s| {
+                s.get(&self.file)
+                    .and_then(|t| t.lines().nth(l - 1).map(str::to_string))
+            });
         }
         self
     }
@@ -133,7 +133,12 @@ impl fmt::Display for ScriptError {
             write!(f, "\n {pad} |\n {n} | {src}\n {pad} | {caret_pad}^")?;
         }
         if let Some(h) = &self.hint {
-            write!(f, "\n  = hint: {h}")?;
+            let pad = " ".repeat(if self.source_line.is_some() {
+                self.line.to_string().len()
+            } else {
+                1
+            });
+            write!(f, "\n {pad} = hint: {h}")?;
         }
         Ok(())
     }
@@ -200,15 +205,26 @@ pub(crate) fn from_eval(
     let pos = e.position();
     let mk = |kind, msg: String| ScriptError::new(kind, &file, msg).at(pos, sources);
     match e {
-        EvalAltResult::ErrorParsing(p, _) => mk(ErrorKind::Syntax, p.to_string()),
+        EvalAltResult::ErrorParsing(p, _) => {
+            mk(ErrorKind::Syntax, p.to_string()).hint("fix the script here; nothing has run")
+        }
         EvalAltResult::ErrorFunctionNotFound(sig, _) => {
             let name = sig.split([' ', '(']).next().unwrap_or(sig).to_string();
             let known = names();
             let same: Vec<&String> = known.iter().filter(|s| fn_name(s) == name).collect();
-            let err = mk(ErrorKind::UnknownFunction, format!("`{}`", sig.trim()));
+            let err = mk(
+                ErrorKind::UnknownFunction,
+                format!(
+                    "`{}`",
+                    sig.trim().replace("i64", "int").replace("f64", "float")
+                ),
+            );
             if !same.is_empty() {
                 let list: Vec<String> = same.iter().take(6).map(|s| s.to_string()).collect();
-                err.hint(format!("`{name}` takes other arguments: {}", list.join("; ")))
+                err.hint(format!(
+                    "`{name}` takes other arguments: {}",
+                    list.join("; ")
+                ))
             } else if let Some(c) = closest(&name, known.iter().map(|s| fn_name(s))) {
                 err.hint(format!("did you mean `{c}`?"))
             } else {
@@ -234,11 +250,15 @@ pub(crate) fn from_eval(
             .hint("keep closures short: compute tables before play(), not per sample"),
             _ => mk(ErrorKind::Stopped, "the script was stopped".into()),
         },
-        EvalAltResult::ErrorTooManyOperations(_) => mk(ErrorKind::Limit, "too many operations".into())
-            .hint("is there an endless loop?"),
+        EvalAltResult::ErrorTooManyOperations(_) => {
+            mk(ErrorKind::Limit, "too many operations".into()).hint("is there an endless loop?")
+        }
         EvalAltResult::ErrorStackOverflow(_) => mk(
             ErrorKind::Limit,
-            format!("function calls nested deeper than {} levels", lim.call_levels),
+            format!(
+                "function calls nested deeper than {} levels",
+                lim.call_levels
+            ),
         )
         .hint("does a recursive function miss its end case?"),
         EvalAltResult::ErrorDataTooLarge(what, _) => {
@@ -249,14 +269,39 @@ pub(crate) fn from_eval(
             } else {
                 ("a string", lim.string)
             };
-            mk(ErrorKind::Limit, format!("{thing} grew beyond the limit of {n} elements"))
-                .hint("build smaller data, or describe the motion with a closure")
+            mk(
+                ErrorKind::Limit,
+                format!("{thing} grew beyond the limit of {n} elements"),
+            )
+            .hint("build smaller data, or describe the motion with a closure")
         }
-        EvalAltResult::ErrorTooManyModules(_) => mk(ErrorKind::Limit, "too many modules imported".into()),
-        EvalAltResult::ErrorModuleNotFound(name, _) => mk(ErrorKind::Import, format!("module \"{name}\" not found")),
+        EvalAltResult::ErrorTooManyModules(_) => {
+            mk(ErrorKind::Limit, "too many modules imported".into())
+        }
+        EvalAltResult::ErrorModuleNotFound(name, _) => {
+            mk(ErrorKind::Import, format!("module \"{name}\" not found"))
+        }
         EvalAltResult::ErrorRuntime(d, _) => {
             if let Some(ie) = d.read_lock::<ImportError>() {
-                return mk(ErrorKind::Import, ie.message.clone()).hint(ie.hint.clone());
+                let mut se = mk(ErrorKind::Import, ie.message.clone()).hint(ie.hint.clone());
+                if se.line == 0 {
+                    // Imports resolved while compiling carry no position: find the statement.
+                    let text = sources
+                        .lock()
+                        .ok()
+                        .and_then(|s| s.get(&se.file).cloned())
+                        .unwrap_or_default();
+                    let needle = format!("\"{}\"", ie.name);
+                    if let Some((l, line)) = text
+                        .lines()
+                        .enumerate()
+                        .find(|(_, l)| l.contains("import") && l.contains(&needle))
+                    {
+                        let col = line.find(&needle).unwrap_or(0) + 1;
+                        se = se.at(Position::new((l + 1) as u16, col as u16), sources);
+                    }
+                }
+                return se;
             }
             if let Some(s) = d.read_lock::<StopSignal>() {
                 return match &s.0 {
@@ -273,7 +318,8 @@ pub(crate) fn from_eval(
                         line_col,
                     } => {
                         let cfile = f.clone().unwrap_or_else(|| file.clone());
-                        let p = line_col.map_or(Position::NONE, |(l, c)| Position::new(l as u16, c as u16));
+                        let p = line_col
+                            .map_or(Position::NONE, |(l, c)| Position::new(l as u16, c as u16));
                         let mut se = ScriptError::new(
                             ErrorKind::Closure,
                             &cfile,
@@ -295,8 +341,10 @@ pub(crate) fn from_eval(
             }
             mk(ErrorKind::Runtime, d.to_string())
         }
-        EvalAltResult::ErrorVariableNotFound(v, _) => mk(ErrorKind::Runtime, format!("unknown variable `{v}`"))
-            .hint("declare it with `let` before use"),
+        EvalAltResult::ErrorVariableNotFound(v, _) => {
+            mk(ErrorKind::Runtime, format!("unknown variable `{v}`"))
+                .hint("declare it with `let` before use")
+        }
         other => mk(ErrorKind::Runtime, clean(other)),
     }
 }

@@ -72,7 +72,11 @@ pub fn default_stdlib() -> PathBuf {
 /// The folders of `MPSCRIPT_PATH`.
 pub fn env_path() -> Vec<PathBuf> {
     std::env::var_os("MPSCRIPT_PATH")
-        .map(|p| std::env::split_paths(&p).filter(|p| !p.as_os_str().is_empty()).collect())
+        .map(|p| {
+            std::env::split_paths(&p)
+                .filter(|p| !p.as_os_str().is_empty())
+                .collect()
+        })
         .unwrap_or_default()
 }
 

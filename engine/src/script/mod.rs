@@ -26,7 +26,12 @@ pub mod program;
 pub mod resolver;
 pub mod value;
 
+#[cfg(test)]
+mod tests;
+
 pub use error::{ErrorKind, ScriptError};
 pub use host::{build_engine, ScriptConfig};
-pub use producer::{CountSink, NameTable, ProducerConfig, RingSink, SetpointSink, SharedTable, Stop, VecSink};
+pub use producer::{
+    CountSink, NameTable, ProducerConfig, RingSink, SetpointSink, SharedTable, Stop, VecSink,
+};
 pub use program::{Program, RunSummary};

@@ -12,8 +12,8 @@
 use super::error::{from_eval, LimitFigures};
 use super::host::Session;
 use super::value::{
-    check_keys, err, finite, non_negative, opt_num, opt_str, point_of, pose_of, positive, HostResult, ScriptMotion,
-    ScriptPose,
+    check_keys, err, finite, non_negative, opt_num, opt_str, point_of, pose_of, positive,
+    HostResult, ScriptMotion, ScriptPose,
 };
 use crate::motion::{CircleSpec, CustomFn, Motion, MotionError, SineSpec};
 use rhai::{Array, Dynamic, Engine, EvalAltResult, FnPtr, FuncRegistration, Map, Module, INT};
@@ -33,9 +33,25 @@ fn wrap(m: Motion) -> HostResult<ScriptMotion> {
 }
 
 /// Parameters of `sine`.
-pub const SINE_KEYS: [&str; 7] = ["axis", "amplitude", "freq", "duration", "phase", "ramp", "pivot"];
+pub const SINE_KEYS: [&str; 7] = [
+    "axis",
+    "amplitude",
+    "freq",
+    "duration",
+    "phase",
+    "ramp",
+    "pivot",
+];
 /// Parameters of `circle`.
-pub const CIRCLE_KEYS: [&str; 7] = ["radius", "angle", "freq", "rounds", "translate", "rotate", "ramp"];
+pub const CIRCLE_KEYS: [&str; 7] = [
+    "radius",
+    "angle",
+    "freq",
+    "rounds",
+    "translate",
+    "rotate",
+    "ramp",
+];
 
 fn axis_index(name: &str) -> HostResult<usize> {
     match super::value::AXES.iter().position(|a| *a == name) {
@@ -44,7 +60,9 @@ fn axis_index(name: &str) -> HostResult<usize> {
             let hint = super::value::closest(name, super::value::AXES.into_iter())
                 .map(|s| format!(": did you mean `{s}`?"))
                 .unwrap_or_default();
-            err(format!("sine: unknown axis \"{name}\"{hint} (axes: x, y, z, roll, pitch, yaw)"))
+            err(format!(
+                "sine: unknown axis \"{name}\"{hint} (axes: x, y, z, roll, pitch, yaw)"
+            ))
         }
     }
 }
@@ -79,7 +97,11 @@ pub fn sine(p: &Map) -> HostResult<Motion> {
     if axis < 3 && pivot != [0.0; 3] {
         return err("sine: a pivot applies to rotation axes (roll, pitch, yaw) only");
     }
-    let amplitude = if axis < 3 { amplitude * 1e-3 } else { amplitude.to_radians() };
+    let amplitude = if axis < 3 {
+        amplitude * 1e-3
+    } else {
+        amplitude.to_radians()
+    };
     HostResult::Ok(Motion::sine(SineSpec {
         axis,
         amplitude,
@@ -96,7 +118,9 @@ fn direction(v: Option<String>, key: &str) -> HostResult<f64> {
         None | Some("cw") => Ok(1.0),
         Some("ccw") => Ok(-1.0),
         Some("off") => Ok(0.0),
-        Some(o) => err(format!("circle: {key} must be \"cw\", \"ccw\" or \"off\", not \"{o}\"")),
+        Some(o) => err(format!(
+            "circle: {key} must be \"cw\", \"ccw\" or \"off\", not \"{o}\""
+        )),
     }
 }
 
@@ -170,13 +194,18 @@ fn closure_error(e: &EvalAltResult, t: f64, file: &str) -> MotionError {
 
 fn closure_motion(session: &Arc<Session>, duration: f64, f: FnPtr) -> HostResult<Motion> {
     let Some(ast) = session.ast.lock().ok().and_then(|a| a.clone()) else {
-        return err("motion(): closures can be made only while a program runs, not in a module's top level");
+        return err(
+            "motion(): closures can be made only while a program runs, not in a module's top level",
+        );
     };
     let engine = session.engine.get().cloned();
     let sess = session.clone();
     let file = ast.source().unwrap_or("").to_string();
     let cb: CustomFn = Arc::new(move |t: f64| {
-        let engine = engine.as_ref().and_then(|w| w.upgrade()).ok_or(MotionError::Stopped)?;
+        let engine = engine
+            .as_ref()
+            .and_then(|w| w.upgrade())
+            .ok_or(MotionError::Stopped)?;
         sess.guard.set_in_closure(true);
         let r = f.call::<Dynamic>(&engine, &ast, (t,));
         sess.guard.set_in_closure(false);
@@ -253,10 +282,16 @@ pub fn module(session: &Arc<Session>) -> Module {
         "Through [[pose, seconds], ...] from where the platform is, with smooth blends; seconds is each segment's time.",
         |a: Array| wrap(waypoints(&a)?)
     );
-    reg!(m_, "hold", ["duration: s", "Motion"], "Stay where the platform is.", |d: Dynamic| wrap(Motion::Hold {
-        pose: None,
-        duration: non_negative(&d, "hold: duration")?,
-    }));
+    reg!(
+        m_,
+        "hold",
+        ["duration: s", "Motion"],
+        "Stay where the platform is.",
+        |d: Dynamic| wrap(Motion::Hold {
+            pose: None,
+            duration: non_negative(&d, "hold: duration")?,
+        })
+    );
     reg!(
         m_,
         "hold",
@@ -275,18 +310,60 @@ pub fn module(session: &Arc<Session>) -> Module {
         "A motion computed on the fly: f(t) gives the pose at motion time t (s) in [0, duration].",
         move |d: Dynamic, f: FnPtr| wrap(closure_motion(&s, positive(&d, "motion: duration")?, f)?)
     );
-    reg!(m_, "then", ["a: Motion", "b: Motion", "Motion"], "a, then b (joined smoothly).", |a: ScriptMotion, b: ScriptMotion| wrap(a.0.then(&b.0)));
-    reg!(m_, "+", ["a: Motion", "b: Motion", "Motion"], "Superposition of offsets (the shorter holds its end).", |a: ScriptMotion, b: ScriptMotion| wrap(Motion::Sum(a.0, b.0)));
-    reg!(m_, "scale", ["m: Motion", "k: number", "Motion"], "Every coordinate scaled by k.", |a: ScriptMotion, k: Dynamic| wrap(Motion::Scale(a.0, finite(&k, "scale: k")?)));
-    reg!(m_, "*", ["m: Motion", "k: number", "Motion"], "Same as m.scale(k).", |a: ScriptMotion, k: Dynamic| wrap(Motion::Scale(a.0, finite(&k, "scale: k")?)));
-    reg!(m_, "repeat", ["m: Motion", "n: int", "Motion"], "m, n times in a row.", |a: ScriptMotion, n: INT| {
-        if !(1..=1_000_000).contains(&n) {
-            return err(format!("repeat: n must be between 1 and 1000000, not {n}"));
+    reg!(
+        m_,
+        "then",
+        ["a: Motion", "b: Motion", "Motion"],
+        "a, then b (joined smoothly).",
+        |a: ScriptMotion, b: ScriptMotion| wrap(a.0.then(&b.0))
+    );
+    reg!(
+        m_,
+        "+",
+        ["a: Motion", "b: Motion", "Motion"],
+        "Superposition of offsets (the shorter holds its end).",
+        |a: ScriptMotion, b: ScriptMotion| wrap(Motion::Sum(a.0, b.0))
+    );
+    reg!(
+        m_,
+        "scale",
+        ["m: Motion", "k: number", "Motion"],
+        "Every coordinate scaled by k.",
+        |a: ScriptMotion, k: Dynamic| wrap(Motion::Scale(a.0, finite(&k, "scale: k")?))
+    );
+    reg!(
+        m_,
+        "*",
+        ["m: Motion", "k: number", "Motion"],
+        "Same as m.scale(k).",
+        |a: ScriptMotion, k: Dynamic| wrap(Motion::Scale(a.0, finite(&k, "scale: k")?))
+    );
+    reg!(
+        m_,
+        "repeat",
+        ["m: Motion", "n: int", "Motion"],
+        "m, n times in a row.",
+        |a: ScriptMotion, n: INT| {
+            if !(1..=1_000_000).contains(&n) {
+                return err(format!("repeat: n must be between 1 and 1000000, not {n}"));
+            }
+            wrap(Motion::Repeat(a.0, n as u32))
         }
-        wrap(Motion::Repeat(a.0, n as u32))
-    });
-    reg!(m_, "speed", ["m: Motion", "k: number", "Motion"], "Time scaled: k = 2 plays twice as fast.", |a: ScriptMotion, k: Dynamic| wrap(Motion::Speed(a.0, positive(&k, "speed: k")?)));
-    reg!(m_, "reverse", ["m: Motion", "Motion"], "Played backwards.", |a: ScriptMotion| wrap(Motion::Reverse(a.0)));
+    );
+    reg!(
+        m_,
+        "speed",
+        ["m: Motion", "k: number", "Motion"],
+        "Time scaled: k = 2 plays twice as fast.",
+        |a: ScriptMotion, k: Dynamic| wrap(Motion::Speed(a.0, positive(&k, "speed: k")?))
+    );
+    reg!(
+        m_,
+        "reverse",
+        ["m: Motion", "Motion"],
+        "Played backwards.",
+        |a: ScriptMotion| wrap(Motion::Reverse(a.0))
+    );
     reg!(
         m_,
         "blend",
@@ -324,10 +401,22 @@ pub fn module(session: &Arc<Session>) -> Module {
             wrap(Motion::Label(a.0, id as u16, name.into()))
         }
     );
-    reg!(m_, "duration", ["m: Motion", "float"], "Duration (s).", |a: ScriptMotion| a.0.duration());
-    m_.set_getter_fn("duration", |a: &mut ScriptMotion| HostResult::Ok(a.0.duration()));
-    m_.set_native_fn("to_string", |a: &mut ScriptMotion| HostResult::Ok(format!("motion({})", a.0.describe())));
-    m_.set_native_fn("to_debug", |a: &mut ScriptMotion| HostResult::Ok(format!("motion({})", a.0.describe())));
+    reg!(
+        m_,
+        "duration",
+        ["m: Motion", "float"],
+        "Duration (s).",
+        |a: ScriptMotion| a.0.duration()
+    );
+    m_.set_getter_fn("duration", |a: &mut ScriptMotion| {
+        HostResult::Ok(a.0.duration())
+    });
+    m_.set_native_fn("to_string", |a: &mut ScriptMotion| {
+        HostResult::Ok(format!("motion({})", a.0.describe()))
+    });
+    m_.set_native_fn("to_debug", |a: &mut ScriptMotion| {
+        HostResult::Ok(format!("motion({})", a.0.describe()))
+    });
     reg!(
         m_,
         "pose_at",

@@ -14,10 +14,13 @@ use std::sync::Arc;
 /// `file:line:col` of the current call.
 fn origin_of(ctx: &NativeCallContext, session: &Session) -> String {
     let pos = ctx.call_position();
-    let file = ctx
-        .call_source()
-        .map(str::to_string)
-        .unwrap_or_else(|| session.main_file.lock().map(|f| f.clone()).unwrap_or_default());
+    let file = ctx.call_source().map(str::to_string).unwrap_or_else(|| {
+        session
+            .main_file
+            .lock()
+            .map(|f| f.clone())
+            .unwrap_or_default()
+    });
     match pos.line() {
         Some(l) => format!("{file}:{l}:{}", pos.position().unwrap_or(1)),
         None => file,
@@ -26,10 +29,19 @@ fn origin_of(ctx: &NativeCallContext, session: &Session) -> String {
 
 fn play_motion(ctx: &NativeCallContext, session: &Session, m: &Motion) -> HostResult<()> {
     let origin = origin_of(ctx, session);
-    let id = session.origins.lock().map(|mut t| t.intern(&origin)).unwrap_or(0);
-    let mut guard = session.producer.lock().map_err(|_| "the sampler is poisoned".to_string())?;
+    let id = session
+        .origins
+        .lock()
+        .map(|mut t| t.intern(&origin))
+        .unwrap_or(0);
+    let mut guard = session
+        .producer
+        .lock()
+        .map_err(|_| "the sampler is poisoned".to_string())?;
     let Some(producer) = guard.as_mut() else {
-        return err("play() is not allowed here (outside a running program, e.g. in a module's top level)");
+        return err(
+            "play() is not allowed here (outside a running program, e.g. in a module's top level)",
+        );
     };
     let r = producer.play(m, id);
     drop(guard);
@@ -67,14 +79,26 @@ pub fn module(session: &Arc<Session>) -> Module {
         .with_comments(["/// Hold where the platform is for `seconds`."])
         .set_into_module(&mut m, move |ctx: NativeCallContext, d: Dynamic| {
             let d = non_negative(&d, "wait: seconds")?;
-            play_motion(&ctx, &s, &Motion::Hold { pose: None, duration: d })
+            play_motion(
+                &ctx,
+                &s,
+                &Motion::Hold {
+                    pose: None,
+                    duration: d,
+                },
+            )
         });
     let s = session.clone();
     FuncRegistration::new("time")
         .with_params_info(["float"])
-        .with_comments(["/// Program time (s) at the end of what was played so far (not the wall clock)."])
+        .with_comments([
+            "/// Program time (s) at the end of what was played so far (not the wall clock).",
+        ])
         .set_into_module(&mut m, move || -> HostResult<f64> {
-            let g = s.producer.lock().map_err(|_| "the sampler is poisoned".to_string())?;
+            let g = s
+                .producer
+                .lock()
+                .map_err(|_| "the sampler is poisoned".to_string())?;
             HostResult::Ok(g.as_ref().map_or(0.0, |p| p.time()))
         });
     m

@@ -41,9 +41,19 @@ pub fn module() -> Module {
     reg!(
         m_,
         "pose",
-        ["x: mm", "y: mm", "z: mm", "roll: deg", "pitch: deg", "yaw: deg", "Pose"],
+        [
+            "x: mm",
+            "y: mm",
+            "z: mm",
+            "roll: deg",
+            "pitch: deg",
+            "yaw: deg",
+            "Pose"
+        ],
         "A pose relative to home: x, y, z in mm, roll, pitch, yaw in degrees.",
-        |x: Dynamic, y: Dynamic, z: Dynamic, r: Dynamic, p: Dynamic, w: Dynamic| pose6([&x, &y, &z, &r, &p, &w])
+        |x: Dynamic, y: Dynamic, z: Dynamic, r: Dynamic, p: Dynamic, w: Dynamic| pose6([
+            &x, &y, &z, &r, &p, &w
+        ])
     );
     reg!(
         m_,
@@ -59,32 +69,82 @@ pub fn module() -> Module {
         "A pose from [x, y, z, roll, pitch, yaw] (mm, deg).",
         |a: rhai::Array| pose_of(&Dynamic::from_array(a), "pose")
     );
-    reg!(m_, "home", ["Pose"], "The home pose (all zero).", ScriptPose::default);
-    reg!(m_, "+", ["a: Pose", "b: Pose", "Pose"], "Sum of offsets.", |a: ScriptPose, b: ScriptPose| HostResult::Ok(map2(&a, &b, |x, y| x + y)));
-    reg!(m_, "-", ["a: Pose", "b: Pose", "Pose"], "Difference of offsets.", |a: ScriptPose, b: ScriptPose| HostResult::Ok(map2(&a, &b, |x, y| x - y)));
-    reg!(m_, "-", ["a: Pose", "Pose"], "Opposite offset.", |a: ScriptPose| HostResult::Ok(ScriptPose(a.0.map(|x| -x))));
-    reg!(m_, "*", ["a: Pose", "k: number", "Pose"], "Scaled offset.", |a: ScriptPose, k: Dynamic| {
-        let k = finite(&k, "scale factor")?;
-        HostResult::Ok(ScriptPose(a.0.map(|x| x * k)))
-    });
-    reg!(m_, "*", ["k: number", "a: Pose", "Pose"], "Scaled offset.", |k: Dynamic, a: ScriptPose| {
-        let k = finite(&k, "scale factor")?;
-        HostResult::Ok(ScriptPose(a.0.map(|x| x * k)))
-    });
-    reg!(m_, "/", ["a: Pose", "k: number", "Pose"], "Offset divided by k.", |a: ScriptPose, k: Dynamic| {
-        let k = finite(&k, "divisor")?;
-        if k == 0.0 {
-            return super::value::err("a pose cannot be divided by 0");
+    reg!(
+        m_,
+        "home",
+        ["Pose"],
+        "The home pose (all zero).",
+        ScriptPose::default
+    );
+    reg!(
+        m_,
+        "+",
+        ["a: Pose", "b: Pose", "Pose"],
+        "Sum of offsets.",
+        |a: ScriptPose, b: ScriptPose| HostResult::Ok(map2(&a, &b, |x, y| x + y))
+    );
+    reg!(
+        m_,
+        "-",
+        ["a: Pose", "b: Pose", "Pose"],
+        "Difference of offsets.",
+        |a: ScriptPose, b: ScriptPose| HostResult::Ok(map2(&a, &b, |x, y| x - y))
+    );
+    reg!(
+        m_,
+        "-",
+        ["a: Pose", "Pose"],
+        "Opposite offset.",
+        |a: ScriptPose| HostResult::Ok(ScriptPose(a.0.map(|x| -x)))
+    );
+    reg!(
+        m_,
+        "*",
+        ["a: Pose", "k: number", "Pose"],
+        "Scaled offset.",
+        |a: ScriptPose, k: Dynamic| {
+            let k = finite(&k, "scale factor")?;
+            HostResult::Ok(ScriptPose(a.0.map(|x| x * k)))
         }
-        HostResult::Ok(ScriptPose(a.0.map(|x| x / k)))
-    });
-    reg!(m_, "==", ["a: Pose", "b: Pose", "bool"], "Equal poses.", |a: ScriptPose, b: ScriptPose| HostResult::Ok(a == b));
+    );
+    reg!(
+        m_,
+        "*",
+        ["k: number", "a: Pose", "Pose"],
+        "Scaled offset.",
+        |k: Dynamic, a: ScriptPose| {
+            let k = finite(&k, "scale factor")?;
+            HostResult::Ok(ScriptPose(a.0.map(|x| x * k)))
+        }
+    );
+    reg!(
+        m_,
+        "/",
+        ["a: Pose", "k: number", "Pose"],
+        "Offset divided by k.",
+        |a: ScriptPose, k: Dynamic| {
+            let k = finite(&k, "divisor")?;
+            if k == 0.0 {
+                return super::value::err("a pose cannot be divided by 0");
+            }
+            HostResult::Ok(ScriptPose(a.0.map(|x| x / k)))
+        }
+    );
+    reg!(
+        m_,
+        "==",
+        ["a: Pose", "b: Pose", "bool"],
+        "Equal poses.",
+        |a: ScriptPose, b: ScriptPose| HostResult::Ok(a == b)
+    );
     reg!(
         m_,
         "compose",
         ["a: Pose", "b: Pose", "Pose"],
         "Rigid composition: b applied in the frame of a.",
-        |a: ScriptPose, b: ScriptPose| HostResult::Ok(ScriptPose(Pose(Pose::from_coords(a.0).0 * Pose::from_coords(b.0).0).coords()))
+        |a: ScriptPose, b: ScriptPose| HostResult::Ok(ScriptPose(
+            Pose(Pose::from_coords(a.0).0 * Pose::from_coords(b.0).0).coords()
+        ))
     );
     reg!(
         m_,
@@ -93,16 +153,34 @@ pub fn module() -> Module {
         "Interpolation from a (s = 0) to b (s = 1): linear position, spherical orientation.",
         |a: ScriptPose, b: ScriptPose, s: Dynamic| {
             let s = finite(&s, "lerp: s")?;
-            HostResult::Ok(ScriptPose(Pose::from_coords(a.0).interpolate(&Pose::from_coords(b.0), s).coords()))
+            HostResult::Ok(ScriptPose(
+                Pose::from_coords(a.0)
+                    .interpolate(&Pose::from_coords(b.0), s)
+                    .coords(),
+            ))
         }
     );
-    for (i, name) in ["x", "y", "z", "roll", "pitch", "yaw"].into_iter().enumerate() {
-        m_.set_getter_fn(name, move |p: &mut ScriptPose| HostResult::Ok(p.mm_deg()[i] as FLOAT));
+    for (i, name) in ["x", "y", "z", "roll", "pitch", "yaw"]
+        .into_iter()
+        .enumerate()
+    {
+        m_.set_getter_fn(name, move |p: &mut ScriptPose| {
+            HostResult::Ok(p.mm_deg()[i] as FLOAT)
+        });
     }
-    m_.set_native_fn("to_string", |p: &mut ScriptPose| HostResult::Ok(p.to_string()));
-    m_.set_native_fn("to_debug", |p: &mut ScriptPose| HostResult::Ok(p.to_string()));
+    m_.set_native_fn("to_string", |p: &mut ScriptPose| {
+        HostResult::Ok(p.to_string())
+    });
+    m_.set_native_fn("to_debug", |p: &mut ScriptPose| {
+        HostResult::Ok(p.to_string())
+    });
     m_.set_native_fn("to_array", |p: &mut ScriptPose| {
-        HostResult::Ok(p.mm_deg().iter().map(|x| Dynamic::from_float(*x)).collect::<rhai::Array>())
+        HostResult::Ok(
+            p.mm_deg()
+                .iter()
+                .map(|x| Dynamic::from_float(*x))
+                .collect::<rhai::Array>(),
+        )
     });
     m
 }
@@ -133,15 +211,33 @@ mod tests {
         assert!((q.0[2] - 0.01).abs() < 1e-15 && (q.0[5] - p.0[5]).abs() < 1e-15);
         let z: f64 = e.eval("pose(#{ z: 10 }).z").unwrap();
         assert!((z - 10.0).abs() < 1e-12);
-        let s: String = e.eval("(pose(1, 2, 3, 0, 0, 0) * 2 + home()).to_string()").unwrap();
+        let s: String = e
+            .eval("(pose(1, 2, 3, 0, 0, 0) * 2 + home()).to_string()")
+            .unwrap();
         assert_eq!(s, "pose(2, 4, 6, 0, 0, 0)");
-        let l: f64 = e.eval("home().lerp(pose(0, 0, 10, 0, 0, 0), 0.25).z").unwrap();
+        let l: f64 = e
+            .eval("home().lerp(pose(0, 0, 10, 0, 0, 0), 0.25).z")
+            .unwrap();
         assert!((l - 2.5).abs() < 1e-12);
-        let c: f64 = e.eval("pose(0, 0, 0, 0, 0, 90).compose(pose(10, 0, 0, 0, 0, 0)).y").unwrap();
+        let c: f64 = e
+            .eval("pose(0, 0, 0, 0, 0, 90).compose(pose(10, 0, 0, 0, 0, 0)).y")
+            .unwrap();
         assert!((c - 10.0).abs() < 1e-9);
-        let bad = e.eval::<ScriptPose>("pose(#{ zz: 1 })").unwrap_err().to_string();
-        assert!(bad.contains("unknown parameter `zz`: did you mean `z`?"), "{bad}");
-        let bad = e.eval::<ScriptPose>(r#"pose(0, 0, "a", 0, 0, 0)"#).unwrap_err().to_string();
-        assert!(bad.contains("pose: z must be a number, not string"), "{bad}");
+        let bad = e
+            .eval::<ScriptPose>("pose(#{ zz: 1 })")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            bad.contains("unknown parameter `zz`: did you mean `z`?"),
+            "{bad}"
+        );
+        let bad = e
+            .eval::<ScriptPose>(r#"pose(0, 0, "a", 0, 0, 0)"#)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            bad.contains("pose: z must be a number, not string"),
+            "{bad}"
+        );
     }
 }

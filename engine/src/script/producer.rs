@@ -149,7 +149,10 @@ impl NameTable {
     }
     /// The name of an id ("" for 0 or an unknown id).
     pub fn name(&self, id: u32) -> &str {
-        self.names.get(id as usize).map(String::as_str).unwrap_or("")
+        self.names
+            .get(id as usize)
+            .map(String::as_str)
+            .unwrap_or("")
     }
     /// Every name, by id (index 0 is "").
     pub fn names(&self) -> &[String] {
@@ -292,4 +295,45 @@ impl Producer {
         self.k += 1;
         Ok(())
     }
+}
+
+/// The first place where a setpoint stream is not continuous in position or
+/// velocity (outside samples flagged `SP_STEP`): each step must agree with
+/// the trapezoid of the reported derivatives within `tol_pos` (m or rad) and
+/// `tol_vel` (m/s or rad/s). Returns the index and a description.
+pub fn discontinuity(
+    sps: &[Setpoint],
+    dt: f64,
+    tol_pos: f64,
+    tol_vel: f64,
+) -> Option<(usize, String)> {
+    for i in 1..sps.len() {
+        let (a, b) = (&sps[i - 1], &sps[i]);
+        if b.flags & SP_STEP != 0 {
+            continue;
+        }
+        for j in 0..6 {
+            let dp = b.pose[j] - a.pose[j] - 0.5 * (a.vel[j] + b.vel[j]) * dt;
+            let dv = b.vel[j] - a.vel[j] - 0.5 * (a.acc[j] + b.acc[j]) * dt;
+            if dp.abs() > tol_pos || dv.abs() > tol_vel {
+                return Some((
+                    i,
+                    format!(
+                        "axis {j} at t = {:.3} s: position off by {dp:.3e}, velocity off by {dv:.3e}",
+                        b.t
+                    ),
+                ));
+            }
+        }
+    }
+    None
+}
+
+/// A ring sink and the consumer of its ring (for tests).
+#[cfg(test)]
+pub(crate) fn pose_stream_sink_for_tests(
+    depth: usize,
+) -> (RingSink, crate::stream::SetpointConsumer) {
+    let (p, c) = crate::stream::pose_stream(depth);
+    (RingSink::new(p, Arc::new(AtomicBool::new(false))), c)
 }

@@ -38,7 +38,13 @@ impl Program {
     /// Read and compile a script file; imports are searched in its folder,
     /// `stdlib/` and `MPSCRIPT_PATH`.
     pub fn from_file(path: &Path) -> Result<Program, ScriptError> {
-        let dir = path.parent().map(|p| if p.as_os_str().is_empty() { Path::new(".") } else { p });
+        let dir = path.parent().map(|p| {
+            if p.as_os_str().is_empty() {
+                Path::new(".")
+            } else {
+                p
+            }
+        });
         let cfg = ScriptConfig::for_script_dir(dir.map(Path::to_path_buf));
         Self::from_file_with(path, cfg)
     }
@@ -46,8 +52,9 @@ impl Program {
     /// Read and compile a script file with a given configuration.
     pub fn from_file_with(path: &Path, cfg: ScriptConfig) -> Result<Program, ScriptError> {
         let name = path.display().to_string();
-        let src = std::fs::read_to_string(path)
-            .map_err(|e| ScriptError::new(ErrorKind::Io, &name, format!("cannot read {name}: {e}")))?;
+        let src = std::fs::read_to_string(path).map_err(|e| {
+            ScriptError::new(ErrorKind::Io, &name, format!("cannot read {name}: {e}"))
+        })?;
         Self::compile(&name, &src, cfg)
     }
 
@@ -126,7 +133,13 @@ impl Program {
 
     fn error(&self, e: &EvalAltResult, ast: Option<&AST>) -> ScriptError {
         let names = || self.known_names(ast);
-        from_eval(e, &self.file, &self.session.sources, &names, &self.session.config.figures())
+        from_eval(
+            e,
+            &self.file,
+            &self.session.sources,
+            &names,
+            &self.session.config.figures(),
+        )
     }
 
     /// Attach a sink for [`Program::eval_line`] (replacing any).
@@ -158,14 +171,19 @@ impl Program {
 
     /// Run the program's top level into `sink`; the sink comes back with
     /// the result. Ends with one `SP_END` setpoint on success.
-    pub fn run<S: SetpointSink + 'static>(&mut self, sink: S) -> (S, Result<RunSummary, ScriptError>) {
+    pub fn run<S: SetpointSink + 'static>(
+        &mut self,
+        sink: S,
+    ) -> (S, Result<RunSummary, ScriptError>) {
         self.attach(sink);
         if let Ok(mut a) = self.session.ast.lock() {
             *a = Some(Arc::new(self.ast.clone()));
         }
         self.session.guard.renew();
         let ast = self.ast.clone();
-        let r = self.engine.eval_ast_with_scope::<Dynamic>(&mut self.scope, &ast);
+        let r = self
+            .engine
+            .eval_ast_with_scope::<Dynamic>(&mut self.scope, &ast);
         let result = match r {
             Ok(_) => {
                 let mut g = self.session.producer.lock().ok();
@@ -175,9 +193,17 @@ impl Program {
                             setpoints: p.count(),
                             duration: p.time() - 1.0 / self.session.config.producer.rate_hz,
                         }),
-                        Err(s) => Err(ScriptError::new(ErrorKind::Stopped, &self.file, s.to_string())),
+                        Err(s) => Err(ScriptError::new(
+                            ErrorKind::Stopped,
+                            &self.file,
+                            s.to_string(),
+                        )),
                     },
-                    None => Err(ScriptError::new(ErrorKind::Runtime, &self.file, "the sampler went away")),
+                    None => Err(ScriptError::new(
+                        ErrorKind::Runtime,
+                        &self.file,
+                        "the sampler went away",
+                    )),
                 }
             }
             Err(e) => Err(self.error(&e, Some(&ast))),
@@ -210,7 +236,9 @@ impl Program {
             *a = Some(Arc::new(merged.clone_functions_only()));
         }
         self.session.guard.renew();
-        let r = self.engine.eval_ast_with_scope::<Dynamic>(&mut self.scope, &merged);
+        let r = self
+            .engine
+            .eval_ast_with_scope::<Dynamic>(&mut self.scope, &merged);
         self.lib = merged.clone_functions_only();
         r.map_err(|e| {
             let mut se = self.error(&e, Some(&merged));

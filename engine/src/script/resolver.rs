@@ -11,6 +11,8 @@ use std::sync::{Arc, Mutex};
 /// An import that was refused or not found (carried in a runtime error).
 #[derive(Clone, Debug, PartialEq)]
 pub struct ImportError {
+    /// The module name as written.
+    pub name: String,
     /// What was wrong.
     pub message: String,
     /// What to do.
@@ -56,11 +58,10 @@ impl SandboxResolver {
         let bad = name.is_empty()
             || name.contains('\\')
             || rel.is_absolute()
-            || rel
-                .components()
-                .any(|c| !matches!(c, Component::Normal(_)));
+            || rel.components().any(|c| !matches!(c, Component::Normal(_)));
         if bad {
             return Err(ImportError {
+                name: name.to_string(),
                 message: format!("import \"{name}\" refused: it leaves the module search path"),
                 hint: format!(
                     "import a module by name, e.g. import \"paper\" as p; the search path is: {}",
@@ -81,6 +82,7 @@ impl SandboxResolver {
                 };
                 if !canon.starts_with(&root_c) {
                     return Err(ImportError {
+                        name: name.to_string(),
                         message: format!(
                             "import \"{name}\" refused: {} resolves outside the module search path",
                             cand.display()
@@ -92,6 +94,7 @@ impl SandboxResolver {
             }
         }
         Err(ImportError {
+            name: name.to_string(),
             message: format!("module \"{name}\" not found"),
             hint: format!(
                 "searched: {}; put {} in one of them or add its folder to MPSCRIPT_PATH",
@@ -121,6 +124,7 @@ impl ModuleResolver for SandboxResolver {
         let text = std::fs::read_to_string(&file).map_err(|e| {
             import_error(
                 ImportError {
+                    name: path.to_string(),
                     message: format!("cannot read module {display}: {e}"),
                     hint: "check the file's permissions".into(),
                 },
@@ -130,7 +134,8 @@ impl ModuleResolver for SandboxResolver {
         if let Ok(mut s) = self.sources.lock() {
             s.insert(display.clone(), text.clone());
         }
-        let wrap = |e: Box<EvalAltResult>| Box::new(EvalAltResult::ErrorInModule(display.clone(), e, pos));
+        let wrap =
+            |e: Box<EvalAltResult>| Box::new(EvalAltResult::ErrorInModule(display.clone(), e, pos));
         let mut ast = engine
             .compile(&text)
             .map_err(|e| wrap(Box::new(EvalAltResult::ErrorParsing(*e.0, e.1))))?;

@@ -137,7 +137,10 @@ pub fn pose_of(d: &Dynamic, what: &str) -> HostResult<ScriptPose> {
         return Ok(*p);
     }
     if d.is_array() {
-        let a = d.read_lock::<rhai::Array>().map(|a| a.clone()).unwrap_or_default();
+        let a = d
+            .read_lock::<rhai::Array>()
+            .map(|a| a.clone())
+            .unwrap_or_default();
         if a.len() != 6 {
             return err(format!(
                 "{what}: an array pose needs 6 numbers [x, y, z, roll, pitch, yaw] (mm, deg), not {}",
@@ -204,8 +207,18 @@ pub fn opt_str(m: &Map, key: &str, what: &str) -> HostResult<Option<String>> {
     match m.get(key) {
         None => Ok(None),
         Some(v) if v.is_string() => Ok(Some(v.to_string())),
-        Some(v) if v.is_bool() => Ok(Some(if v.as_bool().unwrap_or(false) { "cw" } else { "off" }.into())),
-        Some(v) => err(format!("{what}: {key} must be a string, not {}", type_name(v))),
+        Some(v) if v.is_bool() => Ok(Some(
+            if v.as_bool().unwrap_or(false) {
+                "cw"
+            } else {
+                "off"
+            }
+            .into(),
+        )),
+        Some(v) => err(format!(
+            "{what}: {key} must be a string, not {}",
+            type_name(v)
+        )),
     }
 }
 
@@ -215,7 +228,10 @@ pub fn point_of(d: &Dynamic, what: &str) -> HostResult<[f64; 3]> {
         return Ok([p.0[0], p.0[1], p.0[2]]);
     }
     if d.is_array() {
-        let a = d.read_lock::<rhai::Array>().map(|a| a.clone()).unwrap_or_default();
+        let a = d
+            .read_lock::<rhai::Array>()
+            .map(|a| a.clone())
+            .unwrap_or_default();
         if a.len() == 3 {
             let mut c = [0.0; 3];
             for (i, v) in a.iter().enumerate() {
@@ -224,7 +240,10 @@ pub fn point_of(d: &Dynamic, what: &str) -> HostResult<[f64; 3]> {
             return Ok(c);
         }
     }
-    err(format!("{what} must be a point [x, y, z] in mm, not {}", type_name(d)))
+    err(format!(
+        "{what} must be a point [x, y, z] in mm, not {}",
+        type_name(d)
+    ))
 }
 
 /// Levenshtein distance.
@@ -247,6 +266,7 @@ pub fn closest<'a>(word: &str, candidates: impl Iterator<Item = &'a str>) -> Opt
     let limit = (word.chars().count() / 3).clamp(1, 3);
     candidates
         .filter(|c| *c != word)
+        .filter(|c| edit_distance(word, c) < word.chars().count().max(c.chars().count()))
         .map(|c| (edit_distance(word, c), c))
         .filter(|(d, _)| *d <= limit)
         .min_by_key(|(d, c)| (*d, c.len()))
@@ -260,7 +280,10 @@ mod tests {
     #[test]
     fn suggestions() {
         assert_eq!(edit_distance("sinee", "sine"), 1);
-        assert_eq!(closest("amplitud", ["axis", "amplitude", "freq"].into_iter()), Some("amplitude"));
+        assert_eq!(
+            closest("amplitud", ["axis", "amplitude", "freq"].into_iter()),
+            Some("amplitude")
+        );
         assert_eq!(closest("zzzzzz", ["axis", "freq"].into_iter()), None);
         assert_eq!(short(20.0), "20");
         assert_eq!(short(-0.0), "0");
