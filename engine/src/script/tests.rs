@@ -154,7 +154,7 @@ fn deep_recursion_is_refused() {
 
 #[test]
 fn huge_array_is_refused() {
-    let e = run_err("let a = [];\nfor i in 0..200000 { a.push(i); }");
+    let e = run_err("let a = [1, 2, 3];\na.pad(200000, 0);");
     assert_eq!(
         e.headline(),
         "limit reached: an array grew beyond the limit of 100000 elements"
