@@ -337,3 +337,10 @@ pub(crate) fn pose_stream_sink_for_tests(
     let (p, c) = crate::stream::pose_stream(depth);
     (RingSink::new(p, Arc::new(AtomicBool::new(false))), c)
 }
+
+/// The run's ring sink (with its stop signals) takes setpoints from programs.
+impl SetpointSink for crate::runner::RingSink {
+    fn push(&mut self, sp: Setpoint) -> Result<(), Stop> {
+        crate::runner::RingSink::push(self, sp).map_err(|_| Stop::Requested)
+    }
+}
