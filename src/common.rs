@@ -30,6 +30,8 @@ pub enum Failure {
     Violation(String),
     /// Usage or setup error (exit 2).
     Setup(String),
+    /// Stopped by Ctrl-C (exit 130, as a shell reports SIGINT).
+    Interrupted,
 }
 
 impl From<anyhow::Error> for Failure {
@@ -52,5 +54,6 @@ pub fn exit(result: Result<(), Failure>) -> ExitCode {
             eprintln!("error: {m}");
             ExitCode::from(2)
         }
+        Err(Failure::Interrupted) => ExitCode::from(130),
     }
 }

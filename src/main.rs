@@ -9,9 +9,11 @@
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
+mod backends;
 mod common;
 mod fk;
 mod ik;
+mod run;
 
 /// Real-time motion engine for the upside-down Solo-12 6-DoF motion platform.
 #[derive(Parser)]
@@ -27,6 +29,8 @@ enum Command {
     Ik(ik::IkArgs),
     /// Forward kinematics: joint angles (CSV on stdin) → poses (CSV on stdout).
     Fk(fk::FkArgs),
+    /// Run a motion script on the platform (simulator by default).
+    Run(run::RunArgs),
 }
 
 fn main() -> ExitCode {
@@ -34,6 +38,7 @@ fn main() -> ExitCode {
     let result: Result<(), common::Failure> = match &cli.command {
         Command::Ik(a) => ik::run(a),
         Command::Fk(a) => fk::run(a),
+        Command::Run(a) => run::run(a),
     };
     common::exit(result)
 }

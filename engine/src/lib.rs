@@ -25,6 +25,7 @@ pub mod control;
 pub mod filter;
 pub mod kinematics;
 pub mod log;
+pub mod names;
 pub mod motion;
 pub mod pose;
 pub mod robot;

@@ -16,6 +16,7 @@ use crate::clock::{realtime_setup, Clock, RealtimeGrant, VirtualClock, WallClock
 use crate::control::{
     ControlConfig, Controller, Counters, Signals, StageTimes, StopReason, STAGES,
 };
+use crate::names::SharedTable;
 use crate::log::{header, TickRecord, F_APPROACH, F_HOLD, F_PARK, F_SAFE, F_STOPPING};
 use crate::robot::{RobotModel, NJ};
 use crate::status::StatusCell;
@@ -29,25 +30,16 @@ use std::fmt;
 use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::sync::atomic::Ordering;
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// Label names by id (id 0 = no label). Appended by the script thread, read by the logger.
-pub type Labels = Arc<Mutex<Vec<String>>>;
-
-/// A new label table holding only "no label".
-pub fn new_labels() -> Labels {
-    Arc::new(Mutex::new(vec![String::new()]))
-}
+pub type Labels = SharedTable;
 
 /// Intern `name` in `labels`, returning its id.
 pub fn intern_label(labels: &Labels, name: &str) -> u16 {
-    let mut l = labels.lock().expect("label table");
-    if let Some(i) = l.iter().position(|n| n == name) {
-        return i as u16;
-    }
-    l.push(name.to_string());
-    (l.len() - 1).min(u16::MAX as usize) as u16
+    let id = labels.lock().expect("label table").intern(name);
+    id.min(u16::MAX as u32) as u16
 }
 
 /// Messages to the script thread (from the CLI or the REPL).
@@ -155,6 +147,10 @@ pub struct RunOptions {
     pub log_path: Option<PathBuf>,
     /// Record ring depth (ticks buffered for the logger).
     pub record_depth: usize,
+    /// Label table of the producer (a script's own), else a new one.
+    pub labels: Option<Labels>,
+    /// Script-location table of the producer, for error messages.
+    pub origins: Option<SharedTable>,
 }
 
 impl RunOptions {
@@ -166,6 +162,8 @@ impl RunOptions {
             realtime: true,
             log_path: None,
             record_depth: 8192,
+            labels: None,
+            origins: None,
         }
     }
 }
@@ -298,6 +296,7 @@ pub struct RunHandle {
     backend_name: &'static str,
     wall: bool,
     log_path: Option<PathBuf>,
+    origins: Option<SharedTable>,
     control_thread: std::thread::JoinHandle<ControlOutcome>,
     script_thread: std::thread::JoinHandle<Result<(), String>>,
     logger_thread: std::thread::JoinHandle<LogOutcome>,
@@ -324,7 +323,7 @@ pub fn start(
     let backend_name = backend.name();
     let signals = Arc::new(Signals::default());
     let status = Arc::new(StatusCell::default());
-    let labels = new_labels();
+    let labels = opts.labels.clone().unwrap_or_default();
     let (control_tx, control_rx) = unbounded();
     let (sp_prod, mut sp_cons) = pose_stream(opts.ring_depth);
     let (mut rec_prod, rec_cons) = HeapRb::<TickRecord>::new(opts.record_depth.max(16)).split();
@@ -433,6 +432,7 @@ pub fn start(
         backend_name,
         wall: !opts.fast,
         log_path: opts.log_path,
+        origins: opts.origins,
         control_thread,
         script_thread,
         logger_thread,
@@ -440,6 +440,11 @@ pub fn start(
 }
 
 impl RunHandle {
+    /// The script-location table of the run, if the producer gave one.
+    pub fn origins(&self) -> Option<SharedTable> {
+        self.origins.clone()
+    }
+
     /// Whether the control loop has finished.
     pub fn finished(&self) -> bool {
         self.signals.control_done.load(Ordering::Relaxed)
@@ -604,7 +609,7 @@ fn logger(
             }
             let label_id = r.label as usize;
             if label_id >= names.len() {
-                names = labels.lock().expect("label table").clone();
+                names = labels.lock().expect("label table").names().to_vec();
             }
             if let Some(c) = csv.as_mut() {
                 let label = names.get(label_id).map(String::as_str).unwrap_or("");

@@ -1,0 +1,235 @@
+//! `mpscript run SCRIPT`: preflight, arm, run with a progress bar, stop
+//! cleanly and print the summary.
+
+use crate::backends::{self, BackendArgs};
+use crate::common::{Failure, RobotArgs};
+use clap::Args;
+use engine::control::StopReason;
+use engine::runner::{self, Producer, ProducerContext, RunOptions, RunSummary};
+use engine::script::check::check_program;
+use engine::script::Program;
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::Ordering;
+use std::time::Duration;
+
+/// Run a motion script on the platform.
+#[derive(Args, Debug)]
+pub struct RunArgs {
+    /// The script (`.rhai`).
+    pub script: PathBuf,
+    #[command(flatten)]
+    pub backend: BackendArgs,
+    /// Virtual clock: run as fast as the backend allows.
+    #[arg(long)]
+    pub fast: bool,
+    /// Log file (CSV); default `logs/<script>-<unix time>.csv`.
+    #[arg(long, value_name = "FILE")]
+    pub log: Option<PathBuf>,
+    /// Payload mass on the platform (kg).
+    #[arg(long, value_name = "KG")]
+    pub payload: Option<f64>,
+    /// Skip the dry run (for open-ended scripts); limits still apply live.
+    #[arg(long)]
+    pub no_preflight: bool,
+    /// Return home at a safe speed after stopping.
+    #[arg(long)]
+    pub park: bool,
+    /// Write the report of the run next to the log.
+    #[arg(long)]
+    pub report: bool,
+    /// Gain set of the robot description (`[gains.NAME]`).
+    #[arg(long, value_name = "NAME")]
+    pub gains: Option<String>,
+    /// Pose stream depth in setpoints (≈ ms of script-to-motion latency).
+    #[arg(long, default_value_t = 20, value_name = "N")]
+    pub ring: usize,
+    #[command(flatten)]
+    pub robot: RobotArgs,
+}
+
+fn default_log(script: &Path) -> PathBuf {
+    let stem = script
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "run".into());
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    PathBuf::from("logs").join(format!("{stem}-{secs}.csv"))
+}
+
+pub fn run(args: &RunArgs) -> Result<(), Failure> {
+    let mut model = args.robot.load()?;
+    if let Some(kg) = args.payload {
+        if !(kg.is_finite() && kg >= 0.0) {
+            return Err(Failure::Setup(format!("--payload {kg}: give a mass in kg, ≥ 0")));
+        }
+        model = model.with_payload(kg);
+    }
+    let mut opts = RunOptions::new(&model);
+    if let Some(name) = &args.gains {
+        let g = model.gain_sets.get(name).ok_or_else(|| {
+            Failure::Setup(format!(
+                "--gains {name}: no such gain set (have: {})",
+                model.gain_sets.keys().cloned().collect::<Vec<_>>().join(", ")
+            ))
+        })?;
+        opts.control.kp = g.kp;
+        opts.control.kd = g.kd;
+        if let Some(t) = g.torque_limit {
+            opts.control.i_max = t / model.actuator.torque_per_amp();
+        }
+    }
+    let script_err = |e: engine::script::ScriptError| Failure::Violation(e.to_string());
+
+    // 1. Preflight: the whole script through IK and every limit.
+    let mut expected = None;
+    if !args.no_preflight {
+        let mut dry = Program::from_file(&args.script).map_err(script_err)?;
+        let report = check_program(&mut dry, &model, false).map_err(script_err)?;
+        if let Some(v) = &report.violation {
+            return Err(Failure::Violation(format!(
+                "preflight refused to arm: {}\n(the platform did not move; `mpscript check {}` shows the details)",
+                v.message,
+                args.script.display()
+            )));
+        }
+        eprintln!(
+            "preflight: {:.3} s of motion within every limit",
+            report.duration
+        );
+        expected = Some(report.duration);
+    }
+
+    // 2. The program for the real run, and its tables for the log.
+    let mut program = Program::from_file(&args.script).map_err(script_err)?;
+    let stop_flag = program.stop_flag();
+    opts.labels = Some(program.labels());
+    opts.origins = Some(program.origins());
+    opts.fast = args.fast;
+    opts.ring_depth = args.ring.max(1);
+    opts.control.park = args.park;
+    let log = args.log.clone().unwrap_or_else(|| default_log(&args.script));
+    if let Some(dir) = log.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| Failure::Setup(format!("cannot create {}: {e}", dir.display())))?;
+    }
+    opts.log_path = Some(log.clone());
+    let producer: Producer = Box::new(move |ctx: ProducerContext| {
+        let (_, result) = program.run(ctx.sink);
+        result.map(|_| ()).map_err(|e| e.to_string())
+    });
+
+    let backend = backends::make(&args.backend, &model)?;
+    let handle = runner::start(&model, backend, opts, producer)
+        .map_err(|e| Failure::Setup(format!("cannot arm the backend: {e}")))?;
+
+    // Ctrl-C: first a smooth stop, then an immediate safe stop.
+    let signals = handle.signals.clone();
+    let mut sigint = signal_hook::iterator::Signals::new([signal_hook::consts::SIGINT])
+        .map_err(|e| Failure::Setup(format!("cannot install the Ctrl-C handler: {e}")))?;
+    let sig_handle = sigint.handle();
+    {
+        let signals = signals.clone();
+        let stop_flag = stop_flag.clone();
+        std::thread::spawn(move || {
+            for _ in sigint.forever() {
+                let n = signals.interrupts.fetch_add(1, Ordering::SeqCst) + 1;
+                stop_flag.store(true, Ordering::SeqCst);
+                if n == 1 {
+                    eprintln!("\ninterrupted: stopping smoothly (Ctrl-C again for an immediate safe stop)");
+                } else {
+                    eprintln!("\nsecond interrupt: immediate safe stop (damping)");
+                }
+            }
+        });
+    }
+
+    // 3. Progress while it runs.
+    let bar = match expected {
+        Some(total) => ProgressBar::new((total * 1000.0) as u64),
+        None => ProgressBar::new_spinner(),
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{bar:30} {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    while !handle.finished() {
+        let s = handle.status.read();
+        let c = engine::units::coords_from_si(s.setpoint);
+        let imax = s.current.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        bar.set_position((s.t * 1000.0) as u64);
+        bar.set_message(format!(
+            "t {:7.3} s  {}  x {:6.1} y {:6.1} z {:6.1} mm  r {:5.1} p {:5.1} y {:5.1}°  |I|max {:4.1} A  underruns {}",
+            s.t,
+            s.phase.name(),
+            c[0],
+            c[1],
+            c[2],
+            c[3],
+            c[4],
+            c[5],
+            imax,
+            s.underruns
+        ));
+        // A stopping run must not leave the script busy in a long computation.
+        if signals.stop.load(Ordering::Relaxed) || s.phase as u8 >= engine::status::Phase::Stopping as u8 {
+            stop_flag.store(true, Ordering::SeqCst);
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    stop_flag.store(true, Ordering::SeqCst);
+    bar.finish_and_clear();
+    let origins = handle.origins();
+    let summary = handle.join();
+    sig_handle.close();
+
+    // 4. Summary.
+    println!("{summary}");
+    if let Some(name) = origin_of(&summary, &origins) {
+        println!("  where:      {name}");
+    }
+    if args.report {
+        report(&summary, &model, &args.backend)?;
+    }
+    outcome(&summary)
+}
+
+fn origin_of(s: &RunSummary, origins: &Option<engine::names::SharedTable>) -> Option<String> {
+    let id = match s.reason {
+        StopReason::Unreachable { origin, .. } | StopReason::NonFinite { origin, .. } => origin,
+        _ => return None,
+    };
+    let table = origins.as_ref()?.lock().ok()?;
+    let name = table.name(id);
+    (!name.is_empty()).then(|| name.to_string())
+}
+
+fn report(s: &RunSummary, model: &engine::robot::RobotModel, _b: &BackendArgs) -> Result<(), Failure> {
+    let Some(log) = &s.log_path else {
+        return Ok(());
+    };
+    let opts = engine::report::ReportOptions::default();
+    match engine::report::generate(log, &opts, model) {
+        Ok(r) => {
+            println!("report: {}", r.markdown.display());
+            Ok(())
+        }
+        Err(e) => Err(Failure::Setup(format!("report: {e}"))),
+    }
+}
+
+fn outcome(s: &RunSummary) -> Result<(), Failure> {
+    if let Some(e) = &s.log_error {
+        return Err(Failure::Setup(format!("the log is incomplete: {e}")));
+    }
+    match s.reason {
+        _ if s.ok() => Ok(()),
+        StopReason::Interrupted | StopReason::EmergencyStop => Err(Failure::Interrupted),
+        StopReason::Fault(_) => Err(Failure::Setup(s.reason.to_string())),
+        _ => Err(Failure::Violation(
+            s.script_error.clone().unwrap_or_else(|| s.reason.to_string()),
+        )),
+    }
+}
