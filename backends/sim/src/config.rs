@@ -1,0 +1,68 @@
+//! Simulator-only parameters: what the robot description does not say
+//! because it is a property of the model of the machine, not of the machine
+//! (solver settings), or is not published (rotor inertia, joint friction).
+//!
+//! Every default is documented on its field; [`SimConfig::default`] is the
+//! ideal, frictionless model the paper's own simulator used, with the
+//! drivers' 10 kHz PD+ rate.
+
+/// How the drivers' PD+ law is integrated.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MotorMode {
+    /// The law as an implicit (backward-Euler) joint motor of the solver,
+    /// re-evaluated at every substep: one physics step per control period,
+    /// split into `substeps` solver substeps. Fast; the default.
+    Implicit,
+    /// The law evaluated explicitly at every substep from the measured state
+    /// and applied as a joint torque held over the substep, as the drivers do:
+    /// `substeps` full physics steps per control period. Slower; the
+    /// reference the implicit mode is checked against.
+    Explicit,
+}
+
+/// Parameters of the simulation that are not figures of the robot.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SimConfig {
+    /// Substeps per control period. `None` (default): the drivers' own rate,
+    /// `actuator.driver_rate_hz × period` (10 at 1 kHz control).
+    pub substeps: Option<usize>,
+    /// Solver (PGS) iterations per substep. Default 1 (with 10 substeps the
+    /// worst ball-joint gap stays in the micrometres, see `docs/simulator.md`).
+    pub iterations: usize,
+    /// Warm-start the joint constraints from the previous substep. Default true.
+    pub warmstart_joints: bool,
+    /// Motor integration scheme. Default [`MotorMode::Implicit`].
+    pub motor_mode: MotorMode,
+    /// Reflected rotor inertia per joint kind `[HAA, HFE, KFE]` (kg·m², joint
+    /// side). Not published for the Solo-12: default 0.
+    pub armature: [f64; 3],
+    /// Viscous joint friction per joint kind (N·m·s/rad). Default 0.
+    pub viscous: [f64; 3],
+    /// Coulomb (dry) joint friction per joint kind (N·m). Default 0.
+    pub coulomb: [f64; 3],
+    /// Quantise measured joint positions to the encoder resolution
+    /// (`2π / (encoder_counts_per_turn · gear)` at the joint). Default true.
+    pub quantize_encoders: bool,
+    /// Gravity (m/s², along −z of W). Default 9.81.
+    pub gravity: f64,
+    /// Latch a [`engine::backend::Fault::JointLimit`] / `Overspeed` when a joint
+    /// leaves its limits. Default true.
+    pub joint_faults: bool,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        SimConfig {
+            substeps: None,
+            iterations: 1,
+            warmstart_joints: true,
+            motor_mode: MotorMode::Implicit,
+            armature: [0.0; 3],
+            viscous: [0.0; 3],
+            coulomb: [0.0; 3],
+            quantize_encoders: true,
+            gravity: 9.81,
+            joint_faults: true,
+        }
+    }
+}
