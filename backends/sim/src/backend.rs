@@ -19,6 +19,7 @@ use crate::config::{MotorMode, SimConfig};
 use crate::legs;
 use crate::world::{World, WorldError};
 use engine::backend::{Backend, BackendError, BackendState, Fault, Imu, JointCommand};
+use engine::kinematics;
 use engine::robot::{Joints, RobotModel, NJ};
 use nalgebra::Vector3;
 
@@ -63,11 +64,15 @@ pub struct SimBackend {
 
 impl SimBackend {
     /// A simulator of `model` (take `model.with_payload(kg)` for a payload).
-    /// Every run starts at rest in the home configuration, solved exactly
-    /// from the description's reference solution.
+    /// Every run starts at rest in the home configuration, solved exactly by
+    /// the engine's inverse kinematics (or, should it refuse the home pose,
+    /// by a Newton solve of each leg from the description's reference
+    /// solution; `connect` then checks the loops close).
     pub fn new(model: &RobotModel, config: SimConfig) -> SimBackend {
-        let reference = model.reference_home();
-        let start = legs::solve_pose(model, &model.home, &reference).unwrap_or(reference);
+        let start = kinematics::inverse(model, &model.home).unwrap_or_else(|_| {
+            let reference = model.reference_home();
+            legs::solve_pose(model, &model.home, &reference).unwrap_or(reference)
+        });
         Self::with_start(model, config, start)
     }
 

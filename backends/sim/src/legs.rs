@@ -113,8 +113,11 @@ mod tests {
             assert!((f - b).norm() < 2e-5, "{}: {:?} vs {:?}", l.name, f, b);
         }
         let exact = solve_pose(&m, &m.home, &q).unwrap();
+        // Two independent solutions: this Newton solve and the engine's closed form.
+        let engine = engine::kinematics::inverse(&m, &m.home).unwrap();
         for j in 0..NJ {
             assert!((exact[j] - q[j]).abs() < 1e-4, "joint {j}");
+            assert!((exact[j] - engine[j]).abs() < 1e-9, "joint {j}");
         }
     }
 
