@@ -49,8 +49,8 @@ fn steady_state_does_not_grow_and_read_never_allocates() {
     let tick = |sim: &mut SimBackend, cmd: &mut JointCommand, k: usize| {
         // Keep the joints moving: a small sine on every reference.
         let a = 0.02 * (k as f64 * 0.0126).sin();
-        for j in 0..NJ {
-            cmd.q[j] = q0[j] + a;
+        for (c, q) in cmd.q.iter_mut().zip(q0) {
+            *c = q + a;
         }
         sim.write(cmd).unwrap();
     };
