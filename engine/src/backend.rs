@@ -111,6 +111,11 @@ pub struct LinkStats {
     pub malformed: u64,
     /// Ticks the last sensor packet was late by, worst case.
     pub worst_gap_ticks: u32,
+    /// Commands sent since the one the other end last reported applied
+    /// (round-trip latency in ticks), latest.
+    pub latency_ticks: u32,
+    /// The same, worst case.
+    pub worst_latency_ticks: u32,
 }
 
 /// What a backend measures, read once per tick.

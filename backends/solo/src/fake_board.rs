@@ -5,7 +5,9 @@
 //!
 //! State machine, one tick per ms ([`FakeBoard::tick`]):
 //!
-//! 1. [`BoardState::Waiting`]: sends nothing; a valid Init → autodetect.
+//! 1. [`BoardState::Waiting`]: sends nothing; a valid Init → autodetect
+//!    (Inits repeated during autodetect, or for the session being acked,
+//!    are ignored; from any other state a valid Init restarts).
 //! 2. [`BoardState::Autodetect`] (≈ 50 ms): probes the drivers, sends sensor
 //!    packets with the *old* session id.
 //! 3. [`BoardState::SendingAck`]: the 5-byte ack every ms; the first Command
@@ -433,6 +435,12 @@ impl FakeBoard {
                     self.stats.ignored += 1;
                 } else if init.version != self.config.version {
                     self.mismatch_ack = Some(init);
+                } else if matches!(self.state, BoardState::Autodetect { .. })
+                    || (matches!(self.state, BoardState::SendingAck { .. })
+                        && init.session_id == self.session)
+                {
+                    // The PC repeats its Init every ms until the ack: busy
+                    // autodetecting, or already acking that session.
                 } else {
                     self.old_session = self.session;
                     self.session = init.session_id;

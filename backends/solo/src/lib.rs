@@ -1,14 +1,50 @@
 //! # Solo-12 backend
 //!
-//! Drives the real robot through its ODRI master board over raw Ethernet.
+//! Drives the real robot through its ODRI master board over raw Ethernet,
+//! speaking the master-board protocol (version 4), and contains a faithful
+//! fake master board so that the real code path can be tested without a
+//! robot.
 //!
-//! - [`protocol`]: the master-board wire protocol (version 4), pure codec.
+//! - [`protocol`]: the wire protocol as bytes — pure codec, no I/O;
+//! - [`mapping`]: robot joints ⇄ motors (wiring, polarity, gear, Kt), offsets;
+//! - [`transport`]: the [`transport::Transport`] and [`transport::Clock`]
+//!   traits, and the in-process [`transport::Lockstep`] link;
+//! - [`link`]: the `AF_PACKET` raw socket (the project's only `unsafe`);
+//! - [`client`]: the session and [`client::SoloBackend`], the engine's
+//!   `Backend` for the Solo-12;
+//! - [`fake_board`]: the fake master board, its drivers and motors;
+//! - [`calibrate`]: the index search and the offsets measurement.
+//!
+//! ```
+//! use engine::backend::{Backend, JointCommand, BackendState};
+//! use engine::robot::RobotModel;
+//! use solo::client::{SoloBackend, SoloOptions};
+//! use solo::fake_board::{BoardConfig, FakeBoard, JointModel};
+//!
+//! let model = RobotModel::default_model();
+//! let mut config = BoardConfig::solo12(&model);
+//! config.alignment_ms = 20;
+//! let board = FakeBoard::new(config, Box::new(JointModel::new(&model, [0.0; 12])));
+//! let options = SoloOptions { require_calibration: false, ..SoloOptions::default() };
+//! let (mut solo, link) = SoloBackend::in_process(&model, board, options);
+//! solo.connect(1e-3).unwrap();
+//! solo.arm().unwrap();
+//! let mut state = BackendState::default();
+//! for _ in 0..100 {
+//!     link.advance_us(1000);
+//!     solo.read(&mut state).unwrap();
+//!     solo.write(&JointCommand::track([0.1; 12], [0.0; 12], 7.0, 0.08, 12.0)).unwrap();
+//! }
+//! assert!(state.link.received > 90);
+//! ```
 
 #![deny(unsafe_code)]
 // Joint-indexed loops over parallel per-joint arrays read best as index loops.
 #![allow(clippy::needless_range_loop)]
 
+pub mod client;
 pub mod fake_board;
+pub mod link;
 pub mod mapping;
 pub mod protocol;
 pub mod transport;

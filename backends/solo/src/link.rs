@@ -1,0 +1,332 @@
+//! The raw Ethernet link: an `AF_PACKET`/`SOCK_RAW` socket bound to one
+//! interface and EtherType `0x88B5`, non-blocking, with socket priority 7
+//! when permitted. The only `unsafe` code of the project lives here; every
+//! block says why it is sound.
+//!
+//! Received frames that the host itself sent (`PACKET_OUTGOING`) are
+//! dropped; the client and the fake board filter the rest by payload length
+//! and session. Neither side filters on MAC: frames go to
+//! `ff:ff:ff:ff:ff:ff`, from the interface's own address.
+//!
+//! Needs CAP_NET_RAW (and CAP_NET_ADMIN for the priority), or root: without
+//! it, [`RawSocket::open`] says which capabilities to grant.
+//!
+//! # Real-time
+//! `send` and `recv` are single non-blocking system calls on pre-allocated
+//! buffers.
+
+#![allow(unsafe_code)]
+
+use crate::protocol::{ETHERTYPE, MAX_FRAME};
+use crate::transport::{LinkError, Transport};
+use std::ffi::CString;
+use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
+
+/// Why the link could not be opened (off the real-time path).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LinkOpenError {
+    #[error("no permission to open a raw socket on {iface}: grant the capabilities with `sudo setcap cap_net_raw,cap_net_admin,cap_sys_nice,cap_ipc_lock+ep $(which mpscript)`, or run as root")]
+    Permission { iface: String },
+    #[error("no network interface named {iface:?}{}: give the one cabled to the master board", if available.is_empty() { String::new() } else { format!(" (there are: {available})") })]
+    NoInterface { iface: String, available: String },
+    #[error("{what} on {iface}: {message}")]
+    Os {
+        iface: String,
+        what: &'static str,
+        message: String,
+    },
+    #[error("cannot enter network namespace {netns:?}: {message}")]
+    Netns { netns: String, message: String },
+}
+
+/// A raw socket bound to one interface.
+#[derive(Debug)]
+pub struct RawSocket {
+    fd: OwnedFd,
+    ifindex: i32,
+    mac: [u8; 6],
+    priority: bool,
+    iface: String,
+}
+
+fn errno() -> i32 {
+    std::io::Error::last_os_error().raw_os_error().unwrap_or(0)
+}
+
+fn os_err(iface: &str, what: &'static str, e: i32) -> LinkOpenError {
+    LinkOpenError::Os {
+        iface: iface.to_string(),
+        what,
+        message: std::io::Error::from_raw_os_error(e).to_string(),
+    }
+}
+
+/// The interface's MAC from sysfs; a locally administered fixed one when it
+/// cannot be read (another namespace's interface): nobody filters on MAC.
+fn read_mac(iface: &str) -> [u8; 6] {
+    let fallback = [0x02, 0x6d, 0x70, 0x73, 0x00, 0x01];
+    let Ok(s) = std::fs::read_to_string(format!("/sys/class/net/{iface}/address")) else {
+        return fallback;
+    };
+    let parts: Vec<u8> = s
+        .trim()
+        .split(':')
+        .filter_map(|h| u8::from_str_radix(h, 16).ok())
+        .collect();
+    if parts.len() == 6 && parts.iter().any(|&b| b != 0) {
+        let mut m = [0u8; 6];
+        m.copy_from_slice(&parts);
+        m
+    } else {
+        fallback
+    }
+}
+
+fn interfaces() -> String {
+    std::fs::read_dir("/sys/class/net")
+        .map(|d| {
+            let mut v: Vec<String> = d
+                .filter_map(|e| e.ok())
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .collect();
+            v.sort();
+            v.join(", ")
+        })
+        .unwrap_or_default()
+}
+
+impl RawSocket {
+    /// Open and bind a raw socket on interface `iface`.
+    pub fn open(iface: &str) -> Result<RawSocket, LinkOpenError> {
+        let protocol = ETHERTYPE.to_be() as libc::c_int;
+        // SAFETY: socket(2) takes plain integers and returns a new descriptor
+        // or −1; nothing is borrowed.
+        let fd = unsafe {
+            libc::socket(
+                libc::AF_PACKET,
+                libc::SOCK_RAW | libc::SOCK_NONBLOCK | libc::SOCK_CLOEXEC,
+                protocol,
+            )
+        };
+        if fd < 0 {
+            let e = errno();
+            return Err(if e == libc::EPERM || e == libc::EACCES {
+                LinkOpenError::Permission {
+                    iface: iface.to_string(),
+                }
+            } else {
+                os_err(iface, "cannot create a raw socket", e)
+            });
+        }
+        // SAFETY: `fd` was just returned by socket(2), is valid and owned by
+        // nobody else; OwnedFd closes it exactly once.
+        let fd = unsafe { OwnedFd::from_raw_fd(fd) };
+
+        let name = CString::new(iface).map_err(|_| LinkOpenError::NoInterface {
+            iface: iface.to_string(),
+            available: interfaces(),
+        })?;
+        // SAFETY: `name` is a valid NUL-terminated string that outlives the call.
+        let ifindex = unsafe { libc::if_nametoindex(name.as_ptr()) } as i32;
+        if ifindex == 0 {
+            return Err(LinkOpenError::NoInterface {
+                iface: iface.to_string(),
+                available: interfaces(),
+            });
+        }
+
+        let sll = libc::sockaddr_ll {
+            sll_family: libc::AF_PACKET as u16,
+            sll_protocol: ETHERTYPE.to_be(),
+            sll_ifindex: ifindex,
+            sll_hatype: 0,
+            sll_pkttype: 0,
+            sll_halen: 0,
+            sll_addr: [0; 8],
+        };
+        // SAFETY: `sll` is a properly initialised sockaddr_ll and the length
+        // passed is its size; bind(2) only reads it during the call.
+        let rc = unsafe {
+            libc::bind(
+                fd.as_raw_fd(),
+                &sll as *const libc::sockaddr_ll as *const libc::sockaddr,
+                std::mem::size_of::<libc::sockaddr_ll>() as libc::socklen_t,
+            )
+        };
+        if rc < 0 {
+            return Err(os_err(iface, "cannot bind the raw socket", errno()));
+        }
+
+        let prio: libc::c_int = 7;
+        // SAFETY: `prio` is a live c_int and the length given is its size;
+        // setsockopt(2) only reads it during the call.
+        let rc = unsafe {
+            libc::setsockopt(
+                fd.as_raw_fd(),
+                libc::SOL_SOCKET,
+                libc::SO_PRIORITY,
+                &prio as *const libc::c_int as *const libc::c_void,
+                std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+            )
+        };
+
+        let mut s = RawSocket {
+            fd,
+            ifindex,
+            mac: read_mac(iface),
+            priority: rc == 0,
+            iface: iface.to_string(),
+        };
+        // Frames of this EtherType from other interfaces may have queued
+        // between socket(2) and bind(2): drop them.
+        let mut buf = [0u8; MAX_FRAME];
+        while let Ok(Some(_)) = s.recv(&mut buf) {}
+        Ok(s)
+    }
+
+    /// Open the socket inside network namespace `netns` (a name under
+    /// `/var/run/netns`, as `ip netns add` makes): for tests and rehearsals
+    /// over veth pairs. The calling thread's namespace is left unchanged.
+    pub fn open_in_netns(iface: &str, netns: &str) -> Result<RawSocket, LinkOpenError> {
+        let path = format!("/var/run/netns/{netns}");
+        let ns = std::fs::File::open(&path).map_err(|e| LinkOpenError::Netns {
+            netns: netns.to_string(),
+            message: e.to_string(),
+        })?;
+        std::thread::scope(|scope| {
+            scope
+                .spawn(|| {
+                    // SAFETY: `ns` is an open namespace file; setns(2) switches
+                    // the network namespace of this short-lived thread only.
+                    let rc = unsafe { libc::setns(ns.as_raw_fd(), libc::CLONE_NEWNET) };
+                    if rc < 0 {
+                        return Err(LinkOpenError::Netns {
+                            netns: netns.to_string(),
+                            message: std::io::Error::from_raw_os_error(errno()).to_string(),
+                        });
+                    }
+                    RawSocket::open(iface)
+                })
+                .join()
+                .unwrap_or_else(|_| {
+                    Err(LinkOpenError::Netns {
+                        netns: netns.to_string(),
+                        message: "the opening thread panicked".into(),
+                    })
+                })
+        })
+    }
+
+    /// Socket priority 7 was granted.
+    pub fn has_priority(&self) -> bool {
+        self.priority
+    }
+
+    /// The interface name.
+    pub fn iface(&self) -> &str {
+        &self.iface
+    }
+
+    /// Use `mac` as the source address of sent frames.
+    pub fn set_mac(&mut self, mac: [u8; 6]) {
+        self.mac = mac;
+    }
+}
+
+impl Transport for RawSocket {
+    fn send(&mut self, frame: &[u8]) -> Result<(), LinkError> {
+        loop {
+            // SAFETY: the pointer and length describe the live `frame` slice,
+            // which send(2) only reads during the call.
+            let n = unsafe {
+                libc::send(
+                    self.fd.as_raw_fd(),
+                    frame.as_ptr() as *const libc::c_void,
+                    frame.len(),
+                    libc::MSG_DONTWAIT,
+                )
+            };
+            if n >= 0 {
+                return Ok(());
+            }
+            match errno() {
+                libc::EINTR => continue,
+                // A full queue drops the frame, as a busy wire would.
+                libc::EAGAIN | libc::ENOBUFS => return Ok(()),
+                e => return Err(LinkError::Os { errno: e }),
+            }
+        }
+    }
+
+    fn recv(&mut self, buf: &mut [u8; MAX_FRAME]) -> Result<Option<usize>, LinkError> {
+        loop {
+            let mut from = libc::sockaddr_ll {
+                sll_family: 0,
+                sll_protocol: 0,
+                sll_ifindex: 0,
+                sll_hatype: 0,
+                sll_pkttype: 0,
+                sll_halen: 0,
+                sll_addr: [0; 8],
+            };
+            let mut len = std::mem::size_of::<libc::sockaddr_ll>() as libc::socklen_t;
+            // SAFETY: `buf` is a live writable buffer of the length given;
+            // `from`/`len` are a live sockaddr_ll and its size, which
+            // recvfrom(2) fills in during the call.
+            let n = unsafe {
+                libc::recvfrom(
+                    self.fd.as_raw_fd(),
+                    buf.as_mut_ptr() as *mut libc::c_void,
+                    buf.len(),
+                    libc::MSG_DONTWAIT | libc::MSG_TRUNC,
+                    &mut from as *mut libc::sockaddr_ll as *mut libc::sockaddr,
+                    &mut len,
+                )
+            };
+            if n < 0 {
+                return match errno() {
+                    libc::EINTR => continue,
+                    libc::EAGAIN => Ok(None),
+                    e => Err(LinkError::Os { errno: e }),
+                };
+            }
+            if from.sll_pkttype == libc::PACKET_OUTGOING || from.sll_ifindex != self.ifindex {
+                continue; // our own frames, or another interface's
+            }
+            return Ok(Some((n as usize).min(buf.len())));
+        }
+    }
+
+    fn mac(&self) -> [u8; 6] {
+        self.mac
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unknown_interface_is_named() {
+        match RawSocket::open("mps-no-such-if0") {
+            Err(LinkOpenError::NoInterface { iface, .. }) => assert_eq!(iface, "mps-no-such-if0"),
+            Err(LinkOpenError::Permission { .. }) => {
+                eprintln!("skipped: no CAP_NET_RAW, the socket cannot even be created")
+            }
+            other => panic!("unexpected {other:?}"),
+        }
+    }
+
+    #[test]
+    fn permission_message_says_what_to_grant() {
+        let e = LinkOpenError::Permission {
+            iface: "eth1".into(),
+        };
+        let m = e.to_string();
+        assert!(
+            m.contains("setcap cap_net_raw,cap_net_admin,cap_sys_nice,cap_ipc_lock+ep"),
+            "{m}"
+        );
+        assert!(m.contains("root"));
+    }
+}

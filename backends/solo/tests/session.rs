@@ -1,0 +1,384 @@
+//! The client against the fake board through the in-process lockstep link:
+//! session set-up, commanding, packet loss, stalls, driver errors, old
+//! firmware and malformed frames.
+
+#![allow(clippy::needless_range_loop)]
+
+use engine::backend::{Backend, BackendState, Fault, JointCommand};
+use engine::robot::{Joints, RobotModel, NJ};
+use solo::client::{SoloBackend, SoloOptions};
+use solo::fake_board::{BoardConfig, BoardState, FakeBoard, JointModel};
+use solo::mapping::Offsets;
+use solo::protocol::{write_frame, MAX_FRAME};
+use solo::transport::Lockstep;
+
+fn model() -> RobotModel {
+    RobotModel::default_model()
+}
+
+fn board_with(q0: Joints, edit: impl FnOnce(&mut BoardConfig)) -> FakeBoard {
+    let m = model();
+    let mut c = BoardConfig::solo12(&m);
+    c.alignment_ms = 30;
+    c.indexes_known = true;
+    edit(&mut c);
+    FakeBoard::new(c, Box::new(JointModel::new(&m, q0)))
+}
+
+/// A calibrated robot at the reference home pose, connected and armed.
+fn armed(edit: impl FnOnce(&mut BoardConfig)) -> (SoloBackend<Lockstep, Lockstep>, Lockstep) {
+    let m = model();
+    let board = board_with(m.reference_home(), edit);
+    let offsets = board.true_index_offsets().expect("indexes known");
+    let options = SoloOptions {
+        offsets: Some(Offsets {
+            q_at_index: offsets,
+        }),
+        ..SoloOptions::default()
+    };
+    let (mut solo, link) = SoloBackend::in_process(&m, board, options);
+    solo.connect(1e-3).expect("connect");
+    solo.arm().expect("arm");
+    (solo, link)
+}
+
+/// `n` control ticks the way the engine runs them: read, write, one period.
+fn run(
+    solo: &mut SoloBackend<Lockstep, Lockstep>,
+    link: &Lockstep,
+    n: usize,
+    cmd: &JointCommand,
+) -> (BackendState, Option<(usize, Fault)>) {
+    let mut state = BackendState::default();
+    let mut first_fault = None;
+    for t in 0..n {
+        link.advance_us(1000);
+        let r = solo.read(&mut state);
+        let w = solo.write(cmd);
+        if let (None, Err(f)) = (first_fault, r.and(w)) {
+            first_fault = Some((t, f));
+        }
+    }
+    (state, first_fault)
+}
+
+fn hold(m: &RobotModel) -> JointCommand {
+    JointCommand::track(
+        m.reference_home(),
+        [0.0; NJ],
+        m.gains.kp,
+        m.gains.kd,
+        m.actuator.current_limit,
+    )
+}
+
+#[test]
+fn init_ack_ready_and_calibrated_positions() {
+    let m = model();
+    let (mut solo, link) = armed(|_| {});
+    assert_eq!(solo.drivers_answered(), 0x3f);
+    assert_eq!(link.with_board(|b| b.state()), BoardState::Active);
+    assert_eq!(solo.mode(), 0xFC05, "running mode with index compensation");
+    let (s, fault) = run(&mut solo, &link, 200, &hold(&m));
+    assert_eq!(fault, None);
+    let home = m.reference_home();
+    let (truth, _) = link.with_board(|b| b.joints());
+    for j in 0..NJ {
+        // Positions read through the offsets are the true joint angles.
+        assert!(
+            (s.q[j] - truth[j]).abs() < 1e-5,
+            "joint {j}: {} vs {}",
+            s.q[j],
+            truth[j]
+        );
+        assert!(
+            (s.q[j] - home[j]).abs() < 1e-5,
+            "joint {j} holds home: {} vs {}",
+            s.q[j],
+            home[j]
+        );
+    }
+    assert!(s.link.received >= 199, "{:?}", s.link);
+    assert_eq!(s.link.commands_lost, 0);
+    assert_eq!(s.link.sensors_lost, 0);
+    assert!(s.link.latency_ticks <= 2, "{:?}", s.link);
+}
+
+#[test]
+fn tracks_a_moving_reference_through_the_drivers_pd() {
+    let m = model();
+    let (mut solo, link) = armed(|_| {});
+    let home = m.reference_home();
+    let mut state = BackendState::default();
+    let mut worst: f64 = 0.0;
+    for t in 0..1500 {
+        link.advance_us(1000);
+        solo.read(&mut state).unwrap();
+        let phase = t as f64 * 1e-3 * 2.0 * std::f64::consts::PI;
+        let mut q = home;
+        let mut v = [0.0; NJ];
+        q[2] += 0.1 * phase.sin();
+        v[2] = 0.1 * 2.0 * std::f64::consts::PI * phase.cos();
+        let cmd = JointCommand::track(q, v, m.gains.kp, m.gains.kd, m.actuator.current_limit);
+        solo.write(&cmd).unwrap();
+        if t > 500 {
+            worst = worst.max((state.q[2] - q[2]).abs());
+        }
+    }
+    // A 1 Hz, 0.1 rad wave with the robot gains lags by only a little.
+    assert!(worst < 0.02, "tracking error {worst}");
+    assert!(
+        worst > 1e-5,
+        "the joint is a real plant, not a copy of the command"
+    );
+}
+
+#[test]
+fn uncalibrated_robot_is_refused() {
+    let m = model();
+    let board = board_with([0.0; NJ], |c| c.indexes_known = false);
+    let (mut solo, _link) = SoloBackend::in_process(&m, board, SoloOptions::default());
+    solo.connect(1e-3).unwrap();
+    let e = solo.arm().unwrap_err();
+    assert!(e.message.contains("not calibrated"), "{e}");
+    assert!(e.message.contains("mpscript calibrate"), "{e}");
+
+    let board = board_with([0.0; NJ], |_| {});
+    let (mut solo, _link) = SoloBackend::in_process(&m, board, SoloOptions::default());
+    solo.connect(1e-3).unwrap();
+    let e = solo.arm().unwrap_err();
+    assert!(e.message.contains("--measure"), "no offsets file: {e}");
+}
+
+fn loss_run(fraction: f64) {
+    let m = model();
+    let (mut solo, link) = armed(|c| c.seed = 42);
+    link.with_board(|b| b.faults().drop_fraction = fraction);
+    let (s, fault) = run(&mut solo, &link, 3000, &hold(&m));
+    assert_eq!(fault, None, "the run continues under {fraction} loss");
+    let sent = s.link.sent as f64;
+    let lost = s.link.commands_lost as f64 / sent;
+    let missed = s.link.sensors_lost as f64 / sent;
+    assert!(
+        (lost - fraction).abs() < fraction * 0.4 + 0.002,
+        "commands lost {lost}"
+    );
+    assert!(
+        (missed - fraction).abs() < fraction * 0.4 + 0.002,
+        "sensors lost {missed}"
+    );
+    assert_eq!(
+        s.link.commands_lost,
+        link.with_board(|b| b.packet_loss()) as u64,
+        "the board's count, reported"
+    );
+    assert!(s.link.worst_gap_ticks >= 2);
+}
+
+#[test]
+fn one_percent_packet_loss_continues_and_is_counted() {
+    loss_run(0.01);
+}
+
+#[test]
+fn ten_percent_packet_loss_continues_and_is_counted() {
+    loss_run(0.10);
+}
+
+#[test]
+fn a_25_ms_stall_errors_the_board_and_reports_link_loss() {
+    let m = model();
+    let (mut solo, link) = armed(|_| {});
+    let (_, fault) = run(&mut solo, &link, 50, &hold(&m));
+    assert_eq!(fault, None);
+    link.with_board(|b| b.faults().stall_ms = 25);
+    let (s, fault) = run(&mut solo, &link, 40, &hold(&m));
+    assert_eq!(link.with_board(|b| b.state()), BoardState::Error);
+    let (t, f) = fault.expect("link loss reported");
+    assert!(matches!(f, Fault::LinkLost { ms } if ms >= 20), "{f:?}");
+    assert!(
+        (25..=28).contains(&t),
+        "detected at tick {t}, right after the stall"
+    );
+    assert!(s.link.worst_gap_ticks >= 25);
+    // Latched safe mode: damping only.
+    let a = solo.applied();
+    assert!(a.kp.iter().all(|&k| k == 0.0));
+    assert!(a
+        .kd
+        .iter()
+        .all(|&k| (k - m.actuator.safety_damping).abs() < 1e-3));
+    assert_eq!(solo.fault(), Some(f));
+}
+
+#[test]
+fn silence_longer_than_50_ms_is_link_loss() {
+    let m = model();
+    let (mut solo, link) = armed(|_| {});
+    link.with_board(|b| b.faults().stall_ms = 1000);
+    let (_, fault) = run(&mut solo, &link, 80, &hold(&m));
+    let (t, f) = fault.unwrap();
+    assert_eq!(f, Fault::LinkLost { ms: 51 });
+    assert_eq!(t, 50);
+}
+
+#[test]
+fn a_driver_error_latches_safe_mode_within_one_tick() {
+    let m = model();
+    let (mut solo, link) = armed(|_| {});
+    run(&mut solo, &link, 20, &hold(&m));
+    link.with_board(|b| b.inject_driver_error(2, 3));
+    let mut state = BackendState::default();
+    link.advance_us(1000);
+    // The board's sensor packet of this tick carries the error.
+    assert_eq!(
+        solo.read(&mut state),
+        Err(Fault::Driver { driver: 2, code: 3 })
+    );
+    assert!(solo.write(&hold(&m)).is_err());
+    assert!(
+        solo.applied().kp.iter().all(|&k| k == 0.0),
+        "safe in the same tick"
+    );
+    // Latched: it stays safe even once the error is gone.
+    let (_, _) = run(&mut solo, &link, 5, &hold(&m));
+    assert!(solo.applied().kp.iter().all(|&k| k == 0.0));
+}
+
+#[test]
+fn one_failed_spi_tick_is_a_driver_fault() {
+    let m = model();
+    let (mut solo, link) = armed(|_| {});
+    run(&mut solo, &link, 20, &hold(&m));
+    let before = {
+        let mut s = BackendState::default();
+        link.advance_us(1000);
+        solo.read(&mut s).unwrap();
+        solo.write(&hold(&m)).unwrap();
+        s.q
+    };
+    link.with_board(|b| b.faults().spi_fault = Some((4, 1)));
+    let (s, fault) = run(&mut solo, &link, 1, &hold(&m));
+    assert_eq!(
+        fault,
+        Some((
+            0,
+            Fault::Driver {
+                driver: 4,
+                code: 15
+            }
+        ))
+    );
+    // The zeroed block does not become joint readings.
+    let w = solo.conversion().wiring;
+    for j in 0..NJ {
+        if w.driver_slot(j).0 == 4 {
+            assert!((s.q[j] - before[j]).abs() < 1e-3);
+        }
+    }
+}
+
+#[test]
+fn old_firmware_gets_a_clear_error() {
+    let m = model();
+    let mut board = board_with([0.0; NJ], |_| {});
+    board.faults().old_firmware = true;
+    let (mut solo, _link) = SoloBackend::in_process(&m, board, SoloOptions::default());
+    let e = solo.connect(1e-3).unwrap_err();
+    assert!(e.message.contains("firmware is too old"), "{e}");
+}
+
+#[test]
+fn version_mismatch_gets_a_clear_error() {
+    let m = model();
+    let board = board_with([0.0; NJ], |c| c.version = 5);
+    let (mut solo, _link) = SoloBackend::in_process(&m, board, SoloOptions::default());
+    let e = solo.connect(1e-3).unwrap_err();
+    assert!(e.message.contains("protocol 5"), "{e}");
+}
+
+#[test]
+fn silent_board_times_out_after_2_5_s() {
+    let m = model();
+    let mut board = board_with([0.0; NJ], |_| {});
+    board.faults().stall_ms = u32::MAX;
+    let (mut solo, link) = SoloBackend::in_process(&m, board, SoloOptions::default());
+    let e = solo.connect(1e-3).unwrap_err();
+    assert!(
+        e.message
+            .contains("no answer from the master board within 2500 ms"),
+        "{e}"
+    );
+    let t = link.now();
+    assert!((2_500_000..2_510_000).contains(&t), "gave up at {t} µs");
+}
+
+#[test]
+fn missing_drivers_are_reported() {
+    let m = model();
+    let board = board_with([0.0; NJ], |c| c.drivers_present = 0b11_1011);
+    let (mut solo, _link) = SoloBackend::in_process(&m, board, SoloOptions::default());
+    let e = solo.connect(1e-3).unwrap_err();
+    assert!(e.message.contains("motor drivers 2 did not answer"), "{e}");
+    assert_eq!(solo.drivers_answered(), 0b11_1011);
+}
+
+#[test]
+fn malformed_frames_are_ignored_and_counted() {
+    let m = model();
+    let (mut solo, link) = armed(|_| {});
+    run(&mut solo, &link, 10, &hold(&m));
+    let mut f = [0u8; MAX_FRAME];
+    let n = write_frame(&[2, 0, 0, 0, 0, 7], &[0u8; 100], &mut f);
+    link.inject_to_pc(&f[..n]); // unknown payload length
+    let mut bad = f;
+    bad[12] = 0x08;
+    bad[13] = 0x00;
+    link.inject_to_pc(&bad[..n]); // another EtherType
+    let mut long = f;
+    long[14] = 0xD0;
+    long[15] = 0x07;
+    link.inject_to_pc(&long[..n]); // length field beyond the frame
+    link.inject_to_pc(&f[..9]); // shorter than a header
+    let (s, fault) = run(&mut solo, &link, 10, &hold(&m));
+    assert_eq!(fault, None);
+    assert_eq!(s.link.malformed, 4);
+}
+
+#[test]
+fn joint_limit_latches_safe_mode() {
+    let m = model();
+    let (mut solo, link) = armed(|_| {});
+    let mut cmd = hold(&m);
+    cmd.q[0] = m.joint_max[0] + 0.2; // FL_HAA beyond its limit
+    let (_, fault) = run(&mut solo, &link, 1000, &cmd);
+    let (_, f) = fault.expect("limit fault");
+    assert!(
+        matches!(f, Fault::JointLimit { joint: 0, value } if value > m.joint_max[0]),
+        "{f:?}"
+    );
+    assert!(solo.applied().kp.iter().all(|&k| k == 0.0));
+}
+
+#[test]
+fn gains_beyond_the_wire_are_reported_clamped() {
+    let m = model();
+    let (mut solo, link) = armed(|_| {});
+    let mut cmd = hold(&m);
+    cmd.kp = [20.0; NJ]; // the paper's simulator gains: over the u16 Q11 range
+    run(&mut solo, &link, 2, &cmd);
+    let k = solo.applied().kp[0];
+    assert!(k < 20.0 && k > 10.0, "applied kp {k}");
+}
+
+#[test]
+fn disarm_leaves_the_motors_disabled() {
+    let m = model();
+    let (mut solo, link) = armed(|_| {});
+    run(&mut solo, &link, 10, &hold(&m));
+    solo.disarm();
+    let mut state = BackendState::default();
+    assert_eq!(solo.write(&hold(&m)), Err(Fault::NotArmed));
+    let _ = solo.read(&mut state);
+    assert_eq!(link.with_board(|b| b.state()), BoardState::Active);
+}
