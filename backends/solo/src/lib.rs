@@ -47,4 +47,5 @@ pub mod fake_board;
 pub mod link;
 pub mod mapping;
 pub mod protocol;
+pub mod testnet;
 pub mod transport;
