@@ -3,6 +3,8 @@
 //! and a few hundred 1 kHz ticks on the wall clock. Skipped (saying why)
 //! when not root or without iproute2.
 
+#![allow(clippy::needless_range_loop)]
+
 use engine::backend::{Backend, BackendState, JointCommand};
 use engine::robot::{RobotModel, NJ};
 use solo::client::{SoloBackend, SoloOptions};
