@@ -201,6 +201,8 @@ impl<T: Transport, C: Clock> Session<T, C> {
         }
         .encode(&mut p);
         let start = self.clock.now_us();
+        self.latest.valid = false;
+        self.last_sensor_index = None;
         loop {
             let n = write_frame(&self.mac, &p, &mut self.tx);
             self.transport
@@ -346,8 +348,8 @@ impl<T: Transport, C: Clock> Session<T, C> {
     }
 }
 
-/// Names of the motors in `mask` (bit per joint), joint names.
-fn joint_list(mask: u16) -> String {
+/// Names of the joints in `mask` (bit per joint), comma-separated.
+pub fn joint_list(mask: u16) -> String {
     (0..NJ)
         .filter(|j| mask & (1 << j) != 0)
         .map(|j| JOINT_NAMES[j])
@@ -513,6 +515,45 @@ impl<T: Transport, C: Clock> SoloBackend<T, C> {
                 return Err(SessionError::LinkLost);
             }
         }
+    }
+
+    /// One blocking setup tick commanding `cmd`: send, wait 1 ms, read.
+    /// Returns the latest sensor packet; a driver error is an error.
+    pub fn setup_command(&mut self, cmd: &JointCommand) -> Result<SensorPacket, SessionError> {
+        self.conv
+            .encode_command(cmd, self.mode, &mut self.session.command);
+        let start = self.session.clock.now_us();
+        self.session.setup_tick()?;
+        let s = *self.session.latest().ok_or(SessionError::LinkLost)?;
+        if self.session.silence_us(start) > self.options.link_timeout_ms as u64 * 1000 {
+            return Err(SessionError::LinkLost);
+        }
+        for (i, d) in s.drivers.iter().enumerate() {
+            if d.error() != 0 {
+                return Err(SessionError::Driver {
+                    driver: i as u8,
+                    code: d.error(),
+                });
+            }
+        }
+        Ok(s)
+    }
+
+    /// Switch the drivers' index-offset compensation on or off, and read
+    /// positions through `offsets` (rad at the index) from now on.
+    pub fn set_compensation(&mut self, on: bool, offsets: Joints) {
+        let bits = MODE_INDEX_COMPENSATION[0] | MODE_INDEX_COMPENSATION[1];
+        if on {
+            self.mode |= bits;
+        } else {
+            self.mode &= !bits;
+        }
+        self.conv.offset = offsets;
+    }
+
+    /// Joints (bit per joint) whose index the drivers have not seen.
+    pub fn unseen_indexes(&self, s: &SensorPacket) -> u16 {
+        self.motor_mask(s, |d, slot| !d.has(STATUS_INDEX_SEEN[slot]))
     }
 
     /// Joints (bit per joint) whose driver block satisfies `f`.

@@ -42,6 +42,7 @@
 // Joint-indexed loops over parallel per-joint arrays read best as index loops.
 #![allow(clippy::needless_range_loop)]
 
+pub mod calibrate;
 pub mod client;
 pub mod fake_board;
 pub mod link;
