@@ -12,8 +12,10 @@
 //!    twelve motors report enabled and ready; then, unless told otherwise,
 //!    the robot must be calibrated (every index seen, an offsets file):
 //!    index-offset compensation goes on and positions read in joint angles;
-//!    then it holds the current joint positions. The engine's first
-//!    [`Backend::write`] must follow within 20 ms (the board's timeout).
+//!    then it holds the current joint positions — a keep-alive thread
+//!    repeats that hold command every ms until the engine's first
+//!    [`Backend::write`] takes over, so the board's 20 ms timeout cannot
+//!    strike while the engine starts its threads.
 //! 3. Every tick [`Backend::read`] then [`Backend::write`]: the command goes
 //!    to the drivers' own 10 kHz PD+ (references, feed-forward current, kp,
 //!    kd and the current limit, converted to motor units).
@@ -35,6 +37,10 @@ use crate::protocol::*;
 use crate::transport::{Clock, LinkError, Lockstep, MonotonicClock, Transport};
 use engine::backend::{Backend, BackendError, BackendState, Fault, JointCommand, LinkStats};
 use engine::robot::{Joints, RobotModel, JOINT_NAMES, NJ};
+use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
 
 /// Options of a Solo-12 connection.
 #[derive(Clone, Debug)]
@@ -152,6 +158,8 @@ pub struct Session<T: Transport, C: Clock> {
     pub foreign: u64,
     /// Ticks between the last two sensor packets.
     gap_ticks: u32,
+    /// Index of the next command.
+    next_index: u16,
 }
 
 impl<T: Transport, C: Clock> Session<T, C> {
@@ -174,6 +182,7 @@ impl<T: Transport, C: Clock> Session<T, C> {
             spi_connected: 0,
             foreign: 0,
             gap_ticks: 0,
+            next_index: 0,
         }
     }
 
@@ -246,11 +255,22 @@ impl<T: Transport, C: Clock> Session<T, C> {
     /// # Real-time
     pub fn send_command(&mut self) -> Result<(), LinkError> {
         self.command.session_id = self.session_id;
-        self.command.command_index = self.stats.sent as u16;
+        self.command.command_index = self.next_index;
+        self.next_index = self.next_index.wrapping_add(1);
         self.command.encode(&mut self.tx_payload);
         let n = write_frame(&self.mac, &self.tx_payload, &mut self.tx);
         self.stats.sent += 1;
         self.transport.send(&self.tx[..n])
+    }
+
+    /// Index of the next command.
+    pub fn next_index(&self) -> u16 {
+        self.next_index
+    }
+
+    /// Continue commanding from index `i` (after another sender).
+    pub fn set_next_index(&mut self, i: u16) {
+        self.next_index = i;
     }
 
     /// Take every waiting frame (at most 64); returns how many sensor
@@ -258,8 +278,15 @@ impl<T: Transport, C: Clock> Session<T, C> {
     ///
     /// # Real-time
     pub fn poll(&mut self) -> Result<u32, LinkError> {
+        self.poll_up_to(64)
+    }
+
+    /// [`Session::poll`], at most `max` frames.
+    ///
+    /// # Real-time
+    pub fn poll_up_to(&mut self, max: usize) -> Result<u32, LinkError> {
         let mut fresh = 0;
-        for _ in 0..64 {
+        for _ in 0..max {
             let Some(n) = self.transport.recv(&mut self.rx)? else {
                 break;
             };
@@ -311,7 +338,7 @@ impl<T: Transport, C: Clock> Session<T, C> {
         self.last_packet_loss = s.packet_loss;
         // The last command sent has index sent − 1.
         if self.stats.sent > 0 {
-            let latest_sent = (self.stats.sent - 1) as u16;
+            let latest_sent = self.next_index.wrapping_sub(1);
             let lat = latest_sent.wrapping_sub(s.last_cmd_index) as u32;
             if lat < 0x8000 {
                 self.stats.latency_ticks = lat;
@@ -377,6 +404,74 @@ pub struct SoloBackend<T: Transport = RawSocket, C: Clock = MonotonicClock> {
     current_limit: f64,
     /// Time commanding began (µs), for link-loss before the first sensor.
     armed_at_us: u64,
+    /// Holds the robot between `arm` and the engine's first `write`.
+    keepalive: Option<Keepalive>,
+    /// The keep-alive thread is still sending.
+    keepalive_running: bool,
+    /// The next `read` is the first since arming: drain the socket.
+    first_read: bool,
+}
+
+/// A thread that repeats the hold command every ms from the end of `arm`
+/// until the engine's first `write`, so that the board's 20 ms timeout does
+/// not strike while the engine starts its threads (real-time set-up,
+/// `mlockall` and the like can take longer than that).
+struct Keepalive {
+    stop: Arc<AtomicBool>,
+    next_index: Arc<AtomicU32>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl Keepalive {
+    /// At most this long: if the engine never starts, the board's own
+    /// timeout takes over.
+    const MAX: Duration = Duration::from_secs(10);
+
+    fn start(
+        mut tx: Box<dyn Transport>,
+        mac: [u8; 6],
+        mut cmd: CommandPacket,
+        next: u16,
+    ) -> Keepalive {
+        let stop = Arc::new(AtomicBool::new(false));
+        let next_index = Arc::new(AtomicU32::new(next as u32));
+        let (s, n) = (stop.clone(), next_index.clone());
+        let thread = std::thread::Builder::new()
+            .name("mpscript-solo-hold".into())
+            .spawn(move || {
+                let t0 = Instant::now();
+                let mut payload = [0u8; COMMAND_LEN];
+                let mut frame = [0u8; MAX_FRAME];
+                while !s.load(Ordering::Acquire) && t0.elapsed() < Self::MAX {
+                    cmd.command_index = n.fetch_add(1, Ordering::AcqRel) as u16;
+                    cmd.encode(&mut payload);
+                    let len = write_frame(&mac, &payload, &mut frame);
+                    let _ = tx.send(&frame[..len]);
+                    std::thread::sleep(Duration::from_millis(1));
+                }
+            })
+            .ok();
+        Keepalive {
+            stop,
+            next_index,
+            thread,
+        }
+    }
+
+    fn join(&mut self) {
+        self.stop.store(true, Ordering::Release);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+impl<T: Transport, C: Clock> Drop for SoloBackend<T, C> {
+    fn drop(&mut self) {
+        if let Some(k) = self.keepalive.as_mut() {
+            k.join();
+        }
+    }
 }
 
 impl SoloBackend<RawSocket, MonotonicClock> {
@@ -443,6 +538,9 @@ impl<T: Transport, C: Clock> SoloBackend<T, C> {
             hold_kd: model.gains.kd,
             current_limit: a.current_limit,
             armed_at_us: 0,
+            keepalive: None,
+            keepalive_running: false,
+            first_read: false,
         }
     }
 
@@ -603,7 +701,10 @@ impl<T: Transport, C: Clock> SoloBackend<T, C> {
     ///
     /// # Real-time
     fn update(&mut self) {
-        let fresh = self.session.poll().unwrap_or(0);
+        // After arming, packets may have queued while the engine started.
+        let max = if self.first_read { 4096 } else { 64 };
+        self.first_read = false;
+        let fresh = self.session.poll_up_to(max).unwrap_or(0);
         self.state.link = self.session.stats();
         if fresh == 0 {
             if self.armed && self.fault.is_none() {
@@ -709,7 +810,17 @@ impl<T: Transport, C: Clock> Backend for SoloBackend<T, C> {
             .encode_command(&hold, self.mode, &mut self.session.command);
         self.applied = self.conv.decode_command(&self.session.command.drivers);
         self.session.send_command().map_err(SessionError::Link)?;
+        if let Some(mut k) = self.keepalive.take() {
+            k.join();
+        }
+        if let Some(tx) = self.session.transport.sender() {
+            let mac = self.session.transport.mac();
+            let next = self.session.next_index();
+            self.keepalive = Some(Keepalive::start(tx, mac, self.session.command, next));
+            self.keepalive_running = true;
+        }
         self.armed = true;
+        self.first_read = true;
         self.armed_at_us = self.session.clock.now_us();
         Ok(())
     }
@@ -726,6 +837,15 @@ impl<T: Transport, C: Clock> Backend for SoloBackend<T, C> {
     fn write(&mut self, cmd: &JointCommand) -> Result<(), Fault> {
         if !self.armed {
             return Err(Fault::NotArmed);
+        }
+        if self.keepalive_running {
+            // Take over from the hold thread (a store and a load: no lock).
+            if let Some(k) = &self.keepalive {
+                k.stop.store(true, Ordering::Release);
+                let next = k.next_index.load(Ordering::Acquire) as u16;
+                self.session.set_next_index(next);
+            }
+            self.keepalive_running = false;
         }
         let c = if self.fault.is_some() || !cmd.is_valid() {
             &self.safe_cmd
@@ -765,6 +885,10 @@ impl<T: Transport, C: Clock> Backend for SoloBackend<T, C> {
         for d in self.session.command.drivers.iter_mut() {
             d.mode = MODE_ENABLE_SYSTEM;
         }
+        if let Some(mut k) = self.keepalive.take() {
+            k.join();
+        }
+        self.keepalive_running = false;
         for _ in 0..3 {
             let _ = self.session.setup_tick();
         }

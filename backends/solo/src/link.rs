@@ -300,6 +300,17 @@ impl Transport for RawSocket {
     fn mac(&self) -> [u8; 6] {
         self.mac
     }
+
+    fn sender(&self) -> Option<Box<dyn Transport>> {
+        let fd = self.fd.try_clone().ok()?;
+        Some(Box::new(RawSocket {
+            fd,
+            ifindex: self.ifindex,
+            mac: self.mac,
+            priority: self.priority,
+            iface: self.iface.clone(),
+        }))
+    }
 }
 
 #[cfg(test)]

@@ -60,6 +60,12 @@ pub trait Transport: Send {
 
     /// The MAC address frames are sent from.
     fn mac(&self) -> [u8; 6];
+
+    /// A second, independent sender on the same link, for a keep-alive
+    /// thread; `None` where that makes no sense (a virtual-time link).
+    fn sender(&self) -> Option<Box<dyn Transport>> {
+        None
+    }
 }
 
 /// Monotonic time, and sleeping for the blocking (non-real-time) phases.

@@ -8,16 +8,25 @@ use solo::client::{SoloBackend, SoloOptions};
 use solo::fake_board::{BoardConfig, FakeBoard, JointModel};
 use solo::mapping::Offsets;
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::cell::Cell;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 struct Counting;
 
-static COUNTING: AtomicBool = AtomicBool::new(false);
+thread_local! {
+    // Only the test's own thread counts: the test harness's threads may
+    // allocate at any time.
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+}
 static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+
+fn counting() -> bool {
+    COUNTING.try_with(|c| c.get()).unwrap_or(false)
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
+        if counting() {
             ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
         }
         // SAFETY: forwarding the caller's layout to the system allocator.
@@ -30,7 +39,7 @@ unsafe impl GlobalAlloc for Counting {
     }
 
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
+        if counting() {
             ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
         }
         // SAFETY: `ptr` came from `System.alloc` with this layout.
@@ -62,7 +71,7 @@ fn five_thousand_ticks_allocate_nothing() {
     let home = m.reference_home();
     let mut state = BackendState::default();
     let mut faulted = 0;
-    COUNTING.store(true, Ordering::SeqCst);
+    COUNTING.with(|c| c.set(true));
     for t in 0..5000 {
         if t == 4000 {
             link.with_board(|b| b.inject_driver_error(1, 4));
@@ -76,7 +85,7 @@ fn five_thousand_ticks_allocate_nothing() {
         let cmd = JointCommand::track(q, [0.0; NJ], m.gains.kp, m.gains.kd, 12.0);
         let _ = solo.write(&cmd);
     }
-    COUNTING.store(false, Ordering::SeqCst);
+    COUNTING.with(|c| c.set(false));
     assert_eq!(
         ALLOCATIONS.load(Ordering::SeqCst),
         0,

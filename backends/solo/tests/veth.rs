@@ -1,6 +1,7 @@
 //! Real raw sockets: the fake board on one end of a veth pair in a network
-//! namespace of this test's own, the client on the other; init, ack, arming
-//! and a few hundred 1 kHz ticks on the wall clock. Skipped (saying why)
+//! namespace of this test's own, the client on the other; init, ack, arming,
+//! a 100 ms pause held by the keep-alive, and a few hundred 1 kHz ticks on
+//! the wall clock. Skipped (saying why)
 //! when not root or without iproute2.
 
 #![allow(clippy::needless_range_loop)]
@@ -58,6 +59,9 @@ fn fake_board_and_client_over_a_veth_pair() {
         solo.connect(1e-3).map_err(|e| e.to_string())?;
         assert_eq!(solo.drivers_answered(), 0x3f);
         solo.arm().map_err(|e| e.to_string())?;
+        // The engine takes a while to start its threads: the backend's hold
+        // thread keeps the board from timing out (20 ms) meanwhile.
+        std::thread::sleep(std::time::Duration::from_millis(100));
         let home = m.reference_home();
         let cmd = JointCommand::track(home, [0.0; NJ], m.gains.kp, m.gains.kd, 12.0);
         let mut clock = MonotonicClock::new();
