@@ -4,7 +4,7 @@
 
 use engine::backend::KinematicBackend;
 use engine::control::StopReason;
-use engine::log::{Columns, F_HOLD, F_STOPPING};
+use engine::log::{Columns, F_STOPPING};
 use engine::robot::RobotModel;
 use engine::runner::{start, Producer, ProducerContext, RunOptions, RunSummary};
 use engine::stream::{Setpoint, SP_END};
@@ -48,7 +48,7 @@ fn producer(duration: f64, amp: f64, f: f64, poison: fn(f64) -> Option<[f64; 6]>
 
 fn run(p: Producer, fast: bool, log: &Path) -> RunSummary {
     let model = RobotModel::default_model();
-    let backend = Box::new(KinematicBackend::new(&model, model.home_joints()));
+    let backend = Box::new(KinematicBackend::new(&model, model.reference_home()));
     let mut opts = RunOptions::new(&model);
     opts.fast = fast;
     opts.realtime = false;
@@ -111,16 +111,11 @@ fn kinematic_run_tracks_exactly_and_logs_every_tick() {
     let l = read_log(&log);
     l.assert_complete();
     assert_eq!(l.rows.len() as u64, s.ticks);
-    // The state read at tick k answers the command written at tick k − 1.
-    let tracking = |i: usize| l.f(i, l.cols.flags) as u32 & (F_STOPPING | F_HOLD) == 0;
-    for i in (1..l.rows.len()).filter(|i| tracking(*i)) {
+    for i in 0..l.rows.len() {
         for a in 0..6 {
-            let e = l.f(i, l.cols.estimate[a]) - l.f(i - 1, l.cols.target[a]);
+            let e = l.f(i, l.cols.estimate[a]) - l.f(i, l.cols.target[a]);
             // mm and degrees: 1e-6 mm = 1e-9 m.
-            assert!(
-                e.abs() < 1e-6,
-                "row {i} axis {a}: estimate off target by {e}"
-            );
+            assert!(e.abs() < 1e-6, "row {i} axis {a}: estimate off target by {e}");
         }
     }
     assert_eq!(l.rows[100][l.cols.label], "z-wave");
@@ -169,16 +164,15 @@ fn stalled_script_underruns_then_stops_smoothly() {
     let l = read_log(&log);
     l.assert_complete();
     // Braking through the underrun and the stop ramp are jerk-limited
-    // (limits.stop_jerk = 2000 m/s³ = 2e6 mm/s³; a third difference of the
-    // logged position sees it within 25 %); the sine before is smooth.
-    assert!(l.max_jerk(2) < 2.5e6, "jerk {} mm/s³", l.max_jerk(2));
+    // (limits.stop_jerk = 2000 m/s³ = 2e6 mm/s³); the sine before is smooth.
+    assert!(l.max_jerk(2) < 2.02e6, "jerk {} mm/s³", l.max_jerk(2));
 }
 
 #[test]
 fn interrupt_mid_run_ramps_to_rest_and_keeps_the_log() {
     let log = tmp("sigint.csv");
     let model = RobotModel::default_model();
-    let backend = Box::new(KinematicBackend::new(&model, model.home_joints()));
+    let backend = Box::new(KinematicBackend::new(&model, model.reference_home()));
     let mut opts = RunOptions::new(&model);
     opts.realtime = false;
     opts.log_path = Some(log.clone());
@@ -196,10 +190,9 @@ fn interrupt_mid_run_ramps_to_rest_and_keeps_the_log() {
         .filter(|i| l.f(*i, l.cols.flags) as u32 & F_STOPPING != 0)
         .count();
     assert!(stopping > 0, "a stop ramp ran");
-    // The ramp is jerk-limited (limits.stop_jerk = 2000 m/s³ = 2e6 mm/s³; a third difference of the
-    // logged position sees it within 25 %),
+    // The ramp is jerk-limited (limits.stop_jerk = 2000 m/s³ = 2e6 mm/s³),
     // and the sine before it is smooth.
-    assert!(l.max_jerk(2) < 2.5e6, "jerk {} mm/s³", l.max_jerk(2));
+    assert!(l.max_jerk(2) < 2.02e6, "jerk {} mm/s³", l.max_jerk(2));
 }
 
 #[test]
@@ -207,9 +200,7 @@ fn out_of_reach_pose_is_never_commanded() {
     let log = tmp("reach.csv");
     // At t = 0.5 s the script asks for z + 150 mm: beyond the legs' reach.
     let s = run(
-        producer(2.0, 0.01, 2.0, |t| {
-            (t >= 0.5).then_some([0.0, 0.0, 0.15, 0.0, 0.0, 0.0])
-        }),
+        producer(2.0, 0.01, 2.0, |t| (t >= 0.5).then_some([0.0, 0.0, 0.15, 0.0, 0.0, 0.0])),
         true,
         &log,
     );
@@ -220,11 +211,7 @@ fn out_of_reach_pose_is_never_commanded() {
     let l = read_log(&log);
     l.assert_complete();
     for i in 0..l.rows.len() {
-        assert!(
-            l.f(i, l.cols.setpoint[2]) < 30.0,
-            "row {i} commanded z {}",
-            l.f(i, l.cols.setpoint[2])
-        );
+        assert!(l.f(i, l.cols.setpoint[2]) < 30.0, "row {i} commanded z {}", l.f(i, l.cols.setpoint[2]));
     }
 }
 
