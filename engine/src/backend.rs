@@ -388,7 +388,10 @@ mod tests {
         assert_eq!(b.applied(), &cmd);
         b.safe();
         b.read(&mut s).unwrap();
-        assert_eq!(s.q, [0.1; NJ], "safe mode damps, it does not move the joints");
+        assert_eq!(
+            s.q, [0.1; NJ],
+            "safe mode damps, it does not move the joints"
+        );
         assert_eq!(b.applied().kd, [0.2; NJ]);
     }
 

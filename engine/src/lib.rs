@@ -7,7 +7,8 @@
 //! - [`pose`], [`units`]: platform poses over `Isometry3<f64>`, mm/deg ⇄ SI;
 //! - [`backend`]: the [`backend::Backend`] contract of simulator and hardware,
 //!   and the `kinematic` test backend;
-//! - [`stream`]: the lock-free pose stream between script and control threads.
+//! - [`stream`]: the lock-free pose stream between script and control threads;
+//! - [`report`]: post-processing of run logs: estimation, filters, metrics, plots.
 //!
 //! ```
 //! use engine::robot::RobotModel;
@@ -20,6 +21,7 @@
 pub mod backend;
 pub mod log;
 pub mod pose;
+pub mod report;
 pub mod robot;
 pub mod stream;
 pub mod units;

@@ -40,7 +40,10 @@ impl Pose {
     /// From `[x, y, z, roll, pitch, yaw]` in m and rad.
     pub fn from_coords(c: Coords) -> Self {
         let rot = UnitQuaternion::from_euler_angles(c[3], c[4], c[5]);
-        Pose(Isometry3::from_parts(Translation3::new(c[0], c[1], c[2]), rot))
+        Pose(Isometry3::from_parts(
+            Translation3::new(c[0], c[1], c[2]),
+            rot,
+        ))
     }
 
     /// `[x, y, z, roll, pitch, yaw]` in m and rad (angles in (−π, π]).
@@ -115,9 +118,15 @@ pub fn euler_rate_matrix(roll: f64, pitch: f64, yaw: f64) -> Matrix3<f64> {
     let (sp, cp) = pitch.sin_cos();
     let (sy, cy) = yaw.sin_cos();
     Matrix3::new(
-        cy * cp, -sy, 0.0, //
-        sy * cp, cy, 0.0, //
-        -sp, 0.0, 1.0,
+        cy * cp,
+        -sy,
+        0.0, //
+        sy * cp,
+        cy,
+        0.0, //
+        -sp,
+        0.0,
+        1.0,
     )
 }
 

@@ -19,7 +19,7 @@
 //! ```
 
 use crate::pose::Pose;
-use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Unit, Vector3};
+use nalgebra::{Isometry3, Matrix3, Translation3, Unit, UnitQuaternion, Vector3};
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::fmt;
@@ -570,7 +570,10 @@ impl Checker<'_> {
         if r[0] < r[1] {
             Ok(r)
         } else {
-            Err(self.err(key, format!("lower limit {} must be below upper {}", r[0], r[1])))
+            Err(self.err(
+                key,
+                format!("lower limit {} must be below upper {}", r[0], r[1]),
+            ))
         }
     }
 
@@ -809,8 +812,10 @@ impl RobotModel {
             current_limit: c.positive("actuator.current_limit", a.current_limit)?,
             safety_damping: c.non_negative("actuator.safety_damping", a.safety_damping)?,
             driver_rate_hz: c.positive("actuator.driver_rate_hz", a.driver_rate_hz)?,
-            encoder_counts_per_turn: c
-                .positive("actuator.encoder_counts_per_turn", a.encoder_counts_per_turn)?,
+            encoder_counts_per_turn: c.positive(
+                "actuator.encoder_counts_per_turn",
+                a.encoder_counts_per_turn,
+            )?,
         };
 
         let mut gain_sets = BTreeMap::new();
@@ -962,7 +967,14 @@ mod tests {
             assert!((l.haa_world.z - 0.031).abs() < 1e-12);
         }
         assert!((m.home.position().z - 0.25).abs() < 1e-12);
-        assert_eq!(m.joint_max[Joint { leg: Leg::HR, kind: JointKind::Kfe }.index()], 2.8);
+        assert_eq!(
+            m.joint_max[Joint {
+                leg: Leg::HR,
+                kind: JointKind::Kfe
+            }
+            .index()],
+            2.8
+        );
     }
 
     #[test]
@@ -992,8 +1004,14 @@ mod tests {
 
     #[test]
     fn non_unit_axis_is_named() {
-        let e = with(|s| s.replacen("haa_axis = [1.0, 0.0, 0.0]", "haa_axis = [2.0, 0.0, 0.0]", 1))
-            .unwrap_err();
+        let e = with(|s| {
+            s.replacen(
+                "haa_axis = [1.0, 0.0, 0.0]",
+                "haa_axis = [2.0, 0.0, 0.0]",
+                1,
+            )
+        })
+        .unwrap_err();
         assert_eq!(e.key, "legs[0].haa_axis");
         assert!(e.message.contains("unit vector"), "{e}");
     }

@@ -77,7 +77,10 @@ mod tests {
             };
             assert!(p.try_push(sp).is_ok());
         }
-        assert!(p.try_push(Setpoint::default()).is_err(), "full ring refuses");
+        assert!(
+            p.try_push(Setpoint::default()).is_err(),
+            "full ring refuses"
+        );
         assert_eq!(queued(&c), 3);
         assert_eq!(take(&mut c).map(|s| s.t), Some(0.0));
         assert_eq!(take(&mut c).map(|s| s.t), Some(1.0));

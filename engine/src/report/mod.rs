@@ -1,0 +1,36 @@
+//! Post-processing of a run log: pose estimation, zero-phase filtering,
+//! derivatives, error tables and plots — the paper's results section for any
+//! run.
+//!
+//! [`generate`] reads a log ([`read::RunLog`]), takes the pose estimate
+//! ([`estimate`]), low-pass filters it ([`filter::LowPass`], Butterworth,
+//! forward and backward), derives velocities, accelerations and body rates
+//! ([`derive`]), computes the tables ([`metrics`]), draws the figures
+//! ([`plot`]) and writes `report.md` and `report.html` ([`render`]).
+//! [`synth`] writes synthetic logs with known content for tests.
+//!
+//! ```no_run
+//! use engine::report::{generate, ReportOptions};
+//! use engine::robot::RobotModel;
+//! let summary = generate("run.csv".as_ref(), &ReportOptions::default(), &RobotModel::default_model())?;
+//! println!("{}", summary.html.display());
+//! # Ok::<(), engine::report::ReportError>(())
+//! ```
+
+// Numeric code over parallel per-axis and per-joint arrays reads best indexed.
+#![allow(clippy::needless_range_loop)]
+
+pub mod derive;
+pub mod error;
+pub mod estimate;
+pub mod filter;
+pub mod generate;
+pub mod metrics;
+pub mod plot;
+pub mod read;
+pub mod render;
+pub mod synth;
+
+pub use error::ReportError;
+pub use estimate::Estimator;
+pub use generate::{generate, ReportMetrics, ReportOptions, ReportSummary};

@@ -1,0 +1,317 @@
+//! Reading a run log (the CSV of [`crate::log`]) into columnar arrays.
+//!
+//! Columns are found by header name ([`Columns::find`]); the optional groups
+//! (true pose, IMU) are read when the header has them. Values keep the log's
+//! units: poses relative to home in mm and degrees, joints in rad, currents
+//! in A, timing in µs. An empty field reads as NaN (an estimate the engine
+//! could not compute); the time column must be finite, increasing and evenly
+//! spaced (one row per tick), and its spacing gives the sample rate.
+
+use super::error::ReportError;
+use crate::log::Columns;
+use crate::robot::NJ;
+use std::collections::HashMap;
+use std::io::Read;
+use std::path::Path;
+
+/// A run log, column by column.
+#[derive(Clone, Debug)]
+pub struct RunLog {
+    /// Where it came from (file name), for messages.
+    pub source: String,
+    /// Tick numbers.
+    pub tick: Vec<u64>,
+    /// Time since the start of the run (s).
+    pub t: Vec<f64>,
+    /// Label per row: index into [`RunLog::label_names`] (0 = no label).
+    pub label: Vec<u32>,
+    /// Label names; entry 0 is the empty name (no label).
+    pub label_names: Vec<String>,
+    /// Target pose relative to home `[x, y, z]` mm, `[roll, pitch, yaw]` deg.
+    pub target: [Vec<f64>; 6],
+    /// Commanded setpoint after the safety filter (mm, deg).
+    pub setpoint: [Vec<f64>; 6],
+    /// Joint references sent (rad).
+    pub q_ref: [Vec<f64>; NJ],
+    /// Measured joint positions (rad).
+    pub q: [Vec<f64>; NJ],
+    /// Measured joint velocities (rad/s).
+    pub v: [Vec<f64>; NJ],
+    /// Measured motor currents (A).
+    pub current: [Vec<f64>; NJ],
+    /// The engine's estimate of the pose (mm, deg).
+    pub estimate: [Vec<f64>; 6],
+    /// Rigid-fit residual (mm).
+    pub residual_mm: Vec<f64>,
+    /// True pose (mm, deg), on the simulator.
+    pub true_pose: Option<[Vec<f64>; 6]>,
+    /// IMU specific force (m/s²) and gyro (rad/s), platform frame.
+    pub imu: Option<[Vec<f64>; 6]>,
+    /// `F_*` flag bits.
+    pub flags: Vec<u32>,
+    /// Tick start lateness (µs).
+    pub period_error_us: Vec<f64>,
+    /// Tick compute time (µs).
+    pub compute_us: Vec<f64>,
+}
+
+fn arrays<const N: usize>(cap: usize) -> [Vec<f64>; N] {
+    std::array::from_fn(|_| Vec::with_capacity(cap))
+}
+
+impl RunLog {
+    /// Read a run log file.
+    pub fn read(path: &Path) -> Result<RunLog, ReportError> {
+        let file = std::fs::File::open(path).map_err(|e| ReportError::Io {
+            path: path.to_path_buf(),
+            source: e,
+        })?;
+        let cap = file
+            .metadata()
+            .map(|m| (m.len() / 900) as usize)
+            .unwrap_or(0);
+        let name = path.display().to_string();
+        Self::from_reader(std::io::BufReader::with_capacity(1 << 20, file), &name, cap)
+    }
+
+    /// Read a run log from any reader; `source` names it in messages,
+    /// `capacity` is a row-count hint.
+    pub fn from_reader<R: Read>(
+        reader: R,
+        source: &str,
+        capacity: usize,
+    ) -> Result<RunLog, ReportError> {
+        let invalid = |message: String| ReportError::Invalid {
+            source_name: source.to_string(),
+            message,
+        };
+        let mut rdr = csv::ReaderBuilder::new()
+            .has_headers(true)
+            .flexible(false)
+            .from_reader(reader);
+        let header = rdr
+            .headers()
+            .map_err(|e| invalid(format!("cannot read the header line: {e}")))?
+            .clone();
+        let names: Vec<&str> = header.iter().map(|s| s.trim()).collect();
+        if names.len() <= 1 {
+            return Err(invalid(
+                "the first line is not a run-log header (expected `tick,t_s,label,…`): \
+                 is this a run log written by `mpscript run`?"
+                    .to_string(),
+            ));
+        }
+        let cols = Columns::find(&names).map_err(|m| {
+            invalid(format!(
+                "{m}: this is not a run log of this version of mpscript"
+            ))
+        })?;
+
+        let mut log = RunLog {
+            source: source.to_string(),
+            tick: Vec::with_capacity(capacity),
+            t: Vec::with_capacity(capacity),
+            label: Vec::with_capacity(capacity),
+            label_names: vec![String::new()],
+            target: arrays(capacity),
+            setpoint: arrays(capacity),
+            q_ref: arrays(capacity),
+            q: arrays(capacity),
+            v: arrays(capacity),
+            current: arrays(capacity),
+            estimate: arrays(capacity),
+            residual_mm: Vec::with_capacity(capacity),
+            true_pose: cols.true_pose.map(|_| arrays(capacity)),
+            imu: cols.imu.map(|_| arrays(capacity)),
+            flags: Vec::with_capacity(capacity),
+            period_error_us: Vec::with_capacity(capacity),
+            compute_us: Vec::with_capacity(capacity),
+        };
+        let mut label_ids: HashMap<Vec<u8>, u32> = HashMap::new();
+        let mut rec = csv::ByteRecord::new();
+        loop {
+            match rdr.read_byte_record(&mut rec) {
+                Ok(false) => break,
+                Ok(true) => {}
+                Err(e) => return Err(invalid(format!("{e}"))),
+            }
+            let line = rec.position().map(|p| p.line()).unwrap_or(0);
+            let field = |i: usize| -> &[u8] { rec.get(i).unwrap_or(b"") };
+            let num = |i: usize| -> Result<f64, ReportError> {
+                let raw = field(i);
+                let s = std::str::from_utf8(raw).unwrap_or("").trim();
+                if s.is_empty() {
+                    return Ok(f64::NAN);
+                }
+                s.parse::<f64>().map_err(|_| {
+                    invalid(format!(
+                        "line {line}, column `{}`: `{}` is not a number",
+                        names[i],
+                        String::from_utf8_lossy(raw)
+                    ))
+                })
+            };
+            let int = |i: usize| -> Result<u64, ReportError> {
+                let s = std::str::from_utf8(field(i)).unwrap_or("").trim();
+                s.parse::<u64>().map_err(|_| {
+                    invalid(format!(
+                        "line {line}, column `{}`: `{s}` is not a non-negative integer",
+                        names[i]
+                    ))
+                })
+            };
+            log.tick.push(int(cols.tick)?);
+            let t = num(cols.t)?;
+            if !t.is_finite() {
+                return Err(invalid(format!("line {line}: the time `t_s` is missing")));
+            }
+            log.t.push(t);
+            let lab = field(cols.label);
+            let id = if lab.is_empty() {
+                0
+            } else if let Some(&id) = label_ids.get(lab) {
+                id
+            } else {
+                let id = log.label_names.len() as u32;
+                log.label_names
+                    .push(String::from_utf8_lossy(lab).into_owned());
+                label_ids.insert(lab.to_vec(), id);
+                id
+            };
+            log.label.push(id);
+            for a in 0..6 {
+                log.target[a].push(num(cols.target[a])?);
+                log.setpoint[a].push(num(cols.setpoint[a])?);
+                log.estimate[a].push(num(cols.estimate[a])?);
+            }
+            for j in 0..NJ {
+                log.q_ref[j].push(num(cols.q_ref[j])?);
+                log.q[j].push(num(cols.q[j])?);
+                log.v[j].push(num(cols.v[j])?);
+                log.current[j].push(num(cols.current[j])?);
+            }
+            log.residual_mm.push(num(cols.residual)?);
+            if let (Some(c), Some(dst)) = (cols.true_pose, log.true_pose.as_mut()) {
+                for a in 0..6 {
+                    dst[a].push(num(c[a])?);
+                }
+            }
+            if let (Some(c), Some(dst)) = (cols.imu, log.imu.as_mut()) {
+                for a in 0..6 {
+                    dst[a].push(num(c[a])?);
+                }
+            }
+            log.flags.push(int(cols.flags)? as u32);
+            log.period_error_us.push(num(cols.period_error)?);
+            log.compute_us.push(num(cols.compute)?);
+        }
+        Ok(log)
+    }
+
+    /// Number of rows.
+    pub fn len(&self) -> usize {
+        self.t.len()
+    }
+
+    /// No rows.
+    pub fn is_empty(&self) -> bool {
+        self.t.is_empty()
+    }
+
+    /// Duration covered (s).
+    pub fn duration(&self) -> f64 {
+        match (self.t.first(), self.t.last()) {
+            (Some(a), Some(b)) => b - a,
+            _ => 0.0,
+        }
+    }
+
+    /// The sample period (s), from the time column: the mean step, after
+    /// checking that every step is within 1 % of it.
+    pub fn sample_period(&self) -> Result<f64, ReportError> {
+        let n = self.len();
+        if n < 2 {
+            return Err(ReportError::TooShort {
+                source_name: self.source.clone(),
+                rows: n,
+                seconds: 0.0,
+                need: 2,
+                why: "the sample rate comes from the time column".to_string(),
+                hint: String::new(),
+            });
+        }
+        let dt = (self.t[n - 1] - self.t[0]) / (n - 1) as f64;
+        if dt.is_nan() || dt <= 0.0 {
+            return Err(ReportError::Invalid {
+                source_name: self.source.clone(),
+                message: "the time column `t_s` does not increase".to_string(),
+            });
+        }
+        for i in 1..n {
+            let step = self.t[i] - self.t[i - 1];
+            if (step - dt).abs() > 0.01 * dt {
+                return Err(ReportError::Invalid {
+                    source_name: self.source.clone(),
+                    message: format!(
+                        "data row {} (t = {:.6} s): the time step is {:.6} ms but the log's \
+                         mean step is {:.6} ms; the report needs one row per tick, evenly \
+                         spaced (was the log cut or merged?)",
+                        i + 1,
+                        self.t[i],
+                        step * 1e3,
+                        dt * 1e3
+                    ),
+                });
+            }
+        }
+        Ok(dt)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::report::synth::SyntheticLog;
+
+    #[test]
+    fn reads_what_the_synthetic_writer_wrote() {
+        for (has_true, has_imu) in [(false, false), (true, false), (true, true)] {
+            let mut s = SyntheticLog::still(50, 0.001);
+            s.has_true = has_true;
+            s.has_imu = has_imu;
+            s.labels[10..20]
+                .iter_mut()
+                .for_each(|l| *l = "x sine".to_string());
+            s.target[0] = (0..50).map(|i| i as f64 * 0.5).collect();
+            let csv = s.to_csv();
+            let log = RunLog::from_reader(csv.as_bytes(), "mem", 0).unwrap();
+            assert_eq!(log.len(), 50);
+            assert_eq!(log.true_pose.is_some(), has_true);
+            assert_eq!(log.imu.is_some(), has_imu);
+            assert_eq!(log.target[0][7], 3.5);
+            assert_eq!(log.label_names, vec!["".to_string(), "x sine".to_string()]);
+            assert_eq!(log.label[9], 0);
+            assert_eq!(log.label[10], 1);
+            assert!((log.sample_period().unwrap() - 0.001).abs() < 1e-15);
+        }
+    }
+
+    #[test]
+    fn bad_logs_get_clear_errors() {
+        let e = RunLog::from_reader("a,b\n1,2\n".as_bytes(), "x.csv", 0).unwrap_err();
+        assert!(e.to_string().contains("no column `tick`"), "{e}");
+        let mut csv = SyntheticLog::still(5, 0.001).to_csv();
+        csv = csv.replacen("\n0,0,", "\n0,zero,", 1);
+        let e = RunLog::from_reader(csv.as_bytes(), "x.csv", 0).unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("line 2, column `t_s`: `zero` is not a number"),
+            "{e}"
+        );
+        let mut s = SyntheticLog::still(10, 0.001);
+        s.t[5] += 0.0005;
+        let log = RunLog::from_reader(s.to_csv().as_bytes(), "x.csv", 0).unwrap();
+        let e = log.sample_period().unwrap_err();
+        assert!(e.to_string().contains("one row per tick"), "{e}");
+    }
+}

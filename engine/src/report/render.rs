@@ -1,0 +1,482 @@
+//! The report documents: `report.md` (tables, images linked beside it) and
+//! `report.html` (one self-contained page: the same tables, the PNGs inline
+//! as base64 data URIs, no scripts, no external resources).
+
+use super::error::ReportError;
+use super::generate::Analysis;
+use super::metrics::{PoseErrors, Stats, AXES};
+use crate::robot::{Leg, JOINT_NAMES};
+use base64::Engine as _;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// A table: header and rows of cell text.
+#[derive(Clone, Debug, Default)]
+pub struct Table {
+    pub header: Vec<String>,
+    pub rows: Vec<Vec<String>>,
+}
+
+impl Table {
+    fn new(header: &[&str]) -> Table {
+        Table {
+            header: header.iter().map(|s| s.to_string()).collect(),
+            rows: Vec::new(),
+        }
+    }
+
+    fn row(&mut self, cells: Vec<String>) {
+        self.rows.push(cells);
+    }
+
+    /// GitHub-flavoured Markdown.
+    pub fn to_markdown(&self) -> String {
+        let esc = |s: &str| s.replace('|', "\\|");
+        let mut s = String::new();
+        let _ = writeln!(
+            s,
+            "| {} |",
+            self.header
+                .iter()
+                .map(|h| esc(h))
+                .collect::<Vec<_>>()
+                .join(" | ")
+        );
+        let _ = writeln!(
+            s,
+            "|{}|",
+            self.header
+                .iter()
+                .enumerate()
+                .map(|(i, _)| if i == 0 { "---" } else { "---:" })
+                .collect::<Vec<_>>()
+                .join("|")
+        );
+        for r in &self.rows {
+            let _ = writeln!(
+                s,
+                "| {} |",
+                r.iter().map(|c| esc(c)).collect::<Vec<_>>().join(" | ")
+            );
+        }
+        s
+    }
+
+    /// An HTML `<table>`.
+    pub fn to_html(&self) -> String {
+        let mut s = String::from("<table>\n<thead><tr>");
+        for h in &self.header {
+            let _ = write!(s, "<th>{}</th>", html_escape(h));
+        }
+        s.push_str("</tr></thead>\n<tbody>\n");
+        for r in &self.rows {
+            s.push_str("<tr>");
+            for c in r {
+                let _ = write!(s, "<td>{}</td>", html_escape(c));
+            }
+            s.push_str("</tr>\n");
+        }
+        s.push_str("</tbody>\n</table>\n");
+        s
+    }
+}
+
+/// Escape text for HTML.
+pub fn html_escape(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+fn f(v: f64, digits: usize) -> String {
+    if v.is_finite() {
+        format!("{v:.digits$}")
+    } else {
+        "–".to_string()
+    }
+}
+
+fn pose_row(name: String, span: String, e: &PoseErrors) -> Vec<String> {
+    let r = e.rmse;
+    vec![
+        name,
+        span,
+        f(r[0], 3),
+        f(r[1], 3),
+        f(r[2], 3),
+        f(e.mean_translation(), 3),
+        f(r[3], 3),
+        f(r[4], 3),
+        f(r[5], 3),
+        f(e.mean_rotation(), 3),
+    ]
+}
+
+const POSE_HEADER: [&str; 10] = [
+    "segment",
+    "time (s)",
+    "x (mm)",
+    "y (mm)",
+    "z (mm)",
+    "mean (mm)",
+    "roll (deg)",
+    "pitch (deg)",
+    "yaw (deg)",
+    "mean (deg)",
+];
+
+/// A section of the report: a heading, a paragraph and tables.
+struct Section {
+    title: String,
+    text: String,
+    tables: Vec<Table>,
+}
+
+fn sections(a: &Analysis) -> Vec<Section> {
+    let m = &a.metrics;
+    let log = a.log;
+    let mut out = Vec::new();
+
+    // Tracking error
+    let mut t = Table::new(&POSE_HEADER);
+    t.row(pose_row(
+        "whole run".into(),
+        format!("{}–{}", f(log.t[0], 3), f(log.t[log.len() - 1], 3)),
+        &m.whole,
+    ));
+    for s in &m.segments {
+        t.row(pose_row(
+            s.name.clone(),
+            format!("{}–{}", f(s.t0, 3), f(s.t1, 3)),
+            &s.errors,
+        ));
+    }
+    let mut text = "RMSE between the target pose and the estimate (unfiltered), relative to \
+                    home; means of the three translations and of the three rotations."
+        .to_string();
+    if let Some((r, which)) = &m.own_segment {
+        let e = PoseErrors {
+            rmse: *r,
+            samples: 0,
+        };
+        let mut row = pose_row("each axis in its own segment".into(), "".into(), &e);
+        let (mt, mr) = (mean_finite(&r[0..3]), mean_finite(&r[3..6]));
+        row[5] = f(mt, 3);
+        row[9] = f(mr, 3);
+        t.row(row);
+        let _ = write!(
+            text,
+            " The last row takes each axis over the segment where its target moves most \
+             (the paper's B1 table): {}.",
+            (0..6)
+                .filter(|&k| !which[k].is_empty())
+                .map(|k| format!("{} in “{}”", AXES[k], which[k]))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
+    out.push(Section {
+        title: "Tracking error".into(),
+        text,
+        tables: vec![t],
+    });
+
+    if let (Some(et), Some(tt)) = (&m.estimate_vs_true, &m.target_vs_true) {
+        let mut t = Table::new(&POSE_HEADER);
+        t.rows
+            .push(pose_row("estimate vs true".into(), "whole run".into(), et));
+        t.rows
+            .push(pose_row("target vs true".into(), "whole run".into(), tt));
+        t.header[0] = "comparison".into();
+        out.push(Section {
+            title: "Estimate and target against the true pose".into(),
+            text: "RMSE against the simulator's true platform pose: how good the estimator \
+                   is, and how well the platform really followed."
+                .into(),
+            tables: vec![t],
+        });
+    }
+
+    // Lag
+    let mut t = Table::new(&["axis", "lag (ms)", "lag (samples)"]);
+    for k in 0..6 {
+        if let Some(l) = m.lag.per_axis[k] {
+            t.row(vec![
+                AXES[k].into(),
+                f(l * 1e3, 1),
+                format!("{}", (l / a.dt).round()),
+            ]);
+        }
+    }
+    let text = match m.lag.max {
+        Some((k, l)) => format!(
+            "Delay of the estimate behind the target that maximises their cross-correlation, \
+             searched within ±{} ms, for the axes that move. Largest: {} ms ({}).",
+            f(m.lag.window * 1e3, 0),
+            f(l * 1e3, 1),
+            AXES[k]
+        ),
+        None => "No axis of the target moves: no tracking lag to measure.".into(),
+    };
+    out.push(Section {
+        title: "Tracking lag".into(),
+        text,
+        tables: if t.rows.is_empty() { vec![] } else { vec![t] },
+    });
+
+    // Joints
+    let mut t = Table::new(&["leg", "HAA (deg)", "HFE (deg)", "KFE (deg)", "mean (deg)"]);
+    for leg in Leg::ALL {
+        let j = 3 * leg.index();
+        let r = &m.joint_rmse_deg[j..j + 3];
+        t.row(vec![
+            leg.name().into(),
+            f(r[0], 3),
+            f(r[1], 3),
+            f(r[2], 3),
+            f(mean_finite(r), 3),
+        ]);
+    }
+    out.push(Section {
+        title: "Joint-angle error".into(),
+        text: "RMSE between the joint references sent and the measured joint angles \
+               (robot leg names; the paper's hip, upper and lower joints are HAA, HFE, KFE)."
+            .into(),
+        tables: vec![t],
+    });
+
+    // Currents
+    let c = &m.currents;
+    let mut t = Table::new(&["joint", "peak |i| (A)", "RMS (A)", "time at limit (s)"]);
+    for j in 0..JOINT_NAMES.len() {
+        t.row(vec![
+            JOINT_NAMES[j].into(),
+            f(c.peak[j], 3),
+            f(c.rms[j], 3),
+            f(c.time_at_limit[j], 3),
+        ]);
+    }
+    out.push(Section {
+        title: "Motor currents".into(),
+        text: format!(
+            "Current limit {} A (robot description); time at the limit counts samples with \
+             |i| within 0.1 % of it. The saturation flag was set for {} s.",
+            c.limit,
+            f(c.saturated_flag_time, 3)
+        ),
+        tables: vec![t],
+    });
+
+    // Motion
+    let mut t = Table::new(&["quantity", "value"]);
+    t.row(vec!["peak speed (m/s)".into(), f(m.peak_speed, 4)]);
+    t.row(vec![
+        "peak acceleration (m/s²)".into(),
+        f(m.peak_acceleration, 3),
+    ]);
+    t.row(vec![
+        "peak acceleration (g)".into(),
+        f(m.peak_acceleration / 9.80665, 3),
+    ]);
+    if let Some((fr, gr)) = &m.imu_rms_difference {
+        for k in 0..3 {
+            t.row(vec![
+                format!(
+                    "IMU specific force {} − predicted, RMS (m/s²)",
+                    ["x", "y", "z"][k]
+                ),
+                f(fr[k], 4),
+            ]);
+        }
+        for k in 0..3 {
+            t.row(vec![
+                format!("IMU gyro {} − predicted, RMS (rad/s)", ["x", "y", "z"][k]),
+                f(gr[k], 4),
+            ]);
+        }
+    }
+    out.push(Section {
+        title: "Motion".into(),
+        text: format!(
+            "From the estimate low-passed forward and backward (Butterworth, order {}, \
+             cutoff {} Hz, sample rate {} Hz from the log's time column).",
+            a.filter.order,
+            a.filter.cutoff_hz,
+            f(a.filter.sample_rate_hz, 3)
+        ),
+        tables: vec![t],
+    });
+
+    // Timing
+    let tm = &m.timing;
+    let mut t = Table::new(&["quantity", "mean", "p50", "p99", "p99.9", "max"]);
+    let stat_row = |name: &str, s: &Stats| {
+        vec![
+            name.to_string(),
+            f(s.mean, 1),
+            f(s.p50, 1),
+            f(s.p99, 1),
+            f(s.p999, 1),
+            f(s.max, 1),
+        ]
+    };
+    t.row(stat_row("period error (µs)", &tm.period_error_us));
+    t.row(stat_row("compute time (µs)", &tm.compute_us));
+    t.row(stat_row("fit residual (mm)", &m.residual_mm));
+    let mut flags = Table::new(&["flag", "ticks", "time (s)"]);
+    for (name, count) in &tm.flag_counts {
+        if *count > 0 {
+            flags.row(vec![
+                name.to_string(),
+                count.to_string(),
+                f(*count as f64 * a.dt, 3),
+            ]);
+        }
+    }
+    let mut tables = vec![t];
+    let mut text = format!(
+        "{} ticks at {} ms ({} s).",
+        log.len(),
+        f(tm.period * 1e3, 3),
+        f(log.duration(), 3)
+    );
+    if flags.rows.is_empty() {
+        text.push_str(" No flag was raised.");
+    } else {
+        tables.push(flags);
+    }
+    out.push(Section {
+        title: "Loop timing and flags".into(),
+        text,
+        tables,
+    });
+    out
+}
+
+fn mean_finite(v: &[f64]) -> f64 {
+    let w: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+    if w.is_empty() {
+        f64::NAN
+    } else {
+        w.iter().sum::<f64>() / w.len() as f64
+    }
+}
+
+fn intro(a: &Analysis) -> Vec<(String, String)> {
+    vec![
+        ("log".into(), a.log.source.clone()),
+        (
+            "rows".into(),
+            format!(
+                "{} ({} s at {} Hz)",
+                a.log.len(),
+                f(a.log.duration(), 3),
+                f(1.0 / a.dt, 1)
+            ),
+        ),
+        (
+            "estimate".into(),
+            format!(
+                "{} — {}",
+                a.opts.estimator.name(),
+                a.opts.estimator.describe()
+            ),
+        ),
+        (
+            "true pose".into(),
+            if a.log.true_pose.is_some() {
+                "yes (simulator)"
+            } else {
+                "no"
+            }
+            .into(),
+        ),
+        (
+            "IMU".into(),
+            if a.log.imu.is_some() { "yes" } else { "no" }.into(),
+        ),
+        ("robot".into(), a.model.name.clone()),
+    ]
+}
+
+/// Write `report.md` and `report.html` into `dir`; `images` are the
+/// figures' titles and PNG paths (in `dir`).
+pub(crate) fn write(
+    a: &Analysis,
+    images: &[(String, PathBuf)],
+    dir: &Path,
+) -> Result<(PathBuf, PathBuf), ReportError> {
+    let secs = sections(a);
+    let info = intro(a);
+
+    let mut md = String::from("# Run report\n\n");
+    for (k, v) in &info {
+        let _ = writeln!(md, "- **{k}**: {v}");
+    }
+    md.push('\n');
+    for s in &secs {
+        let _ = writeln!(md, "## {}\n\n{}\n", s.title, s.text);
+        for t in &s.tables {
+            md.push_str(&t.to_markdown());
+            md.push('\n');
+        }
+    }
+    md.push_str("## Figures\n\n");
+    for (title, png) in images {
+        let file = png.file_name().unwrap_or_default().to_string_lossy();
+        let svg = file.replace(".png", ".svg");
+        let _ = writeln!(md, "### {title}\n\n![{title}]({file})\n\n([SVG]({svg}))\n");
+    }
+
+    let mut html = String::from(
+        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n\
+         <meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n\
+         <title>Run report</title>\n<style>\n\
+         body{font-family:'DejaVu Sans',Arial,sans-serif;margin:2em auto;max-width:1450px;color:#222;padding:0 1em}\n\
+         table{border-collapse:collapse;margin:0.6em 0 1.4em}\n\
+         th,td{border:1px solid #ccc;padding:0.25em 0.7em;text-align:right}\n\
+         th:first-child,td:first-child{text-align:left}\n\
+         thead{background:#f0f3f7}\n\
+         img{max-width:100%;border:1px solid #ddd}\n\
+         dt{font-weight:bold;float:left;width:7em}dd{margin-left:8em}\n\
+         </style>\n</head>\n<body>\n<h1>Run report</h1>\n<dl>\n",
+    );
+    for (k, v) in &info {
+        let _ = writeln!(
+            html,
+            "<dt>{}</dt><dd>{}</dd>",
+            html_escape(k),
+            html_escape(v)
+        );
+    }
+    html.push_str("</dl>\n");
+    for s in &secs {
+        let _ = writeln!(
+            html,
+            "<h2>{}</h2>\n<p>{}</p>",
+            html_escape(&s.title),
+            html_escape(&s.text)
+        );
+        for t in &s.tables {
+            html.push_str(&t.to_html());
+        }
+    }
+    html.push_str("<h2>Figures</h2>\n");
+    for (title, png) in images {
+        let bytes = std::fs::read(png).map_err(|e| ReportError::write(png, e))?;
+        let b64 = base64::engine::general_purpose::STANDARD.encode(&bytes);
+        let _ = writeln!(
+            html,
+            "<h3>{t}</h3>\n<img alt=\"{t}\" src=\"data:image/png;base64,{b64}\">",
+            t = html_escape(title)
+        );
+    }
+    html.push_str("</body>\n</html>\n");
+
+    let md_path = dir.join("report.md");
+    let html_path = dir.join("report.html");
+    std::fs::write(&md_path, md).map_err(|e| ReportError::write(&md_path, e))?;
+    std::fs::write(&html_path, html).map_err(|e| ReportError::write(&html_path, e))?;
+    Ok((md_path, html_path))
+}

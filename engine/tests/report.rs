@@ -1,0 +1,360 @@
+//! End-to-end tests of the report on synthetic logs with known content:
+//! the tables report the known error and lag, the filter matches scipy, the
+//! figures are real pictures and the HTML page renders in a browser.
+
+use engine::report::filter::LowPass;
+use engine::report::synth::SyntheticLog;
+use engine::report::{generate, ReportError, ReportOptions};
+use engine::robot::RobotModel;
+use std::f64::consts::PI;
+use std::path::Path;
+
+const DT: f64 = 0.001;
+
+/// A B1-like log: 1 s at home, 2 s of x sine (label "x sine"), 0.5 s home,
+/// 2 s of y sine ("y sine"), 0.5 s home, 2 s of roll sine ("roll sine").
+/// The estimate is the target + 1 mm in x everywhere, and the y and roll
+/// sines delayed by `lag` samples.
+fn b1_like(lag: usize) -> SyntheticLog {
+    let n = 8000;
+    let mut s = SyntheticLog::still(n, DT);
+    s.has_true = true;
+    let w = 2.0 * PI * 2.0;
+    let seg = |i: usize, a: usize, b: usize| i >= a && i < b;
+    for i in 0..n {
+        let t = s.t[i];
+        let td = t - lag as f64 * DT;
+        if seg(i, 1000, 3000) {
+            s.labels[i] = "x sine".into();
+            s.target[0][i] = 20.0 * (w * (t - 1.0)).sin();
+        }
+        if seg(i, 3500, 5500) {
+            s.labels[i] = "y sine".into();
+            s.target[1][i] = 20.0 * (w * (t - 3.5)).sin();
+        }
+        if seg(i, 5500 + lag, 5500 + lag + 2000) {
+            s.estimate[1][i] = 20.0 * (w * (td - 3.5)).sin();
+        }
+        if seg(i, 6000, 8000) {
+            s.labels[i] = "roll sine".into();
+            s.target[3][i] = 10.0 * (w * (t - 6.0)).sin();
+        }
+        if seg(i, 6000 + lag, 8000) {
+            s.estimate[3][i] = 10.0 * (w * (td - 6.0)).sin();
+        }
+        s.estimate[0][i] = s.target[0][i] + 1.0;
+        if !seg(i, 3500, 8000) {
+            s.estimate[1][i] = s.target[1][i];
+        }
+        for k in 0..6 {
+            s.true_pose[k][i] = s.target[k][i];
+        }
+        s.current[4][i] = 3.0 * (w * t).sin();
+        s.compute_us[i] = 20.0 + (i % 7) as f64;
+        s.period_error_us[i] = (i % 11) as f64;
+    }
+    // the y estimate: delayed copy of the y target
+    for i in 0..n {
+        s.estimate[1][i] = if i >= lag { s.target[1][i - lag] } else { 0.0 };
+        s.estimate[3][i] = if i >= lag { s.target[3][i - lag] } else { 0.0 };
+    }
+    s
+}
+
+fn rms_of(v: impl Iterator<Item = f64>) -> f64 {
+    let (mut s, mut n) = (0.0, 0);
+    for x in v {
+        s += x * x;
+        n += 1;
+    }
+    (s / n as f64).sqrt()
+}
+
+#[test]
+fn known_offset_and_lag_come_out_exactly() {
+    let dir = tempfile::tempdir().unwrap();
+    let lag = 17;
+    let s = b1_like(lag);
+    let log = dir.path().join("b1.csv");
+    s.write(&log).unwrap();
+    let opts = ReportOptions {
+        out_dir: Some(dir.path().join("out")),
+        ..Default::default()
+    };
+    let r = generate(&log, &opts, &RobotModel::default_model()).unwrap();
+    let m = &r.metrics;
+
+    // x: 1 mm everywhere
+    assert!((m.whole.rmse[0] - 1.0).abs() < 1e-9, "{}", m.whole.rmse[0]);
+    assert_eq!(m.segments.len(), 3);
+    assert_eq!(m.segments[0].name, "x sine");
+    assert_eq!((m.segments[0].start, m.segments[0].end), (1000, 3000));
+    for seg in &m.segments {
+        assert!((seg.errors.rmse[0] - 1.0).abs() < 1e-9);
+        assert!(seg.errors.rmse[2].abs() < 1e-12 && seg.errors.rmse[5].abs() < 1e-12);
+    }
+    assert!(m.segments[0].errors.rmse[1].abs() < 1e-12);
+    // y and roll: the RMSE of a delayed copy, computed independently
+    let ey = rms_of((3500..5500).map(|i| s.estimate[1][i] - s.target[1][i]));
+    assert!((m.segments[1].errors.rmse[1] - ey).abs() < 1e-9);
+    // the lag: exactly `lag` samples on y and roll
+    assert!(
+        (m.lag.per_axis[1].unwrap() - lag as f64 * DT).abs() < 1e-12,
+        "{:?}",
+        m.lag
+    );
+    assert!(
+        (m.lag.per_axis[3].unwrap() - lag as f64 * DT).abs() < 1e-12,
+        "{:?}",
+        m.lag
+    );
+    assert!(m.lag.per_axis[0].unwrap().abs() < 1e-12);
+    assert_eq!(m.lag.per_axis[2], None);
+    // the paper's row: x over "x sine", y over "y sine", roll over "roll sine"
+    let (own, which) = m.own_segment.clone().unwrap();
+    assert_eq!(which[0], "x sine");
+    assert_eq!(which[1], "y sine");
+    assert_eq!(which[3], "roll sine");
+    assert!((own[0] - 1.0).abs() < 1e-9);
+    // true pose: the estimate is off by exactly the same
+    assert!((m.estimate_vs_true.unwrap().rmse[0] - 1.0).abs() < 1e-9);
+    assert!(m
+        .target_vs_true
+        .unwrap()
+        .rmse
+        .iter()
+        .all(|v| v.abs() < 1e-12));
+    // currents
+    assert!((m.currents.peak[4] - 3.0).abs() < 1e-3);
+    assert!((m.currents.rms[4] - 3.0 / 2f64.sqrt()).abs() < 1e-3);
+    assert_eq!(m.timing.compute_us.max, 26.0);
+
+    // the tables carry the numbers
+    let md = std::fs::read_to_string(&r.markdown).unwrap();
+    assert!(md.contains("| x sine | 1.000–2.999 | 1.000 |"), "{md}");
+    assert!(
+        md.contains(&format!("| y | {:.1} | {lag} |", lag as f64)),
+        "{md}"
+    );
+    for img in &r.images {
+        assert!(img.exists(), "{}", img.display());
+    }
+    let html = std::fs::read_to_string(&r.html).unwrap();
+    assert!(html.contains("data:image/png;base64,"));
+    assert!(!html.contains("src=\"http"));
+}
+
+#[test]
+fn filter_matches_scipy_reference() {
+    // engine/tests/data/filter_reference.csv, made by make_filter_reference.py (scipy 1.17.1)
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/filter_reference.csv");
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut cols: Vec<Vec<f64>> = vec![Vec::new(); 4];
+    for line in text.lines().skip(1) {
+        for (k, v) in line.split(',').enumerate() {
+            cols[k].push(v.parse().unwrap());
+        }
+    }
+    assert_eq!(cols[0].len(), 2000);
+    for (k, (order, fc)) in [(2, 50.0), (4, 20.0), (3, 120.0)].into_iter().enumerate() {
+        let lp = LowPass::new(order, fc, 1000.0).unwrap();
+        let y = lp.apply(&cols[0]).unwrap();
+        let worst = y
+            .iter()
+            .zip(&cols[k + 1])
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            worst < 1e-10,
+            "order {order} at {fc} Hz: worst difference {worst:e}"
+        );
+    }
+}
+
+#[test]
+fn short_log_gets_a_clear_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("short.csv");
+    SyntheticLog::still(8, DT).write(&log).unwrap();
+    let e = generate(
+        &log,
+        &ReportOptions::default(),
+        &RobotModel::default_model(),
+    )
+    .unwrap_err();
+    assert!(
+        matches!(
+            e,
+            ReportError::TooShort {
+                rows: 8,
+                need: 10,
+                ..
+            }
+        ),
+        "{e}"
+    );
+    let msg = e.to_string();
+    assert!(
+        msg.contains("8 rows") && msg.contains("record a longer run"),
+        "{msg}"
+    );
+    // an impossible cutoff for 1 kHz
+    SyntheticLog::still(100, DT).write(&log).unwrap();
+    let opts = ReportOptions {
+        cutoff_hz: 700.0,
+        ..Default::default()
+    };
+    let e = generate(&log, &opts, &RobotModel::default_model()).unwrap_err();
+    assert!(e.to_string().contains("--cutoff"), "{e}");
+    // not a log at all
+    std::fs::write(&log, "hello\nworld\n").unwrap();
+    let e = generate(
+        &log,
+        &ReportOptions::default(),
+        &RobotModel::default_model(),
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("not a run-log header"), "{e}");
+}
+
+fn decode_png(path: &Path) -> (u32, u32, Vec<u8>, png::ColorType) {
+    let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+    let mut reader = dec.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    buf.truncate(info.buffer_size());
+    (info.width, info.height, buf, info.color_type)
+}
+
+/// Distinct colours, and the share of pixels that are not the background.
+fn variety(buf: &[u8], channels: usize) -> (usize, f64) {
+    let mut seen = std::collections::HashSet::new();
+    let mut ink = 0usize;
+    let px = buf.len() / channels;
+    for p in buf.chunks(channels) {
+        seen.insert(p[..3.min(channels)].to_vec());
+        if p[..3.min(channels)].iter().any(|&c| c < 200) {
+            ink += 1;
+        }
+    }
+    (seen.len(), ink as f64 / px as f64)
+}
+
+fn circle_log() -> SyntheticLog {
+    let n = 3000;
+    let mut s = SyntheticLog::still(n, DT);
+    s.has_imu = true;
+    let w = 2.0 * PI * 2.0;
+    for i in 0..n {
+        let t = s.t[i];
+        s.labels[i] = "circle".into();
+        s.target[0][i] = 30.0 * (w * t).cos();
+        s.target[1][i] = -30.0 * (w * t).sin();
+        s.target[3][i] = 15.0 * (w * t).sin();
+        s.target[4][i] = 15.0 * (w * t).cos();
+        for k in 0..6 {
+            s.estimate[k][i] = 0.95 * s.target[k][i] + 0.2;
+        }
+        s.imu[2][i] = 9.81;
+        for j in 0..12 {
+            s.q_ref[j][i] = 0.1 * (w * t + j as f64).sin();
+            s.q[j][i] = 0.09 * (w * t + j as f64 - 0.1).sin();
+            s.current[j][i] = 12.0 * (w * t + j as f64).sin().clamp(-0.8, 0.8) / 0.8;
+        }
+    }
+    s
+}
+
+#[test]
+fn figures_are_pictures_and_the_page_renders() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("circle.csv");
+    circle_log().write(&log).unwrap();
+    let r = generate(
+        &log,
+        &ReportOptions::default(),
+        &RobotModel::default_model(),
+    )
+    .unwrap();
+    assert_eq!(r.out_dir, dir.path().join("circle-report"));
+    let names: Vec<String> = r
+        .images
+        .iter()
+        .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
+        .collect();
+    for want in [
+        "joints_FR.png",
+        "pose.png",
+        "motion.png",
+        "imu.png",
+        "circle.png",
+        "error_histograms.png",
+        "pose.svg",
+    ] {
+        assert!(
+            names.iter().any(|n| n == want),
+            "{want} missing from {names:?}"
+        );
+    }
+    for p in r.images.iter().filter(|p| p.extension().unwrap() == "png") {
+        let (w, h, buf, ct) = decode_png(p);
+        let expect = match p.file_stem().unwrap().to_str().unwrap() {
+            "circle" => (1400, 700),
+            "error_histograms" => (1400, 800),
+            "motion" => (1400, 1000),
+            _ => (1400, 1050),
+        };
+        assert_eq!((w, h), expect, "{}", p.display());
+        let channels = match ct {
+            png::ColorType::Rgb => 3,
+            png::ColorType::Rgba => 4,
+            other => panic!("unexpected colour type {other:?}"),
+        };
+        let (colours, ink) = variety(&buf, channels);
+        assert!(colours > 50, "{}: only {colours} colours", p.display());
+        assert!(ink > 0.01 && ink < 0.6, "{}: ink share {ink}", p.display());
+    }
+    let svg = std::fs::read_to_string(dir.path().join("circle-report/pose.svg")).unwrap();
+    assert!(svg.starts_with("<svg") && svg.contains("<polyline") && svg.contains("time (s)"));
+    // saturation: the clamped currents sit at the 12 A limit part of the time
+    assert!(r.metrics.currents.time_at_limit[0] > 0.3);
+
+    // the HTML page in a headless browser
+    let chromium = Path::new("/usr/bin/chromium");
+    if !chromium.exists() {
+        println!("SKIPPED: /usr/bin/chromium is not installed; the HTML page was not opened in a browser");
+        return;
+    }
+    let shot = dir.path().join("shot.png");
+    let profile = dir.path().join("profile");
+    let out = std::process::Command::new(chromium)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--no-first-run",
+            "--hide-scrollbars",
+            "--window-size=1400,2400",
+        ])
+        .arg(format!("--user-data-dir={}", profile.display()))
+        .arg(format!("--screenshot={}", shot.display()))
+        .arg(format!("file://{}", r.html.display()))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "chromium failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (w, h, buf, ct) = decode_png(&shot);
+    assert_eq!((w, h), (1400, 2400));
+    let channels = if ct == png::ColorType::Rgba { 4 } else { 3 };
+    let (colours, ink) = variety(&buf, channels);
+    assert!(
+        colours > 50 && ink > 0.01,
+        "blank screenshot: {colours} colours, ink {ink}"
+    );
+}
