@@ -2,9 +2,10 @@
 //! the tables report the known error and lag, the filter matches scipy, the
 //! figures are real pictures and the HTML page renders in a browser.
 
+use engine::pose::Pose;
 use engine::report::filter::LowPass;
 use engine::report::synth::SyntheticLog;
-use engine::report::{generate, ReportError, ReportOptions};
+use engine::report::{generate, Estimator, ReportError, ReportOptions};
 use engine::robot::RobotModel;
 use std::f64::consts::PI;
 use std::path::Path;
@@ -357,4 +358,72 @@ fn figures_are_pictures_and_the_page_renders() {
         colours > 50 && ink > 0.01,
         "blank screenshot: {colours} colours, ink {ink}"
     );
+}
+
+/// Joints from inverse kinematics of the target + 1 mm in x: the estimators
+/// recompute the pose from them.
+fn joints_log(model: &RobotModel, tilt: bool) -> SyntheticLog {
+    let n = 1500;
+    let mut s = SyntheticLog::still(n, DT);
+    let w = 2.0 * PI * 2.0;
+    for i in 0..n {
+        let t = s.t[i];
+        let c = [
+            10.0 * (w * t).sin(),
+            5.0 * (w * t).cos(),
+            3.0 * (w * t).sin(),
+            if tilt { 4.0 * (w * t).sin() } else { 0.0 },
+            if tilt { -3.0 * (w * t).cos() } else { 0.0 },
+            if tilt { 2.0 * (w * t).sin() } else { 0.0 },
+        ];
+        let mut actual = c;
+        actual[0] += 1.0;
+        let q =
+            engine::kinematics::inverse(model, &Pose::from_relative_mm_deg(&model.home, actual))
+                .unwrap();
+        for k in 0..6 {
+            s.target[k][i] = c[k];
+            s.estimate[k][i] = f64::NAN; // the engine's estimate is missing
+        }
+        s.residual_mm[i] = f64::NAN;
+        for j in 0..12 {
+            s.q[j][i] = q[j];
+            s.q_ref[j][i] = q[j];
+        }
+    }
+    s
+}
+
+#[test]
+fn estimators_recompute_the_pose_from_the_joints() {
+    let model = RobotModel::default_model();
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("joints.csv");
+    joints_log(&model, true).write(&log).unwrap();
+    // the log's estimate is empty: the report falls back to the rigid fit
+    for est in [Estimator::Log, Estimator::Fit] {
+        let opts = ReportOptions {
+            estimator: est,
+            out_dir: Some(dir.path().join(format!("out-{}", est.name()))),
+            ..Default::default()
+        };
+        let r = generate(&log, &opts, &model).unwrap();
+        assert_eq!(r.estimator, Estimator::Fit);
+        let e = r.metrics.whole.rmse;
+        assert!((e[0] - 1.0).abs() < 1e-9, "x {}", e[0]);
+        assert!(e[1..].iter().all(|v| v.abs() < 1e-9), "{e:?}");
+        assert!(r.metrics.residual_mm.max < 1e-9);
+    }
+    // the paper's method is exact without tilt
+    joints_log(&model, false).write(&log).unwrap();
+    let opts = ReportOptions {
+        estimator: Estimator::Paper,
+        out_dir: Some(dir.path().join("out-paper")),
+        ..Default::default()
+    };
+    let r = generate(&log, &opts, &model).unwrap();
+    assert_eq!(r.estimator, Estimator::Paper);
+    let e = r.metrics.whole.rmse;
+    assert!((e[0] - 1.0).abs() < 1e-9, "x {}", e[0]);
+    assert!(e[1..].iter().all(|v| v.abs() < 1e-9), "{e:?}");
 }

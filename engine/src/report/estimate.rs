@@ -1,9 +1,15 @@
 //! The platform pose a report analyses: the estimate the engine logged, or
-//! one recomputed from the measured joint angles.
+//! one recomputed from the measured joint angles — the rigid fit of the four
+//! ball joints ([`crate::kinematics::forward`]) or, for comparison, the
+//! paper's diagonal method ([`crate::kinematics::forward_paper`]).
+//!
+//! A log whose `est_*` columns are empty (the engine could not estimate) is
+//! analysed with the rigid fit instead, and the report says so.
 
 use super::error::ReportError;
 use super::read::RunLog;
-use crate::robot::RobotModel;
+use crate::kinematics::{forward, forward_paper};
+use crate::robot::{Joints, RobotModel, NJ};
 
 /// Which pose estimate the report uses.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -11,6 +17,10 @@ pub enum Estimator {
     /// The logged `est_*` columns (the engine's rigid-fit forward kinematics).
     #[default]
     Log,
+    /// Recomputed from the measured joints: least-squares rigid fit.
+    Fit,
+    /// Recomputed from the measured joints: the paper's diagonal method.
+    Paper,
 }
 
 impl Estimator {
@@ -18,8 +28,10 @@ impl Estimator {
     pub fn parse(s: &str) -> Result<Estimator, ReportError> {
         match s {
             "log" => Ok(Estimator::Log),
+            "fit" => Ok(Estimator::Fit),
+            "paper" => Ok(Estimator::Paper),
             _ => Err(ReportError::Option(format!(
-                "unknown estimator `{s}`: use `log`"
+                "unknown estimator `{s}`: use `log`, `fit` or `paper`"
             ))),
         }
     }
@@ -28,6 +40,8 @@ impl Estimator {
     pub fn name(self) -> &'static str {
         match self {
             Estimator::Log => "log",
+            Estimator::Fit => "fit",
+            Estimator::Paper => "paper",
         }
     }
 
@@ -35,33 +49,82 @@ impl Estimator {
     pub fn describe(self) -> &'static str {
         match self {
             Estimator::Log => "the engine's logged estimate (rigid fit of the four ball joints)",
+            Estimator::Fit => {
+                "recomputed from the measured joints: least-squares rigid fit of the four ball joints"
+            }
+            Estimator::Paper => {
+                "recomputed from the measured joints: the paper's method (crossing of the diagonals, two edges)"
+            }
         }
     }
 }
 
-/// The pose estimate (mm, deg relative to home) and fit residual (mm) per row.
+/// The pose estimate (mm, deg relative to home), the fit residual (mm; NaN
+/// for the paper's method) per row, and the estimator actually used.
 pub fn estimate(
     log: &RunLog,
-    _model: &RobotModel,
+    model: &RobotModel,
     which: Estimator,
-) -> Result<([Vec<f64>; 6], Vec<f64>), ReportError> {
+) -> Result<([Vec<f64>; 6], Vec<f64>, Estimator), ReportError> {
     match which {
         Estimator::Log => {
-            if let Some((a, i)) = first_non_finite(&log.estimate) {
+            if first_non_finite(&log.estimate).is_some() {
+                // the engine could not estimate some rows: recompute them all
+                let (p, r) = recompute(log, model, Estimator::Fit)?;
+                return Ok((p, r, Estimator::Fit));
+            }
+            Ok((
+                log.estimate.clone(),
+                log.residual_mm.clone(),
+                Estimator::Log,
+            ))
+        }
+        Estimator::Fit | Estimator::Paper => {
+            let (p, r) = recompute(log, model, which)?;
+            Ok((p, r, which))
+        }
+    }
+}
+
+fn recompute(
+    log: &RunLog,
+    model: &RobotModel,
+    which: Estimator,
+) -> Result<([Vec<f64>; 6], Vec<f64>), ReportError> {
+    let n = log.len();
+    let mut pose: [Vec<f64>; 6] = std::array::from_fn(|_| Vec::with_capacity(n));
+    let mut residual = Vec::with_capacity(n);
+    let mut q: Joints = [0.0; NJ];
+    for i in 0..n {
+        for j in 0..NJ {
+            q[j] = log.q[j][i];
+            if !q[j].is_finite() {
                 return Err(ReportError::Invalid {
                     source_name: log.source.clone(),
                     message: format!(
-                        "data row {} (t = {:.3} s) has no estimate `est_{}`: recompute it \
-                         from the joints with --estimator fit",
+                        "data row {} (t = {:.3} s): the measured joint angle `q_{}_rad` is \
+                         missing, so the pose cannot be estimated from the joints",
                         i + 1,
                         log.t[i],
-                        super::metrics::AXES[a]
+                        crate::robot::JOINT_NAMES[j]
                     ),
                 });
             }
-            Ok((log.estimate.clone(), log.residual_mm.clone()))
         }
+        let (p, r) = match which {
+            Estimator::Paper => (forward_paper(model, &q), f64::NAN),
+            _ => {
+                let e = forward(model, &q);
+                (e.pose, e.residual * 1e3)
+            }
+        };
+        let c = p.relative_mm_deg(&model.home);
+        for k in 0..6 {
+            pose[k].push(c[k]);
+        }
+        residual.push(r);
     }
+    Ok((pose, residual))
 }
 
 fn first_non_finite(c: &[Vec<f64>; 6]) -> Option<(usize, usize)> {

@@ -115,6 +115,8 @@ pub(crate) struct Analysis<'a> {
     pub imu_predicted: Option<ImuTraces>,
     pub metrics: ReportMetrics,
     pub circle: bool,
+    /// The estimator used (the logged estimate falls back to the fit when empty).
+    pub estimator: Estimator,
 }
 
 /// The default output folder for a log: `<stem>-report` beside it.
@@ -172,7 +174,7 @@ pub fn generate_from_log(
         rows: log.len(),
         duration_s: log.duration(),
         sample_rate_hz: 1.0 / a.dt,
-        estimator: opts.estimator,
+        estimator: a.estimator,
         metrics: a.metrics,
     })
 }
@@ -219,7 +221,7 @@ pub(crate) fn analyse<'a>(
             },
         });
     }
-    let (est, residual) = estimate(log, model, opts.estimator)?;
+    let (est, residual, estimator) = estimate(log, model, opts.estimator)?;
     let mut filtered: [Vec<f64>; 6] = Default::default();
     for k in 0..6 {
         let x = if k >= 3 {
@@ -321,6 +323,7 @@ pub(crate) fn analyse<'a>(
         imu_predicted,
         metrics,
         circle,
+        estimator,
     })
 }
 

@@ -377,11 +377,15 @@ fn intro(a: &Analysis) -> Vec<(String, String)> {
         ),
         (
             "estimate".into(),
-            format!(
-                "{} — {}",
-                a.opts.estimator.name(),
-                a.opts.estimator.describe()
-            ),
+            if a.estimator == a.opts.estimator {
+                format!("{} — {}", a.estimator.name(), a.estimator.describe())
+            } else {
+                format!(
+                    "{} — {} (the log's estimate has empty rows)",
+                    a.estimator.name(),
+                    a.estimator.describe()
+                )
+            },
         ),
         (
             "true pose".into(),
