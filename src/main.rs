@@ -10,6 +10,7 @@ use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
 mod common;
+mod report;
 
 /// Real-time motion engine for the upside-down Solo-12 6-DoF motion platform.
 #[derive(Parser)]
@@ -20,10 +21,15 @@ struct Cli {
 }
 
 #[derive(Subcommand)]
-enum Command {}
+enum Command {
+    /// Tables and plots of a run log: tracking errors, joints, currents, timing.
+    Report(report::ReportArgs),
+}
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let result: Result<(), common::Failure> = match cli.command {};
+    let result: Result<(), common::Failure> = match cli.command {
+        Command::Report(a) => report::run(&a),
+    };
     common::exit(result)
 }

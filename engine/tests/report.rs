@@ -2,6 +2,8 @@
 //! the tables report the known error and lag, the filter matches scipy, the
 //! figures are real pictures and the HTML page renders in a browser.
 
+#![allow(clippy::needless_range_loop)] // parallel per-axis arrays
+
 use engine::pose::Pose;
 use engine::report::filter::LowPass;
 use engine::report::synth::SyntheticLog;

@@ -59,30 +59,36 @@ impl Estimator {
     }
 }
 
-/// The pose estimate (mm, deg relative to home), the fit residual (mm; NaN
-/// for the paper's method) per row, and the estimator actually used.
+/// A pose estimate per row of a log.
+#[derive(Clone, Debug)]
+pub struct PoseEstimate {
+    /// Pose relative to home `[x, y, z]` mm, `[roll, pitch, yaw]` deg.
+    pub pose: [Vec<f64>; 6],
+    /// Rigid-fit residual (mm); NaN for the paper's method.
+    pub residual_mm: Vec<f64>,
+    /// The estimator actually used.
+    pub estimator: Estimator,
+}
+
+/// The pose estimate of every row of `log`.
 pub fn estimate(
     log: &RunLog,
     model: &RobotModel,
     which: Estimator,
-) -> Result<([Vec<f64>; 6], Vec<f64>, Estimator), ReportError> {
+) -> Result<PoseEstimate, ReportError> {
     match which {
         Estimator::Log => {
             if first_non_finite(&log.estimate).is_some() {
                 // the engine could not estimate some rows: recompute them all
-                let (p, r) = recompute(log, model, Estimator::Fit)?;
-                return Ok((p, r, Estimator::Fit));
+                return recompute(log, model, Estimator::Fit);
             }
-            Ok((
-                log.estimate.clone(),
-                log.residual_mm.clone(),
-                Estimator::Log,
-            ))
+            Ok(PoseEstimate {
+                pose: log.estimate.clone(),
+                residual_mm: log.residual_mm.clone(),
+                estimator: Estimator::Log,
+            })
         }
-        Estimator::Fit | Estimator::Paper => {
-            let (p, r) = recompute(log, model, which)?;
-            Ok((p, r, which))
-        }
+        Estimator::Fit | Estimator::Paper => recompute(log, model, which),
     }
 }
 
@@ -90,7 +96,7 @@ fn recompute(
     log: &RunLog,
     model: &RobotModel,
     which: Estimator,
-) -> Result<([Vec<f64>; 6], Vec<f64>), ReportError> {
+) -> Result<PoseEstimate, ReportError> {
     let n = log.len();
     let mut pose: [Vec<f64>; 6] = std::array::from_fn(|_| Vec::with_capacity(n));
     let mut residual = Vec::with_capacity(n);
@@ -124,7 +130,11 @@ fn recompute(
         }
         residual.push(r);
     }
-    Ok((pose, residual))
+    Ok(PoseEstimate {
+        pose,
+        residual_mm: residual,
+        estimator: which,
+    })
 }
 
 fn first_non_finite(c: &[Vec<f64>; 6]) -> Option<(usize, usize)> {

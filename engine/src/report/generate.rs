@@ -221,7 +221,11 @@ pub(crate) fn analyse<'a>(
             },
         });
     }
-    let (est, residual, estimator) = estimate(log, model, opts.estimator)?;
+    let super::estimate::PoseEstimate {
+        pose: est,
+        residual_mm: residual,
+        estimator,
+    } = estimate(log, model, opts.estimator)?;
     let mut filtered: [Vec<f64>; 6] = Default::default();
     for k in 0..6 {
         let x = if k >= 3 {

@@ -1,0 +1,89 @@
+//! `mpscript report LOG.csv`: tables and plots of a run log.
+
+use crate::common::{Failure, RobotArgs};
+use clap::Args;
+use engine::report::{generate, Estimator, ReportOptions};
+use engine::robot::Leg;
+use std::path::PathBuf;
+
+/// Arguments of `mpscript report`.
+#[derive(Args, Debug)]
+pub struct ReportArgs {
+    /// The run log (CSV written by `mpscript run`).
+    #[arg(value_name = "LOG.csv")]
+    pub log: PathBuf,
+    /// Output folder (default: `<log name>-report` next to the log).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Leg of the joint-angle and current figure (robot naming: FL, FR, HL, HR).
+    #[arg(long, default_value = "FR", value_parser = parse_leg)]
+    pub leg: Leg,
+    /// Pose estimate: `log` (the engine's), `fit` (rigid fit from the joints)
+    /// or `paper` (the paper's diagonal method from the joints).
+    #[arg(long, default_value = "log", value_parser = parse_estimator)]
+    pub estimator: Estimator,
+    /// Butterworth low-pass order (zero phase, applied forward and backward).
+    #[arg(long, default_value_t = 2)]
+    pub order: usize,
+    /// Low-pass cutoff frequency (Hz).
+    #[arg(long, default_value_t = 50.0)]
+    pub cutoff: f64,
+    #[command(flatten)]
+    pub robot: RobotArgs,
+}
+
+fn parse_leg(s: &str) -> Result<Leg, String> {
+    Leg::parse(s).ok_or_else(|| format!("unknown leg `{s}`: use FL, FR, HL or HR"))
+}
+
+fn parse_estimator(s: &str) -> Result<Estimator, String> {
+    Estimator::parse(s).map_err(|e| e.to_string())
+}
+
+/// Run `mpscript report`.
+pub fn run(args: &ReportArgs) -> Result<(), Failure> {
+    let model = args.robot.load()?;
+    let opts = ReportOptions {
+        out_dir: args.out.clone(),
+        leg: args.leg,
+        estimator: args.estimator,
+        order: args.order,
+        cutoff_hz: args.cutoff,
+        ..Default::default()
+    };
+    let r = generate(&args.log, &opts, &model).map_err(|e| Failure::Setup(e.to_string()))?;
+    let w = &r.metrics.whole;
+    println!(
+        "{} rows, {:.3} s at {:.1} Hz, estimate: {}",
+        r.rows,
+        r.duration_s,
+        r.sample_rate_hz,
+        r.estimator.name()
+    );
+    println!(
+        "RMSE whole run: x {:.3}  y {:.3}  z {:.3}  mean {:.3} mm | roll {:.3}  pitch {:.3}  yaw {:.3}  mean {:.3} deg",
+        w.rmse[0],
+        w.rmse[1],
+        w.rmse[2],
+        w.mean_translation(),
+        w.rmse[3],
+        w.rmse[4],
+        w.rmse[5],
+        w.mean_rotation()
+    );
+    for s in &r.metrics.segments {
+        let e = &s.errors;
+        println!(
+            "  {:<24} x {:.3}  y {:.3}  z {:.3} mm | roll {:.3}  pitch {:.3}  yaw {:.3} deg",
+            s.name, e.rmse[0], e.rmse[1], e.rmse[2], e.rmse[3], e.rmse[4], e.rmse[5]
+        );
+    }
+    println!("wrote {}", r.markdown.display());
+    println!("wrote {}", r.html.display());
+    println!(
+        "and {} figures (PNG and SVG) in {}",
+        r.images.len() / 2,
+        r.out_dir.display()
+    );
+    Ok(())
+}
