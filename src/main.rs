@@ -13,6 +13,7 @@ mod backends;
 mod common;
 mod fk;
 mod ik;
+mod report;
 mod run;
 
 /// Real-time motion engine for the upside-down Solo-12 6-DoF motion platform.
@@ -31,6 +32,8 @@ enum Command {
     Fk(fk::FkArgs),
     /// Run a motion script on the platform (simulator by default).
     Run(run::RunArgs),
+    /// Tables and plots of a run log: tracking errors, joints, currents, timing.
+    Report(report::ReportArgs),
 }
 
 fn main() -> ExitCode {
@@ -39,6 +42,7 @@ fn main() -> ExitCode {
         Command::Ik(a) => ik::run(a),
         Command::Fk(a) => fk::run(a),
         Command::Run(a) => run::run(a),
+        Command::Report(a) => report::run(a),
     };
     common::exit(result)
 }
