@@ -43,14 +43,14 @@ pub fn make(args: &BackendArgs, model: &RobotModel) -> Result<Box<dyn Backend>, 
                         .into(),
                 )
             })?;
-            let mut options = solo::SoloOptions::default();
+            let mut options = solo::client::SoloOptions::default();
             if let Some(p) = &args.offsets {
                 options.offsets = Some(
-                    solo::Offsets::load(p).map_err(|e| Failure::Setup(e.to_string()))?,
+                    solo::mapping::Offsets::from_file(p).map_err(|e| Failure::Setup(e.to_string()))?,
                 );
             }
             Box::new(
-                solo::SoloBackend::open(model, iface, options)
+                solo::client::SoloBackend::open(model, iface, options)
                     .map_err(|e| Failure::Setup(e.to_string()))?,
             )
         }

@@ -10,6 +10,7 @@ use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
 mod backends;
+mod bench;
 mod common;
 mod fk;
 mod ik;
@@ -34,6 +35,8 @@ enum Command {
     Run(run::RunArgs),
     /// Tables and plots of a run log: tracking errors, joints, currents, timing.
     Report(report::ReportArgs),
+    /// Measure the engine: the 1 kHz loop's timing, the virtual clock's speed.
+    Bench(bench::BenchArgs),
 }
 
 fn main() -> ExitCode {
@@ -43,6 +46,7 @@ fn main() -> ExitCode {
         Command::Fk(a) => fk::run(a),
         Command::Run(a) => run::run(a),
         Command::Report(a) => report::run(a),
+        Command::Bench(a) => bench::run(a),
     };
     common::exit(result)
 }

@@ -404,7 +404,14 @@ pub fn start(
                         }
                     }
                     let rec = ctl.tick(backend.as_mut(), &mut sp_cons, &signals, &status, late);
-                    if rec_prod.try_push(rec).is_err() {
+                    if opts.fast {
+                        // Virtual time waits for the logger: nothing is dropped.
+                        let mut rec = rec;
+                        while let Err(back) = rec_prod.try_push(rec) {
+                            rec = back;
+                            std::thread::yield_now();
+                        }
+                    } else if rec_prod.try_push(rec).is_err() {
                         dropped += 1;
                     }
                     if ctl.done() {
