@@ -56,8 +56,22 @@ fn ten_thousand_ticks_allocate_nothing() {
         let w = std::f64::consts::TAU * 2.0;
         let mut sp = Setpoint {
             t,
-            pose: [0.0, 0.0, 0.01 * (1.0 - (w * t).cos()), 0.05 * (1.0 - (w * t).cos()), 0.0, 0.0],
-            vel: [0.0, 0.0, 0.01 * w * (w * t).sin(), 0.05 * w * (w * t).sin(), 0.0, 0.0],
+            pose: [
+                0.0,
+                0.0,
+                0.01 * (1.0 - (w * t).cos()),
+                0.05 * (1.0 - (w * t).cos()),
+                0.0,
+                0.0,
+            ],
+            vel: [
+                0.0,
+                0.0,
+                0.01 * w * (w * t).sin(),
+                0.05 * w * (w * t).sin(),
+                0.0,
+                0.0,
+            ],
             label: 1,
             ..Setpoint::default()
         };
@@ -84,7 +98,14 @@ fn ten_thousand_ticks_allocate_nothing() {
     COUNTING.store(false, Ordering::SeqCst);
 
     assert!(sum.is_finite());
-    assert!(ticks >= 7000, "the loop ran through the motion ({ticks} ticks)");
+    assert!(
+        ticks >= 7000,
+        "the loop ran through the motion ({ticks} ticks)"
+    );
     assert!(ctl.done(), "the stop ramp and the hold ran too");
-    assert_eq!(ALLOCATIONS.load(Ordering::SeqCst), 0, "allocations on the 1 kHz path");
+    assert_eq!(
+        ALLOCATIONS.load(Ordering::SeqCst),
+        0,
+        "allocations on the 1 kHz path"
+    );
 }

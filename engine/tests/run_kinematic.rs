@@ -115,7 +115,10 @@ fn kinematic_run_tracks_exactly_and_logs_every_tick() {
         for a in 0..6 {
             let e = l.f(i, l.cols.estimate[a]) - l.f(i, l.cols.target[a]);
             // mm and degrees: 1e-6 mm = 1e-9 m.
-            assert!(e.abs() < 1e-6, "row {i} axis {a}: estimate off target by {e}");
+            assert!(
+                e.abs() < 1e-6,
+                "row {i} axis {a}: estimate off target by {e}"
+            );
         }
     }
     assert_eq!(l.rows[100][l.cols.label], "z-wave");
@@ -200,7 +203,9 @@ fn out_of_reach_pose_is_never_commanded() {
     let log = tmp("reach.csv");
     // At t = 0.5 s the script asks for z + 150 mm: beyond the legs' reach.
     let s = run(
-        producer(2.0, 0.01, 2.0, |t| (t >= 0.5).then_some([0.0, 0.0, 0.15, 0.0, 0.0, 0.0])),
+        producer(2.0, 0.01, 2.0, |t| {
+            (t >= 0.5).then_some([0.0, 0.0, 0.15, 0.0, 0.0, 0.0])
+        }),
         true,
         &log,
     );
@@ -211,7 +216,11 @@ fn out_of_reach_pose_is_never_commanded() {
     let l = read_log(&log);
     l.assert_complete();
     for i in 0..l.rows.len() {
-        assert!(l.f(i, l.cols.setpoint[2]) < 30.0, "row {i} commanded z {}", l.f(i, l.cols.setpoint[2]));
+        assert!(
+            l.f(i, l.cols.setpoint[2]) < 30.0,
+            "row {i} commanded z {}",
+            l.f(i, l.cols.setpoint[2])
+        );
     }
 }
 

@@ -16,6 +16,7 @@
 //! assert_eq!(sink.setpoints.len(), 2001);
 //! ```
 
+pub mod check;
 pub mod error;
 pub mod host;
 pub mod motion_mod;

@@ -286,8 +286,8 @@ fn lines_share_scope_functions_and_sink() {
     p.attach(VecSink::default());
     p.eval_line("let a = 5; fn up(d) { pose(#{ z: d }) }")
         .unwrap();
-    p.eval_line("let m = motion(1, |t| up(a * t));").unwrap();
-    p.eval_line("play(m);").unwrap();
+    let _ = p.eval_line("let m = motion(1, |t| up(a * t));").unwrap();
+    let _ = p.eval_line("play(m);").unwrap();
     let e = p.eval_line("play(nope());").unwrap_err();
     assert_eq!(e.kind, ErrorKind::UnknownFunction);
     assert_eq!(e.file, "<input>");

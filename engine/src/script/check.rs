@@ -1,0 +1,297 @@
+//! The dry run behind `mpscript check`: a program sampled at 1 kHz through
+//! IK and every limit of the robot description, without a backend.
+//!
+//! [`check_program`] runs the program into a [`CheckSink`] that, for each
+//! setpoint, checks the pose against every pose limit
+//! ([`crate::kinematics::check`]: workspace, solvability, joints, ball-joint
+//! pivots), the per-axis velocity and acceleration limits, and the joint
+//! speed limit (joint rates from the differential kinematics of the
+//! setpoint's twist). It stops at the first violation and says where: the
+//! motion time, the script location of the `play` that produced it, the
+//! limit and the value.
+
+use super::producer::{SetpointSink, SharedTable, Stop};
+use super::program::Program;
+use super::ScriptError;
+use crate::kinematics::{self, IkError, Limit, Margins};
+use crate::pose::{coord_rates_to_twist, Pose};
+use crate::robot::{Joint, RobotModel};
+use crate::stream::Setpoint;
+
+/// The first limit a program breaks.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Violation {
+    /// Program time (s).
+    pub t: f64,
+    /// Script location of the `play` (`file:line:col`).
+    pub origin: String,
+    /// The limit, the value and what to change.
+    pub message: String,
+}
+
+/// The smallest margin met and where.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MarginAt {
+    /// Fraction of the home margin left (1 at home, 0 at the limit).
+    pub fraction: f64,
+    /// The limit.
+    pub limit: Limit,
+    /// The margin in the limit's unit (m or rad).
+    pub margin: f64,
+    /// Program time (s).
+    pub t: f64,
+    /// Origin id of the setpoint.
+    pub origin: u32,
+}
+
+/// What a dry run found.
+#[derive(Clone, Debug, Default)]
+pub struct CheckReport {
+    /// Setpoints checked.
+    pub setpoints: u64,
+    /// Program duration (s).
+    pub duration: f64,
+    /// Per-axis (min, max) of the pose relative to home (m, rad).
+    pub range: [(f64, f64); 6],
+    /// Peak linear speed (m/s), angular speed (rad/s).
+    pub peak_speed: (f64, f64),
+    /// Peak linear acceleration (m/s²) and Euler-angle acceleration norm (rad/s²).
+    pub peak_accel: (f64, f64),
+    /// Peak joint speed (rad/s), its joint and time.
+    pub peak_joint_speed: (f64, usize, f64),
+    /// Smallest margin to a limit.
+    pub smallest: Option<MarginAt>,
+    /// The first violation, if any.
+    pub violation: Option<Violation>,
+    /// Every setpoint, when asked for.
+    pub samples: Vec<Setpoint>,
+    /// Origin table, to name `smallest.origin`.
+    pub origins: Vec<String>,
+}
+
+/// Checks every setpoint against the robot's limits.
+pub struct CheckSink {
+    model: RobotModel,
+    home_margins: Margins,
+    origins: SharedTable,
+    keep: bool,
+    /// The report so far.
+    pub report: CheckReport,
+}
+
+fn norm3(a: &[f64]) -> f64 {
+    (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
+}
+
+fn home_margin(h: &Margins, l: Limit) -> f64 {
+    match l {
+        Limit::Joint(j) => h.joint[j.index()],
+        Limit::Pivot(leg) => h.pivot[leg.index()],
+        Limit::Reach(leg) => h.reach[leg.index()],
+        Limit::Workspace(a) => h.workspace[a],
+    }
+}
+
+/// A limit in words.
+pub fn limit_name(l: Limit) -> String {
+    match l {
+        Limit::Joint(j) => format!("joint {j} range"),
+        Limit::Pivot(c) => format!("ball-joint pivot at corner {}", c.name()),
+        Limit::Reach(leg) => format!("reach of leg {}", leg.name()),
+        Limit::Workspace(a) => format!("workspace along {}", kinematics::inverse::AXIS_NAMES[a]),
+    }
+}
+
+const AXIS: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
+
+impl CheckSink {
+    /// A sink checking against `model`; `keep` keeps every setpoint (for `--dump`).
+    pub fn new(model: &RobotModel, origins: SharedTable, keep: bool) -> Result<Self, IkError> {
+        let home_margins = kinematics::check(model, &model.home)?;
+        Ok(CheckSink {
+            model: model.clone(),
+            home_margins,
+            origins,
+            keep,
+            report: CheckReport {
+                range: [(f64::INFINITY, f64::NEG_INFINITY); 6],
+                ..CheckReport::default()
+            },
+        })
+    }
+
+    fn refuse(&mut self, sp: &Setpoint, what: String) -> Result<(), Stop> {
+        let origin = self
+            .origins
+            .lock()
+            .map(|o| o.name(sp.origin).to_string())
+            .unwrap_or_default();
+        let message = format!("pose at t = {:.3} s ({origin}) {what}", sp.t);
+        self.report.violation = Some(Violation {
+            t: sp.t,
+            origin,
+            message: message.clone(),
+        });
+        Err(Stop::Refused(message))
+    }
+}
+
+impl SetpointSink for CheckSink {
+    fn push(&mut self, sp: Setpoint) -> Result<(), Stop> {
+        let r = &mut self.report;
+        r.setpoints += 1;
+        r.duration = sp.t;
+        if self.keep {
+            r.samples.push(sp);
+        }
+        for i in 0..6 {
+            r.range[i].0 = r.range[i].0.min(sp.pose[i]);
+            r.range[i].1 = r.range[i].1.max(sp.pose[i]);
+        }
+        let twist = coord_rates_to_twist(&sp.pose, &sp.vel);
+        r.peak_speed.0 = r.peak_speed.0.max(norm3(&twist[..3]));
+        r.peak_speed.1 = r.peak_speed.1.max(norm3(&twist[3..]));
+        r.peak_accel.0 = r.peak_accel.0.max(norm3(&sp.acc[..3]));
+        r.peak_accel.1 = r.peak_accel.1.max(norm3(&sp.acc[3..]));
+        let pose = Pose::from_relative(&self.model.home, sp.pose);
+        let margins = match kinematics::check(&self.model, &pose) {
+            Ok(m) => m,
+            Err(e) => return self.refuse(&sp, format!("is out of reach: {e}")),
+        };
+        let h = home_margin(&self.home_margins, margins.smallest);
+        let fraction = if h > 0.0 {
+            margins.margin / h
+        } else {
+            margins.margin
+        };
+        if r.smallest.is_none_or(|s| fraction < s.fraction) {
+            r.smallest = Some(MarginAt {
+                fraction,
+                limit: margins.smallest,
+                margin: margins.margin,
+                t: sp.t,
+                origin: sp.origin,
+            });
+        }
+        let lim = self.model.limits;
+        for i in 0..6 {
+            let (unit, k) = if i < 3 {
+                ("mm", 1e3)
+            } else {
+                ("deg", 180.0 / std::f64::consts::PI)
+            };
+            if sp.vel[i].abs() > lim.velocity[i] {
+                let what = format!(
+                    "moves {} at {:.1} {unit}/s, beyond its velocity limit {:.1} {unit}/s: lower the amplitude or the frequency",
+                    AXIS[i],
+                    sp.vel[i].abs() * k,
+                    lim.velocity[i] * k
+                );
+                return self.refuse(&sp, what);
+            }
+            if sp.acc[i].abs() > lim.acceleration[i] {
+                let what = format!(
+                    "accelerates {} at {:.0} {unit}/s², beyond its acceleration limit {:.0} {unit}/s²: lower the amplitude or the frequency",
+                    AXIS[i],
+                    sp.acc[i].abs() * k,
+                    lim.acceleration[i] * k
+                );
+                return self.refuse(&sp, what);
+            }
+        }
+        let q = match kinematics::inverse(&self.model, &pose) {
+            Ok(q) => q,
+            Err(e) => return self.refuse(&sp, format!("is out of reach: {e}")),
+        };
+        let qd = kinematics::joint_velocities(&self.model, &pose, &q, &twist);
+        let r = &mut self.report;
+        for (j, v) in qd.iter().enumerate() {
+            if v.abs() > r.peak_joint_speed.0 {
+                r.peak_joint_speed = (v.abs(), j, sp.t);
+            }
+        }
+        let (peak, j, _) = r.peak_joint_speed;
+        if peak > self.model.joint_speed_max {
+            let what = format!(
+                "needs joint {} to turn at {peak:.1} rad/s, beyond its limit {:.1} rad/s: slow the motion down",
+                Joint::from_index(j),
+                self.model.joint_speed_max
+            );
+            return self.refuse(&sp, what);
+        }
+        Ok(())
+    }
+}
+
+/// Run `program` through a [`CheckSink`]. `Ok` holds the report (with
+/// `violation` set when a limit was broken); `Err` a script error.
+pub fn check_program(
+    program: &mut Program,
+    model: &RobotModel,
+    keep: bool,
+) -> Result<CheckReport, ScriptError> {
+    let sink = CheckSink::new(model, program.origins(), keep).map_err(|e| {
+        ScriptError::new(
+            super::ErrorKind::Refused,
+            program.file(),
+            format!("home is not reachable: {e}"),
+        )
+    })?;
+    let (sink, r) = program.run(sink);
+    let mut report = sink.report;
+    report.origins = program
+        .origins()
+        .lock()
+        .map(|o| o.names().to_vec())
+        .unwrap_or_default();
+    match r {
+        Ok(_) => Ok(report),
+        Err(_) if report.violation.is_some() => Ok(report),
+        Err(e) => Err(e),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::script::ScriptConfig;
+
+    fn check(src: &str) -> CheckReport {
+        let mut p = Program::compile("check.rhai", src, ScriptConfig::default()).unwrap();
+        check_program(&mut p, &RobotModel::default_model(), false).unwrap()
+    }
+
+    #[test]
+    fn reachable_sine_passes_with_figures() {
+        let r = check("play(sine(#{ axis: \"z\", amplitude: 20, freq: 2, duration: 3 }));");
+        assert!(r.violation.is_none(), "{:?}", r.violation);
+        assert_eq!(r.setpoints, 3001);
+        assert!((r.range[2].1 - 0.02).abs() < 1e-6 && (r.range[2].0 + 0.02).abs() < 1e-6);
+        let w = 4.0 * std::f64::consts::PI;
+        assert!(
+            (r.peak_speed.0 - 0.02 * w).abs() < 1e-3,
+            "{:?}",
+            r.peak_speed
+        );
+        assert!(r.peak_joint_speed.0 > 0.0);
+        let s = r.smallest.unwrap();
+        assert!(s.fraction > 0.0 && s.fraction < 1.0);
+    }
+
+    #[test]
+    fn out_of_reach_pose_is_located() {
+        let src = "play(hold(1));\nplay(move_to(pose(#{ z: 200 }), 2));\n";
+        let r = check(src);
+        let v = r.violation.expect("a violation");
+        assert_eq!(v.origin, "check.rhai:2:1");
+        assert!(v.t > 1.0 && v.t < 3.2, "{}", v.t);
+        assert!(
+            v.message.starts_with(&format!(
+                "pose at t = {:.3} s (check.rhai:2:1) is out of reach: ",
+                v.t
+            )),
+            "{}",
+            v.message
+        );
+    }
+}
