@@ -9,7 +9,9 @@
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
+mod check;
 mod common;
+mod recipes;
 
 /// Real-time motion engine for the upside-down Solo-12 6-DoF motion platform.
 #[derive(Parser)]
@@ -20,10 +22,18 @@ struct Cli {
 }
 
 #[derive(Subcommand)]
-enum Command {}
+enum Command {
+    /// Dry-run a script at 1 kHz through IK and every limit, without a backend.
+    Check(check::CheckArgs),
+    /// List the recipe modules on the search path and their recipes.
+    Recipes(recipes::RecipesArgs),
+}
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let result: Result<(), common::Failure> = match cli.command {};
+    let result: Result<(), common::Failure> = match cli.command {
+        Command::Check(a) => check::run(&a),
+        Command::Recipes(a) => recipes::run(&a),
+    };
     common::exit(result)
 }

@@ -152,6 +152,23 @@ impl Default for SineSpec {
     }
 }
 
+/// A linear chirp on one axis: frequency from `f0` to `f1` over the duration.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ChirpSpec {
+    /// Axis index 0..6.
+    pub axis: usize,
+    /// Amplitude (m or rad).
+    pub amplitude: f64,
+    /// Start frequency (Hz).
+    pub f0: f64,
+    /// End frequency (Hz).
+    pub f1: f64,
+    /// Duration (s), ramps included.
+    pub duration: f64,
+    /// Smooth amplitude ramp in and out (s).
+    pub ramp: f64,
+}
+
 /// Parameters of the paper's circle: circular translation and wobble.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CircleSpec {
@@ -192,6 +209,8 @@ pub enum Motion {
     Sine(SineSpec),
     /// Circle and wobble.
     Circle(CircleSpec),
+    /// Frequency sweep on one axis.
+    Chirp(ChirpSpec),
     /// Jump to a target and hold it.
     Step {
         /// Target pose.
@@ -475,6 +494,7 @@ impl Motion {
             | Motion::Custom { duration, .. } => *duration,
             Motion::Sine(s) => s.duration,
             Motion::Circle(c) => c.duration(),
+            Motion::Chirp(c) => c.duration,
             Motion::Step { hold, .. } => *hold,
             Motion::Waypoints { points, .. } => points.iter().map(|p| p.1).sum(),
             Motion::Seq(parts) => parts.iter().map(|m| m.duration()).sum(),
@@ -496,6 +516,7 @@ impl Motion {
             Motion::Hold { .. } => "hold".to_string(),
             Motion::Sine(s) => format!("sine({})", crate_axis_name(s.axis)),
             Motion::Circle(_) => "circle".into(),
+            Motion::Chirp(c) => format!("chirp({})", crate_axis_name(c.axis)),
             Motion::Step { .. } => "step".into(),
             Motion::MoveTo { .. } => "move_to".into(),
             Motion::Waypoints { points, .. } => format!("waypoints({} points)", points.len()),
@@ -572,6 +593,21 @@ impl Motion {
                 set(1, enveloped_sine(-c.radius * c.translate, w, 0.0, t, e));
                 set(3, enveloped_sine(c.angle * c.rotate.abs(), w, 0.0, t, e));
                 set(4, enveloped_sine(c.angle * c.rotate, w, PI / 2.0, t, e));
+                k
+            }
+            Motion::Chirp(c) => {
+                // φ = 2π (f0 t + (f1 − f0) t² / 2D); ω = φ', ω' constant.
+                let k1 = (c.f1 - c.f0) / c.duration;
+                let phi = 2.0 * PI * (c.f0 * t + 0.5 * k1 * t * t);
+                let w = 2.0 * PI * (c.f0 + k1 * t);
+                let dw = 2.0 * PI * k1;
+                let (e0, e1, e2) = envelope(t, c.ramp, c.duration);
+                let (s, co) = phi.sin_cos();
+                let a = c.amplitude;
+                let mut k = Kin::default();
+                k.p[c.axis] = a * e0 * s;
+                k.v[c.axis] = a * (e1 * s + e0 * w * co);
+                k.a[c.axis] = a * (e2 * s + 2.0 * e1 * w * co + e0 * (dw * co - w * w * s));
                 k
             }
             Motion::Step { target, .. } => Kin {
@@ -1122,6 +1158,23 @@ mod tests {
         );
         assert_derivatives(&m, &[0.2, 0.9, 1.6], 1e-6);
         assert!(inner.eval(1.0).is_ok());
+    }
+
+    #[test]
+    fn chirp_matches_closed_form() {
+        let m = Motion::Chirp(ChirpSpec {
+            axis: 1,
+            amplitude: 0.005,
+            f0: 1.0,
+            f1: 5.0,
+            duration: 4.0,
+            ramp: 0.5,
+        });
+        for t in [0.6, 2.0, 3.3] {
+            let phi = 2.0 * PI * (t + 0.5 * t * t);
+            assert!((m.eval(t).unwrap().p[1] - 0.005 * phi.sin()).abs() < TOL);
+        }
+        assert_derivatives(&m, &[0.2, 1.0, 3.8], 1e-6);
     }
 
     #[test]

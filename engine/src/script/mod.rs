@@ -24,6 +24,7 @@ pub mod play_mod;
 pub mod pose_mod;
 pub mod producer;
 pub mod program;
+pub mod recipes;
 pub mod resolver;
 pub mod value;
 

@@ -15,7 +15,7 @@ use super::value::{
     check_keys, err, finite, non_negative, opt_num, opt_str, point_of, pose_of, positive,
     HostResult, ScriptMotion, ScriptPose,
 };
-use crate::motion::{CircleSpec, CustomFn, Motion, MotionError, SineSpec};
+use crate::motion::{ChirpSpec, CircleSpec, CustomFn, Motion, MotionError, SineSpec};
 use rhai::{Array, Dynamic, Engine, EvalAltResult, FnPtr, FuncRegistration, Map, Module, INT};
 use std::sync::Arc;
 
@@ -110,6 +110,45 @@ pub fn sine(p: &Map) -> HostResult<Motion> {
         duration,
         ramp,
         pivot,
+    }))
+}
+
+/// Parameters of `chirp`.
+pub const CHIRP_KEYS: [&str; 6] = ["axis", "amplitude", "f0", "f1", "duration", "ramp"];
+
+/// `chirp(#{ axis, amplitude, f0, f1, duration, ramp })`.
+pub fn chirp(p: &Map) -> HostResult<Motion> {
+    check_keys(p, &CHIRP_KEYS, "chirp")?;
+    let axis = axis_index(&opt_str(p, "axis", "chirp")?.unwrap_or_else(|| "z".into()))?;
+    let amplitude = opt_num(p, "amplitude", "chirp")?.unwrap_or(5.0);
+    let get = |k: &str, d: f64| -> HostResult<f64> {
+        match p.get(k) {
+            Some(v) => positive(v, &format!("chirp: {k}")),
+            None => Ok(d),
+        }
+    };
+    let (f0, f1, duration) = (get("f0", 0.5)?, get("f1", 5.0)?, get("duration", 10.0)?);
+    let ramp = match p.get("ramp") {
+        Some(v) => non_negative(v, "chirp: ramp")?,
+        None => (1.0 / f0).min(duration / 4.0),
+    };
+    if 2.0 * ramp > duration {
+        return err(format!(
+            "chirp: the ramps (2 × {ramp} s) are longer than the duration ({duration} s)"
+        ));
+    }
+    let amplitude = if axis < 3 {
+        amplitude * 1e-3
+    } else {
+        amplitude.to_radians()
+    };
+    Ok(Motion::Chirp(ChirpSpec {
+        axis,
+        amplitude,
+        f0,
+        f1,
+        duration,
+        ramp,
     }))
 }
 
@@ -253,6 +292,13 @@ pub fn module(session: &Arc<Session>) -> Module {
         ["params: Map", "Motion"],
         "Circular translation and wobble: #{ radius: 30 (mm), angle: 15 (deg), freq: 1 (Hz), rounds: 10, translate: \"cw\", rotate: \"cw\", ramp: 1 (s) }.",
         |p: Map| wrap(circle(&p)?)
+    );
+    reg!(
+        m_,
+        "chirp",
+        ["params: Map", "Motion"],
+        "Linear frequency sweep on one axis: #{ axis: \"z\", amplitude: 5 (mm|deg), f0: 0.5 (Hz), f1: 5 (Hz), duration: 10 (s), ramp: 1/f0 (s) }.",
+        |p: Map| wrap(chirp(&p)?)
     );
     reg!(
         m_,

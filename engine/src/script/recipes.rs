@@ -1,0 +1,151 @@
+//! Recipe modules on the search path, with their docs: what
+//! `mpscript recipes` lists. A module is a `.rhai` file; its `//!` lines are
+//! its doc; each `fn` with `///` lines above it is a recipe.
+
+use std::path::{Path, PathBuf};
+
+/// One recipe (a function of a module).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Recipe {
+    /// Function name.
+    pub name: String,
+    /// Parameter names.
+    pub params: Vec<String>,
+    /// Its `///` doc, without the slashes.
+    pub doc: String,
+}
+
+/// One module of recipes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RecipeModule {
+    /// Import name (`import "NAME" as m;`).
+    pub name: String,
+    /// The file.
+    pub path: PathBuf,
+    /// Its `//!` doc.
+    pub doc: String,
+    /// Its recipes, in file order.
+    pub recipes: Vec<Recipe>,
+}
+
+/// Parse a module's source text.
+pub fn parse(name: &str, path: &Path, text: &str) -> RecipeModule {
+    let mut doc = Vec::new();
+    let mut pending: Vec<String> = Vec::new();
+    let mut recipes = Vec::new();
+    for line in text.lines() {
+        let l = line.trim();
+        if let Some(d) = l.strip_prefix("//!") {
+            doc.push(d.trim().to_string());
+        } else if let Some(d) = l.strip_prefix("///") {
+            pending.push(d.trim().to_string());
+        } else if let Some(rest) = l
+            .strip_prefix("fn ")
+            .or_else(|| l.strip_prefix("private fn ").map(|_| ""))
+        {
+            if rest.is_empty() {
+                pending.clear();
+                continue;
+            }
+            let fname: String = rest
+                .chars()
+                .take_while(|c| c.is_alphanumeric() || *c == '_')
+                .collect();
+            let params = rest
+                .split_once('(')
+                .and_then(|(_, r)| r.split_once(')'))
+                .map(|(p, _)| {
+                    p.split(',')
+                        .map(|s| s.trim().to_string())
+                        .filter(|s| !s.is_empty())
+                        .collect()
+                })
+                .unwrap_or_default();
+            if !pending.is_empty() {
+                recipes.push(Recipe {
+                    name: fname,
+                    params,
+                    doc: pending.join(" "),
+                });
+            }
+            pending.clear();
+        } else if !l.is_empty() {
+            pending.clear();
+        }
+    }
+    RecipeModule {
+        name: name.to_string(),
+        path: path.to_path_buf(),
+        doc: doc.join(" ").trim().to_string(),
+        recipes,
+    }
+}
+
+/// Every module (`*.rhai` with at least one documented recipe) in the
+/// folders of `search_path`, sorted by name; the first folder wins a name.
+pub fn list(search_path: &[PathBuf]) -> Vec<RecipeModule> {
+    let mut out: Vec<RecipeModule> = Vec::new();
+    for dir in search_path {
+        let Ok(entries) = std::fs::read_dir(dir) else {
+            continue;
+        };
+        let mut files: Vec<PathBuf> = entries
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|e| e == "rhai"))
+            .collect();
+        files.sort();
+        for f in files {
+            let name = f
+                .file_stem()
+                .map(|s| s.to_string_lossy().to_string())
+                .unwrap_or_default();
+            if out.iter().any(|m| m.name == name) {
+                continue;
+            }
+            let Ok(text) = std::fs::read_to_string(&f) else {
+                continue;
+            };
+            let m = parse(&name, &f, &text);
+            if !m.recipes.is_empty() {
+                out.push(m);
+            }
+        }
+    }
+    out.sort_by(|a, b| a.name.cmp(&b.name));
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_docs_and_signatures() {
+        let m = parse(
+            "demo",
+            Path::new("demo.rhai"),
+            "//! Demo module.\n\n/// Does a thing:\n/// twice.\nfn thing(a, b) {\n  a\n}\n\nfn undocumented() {}\n",
+        );
+        assert_eq!(m.doc, "Demo module.");
+        assert_eq!(
+            m.recipes,
+            vec![Recipe {
+                name: "thing".into(),
+                params: vec!["a".into(), "b".into()],
+                doc: "Does a thing: twice.".into()
+            }]
+        );
+    }
+
+    #[test]
+    fn stdlib_is_documented() {
+        let mods = list(&[crate::script::host::default_stdlib()]);
+        let names: Vec<&str> = mods.iter().map(|m| m.name.as_str()).collect();
+        for n in ["paper", "shapes", "tuning"] {
+            assert!(names.contains(&n), "{names:?}");
+        }
+        let paper = mods.iter().find(|m| m.name == "paper").unwrap();
+        let r: Vec<&str> = paper.recipes.iter().map(|r| r.name.as_str()).collect();
+        assert_eq!(r, ["b1", "b2", "b3", "b3_axis", "b4"]);
+    }
+}

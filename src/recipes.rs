@@ -1,0 +1,52 @@
+//! `mpscript recipes [MODULE]`: the recipe modules on the search path
+//! (script folder, `stdlib/`, `MPSCRIPT_PATH`) and their documented recipes.
+
+use crate::common::Failure;
+use clap::Args;
+use engine::script::host::ScriptConfig;
+use engine::script::recipes;
+
+/// List recipe modules and their recipes.
+#[derive(Args, Debug)]
+pub struct RecipesArgs {
+    /// Show only this module (e.g. `paper`).
+    pub module: Option<String>,
+}
+
+pub fn run(args: &RecipesArgs) -> Result<(), Failure> {
+    let cfg = ScriptConfig::for_script_dir(Some(".".into()));
+    let mods = recipes::list(&cfg.search_path);
+    let shown: Vec<_> = mods
+        .iter()
+        .filter(|m| args.module.as_deref().is_none_or(|n| n == m.name))
+        .collect();
+    if shown.is_empty() {
+        let have: Vec<&str> = mods.iter().map(|m| m.name.as_str()).collect();
+        let path: Vec<String> = cfg
+            .search_path
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect();
+        return Err(Failure::Setup(match &args.module {
+            Some(n) => format!(
+                "no recipe module \"{n}\" (modules: {}); searched {}",
+                have.join(", "),
+                path.join(", ")
+            ),
+            None => format!("no recipe modules found in {}", path.join(", ")),
+        }));
+    }
+    for m in shown {
+        println!("{}  ({})", m.name, m.path.display());
+        if !m.doc.is_empty() {
+            println!("  {}", m.doc);
+        }
+        println!("  import \"{}\" as {};", m.name, m.name);
+        for r in &m.recipes {
+            println!("  {}::{}({})", m.name, r.name, r.params.join(", "));
+            println!("      {}", r.doc);
+        }
+        println!();
+    }
+    Ok(())
+}
