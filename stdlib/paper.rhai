@@ -39,3 +39,8 @@ fn b4(axis) {
     let amp = if axis.len() == 1 { 20 } else { 10 };
     hold(home(), 2).then(sine(#{ axis: axis, amplitude: amp, freq: 2, duration: 3 }).label(axis + "-load"))
 }
+
+/// Self-test: every benchmark once, in order (checked by the test suite).
+fn demo() {
+    b1().then(b2()).then(b3()).then(b3_axis("y")).then(b4("pitch"))
+}

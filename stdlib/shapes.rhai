@@ -37,3 +37,8 @@ fn rounded_square(side, seconds) {
         [home(), seconds / 2.0]
     ])
 }
+
+/// Self-test: every shape once (checked by the test suite).
+fn demo() {
+    figure_eight(40, 2, 2).then(lissajous(20, 15, 0.5, 0.75, 8)).then(helix(15, 10, 0.5, 3)).then(rounded_square(30, 1))
+}

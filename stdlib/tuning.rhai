@@ -24,3 +24,8 @@ fn staircase(axis, amplitude, n, hold) {
 fn sweep(axis, amplitude, f0, f1, duration) {
     chirp(#{ axis: axis, amplitude: amplitude, f0: f0, f1: f1, duration: duration }).label(axis + "-chirp")
 }
+
+/// Self-test: every tuning motion once (checked by the test suite).
+fn demo() {
+    step_response("z", 5, 1).then(staircase("x", 2, 3, 0.5)).then(sweep("y", 3, 0.5, 4, 8))
+}
