@@ -16,6 +16,7 @@
 //! assert_eq!(sink.setpoints.len(), 2001);
 //! ```
 
+pub mod check;
 pub mod error;
 pub mod host;
 pub mod motion_mod;
@@ -23,6 +24,7 @@ pub mod play_mod;
 pub mod pose_mod;
 pub mod producer;
 pub mod program;
+pub mod recipes;
 pub mod resolver;
 pub mod value;
 
