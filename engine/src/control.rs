@@ -340,9 +340,8 @@ impl Controller {
 
         // Operator and thread signals.
         let interrupts = signals.interrupts.load(Ordering::Relaxed);
-        if signals.estop.load(Ordering::Relaxed) {
-            self.begin_safe(StopReason::EmergencyStop);
-        } else if interrupts >= 2 && !matches!(self.mode, Mode::Done) {
+        let estop = signals.estop.load(Ordering::Relaxed);
+        if estop || (interrupts >= 2 && !matches!(self.mode, Mode::Done)) {
             self.begin_safe(StopReason::EmergencyStop);
         } else if interrupts == 1 {
             self.begin_stop(StopReason::Interrupted);

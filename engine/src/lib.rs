@@ -19,6 +19,8 @@
 //! ```
 
 #![forbid(unsafe_code)]
+// Per-axis and per-joint loops over parallel fixed-size arrays read best as index loops.
+#![allow(clippy::needless_range_loop)]
 
 pub mod backend;
 pub mod clock;
