@@ -1,0 +1,257 @@
+//! End-to-end tests of `mpscript run`: a complete log on the kinematic
+//! backend, each way a run fails (message, exit code, smooth stop, complete
+//! log), Ctrl-C, reproducibility, and the README's example script.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_mpscript"))
+}
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+fn write(dir: &Path, name: &str, src: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, src).unwrap();
+    p
+}
+
+fn run(args: &[&str]) -> Output {
+    bin().args(args).output().expect("mpscript runs")
+}
+
+struct Log {
+    header: Vec<String>,
+    rows: Vec<Vec<String>>,
+}
+
+impl Log {
+    fn read(path: &Path) -> Log {
+        let mut r = csv::Reader::from_path(path).unwrap();
+        let header = r.headers().unwrap().iter().map(String::from).collect();
+        let rows = r
+            .records()
+            .map(|x| x.unwrap().iter().map(String::from).collect())
+            .collect();
+        Log { header, rows }
+    }
+
+    fn col(&self, name: &str) -> Vec<f64> {
+        let i = self.header.iter().position(|h| h == name).unwrap();
+        self.rows.iter().map(|r| r[i].parse().unwrap()).collect()
+    }
+
+    /// Every tick present and time increasing.
+    fn assert_complete(&self) {
+        for (i, t) in self.col("tick").iter().enumerate() {
+            assert_eq!(*t as usize, i);
+        }
+        let t = self.col("t_s");
+        assert!(t.windows(2).all(|w| w[1] > w[0]));
+    }
+
+    /// Largest jerk of the commanded setpoint along `axis` (mm/s³).
+    fn max_jerk(&self, axis: &str) -> f64 {
+        let p = self.col(&format!("setpoint_{axis}"));
+        (3..p.len())
+            .map(|i| ((p[i] - 3.0 * p[i - 1] + 3.0 * p[i - 2] - p[i - 3]) / 1e-9).abs())
+            .fold(0.0, f64::max)
+    }
+}
+
+#[test]
+fn wave_on_the_kinematic_backend_gives_a_complete_log() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("wave.csv");
+    let out = run(&[
+        "run",
+        "scripts/wave.rhai",
+        "--backend",
+        "kinematic",
+        "--fast",
+        "--log",
+        log.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}{}", text(&out.stdout), text(&out.stderr));
+    let stdout = text(&out.stdout);
+    assert!(stdout.contains("stopped:    end of script"), "{stdout}");
+    assert!(stdout.contains("0 dropped records"), "{stdout}");
+    let l = Log::read(&log);
+    l.assert_complete();
+    assert!(l.rows.len() >= 16_000, "{} rows", l.rows.len());
+    // The estimate read at tick k answers the command of tick k − 1.
+    let flags = l.col("flags");
+    for axis in ["x_mm", "y_mm", "z_mm", "roll_deg", "pitch_deg", "yaw_deg"] {
+        let est = l.col(&format!("est_{axis}"));
+        let target = l.col(&format!("target_{axis}"));
+        for k in 1..est.len() {
+            if flags[k] as u32 & (engine::log::F_STOPPING | engine::log::F_HOLD) == 0 {
+                assert!((est[k] - target[k - 1]).abs() < 1e-6, "{axis} at {k}");
+            }
+        }
+    }
+    let labels = l.header.iter().position(|h| h == "label").unwrap();
+    assert_eq!(l.rows[5000][labels], "wave");
+}
+
+#[test]
+fn fast_runs_are_byte_identical() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a.csv"), dir.path().join("b.csv"));
+    for log in [&a, &b] {
+        let out = run(&[
+            "run",
+            "scripts/closure.rhai",
+            "--backend",
+            "kinematic",
+            "--fast",
+            "--log",
+            log.to_str().unwrap(),
+        ]);
+        assert!(out.status.success(), "{}", text(&out.stderr));
+    }
+    assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+}
+
+#[test]
+fn runtime_error_at_two_seconds_stops_smoothly() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = write(
+        dir.path(),
+        "fails.rhai",
+        "play(motion(4.0, |t| {\n    if t >= 2.0 { throw \"sensor table ran out\"; }\n    pose(#{ z: 10 * sin(6.283 * t) })\n}));\n",
+    );
+    let log = dir.path().join("fails.csv");
+    let out = run(&[
+        "run",
+        script.to_str().unwrap(),
+        "--backend",
+        "kinematic",
+        "--no-preflight",
+        "--log",
+        log.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(1), "{}", text(&out.stdout));
+    let stdout = text(&out.stdout);
+    assert!(stdout.contains("stopped:    script error"), "{stdout}");
+    assert!(stdout.contains("sensor table ran out"), "{stdout}");
+    assert!(stdout.contains("fails.rhai:2"), "the script location: {stdout}");
+    assert!(stdout.contains("t = 2.000 s"), "the motion time: {stdout}");
+    let l = Log::read(&log);
+    l.assert_complete();
+    let t = l.col("t_s");
+    assert!(*t.last().unwrap() > 1.9 && *t.last().unwrap() < 3.0);
+    assert!(l.max_jerk("z_mm") < 2.5e6, "jerk {}", l.max_jerk("z_mm"));
+}
+
+#[test]
+fn out_of_reach_without_preflight_is_refused_live() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = write(
+        dir.path(),
+        "reach.rhai",
+        "play(move_to(pose(#{ z: 10 }), 1.0));\nplay(move_to(pose(#{ x: 200 }), 1.0));\n",
+    );
+    let log = dir.path().join("reach.csv");
+    let out = run(&[
+        "run",
+        script.to_str().unwrap(),
+        "--backend",
+        "kinematic",
+        "--fast",
+        "--no-preflight",
+        "--log",
+        log.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    let stdout = text(&out.stdout);
+    assert!(stdout.contains("is unreachable"), "{stdout}");
+    assert!(stdout.contains("reach.rhai:2"), "{stdout}");
+    let l = Log::read(&log);
+    l.assert_complete();
+    // The commanded x never went past what the IK accepted.
+    let x = l.col("setpoint_x_mm");
+    assert!(x.iter().all(|v| *v < 200.0));
+
+    // With the preflight, the platform never moves at all.
+    let out = run(&["run", script.to_str().unwrap(), "--backend", "kinematic", "--fast"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(text(&out.stderr).contains("preflight refused to arm"), "{}", text(&out.stderr));
+}
+
+#[test]
+fn nan_from_a_closure_stops_the_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = write(
+        dir.path(),
+        "nan.rhai",
+        "play(motion(3.0, |t| pose(#{ z: if t < 1.5 { 5.0 * t } else { sqrt(-1.0) } })));\n",
+    );
+    let log = dir.path().join("nan.csv");
+    let out = run(&[
+        "run",
+        script.to_str().unwrap(),
+        "--backend",
+        "kinematic",
+        "--fast",
+        "--no-preflight",
+        "--log",
+        log.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(1), "{}", text(&out.stdout));
+    let all = text(&out.stdout) + text(&out.stderr).as_str();
+    assert!(all.contains("NaN") || all.contains("not a finite"), "{all}");
+    let l = Log::read(&log);
+    l.assert_complete();
+    assert!(l.col("setpoint_z_mm").iter().all(|v| v.is_finite()));
+}
+
+#[test]
+fn sigint_mid_run_stops_smoothly_with_a_complete_log() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("sigint.csv");
+    let child = bin()
+        .args([
+            "run",
+            "scripts/wave.rhai",
+            "--backend",
+            "kinematic",
+            "--log",
+            log.to_str().unwrap(),
+        ])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let pid = nix::unistd::Pid::from_raw(child.id() as i32);
+    nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGINT).unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(130), "{}", text(&out.stderr));
+    assert!(text(&out.stdout).contains("interrupted (Ctrl-C): smooth stop"));
+    let l = Log::read(&log);
+    l.assert_complete();
+    let t = *l.col("t_s").last().unwrap();
+    assert!(t > 0.5 && t < 10.0, "stopped at {t}");
+    let stopping = l
+        .col("flags")
+        .iter()
+        .filter(|f| **f as u32 & engine::log::F_STOPPING != 0)
+        .count();
+    assert!(stopping > 0);
+    assert!(l.max_jerk("z_mm") < 2.5e6);
+}
+
+#[test]
+fn the_readme_script_passes_check() {
+    let readme = std::fs::read_to_string("README.md").unwrap();
+    let start = readme.find("```rhai\n").expect("a rhai block") + 8;
+    let end = start + readme[start..].find("```").unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let script = write(dir.path(), "readme.rhai", &readme[start..end]);
+    let out = run(&["check", script.to_str().unwrap()]);
+    assert!(out.status.success(), "{}{}", text(&out.stdout), text(&out.stderr));
+}
