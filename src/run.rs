@@ -228,8 +228,8 @@ fn outcome(s: &RunSummary) -> Result<(), Failure> {
         _ if s.ok() => Ok(()),
         StopReason::Interrupted | StopReason::EmergencyStop => Err(Failure::Interrupted),
         StopReason::Fault(_) => Err(Failure::Setup(s.reason.to_string())),
-        _ => Err(Failure::Violation(
-            s.script_error.clone().unwrap_or_else(|| s.reason.to_string()),
-        )),
+        // The summary above already shows the script's error with its location.
+        _ if s.script_error.is_some() => Err(Failure::Violation(String::new())),
+        _ => Err(Failure::Violation(s.reason.to_string())),
     }
 }
