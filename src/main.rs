@@ -16,6 +16,7 @@ mod common;
 mod fk;
 mod ik;
 mod recipes;
+mod repl;
 mod report;
 mod run;
 
@@ -41,6 +42,8 @@ enum Command {
     Ik(ik::IkArgs),
     /// Forward kinematics: joint angles (CSV on stdin) → poses (CSV on stdout).
     Fk(fk::FkArgs),
+    /// An interactive prompt that drives the live engine: jog, goto, Rhai, status.
+    Repl(repl::ReplArgs),
     /// Measure the engine: the 1 kHz loop's timing, the virtual clock's speed.
     Bench(bench::BenchArgs),
 }
@@ -55,6 +58,7 @@ fn main() -> ExitCode {
         Command::Ik(a) => ik::run(a),
         Command::Fk(a) => fk::run(a),
         Command::Bench(a) => bench::run(a),
+        Command::Repl(a) => repl::run(a),
     };
     common::exit(result)
 }

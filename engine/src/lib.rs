@@ -21,6 +21,8 @@
 #![forbid(unsafe_code)]
 // Per-axis and per-joint loops over parallel fixed-size arrays read best as index loops.
 #![allow(clippy::needless_range_loop)]
+// Script errors carry their source line and hint; they never reach the real-time path.
+#![allow(clippy::result_large_err)]
 
 pub mod backend;
 pub mod clock;
@@ -28,8 +30,8 @@ pub mod control;
 pub mod filter;
 pub mod kinematics;
 pub mod log;
-pub mod names;
 pub mod motion;
+pub mod names;
 pub mod pose;
 pub mod report;
 pub mod robot;

@@ -381,6 +381,7 @@ fn enveloped_sine(amp: f64, w: f64, phase: f64, t: f64, e: (f64, f64, f64)) -> (
 }
 
 /// Quintic from `(p0, v0, a0)` to `(p1, v1, a1)` over `T`, evaluated at `t`.
+#[allow(clippy::too_many_arguments)] // the six boundary values, the duration and the time
 fn quintic(
     p0: f64,
     v0: f64,

@@ -16,8 +16,8 @@ use crate::clock::{realtime_setup, Clock, RealtimeGrant, VirtualClock, WallClock
 use crate::control::{
     ControlConfig, Controller, Counters, Signals, StageTimes, StopReason, STAGES,
 };
-use crate::names::SharedTable;
 use crate::log::{header, TickRecord, F_APPROACH, F_HOLD, F_PARK, F_SAFE, F_STOPPING};
+use crate::names::SharedTable;
 use crate::robot::{RobotModel, NJ};
 use crate::status::StatusCell;
 use crate::stream::{pose_stream, Setpoint, SetpointProducer};
@@ -57,6 +57,9 @@ pub enum ControlMsg {
     Eval(String),
     /// Jog: a relative move `[x, y, z, roll, pitch, yaw]` (m, rad) over `duration` s.
     Jog { delta: [f64; 6], duration: f64 },
+    /// A minimum-jerk move to `target` `[x, y, z, roll, pitch, yaw]` relative
+    /// to home (m, rad) over `duration` s (≤ 0: a duration from the distance).
+    Goto { target: [f64; 6], duration: f64 },
     /// Scale the speed of every following motion.
     Speed(f64),
     /// Finish: no more input.

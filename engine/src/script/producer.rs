@@ -158,6 +158,7 @@ pub struct Producer {
     k: u64,
     last: Kin,
     stop: Arc<AtomicBool>,
+    speed: f64,
 }
 
 impl Producer {
@@ -172,6 +173,7 @@ impl Producer {
             k: 0,
             last: Kin::default(),
             stop,
+            speed: 1.0,
         }
     }
 
@@ -195,9 +197,23 @@ impl Producer {
         self.last = state;
     }
 
+    /// Play every following motion `k` times as fast (`k` > 0; 1 = as written).
+    pub fn set_speed(&mut self, k: f64) {
+        if k.is_finite() && k > 0.0 {
+            self.speed = k;
+        }
+    }
+
     /// Play a motion: resolve it against the last state, join smoothly,
     /// sample and push. Blocks while the sink does.
     pub fn play(&mut self, m: &Motion, origin: u32) -> Result<(), PlayError> {
+        let scaled;
+        let m = if self.speed != 1.0 {
+            scaled = Motion::Speed(Arc::new(m.clone()), self.speed);
+            &scaled
+        } else {
+            m
+        };
         let r = m.resolve(&self.last, &self.cfg.join)?;
         if !r.starts_with_step() {
             if let Some(tr) = transition(&self.last, &r.eval(0.0)?, &self.cfg.join) {

@@ -169,6 +169,15 @@ impl Program {
         }
     }
 
+    /// Play every following motion `k` times as fast (a REPL's `speed`).
+    pub fn set_speed(&mut self, k: f64) {
+        if let Ok(mut g) = self.session.producer.lock() {
+            if let Some(p) = g.as_mut() {
+                p.set_speed(k);
+            }
+        }
+    }
+
     /// Run the program's top level into `sink`; the sink comes back with
     /// the result. Ends with one `SP_END` setpoint on success.
     pub fn run<S: SetpointSink + 'static>(

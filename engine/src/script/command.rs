@@ -1,0 +1,316 @@
+//! The short commands of the interactive prompt: [`parse`] turns one line
+//! into a [`Command`] (`jog z +5`, `goto 0 0 10 0 0 0`, `speed 50%`, …) or,
+//! when the line is not one of them, into [`Command::Script`] (Rhai source).
+//!
+//! Lengths are in mm and angles in degrees at the prompt; a [`Command`]
+//! holds SI values (m, rad), relative to home.
+//!
+//! ```
+//! use engine::script::command::{parse, Command};
+//! match parse("jog z +5 over 0.5").unwrap() {
+//!     Command::Jog { delta, duration, now } => {
+//!         assert!((delta[2] - 0.005).abs() < 1e-12);
+//!         assert_eq!(duration, Some(0.5));
+//!         assert!(!now);
+//!     }
+//!     _ => unreachable!(),
+//! }
+//! assert!(matches!(parse("play(hold(1))").unwrap(), Command::Script(_)));
+//! ```
+
+use crate::units::coords_to_si;
+use std::path::PathBuf;
+
+/// Axis names, in coordinate order.
+pub const AXES: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
+
+/// The words that start a short command (for completion and help).
+pub const WORDS: [&str; 13] = [
+    "jog", "goto", "home", "stop", "estop", "speed", "pose", "status", "run", "help", "timing",
+    "exit", "quit",
+];
+
+/// One line of the prompt.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Command {
+    /// Nothing to do (an empty line).
+    Empty,
+    /// Rhai source to evaluate against the live engine.
+    Script(String),
+    /// A relative move (m, rad) over `duration` s (`None`: from the distance);
+    /// `now` replaces the running motion instead of queueing after it.
+    Jog {
+        delta: [f64; 6],
+        duration: Option<f64>,
+        now: bool,
+    },
+    /// A move to a pose relative to home (m, rad).
+    Goto {
+        target: [f64; 6],
+        duration: Option<f64>,
+        now: bool,
+    },
+    /// Smooth stop: end the motion, empty the queue.
+    Stop,
+    /// Immediate safe stop (damping); ends the session's engine.
+    Estop,
+    /// Speed factor of every following motion (1 = as written).
+    Speed(f64),
+    /// Print target, estimate and (simulator) true pose.
+    Pose,
+    /// Print currents, limit margins, loop timing and counters.
+    Status,
+    /// Play a script file.
+    Run(PathBuf),
+    /// Help, on a topic.
+    Help(Option<String>),
+    /// Print the engine time at which each motion command was sent.
+    Timing(bool),
+    /// Leave.
+    Exit,
+}
+
+fn number(word: &str, what: &str) -> Result<f64, String> {
+    let w = word.trim_start_matches('+');
+    match w.parse::<f64>() {
+        Ok(v) if v.is_finite() => Ok(v),
+        _ => Err(format!("{what}: `{word}` is not a number")),
+    }
+}
+
+/// `[over SECONDS] [now]` at the end of a move.
+fn tail(words: &[&str], usage: &str) -> Result<(Option<f64>, bool), String> {
+    let mut duration = None;
+    let mut now = false;
+    let mut i = 0;
+    while i < words.len() {
+        match words[i] {
+            "over" => {
+                let w = words
+                    .get(i + 1)
+                    .ok_or_else(|| format!("`over` needs a duration in seconds ({usage})"))?;
+                let d = number(w, "over")?;
+                if d <= 0.0 {
+                    return Err(format!("over {w}: the duration must be > 0 s"));
+                }
+                duration = Some(d);
+                i += 2;
+            }
+            "now" => {
+                now = true;
+                i += 1;
+            }
+            w => return Err(format!("unexpected `{w}` ({usage})")),
+        }
+    }
+    Ok((duration, now))
+}
+
+fn jog(words: &[&str]) -> Result<Command, String> {
+    const USAGE: &str =
+        "usage: jog AXIS AMOUNT [over SECONDS] [now], e.g. jog z +5 (mm) or jog roll -2 (deg)";
+    let (Some(axis), Some(amount)) = (words.first(), words.get(1)) else {
+        return Err(USAGE.into());
+    };
+    let i = AXES.iter().position(|a| a == axis).ok_or_else(|| {
+        format!("jog: unknown axis `{axis}`: use one of x, y, z (mm), roll, pitch, yaw (deg)")
+    })?;
+    let mut c = [0.0; 6];
+    c[i] = number(amount, "jog")?;
+    let (duration, now) = tail(&words[2..], USAGE)?;
+    Ok(Command::Jog {
+        delta: coords_to_si(c),
+        duration,
+        now,
+    })
+}
+
+fn goto(words: &[&str]) -> Result<Command, String> {
+    const USAGE: &str =
+        "usage: goto X Y Z ROLL PITCH YAW [over SECONDS] [now] (mm, deg, relative to home)";
+    if words.len() < 6 {
+        return Err(format!("goto needs six numbers ({USAGE})"));
+    }
+    let mut c = [0.0; 6];
+    for (i, w) in words[..6].iter().enumerate() {
+        c[i] = number(w, "goto")?;
+    }
+    let (duration, now) = tail(&words[6..], USAGE)?;
+    Ok(Command::Goto {
+        target: coords_to_si(c),
+        duration,
+        now,
+    })
+}
+
+fn speed(words: &[&str]) -> Result<Command, String> {
+    const USAGE: &str = "usage: speed PERCENT%, e.g. speed 50% (or speed 0.5)";
+    let [w] = words else {
+        return Err(USAGE.into());
+    };
+    let k = match w.strip_suffix('%') {
+        Some(p) => number(p, "speed")? / 100.0,
+        None => number(w, "speed")?,
+    };
+    if !(k > 0.0 && k <= 10.0) {
+        return Err(format!("speed {w}: give a factor in (0, 1000%]"));
+    }
+    Ok(Command::Speed(k))
+}
+
+/// Parse one prompt line. A line whose first word is not a short command is
+/// Rhai source, returned whole.
+pub fn parse(line: &str) -> Result<Command, String> {
+    let trimmed = line.trim();
+    let words: Vec<&str> = trimmed.split_whitespace().collect();
+    let Some(first) = words.first() else {
+        return Ok(Command::Empty);
+    };
+    let rest = &words[1..];
+    let alone = |c: Command| -> Result<Command, String> {
+        if rest.is_empty() {
+            Ok(c)
+        } else {
+            Err(format!("`{first}` takes no arguments"))
+        }
+    };
+    match *first {
+        "jog" => jog(rest),
+        "goto" => goto(rest),
+        "home" => {
+            let (duration, now) = tail(rest, "usage: home [over SECONDS] [now]")?;
+            Ok(Command::Goto {
+                target: [0.0; 6],
+                duration,
+                now,
+            })
+        }
+        "stop" => alone(Command::Stop),
+        "estop" => alone(Command::Estop),
+        "speed" => speed(rest),
+        "pose" if rest.is_empty() => Ok(Command::Pose),
+        "status" => alone(Command::Status),
+        "exit" | "quit" => alone(Command::Exit),
+        "run" => match rest {
+            [file] => Ok(Command::Run(PathBuf::from(file))),
+            _ => Err("usage: run FILE.rhai".into()),
+        },
+        "help" => match rest {
+            [] => Ok(Command::Help(None)),
+            [topic] => Ok(Command::Help(Some(topic.to_string()))),
+            _ => Err("usage: help [TOPIC]".into()),
+        },
+        "timing" => match rest {
+            ["on"] => Ok(Command::Timing(true)),
+            ["off"] => Ok(Command::Timing(false)),
+            _ => Err("usage: timing on|off".into()),
+        },
+        _ => Ok(Command::Script(trimmed.to_string())),
+    }
+}
+
+/// Help text: the command list, or one topic.
+pub fn help(topic: Option<&str>) -> String {
+    let all = "\
+commands (lengths in mm, angles in degrees, relative to home):
+  jog AXIS AMOUNT [over S] [now]   relative move, e.g. jog z +5, jog roll -2 over 1
+  goto X Y Z ROLL PITCH YAW [over S] [now]   move to a pose
+  home [over S] [now]              move back to home
+  stop                             smooth stop; empties the queue (also Ctrl-C)
+  estop                            immediate safe stop (damping); ends the session
+  speed PERCENT%                   speed of every following motion, e.g. speed 50%
+  pose                             target, setpoint, estimate (and true pose on the simulator)
+  status                           phase, currents per joint, limit margin, loop timing, counters
+  run FILE.rhai                    play a script file
+  timing on|off                    print the engine time each motion command was sent at
+  help [TOPIC]                     this text; topics: jog, script, functions
+  exit                             leave (also Ctrl-D); the log is flushed
+Anything else is Rhai, evaluated against the live engine: variables and
+functions persist, e.g. play(sine(#{ axis: \"z\", amplitude: 10, freq: 1, duration: 5 }));
+Motions queue after the one playing, unless the command says `now`.";
+    match topic {
+        None => all.into(),
+        Some("jog") | Some("goto") | Some("home") => "\
+jog AXIS AMOUNT [over S] [now]: AXIS is x, y, z (mm) or roll, pitch, yaw (deg);
+  without `over` the duration follows from the distance (20 mm/s, 10 deg/s, at least 0.3 s).
+goto X Y Z ROLL PITCH YAW [over S] [now] and home [over S] [now]: absolute moves.
+`now` stops the running motion smoothly and empties the queue first.
+A target out of reach is refused before anything moves."
+            .into(),
+        Some("script") => "\
+Any Rhai statement of the script API: play(m), wait(s), pose(...), sine(#{...}),
+move_to(pose, s), import \"module\" as m; … Every play blends smoothly from where
+the platform is. `help functions` lists the API."
+            .into(),
+        Some(t) => format!("no help on `{t}`: try help, help jog, help script, help functions"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn jogs_in_mm_and_degrees() {
+        let Command::Jog {
+            delta,
+            duration,
+            now,
+        } = parse("jog roll -2 over 0.5 now").unwrap()
+        else {
+            panic!("not a jog");
+        };
+        assert!((delta[3] + 2f64.to_radians()).abs() < 1e-15);
+        assert_eq!(delta.iter().filter(|v| **v != 0.0).count(), 1);
+        assert_eq!(duration, Some(0.5));
+        assert!(now);
+        let Command::Jog { delta, .. } = parse("  jog x 5 ").unwrap() else {
+            panic!("not a jog");
+        };
+        assert_eq!(delta[0], 0.005);
+    }
+
+    #[test]
+    fn goto_home_speed() {
+        let Command::Goto { target, .. } = parse("goto 0 0 10 0 0 5").unwrap() else {
+            panic!("not a goto");
+        };
+        assert_eq!(target[2], 0.01);
+        assert!((target[5] - 5f64.to_radians()).abs() < 1e-15);
+        assert_eq!(
+            parse("home").unwrap(),
+            Command::Goto {
+                target: [0.0; 6],
+                duration: None,
+                now: false
+            }
+        );
+        assert_eq!(parse("speed 50%").unwrap(), Command::Speed(0.5));
+        assert_eq!(parse("speed 0.25").unwrap(), Command::Speed(0.25));
+    }
+
+    #[test]
+    fn bad_commands_say_what_to_type() {
+        assert!(parse("jog q 5").unwrap_err().contains("unknown axis `q`"));
+        assert!(parse("jog z five").unwrap_err().contains("not a number"));
+        assert!(parse("jog z").unwrap_err().contains("usage: jog"));
+        assert!(parse("goto 1 2 3").unwrap_err().contains("six numbers"));
+        assert!(parse("jog z 5 over -1").unwrap_err().contains("> 0 s"));
+        assert!(parse("speed 0%").is_err());
+        assert!(parse("stop now please").is_err());
+    }
+
+    #[test]
+    fn everything_else_is_script() {
+        assert_eq!(parse("").unwrap(), Command::Empty);
+        for src in [
+            "pose(",
+            "pose(0, 0, 10, 0, 0, 0)",
+            "let a = 1;",
+            "home()",
+            "stopper(1)",
+        ] {
+            assert_eq!(parse(src).unwrap(), Command::Script(src.into()), "{src}");
+        }
+    }
+}

@@ -1,0 +1,451 @@
+//! `mpscript repl`: a prompt that drives a live engine.
+//!
+//! The prompt runs on the main thread and only sends control messages; the
+//! script thread (`engine::script::live`) owns the Rhai program and keeps the
+//! pose stream fed. Engine messages are printed above the prompt with
+//! rustyline's external printer.
+
+use crate::backends::{self, BackendArgs};
+use crate::common::{Failure, RobotArgs};
+use clap::Args;
+use crossbeam::channel::{unbounded, Receiver};
+use engine::kinematics;
+use engine::pose::Pose;
+use engine::runner::{self, ControlMsg, RunHandle, RunOptions};
+use engine::script::check::limit_name;
+use engine::script::command::{self, Command, AXES, WORDS};
+use engine::script::live::{self, format_pose, LiveConfig, LiveEvent};
+use rustyline::completion::Completer;
+use rustyline::error::ReadlineError;
+use rustyline::history::DefaultHistory;
+use rustyline::validate::{ValidationContext, ValidationResult, Validator};
+use rustyline::{CompletionType, Config, Editor, ExternalPrinter, Helper, Highlighter, Hinter};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+/// Start a live engine and a prompt to jog the platform.
+#[derive(Args, Debug)]
+pub struct ReplArgs {
+    #[command(flatten)]
+    pub backend: BackendArgs,
+    /// Log file (CSV); default `logs/repl-<unix time>.csv`.
+    #[arg(long, value_name = "FILE")]
+    pub log: Option<PathBuf>,
+    /// Return home at a safe speed when leaving.
+    #[arg(long)]
+    pub park: bool,
+    /// Pose stream depth in setpoints (the buffer while a motion plays).
+    #[arg(long, default_value_t = 20, value_name = "N")]
+    pub ring: usize,
+    /// Hold setpoints kept queued while idle (≈ ms from Enter to motion).
+    #[arg(long, default_value_t = 10, value_name = "N")]
+    pub idle_lead: usize,
+    #[command(flatten)]
+    pub robot: RobotArgs,
+}
+
+/// Completion of commands, axes and API functions; `{` blocks continue on
+/// the next line.
+#[derive(Helper, Hinter, Highlighter)]
+struct ReplHelper {
+    names: Vec<String>,
+}
+
+impl Completer for ReplHelper {
+    type Candidate = String;
+
+    fn complete(
+        &self,
+        line: &str,
+        pos: usize,
+        _ctx: &rustyline::Context<'_>,
+    ) -> rustyline::Result<(usize, Vec<String>)> {
+        let head = &line[..pos];
+        let start = head
+            .rfind(|c: char| !(c.is_alphanumeric() || c == '_'))
+            .map_or(0, |i| i + 1);
+        let word = &head[start..];
+        let first = head[..start].trim().is_empty();
+        let mut out: Vec<String> = if first {
+            WORDS.iter().map(|w| w.to_string()).collect()
+        } else if head.trim_start().starts_with("jog ") {
+            AXES.iter()
+                .map(|w| w.to_string())
+                .chain(["over".into(), "now".into()])
+                .collect()
+        } else {
+            Vec::new()
+        };
+        out.extend(self.names.iter().cloned());
+        out.retain(|c| c.starts_with(word));
+        out.sort();
+        out.dedup();
+        Ok((start, out))
+    }
+}
+
+impl Validator for ReplHelper {
+    fn validate(&self, ctx: &mut ValidationContext<'_>) -> rustyline::Result<ValidationResult> {
+        // An unclosed `{` (outside strings) continues on the next line.
+        let mut depth = 0i32;
+        let mut quote: Option<char> = None;
+        let mut escaped = false;
+        for c in ctx.input().chars() {
+            match quote {
+                Some(q) => {
+                    if escaped {
+                        escaped = false;
+                    } else if c == '\\' {
+                        escaped = true;
+                    } else if c == q {
+                        quote = None;
+                    }
+                }
+                None => match c {
+                    '"' | '`' | '\'' => quote = Some(c),
+                    '{' => depth += 1,
+                    '}' => depth -= 1,
+                    _ => {}
+                },
+            }
+        }
+        Ok(if depth > 0 {
+            ValidationResult::Incomplete
+        } else {
+            ValidationResult::Valid(None)
+        })
+    }
+}
+
+fn default_log() -> PathBuf {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    PathBuf::from("logs").join(format!("repl-{secs}.csv"))
+}
+
+/// `$XDG_DATA_HOME/mpscript/history`, else `~/.local/share/mpscript/history`.
+fn history_path() -> Option<PathBuf> {
+    let base = std::env::var_os("XDG_DATA_HOME")
+        .filter(|v| !v.is_empty())
+        .map(PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".local/share")))?;
+    Some(base.join("mpscript").join("history"))
+}
+
+/// Function names of the script API (for completion and `help functions`).
+fn api_names(program: &engine::script::Program) -> (Vec<String>, Vec<String>) {
+    let sigs: Vec<String> = program
+        .engine()
+        .gen_fn_signatures(false)
+        .into_iter()
+        .filter(|s| !s.contains("::") && !s.starts_with("get$") && !s.starts_with("set$"))
+        .collect();
+    let mut names: Vec<String> = sigs
+        .iter()
+        .filter_map(|s| s.split('(').next())
+        .filter(|n| n.chars().next().is_some_and(|c| c.is_alphabetic()))
+        .map(str::to_string)
+        .collect();
+    names.sort();
+    names.dedup();
+    (names, sigs)
+}
+
+struct Prompt {
+    handle: RunHandle,
+    stop_flag: Arc<AtomicBool>,
+    timing: bool,
+    model: engine::robot::RobotModel,
+    signatures: Vec<String>,
+}
+
+impl Prompt {
+    fn send(&self, msg: ControlMsg) {
+        let _ = self.handle.control.send(msg);
+    }
+
+    /// Smooth motion stop: abort a busy script, then tell the script thread.
+    fn stop(&self) {
+        self.stop_flag.store(true, Ordering::SeqCst);
+        self.send(ControlMsg::Stop);
+    }
+
+    fn sent(&self) {
+        if self.timing {
+            let s = self.handle.status.read();
+            println!("sent at tick {} (t = {:.3} s)", s.tick, s.t);
+        }
+    }
+
+    fn pose(&self) {
+        let s = self.handle.status.read();
+        println!("target    {}", format_pose(&s.target));
+        println!("setpoint  {}", format_pose(&s.setpoint));
+        println!("estimate  {}", format_pose(&s.estimate));
+        if s.has_true {
+            println!("true      {}", format_pose(&s.true_pose));
+        }
+    }
+
+    fn status(&self) {
+        let s = self.handle.status.read();
+        println!(
+            "phase {}  t {:.3} s  tick {}  queued {}",
+            s.phase.name(),
+            s.t,
+            s.tick,
+            s.queued
+        );
+        for (leg, name) in ["FL", "FR", "HL", "HR"].iter().enumerate() {
+            let i = &s.current[3 * leg..3 * leg + 3];
+            println!(
+                "current {name}  HAA {:6.2} A  HFE {:6.2} A  KFE {:6.2} A",
+                i[0], i[1], i[2]
+            );
+        }
+        let pose = Pose::from_relative(&self.model.home, s.setpoint);
+        match kinematics::check(&self.model, &pose) {
+            Ok(m) => {
+                let (v, unit) = match m.smallest {
+                    kinematics::Limit::Joint(_) | kinematics::Limit::Pivot(_) => {
+                        (m.margin.to_degrees(), "deg")
+                    }
+                    kinematics::Limit::Workspace(a) if a >= 3 => (m.margin.to_degrees(), "deg"),
+                    _ => (m.margin * 1e3, "mm"),
+                };
+                println!(
+                    "closest limit: {} ({v:.2} {unit} left)",
+                    limit_name(m.smallest)
+                );
+            }
+            Err(e) => println!("closest limit: the setpoint is out of reach: {e}"),
+        }
+        println!(
+            "loop: worst lateness {:.1} µs, worst tick compute {:.1} µs, {} deadline misses",
+            s.worst_late * 1e6,
+            s.worst_compute * 1e6,
+            s.deadline_misses
+        );
+        println!(
+            "events: {} underruns, {} clamped ticks, {} rejected setpoints",
+            s.underruns, s.clamps, s.rejected
+        );
+    }
+
+    /// Handle one line; `false` to leave.
+    fn line(&mut self, line: &str) -> bool {
+        let cmd = match command::parse(line) {
+            Ok(c) => c,
+            Err(e) => {
+                println!("error: {e}");
+                return true;
+            }
+        };
+        match cmd {
+            Command::Empty => {}
+            Command::Script(src) => {
+                self.sent();
+                self.send(ControlMsg::Eval(src));
+            }
+            Command::Jog {
+                delta,
+                duration,
+                now,
+            } => {
+                if now {
+                    self.stop();
+                }
+                self.sent();
+                self.send(ControlMsg::Jog {
+                    delta,
+                    duration: duration.unwrap_or(0.0),
+                });
+            }
+            Command::Goto {
+                target,
+                duration,
+                now,
+            } => {
+                if now {
+                    self.stop();
+                }
+                self.sent();
+                self.send(ControlMsg::Goto {
+                    target,
+                    duration: duration.unwrap_or(0.0),
+                });
+            }
+            Command::Stop => self.stop(),
+            Command::Estop => {
+                self.handle.signals.estop.store(true, Ordering::SeqCst);
+                self.stop_flag.store(true, Ordering::SeqCst);
+                println!("emergency stop: safe mode (damping); the session ends");
+            }
+            Command::Speed(k) => {
+                self.send(ControlMsg::Speed(k));
+                println!("speed {:.0}% for the following motions", k * 100.0);
+            }
+            Command::Pose => self.pose(),
+            Command::Status => self.status(),
+            Command::Run(path) => match std::fs::read_to_string(&path) {
+                Ok(src) => {
+                    self.sent();
+                    self.send(ControlMsg::Replace {
+                        source: src,
+                        name: format!("run {}", path.display()),
+                    });
+                }
+                Err(e) => println!("error: cannot read {}: {e}", path.display()),
+            },
+            Command::Help(Some(t)) if t == "functions" => {
+                for s in &self.signatures {
+                    println!("  {s}");
+                }
+            }
+            Command::Help(t) => println!("{}", command::help(t.as_deref())),
+            Command::Timing(on) => self.timing = on,
+            Command::Exit => return false,
+        }
+        true
+    }
+}
+
+/// Print engine events above the prompt until the channel closes.
+fn printer_thread(
+    events: Receiver<LiveEvent>,
+    mut printer: Option<impl ExternalPrinter + Send + 'static>,
+) {
+    std::thread::spawn(move || {
+        for ev in events {
+            let text = ev.to_string();
+            match printer.as_mut() {
+                Some(p) => {
+                    if p.print(text.clone()).is_err() {
+                        println!("{text}");
+                    }
+                }
+                None => println!("{text}"),
+            }
+        }
+    });
+}
+
+pub fn run(args: &ReplArgs) -> Result<(), Failure> {
+    let model = args.robot.load()?;
+    let mut opts = RunOptions::new(&model);
+    let program = live::interactive_program(std::env::current_dir().ok());
+    let (names, signatures) = api_names(&program);
+    let stop_flag = program.stop_flag();
+    opts.labels = Some(program.labels());
+    opts.origins = Some(program.origins());
+    opts.ring_depth = args.ring.max(2);
+    opts.control.park = args.park;
+    let log = args.log.clone().unwrap_or_else(default_log);
+    if let Some(dir) = log.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| Failure::Setup(format!("cannot create {}: {e}", dir.display())))?;
+    }
+    opts.log_path = Some(log);
+    let cfg = LiveConfig {
+        ring_depth: opts.ring_depth,
+        idle_lead: args.idle_lead.max(1),
+        period: opts.control.period,
+        ..LiveConfig::default()
+    };
+    let (ev_tx, ev_rx) = unbounded();
+    let producer = live::producer(model.clone(), cfg, program, ev_tx);
+
+    let mut rl: Editor<ReplHelper, DefaultHistory> = Editor::with_config(
+        Config::builder()
+            .auto_add_history(false)
+            .completion_type(CompletionType::List)
+            .build(),
+    )
+    .map_err(|e| Failure::Setup(format!("cannot open the terminal: {e}")))?;
+    rl.set_helper(Some(ReplHelper { names }));
+    let history = history_path();
+    if let Some(h) = &history {
+        let _ = rl.load_history(h);
+    }
+
+    let backend = backends::make(&args.backend, &model)?;
+    let handle = runner::start(&model, backend, opts, producer)
+        .map_err(|e| Failure::Setup(format!("cannot arm the backend: {e}")))?;
+    printer_thread(ev_rx, rl.create_external_printer().ok());
+
+    // Ctrl-C outside the line editor (which reads it as a key) is a motion stop too.
+    let sigint = signal_hook::iterator::Signals::new([signal_hook::consts::SIGINT])
+        .map_err(|e| Failure::Setup(format!("cannot install the Ctrl-C handler: {e}")))?;
+    let sig_handle = sigint.handle();
+    {
+        let (flag, control) = (stop_flag.clone(), handle.control.clone());
+        let mut sigint = sigint;
+        std::thread::spawn(move || {
+            for _ in sigint.forever() {
+                flag.store(true, Ordering::SeqCst);
+                let _ = control.send(ControlMsg::Stop);
+            }
+        });
+    }
+
+    println!(
+        "mpscript repl on the {} backend: `help` for commands, Ctrl-C stops the motion, Ctrl-D leaves",
+        format!("{:?}", args.backend.backend).to_lowercase()
+    );
+    let mut prompt = Prompt {
+        handle,
+        stop_flag,
+        timing: false,
+        model,
+        signatures,
+    };
+    loop {
+        if prompt.handle.finished() {
+            println!("the engine has stopped");
+            break;
+        }
+        match rl.readline("mp> ") {
+            Ok(line) => {
+                if !line.trim().is_empty() {
+                    let _ = rl.add_history_entry(line.as_str());
+                }
+                if !prompt.line(&line) {
+                    break;
+                }
+            }
+            Err(ReadlineError::Interrupted) => {
+                println!("stop (Ctrl-C): braking smoothly; Ctrl-D or `exit` leaves");
+                prompt.stop();
+            }
+            Err(ReadlineError::Eof) => break,
+            Err(e) => {
+                eprintln!("error: the terminal failed: {e}");
+                break;
+            }
+        }
+    }
+    if let Some(h) = &history {
+        if let Some(dir) = h.parent() {
+            let _ = std::fs::create_dir_all(dir);
+        }
+        if let Err(e) = rl.save_history(h) {
+            eprintln!("warning: cannot save the history to {}: {e}", h.display());
+        }
+    }
+    prompt.stop_flag.store(true, Ordering::SeqCst);
+    prompt.send(ControlMsg::Quit);
+    while !prompt.handle.finished() {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let summary = prompt.handle.join();
+    sig_handle.close();
+    println!("{summary}");
+    if let Some(e) = &summary.log_error {
+        return Err(Failure::Setup(format!("the log is incomplete: {e}")));
+    }
+    Ok(())
+}
