@@ -325,7 +325,14 @@ pub fn start(
     let status = Arc::new(StatusCell::default());
     let labels = opts.labels.clone().unwrap_or_default();
     let (control_tx, control_rx) = unbounded();
-    let (sp_prod, mut sp_cons) = pose_stream(opts.ring_depth);
+    // Under the virtual clock the ring's depth is no latency: a deep one lets
+    // the two threads run in batches instead of handing over every setpoint.
+    let depth = if opts.fast {
+        opts.ring_depth.max(4096)
+    } else {
+        opts.ring_depth
+    };
+    let (sp_prod, mut sp_cons) = pose_stream(depth);
     let (mut rec_prod, rec_cons) = HeapRb::<TickRecord>::new(opts.record_depth.max(16)).split();
 
     let script_thread = {
@@ -508,6 +515,7 @@ struct LogOutcome {
 struct CsvLog {
     writer: csv::Writer<std::io::BufWriter<std::fs::File>>,
     field: String,
+    float: ryu::Buffer,
 }
 
 impl CsvLog {
@@ -521,14 +529,23 @@ impl CsvLog {
         Ok(CsvLog {
             writer,
             field: String::with_capacity(32),
+            float: ryu::Buffer::new(),
         })
     }
 
     fn num(&mut self, v: f64) -> Result<(), String> {
-        self.field.clear();
-        let _ = write!(self.field, "{v}");
+        // Shortest representation that reads back to the same f64.
+        let text = if v.is_finite() {
+            self.float.format_finite(v)
+        } else if v.is_nan() {
+            "NaN"
+        } else if v > 0.0 {
+            "inf"
+        } else {
+            "-inf"
+        };
         self.writer
-            .write_field(self.field.as_bytes())
+            .write_field(text.as_bytes())
             .map_err(|e| e.to_string())
     }
 
