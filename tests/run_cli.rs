@@ -210,6 +210,40 @@ fn nan_from_a_closure_stops_the_run() {
 }
 
 #[test]
+fn a_script_that_falls_behind_underruns_then_stops() {
+    let dir = tempfile::tempdir().unwrap();
+    // Each sample of this closure costs milliseconds: the script cannot keep
+    // up with the 1 kHz loop.
+    let script = write(
+        dir.path(),
+        "slow.rhai",
+        "play(motion(5.0, |t| {\n    let s = 0.0;\n    for i in 0..40000 { s += sin(i * 0.001); }\n    pose(#{ z: 2 * sin(t) + s * 0.0 })\n}));\n",
+    );
+    let log = dir.path().join("slow.csv");
+    let out = run(&[
+        "run",
+        script.to_str().unwrap(),
+        "--backend",
+        "kinematic",
+        "--no-preflight",
+        "--log",
+        log.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(1), "{}", text(&out.stdout));
+    let stdout = text(&out.stdout);
+    assert!(stdout.contains("the script fell behind"), "{stdout}");
+    let l = Log::read(&log);
+    l.assert_complete();
+    let underruns = l
+        .col("flags")
+        .iter()
+        .filter(|f| **f as u32 & engine::log::F_UNDERRUN != 0)
+        .count();
+    assert!(underruns >= 50, "{underruns} underrun ticks");
+    assert!(l.max_jerk("z_mm") < 2.5e6);
+}
+
+#[test]
 fn sigint_mid_run_stops_smoothly_with_a_complete_log() {
     let dir = tempfile::tempdir().unwrap();
     let log = dir.path().join("sigint.csv");

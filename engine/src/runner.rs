@@ -249,6 +249,7 @@ impl fmt::Display for RunSummary {
                 "  loop timing: period error p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs, max {:.1} µs; {} deadline misses",
                 t.p50_us, t.p99_us, t.p999_us, t.max_us, self.counters.deadline_misses
             )?;
+            writeln!(f, "  {}", self.grant.describe())?;
         } else {
             writeln!(f, "  loop timing: virtual clock (--fast)")?;
         }
