@@ -1,0 +1,369 @@
+//! End-to-end tests of `mpscript repl` through a pseudo-terminal: each test
+//! runs the REPL in its own tmux server (a real terminal, so the line editor
+//! and its external printer are the ones a user gets), types commands,
+//! asserts on the screen, then reads the run log.
+//!
+//! Without tmux the tests print why and skip.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+const BIN: &str = env!("CARGO_BIN_EXE_mpscript");
+
+fn tmux_available() -> bool {
+    Command::new("tmux")
+        .arg("-V")
+        .output()
+        .is_ok_and(|o| o.status.success())
+}
+
+/// A REPL running in a private tmux server.
+struct Repl {
+    socket: String,
+    dir: tempfile::TempDir,
+}
+
+impl Repl {
+    /// Start `mpscript repl --backend kinematic` with a log in a fresh folder;
+    /// `None` (and a message) when tmux is missing.
+    fn start(name: &str) -> Option<Repl> {
+        if !tmux_available() {
+            eprintln!("skipping {name}: tmux is not installed (apt-get install tmux)");
+            return None;
+        }
+        let dir = tempfile::tempdir().expect("temp dir");
+        let socket = format!("mpscript-test-{}-{name}", std::process::id());
+        let log = dir.path().join("log.csv");
+        let cmd = format!(
+            "cd {d} && XDG_DATA_HOME={d}/data {BIN} repl --backend kinematic --log {log}; echo EXITED $?; sleep 600",
+            d = dir.path().display(),
+            log = log.display()
+        );
+        let ok = Command::new("tmux")
+            .args([
+                "-L",
+                &socket,
+                "new-session",
+                "-d",
+                "-x",
+                "200",
+                "-y",
+                "50",
+                &cmd,
+            ])
+            .status()
+            .expect("run tmux")
+            .success();
+        assert!(ok, "tmux new-session failed");
+        let _ = Command::new("tmux")
+            .args(["-L", &socket, "set-option", "-g", "history-limit", "20000"])
+            .status();
+        let r = Repl { socket, dir };
+        r.wait_for("mp> ", 1, 20.0);
+        Some(r)
+    }
+
+    fn log(&self) -> PathBuf {
+        self.dir.path().join("log.csv")
+    }
+
+    fn path(&self) -> &Path {
+        self.dir.path()
+    }
+
+    fn tmux(&self, args: &[&str]) -> String {
+        let out = Command::new("tmux")
+            .args(["-L", &self.socket])
+            .args(args)
+            .output()
+            .expect("run tmux");
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    }
+
+    /// Everything on the terminal so far.
+    fn screen(&self) -> String {
+        self.tmux(&["capture-pane", "-p", "-J", "-S", "-", "-t", "0"])
+    }
+
+    /// Wait until `needle` appears at least `n` times; the screen.
+    fn wait_for(&self, needle: &str, n: usize, timeout_s: f64) -> String {
+        let t0 = Instant::now();
+        loop {
+            let s = self.screen();
+            if s.matches(needle).count() >= n {
+                return s;
+            }
+            if t0.elapsed().as_secs_f64() > timeout_s {
+                panic!("`{needle}` ×{n} did not appear within {timeout_s} s; the screen:\n{s}");
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    /// Type a line and wait for the next prompt.
+    fn line(&self, text: &str) -> String {
+        let prompts = self.screen().matches("mp> ").count();
+        self.tmux(&["send-keys", "-t", "0", "-l", text]);
+        self.tmux(&["send-keys", "-t", "0", "Enter"]);
+        self.wait_for("mp> ", prompts + 1, 10.0)
+    }
+
+    fn key(&self, key: &str) {
+        self.tmux(&["send-keys", "-t", "0", key]);
+    }
+
+    /// Ctrl-D, then wait for the exit status.
+    fn exit(&self) -> String {
+        self.key("C-d");
+        self.wait_for("EXITED", 1, 20.0)
+    }
+
+    /// The estimate line of the last `pose` output (mm, deg).
+    fn estimate(&self) -> [f64; 6] {
+        let s = self.line("pose");
+        let line = s
+            .lines()
+            .rev()
+            .find(|l| l.starts_with("estimate"))
+            .expect("an estimate line");
+        let nums: Vec<f64> = line
+            .split_whitespace()
+            .filter_map(|w| w.parse::<f64>().ok())
+            .collect();
+        assert_eq!(nums.len(), 6, "six numbers in {line}");
+        std::array::from_fn(|i| nums[i])
+    }
+}
+
+impl Drop for Repl {
+    fn drop(&mut self) {
+        let _ = Command::new("tmux")
+            .args(["-L", &self.socket, "kill-server"])
+            .status();
+    }
+}
+
+/// The log as columns by name.
+struct Log {
+    header: Vec<String>,
+    rows: Vec<Vec<String>>,
+}
+
+impl Log {
+    fn read(path: &Path) -> Log {
+        let mut r = csv::Reader::from_path(path).expect("the log exists");
+        let header = r.headers().unwrap().iter().map(str::to_string).collect();
+        let rows = r
+            .records()
+            .map(|x| x.unwrap().iter().map(str::to_string).collect())
+            .collect();
+        Log { header, rows }
+    }
+
+    fn col(&self, name: &str) -> Vec<f64> {
+        let i = self
+            .header
+            .iter()
+            .position(|h| h == name)
+            .unwrap_or_else(|| panic!("no column {name}"));
+        self.rows.iter().map(|r| r[i].parse().unwrap()).collect()
+    }
+}
+
+/// The tick printed by `timing on` for the last sent command.
+fn last_sent_tick(screen: &str) -> u64 {
+    let line = screen
+        .lines()
+        .rev()
+        .find(|l| l.starts_with("sent at tick "))
+        .expect("a `sent at tick` line");
+    line["sent at tick ".len()..]
+        .split_whitespace()
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap()
+}
+
+#[test]
+fn jog_moves_the_estimate_by_5_mm() {
+    let Some(r) = Repl::start("jog") else { return };
+    let before = r.estimate();
+    r.line("timing on");
+    let s = r.line("jog z +5");
+    let sent = last_sent_tick(&s);
+    r.wait_for("done: jog z +5", 1, 10.0);
+    std::thread::sleep(Duration::from_millis(100));
+    let after = r.estimate();
+    assert!(
+        (after[2] - before[2] - 5.0).abs() < 0.1,
+        "z moved {:.4} mm, not 5",
+        after[2] - before[2]
+    );
+    for i in [0, 1, 3, 4, 5] {
+        assert!((after[i] - before[i]).abs() < 0.01, "axis {i} moved");
+    }
+    r.exit();
+    // In the log: the target starts to change after the line was sent, and
+    // the estimate ends 5 mm up.
+    let log = Log::read(&r.log());
+    let z = log.col("target_z_mm");
+    let first = (1..z.len()).find(|&k| z[k] != z[k - 1]).expect("z moved");
+    assert!(
+        first as u64 >= sent,
+        "the motion began before the command was sent"
+    );
+    let est = log.col("est_z_mm");
+    assert!((est[est.len() - 1] - 5.0).abs() < 0.1);
+    println!(
+        "latency: {} ms from Enter to the first setpoint change",
+        first as u64 - sent
+    );
+}
+
+#[test]
+fn an_error_prints_a_message_and_does_not_move() {
+    let Some(r) = Repl::start("error") else {
+        return;
+    };
+    r.line("pose(");
+    r.wait_for("error: syntax error", 1, 5.0);
+    r.line("no_such_function(1)");
+    r.wait_for("unknown function", 1, 5.0);
+    r.line("jog z +500");
+    r.wait_for("out of reach", 1, 5.0);
+    r.line("jog q 1");
+    r.wait_for("unknown axis `q`", 1, 5.0);
+    let e = r.estimate();
+    assert!(
+        e.iter().all(|v| v.abs() < 1e-3),
+        "the platform moved: {e:?}"
+    );
+    // The session goes on: a correct line still works.
+    r.line("let a = 2 + 3; a");
+    r.wait_for("\n5", 1, 5.0);
+    r.exit();
+    let log = Log::read(&r.log());
+    for name in [
+        "target_x_mm",
+        "target_z_mm",
+        "target_roll_deg",
+        "target_yaw_deg",
+    ] {
+        assert!(log.col(name).iter().all(|v| *v == 0.0), "{name} left home");
+    }
+}
+
+/// Ticks after `from` until the target stops changing, and the largest
+/// second and third differences of the z setpoint (mm per tick², tick³).
+fn motion_end_and_smoothness(log: &Log, from: usize) -> (usize, f64, f64) {
+    let z = log.col("target_z_mm");
+    let last_change = (from.max(1)..z.len())
+        .rev()
+        .find(|&k| z[k] != z[k - 1])
+        .unwrap_or(from);
+    let s = log.col("setpoint_z_mm");
+    let d2 = (2..s.len())
+        .map(|k| (s[k] - 2.0 * s[k - 1] + s[k - 2]).abs())
+        .fold(0.0, f64::max);
+    let d3 = (3..s.len())
+        .map(|k| (s[k] - 3.0 * s[k - 1] + 3.0 * s[k - 2] - s[k - 3]).abs())
+        .fold(0.0, f64::max);
+    (last_change, d2, d3)
+}
+
+/// A smooth stop stays within the robot's stop acceleration and jerk (the
+/// control thread's own stop profile); cutting the sine would be a velocity
+/// step of up to 0.063 mm per tick.
+fn assert_smooth(d2: f64, d3: f64) {
+    let l = engine::robot::RobotModel::default_model().limits;
+    let dt = 1e-3;
+    let (a, j) = (l.stop_acceleration[2] * 1e3, l.stop_jerk[2] * 1e3);
+    assert!(
+        d2 <= 1.05 * a * dt * dt,
+        "second difference {d2} mm/tick²: beyond {a} mm/s²"
+    );
+    assert!(
+        d3 <= 1.05 * j * dt * dt * dt,
+        "third difference {d3} mm/tick³: beyond {j} mm/s³"
+    );
+}
+
+const SINE: &str = r#"play(sine(#{ axis: "z", amplitude: 10, freq: 1, duration: 5 }))"#;
+
+#[test]
+fn stop_ends_a_sine_smoothly() {
+    let Some(r) = Repl::start("stop") else { return };
+    r.line("timing on");
+    r.line(SINE);
+    std::thread::sleep(Duration::from_millis(1500));
+    let s = r.line("stop");
+    let sine_tick = last_sent_tick(&s); // `stop` prints none: the sine's
+    let s = r.wait_for("stopped", 1, 5.0);
+    assert!(!s.contains("done: input"), "the sine ran to its end");
+    std::thread::sleep(Duration::from_millis(300));
+    r.exit();
+    let log = Log::read(&r.log());
+    let (end, d2, d3) = motion_end_and_smoothness(&log, sine_tick as usize);
+    // Stopped within about 2 s of starting a 5 s sine (1.5 s + braking).
+    assert!(
+        end < sine_tick as usize + 2500,
+        "the motion went on until tick {end} (the sine was sent at {sine_tick})"
+    );
+    assert_smooth(d2, d3);
+}
+
+#[test]
+fn ctrl_c_stops_the_motion_and_the_prompt_survives() {
+    let Some(r) = Repl::start("ctrlc") else {
+        return;
+    };
+    r.line(SINE);
+    std::thread::sleep(Duration::from_millis(1200));
+    r.key("C-c");
+    r.wait_for("stop (Ctrl-C)", 1, 5.0);
+    r.wait_for("stopped", 1, 5.0);
+    // The prompt still works.
+    r.line("jog x +2");
+    r.wait_for("done: jog x +2", 1, 10.0);
+    std::thread::sleep(Duration::from_millis(100));
+    let s = r.screen();
+    assert!(!s.contains("done: input"), "the sine ran to its end");
+    r.exit();
+    let log = Log::read(&r.log());
+    let (_, d2, d3) = motion_end_and_smoothness(&log, 0);
+    assert_smooth(d2, d3);
+}
+
+#[test]
+fn ctrl_d_exits_with_a_complete_log() {
+    let Some(r) = Repl::start("ctrld") else {
+        return;
+    };
+    r.line("jog y +3 over 0.2");
+    r.wait_for("done: jog y +3", 1, 10.0);
+    let s = r.exit();
+    assert!(s.contains("EXITED 0"), "exit status: {s}");
+    let ticks: u64 = s
+        .lines()
+        .find_map(|l| {
+            let l = l.trim();
+            let rest = l.strip_prefix("duration:")?;
+            let inside = rest.split('(').nth(1)?;
+            inside.split_whitespace().next()?.parse().ok()
+        })
+        .expect("the summary's tick count");
+    let log = Log::read(&r.log());
+    let tick = log.col("tick");
+    assert_eq!(tick.len() as u64, ticks, "one row per tick");
+    assert!(
+        tick.iter().enumerate().all(|(i, t)| *t == i as f64),
+        "ticks in order, none missing"
+    );
+    let y = log.col("est_y_mm");
+    assert!((y[y.len() - 1] - 3.0).abs() < 0.1);
+    // History was saved in the data folder.
+    let h = std::fs::read_to_string(r.path().join("data/mpscript/history")).expect("history");
+    assert!(h.contains("jog y +3 over 0.2"));
+}
