@@ -367,3 +367,46 @@ fn ctrl_d_exits_with_a_complete_log() {
     let h = std::fs::read_to_string(r.path().join("data/mpscript/history")).expect("history");
     assert!(h.contains("jog y +3 over 0.2"));
 }
+
+/// Latency from Enter on `jog z ±1` to the first setpoint change on the
+/// control thread, in ticks (ms), from the engine time printed at Enter and
+/// the log. A measurement, not a check: run it with
+/// `cargo test --test repl latency -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn latency() {
+    let Some(r) = Repl::start("latency") else {
+        return;
+    };
+    r.line("timing on");
+    let mut sent = Vec::new();
+    for k in 0..20 {
+        let s = r.line(if k % 2 == 0 {
+            "jog z +1 over 0.2"
+        } else {
+            "jog z -1 over 0.2"
+        });
+        sent.push(last_sent_tick(&s) as usize);
+        r.wait_for("done: jog z", k + 1, 10.0);
+        std::thread::sleep(Duration::from_millis(50 + 37 * (k as u64 % 5)));
+    }
+    r.exit();
+    let z = Log::read(&r.log()).col("target_z_mm");
+    let mut lat: Vec<usize> = sent
+        .iter()
+        .map(|&t| {
+            (t + 1..z.len())
+                .find(|&k| z[k] != z[k - 1])
+                .expect("a change")
+                - t
+        })
+        .collect();
+    lat.sort();
+    println!(
+        "latency over {} jogs: min {} ms, median {} ms, max {} ms",
+        lat.len(),
+        lat[0],
+        lat[lat.len() / 2],
+        lat[lat.len() - 1]
+    );
+}
