@@ -295,6 +295,7 @@ impl Live {
         self.program.set_state(last);
         self.program.set_speed(speed);
         let r = self.program.eval_line(src);
+        let end = self.program.state();
         self.sink = self.program.detach::<LiveSink>();
         if self.sink.is_none() {
             unreachable!("the sink attached for a job comes back");
@@ -305,6 +306,11 @@ impl Live {
         let interrupted = sink.interrupted() || flagged;
         match r {
             Ok(v) => {
+                // Hold exactly where the motion ends (its last sample is one
+                // period before the end).
+                if let Some(end) = end.filter(|_| played > 0.0) {
+                    self.sink().last = end;
+                }
                 if played > 0.0 {
                     self.send(LiveEvent::Done {
                         what: what.into(),
@@ -445,4 +451,92 @@ pub fn producer(
 /// `stdlib/` and `MPSCRIPT_PATH`.
 pub fn interactive_program(dir: Option<std::path::PathBuf>) -> Program {
     Program::interactive("<input>", ScriptConfig::for_script_dir(dir))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::backend::KinematicBackend;
+    use crate::runner::{self, RunOptions};
+    use crossbeam::channel::unbounded;
+
+    fn next(events: &Receiver<LiveEvent>) -> LiveEvent {
+        events
+            .recv_timeout(Duration::from_secs(10))
+            .expect("an event within 10 s")
+    }
+
+    #[test]
+    fn jog_refusal_stop_and_quit_on_a_live_run() {
+        let model = RobotModel::default_model();
+        let mut opts = RunOptions::new(&model);
+        opts.realtime = false;
+        let program = interactive_program(None);
+        let stop_flag = program.stop_flag();
+        opts.labels = Some(program.labels());
+        let (tx, events) = unbounded();
+        let producer = producer(model.clone(), LiveConfig::default(), program, tx);
+        let backend = Box::new(KinematicBackend::new(&model, model.home_joints()));
+        let h = runner::start(&model, backend, opts, producer).unwrap();
+
+        h.control
+            .send(ControlMsg::Jog {
+                delta: [0.0, 0.0, 0.005, 0.0, 0.0, 0.0],
+                duration: 0.2,
+            })
+            .unwrap();
+        assert_eq!(
+            next(&events),
+            LiveEvent::Done {
+                what: "jog z +5".into(),
+                seconds: 0.2
+            }
+        );
+        std::thread::sleep(Duration::from_millis(60));
+        let s = h.status.read();
+        assert!((s.estimate[2] - 0.005).abs() < 1e-5, "{:?}", s.estimate);
+
+        // Out of reach: refused, nothing moves.
+        h.control
+            .send(ControlMsg::Goto {
+                target: [0.0, 0.0, 0.5, 0.0, 0.0, 0.0],
+                duration: 1.0,
+            })
+            .unwrap();
+        match next(&events) {
+            LiveEvent::Error(e) => assert!(e.contains("out of reach"), "{e}"),
+            e => panic!("not an error: {e}"),
+        }
+        h.control
+            .send(ControlMsg::Eval("play(no_such(1))".into()))
+            .unwrap();
+        assert!(matches!(next(&events), LiveEvent::Error(e) if e.contains("no_such")));
+        std::thread::sleep(Duration::from_millis(30));
+        assert!((h.status.read().target[2] - 0.005).abs() < 1e-9);
+
+        // A long sine, queued jobs behind it, then stop: the queue empties.
+        let sine = r#"play(sine(#{ axis: "x", amplitude: 5, freq: 1, duration: 30 }))"#;
+        for _ in 0..3 {
+            h.control.send(ControlMsg::Eval(sine.into())).unwrap();
+        }
+        std::thread::sleep(Duration::from_millis(700));
+        stop_flag.store(true, Ordering::SeqCst);
+        h.control.send(ControlMsg::Stop).unwrap();
+        assert_eq!(next(&events), LiveEvent::Stopped { dropped: 2 });
+        std::thread::sleep(Duration::from_millis(100));
+        let a = h.status.read();
+        std::thread::sleep(Duration::from_millis(100));
+        let b = h.status.read();
+        assert_eq!(a.target, b.target, "still moving after the stop");
+        assert!(
+            !stop_flag.load(Ordering::SeqCst),
+            "the stop flag was lowered"
+        );
+        assert!(!h.finished(), "a motion stop must not end the run");
+
+        h.control.send(ControlMsg::Quit).unwrap();
+        let summary = h.join();
+        assert_eq!(summary.reason, crate::control::StopReason::EndOfScript);
+        assert!(summary.script_error.is_none());
+    }
 }

@@ -169,6 +169,16 @@ impl Program {
         }
     }
 
+    /// The state the last played motion ended in (while a sink is attached).
+    pub fn state(&self) -> Option<Kin> {
+        self.session
+            .producer
+            .lock()
+            .ok()?
+            .as_ref()
+            .map(|p| p.last())
+    }
+
     /// Play every following motion `k` times as fast (a REPL's `speed`).
     pub fn set_speed(&mut self, k: f64) {
         if let Ok(mut g) = self.session.producer.lock() {
