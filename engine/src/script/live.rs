@@ -19,10 +19,11 @@
 //! The [`LiveSink`] polls the channel between setpoints, so `stop` ends a long
 //! `play` at once: the queue is emptied and the platform brakes on the
 //! control thread's own jerk-limited [`StopRamp`] profile, computed here as
-//! setpoints: a motion stop never ends the run. Every setpoint is checked
-//! with [`kinematics::check`] before it is pushed: a pose out of reach is
-//! refused (the line fails with a message) and the platform brakes where it
-//! was; the control thread never sees it.
+//! setpoints: a motion stop never ends the run. Every setpoint, and the pose
+//! where a stop ramp from it would come to rest, is checked with
+//! [`kinematics::check`] before it is pushed: a motion heading out of reach is
+//! refused (the line fails with a message) and the platform brakes short of
+//! the limit; the control thread never sees a pose it would reject.
 //!
 //! `Quit` (or the end of the channel) brakes to rest and returns: the control
 //! thread then ends the run cleanly and the log is flushed.
@@ -203,6 +204,28 @@ impl LiveSink {
         })
     }
 
+    /// Where a stop ramp from `sp` comes to rest (m, rad).
+    fn rest_of(&self, sp: &Setpoint) -> [f64; 6] {
+        if sp.vel.iter().chain(&sp.acc).all(|x| x.abs() <= 1e-12) {
+            return sp.pose;
+        }
+        let mut ramp = StopRamp::new(
+            &self.model.limits,
+            self.period,
+            AxisState {
+                p: sp.pose,
+                v: sp.vel,
+                a: sp.acc,
+            },
+        );
+        for _ in 0..100_000 {
+            if ramp.step() {
+                break;
+            }
+        }
+        ramp.state.p
+    }
+
     /// Brake from the last pushed state to rest on the stop ramp.
     fn brake(&mut self) {
         let moving = self
@@ -259,6 +282,15 @@ impl SetpointSink for LiveSink {
         if let Some(why) = unreachable(&self.model, &sp.pose) {
             return Err(Stop::Refused(format!(
                 "{why}; the platform stopped short of it"
+            )));
+        }
+        // A stop from this setpoint must end within reach too: then braking
+        // from the last pushed setpoint is always possible.
+        let rest = self.rest_of(&sp);
+        if let Some(why) = unreachable(&self.model, &rest) {
+            return Err(Stop::Refused(format!(
+                "the motion heads out of reach (braking from it would end at {}): {why}; the platform stopped short of it",
+                format_pose(&rest).trim()
             )));
         }
         self.push_raw(sp)
@@ -513,6 +545,22 @@ mod tests {
         assert!(matches!(next(&events), LiveEvent::Error(e) if e.contains("no_such")));
         std::thread::sleep(Duration::from_millis(30));
         assert!((h.status.read().target[2] - 0.005).abs() < 1e-9);
+
+        // A motion that heads out of reach brakes short of the limit; the run goes on.
+        h.control
+            .send(ControlMsg::Eval(
+                "play(move_to(pose(0, 0, 150, 0, 0, 0), 1))".into(),
+            ))
+            .unwrap();
+        match next(&events) {
+            LiveEvent::Error(e) => assert!(e.contains("heads out of reach"), "{e}"),
+            e => panic!("not an error: {e}"),
+        }
+        std::thread::sleep(Duration::from_millis(100));
+        let s = h.status.read();
+        assert!(s.target[2] > 0.05, "it moved up first: {:?}", s.target);
+        assert!(unreachable(&model, &s.target).is_none());
+        assert!(!h.finished(), "a refused motion must not end the run");
 
         // A long sine, queued jobs behind it, then stop: the queue empties.
         let sine = r#"play(sine(#{ axis: "x", amplitude: 5, freq: 1, duration: 30 }))"#;
