@@ -69,11 +69,11 @@ impl Completer for ReplHelper {
         let word = &head[start..];
         let first = head[..start].trim().is_empty();
         let mut out: Vec<String> = if first {
-            WORDS.iter().map(|w| w.to_string()).collect()
+            WORDS.iter().map(|w| format!("{w} ")).collect()
         } else if head.trim_start().starts_with("jog ") {
             AXES.iter()
-                .map(|w| w.to_string())
-                .chain(["over".into(), "now".into()])
+                .map(|w| format!("{w} "))
+                .chain(["over ".into(), "now".into()])
                 .collect()
         } else {
             Vec::new()
@@ -144,6 +144,9 @@ fn api_names(program: &engine::script::Program) -> (Vec<String>, Vec<String>) {
         .into_iter()
         .filter(|s| !s.contains("::") && !s.starts_with("get$") && !s.starts_with("set$"))
         .collect();
+    let mut sigs = sigs;
+    sigs.sort();
+    sigs.dedup();
     let mut names: Vec<String> = sigs
         .iter()
         .filter_map(|s| s.split('(').next())
@@ -448,4 +451,30 @@ pub fn run(args: &ReplArgs) -> Result<(), Failure> {
         return Err(Failure::Setup(format!("the log is incomplete: {e}")));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn complete(h: &ReplHelper, line: &str) -> Vec<String> {
+        let history = DefaultHistory::new();
+        let ctx = rustyline::Context::new(&history);
+        let (start, c) = h.complete(line, line.len(), &ctx).unwrap();
+        assert!(start <= line.len());
+        c
+    }
+
+    #[test]
+    fn completes_commands_axes_and_api_functions() {
+        let program = live::interactive_program(None);
+        let (names, sigs) = api_names(&program);
+        assert!(sigs.iter().any(|s| s.starts_with("move_to(")));
+        let h = ReplHelper { names };
+        assert_eq!(complete(&h, "jo"), vec!["jog "]);
+        assert_eq!(complete(&h, "jog ro"), vec!["roll "]);
+        assert!(complete(&h, "play(move_").contains(&"move_to".to_string()));
+        assert!(complete(&h, "play(sin").contains(&"sine".to_string()));
+        assert!(complete(&h, "zzz").is_empty());
+    }
 }
