@@ -374,7 +374,12 @@ mod tests {
         let mut q = inverse(&m, &m.home).unwrap();
         q[2] += 0.01; // FL knee misread by 10 mrad
         let est = forward(&m, &q);
-        assert!(est.residual > 1e-4, "{}", est.residual);
+        // One ball centre off by ≈ 1.5 mm: an RMS residual of ≈ 0.56 mm.
+        assert!(
+            est.residual > 3e-4 && est.residual < 1e-3,
+            "{}",
+            est.residual
+        );
     }
 
     #[test]
