@@ -79,9 +79,21 @@ pub fn feet(model: &RobotModel, q: &Joints) -> [Vector3<f64>; 4] {
 
 /// Rigid-fit forward kinematics (Horn's quaternion method).
 ///
+/// Joint angles with a NaN or infinity give a NaN pose and an infinite
+/// residual: no estimate.
+///
 /// # Real-time
 /// No allocation: fixed-size nalgebra types only.
 pub fn forward(model: &RobotModel, q: &Joints) -> Estimate {
+    if !q.iter().all(|v| v.is_finite()) {
+        return Estimate {
+            pose: Pose(Isometry3::from_parts(
+                Translation3::new(f64::NAN, f64::NAN, f64::NAN),
+                UnitQuaternion::new_unchecked(Quaternion::new(f64::NAN, 0.0, 0.0, 0.0)),
+            )),
+            residual: f64::INFINITY,
+        };
+    }
     let f = feet(model, q);
     let mut model_pts = [Vector3::zeros(); 4];
     for (i, leg) in model.legs.iter().enumerate() {
@@ -170,8 +182,11 @@ fn top_eigenvector(n: &Matrix4<f64>, upper: f64) -> Vector4<f64> {
     }
     let scale = m.norm().max(f64::MIN_POSITIVE);
     if best_val <= 1e-12 * scale * scale * scale {
-        let eig = SymmetricEigen::new(*n);
-        return eig.eigenvectors.column(eig.eigenvalues.imax()).into_owned();
+        // Bounded iterations: never spin on the real-time thread.
+        return match SymmetricEigen::try_new(*n, f64::EPSILON, 200) {
+            Some(eig) => eig.eigenvectors.column(eig.eigenvalues.imax()).into_owned(),
+            None => Vector4::new(1.0, 0.0, 0.0, 0.0),
+        };
     }
     let mut v = Vector4::zeros();
     for i in 0..4 {
@@ -366,6 +381,22 @@ mod tests {
             "{}",
             est.residual
         );
+    }
+
+    #[test]
+    fn degenerate_and_non_finite_input() {
+        // Collinear points: the largest eigenvalue is repeated, the fallback answers.
+        let a = [0.0, 1.0, 2.0, 3.0].map(|x| Vector3::new(x * 0.1, 0.0, 0.0));
+        let shift = Vector3::new(0.01, 0.02, 0.03);
+        let b = a.map(|p| p + shift);
+        let est = fit(&a, &b);
+        assert!(est.residual < 1e-12, "{}", est.residual);
+        assert!((est.pose.transform(&a[3]) - b[3]).norm() < 1e-12);
+        let m = RobotModel::default_model();
+        let mut q = m.reference_home();
+        q[4] = f64::NAN;
+        let est = forward(&m, &q);
+        assert!(est.residual.is_infinite() && est.pose.position().x.is_nan());
     }
 
     #[test]
