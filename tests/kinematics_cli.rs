@@ -194,3 +194,14 @@ fn paper_method_is_selectable() {
     let yaw: f64 = p[1][5].parse().unwrap();
     assert!((yaw - 10.0).abs() < 1e-6, "{yaw}");
 }
+
+#[test]
+fn missing_header_column_is_a_usage_error() {
+    let out = run(&["ik"], "x_mm,y_mm\n1,2\n");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        text(&out.stderr).contains("no column `z_mm`"),
+        "{}",
+        text(&out.stderr)
+    );
+}
