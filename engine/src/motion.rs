@@ -250,7 +250,7 @@ pub enum Motion {
         duration: f64,
         /// The callback.
         f: CustomFn,
-        /// Memo of recent evaluations (t bits → pose).
+        /// Memo of recent evaluations (t in ns → pose).
         memo: Arc<Mutex<Memo>>,
     },
     /// Parts one after another.
@@ -273,7 +273,7 @@ pub enum Motion {
     Label(Arc<Motion>, u16, Arc<str>),
 }
 
-/// Memo of the last closure evaluations.
+/// Memo of the last closure evaluations, keyed by time in whole nanoseconds.
 #[derive(Default)]
 pub struct Memo {
     entries: [(u64, Coords); 4],
@@ -282,15 +282,19 @@ pub struct Memo {
 }
 
 impl Memo {
+    /// Key of a time: nanoseconds, so that `j·dt + dt` and `(j + 1)·dt` meet.
+    fn key(t: f64) -> u64 {
+        (t * 1e9).round() as i64 as u64
+    }
     fn get(&self, t: f64) -> Option<Coords> {
-        let b = t.to_bits();
+        let b = Self::key(t);
         self.entries[..self.used]
             .iter()
             .find(|e| e.0 == b)
             .map(|e| e.1)
     }
     fn put(&mut self, t: f64, c: Coords) {
-        self.entries[self.next] = (t.to_bits(), c);
+        self.entries[self.next] = (Self::key(t), c);
         self.next = (self.next + 1) % self.entries.len();
         self.used = (self.used + 1).min(self.entries.len());
     }

@@ -199,7 +199,8 @@ impl SetpointSink for CheckSink {
                 return self.refuse(&sp, what);
             }
         }
-        let q = match kinematics::inverse(&self.model, &pose) {
+        // `check` has verified every limit of this pose: solve once more for q.
+        let q = match kinematics::inverse_unchecked(&self.model, &pose) {
             Ok(q) => q,
             Err(e) => return self.refuse(&sp, format!("is out of reach: {e}")),
         };
@@ -285,13 +286,9 @@ mod tests {
         let v = r.violation.expect("a violation");
         assert_eq!(v.origin, "check.rhai:2:1");
         assert!(v.t > 1.0 && v.t < 3.2, "{}", v.t);
-        assert!(
-            v.message.starts_with(&format!(
-                "pose at t = {:.3} s (check.rhai:2:1) is out of reach: ",
-                v.t
-            )),
-            "{}",
-            v.message
+        assert_eq!(
+            v.message,
+            "pose at t = 1.929 s (check.rhai:2:1) is out of reach: the ball joint at platform corner HL would pivot 30.1°, beyond its 30.0° maximum: reduce the tilt or the sideways offset"
         );
     }
 }

@@ -22,10 +22,17 @@ macro_rules! reg {
 }
 
 fn pose6(v: [&Dynamic; 6]) -> HostResult<ScriptPose> {
-    const N: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
+    const N: [&str; 6] = [
+        "pose: x",
+        "pose: y",
+        "pose: z",
+        "pose: roll",
+        "pose: pitch",
+        "pose: yaw",
+    ];
     let mut c = [0.0; 6];
     for i in 0..6 {
-        c[i] = finite(v[i], &format!("pose: {}", N[i]))?;
+        c[i] = finite(v[i], N[i])?;
     }
     HostResult::Ok(ScriptPose::from_mm_deg(c))
 }

@@ -1,0 +1,57 @@
+//! Setpoints per second produced by the script host: a native sine (sampled
+//! in Rust) and a closure motion (one call into Rhai per sample), both
+//! through `play` into a counting sink.
+//!
+//! Also the dry run of the paper's B1 (`check/paper_sine_b1`).
+//!
+//! `cargo bench -p mpscript-engine --bench script`
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use engine::script::{CountSink, Program, ScriptConfig};
+
+const SECONDS: u64 = 10;
+
+fn produce(src: &str) -> u64 {
+    let mut p = Program::compile("bench.rhai", src, ScriptConfig::default()).expect("compiles");
+    let (sink, r) = p.run(CountSink::default());
+    r.expect("runs");
+    sink.count
+}
+
+fn bench(c: &mut Criterion) {
+    let mut g = c.benchmark_group("script");
+    g.sample_size(10);
+    g.throughput(Throughput::Elements(SECONDS * 1000 + 1));
+    let native =
+        format!("play(sine(#{{ axis: \"z\", amplitude: 20, freq: 2, duration: {SECONDS} }}));");
+    g.bench_function("native_sine_10s", |b| b.iter(|| produce(&native)));
+    let closure =
+        format!("play(motion({SECONDS}, |t| pose(0, 0, 20.0 * sin(12.566 * t), 0, 0, 0)));");
+    g.bench_function("closure_10s", |b| b.iter(|| produce(&closure)));
+    g.finish();
+    // `mpscript check scripts/paper_sine.rhai` without the process: compile,
+    // sample B1 (32 s) and check every setpoint through IK and the limits.
+    let model = engine::robot::RobotModel::default_model();
+    let path = std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../scripts/paper_sine.rhai"
+    ));
+    let mut g = c.benchmark_group("check");
+    g.sample_size(10);
+    g.bench_function("paper_sine_b1", |b| {
+        b.iter(|| {
+            let mut p = Program::from_file(path).expect("compiles");
+            let r = engine::script::check::check_program(&mut p, &model, false).expect("runs");
+            assert!(r.violation.is_none());
+            r.setpoints
+        })
+    });
+    g.finish();
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().without_plots();
+    targets = bench
+}
+criterion_main!(benches);
