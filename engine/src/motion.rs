@@ -385,16 +385,8 @@ fn enveloped_sine(amp: f64, w: f64, phase: f64, t: f64, e: (f64, f64, f64)) -> (
 }
 
 /// Quintic from `(p0, v0, a0)` to `(p1, v1, a1)` over `T`, evaluated at `t`.
-fn quintic(
-    p0: f64,
-    v0: f64,
-    a0: f64,
-    p1: f64,
-    v1: f64,
-    a1: f64,
-    big_t: f64,
-    t: f64,
-) -> (f64, f64, f64) {
+fn quintic(from: (f64, f64, f64), to: (f64, f64, f64), big_t: f64, t: f64) -> (f64, f64, f64) {
+    let ((p0, v0, a0), (p1, v1, a1)) = (from, to);
     let t = t.clamp(0.0, big_t);
     let tt = big_t;
     let h = p1 - p0;
@@ -641,7 +633,10 @@ impl Motion {
                 let mut k = Kin::default();
                 for i in 0..6 {
                     let (p, v, a) = quintic(
-                        from.p[i], from.v[i], from.a[i], to.p[i], to.v[i], to.a[i], *duration, t,
+                        (from.p[i], from.v[i], from.a[i]),
+                        (to.p[i], to.v[i], to.a[i]),
+                        *duration,
+                        t,
                     );
                     k.p[i] = p;
                     k.v[i] = v;
@@ -972,7 +967,7 @@ fn waypoints_eval(from: Coords, points: &[(Coords, f64)], t: f64) -> Kin {
     let (p0, p1, v0, v1) = (knot(seg), knot(seg + 1), vel(seg), vel(seg + 1));
     let mut k = Kin::default();
     for j in 0..6 {
-        let (p, v, a) = quintic(p0[j], v0[j], 0.0, p1[j], v1[j], 0.0, t1 - t0, t - t0);
+        let (p, v, a) = quintic((p0[j], v0[j], 0.0), (p1[j], v1[j], 0.0), t1 - t0, t - t0);
         k.p[j] = p;
         k.v[j] = v;
         k.a[j] = a;
@@ -1029,6 +1024,8 @@ fn custom_eval(
 }
 
 #[cfg(test)]
+// Tests compare several coordinate arrays index by index.
+#[allow(clippy::needless_range_loop)]
 mod tests {
     use super::*;
     use crate::pose::Pose;

@@ -174,7 +174,7 @@ impl SetpointSink for CheckSink {
             });
         }
         let lim = self.model.limits;
-        for i in 0..6 {
+        for (i, axis) in AXIS.iter().enumerate() {
             let (unit, k) = if i < 3 {
                 ("mm", 1e3)
             } else {
@@ -183,7 +183,7 @@ impl SetpointSink for CheckSink {
             if sp.vel[i].abs() > lim.velocity[i] {
                 let what = format!(
                     "moves {} at {:.1} {unit}/s, beyond its velocity limit {:.1} {unit}/s: lower the amplitude or the frequency",
-                    AXIS[i],
+                    axis,
                     sp.vel[i].abs() * k,
                     lim.velocity[i] * k
                 );
@@ -192,7 +192,7 @@ impl SetpointSink for CheckSink {
             if sp.acc[i].abs() > lim.acceleration[i] {
                 let what = format!(
                     "accelerates {} at {:.0} {unit}/s², beyond its acceleration limit {:.0} {unit}/s²: lower the amplitude or the frequency",
-                    AXIS[i],
+                    axis,
                     sp.acc[i].abs() * k,
                     lim.acceleration[i] * k
                 );

@@ -16,6 +16,10 @@
 //! assert_eq!(sink.setpoints.len(), 2001);
 //! ```
 
+// Script errors are cold and their fields (location, source line, hint) are
+// the API: returning them unboxed is deliberate.
+#![allow(clippy::result_large_err)]
+
 pub mod check;
 pub mod error;
 pub mod host;

@@ -146,6 +146,6 @@ mod tests {
         }
         let paper = mods.iter().find(|m| m.name == "paper").unwrap();
         let r: Vec<&str> = paper.recipes.iter().map(|r| r.name.as_str()).collect();
-        assert_eq!(r, ["b1", "b2", "b3", "b3_axis", "b4"]);
+        assert_eq!(r, ["b1", "b2", "b3", "b3_axis", "b4", "demo"]);
     }
 }

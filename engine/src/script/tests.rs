@@ -284,7 +284,8 @@ fn sampled_sine_is_the_closed_form() {
 fn lines_share_scope_functions_and_sink() {
     let mut p = Program::interactive("<repl>", ScriptConfig::default());
     p.attach(VecSink::default());
-    p.eval_line("let a = 5; fn up(d) { pose(#{ z: d }) }")
+    let _ = p
+        .eval_line("let a = 5; fn up(d) { pose(#{ z: d }) }")
         .unwrap();
     let _ = p.eval_line("let m = motion(1, |t| up(a * t));").unwrap();
     let _ = p.eval_line("play(m);").unwrap();
