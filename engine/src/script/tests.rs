@@ -327,3 +327,17 @@ fn ring_sink_streams_with_backpressure() {
         .windows(2)
         .all(|w| (w[1].t - w[0].t - 1e-3).abs() < 1e-12));
 }
+
+#[test]
+fn endless_loop_in_a_closure_is_stopped_per_sample() {
+    let e = run_err("let m = motion(1, |t| {\n    loop { }\n});\nplay(m);");
+    assert_eq!(e.kind, ErrorKind::Closure);
+    assert_eq!(
+        e.headline(),
+        "error in motion closure: a motion closure ran more than 100000 operations for one sample (at motion time t = 0.000 s)"
+    );
+    assert_eq!(
+        e.hint.as_deref(),
+        Some("the motion was played at test.rhai:4:1")
+    );
+}
