@@ -32,6 +32,8 @@ pub struct Program {
     lib: AST,
     scope: Scope<'static>,
     file: String,
+    /// `import` statements of earlier lines, replayed before each new line.
+    imports: String,
 }
 
 impl Program {
@@ -74,6 +76,7 @@ impl Program {
             lib: AST::empty(),
             scope: Scope::new(),
             file: name.to_string(),
+            imports: String::new(),
         };
         let mut ast = p
             .engine
@@ -215,20 +218,30 @@ impl Program {
     }
 
     /// Evaluate more source against the same scope, functions and sink
-    /// (variables and functions persist from line to line).
+    /// (variables, functions and imports persist from line to line).
     pub fn eval_line(&mut self, src: &str) -> Result<Dynamic, ScriptError> {
         let name = "<input>";
         if let Ok(mut s) = self.session.sources.lock() {
             s.insert(name.to_string(), src.to_string());
         }
+        // Earlier imports go in front, on the first line: columns of line 1 shift by `shift`.
+        let shift = self.imports.len();
+        let text = format!("{}{src}", self.imports);
+        let fix = |mut se: ScriptError| {
+            if se.file == self.file {
+                se.file = name.into();
+            }
+            if se.file == name && se.line == 1 && se.col > shift {
+                se.col -= shift;
+            }
+            se
+        };
         let mut new = self
             .engine
-            .compile_with_scope(&self.scope, src)
+            .compile_with_scope(&self.scope, &text)
             .map_err(|e| {
                 let e = EvalAltResult::ErrorParsing(*e.0, e.1);
-                let mut se = self.error(&e, None);
-                se.file = name.into();
-                se
+                fix(self.error(&e, None))
             })?;
         new.set_source(name);
         let merged = self.lib.merge(&new);
@@ -240,12 +253,14 @@ impl Program {
             .engine
             .eval_ast_with_scope::<Dynamic>(&mut self.scope, &merged);
         self.lib = merged.clone_functions_only();
-        r.map_err(|e| {
-            let mut se = self.error(&e, Some(&merged));
-            if se.file == self.file {
-                se.file = name.into();
+        let r = r.map_err(|e| fix(self.error(&e, Some(&merged))))?;
+        for stmt in src.split(';') {
+            let s = stmt.trim();
+            if s.starts_with("import ") && !s.contains('\n') {
+                self.imports.push_str(s);
+                self.imports.push_str("; ");
             }
-            se
-        })
+        }
+        Ok(r)
     }
 }

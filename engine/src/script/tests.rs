@@ -294,6 +294,16 @@ fn lines_share_scope_functions_and_sink() {
     assert_eq!(e.file, "<input>");
     let d: f64 = p.eval_line("m.duration").unwrap().as_float().unwrap();
     assert_eq!(d, 1.0);
+    // Imports persist too.
+    let _ = p.eval_line("import \"paper\" as paper;").unwrap();
+    let d: f64 = p
+        .eval_line("paper::b1().duration")
+        .unwrap()
+        .as_float()
+        .unwrap();
+    assert_eq!(d, 32.0);
+    let e = p.eval_line("let q = ;").unwrap_err();
+    assert_eq!((e.file.as_str(), e.line, e.col), ("<input>", 1, 9));
     let sink: VecSink = p.detach().unwrap();
     let last = sink.setpoints.last().unwrap();
     assert!((last.pose[2] - 0.005 * 0.999).abs() < 1e-9, "{last:?}");
