@@ -9,7 +9,11 @@
 //! - [`pose`], [`units`]: platform poses over `Isometry3<f64>`, mm/deg ⇄ SI;
 //! - [`backend`]: the [`backend::Backend`] contract of simulator and hardware,
 //!   and the `kinematic` test backend;
-//! - [`stream`]: the lock-free pose stream between script and control threads.
+//! - [`stream`]: the lock-free pose stream between script and control threads;
+//! - [`motion`]: motion values (time → pose, velocity, acceleration) and
+//!   their combinators, knowing nothing of Rhai;
+//! - [`script`]: the Rhai host — sandboxed engine, API modules, sampling of
+//!   played motions into setpoints, `check`, recipe listing.
 //!
 //! ```
 //! use engine::robot::RobotModel;
