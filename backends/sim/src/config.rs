@@ -26,8 +26,8 @@ pub struct SimConfig {
     /// Substeps per control period. `None` (default): the drivers' own rate,
     /// `actuator.driver_rate_hz × period` (10 at 1 kHz control).
     pub substeps: Option<usize>,
-    /// Solver (PGS) iterations per substep. Default 1 (with 10 substeps the
-    /// worst ball-joint gap stays in the micrometres, see `docs/simulator.md`).
+    /// Solver (PGS) iterations per substep. Default 2 (with 10 substeps the
+    /// worst ball-joint gap in B1-like motion is 0.5 µm, see `docs/simulator.md`).
     pub iterations: usize,
     /// Warm-start the joint constraints from the previous substep. Default true.
     pub warmstart_joints: bool,
@@ -50,11 +50,25 @@ pub struct SimConfig {
     pub joint_faults: bool,
 }
 
+impl SimConfig {
+    /// Twice as fast as the default: 5 substeps (a 5 kHz implicit PD+
+    /// law), 2 iterations. Measured: ≈ 15× real time, worst ball-joint gap
+    /// 2 µm in B1-like motion, platform motion within 0.3 mm (≈ 1 %) of the
+    /// drivers' explicit 10 kHz law.
+    pub fn fast() -> SimConfig {
+        SimConfig {
+            substeps: Some(5),
+            iterations: 2,
+            ..SimConfig::default()
+        }
+    }
+}
+
 impl Default for SimConfig {
     fn default() -> Self {
         SimConfig {
             substeps: None,
-            iterations: 1,
+            iterations: 2,
             warmstart_joints: true,
             motor_mode: MotorMode::Implicit,
             armature: [0.0; 3],

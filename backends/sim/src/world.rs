@@ -1,10 +1,11 @@
 //! The physics world of the machine, built from the robot description.
 //!
 //! - The robot body is a fixed rigid body at the mounting pose (robot frame in W).
-//! - Each leg is three revolute links of one reduced-coordinate multibody
-//!   rooted at the body (HAA → shoulder, HFE → upper leg, KFE → lower leg,
-//!   the foot merged into the lower leg), with the masses, centres of mass
-//!   and inertias of the description, mirrored per leg.
+//! - Each leg is three revolute links of its own reduced-coordinate
+//!   multibody, rooted at a fixed copy of the body (HAA → shoulder,
+//!   HFE → upper leg, KFE → lower leg, the foot merged into the lower leg),
+//!   with the masses, centres of mass and inertias of the description,
+//!   mirrored per leg.
 //! - The platform (with the payload block, if any) is a free rigid body whose
 //!   frame is P.
 //! - Four impulse spherical joints close the loops at the ball-joint centres
@@ -158,10 +159,6 @@ impl World {
             phys.integration_parameters.num_solver_iterations = 1;
         }
 
-        let base = phys
-            .bodies
-            .insert(RigidBodyBuilder::fixed().pose(gpose(&model.mount)).build());
-
         let home = model.home;
         let mut joints = Vec::with_capacity(NJ);
         let mut lower_legs = Vec::with_capacity(4);
@@ -183,6 +180,12 @@ impl World {
             ];
             let anchors = [l.haa_position, l.hfe_offset, l.kfe_offset];
             let axes = [l.haa_axis, l.hfe_axis, l.kfe_axis];
+            // One fixed root per leg (all at the robot body's pose): four
+            // 3-DoF multibodies instead of one of 12 DoFs, whose mass matrix
+            // and its factorisation cost the most of every substep.
+            let base = phys
+                .bodies
+                .insert(RigidBodyBuilder::fixed().pose(gpose(&model.mount)).build());
             let mut parent = base;
             for k in 0..3 {
                 let (r, p) = f.frames[k];
@@ -246,18 +249,24 @@ impl World {
         let mut armature = [0.0; NJ];
         // The root (the fixed body) loses its free-joint DoFs on the first
         // forward kinematics: only then are the DoF indices final.
-        {
-            let (mb, _) = phys.multibody_joints.get_mut(joints[0].handle).unwrap();
+        for leg in 0..4 {
+            let (mb, _) = phys
+                .multibody_joints
+                .get_mut(joints[3 * leg].handle)
+                .unwrap();
             mb.forward_kinematics(&phys.bodies, true);
         }
         for slot in joints.iter_mut() {
             let (mb, link_id) = phys.multibody_joints.get(slot.handle).unwrap();
             slot.dof = mb.link(link_id).unwrap().assembly_id();
         }
-        {
-            let (mb, _) = phys.multibody_joints.get_mut(joints[0].handle).unwrap();
+        for leg in 0..4 {
+            let (mb, _) = phys
+                .multibody_joints
+                .get_mut(joints[3 * leg].handle)
+                .unwrap();
             let mut disp = vec![0.0; mb.ndofs()];
-            for j in 0..NJ {
+            for j in 3 * leg..3 * leg + 3 {
                 let k = j % 3;
                 let d = joints[j].dof;
                 disp[d] = q0[j];
@@ -296,16 +305,10 @@ impl World {
     /// # Real-time
     /// No allocation.
     pub fn joint_state(&self, q: &mut Joints, v: &mut Joints) {
-        let (mb, _) = self
-            .phys
-            .multibody_joints
-            .get(self.joints[0].handle)
-            .unwrap();
-        let vel = mb.generalized_velocity();
         for (j, slot) in self.joints.iter().enumerate() {
-            let (_, link_id) = self.phys.multibody_joints.get(slot.handle).unwrap();
+            let (mb, link_id) = self.phys.multibody_joints.get(slot.handle).unwrap();
             q[j] = mb.link(link_id).unwrap().joint().coords()[3];
-            v[j] = vel[slot.dof];
+            v[j] = mb.generalized_velocity()[slot.dof];
         }
     }
 
@@ -409,16 +412,19 @@ impl World {
             rb.set_linvel(gv(&(v_p + omega.cross(&com))), true);
             rb.set_angvel(gv(omega), true);
         }
-        let (mb, _) = self
-            .phys
-            .multibody_joints
-            .get_mut(self.joints[0].handle)
-            .unwrap();
         for (j, slot) in self.joints.iter().enumerate() {
+            let (mb, _) = self.phys.multibody_joints.get_mut(slot.handle).unwrap();
             mb.generalized_velocity_mut()[slot.dof] = v[j];
         }
-        mb.forward_kinematics(&self.phys.bodies, false);
-        mb.update_rigid_bodies(&mut self.phys.bodies, false);
+        for leg in 0..4 {
+            let (mb, _) = self
+                .phys
+                .multibody_joints
+                .get_mut(self.joints[3 * leg].handle)
+                .unwrap();
+            mb.forward_kinematics(&self.phys.bodies, false);
+            mb.update_rigid_bodies(&mut self.phys.bodies, false);
+        }
     }
 
     /// Energy of every body (links, platform) and of the rotors.
@@ -439,14 +445,10 @@ impl World {
             add(&self.phys.bodies[slot.child]);
         }
         add(&self.phys.bodies[self.platform]);
-        let (mb, _) = self
-            .phys
-            .multibody_joints
-            .get(self.joints[0].handle)
-            .unwrap();
-        let vel = mb.generalized_velocity();
         for (j, slot) in self.joints.iter().enumerate() {
-            kinetic += 0.5 * self.armature[j] * vel[slot.dof] * vel[slot.dof];
+            let (mb, _) = self.phys.multibody_joints.get(slot.handle).unwrap();
+            let v = mb.generalized_velocity()[slot.dof];
+            kinetic += 0.5 * self.armature[j] * v * v;
         }
         Energy { kinetic, potential }
     }
