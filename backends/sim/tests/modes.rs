@@ -19,9 +19,9 @@ fn skew(r: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -r.z, r.y, r.z, 0.0, -r.x, -r.y, r.x, 0.0)
 }
 
-/// `k` indexes the frames, the axes and the Jacobian columns alike.
-#[allow(clippy::needless_range_loop)]
 /// Mass matrix (twist `[v of P's origin; ω]`, W) of platform, payload and legs.
+// `k` indexes the frames, the axes and the Jacobian columns alike.
+#[allow(clippy::needless_range_loop)]
 fn mass_matrix(model: &RobotModel, q: &Joints) -> M6 {
     let home = model.home;
     let mut m = M6::zeros();
