@@ -455,3 +455,51 @@ fn implicit_motors_match_the_drivers_explicit_law_at_10_khz() {
         "implicit and explicit differ by {dev} m"
     );
 }
+
+/// Joint torques that hold the platform exactly at home: the minimum-norm
+/// `τ` with `Jqᵀ τ = −(Jqᵀ τ_g + W)` (the weights of links, platform and
+/// payload mapped by the Jacobian transpose), i.e. `τ = −Jq (JqᵀJq)⁻¹ (Jqᵀ τ_g + W)`.
+fn gravity_torques(model: &RobotModel, q0: &Joints, g: f64) -> Joints {
+    // With kp = 0 the residual is the weights' generalised force alone.
+    let (weights, _, _) = statics_at(model, q0, 0.0, g, &model.home);
+    let jq = platform_jacobian(model, &model.home, q0);
+    let jtj_inv = (jq.transpose() * jq).try_inverse().unwrap();
+    (-(jq * jtj_inv * weights)).into()
+}
+
+#[test]
+fn feed_forward_current_compensates_gravity() {
+    let model = RobotModel::default_model().with_payload(1.2);
+    let ktg = model.actuator.torque_per_amp();
+    let (kp, kd) = (model.gains.kp, model.gains.kd);
+    let drift = |kp: f64, kd: f64, ticks: usize| {
+        let mut sim = simulator(&model, SimConfig::default());
+        let q0 = sim.start_joints();
+        let tau = gravity_torques(&model, &q0, sim.config().gravity);
+        let mut cmd = JointCommand::track(q0, [0.0; NJ], kp, kd, model.actuator.current_limit);
+        for (i, t) in cmd.i_ff.iter_mut().zip(tau) {
+            *i = t / ktg;
+        }
+        let mut s = BackendState::default();
+        let mut worst: f64 = 0.0;
+        for _ in 0..ticks {
+            sim.write(&cmd).unwrap();
+            sim.read(&mut s).unwrap();
+            let p = s.true_pose.unwrap();
+            worst = worst.max((p[2] - model.home.position().z).abs());
+        }
+        worst
+    };
+    let with_gains = drift(kp, kd, 1500);
+    let damping_only = drift(0.0, kd, 500);
+    let torque_only = drift(0.0, 0.0, 200);
+    println!(
+        "gravity compensated: z within {:.4} mm (kp, kd), {:.4} mm (kd only, 0.5 s), {:.4} mm (no gains, 0.2 s); uncompensated sag 7.4 mm",
+        with_gains * 1e3,
+        damping_only * 1e3,
+        torque_only * 1e3
+    );
+    assert!(with_gains < 0.1e-3, "{with_gains} m");
+    assert!(damping_only < 0.5e-3, "{damping_only} m");
+    assert!(torque_only < 0.5e-3, "{torque_only} m");
+}
