@@ -9,7 +9,8 @@
 //! - [`pose`], [`units`]: platform poses over `Isometry3<f64>`, mm/deg ⇄ SI;
 //! - [`backend`]: the [`backend::Backend`] contract of simulator and hardware,
 //!   and the `kinematic` test backend;
-//! - [`stream`]: the lock-free pose stream between script and control threads.
+//! - [`stream`]: the lock-free pose stream between script and control threads;
+//! - [`report`]: post-processing of run logs: estimation, filters, metrics, plots.
 //!
 //! ```
 //! use engine::robot::RobotModel;
@@ -18,11 +19,22 @@
 //! ```
 
 #![forbid(unsafe_code)]
+// Per-axis and per-joint loops over parallel fixed-size arrays read best as index loops.
+#![allow(clippy::needless_range_loop)]
 
 pub mod backend;
+pub mod clock;
+pub mod control;
+pub mod filter;
 pub mod kinematics;
 pub mod log;
+pub mod names;
+pub mod motion;
 pub mod pose;
+pub mod report;
 pub mod robot;
+pub mod runner;
+pub mod script;
+pub mod status;
 pub mod stream;
 pub mod units;
