@@ -9,7 +9,9 @@
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
+mod calibrate;
 mod common;
+mod fake_board;
 
 /// Real-time motion engine for the upside-down Solo-12 6-DoF motion platform.
 #[derive(Parser)]
@@ -20,10 +22,18 @@ struct Cli {
 }
 
 #[derive(Subcommand)]
-enum Command {}
+enum Command {
+    /// Run a fake ODRI master board on a network interface (rehearsals, tests).
+    FakeBoard(fake_board::FakeBoardArgs),
+    /// Find the Solo-12's encoder indexes; `--measure` writes its offsets file.
+    Calibrate(calibrate::CalibrateArgs),
+}
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let result: Result<(), common::Failure> = match cli.command {};
+    let result: Result<(), common::Failure> = match cli.command {
+        Command::FakeBoard(a) => fake_board::run(a),
+        Command::Calibrate(a) => calibrate::run(a),
+    };
     common::exit(result)
 }

@@ -798,7 +798,20 @@ pub fn run<T: Transport, C: Clock>(
     clock: &mut C,
     stop: &AtomicBool,
 ) -> Result<(), LinkError> {
+    run_with(board, transport, clock, stop, &mut |_| {})
+}
+
+/// [`run`], calling `every_second` with the board once per second (for a
+/// status display).
+pub fn run_with<T: Transport, C: Clock>(
+    board: &mut FakeBoard,
+    transport: &mut T,
+    clock: &mut C,
+    stop: &AtomicBool,
+    every_second: &mut dyn FnMut(&FakeBoard),
+) -> Result<(), LinkError> {
     let mut buf = [0u8; MAX_FRAME];
+    let mut ticks = 0u64;
     let mut next = clock.now_us() + 1000;
     let mut err: Option<LinkError> = None;
     while !stop.load(Ordering::Relaxed) {
@@ -822,6 +835,10 @@ pub fn run<T: Transport, C: Clock>(
             if e == LinkError::Closed {
                 return Err(e);
             }
+        }
+        ticks += 1;
+        if ticks % 1000 == 0 {
+            every_second(board);
         }
     }
     Ok(())
