@@ -26,7 +26,7 @@ pub struct CalibrateArgs {
     pub robot: RobotArgs,
 }
 
-pub fn run(args: CalibrateArgs) -> Result<(), Failure> {
+pub fn run(args: &CalibrateArgs) -> Result<(), Failure> {
     let model = args.robot.load()?;
     let mode = if args.measure {
         Mode::Measure

@@ -41,7 +41,7 @@ pub struct FakeBoardArgs {
     pub robot: RobotArgs,
 }
 
-pub fn run(args: FakeBoardArgs) -> Result<(), Failure> {
+pub fn run(args: &FakeBoardArgs) -> Result<(), Failure> {
     let model = args.robot.load()?;
     if args.sim {
         return Err(Failure::Setup(

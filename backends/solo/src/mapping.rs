@@ -216,6 +216,11 @@ impl Offsets {
         Offsets::from_toml_str(&text, &name)
     }
 
+    /// Read an offsets file (same as [`Offsets::from_file`]).
+    pub fn load(path: &Path) -> Result<Offsets, ConfigError> {
+        Offsets::from_file(path)
+    }
+
     /// The file's text.
     pub fn to_toml(&self, robot: &str) -> String {
         let mut s = String::from(
