@@ -2,7 +2,7 @@
 //!
 //! Parses arguments, dispatches to one file per subcommand, and maps errors
 //! to exit codes: 0 ok, 1 the script or run found a violation, 2 a usage or
-//! setup error. Logic lives in the libraries.
+//! setup error, 130 stopped by Ctrl-C. Logic lives in the libraries.
 
 #![forbid(unsafe_code)]
 
@@ -10,11 +10,14 @@ use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
 mod backends;
+mod bench;
 mod calibrate;
+mod check;
 mod common;
 mod fake_board;
 mod fk;
 mod ik;
+mod recipes;
 mod report;
 mod run;
 
@@ -28,14 +31,20 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Run a motion script on the platform (simulator by default).
+    Run(run::RunArgs),
+    /// Dry-run a script at 1 kHz through IK and every limit, without a backend.
+    Check(check::CheckArgs),
+    /// List the recipe modules on the search path and their recipes.
+    Recipes(recipes::RecipesArgs),
+    /// Tables and plots of a run log: tracking errors, joints, currents, timing.
+    Report(report::ReportArgs),
     /// Inverse kinematics: poses (CSV on stdin) → joint angles (CSV on stdout).
     Ik(ik::IkArgs),
     /// Forward kinematics: joint angles (CSV on stdin) → poses (CSV on stdout).
     Fk(fk::FkArgs),
-    /// Run a motion script on the platform (simulator by default).
-    Run(run::RunArgs),
-    /// Tables and plots of a run log: tracking errors, joints, currents, timing.
-    Report(report::ReportArgs),
+    /// Measure the engine: the 1 kHz loop's timing, the virtual clock's speed.
+    Bench(bench::BenchArgs),
     /// Find the Solo-12's encoder indexes; `--measure` writes its offsets file.
     Calibrate(calibrate::CalibrateArgs),
     /// Run a fake ODRI master board on a network interface (rehearsals, tests).
@@ -45,10 +54,13 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result: Result<(), common::Failure> = match &cli.command {
+        Command::Run(a) => run::run(a),
+        Command::Check(a) => check::run(a),
+        Command::Recipes(a) => recipes::run(a),
+        Command::Report(a) => report::run(a),
         Command::Ik(a) => ik::run(a),
         Command::Fk(a) => fk::run(a),
-        Command::Run(a) => run::run(a),
-        Command::Report(a) => report::run(a),
+        Command::Bench(a) => bench::run(a),
         Command::Calibrate(a) => calibrate::run(a),
         Command::FakeBoard(a) => fake_board::run(a),
     };
