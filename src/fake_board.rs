@@ -1,10 +1,16 @@
 //! `mpscript fake-board --iface NAME`: a fake ODRI master board on a raw
 //! Ethernet interface, for rehearsing the Solo-12 path without a robot
 //! (typically one end of a veth pair). Logic: `solo::fake_board`.
+//!
+//! With `--sim`, the drivers' motors are the physics simulator's joints: the
+//! board's PD+ law runs at 10 kHz and each 100 µs its currents drive one
+//! explicit-torque step of the simulated closed chain (hardware-in-the-loop
+//! rehearsal of a run).
 
 use crate::common::{Failure, RobotArgs};
 use clap::Args;
-use solo::fake_board::{self, BoardConfig, FakeBoard, JointModel};
+use engine::robot::{Joints, RobotModel, NJ};
+use solo::fake_board::{self, BoardConfig, FakeBoard, JointModel, Plant};
 use solo::link::RawSocket;
 use solo::transport::MonotonicClock;
 use std::sync::atomic::AtomicBool;
@@ -37,19 +43,16 @@ pub struct FakeBoardArgs {
     /// Answer like protocol-3 firmware (3-byte ack).
     #[arg(long)]
     pub old_firmware: bool,
+    /// Write the drivers' true index offsets here (with `--indexes-known`),
+    /// for `--offsets` of a rehearsal run.
+    #[arg(long, value_name = "FILE")]
+    pub write_offsets: Option<std::path::PathBuf>,
     #[command(flatten)]
     pub robot: RobotArgs,
 }
 
 pub fn run(args: &FakeBoardArgs) -> Result<(), Failure> {
     let model = args.robot.load()?;
-    if args.sim {
-        return Err(Failure::Setup(
-            "--sim is not available in this build yet: the fake board runs its built-in joint model \
-             (solo::fake_board::Plant is the hook for the simulator); drop --sim"
-                .into(),
-        ));
-    }
     if !(0.0..1.0).contains(&args.drop) {
         return Err(Failure::Setup(format!(
             "--drop {} must be a fraction in [0, 1)",
@@ -61,12 +64,25 @@ pub fn run(args: &FakeBoardArgs) -> Result<(), Failure> {
     config.alignment_ms = args.alignment_ms;
     config.indexes_known = args.indexes_known;
     config.seed = args.seed;
-    let q0 = if args.at_home {
-        model.reference_home()
+    let plant: Box<dyn Plant> = if args.sim {
+        Box::new(SimPlant::new(&model)?)
     } else {
-        [0.0; 12]
+        let q0 = if args.at_home {
+            model.reference_home()
+        } else {
+            [0.0; NJ]
+        };
+        Box::new(JointModel::new(&model, q0))
     };
-    let mut board = FakeBoard::new(config, Box::new(JointModel::new(&model, q0)));
+    let mut board = FakeBoard::new(config, plant);
+    if let Some(path) = &args.write_offsets {
+        let q = board
+            .true_index_offsets()
+            .ok_or_else(|| Failure::Setup("--write-offsets needs --indexes-known".into()))?;
+        let text = solo::Offsets { q_at_index: q }.to_toml(&model.name);
+        std::fs::write(path, text)
+            .map_err(|e| Failure::Setup(format!("cannot write {}: {e}", path.display())))?;
+    }
     board.faults().drop_fraction = args.drop;
     board.faults().old_firmware = args.old_firmware;
     eprintln!(
@@ -99,4 +115,62 @@ pub fn run(args: &FakeBoardArgs) -> Result<(), Failure> {
         },
     )
     .map_err(|e| Failure::Setup(format!("fake board on {}: {e}", args.iface)))
+}
+
+/// The simulator's closed chain as the fake board's motors: explicit joint
+/// torques `kt · gear · current`, one physics step per driver period. Until
+/// the drivers first apply a current, the platform rests on its stand at
+/// home (physics paused), as the real one does before a run is armed.
+struct SimPlant {
+    world: sim::World,
+    live: bool,
+    torque_per_amp: f64,
+    q: Joints,
+    v: Joints,
+}
+
+impl SimPlant {
+    fn new(model: &RobotModel) -> Result<SimPlant, Failure> {
+        let config = sim::SimConfig {
+            motor_mode: sim::MotorMode::Explicit,
+            substeps: Some(10),
+            ..sim::SimConfig::default()
+        };
+        let start = sim::SimBackend::new(model, config).start_joints();
+        let world = sim::World::new(model, &config, 1e-3, &start)
+            .map_err(|e| Failure::Setup(format!("--sim: {e}")))?;
+        let (mut q, mut v) = ([0.0; NJ], [0.0; NJ]);
+        world.joint_state(&mut q, &mut v);
+        Ok(SimPlant {
+            world,
+            live: false,
+            torque_per_amp: model.actuator.torque_per_amp(),
+            q,
+            v,
+        })
+    }
+}
+
+impl Plant for SimPlant {
+    fn state(&self) -> (Joints, Joints) {
+        (self.q, self.v)
+    }
+
+    fn steps_per_tick(&self) -> u32 {
+        10
+    }
+
+    fn step(&mut self, current: &Joints, _dt: f64) {
+        self.live = self.live || current.iter().any(|&i| i != 0.0);
+        if !self.live {
+            return;
+        }
+        self.world.clear_torques();
+        for j in 0..NJ {
+            self.world
+                .add_joint_torque(j, self.torque_per_amp * current[j]);
+        }
+        self.world.step();
+        self.world.joint_state(&mut self.q, &mut self.v);
+    }
 }
