@@ -166,9 +166,8 @@ impl Plant for SimPlant {
             return;
         }
         self.world.clear_torques();
-        for j in 0..NJ {
-            self.world
-                .add_joint_torque(j, self.torque_per_amp * current[j]);
+        for (j, i) in current.iter().enumerate() {
+            self.world.add_joint_torque(j, self.torque_per_amp * i);
         }
         self.world.step();
         self.world.joint_state(&mut self.q, &mut self.v);
