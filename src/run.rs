@@ -64,9 +64,7 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
     let mut model = args.robot.load()?;
     if let Some(kg) = args.payload {
         if !(kg.is_finite() && kg >= 0.0) {
-            return Err(Failure::Setup(format!(
-                "--payload {kg}: give a mass in kg, ≥ 0"
-            )));
+            return Err(Failure::Setup(format!("--payload {kg}: give a mass in kg, ≥ 0")));
         }
         model = model.with_payload(kg);
     }
@@ -75,12 +73,7 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
         let g = model.gain_sets.get(name).ok_or_else(|| {
             Failure::Setup(format!(
                 "--gains {name}: no such gain set (have: {})",
-                model
-                    .gain_sets
-                    .keys()
-                    .cloned()
-                    .collect::<Vec<_>>()
-                    .join(", ")
+                model.gain_sets.keys().cloned().collect::<Vec<_>>().join(", ")
             ))
         })?;
         opts.control.kp = g.kp;
@@ -118,10 +111,7 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
     opts.fast = args.fast;
     opts.ring_depth = args.ring.max(1);
     opts.control.park = args.park;
-    let log = args
-        .log
-        .clone()
-        .unwrap_or_else(|| default_log(&args.script));
+    let log = args.log.clone().unwrap_or_else(|| default_log(&args.script));
     if let Some(dir) = log.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)
             .map_err(|e| Failure::Setup(format!("cannot create {}: {e}", dir.display())))?;
@@ -163,8 +153,7 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
         None => ProgressBar::new_spinner(),
     };
     bar.set_style(
-        ProgressStyle::with_template("{bar:30} {msg}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        ProgressStyle::with_template("{bar:30} {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     while !handle.finished() {
         let s = handle.status.read();
@@ -185,9 +174,7 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
             s.underruns
         ));
         // A stopping run must not leave the script busy in a long computation.
-        if signals.stop.load(Ordering::Relaxed)
-            || s.phase as u8 >= engine::status::Phase::Stopping as u8
-        {
+        if signals.stop.load(Ordering::Relaxed) || s.phase as u8 >= engine::status::Phase::Stopping as u8 {
             stop_flag.store(true, Ordering::SeqCst);
         }
         std::thread::sleep(Duration::from_millis(50));
@@ -219,11 +206,7 @@ fn origin_of(s: &RunSummary, origins: &Option<engine::names::SharedTable>) -> Op
     (!name.is_empty()).then(|| name.to_string())
 }
 
-fn report(
-    s: &RunSummary,
-    model: &engine::robot::RobotModel,
-    _b: &BackendArgs,
-) -> Result<(), Failure> {
+fn report(s: &RunSummary, model: &engine::robot::RobotModel, _b: &BackendArgs) -> Result<(), Failure> {
     let Some(log) = &s.log_path else {
         return Ok(());
     };
@@ -246,9 +229,7 @@ fn outcome(s: &RunSummary) -> Result<(), Failure> {
         StopReason::Interrupted | StopReason::EmergencyStop => Err(Failure::Interrupted),
         StopReason::Fault(_) => Err(Failure::Setup(s.reason.to_string())),
         _ => Err(Failure::Violation(
-            s.script_error
-                .clone()
-                .unwrap_or_else(|| s.reason.to_string()),
+            s.script_error.clone().unwrap_or_else(|| s.reason.to_string()),
         )),
     }
 }

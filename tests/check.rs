@@ -57,18 +57,10 @@ fn every_stdlib_module_passes_check_through_its_self_test() {
         let demo = text.split("fn demo()").nth(1).expect("a demo() self-test");
         let module = engine::script::recipes::parse(&name, &f, &text);
         for r in module.recipes.iter().filter(|r| r.name != "demo") {
-            assert!(
-                demo.contains(&format!("{}(", r.name)),
-                "{name}::demo() skips {}",
-                r.name
-            );
+            assert!(demo.contains(&format!("{}(", r.name)), "{name}::demo() skips {}", r.name);
         }
         let script = dir.path().join(format!("selftest_{name}.rhai"));
-        std::fs::write(
-            &script,
-            format!("import \"{name}\" as m;\nplay(m::demo());\n"),
-        )
-        .unwrap();
+        std::fs::write(&script, format!("import \"{name}\" as m;\nplay(m::demo());\n")).unwrap();
         let out = mpscript(&["check", script.to_str().unwrap()]);
         assert!(
             out.status.success(),
@@ -108,19 +100,11 @@ fn script_errors_exit_2_with_location() {
 fn dump_writes_every_setpoint() {
     let dir = tempfile::tempdir().unwrap();
     let csv = dir.path().join("poses.csv");
-    let out = mpscript(&[
-        "check",
-        "scripts/wave.rhai",
-        "--dump",
-        csv.to_str().unwrap(),
-    ]);
+    let out = mpscript(&["check", "scripts/wave.rhai", "--dump", csv.to_str().unwrap()]);
     assert!(out.status.success());
     let text = std::fs::read_to_string(&csv).unwrap();
     let mut lines = text.lines();
-    assert_eq!(
-        lines.next(),
-        Some("t_s,x_mm,y_mm,z_mm,roll_deg,pitch_deg,yaw_deg,label")
-    );
+    assert_eq!(lines.next(), Some("t_s,x_mm,y_mm,z_mm,roll_deg,pitch_deg,yaw_deg,label"));
     let rows: Vec<&str> = lines.collect();
     assert_eq!(rows.len(), 16001);
     assert!(rows[5000].ends_with(",wave"), "{}", rows[5000]);
@@ -131,19 +115,12 @@ fn recipes_lists_stdlib() {
     let out = mpscript(&["recipes"]);
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
-    for s in [
-        "paper::b1()",
-        "shapes::figure_eight(width, period, rounds)",
-        "tuning::sweep(",
-    ] {
+    for s in ["paper::b1()", "shapes::figure_eight(width, period, rounds)", "tuning::sweep("] {
         assert!(text.contains(s), "{s} missing from:\n{text}");
     }
     let out = mpscript(&["recipes", "paper"]);
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        text.contains("B1: the 6-DoF sine sequence") && !text.contains("shapes::"),
-        "{text}"
-    );
+    assert!(text.contains("B1: the 6-DoF sine sequence") && !text.contains("shapes::"), "{text}");
     let out = mpscript(&["recipes", "nope"]);
     assert_eq!(out.status.code(), Some(2));
 }
@@ -157,11 +134,7 @@ fn every_join_of_the_examples_is_continuous() {
     for f in rhai_files(&root().join("stdlib")) {
         let name = f.file_stem().unwrap().to_str().unwrap().to_string();
         let script = dir.path().join(format!("selftest_{name}.rhai"));
-        std::fs::write(
-            &script,
-            format!("import \"{name}\" as m;\nplay(m::demo());\n"),
-        )
-        .unwrap();
+        std::fs::write(&script, format!("import \"{name}\" as m;\nplay(m::demo());\n")).unwrap();
         files.push(script);
     }
     for f in files {
@@ -169,10 +142,7 @@ fn every_join_of_the_examples_is_continuous() {
         let (sink, r) = p.run(VecSink::default());
         r.unwrap();
         let sps = &sink.setpoints;
-        let joins = sps
-            .iter()
-            .filter(|s| s.flags & engine::stream::SP_SEGMENT_START != 0)
-            .count();
+        let joins = sps.iter().filter(|s| s.flags & engine::stream::SP_SEGMENT_START != 0).count();
         assert!(joins >= 1);
         // Position within 1 µm and velocity within 1 mm/s of the trapezoid of
         // the derivatives at every sample, joins included (steps excepted).
