@@ -834,6 +834,10 @@ impl<T: Transport, C: Clock> Backend for SoloBackend<T, C> {
         }
     }
 
+    /// Send `cmd` to the drivers — or, in latched safe mode, the safe
+    /// command (returning the fault). A command that is not
+    /// [`JointCommand::is_valid`] (NaN, negative gain) is replaced by the
+    /// safe command for that tick.
     fn write(&mut self, cmd: &JointCommand) -> Result<(), Fault> {
         if !self.armed {
             return Err(Fault::NotArmed);

@@ -382,3 +382,16 @@ fn disarm_leaves_the_motors_disabled() {
     let _ = solo.read(&mut state);
     assert_eq!(link.with_board(|b| b.state()), BoardState::Active);
 }
+
+#[test]
+fn an_invalid_command_is_replaced_by_the_safe_one_for_that_tick() {
+    let m = model();
+    let (mut solo, link) = armed(|_| {});
+    let mut bad = hold(&m);
+    bad.q[3] = f64::NAN;
+    let (_, fault) = run(&mut solo, &link, 1, &bad);
+    assert_eq!(fault, None, "not latched");
+    assert!(solo.applied().kp.iter().all(|&k| k == 0.0));
+    run(&mut solo, &link, 1, &hold(&m));
+    assert!(solo.applied().kp.iter().all(|&k| k > 7.0));
+}
