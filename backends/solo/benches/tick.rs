@@ -101,8 +101,10 @@ fn raw_socket(c: &mut Criterion) {
     let _ = solo.write(&cmd);
     let _ = solo.read(&mut state);
     let mut index = 1000u16;
-    let mut template = SensorPacket::default();
-    template.session_id = solo.session().id();
+    let mut template = SensorPacket {
+        session_id: solo.session().id(),
+        ..SensorPacket::default()
+    };
     for d in template.drivers.iter_mut() {
         d.status = 0xFE00; // enabled, ready, indexes seen
     }
