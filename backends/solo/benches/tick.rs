@@ -140,5 +140,10 @@ fn raw_socket(c: &mut Criterion) {
     drop(net);
 }
 
-criterion_group!(benches, codec, raw_socket);
+criterion_group! {
+    name = benches;
+    // No plots: the report is the numbers on stdout.
+    config = Criterion::default().without_plots();
+    targets = codec, raw_socket
+}
 criterion_main!(benches);
