@@ -897,5 +897,7 @@ impl<T: Transport, C: Clock> Backend for SoloBackend<T, C> {
             let _ = self.session.setup_tick();
         }
         self.armed = false;
+        // The board times out without commands: arming again starts a new session.
+        self.connected = false;
     }
 }

@@ -380,6 +380,16 @@ fn disarm_leaves_the_motors_disabled() {
     let mut state = BackendState::default();
     assert_eq!(solo.write(&hold(&m)), Err(Fault::NotArmed));
     let _ = solo.read(&mut state);
+    link.advance_us(30_000);
+    assert_eq!(
+        link.with_board(|b| b.state()),
+        BoardState::Error,
+        "timed out, limp"
+    );
+    // Arming again starts a new session.
+    solo.arm().unwrap();
+    let (_, fault) = run(&mut solo, &link, 20, &hold(&m));
+    assert_eq!(fault, None);
     assert_eq!(link.with_board(|b| b.state()), BoardState::Active);
 }
 
