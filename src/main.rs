@@ -11,8 +11,10 @@ use std::process::ExitCode;
 
 mod backends;
 mod bench;
+mod calibrate;
 mod check;
 mod common;
+mod fake_board;
 mod fk;
 mod ik;
 mod recipes;
@@ -43,6 +45,10 @@ enum Command {
     Fk(fk::FkArgs),
     /// Measure the engine: the 1 kHz loop's timing, the virtual clock's speed.
     Bench(bench::BenchArgs),
+    /// Find the Solo-12's encoder indexes; `--measure` writes its offsets file.
+    Calibrate(calibrate::CalibrateArgs),
+    /// Run a fake ODRI master board on a network interface (rehearsals, tests).
+    FakeBoard(fake_board::FakeBoardArgs),
 }
 
 fn main() -> ExitCode {
@@ -55,6 +61,8 @@ fn main() -> ExitCode {
         Command::Ik(a) => ik::run(a),
         Command::Fk(a) => fk::run(a),
         Command::Bench(a) => bench::run(a),
+        Command::Calibrate(a) => calibrate::run(a),
+        Command::FakeBoard(a) => fake_board::run(a),
     };
     common::exit(result)
 }

@@ -834,6 +834,10 @@ impl<T: Transport, C: Clock> Backend for SoloBackend<T, C> {
         }
     }
 
+    /// Send `cmd` to the drivers — or, in latched safe mode, the safe
+    /// command (returning the fault). A command that is not
+    /// [`JointCommand::is_valid`] (NaN, negative gain) is replaced by the
+    /// safe command for that tick.
     fn write(&mut self, cmd: &JointCommand) -> Result<(), Fault> {
         if !self.armed {
             return Err(Fault::NotArmed);
@@ -893,5 +897,7 @@ impl<T: Transport, C: Clock> Backend for SoloBackend<T, C> {
             let _ = self.session.setup_tick();
         }
         self.armed = false;
+        // The board times out without commands: arming again starts a new session.
+        self.connected = false;
     }
 }
