@@ -1,1 +1,83 @@
-fn main() {}
+//! Benchmark of the report: a 60 s, 1 kHz run log (60 000 rows, true pose and
+//! IMU columns) → tables, 6 figures (PNG + SVG), report.md and report.html.
+//!
+//! `cargo bench -p mpscript-engine --bench report`
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use engine::report::read::RunLog;
+use engine::report::synth::SyntheticLog;
+use engine::report::{generate, ReportOptions};
+use engine::robot::RobotModel;
+use std::f64::consts::PI;
+use std::time::Duration;
+
+/// A B1-like 60 s log: six 10 s segments, one axis each, 2 Hz sines.
+fn b1_log(n: usize) -> SyntheticLog {
+    let mut s = SyntheticLog::still(n, 0.001);
+    s.has_true = true;
+    s.has_imu = true;
+    let w = 2.0 * PI * 2.0;
+    let names = [
+        "x sine",
+        "y sine",
+        "z sine",
+        "roll sine",
+        "pitch sine",
+        "yaw sine",
+    ];
+    for i in 0..n {
+        let t = s.t[i];
+        let k = (i / 10_000).min(5);
+        s.labels[i] = names[k].to_string();
+        let amp = if k < 3 { 20.0 } else { 10.0 };
+        s.target[k][i] = amp * (w * t).sin();
+        for a in 0..6 {
+            s.setpoint[a][i] = s.target[a][i];
+            s.estimate[a][i] =
+                0.97 * (if a == k {
+                    amp * (w * (t - 0.012)).sin()
+                } else {
+                    0.0
+                }) + 0.1;
+            s.true_pose[a][i] = s.estimate[a][i] + 0.01;
+        }
+        s.imu[2][i] = 9.81 + 0.1 * (w * t).cos();
+        for j in 0..12 {
+            s.q_ref[j][i] = 0.8 + 0.2 * (w * t + j as f64).sin();
+            s.q[j][i] = 0.8 + 0.19 * (w * t + j as f64 - 0.05).sin();
+            s.v[j][i] = 0.2 * w * (w * t + j as f64).cos();
+            s.current[j][i] = 5.0 * (w * t + j as f64).cos();
+        }
+        s.residual_mm[i] = 0.01;
+        s.period_error_us[i] = (i % 13) as f64;
+        s.compute_us[i] = 30.0 + (i % 17) as f64;
+    }
+    s
+}
+
+fn bench(c: &mut Criterion) {
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("b1-60s.csv");
+    b1_log(60_000).write(&log).unwrap();
+    let model = RobotModel::default_model();
+    let opts = ReportOptions {
+        out_dir: Some(dir.path().join("out")),
+        ..Default::default()
+    };
+    let mut g = c.benchmark_group("report");
+    g.sample_size(10).measurement_time(Duration::from_secs(20));
+    g.bench_function("read 60 s log", |b| b.iter(|| RunLog::read(&log).unwrap()));
+    g.bench_function("generate 60 s log", |b| {
+        b.iter(|| generate(&log, &opts, &model).unwrap())
+    });
+    g.finish();
+}
+
+// Criterion's own charts would need a system font: the figures of the report
+// are what is measured here, so criterion draws none.
+criterion_group! {
+    name = benches;
+    config = Criterion::default().without_plots();
+    targets = bench
+}
+criterion_main!(benches);

@@ -155,12 +155,35 @@ pub fn generate_from_log(
     let a = analyse(log, opts, model)?;
     std::fs::create_dir_all(out_dir).map_err(|e| ReportError::write(out_dir, e))?;
     let figures = figures(&a);
+    // Figures are independent: draw them on two threads.
+    let render_all = |figs: &[Figure]| -> Vec<Result<(PathBuf, PathBuf), ReportError>> {
+        figs.iter()
+            .map(|f| {
+                f.render(out_dir)
+                    .map_err(|e| ReportError::write(&out_dir.join(&f.name), e))
+            })
+            .collect()
+    };
+    let (first, second) = figures.split_at(figures.len() / 2);
+    let mut results = std::thread::scope(|sc| {
+        let h = sc.spawn(|| render_all(second));
+        let mut r = render_all(first);
+        match h.join() {
+            Ok(rest) => r.extend(rest),
+            Err(_) => r.push(Err(ReportError::write(
+                out_dir,
+                "a drawing thread panicked",
+            ))),
+        }
+        r
+    })
+    .into_iter();
     let mut images = Vec::new();
     let mut drawn = Vec::new();
     for f in &figures {
-        let (png, svg) = f
-            .render(out_dir)
-            .map_err(|e| ReportError::write(&out_dir.join(&f.name), e))?;
+        let (png, svg) = results
+            .next()
+            .unwrap_or_else(|| Err(ReportError::write(out_dir, "a figure was not drawn")))?;
         images.push(png.clone());
         images.push(svg);
         drawn.push((f.title.clone(), png));

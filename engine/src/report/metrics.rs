@@ -296,27 +296,60 @@ fn best_shift(x: &[f64], y: &[f64], max_k: usize) -> Option<isize> {
     };
     let (sx, qx) = pre(&xc);
     let (sy, qy) = pre(&yc);
-    let mut best: Option<(f64, isize)> = None;
-    for k in -(max_k as isize)..=(max_k as isize) {
+    let corr = |k: isize| -> Option<f64> {
         // overlap: x[i], y[i + k], i in [i0, i1)
         let i0 = if k < 0 { (-k) as usize } else { 0 };
         let i1 = if k > 0 { n - k as usize } else { n };
         let m = (i1 - i0) as f64;
         let j0 = (i0 as isize + k) as usize;
         let j1 = (i1 as isize + k) as usize;
-        let dot: f64 = xc[i0..i1].iter().zip(&yc[j0..j1]).map(|(a, b)| a * b).sum();
+        let d = dot(&xc[i0..i1], &yc[j0..j1]);
         let (ax, ay) = (sx[i1] - sx[i0], sy[j1] - sy[j0]);
         let vx = (qx[i1] - qx[i0]) - ax * ax / m;
         let vy = (qy[j1] - qy[j0]) - ay * ay / m;
         if vx <= 0.0 || vy <= 0.0 {
-            continue;
+            return None;
         }
-        let r = (dot - ax * ay / m) / (vx * vy).sqrt();
-        if best.is_none_or(|(b, _)| r > b) {
-            best = Some((r, k));
+        Some((d - ax * ay / m) / (vx * vy).sqrt())
+    };
+    // Coarse search every STEP samples, then every sample around the best:
+    // the correlation of signals well below the Nyquist rate is smooth.
+    const STEP: isize = 4;
+    let mk = max_k as isize;
+    let mut best: Option<(f64, isize)> = None;
+    let consider = |k: isize, best: &mut Option<(f64, isize)>| {
+        if let Some(r) = corr(k) {
+            if best.is_none_or(|(b, _)| r > b) {
+                *best = Some((r, k));
+            }
+        }
+    };
+    let mut k = -mk;
+    while k <= mk {
+        consider(k, &mut best);
+        k += STEP;
+    }
+    consider(mk, &mut best);
+    if let Some((_, c)) = best {
+        for k in (c - STEP).max(-mk)..=(c + STEP).min(mk) {
+            consider(k, &mut best);
         }
     }
     best.map(|b| b.1)
+}
+
+/// Dot product with four accumulators (lets the compiler vectorise).
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (p, q) in ca.zip(cb) {
+        for l in 0..4 {
+            acc[l] += p[l] * q[l];
+        }
+    }
+    let tail: f64 = ra.iter().zip(rb).map(|(p, q)| p * q).sum();
+    acc[0] + acc[1] + acc[2] + acc[3] + tail
 }
 
 /// Summary statistics of a sampled quantity.
@@ -433,6 +466,23 @@ mod tests {
         assert_eq!(l.per_axis[0], None);
         assert!((l.per_axis[1].unwrap() - k as f64 * dt).abs() < 1e-12);
         assert_eq!(l.max.unwrap().0, 1);
+        // a faster, leading signal: 10 Hz, the estimate 7 samples early
+        let t = pose(3000, |a, i| {
+            if a == 2 {
+                (i as f64 * dt * 10.0 * std::f64::consts::TAU).sin()
+            } else {
+                0.0
+            }
+        });
+        let e = pose(3000, |a, i| {
+            if a == 2 {
+                ((i as f64 + 7.0) * dt * 10.0 * std::f64::consts::TAU).sin()
+            } else {
+                0.0
+            }
+        });
+        let l = lag(&t, &e, dt, 0.04);
+        assert!((l.per_axis[2].unwrap() + 7.0 * dt).abs() < 1e-12, "{l:?}");
     }
 
     #[test]

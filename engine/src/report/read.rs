@@ -62,33 +62,39 @@ fn arrays<const N: usize>(cap: usize) -> [Vec<f64>; N] {
 impl RunLog {
     /// Read a run log file.
     pub fn read(path: &Path) -> Result<RunLog, ReportError> {
-        let file = std::fs::File::open(path).map_err(|e| ReportError::Io {
+        let bytes = std::fs::read(path).map_err(|e| ReportError::Io {
             path: path.to_path_buf(),
             source: e,
         })?;
-        let cap = file
-            .metadata()
-            .map(|m| (m.len() / 900) as usize)
-            .unwrap_or(0);
-        let name = path.display().to_string();
-        Self::from_reader(std::io::BufReader::with_capacity(1 << 20, file), &name, cap)
+        Self::from_bytes(&bytes, &path.display().to_string())
     }
 
-    /// Read a run log from any reader; `source` names it in messages,
-    /// `capacity` is a row-count hint.
-    pub fn from_reader<R: Read>(
-        reader: R,
-        source: &str,
-        capacity: usize,
-    ) -> Result<RunLog, ReportError> {
+    /// Read a run log from any reader; `source` names it in messages.
+    pub fn from_reader<R: Read>(mut reader: R, source: &str) -> Result<RunLog, ReportError> {
+        let mut bytes = Vec::new();
+        reader
+            .read_to_end(&mut bytes)
+            .map_err(|e| ReportError::Invalid {
+                source_name: source.to_string(),
+                message: format!("cannot read: {e}"),
+            })?;
+        Self::from_bytes(&bytes, source)
+    }
+
+    /// Parse a run log held in memory. A large log without quoted fields is
+    /// parsed in two halves on two threads.
+    pub fn from_bytes(bytes: &[u8], source: &str) -> Result<RunLog, ReportError> {
         let invalid = |message: String| ReportError::Invalid {
             source_name: source.to_string(),
             message,
         };
+        let header_end = bytes
+            .iter()
+            .position(|&b| b == b'\n')
+            .unwrap_or(bytes.len());
         let mut rdr = csv::ReaderBuilder::new()
             .has_headers(true)
-            .flexible(false)
-            .from_reader(reader);
+            .from_reader(&bytes[..header_end]);
         let header = rdr
             .headers()
             .map_err(|e| invalid(format!("cannot read the header line: {e}")))?
@@ -106,106 +112,84 @@ impl RunLog {
                 "{m}: this is not a run log of this version of mpscript"
             ))
         })?;
+        let body = &bytes[(header_end + 1).min(bytes.len())..];
 
-        let mut log = RunLog {
-            source: source.to_string(),
-            tick: Vec::with_capacity(capacity),
-            t: Vec::with_capacity(capacity),
-            label: Vec::with_capacity(capacity),
-            label_names: vec![String::new()],
-            target: arrays(capacity),
-            setpoint: arrays(capacity),
-            q_ref: arrays(capacity),
-            q: arrays(capacity),
-            v: arrays(capacity),
-            current: arrays(capacity),
-            estimate: arrays(capacity),
-            residual_mm: Vec::with_capacity(capacity),
-            true_pose: cols.true_pose.map(|_| arrays(capacity)),
-            imu: cols.imu.map(|_| arrays(capacity)),
-            flags: Vec::with_capacity(capacity),
-            period_error_us: Vec::with_capacity(capacity),
-            compute_us: Vec::with_capacity(capacity),
+        // Split in two at a line break near the middle, unless quoting could
+        // put a line break inside a field.
+        let split = if body.len() > (1 << 18) && !body.contains(&b'"') {
+            body[body.len() / 2..]
+                .iter()
+                .position(|&b| b == b'\n')
+                .map(|k| body.len() / 2 + k + 1)
+        } else {
+            None
         };
-        let mut label_ids: HashMap<Vec<u8>, u32> = HashMap::new();
-        let mut rec = csv::ByteRecord::new();
-        loop {
-            match rdr.read_byte_record(&mut rec) {
-                Ok(false) => break,
-                Ok(true) => {}
-                Err(e) => return Err(invalid(format!("{e}"))),
+        match split {
+            None => parse_rows(body, &cols, &names, 2, source),
+            Some(at) => {
+                let (a, b) = body.split_at(at);
+                let first_line_b = 2 + a.iter().filter(|&&c| c == b'\n').count() as u64;
+                let (ra, rb) = std::thread::scope(|sc| {
+                    let hb = sc.spawn(|| parse_rows(b, &cols, &names, first_line_b, source));
+                    let ra = parse_rows(a, &cols, &names, 2, source);
+                    (ra, hb.join())
+                });
+                let mut log = ra?;
+                let tail = match rb {
+                    Ok(r) => r?,
+                    Err(_) => return Err(invalid("the parser thread panicked".to_string())),
+                };
+                log.append(tail);
+                Ok(log)
             }
-            let line = rec.position().map(|p| p.line()).unwrap_or(0);
-            let field = |i: usize| -> &[u8] { rec.get(i).unwrap_or(b"") };
-            let num = |i: usize| -> Result<f64, ReportError> {
-                let raw = field(i);
-                let s = std::str::from_utf8(raw).unwrap_or("").trim();
-                if s.is_empty() {
-                    return Ok(f64::NAN);
-                }
-                s.parse::<f64>().map_err(|_| {
-                    invalid(format!(
-                        "line {line}, column `{}`: `{}` is not a number",
-                        names[i],
-                        String::from_utf8_lossy(raw)
-                    ))
-                })
-            };
-            let int = |i: usize| -> Result<u64, ReportError> {
-                let s = std::str::from_utf8(field(i)).unwrap_or("").trim();
-                s.parse::<u64>().map_err(|_| {
-                    invalid(format!(
-                        "line {line}, column `{}`: `{s}` is not a non-negative integer",
-                        names[i]
-                    ))
-                })
-            };
-            log.tick.push(int(cols.tick)?);
-            let t = num(cols.t)?;
-            if !t.is_finite() {
-                return Err(invalid(format!("line {line}: the time `t_s` is missing")));
-            }
-            log.t.push(t);
-            let lab = field(cols.label);
-            let id = if lab.is_empty() {
-                0
-            } else if let Some(&id) = label_ids.get(lab) {
-                id
-            } else {
-                let id = log.label_names.len() as u32;
-                log.label_names
-                    .push(String::from_utf8_lossy(lab).into_owned());
-                label_ids.insert(lab.to_vec(), id);
-                id
-            };
-            log.label.push(id);
-            for a in 0..6 {
-                log.target[a].push(num(cols.target[a])?);
-                log.setpoint[a].push(num(cols.setpoint[a])?);
-                log.estimate[a].push(num(cols.estimate[a])?);
-            }
-            for j in 0..NJ {
-                log.q_ref[j].push(num(cols.q_ref[j])?);
-                log.q[j].push(num(cols.q[j])?);
-                log.v[j].push(num(cols.v[j])?);
-                log.current[j].push(num(cols.current[j])?);
-            }
-            log.residual_mm.push(num(cols.residual)?);
-            if let (Some(c), Some(dst)) = (cols.true_pose, log.true_pose.as_mut()) {
-                for a in 0..6 {
-                    dst[a].push(num(c[a])?);
-                }
-            }
-            if let (Some(c), Some(dst)) = (cols.imu, log.imu.as_mut()) {
-                for a in 0..6 {
-                    dst[a].push(num(c[a])?);
-                }
-            }
-            log.flags.push(int(cols.flags)? as u32);
-            log.period_error_us.push(num(cols.period_error)?);
-            log.compute_us.push(num(cols.compute)?);
         }
-        Ok(log)
+    }
+
+    /// Append the rows of `other` (same column groups), remapping its labels.
+    fn append(&mut self, other: RunLog) {
+        let remap: Vec<u32> = other
+            .label_names
+            .iter()
+            .enumerate()
+            .map(|(k, name)| {
+                if k == 0 {
+                    return 0;
+                }
+                match self.label_names.iter().position(|n| n == name) {
+                    Some(id) => id as u32,
+                    None => {
+                        self.label_names.push(name.clone());
+                        (self.label_names.len() - 1) as u32
+                    }
+                }
+            })
+            .collect();
+        self.tick.extend(other.tick);
+        self.t.extend(other.t);
+        self.label
+            .extend(other.label.iter().map(|&l| remap[l as usize]));
+        let ext = |d: &mut [Vec<f64>], s: Vec<Vec<f64>>| {
+            for (d, s) in d.iter_mut().zip(s) {
+                d.extend(s);
+            }
+        };
+        ext(&mut self.target, other.target.into());
+        ext(&mut self.setpoint, other.setpoint.into());
+        ext(&mut self.q_ref, other.q_ref.into());
+        ext(&mut self.q, other.q.into());
+        ext(&mut self.v, other.v.into());
+        ext(&mut self.current, other.current.into());
+        ext(&mut self.estimate, other.estimate.into());
+        self.residual_mm.extend(other.residual_mm);
+        if let (Some(d), Some(s)) = (self.true_pose.as_mut(), other.true_pose) {
+            ext(d, s.into());
+        }
+        if let (Some(d), Some(s)) = (self.imu.as_mut(), other.imu) {
+            ext(d, s.into());
+        }
+        self.flags.extend(other.flags);
+        self.period_error_us.extend(other.period_error_us);
+        self.compute_us.extend(other.compute_us);
     }
 
     /// Number of rows.
@@ -268,6 +252,137 @@ impl RunLog {
     }
 }
 
+/// Parse the data rows in `chunk`, whose first line is line `first_line` of
+/// the file.
+fn parse_rows(
+    chunk: &[u8],
+    cols: &Columns,
+    names: &[&str],
+    first_line: u64,
+    source: &str,
+) -> Result<RunLog, ReportError> {
+    let invalid = |message: String| ReportError::Invalid {
+        source_name: source.to_string(),
+        message,
+    };
+    // rows are about 1 kB: a capacity hint that avoids most regrowth
+    let capacity = chunk.len() / 700 + 1;
+    let mut log = RunLog {
+        source: source.to_string(),
+        tick: Vec::with_capacity(capacity),
+        t: Vec::with_capacity(capacity),
+        label: Vec::with_capacity(capacity),
+        label_names: vec![String::new()],
+        target: arrays(capacity),
+        setpoint: arrays(capacity),
+        q_ref: arrays(capacity),
+        q: arrays(capacity),
+        v: arrays(capacity),
+        current: arrays(capacity),
+        estimate: arrays(capacity),
+        residual_mm: Vec::with_capacity(capacity),
+        true_pose: cols.true_pose.map(|_| arrays(capacity)),
+        imu: cols.imu.map(|_| arrays(capacity)),
+        flags: Vec::with_capacity(capacity),
+        period_error_us: Vec::with_capacity(capacity),
+        compute_us: Vec::with_capacity(capacity),
+    };
+    let mut label_ids: HashMap<Vec<u8>, u32> = HashMap::new();
+    let mut rec = csv::ByteRecord::new();
+    let mut rdr = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .from_reader(chunk);
+    loop {
+        match rdr.read_byte_record(&mut rec) {
+            Ok(false) => break,
+            Ok(true) => {}
+            Err(e) => return Err(invalid(format!("{e}"))),
+        }
+        let line = first_line - 1 + rec.position().map(|p| p.line()).unwrap_or(0);
+        if rec.len() != names.len() {
+            if rec.len() == 1 && rec.get(0).is_some_and(|f| f.is_empty()) {
+                continue; // a blank line
+            }
+            return Err(invalid(format!(
+                "line {line} has {} fields but the header has {}: was the log cut short \
+                     while being written?",
+                rec.len(),
+                names.len()
+            )));
+        }
+        let field = |i: usize| -> &[u8] { rec.get(i).unwrap_or(b"") };
+        let num = |i: usize| -> Result<f64, ReportError> {
+            let raw = field(i);
+            let s = std::str::from_utf8(raw).unwrap_or("").trim();
+            if s.is_empty() {
+                return Ok(f64::NAN);
+            }
+            s.parse::<f64>().map_err(|_| {
+                invalid(format!(
+                    "line {line}, column `{}`: `{}` is not a number",
+                    names[i],
+                    String::from_utf8_lossy(raw)
+                ))
+            })
+        };
+        let int = |i: usize| -> Result<u64, ReportError> {
+            let s = std::str::from_utf8(field(i)).unwrap_or("").trim();
+            s.parse::<u64>().map_err(|_| {
+                invalid(format!(
+                    "line {line}, column `{}`: `{s}` is not a non-negative integer",
+                    names[i]
+                ))
+            })
+        };
+        log.tick.push(int(cols.tick)?);
+        let t = num(cols.t)?;
+        if !t.is_finite() {
+            return Err(invalid(format!("line {line}: the time `t_s` is missing")));
+        }
+        log.t.push(t);
+        let lab = field(cols.label);
+        let id = if lab.is_empty() {
+            0
+        } else if let Some(&id) = label_ids.get(lab) {
+            id
+        } else {
+            let id = log.label_names.len() as u32;
+            log.label_names
+                .push(String::from_utf8_lossy(lab).into_owned());
+            label_ids.insert(lab.to_vec(), id);
+            id
+        };
+        log.label.push(id);
+        for a in 0..6 {
+            log.target[a].push(num(cols.target[a])?);
+            log.setpoint[a].push(num(cols.setpoint[a])?);
+            log.estimate[a].push(num(cols.estimate[a])?);
+        }
+        for j in 0..NJ {
+            log.q_ref[j].push(num(cols.q_ref[j])?);
+            log.q[j].push(num(cols.q[j])?);
+            log.v[j].push(num(cols.v[j])?);
+            log.current[j].push(num(cols.current[j])?);
+        }
+        log.residual_mm.push(num(cols.residual)?);
+        if let (Some(c), Some(dst)) = (cols.true_pose, log.true_pose.as_mut()) {
+            for a in 0..6 {
+                dst[a].push(num(c[a])?);
+            }
+        }
+        if let (Some(c), Some(dst)) = (cols.imu, log.imu.as_mut()) {
+            for a in 0..6 {
+                dst[a].push(num(c[a])?);
+            }
+        }
+        log.flags.push(int(cols.flags)? as u32);
+        log.period_error_us.push(num(cols.period_error)?);
+        log.compute_us.push(num(cols.compute)?);
+    }
+    Ok(log)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -284,7 +399,7 @@ mod tests {
                 .for_each(|l| *l = "x sine".to_string());
             s.target[0] = (0..50).map(|i| i as f64 * 0.5).collect();
             let csv = s.to_csv();
-            let log = RunLog::from_reader(csv.as_bytes(), "mem", 0).unwrap();
+            let log = RunLog::from_reader(csv.as_bytes(), "mem").unwrap();
             assert_eq!(log.len(), 50);
             assert_eq!(log.true_pose.is_some(), has_true);
             assert_eq!(log.imu.is_some(), has_imu);
@@ -298,11 +413,11 @@ mod tests {
 
     #[test]
     fn bad_logs_get_clear_errors() {
-        let e = RunLog::from_reader("a,b\n1,2\n".as_bytes(), "x.csv", 0).unwrap_err();
+        let e = RunLog::from_reader("a,b\n1,2\n".as_bytes(), "x.csv").unwrap_err();
         assert!(e.to_string().contains("no column `tick`"), "{e}");
         let mut csv = SyntheticLog::still(5, 0.001).to_csv();
         csv = csv.replacen("\n0,0,", "\n0,zero,", 1);
-        let e = RunLog::from_reader(csv.as_bytes(), "x.csv", 0).unwrap_err();
+        let e = RunLog::from_reader(csv.as_bytes(), "x.csv").unwrap_err();
         assert!(
             e.to_string()
                 .contains("line 2, column `t_s`: `zero` is not a number"),
@@ -310,8 +425,43 @@ mod tests {
         );
         let mut s = SyntheticLog::still(10, 0.001);
         s.t[5] += 0.0005;
-        let log = RunLog::from_reader(s.to_csv().as_bytes(), "x.csv", 0).unwrap();
+        let log = RunLog::from_reader(s.to_csv().as_bytes(), "x.csv").unwrap();
         let e = log.sample_period().unwrap_err();
         assert!(e.to_string().contains("one row per tick"), "{e}");
+    }
+
+    #[test]
+    fn two_halves_parse_as_one() {
+        let n = 3000;
+        let mut s = SyntheticLog::still(n, 0.001);
+        for i in 0..n {
+            s.labels[i] = ["", "a", "b", "c"][(i / 400) % 4].to_string();
+            s.target[1][i] = i as f64 * 0.25;
+            s.q[7][i] = -(i as f64);
+        }
+        // only "c" first appears in the second half? make "late" appear there only
+        for l in &mut s.labels[2900..] {
+            *l = "late".to_string();
+        }
+        let csv = s.to_csv();
+        assert!(csv.len() > 1 << 18, "the test needs a log that is split");
+        let log = RunLog::from_reader(csv.as_bytes(), "mem").unwrap();
+        assert_eq!(log.len(), n);
+        for i in 0..n {
+            assert_eq!(log.tick[i], i as u64);
+            assert_eq!(log.target[1][i], i as f64 * 0.25);
+            assert_eq!(log.q[7][i], -(i as f64));
+            assert_eq!(log.label_names[log.label[i] as usize], s.labels[i]);
+        }
+        // an error in the second half names its true line
+        let mut lines: Vec<String> = csv.lines().map(|l| l.to_string()).collect();
+        lines[2501] = lines[2501].replacen(",0,", ",oops,", 1);
+        let bad = lines.join("\n");
+        let e = RunLog::from_reader(bad.as_bytes(), "mem").unwrap_err();
+        assert!(e.to_string().contains("line 2502"), "{e}");
+        // a truncated last line
+        let cut = &csv[..csv.len() - 40];
+        let e = RunLog::from_reader(cut.as_bytes(), "mem").unwrap_err();
+        assert!(e.to_string().contains("cut short"), "{e}");
     }
 }
