@@ -340,6 +340,7 @@ fn figures_are_pictures_and_the_page_renders() {
             "--disable-sync",
             "--no-first-run",
             "--hide-scrollbars",
+            "--enable-logging=stderr",
             "--window-size=1400,2400",
         ])
         .arg(format!("--user-data-dir={}", profile.display()))
@@ -352,6 +353,10 @@ fn figures_are_pictures_and_the_page_renders() {
         "chromium failed: {}",
         String::from_utf8_lossy(&out.stderr)
     );
+    let log = String::from_utf8_lossy(&out.stderr);
+    for bad in ["Uncaught", "Failed to load resource", "Not allowed to load"] {
+        assert!(!log.contains(bad), "the page logged `{bad}`:\n{log}");
+    }
     let (w, h, buf, ct) = decode_png(&shot);
     assert_eq!((w, h), (1400, 2400));
     let channels = if ct == png::ColorType::Rgba { 4 } else { 3 };
