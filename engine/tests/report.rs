@@ -434,3 +434,36 @@ fn estimators_recompute_the_pose_from_the_joints() {
     assert!((e[0] - 1.0).abs() < 1e-9, "x {}", e[0]);
     assert!(e[1..].iter().all(|v| v.abs() < 1e-9), "{e:?}");
 }
+
+#[test]
+fn filtered_sine_derivatives_match_analytic() {
+    // The report's path: filter the estimate, then differentiate.
+    use engine::report::derive::motion;
+    let n = 4000;
+    let (amp_mm, f) = (20.0, 2.0);
+    let w = 2.0 * PI * f;
+    let t: Vec<f64> = (0..n).map(|i| i as f64 * DT).collect();
+    let lp = LowPass::new(2, 50.0, 1.0 / DT).unwrap();
+    let mut pose: [Vec<f64>; 6] = std::array::from_fn(|_| vec![0.0; n]);
+    pose[1] = lp
+        .apply(&t.iter().map(|t| amp_mm * (w * t).sin()).collect::<Vec<_>>())
+        .unwrap();
+    pose[5] = lp
+        .apply(&t.iter().map(|t| 10.0 * (w * t).sin()).collect::<Vec<_>>())
+        .unwrap();
+    let m = motion(&pose, DT);
+    let (vmax, amax) = (amp_mm * 1e-3 * w, amp_mm * 1e-3 * w * w);
+    let (wmax, almax) = (10f64.to_radians() * w, 10f64.to_radians() * w * w);
+    for i in 200..n - 200 {
+        let v = amp_mm * 1e-3 * w * (w * t[i]).cos();
+        let a = -amp_mm * 1e-3 * w * w * (w * t[i]).sin();
+        assert!((m.velocity[1][i] - v).abs() < 0.005 * vmax, "v at {i}");
+        assert!((m.acceleration[1][i] - a).abs() < 0.005 * amax, "a at {i}");
+        // yaw only: body rate about z is the yaw rate
+        let wz = 10f64.to_radians() * w * (w * t[i]).cos();
+        let az = -10f64.to_radians() * w * w * (w * t[i]).sin();
+        assert!((m.omega_body[2][i] - wz).abs() < 0.005 * wmax, "ω at {i}");
+        assert!((m.alpha_body[2][i] - az).abs() < 0.005 * almax, "α at {i}");
+        assert!(m.omega_body[0][i].abs() < 1e-12 && m.velocity[0][i].abs() < 1e-12);
+    }
+}
