@@ -2,15 +2,22 @@
 //!
 //! Parses arguments, dispatches to one file per subcommand, and maps errors
 //! to exit codes: 0 ok, 1 the script or run found a violation, 2 a usage or
-//! setup error. Logic lives in the libraries.
+//! setup error, 130 stopped by Ctrl-C. Logic lives in the libraries.
 
 #![forbid(unsafe_code)]
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
+mod backends;
+mod bench;
+mod check;
 mod common;
+mod fk;
+mod ik;
+mod recipes;
 mod report;
+mod run;
 
 /// Real-time motion engine for the upside-down Solo-12 6-DoF motion platform.
 #[derive(Parser)]
@@ -22,14 +29,32 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Run a motion script on the platform (simulator by default).
+    Run(run::RunArgs),
+    /// Dry-run a script at 1 kHz through IK and every limit, without a backend.
+    Check(check::CheckArgs),
+    /// List the recipe modules on the search path and their recipes.
+    Recipes(recipes::RecipesArgs),
     /// Tables and plots of a run log: tracking errors, joints, currents, timing.
     Report(report::ReportArgs),
+    /// Inverse kinematics: poses (CSV on stdin) → joint angles (CSV on stdout).
+    Ik(ik::IkArgs),
+    /// Forward kinematics: joint angles (CSV on stdin) → poses (CSV on stdout).
+    Fk(fk::FkArgs),
+    /// Measure the engine: the 1 kHz loop's timing, the virtual clock's speed.
+    Bench(bench::BenchArgs),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let result: Result<(), common::Failure> = match cli.command {
-        Command::Report(a) => report::run(&a),
+    let result: Result<(), common::Failure> = match &cli.command {
+        Command::Run(a) => run::run(a),
+        Command::Check(a) => check::run(a),
+        Command::Recipes(a) => recipes::run(a),
+        Command::Report(a) => report::run(a),
+        Command::Ik(a) => ik::run(a),
+        Command::Fk(a) => fk::run(a),
+        Command::Bench(a) => bench::run(a),
     };
     common::exit(result)
 }

@@ -19,12 +19,22 @@
 //! ```
 
 #![forbid(unsafe_code)]
+// Per-axis and per-joint loops over parallel fixed-size arrays read best as index loops.
+#![allow(clippy::needless_range_loop)]
 
 pub mod backend;
+pub mod clock;
+pub mod control;
+pub mod filter;
 pub mod kinematics;
 pub mod log;
+pub mod names;
+pub mod motion;
 pub mod pose;
 pub mod report;
 pub mod robot;
+pub mod runner;
+pub mod script;
+pub mod status;
 pub mod stream;
 pub mod units;
