@@ -46,7 +46,8 @@ pub fn make(args: &BackendArgs, model: &RobotModel) -> Result<Box<dyn Backend>, 
             let mut options = solo::client::SoloOptions::default();
             if let Some(p) = &args.offsets {
                 options.offsets = Some(
-                    solo::mapping::Offsets::from_file(p).map_err(|e| Failure::Setup(e.to_string()))?,
+                    solo::mapping::Offsets::from_file(p)
+                        .map_err(|e| Failure::Setup(e.to_string()))?,
                 );
             }
             Box::new(

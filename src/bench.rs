@@ -50,8 +50,9 @@ fn sine_script(seconds: f64) -> String {
 }
 
 fn producer(seconds: f64) -> Result<Producer, Failure> {
-    let mut program = Program::compile("bench.rhai", &sine_script(seconds), ScriptConfig::default())
-        .map_err(|e| Failure::Setup(e.to_string()))?;
+    let mut program =
+        Program::compile("bench.rhai", &sine_script(seconds), ScriptConfig::default())
+            .map_err(|e| Failure::Setup(e.to_string()))?;
     Ok(Box::new(move |ctx: ProducerContext| {
         let (_, r) = program.run(ctx.sink);
         r.map(|_| ()).map_err(|e| e.to_string())
@@ -100,10 +101,15 @@ pub fn run(args: &BenchArgs) -> Result<(), Failure> {
                 "  tick compute: p99 {:.1} µs, max {:.1} µs",
                 t.compute_p99_us, t.compute_max_us
             );
-            println!("  underruns {}; {} ticks in {wall:.3} s", s.counters.underruns, s.ticks);
+            println!(
+                "  underruns {}; {} ticks in {wall:.3} s",
+                s.counters.underruns, s.ticks
+            );
         }
         BenchWhat::Fast { seconds } => {
-            println!("bench fast: {seconds} s of motion under the virtual clock, kinematic backend");
+            println!(
+                "bench fast: {seconds} s of motion under the virtual clock, kinematic backend"
+            );
             let (s, wall) = run_once(&model, seconds, true, false, None)?;
             println!(
                 "  without log: {} ticks in {wall:.3} s = {:.0} ticks/s ({:.0}× real time)",
@@ -111,7 +117,8 @@ pub fn run(args: &BenchArgs) -> Result<(), Failure> {
                 s.ticks as f64 / wall,
                 s.ticks as f64 / wall / 1000.0
             );
-            let log = std::env::temp_dir().join(format!("mpscript-bench-{}.csv", std::process::id()));
+            let log =
+                std::env::temp_dir().join(format!("mpscript-bench-{}.csv", std::process::id()));
             let (s, wall) = run_once(&model, seconds, true, false, Some(log.clone()))?;
             let _ = std::fs::remove_file(&log);
             println!(

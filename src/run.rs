@@ -64,7 +64,9 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
     let mut model = args.robot.load()?;
     if let Some(kg) = args.payload {
         if !(kg.is_finite() && kg >= 0.0) {
-            return Err(Failure::Setup(format!("--payload {kg}: give a mass in kg, ≥ 0")));
+            return Err(Failure::Setup(format!(
+                "--payload {kg}: give a mass in kg, ≥ 0"
+            )));
         }
         model = model.with_payload(kg);
     }
@@ -73,7 +75,12 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
         let g = model.gain_sets.get(name).ok_or_else(|| {
             Failure::Setup(format!(
                 "--gains {name}: no such gain set (have: {})",
-                model.gain_sets.keys().cloned().collect::<Vec<_>>().join(", ")
+                model
+                    .gain_sets
+                    .keys()
+                    .cloned()
+                    .collect::<Vec<_>>()
+                    .join(", ")
             ))
         })?;
         opts.control.kp = g.kp;
@@ -111,7 +118,10 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
     opts.fast = args.fast;
     opts.ring_depth = args.ring.max(1);
     opts.control.park = args.park;
-    let log = args.log.clone().unwrap_or_else(|| default_log(&args.script));
+    let log = args
+        .log
+        .clone()
+        .unwrap_or_else(|| default_log(&args.script));
     if let Some(dir) = log.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)
             .map_err(|e| Failure::Setup(format!("cannot create {}: {e}", dir.display())))?;
@@ -153,7 +163,8 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
         None => ProgressBar::new_spinner(),
     };
     bar.set_style(
-        ProgressStyle::with_template("{bar:30} {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()),
+        ProgressStyle::with_template("{bar:30} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     while !handle.finished() {
         let s = handle.status.read();
@@ -174,7 +185,9 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
             s.underruns
         ));
         // A stopping run must not leave the script busy in a long computation.
-        if signals.stop.load(Ordering::Relaxed) || s.phase as u8 >= engine::status::Phase::Stopping as u8 {
+        if signals.stop.load(Ordering::Relaxed)
+            || s.phase as u8 >= engine::status::Phase::Stopping as u8
+        {
             stop_flag.store(true, Ordering::SeqCst);
         }
         std::thread::sleep(Duration::from_millis(50));
@@ -206,7 +219,11 @@ fn origin_of(s: &RunSummary, origins: &Option<engine::names::SharedTable>) -> Op
     (!name.is_empty()).then(|| name.to_string())
 }
 
-fn report(s: &RunSummary, model: &engine::robot::RobotModel, _b: &BackendArgs) -> Result<(), Failure> {
+fn report(
+    s: &RunSummary,
+    model: &engine::robot::RobotModel,
+    _b: &BackendArgs,
+) -> Result<(), Failure> {
     let Some(log) = &s.log_path else {
         return Ok(());
     };

@@ -75,7 +75,12 @@ fn wave_on_the_kinematic_backend_gives_a_complete_log() {
         "--log",
         log.to_str().unwrap(),
     ]);
-    assert!(out.status.success(), "{}{}", text(&out.stdout), text(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}{}",
+        text(&out.stdout),
+        text(&out.stderr)
+    );
     let stdout = text(&out.stdout);
     assert!(stdout.contains("stopped:    end of script"), "{stdout}");
     assert!(stdout.contains("0 dropped records"), "{stdout}");
@@ -138,7 +143,10 @@ fn runtime_error_at_two_seconds_stops_smoothly() {
     let stdout = text(&out.stdout);
     assert!(stdout.contains("stopped:    script error"), "{stdout}");
     assert!(stdout.contains("sensor table ran out"), "{stdout}");
-    assert!(stdout.contains("fails.rhai:2"), "the script location: {stdout}");
+    assert!(
+        stdout.contains("fails.rhai:2"),
+        "the script location: {stdout}"
+    );
     assert!(stdout.contains("t = 2.000 s"), "the motion time: {stdout}");
     let l = Log::read(&log);
     l.assert_complete();
@@ -177,9 +185,19 @@ fn out_of_reach_without_preflight_is_refused_live() {
     assert!(x.iter().all(|v| *v < 200.0));
 
     // With the preflight, the platform never moves at all.
-    let out = run(&["run", script.to_str().unwrap(), "--backend", "kinematic", "--fast"]);
+    let out = run(&[
+        "run",
+        script.to_str().unwrap(),
+        "--backend",
+        "kinematic",
+        "--fast",
+    ]);
     assert_eq!(out.status.code(), Some(1));
-    assert!(text(&out.stderr).contains("preflight refused to arm"), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("preflight refused to arm"),
+        "{}",
+        text(&out.stderr)
+    );
 }
 
 #[test]
@@ -287,5 +305,10 @@ fn the_readme_script_passes_check() {
     let dir = tempfile::tempdir().unwrap();
     let script = write(dir.path(), "readme.rhai", &readme[start..end]);
     let out = run(&["check", script.to_str().unwrap()]);
-    assert!(out.status.success(), "{}{}", text(&out.stdout), text(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}{}",
+        text(&out.stdout),
+        text(&out.stderr)
+    );
 }

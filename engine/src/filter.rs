@@ -313,17 +313,15 @@ mod tests {
             1e-3,
         );
         assert!(m.duration() >= 1.875 * 0.1 / 0.05 - 1e-12);
-        let mut last = AxisState::default();
-        loop {
+        let last = loop {
             let (s, done) = m.step();
             for i in 0..6 {
                 assert!(s.v[i].abs() <= speed[i] + 1e-9);
             }
-            last = s;
             if done {
-                break;
+                break s;
             }
-        }
+        };
         assert!((last.p[2] + 0.02).abs() < 1e-12);
         assert!(last.v.iter().all(|v| v.abs() < 1e-12));
         let (p0, v0, a0) = min_jerk(0.0);

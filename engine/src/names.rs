@@ -49,4 +49,3 @@ impl NameTable {
 
 /// A table shared between the script thread and the log writer.
 pub type SharedTable = Arc<Mutex<NameTable>>;
-

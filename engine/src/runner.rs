@@ -16,8 +16,8 @@ use crate::clock::{realtime_setup, Clock, RealtimeGrant, VirtualClock, WallClock
 use crate::control::{
     ControlConfig, Controller, Counters, Signals, StageTimes, StopReason, STAGES,
 };
-use crate::names::SharedTable;
 use crate::log::{header, TickRecord, F_APPROACH, F_HOLD, F_PARK, F_SAFE, F_STOPPING};
+use crate::names::SharedTable;
 use crate::robot::{RobotModel, NJ};
 use crate::status::StatusCell;
 use crate::stream::{pose_stream, Setpoint, SetpointProducer};

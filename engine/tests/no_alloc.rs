@@ -10,16 +10,24 @@ use engine::status::StatusCell;
 use engine::stream::{pose_stream, Setpoint, SP_END};
 use ringbuf::traits::Producer;
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicI32, AtomicU64, Ordering};
 
 struct Counting;
 
 static COUNTING: AtomicBool = AtomicBool::new(false);
 static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+/// Only the thread running the ticks is counted (the test harness's own
+/// threads may allocate meanwhile).
+static TICK_THREAD: AtomicI32 = AtomicI32::new(0);
+
+fn counted() -> bool {
+    COUNTING.load(Ordering::Relaxed)
+        && nix::unistd::gettid().as_raw() == TICK_THREAD.load(Ordering::Relaxed)
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
+        if counted() {
             ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
         }
         // SAFETY: forwarding the caller's layout to the system allocator.
@@ -32,7 +40,7 @@ unsafe impl GlobalAlloc for Counting {
     }
 
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
+        if counted() {
             ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
         }
         // SAFETY: `ptr` came from `System.alloc` with this layout.
@@ -85,7 +93,11 @@ fn ten_thousand_ticks_allocate_nothing() {
     let mut ctl = Controller::new(&model, ControlConfig::from_model(&model));
     let mut sum = 0.0;
 
+    TICK_THREAD.store(nix::unistd::gettid().as_raw(), Ordering::SeqCst);
     COUNTING.store(true, Ordering::SeqCst);
+    // The counter sees this thread's allocations.
+    drop(std::hint::black_box(Box::new([0u8; 64])));
+    assert_eq!(ALLOCATIONS.swap(0, Ordering::SeqCst), 1, "the counter works");
     let mut ticks = 0;
     while ticks < n {
         let rec = ctl.tick(&mut backend, &mut cons, &signals, &status, 0.0);
