@@ -10,7 +10,11 @@
 //! - [`backend`]: the [`backend::Backend`] contract of simulator and hardware,
 //!   and the `kinematic` test backend;
 //! - [`stream`]: the lock-free pose stream between script and control threads;
-//! - [`report`]: post-processing of run logs: estimation, filters, metrics, plots.
+//! - [`report`]: post-processing of run logs: estimation, filters, metrics, plots;
+//! - [`motion`]: motion values (time → pose, velocity, acceleration) and
+//!   their combinators, knowing nothing of Rhai;
+//! - [`script`]: the Rhai host — sandboxed engine, API modules, sampling of
+//!   played motions into setpoints, `check`, recipe listing.
 //!
 //! ```
 //! use engine::robot::RobotModel;

@@ -50,3 +50,6 @@ pub mod mapping;
 pub mod protocol;
 pub mod testnet;
 pub mod transport;
+
+pub use client::{SoloBackend, SoloOptions};
+pub use mapping::Offsets;

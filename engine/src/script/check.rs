@@ -174,7 +174,7 @@ impl SetpointSink for CheckSink {
             });
         }
         let lim = self.model.limits;
-        for i in 0..6 {
+        for (i, axis) in AXIS.iter().enumerate() {
             let (unit, k) = if i < 3 {
                 ("mm", 1e3)
             } else {
@@ -183,7 +183,7 @@ impl SetpointSink for CheckSink {
             if sp.vel[i].abs() > lim.velocity[i] {
                 let what = format!(
                     "moves {} at {:.1} {unit}/s, beyond its velocity limit {:.1} {unit}/s: lower the amplitude or the frequency",
-                    AXIS[i],
+                    axis,
                     sp.vel[i].abs() * k,
                     lim.velocity[i] * k
                 );
@@ -192,14 +192,15 @@ impl SetpointSink for CheckSink {
             if sp.acc[i].abs() > lim.acceleration[i] {
                 let what = format!(
                     "accelerates {} at {:.0} {unit}/s², beyond its acceleration limit {:.0} {unit}/s²: lower the amplitude or the frequency",
-                    AXIS[i],
+                    axis,
                     sp.acc[i].abs() * k,
                     lim.acceleration[i] * k
                 );
                 return self.refuse(&sp, what);
             }
         }
-        let q = match kinematics::inverse(&self.model, &pose) {
+        // `check` has verified every limit of this pose: solve once more for q.
+        let q = match kinematics::inverse_unchecked(&self.model, &pose) {
             Ok(q) => q,
             Err(e) => return self.refuse(&sp, format!("is out of reach: {e}")),
         };
@@ -285,13 +286,9 @@ mod tests {
         let v = r.violation.expect("a violation");
         assert_eq!(v.origin, "check.rhai:2:1");
         assert!(v.t > 1.0 && v.t < 3.2, "{}", v.t);
-        assert!(
-            v.message.starts_with(&format!(
-                "pose at t = {:.3} s (check.rhai:2:1) is out of reach: ",
-                v.t
-            )),
-            "{}",
-            v.message
+        assert_eq!(
+            v.message,
+            "pose at t = 1.929 s (check.rhai:2:1) is out of reach: the ball joint at platform corner HL would pivot 30.1°, beyond its 30.0° maximum: reduce the tilt or the sideways offset"
         );
     }
 }

@@ -284,7 +284,8 @@ fn sampled_sine_is_the_closed_form() {
 fn lines_share_scope_functions_and_sink() {
     let mut p = Program::interactive("<repl>", ScriptConfig::default());
     p.attach(VecSink::default());
-    p.eval_line("let a = 5; fn up(d) { pose(#{ z: d }) }")
+    let _ = p
+        .eval_line("let a = 5; fn up(d) { pose(#{ z: d }) }")
         .unwrap();
     let _ = p.eval_line("let m = motion(1, |t| up(a * t));").unwrap();
     let _ = p.eval_line("play(m);").unwrap();
@@ -293,6 +294,16 @@ fn lines_share_scope_functions_and_sink() {
     assert_eq!(e.file, "<input>");
     let d: f64 = p.eval_line("m.duration").unwrap().as_float().unwrap();
     assert_eq!(d, 1.0);
+    // Imports persist too.
+    let _ = p.eval_line("import \"paper\" as paper;").unwrap();
+    let d: f64 = p
+        .eval_line("paper::b1().duration")
+        .unwrap()
+        .as_float()
+        .unwrap();
+    assert_eq!(d, 32.0);
+    let e = p.eval_line("let q = ;").unwrap_err();
+    assert_eq!((e.file.as_str(), e.line, e.col), ("<input>", 1, 9));
     let sink: VecSink = p.detach().unwrap();
     let last = sink.setpoints.last().unwrap();
     assert!((last.pose[2] - 0.005 * 0.999).abs() < 1e-9, "{last:?}");
@@ -325,4 +336,18 @@ fn ring_sink_streams_with_backpressure() {
     assert!(got
         .windows(2)
         .all(|w| (w[1].t - w[0].t - 1e-3).abs() < 1e-12));
+}
+
+#[test]
+fn endless_loop_in_a_closure_is_stopped_per_sample() {
+    let e = run_err("let m = motion(1, |t| {\n    loop { }\n});\nplay(m);");
+    assert_eq!(e.kind, ErrorKind::Closure);
+    assert_eq!(
+        e.headline(),
+        "error in motion closure: a motion closure ran more than 100000 operations for one sample (at motion time t = 0.000 s)"
+    );
+    assert_eq!(
+        e.hint.as_deref(),
+        Some("the motion was played at test.rhai:4:1")
+    );
 }
