@@ -25,8 +25,6 @@
 #![forbid(unsafe_code)]
 // Per-axis and per-joint loops over parallel fixed-size arrays read best as index loops.
 #![allow(clippy::needless_range_loop)]
-// Script errors carry their source line and hint; they never reach the real-time path.
-#![allow(clippy::result_large_err)]
 
 pub mod backend;
 pub mod clock;
