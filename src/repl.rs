@@ -15,6 +15,8 @@ use engine::runner::{self, ControlMsg, RunHandle, RunOptions};
 use engine::script::check::limit_name;
 use engine::script::command::{self, Command, AXES, WORDS};
 use engine::script::live::{self, format_pose, LiveConfig, LiveEvent};
+use engine::script::recipes::{self, RecipeModule};
+use engine::script::ScriptConfig;
 use rustyline::completion::Completer;
 use rustyline::error::ReadlineError;
 use rustyline::history::DefaultHistory;
@@ -50,7 +52,61 @@ pub struct ReplArgs {
 /// the next line.
 #[derive(Helper, Hinter, Highlighter)]
 struct ReplHelper {
+    /// API function names.
     names: Vec<String>,
+    /// Recipe modules on the search path.
+    recipes: Vec<RecipeModule>,
+    /// Variables, functions and `alias::recipe` names from the session's lines.
+    session: Vec<String>,
+}
+
+impl ReplHelper {
+    fn new(names: Vec<String>, recipes: Vec<RecipeModule>) -> Self {
+        let mut session = Vec::new();
+        for m in &recipes {
+            session.push(format!("\"{}\"", m.name));
+        }
+        ReplHelper {
+            names,
+            recipes,
+            session,
+        }
+    }
+
+    /// Remember what a line defines: `let`/`const` variables, `fn`
+    /// functions, and the recipes of `import "module" as alias`.
+    fn learn(&mut self, line: &str) {
+        let ident = |w: &str| {
+            let w = w.trim_matches(|c: char| !(c.is_alphanumeric() || c == '_'));
+            (!w.is_empty()).then(|| w.to_string())
+        };
+        let words: Vec<&str> = line.split_whitespace().collect();
+        for (i, w) in words.iter().enumerate() {
+            let next = words.get(i + 1).copied();
+            match *w {
+                "let" | "const" | "fn" => {
+                    let name = next.and_then(|n| ident(n.split('(').next().unwrap_or(n)));
+                    self.session.extend(name);
+                }
+                "import" => {
+                    let module = next.map(|m| m.trim_matches(|c| c == '"' || c == ';'));
+                    let alias = (words.get(i + 2) == Some(&"as"))
+                        .then(|| words.get(i + 3).and_then(|a| ident(a)))
+                        .flatten();
+                    if let (Some(module), Some(alias)) = (module, alias) {
+                        if let Some(m) = self.recipes.iter().find(|m| m.name == module) {
+                            for r in &m.recipes {
+                                self.session.push(format!("{alias}::{}", r.name));
+                            }
+                        }
+                    }
+                }
+                _ => {}
+            }
+        }
+        self.session.sort();
+        self.session.dedup();
+    }
 }
 
 impl Completer for ReplHelper {
@@ -64,7 +120,7 @@ impl Completer for ReplHelper {
     ) -> rustyline::Result<(usize, Vec<String>)> {
         let head = &line[..pos];
         let start = head
-            .rfind(|c: char| !(c.is_alphanumeric() || c == '_'))
+            .rfind(|c: char| !(c.is_alphanumeric() || c == '_' || c == ':' || c == '"'))
             .map_or(0, |i| i + 1);
         let word = &head[start..];
         let first = head[..start].trim().is_empty();
@@ -79,6 +135,7 @@ impl Completer for ReplHelper {
             Vec::new()
         };
         out.extend(self.names.iter().cloned());
+        out.extend(self.session.iter().cloned());
         out.retain(|c| c.starts_with(word));
         out.sort();
         out.dedup();
@@ -369,7 +426,8 @@ pub fn run(args: &ReplArgs) -> Result<(), Failure> {
             .build(),
     )
     .map_err(|e| Failure::Setup(format!("cannot open the terminal: {e}")))?;
-    rl.set_helper(Some(ReplHelper { names }));
+    let search = ScriptConfig::for_script_dir(std::env::current_dir().ok()).search_path;
+    rl.set_helper(Some(ReplHelper::new(names, recipes::list(&search))));
     let history = history_path();
     if let Some(h) = &history {
         let _ = rl.load_history(h);
@@ -415,6 +473,9 @@ pub fn run(args: &ReplArgs) -> Result<(), Failure> {
             Ok(line) => {
                 if !line.trim().is_empty() {
                     let _ = rl.add_history_entry(line.as_str());
+                }
+                if let Some(h) = rl.helper_mut() {
+                    h.learn(&line);
                 }
                 if !prompt.line(&line) {
                     break;
@@ -470,8 +531,15 @@ mod tests {
         let program = live::interactive_program(None);
         let (names, sigs) = api_names(&program);
         assert!(sigs.iter().any(|s| s.starts_with("move_to(")));
-        let h = ReplHelper { names };
+        let search = ScriptConfig::for_script_dir(None).search_path;
+        let mut h = ReplHelper::new(names, recipes::list(&search));
         assert_eq!(complete(&h, "jo"), vec!["jog "]);
+        // Recipe modules, their recipes once imported, and session variables.
+        assert!(complete(&h, "import \"pa").contains(&"\"paper\"".to_string()));
+        h.learn("import \"paper\" as p; let amplitude_z = 5; fn wiggle(a) { a }");
+        assert!(complete(&h, "play(p::b").contains(&"p::b1".to_string()));
+        assert_eq!(complete(&h, "amplitude_"), vec!["amplitude_z"]);
+        assert_eq!(complete(&h, "play(wig"), vec!["wiggle"]);
         assert_eq!(complete(&h, "jog ro"), vec!["roll "]);
         assert!(complete(&h, "play(move_").contains(&"move_to".to_string()));
         assert!(complete(&h, "play(sin").contains(&"sine".to_string()));
