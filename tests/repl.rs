@@ -28,6 +28,11 @@ impl Repl {
     /// Start `mpscript repl --backend kinematic` with a log in a fresh folder;
     /// `None` (and a message) when tmux is missing.
     fn start(name: &str) -> Option<Repl> {
+        Self::start_with(name, "")
+    }
+
+    /// Same, with more options for `mpscript repl`.
+    fn start_with(name: &str, extra: &str) -> Option<Repl> {
         if !tmux_available() {
             eprintln!("skipping {name}: tmux is not installed (apt-get install tmux)");
             return None;
@@ -36,7 +41,7 @@ impl Repl {
         let socket = format!("mpscript-test-{}-{name}", std::process::id());
         let log = dir.path().join("log.csv");
         let cmd = format!(
-            "cd {d} && XDG_DATA_HOME={d}/data {BIN} repl --backend kinematic --log {log}; echo EXITED $?; sleep 600",
+            "cd {d} && XDG_DATA_HOME={d}/data {BIN} repl --backend kinematic --log {log} {extra}; echo EXITED $?; sleep 600",
             d = dir.path().display(),
             log = log.display()
         );
@@ -371,11 +376,15 @@ fn ctrl_d_exits_with_a_complete_log() {
 /// Latency from Enter on `jog z ±1` to the first setpoint change on the
 /// control thread, in ticks (ms), from the engine time printed at Enter and
 /// the log. A measurement, not a check: run it with
-/// `cargo test --test repl latency -- --ignored --nocapture`.
+/// `cargo test --test repl latency -- --ignored --nocapture`
+/// (`REPL_IDLE_LEAD=N` sets `--idle-lead N`).
 #[test]
 #[ignore]
 fn latency() {
-    let Some(r) = Repl::start("latency") else {
+    let extra = std::env::var("REPL_IDLE_LEAD")
+        .map(|n| format!("--idle-lead {n}"))
+        .unwrap_or_default();
+    let Some(r) = Repl::start_with("latency", &extra) else {
         return;
     };
     r.line("timing on");
@@ -403,7 +412,7 @@ fn latency() {
         .collect();
     lat.sort();
     println!(
-        "latency over {} jogs: min {} ms, median {} ms, max {} ms",
+        "latency over {} jogs {extra}: min {} ms, median {} ms, max {} ms",
         lat.len(),
         lat[0],
         lat[lat.len() / 2],
