@@ -9,6 +9,7 @@ use crate::backends::{self, BackendArgs};
 use crate::common::{Failure, RobotArgs};
 use clap::Args;
 use crossbeam::channel::{unbounded, Receiver};
+use engine::control::StopReason;
 use engine::kinematics;
 use engine::pose::Pose;
 use engine::runner::{self, ControlMsg, RunHandle, RunOptions};
@@ -344,6 +345,7 @@ impl Prompt {
                 self.handle.signals.estop.store(true, Ordering::SeqCst);
                 self.stop_flag.store(true, Ordering::SeqCst);
                 println!("emergency stop: safe mode (damping); the session ends");
+                return false;
             }
             Command::Speed(k) => {
                 self.send(ControlMsg::Speed(k));
@@ -511,7 +513,14 @@ pub fn run(args: &ReplArgs) -> Result<(), Failure> {
     if let Some(e) = &summary.log_error {
         return Err(Failure::Setup(format!("the log is incomplete: {e}")));
     }
-    Ok(())
+    // Exit codes as `mpscript run`: an estop is 130, a fault 2, a limit the
+    // engine had to enforce 1.
+    match summary.reason {
+        StopReason::EndOfScript | StopReason::Requested | StopReason::Interrupted => Ok(()),
+        StopReason::EmergencyStop => Err(Failure::Interrupted),
+        StopReason::Fault(_) => Err(Failure::Setup(summary.reason.to_string())),
+        _ => Err(Failure::Violation(summary.reason.to_string())),
+    }
 }
 
 #[cfg(test)]

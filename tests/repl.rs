@@ -419,3 +419,28 @@ fn latency() {
         lat[lat.len() - 1]
     );
 }
+
+#[test]
+fn estop_ends_the_session_in_safe_mode() {
+    let Some(r) = Repl::start("estop") else {
+        return;
+    };
+    r.line(SINE);
+    std::thread::sleep(Duration::from_millis(800));
+    r.tmux(&["send-keys", "-t", "0", "-l", "estop"]);
+    r.tmux(&["send-keys", "-t", "0", "Enter"]);
+    let s = r.wait_for("EXITED", 1, 20.0);
+    assert!(s.contains("EXITED 130"), "{s}");
+    assert!(s.contains("stopped:    emergency stop"), "{s}");
+    let log = Log::read(&r.log());
+    let flags = log.col("flags");
+    let safe = engine::log::F_SAFE;
+    assert!(
+        flags.iter().any(|f| *f as u32 & safe != 0),
+        "no tick in safe mode"
+    );
+    assert!(
+        flags[flags.len() - 1] as u32 & safe != 0,
+        "did not end in safe mode"
+    );
+}
