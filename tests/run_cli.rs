@@ -55,8 +55,15 @@ impl Log {
 
     /// Largest jerk of the commanded setpoint along `axis` (mm/s³).
     fn max_jerk(&self, axis: &str) -> f64 {
+        self.max_jerk_where(axis, u32::MAX)
+    }
+
+    /// Largest jerk along `axis` over the rows with one of the `mask` flags.
+    fn max_jerk_where(&self, axis: &str, mask: u32) -> f64 {
         let p = self.col(&format!("setpoint_{axis}"));
+        let flags = self.col("flags");
         (3..p.len())
+            .filter(|i| mask == u32::MAX || flags[*i] as u32 & mask != 0)
             .map(|i| ((p[i] - 3.0 * p[i - 1] + 3.0 * p[i - 2] - p[i - 3]) / 1e-9).abs())
             .fold(0.0, f64::max)
     }
@@ -235,7 +242,7 @@ fn a_script_that_falls_behind_underruns_then_stops() {
     let script = write(
         dir.path(),
         "slow.rhai",
-        "play(motion(5.0, |t| {\n    let s = 0.0;\n    for i in 0..40000 { s += sin(i * 0.001); }\n    pose(#{ z: 2 * sin(t) + s * 0.0 })\n}));\n",
+        "play(motion(5.0, |t| {\n    let s = 0.0;\n    for i in 0..8000 { s += sin(i * 0.001); }\n    pose(#{ z: 2 * sin(t) + s * 0.0 })\n}));\n",
     );
     let log = dir.path().join("slow.csv");
     let out = run(&[
@@ -258,7 +265,13 @@ fn a_script_that_falls_behind_underruns_then_stops() {
         .filter(|f| **f as u32 & engine::log::F_UNDERRUN != 0)
         .count();
     assert!(underruns >= 50, "{underruns} underrun ticks");
-    assert!(l.max_jerk("z_mm") < 2.5e6);
+    // The stop itself is jerk-limited (limits.stop_jerk = 2e6 mm/s³).
+    let stop = engine::log::F_STOPPING | engine::log::F_HOLD;
+    assert!(
+        l.max_jerk_where("z_mm", stop) < 2.5e6,
+        "{}",
+        l.max_jerk_where("z_mm", stop)
+    );
 }
 
 #[test]

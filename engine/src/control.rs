@@ -53,6 +53,8 @@ pub enum StopReason {
     ScriptError,
     /// The pose stream stayed empty for `ms`.
     Underrun { ms: u32 },
+    /// Underruns added up to `ms` over the run: the motion is that far behind its schedule.
+    Behind { ms: u32 },
     /// A setpoint the IK or the workspace rejects, at run time `t`, from script location `origin`.
     Unreachable { error: IkError, t: f64, origin: u32 },
     /// A setpoint with NaN or infinity.
@@ -80,6 +82,10 @@ impl fmt::Display for StopReason {
             StopReason::Underrun { ms } => write!(
                 f,
                 "the script fell behind: no setpoint for {ms} ms (make the script's closures cheaper, or raise limits.underrun_timeout)"
+            ),
+            StopReason::Behind { ms } => write!(
+                f,
+                "the script fell behind: the motion ran {ms} ms late in all (its closures are too slow for 1 kHz: simplify them or precompute tables)"
             ),
             StopReason::Unreachable { error, t, .. } => {
                 write!(f, "pose at t = {t:.3} s is unreachable: {error}")
@@ -199,7 +205,9 @@ pub struct Controller {
     pending: Option<Setpoint>,
     end_after_tick: bool,
     underrun_ticks: u64,
-    underrun_ramp: Option<StopRamp>,
+    /// Underrun ticks of the whole run: how far the motion is behind its schedule.
+    lag_ticks: u64,
+    target_vel: [f64; 6],
     reason: Option<StopReason>,
     tick: u64,
     pub counters: Counters,
@@ -225,7 +233,8 @@ impl Controller {
             pending: None,
             end_after_tick: false,
             underrun_ticks: 0,
-            underrun_ramp: None,
+            lag_ticks: 0,
+            target_vel: [0.0; 6],
             reason: None,
             tick: 0,
             counters: Counters::default(),
@@ -418,7 +427,6 @@ impl Controller {
                 match self.pending.take().or_else(|| take(stream)) {
                     Some(sp) => {
                         self.underrun_ticks = 0;
-                        self.underrun_ramp = None;
                         origin = sp.origin;
                         sp_time = sp.t;
                         self.label = sp.label;
@@ -437,6 +445,7 @@ impl Controller {
                             });
                         } else {
                             self.target = sp.pose;
+                            self.target_vel = sp.vel;
                             if sp.flags & SP_END != 0 {
                                 self.end_after_tick = true;
                             }
@@ -449,23 +458,26 @@ impl Controller {
                         flags |= F_UNDERRUN;
                         self.counters.underruns += 1;
                         self.underrun_ticks += 1;
-                        // Brake smoothly while waiting; tracking resumes when data comes.
-                        let ramp = self.underrun_ramp.get_or_insert_with(|| {
-                            StopRamp::new(&self.model.limits, period, self.filter.state)
-                        });
-                        ramp.step();
-                        self.filter.reset(ramp.state);
+                        self.lag_ticks += 1;
+                        // Hold the last target: the filter brakes to it within
+                        // the acceleration limit; tracking resumes when data comes.
+                        self.target_vel = [0.0; 6];
                         let held = self.underrun_ticks as f64 * period;
+                        let lag = self.lag_ticks as f64 * period;
                         if held > self.model.limits.underrun_timeout {
                             self.begin_stop(StopReason::Underrun {
                                 ms: (held * 1e3).round() as u32,
+                            });
+                        } else if lag > self.model.limits.max_lag {
+                            self.begin_stop(StopReason::Behind {
+                                ms: (lag * 1e3).round() as u32,
                             });
                         }
                     }
                 }
             }
-            if matches!(self.mode, Mode::Track) && self.underrun_ramp.is_none() {
-                let clamp = self.filter.step(&self.target);
+            if matches!(self.mode, Mode::Track) {
+                let clamp = self.filter.step(&self.target, &self.target_vel);
                 if clamp != 0 {
                     self.counters.clamps += 1;
                 }

@@ -41,23 +41,33 @@ impl SafetyFilter {
         }
     }
 
-    /// Move towards `target`; returns the `F_CLAMP_*` bits that applied.
+    /// Move towards `target`, which moves at `target_vel`; returns the
+    /// `F_CLAMP_*` bits that applied.
+    ///
+    /// A target reachable within the acceleration limit is met exactly.
+    /// Otherwise the filter accelerates towards it at the limit, and brakes
+    /// (relative to the target's own velocity) as soon as it could not stop
+    /// in time, so it closes the gap without overshooting it again and again.
     ///
     /// # Real-time
-    pub fn step(&mut self, target: &[f64; 6]) -> u32 {
+    pub fn step(&mut self, target: &[f64; 6], target_vel: &[f64; 6]) -> u32 {
         let mut flags = 0;
         let dt = self.dt;
         let s = &mut self.state;
         for i in 0..6 {
-            let v_des = (target[i] - s.p[i]) / dt;
-            let mut v = v_des;
+            let e = target[i] - s.p[i];
+            let v_des = e / dt;
             let dv_max = self.a_max[i] * dt;
-            if v > s.v[i] + dv_max {
-                v = s.v[i] + dv_max;
+            let mut v = v_des;
+            if (v_des - s.v[i]).abs() > dv_max {
                 flags |= F_CLAMP_ACC;
-            } else if v < s.v[i] - dv_max {
-                v = s.v[i] - dv_max;
-                flags |= F_CLAMP_ACC;
+                let vr = s.v[i] - target_vel[i];
+                let closing = vr != 0.0 && (e == 0.0 || sgn(vr) == sgn(e));
+                v = if closing && vr * vr / (2.0 * self.a_max[i]) >= e.abs() {
+                    s.v[i] - sgn(vr) * dv_max
+                } else {
+                    s.v[i] + sgn(v_des - s.v[i]) * dv_max
+                };
             }
             if v.abs() > self.v_max[i] {
                 v = v.signum() * self.v_max[i];
@@ -248,7 +258,7 @@ mod tests {
                 0.0,
                 0.0,
             ];
-            assert_eq!(f.step(&target), 0);
+            assert_eq!(f.step(&target, &[0.0; 6]), 0);
             assert_eq!(f.state.p, target);
         }
     }
@@ -258,7 +268,7 @@ mod tests {
         let l = limits();
         let dt = 1e-3;
         let mut f = SafetyFilter::new(&l, dt, [0.0; 6]);
-        let flags = f.step(&[0.05, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        let flags = f.step(&[0.05, 0.0, 0.0, 0.0, 0.0, 0.0], &[0.0; 6]);
         assert_ne!(flags & F_CLAMP_ACC, 0);
         assert!((f.state.v[0] - l.acceleration[0] * dt).abs() < 1e-12);
         for _ in 0..5000 {

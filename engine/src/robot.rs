@@ -281,6 +281,7 @@ pub struct RawLimits {
     pub stop_jerk: [f64; 6],
     pub park_speed: [f64; 6],
     pub underrun_timeout: f64,
+    pub max_lag: f64,
 }
 
 // ---------------------------------------------------------------------------
@@ -461,6 +462,8 @@ pub struct PoseLimits {
     pub park_speed: [f64; 6],
     /// s: longest tolerated empty pose stream.
     pub underrun_timeout: f64,
+    /// s: largest tolerated total of underruns over a run (the motion's delay).
+    pub max_lag: f64,
 }
 
 /// The validated robot: what every part of mpscript reads its figures from.
@@ -897,6 +900,7 @@ impl RobotModel {
             stop_jerk: l.stop_jerk,
             park_speed: l.park_speed,
             underrun_timeout: c.positive("limits.underrun_timeout", l.underrun_timeout)?,
+            max_lag: c.positive("limits.max_lag", l.max_lag)?,
         };
 
         Ok(RobotModel {

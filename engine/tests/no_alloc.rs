@@ -97,7 +97,11 @@ fn ten_thousand_ticks_allocate_nothing() {
     COUNTING.store(true, Ordering::SeqCst);
     // The counter sees this thread's allocations.
     drop(std::hint::black_box(Box::new([0u8; 64])));
-    assert_eq!(ALLOCATIONS.swap(0, Ordering::SeqCst), 1, "the counter works");
+    assert_eq!(
+        ALLOCATIONS.swap(0, Ordering::SeqCst),
+        1,
+        "the counter works"
+    );
     let mut ticks = 0;
     while ticks < n {
         let rec = ctl.tick(&mut backend, &mut cons, &signals, &status, 0.0);
