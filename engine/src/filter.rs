@@ -63,7 +63,9 @@ impl SafetyFilter {
                 flags |= F_CLAMP_ACC;
                 let vr = s.v[i] - target_vel[i];
                 let closing = vr != 0.0 && (e == 0.0 || sgn(vr) == sgn(e));
-                v = if closing && vr * vr / (2.0 * self.a_max[i]) >= e.abs() {
+                // Stopping distance, with one tick of look-ahead.
+                let stopping = vr * vr / (2.0 * self.a_max[i]) + vr.abs() * dt;
+                v = if closing && stopping >= e.abs() {
                     s.v[i] - sgn(vr) * dv_max
                 } else {
                     s.v[i] + sgn(v_des - s.v[i]) * dv_max
@@ -271,15 +273,37 @@ mod tests {
         let flags = f.step(&[0.05, 0.0, 0.0, 0.0, 0.0, 0.0], &[0.0; 6]);
         assert_ne!(flags & F_CLAMP_ACC, 0);
         assert!((f.state.v[0] - l.acceleration[0] * dt).abs() < 1e-12);
+        let mut peak: f64 = 0.0;
         for _ in 0..5000 {
-            f.step(&[0.05, 0.0, 0.0, 0.0, 0.0, 0.0]);
+            f.step(&[0.05, 0.0, 0.0, 0.0, 0.0, 0.0], &[0.0; 6]);
             assert!(f.state.v[0].abs() <= l.velocity[0] + 1e-12);
+            peak = peak.max(f.state.p[0]);
         }
-        assert!(
-            (f.state.p[0] - 0.05).abs() < 1e-3,
-            "converges: {}",
-            f.state.p[0]
-        );
+        assert_eq!(f.state.p[0], 0.05, "converges exactly");
+        // At most one tick at full speed past the target (1.5 mm).
+        assert!(peak < 0.05 + l.velocity[0] * dt, "overshoot: {peak}");
+    }
+
+    #[test]
+    fn filter_stays_bounded_when_the_stream_stutters() {
+        // A sine whose setpoints arrive only on some ticks (held in between):
+        // the filtered pose stays within the sine's range.
+        let l = limits();
+        let dt = 1e-3;
+        let mut f = SafetyFilter::new(&l, dt, [0.0; 6]);
+        let w = std::f64::consts::TAU * 2.0;
+        let (mut target, mut vel) = ([0.0; 6], [0.0; 6]);
+        for k in 0..20_000 {
+            let t = k as f64 * dt;
+            if k % 2 == 0 || k % 7 == 0 {
+                target[2] = 0.02 * (w * t).sin();
+                vel[2] = 0.02 * w * (w * t).cos();
+            } else {
+                vel[2] = 0.0;
+            }
+            f.step(&target, &vel);
+            assert!(f.state.p[2].abs() < 0.021, "tick {k}: {}", f.state.p[2]);
+        }
     }
 
     #[test]
