@@ -278,12 +278,11 @@ pub trait Backend: Send {
     /// # Real-time
     fn fault(&self) -> Option<Fault>;
 
-    /// Send the safe command (damping only) and advance one period.
+    /// Send the safe command (no position gain, the robot description's
+    /// `actuator.safety_damping` on every joint) and advance one period.
     ///
     /// # Real-time
-    fn safe(&mut self) {
-        let _ = self.write(&JointCommand::safe(0.2, 12.0));
-    }
+    fn safe(&mut self);
 
     /// Disable the motors and close the link. Off the real-time path.
     fn disarm(&mut self);
