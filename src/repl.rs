@@ -341,6 +341,14 @@ impl Prompt {
                 });
             }
             Command::Stop => self.stop(),
+            Command::Pause => {
+                self.handle.signals.paused.store(true, Ordering::SeqCst);
+                println!("paused: braking to rest; `resume` goes on");
+            }
+            Command::Resume => {
+                self.handle.signals.paused.store(false, Ordering::SeqCst);
+                println!("resumed");
+            }
             Command::Estop => {
                 self.handle.signals.estop.store(true, Ordering::SeqCst);
                 self.stop_flag.store(true, Ordering::SeqCst);

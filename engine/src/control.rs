@@ -111,6 +111,9 @@ pub struct Signals {
     pub script_error: AtomicBool,
     /// Immediate safe stop.
     pub estop: AtomicBool,
+    /// Pause: the control loop stops taking setpoints and brakes to rest;
+    /// clearing it resumes the stream where it was.
+    pub paused: AtomicBool,
     /// The producer will send no more setpoints.
     pub producer_done: AtomicBool,
     /// The control loop has finished.
@@ -208,6 +211,7 @@ pub struct Controller {
     /// Underrun ticks of the whole run: how far the motion is behind its schedule.
     lag_ticks: u64,
     target_vel: [f64; 6],
+    pause_ramp: Option<StopRamp>,
     reason: Option<StopReason>,
     tick: u64,
     pub counters: Counters,
@@ -235,6 +239,7 @@ impl Controller {
             underrun_ticks: 0,
             lag_ticks: 0,
             target_vel: [0.0; 6],
+            pause_ramp: None,
             reason: None,
             tick: 0,
             counters: Counters::default(),
@@ -421,7 +426,17 @@ impl Controller {
             }
             _ => {}
         }
-        if matches!(self.mode, Mode::Track) {
+        let paused = matches!(self.mode, Mode::Track) && signals.paused.load(Ordering::Relaxed);
+        if paused {
+            // Brake to rest on the jerk-limited ramp; the stream waits (backpressure).
+            flags |= F_PAUSED;
+            let ramp = self.pause_ramp.get_or_insert_with(|| {
+                StopRamp::new(&self.model.limits, period, self.filter.state)
+            });
+            ramp.step();
+            self.filter.reset(ramp.state);
+        } else if matches!(self.mode, Mode::Track) {
+            self.pause_ramp = None;
             // The approach's last tick does not consume the stream.
             if flags & F_APPROACH == 0 {
                 match self.pending.take().or_else(|| take(stream)) {

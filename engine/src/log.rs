@@ -34,8 +34,11 @@ pub const F_APPROACH: u32 = 1 << 10;
 /// Record flag: `--park`: returning home.
 pub const F_PARK: u32 = 1 << 11;
 
+/// Record flag: paused: the stream is not consumed and the motion brakes to rest.
+pub const F_PAUSED: u32 = 1 << 12;
+
 /// Names of the flag bits, for logs and reports.
-pub const FLAG_NAMES: [(u32, &str); 12] = [
+pub const FLAG_NAMES: [(u32, &str); 13] = [
     (F_UNDERRUN, "underrun"),
     (F_CLAMP_VEL, "clamp_vel"),
     (F_CLAMP_ACC, "clamp_acc"),
@@ -48,6 +51,7 @@ pub const FLAG_NAMES: [(u32, &str); 12] = [
     (F_FAULT, "fault"),
     (F_APPROACH, "approach"),
     (F_PARK, "park"),
+    (F_PAUSED, "paused"),
 ];
 
 /// Everything one control tick saw and did. Fixed-size and `Copy`.

@@ -16,7 +16,7 @@ use crate::clock::{realtime_setup, Clock, RealtimeGrant, VirtualClock, WallClock
 use crate::control::{
     ControlConfig, Controller, Counters, Signals, StageTimes, StopReason, STAGES,
 };
-use crate::log::{header, TickRecord, F_APPROACH, F_HOLD, F_PARK, F_SAFE, F_STOPPING};
+use crate::log::{header, TickRecord, F_APPROACH, F_HOLD, F_PARK, F_PAUSED, F_SAFE, F_STOPPING};
 use crate::names::SharedTable;
 use crate::robot::{RobotModel, NJ};
 use crate::status::StatusCell;
@@ -648,7 +648,7 @@ fn logger(
             }
             // The state read at tick k answers the command of tick k − 1:
             // errors compare it with the previous tick's target.
-            let moving_on_its_own = F_APPROACH | F_STOPPING | F_PARK | F_HOLD | F_SAFE;
+            let moving_on_its_own = F_APPROACH | F_STOPPING | F_PARK | F_HOLD | F_SAFE | F_PAUSED;
             if let Some(prev) = prev_target {
                 if r.flags & moving_on_its_own == 0 {
                     n_track += 1;

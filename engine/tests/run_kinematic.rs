@@ -248,3 +248,41 @@ fn nan_from_the_script_stops_the_run() {
         }
     }
 }
+
+#[test]
+fn pause_brakes_to_rest_and_resume_goes_on() {
+    let log = tmp("pause.csv");
+    let model = RobotModel::default_model();
+    let backend = Box::new(KinematicBackend::new(&model, model.home_joints()));
+    let mut opts = RunOptions::new(&model);
+    opts.realtime = false;
+    opts.log_path = Some(log.clone());
+    let h = start(&model, backend, opts, producer(1.5, 0.01, 2.0, |_| None)).unwrap();
+    while h.status.read().t < 0.6 {
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    h.signals.paused.store(true, Ordering::SeqCst);
+    std::thread::sleep(std::time::Duration::from_millis(400));
+    let held = h.status.read();
+    assert_eq!(held.underruns, 0, "a pause is no underrun");
+    h.signals.paused.store(false, Ordering::SeqCst);
+    let s = h.join();
+    assert_eq!(s.reason, StopReason::EndOfScript, "{s}");
+    assert_eq!(s.counters.underruns, 0);
+    let l = read_log(&log);
+    l.assert_complete();
+    let paused: Vec<usize> = (0..l.rows.len())
+        .filter(|i| l.f(*i, l.cols.flags) as u32 & engine::log::F_PAUSED != 0)
+        .collect();
+    assert!(paused.len() > 300, "{} paused ticks", paused.len());
+    // At rest by the end of the pause, reached with bounded jerk.
+    let last = *paused.last().unwrap();
+    let z = |i: usize| l.f(i, l.cols.setpoint[2]);
+    assert!((z(last) - z(last - 1)).abs() < 1e-9, "at rest while paused");
+    let jerk = (paused[0]..=last)
+        .map(|i| ((z(i) - 3.0 * z(i - 1) + 3.0 * z(i - 2) - z(i - 3)) / 1e-9).abs())
+        .fold(0.0, f64::max);
+    assert!(jerk < 2.5e6, "jerk {jerk} mm/s³");
+    // The whole motion still played: the run is longer by the pause.
+    assert!(s.duration > 1.5 + 0.3, "duration {}", s.duration);
+}

@@ -25,9 +25,9 @@ use std::path::PathBuf;
 pub const AXES: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
 
 /// The words that start a short command (for completion and help).
-pub const WORDS: [&str; 13] = [
-    "jog", "goto", "home", "stop", "estop", "speed", "pose", "status", "run", "help", "timing",
-    "exit", "quit",
+pub const WORDS: [&str; 15] = [
+    "jog", "goto", "home", "stop", "estop", "pause", "resume", "speed", "pose", "status", "run",
+    "help", "timing", "exit", "quit",
 ];
 
 /// One line of the prompt.
@@ -54,6 +54,10 @@ pub enum Command {
     Stop,
     /// Immediate safe stop (damping); ends the session's engine.
     Estop,
+    /// Brake to rest and hold, keeping the queue.
+    Pause,
+    /// Go on after a pause.
+    Resume,
     /// Speed factor of every following motion (1 = as written).
     Speed(f64),
     /// Print target, estimate and (simulator) true pose.
@@ -187,6 +191,8 @@ pub fn parse(line: &str) -> Result<Command, String> {
         }
         "stop" => alone(Command::Stop),
         "estop" => alone(Command::Estop),
+        "pause" => alone(Command::Pause),
+        "resume" => alone(Command::Resume),
         "speed" => speed(rest),
         "pose" if rest.is_empty() => Ok(Command::Pose),
         "status" => alone(Command::Status),
@@ -218,6 +224,7 @@ commands (lengths in mm, angles in degrees, relative to home):
   home [over S] [now]              move back to home
   stop                             smooth stop; empties the queue (also Ctrl-C)
   estop                            immediate safe stop (damping); ends the session
+  pause / resume                   brake to rest and hold, keeping the queue / go on
   speed PERCENT%                   speed of every following motion, e.g. speed 50%
   pose                             target, setpoint, estimate (and true pose on the simulator)
   status                           phase, currents per joint, limit margin, loop timing, counters
@@ -249,6 +256,13 @@ the platform is. `help functions` lists the API."
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn pause_and_resume_stand_alone() {
+        assert_eq!(parse("pause").unwrap(), Command::Pause);
+        assert_eq!(parse(" resume ").unwrap(), Command::Resume);
+        assert!(parse("pause now").is_err());
+    }
 
     #[test]
     fn jogs_in_mm_and_degrees() {

@@ -402,9 +402,9 @@ impl Live {
                 self.goto(target, duration, &what);
             }
             ControlMsg::Goto { target, duration } => self.goto(target, duration, "goto"),
-            ControlMsg::Pause | ControlMsg::Resume => self.send(LiveEvent::Error(
-                "pause and resume are not supported at the prompt: use stop".into(),
-            )),
+            // The prompt pauses the control loop itself (`Signals::paused`):
+            // a paused loop stops draining the ring this thread writes to.
+            ControlMsg::Pause | ControlMsg::Resume => {}
             // Read by the sink's poll; never queued.
             ControlMsg::Stop | ControlMsg::Speed(_) | ControlMsg::Quit => {}
         }
