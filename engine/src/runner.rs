@@ -146,6 +146,10 @@ pub struct RunOptions {
     pub fast: bool,
     /// Ask for SCHED_FIFO, core pinning and mlockall (wall clock only).
     pub realtime: bool,
+    /// How long before each deadline the wall clock stops sleeping and spins
+    /// (s). Typical 0.5 ms: a virtual machine's timer wake-up can be late by
+    /// more than 200 µs, which a longer spin absorbs.
+    pub spin: f64,
     /// Where to write the CSV log.
     pub log_path: Option<PathBuf>,
     /// Record ring depth (ticks buffered for the logger).
@@ -163,6 +167,7 @@ impl RunOptions {
             ring_depth: 20,
             fast: false,
             realtime: true,
+            spin: 5e-4,
             log_path: None,
             record_depth: 8192,
             labels: None,
@@ -394,7 +399,7 @@ pub fn start(
                 let mut clock: Box<dyn Clock> = if opts.fast {
                     Box::new(VirtualClock::new(period))
                 } else {
-                    Box::new(WallClock::new(period, 2e-4))
+                    Box::new(WallClock::new(period, opts.spin))
                 };
                 let mut ctl = Controller::new(&model, opts.control);
                 let mut dropped = 0u64;
