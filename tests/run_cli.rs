@@ -325,3 +325,50 @@ fn the_readme_script_passes_check() {
         text(&out.stderr)
     );
 }
+
+#[test]
+fn a_saturating_step_on_the_simulator_shows_in_the_log() {
+    // The paper's simulator gains (kp 20 N·m/rad) with their ±2 N·m limit
+    // (8.89 A): a 25 mm step drives the currents to the limit.
+    let dir = tempfile::tempdir().unwrap();
+    let script = write(
+        dir.path(),
+        "step.rhai",
+        "play(hold(0.3));\nplay(step(pose(#{ z: 25 }), 0.7).label(\"step\"));\n",
+    );
+    let log = dir.path().join("step.csv");
+    let out = run(&[
+        "run",
+        script.to_str().unwrap(),
+        "--fast",
+        "--gains",
+        "paper_sim",
+        "--log",
+        log.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}{}",
+        text(&out.stdout),
+        text(&out.stderr)
+    );
+    let l = Log::read(&log);
+    l.assert_complete();
+    let limit = 2.0 / 0.225;
+    let saturated = l
+        .col("flags")
+        .iter()
+        .filter(|f| **f as u32 & engine::log::F_SATURATED != 0)
+        .count();
+    assert!(saturated > 0, "no tick at the current limit");
+    for name in engine::robot::JOINT_NAMES {
+        let peak = l
+            .col(&format!("i_{name}_A"))
+            .iter()
+            .fold(0.0f64, |m, v| m.max(v.abs()));
+        assert!(
+            peak <= limit + 1e-9,
+            "{name}: {peak} A over the {limit} A limit"
+        );
+    }
+}
