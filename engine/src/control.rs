@@ -634,6 +634,8 @@ impl Controller {
             has_true,
             imu,
             has_imu,
+            link: self.state.link,
+            has_link: self.state.link.sent > 0 || self.state.link.received > 0,
             flags,
             period_error: late,
             compute: t_start.elapsed().as_secs_f64(),

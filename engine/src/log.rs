@@ -7,6 +7,7 @@
 //! are present only when the backend provides them; a reader finds columns by
 //! name ([`Columns`]).
 
+use crate::backend::LinkStats;
 use crate::robot::{Joints, JOINT_NAMES, NJ};
 
 /// Record flag: the pose stream was empty; the last setpoint was held.
@@ -85,6 +86,9 @@ pub struct TickRecord {
     /// IMU specific force (m/s²) and gyro (rad/s), when `has_imu`.
     pub imu: [f64; 6],
     pub has_imu: bool,
+    /// Link statistics, when the backend talks over a wire (`has_link`).
+    pub link: LinkStats,
+    pub has_link: bool,
     /// `F_*` bits.
     pub flags: u32,
     /// How late this tick started against its deadline (s).
@@ -103,8 +107,21 @@ const IMU_AXES: [&str; 6] = [
     "imu_gz_rad_s",
 ];
 
+const LINK_COLUMNS: [&str; 5] = [
+    "link_sent",
+    "link_received",
+    "link_commands_lost",
+    "link_sensors_lost",
+    "link_latency_ticks",
+];
+
 /// The CSV header of a run log, given which optional groups are present.
 pub fn header(has_true: bool, has_imu: bool) -> Vec<String> {
+    header_with_link(has_true, has_imu, false)
+}
+
+/// The CSV header, with the link-statistics group when `has_link`.
+pub fn header_with_link(has_true: bool, has_imu: bool, has_link: bool) -> Vec<String> {
     let mut h = vec!["tick".to_string(), "t_s".to_string(), "label".to_string()];
     let pose = |h: &mut Vec<String>, prefix: &str| {
         for a in POSE_AXES {
@@ -130,6 +147,9 @@ pub fn header(has_true: bool, has_imu: bool) -> Vec<String> {
     if has_imu {
         h.extend(IMU_AXES.iter().map(|s| s.to_string()));
     }
+    if has_link {
+        h.extend(LINK_COLUMNS.iter().map(|s| s.to_string()));
+    }
     h.push("flags".to_string());
     h.push("period_error_us".to_string());
     h.push("compute_us".to_string());
@@ -152,6 +172,8 @@ pub struct Columns {
     pub residual: usize,
     pub true_pose: Option<[usize; 6]>,
     pub imu: Option<[usize; 6]>,
+    /// `link_sent, link_received, link_commands_lost, link_sensors_lost, link_latency_ticks`.
+    pub link: Option<[usize; 5]>,
     pub flags: usize,
     pub period_error: usize,
     pub compute: usize,
@@ -207,6 +229,15 @@ impl Columns {
                 None
             },
             imu,
+            link: if header.contains(&LINK_COLUMNS[0]) {
+                let mut out = [0; 5];
+                for (i, a) in LINK_COLUMNS.iter().enumerate() {
+                    out[i] = idx(a)?;
+                }
+                Some(out)
+            } else {
+                None
+            },
             flags: idx("flags")?,
             period_error: idx("period_error_us")?,
             compute: idx("compute_us")?,
@@ -231,5 +262,10 @@ mod tests {
             assert_eq!(c.compute, h.len() - 1);
         }
         assert_eq!(header(false, false).len(), 3 + 12 + 48 + 6 + 1 + 3);
+        let h = header_with_link(true, false, true);
+        let refs: Vec<&str> = h.iter().map(|s| s.as_str()).collect();
+        let c = Columns::find(&refs).unwrap();
+        assert_eq!(refs[c.link.unwrap()[2]], "link_commands_lost");
+        assert_eq!(c.flags, c.link.unwrap()[4] + 1);
     }
 }

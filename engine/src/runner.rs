@@ -11,12 +11,14 @@
 //! returns a [`RunHandle`]: the REPL keeps it and drives the live engine;
 //! `mpscript run` waits on [`RunHandle::join`] for the [`RunSummary`].
 
-use crate::backend::{Backend, BackendError};
+use crate::backend::{Backend, BackendError, LinkStats};
 use crate::clock::{realtime_setup, Clock, RealtimeGrant, VirtualClock, WallClock};
 use crate::control::{
     ControlConfig, Controller, Counters, Signals, StageTimes, StopReason, STAGES,
 };
-use crate::log::{header, TickRecord, F_APPROACH, F_HOLD, F_PARK, F_PAUSED, F_SAFE, F_STOPPING};
+use crate::log::{
+    header_with_link, TickRecord, F_APPROACH, F_HOLD, F_PARK, F_PAUSED, F_SAFE, F_STOPPING,
+};
 use crate::names::SharedTable;
 use crate::robot::{RobotModel, NJ};
 use crate::status::StatusCell;
@@ -209,6 +211,8 @@ pub struct RunSummary {
     pub dropped_records: u64,
     pub log_path: Option<PathBuf>,
     pub log_error: Option<String>,
+    /// Link statistics at the end, for a backend on a wire.
+    pub link: Option<LinkStats>,
     pub grant: RealtimeGrant,
     pub wall_clock: bool,
 }
@@ -287,6 +291,28 @@ impl fmt::Display for RunSummary {
             self.counters.saturated_ticks,
             self.dropped_records
         )?;
+        if let Some(l) = &self.link {
+            let pct = |n: u64, of: u64| {
+                if of > 0 {
+                    100.0 * n as f64 / of as f64
+                } else {
+                    0.0
+                }
+            };
+            writeln!(
+                f,
+                "  link:       {} commands sent, {} lost ({:.2} %); {} sensor packets received, {} lost ({:.2} %); {} malformed; latency {} ticks (worst {})",
+                l.sent,
+                l.commands_lost,
+                pct(l.commands_lost, l.sent),
+                l.received,
+                l.sensors_lost,
+                pct(l.sensors_lost, l.received + l.sensors_lost),
+                l.malformed,
+                l.latency_ticks,
+                l.worst_latency_ticks
+            )?;
+        }
         match (&self.log_path, &self.log_error) {
             (_, Some(e)) => writeln!(f, "  log:        FAILED: {e}")?,
             (Some(p), None) => writeln!(f, "  log:        {}", p.display())?,
@@ -496,6 +522,7 @@ impl RunHandle {
             dropped_records: ctl.dropped,
             log_path: self.log_path,
             log_error: log.error,
+            link: log.link,
             grant: ctl.grant,
             wall_clock: self.wall,
         }
@@ -513,6 +540,7 @@ impl Controller {
 }
 
 struct LogOutcome {
+    link: Option<LinkStats>,
     duration: f64,
     rmse_estimate: [f64; 6],
     rmse_true: Option<[f64; 6]>,
@@ -528,12 +556,12 @@ struct CsvLog {
 }
 
 impl CsvLog {
-    fn open(path: &PathBuf, has_true: bool, has_imu: bool) -> Result<CsvLog, String> {
+    fn open(path: &PathBuf, r: &TickRecord) -> Result<CsvLog, String> {
         let file = std::fs::File::create(path)
             .map_err(|e| format!("cannot create the log {}: {e}", path.display()))?;
         let mut writer = csv::Writer::from_writer(std::io::BufWriter::with_capacity(1 << 20, file));
         writer
-            .write_record(header(has_true, has_imu))
+            .write_record(header_with_link(r.has_true, r.has_imu, r.has_link))
             .map_err(|e| e.to_string())?;
         Ok(CsvLog {
             writer,
@@ -558,7 +586,13 @@ impl CsvLog {
             .map_err(|e| e.to_string())
     }
 
-    fn row(&mut self, r: &TickRecord, label: &str, fast: bool) -> Result<(), String> {
+    fn row(
+        &mut self,
+        r: &TickRecord,
+        label: &str,
+        fast: bool,
+        has_link: bool,
+    ) -> Result<(), String> {
         self.field.clear();
         let _ = write!(self.field, "{}", r.tick);
         let w = |e: csv::Error| e.to_string();
@@ -588,6 +622,20 @@ impl CsvLog {
         if r.has_imu {
             for v in r.imu {
                 self.num(v)?;
+            }
+        }
+        if has_link {
+            let l = &r.link;
+            for v in [
+                l.sent,
+                l.received,
+                l.commands_lost,
+                l.sensors_lost,
+                l.latency_ticks as u64,
+            ] {
+                self.field.clear();
+                let _ = write!(self.field, "{v}");
+                self.writer.write_field(self.field.as_bytes()).map_err(w)?;
             }
         }
         self.field.clear();
@@ -620,6 +668,8 @@ fn logger(
     let mut sq_est = [0.0; 6];
     let mut sq_true = [0.0; 6];
     let mut n_track = 0u64;
+    let mut has_link = false;
+    let mut link: Option<LinkStats> = None;
     let mut prev_target: Option<[f64; 6]> = None;
     let mut any_true = false;
     let mut peak = [0.0f64; 4];
@@ -634,7 +684,8 @@ fn logger(
             duration = r.t;
             if csv.is_none() && error.is_none() {
                 if let Some(p) = &path {
-                    match CsvLog::open(p, r.has_true, r.has_imu) {
+                    has_link = r.has_link;
+                    match CsvLog::open(p, &r) {
                         Ok(c) => csv = Some(c),
                         Err(e) => error = Some(e),
                     }
@@ -646,7 +697,7 @@ fn logger(
             }
             if let Some(c) = csv.as_mut() {
                 let label = names.get(label_id).map(String::as_str).unwrap_or("");
-                if let Err(e) = c.row(&r, label, fast) {
+                if let Err(e) = c.row(&r, label, fast, has_link) {
                     error = Some(format!("writing the log failed: {e}"));
                     csv = None;
                 }
@@ -671,6 +722,9 @@ fn logger(
                 }
             }
             prev_target = Some(r.target);
+            if r.has_link {
+                link = Some(r.link);
+            }
             for j in 0..NJ {
                 peak[j / 3] = peak[j / 3].max(r.current[j].abs());
             }
@@ -700,6 +754,7 @@ fn logger(
     };
     let us = |h: &Histogram<u64>, q: f64| h.value_at_quantile(q) as f64 / 1e3;
     LogOutcome {
+        link,
         duration,
         rmse_estimate: rms(&sq_est),
         rmse_true: any_true.then(|| rms(&sq_true)),
