@@ -49,12 +49,7 @@ fn a_run_over_raw_ethernet_tracks_like_the_simulator() {
         }
     };
     let dir = tempfile::tempdir().unwrap();
-    let script = dir.path().join("heave.rhai");
-    std::fs::write(
-        &script,
-        "play(sine(#{ axis: \"z\", amplitude: 10, freq: 1, duration: 3 }).label(\"heave\"));\n",
-    )
-    .unwrap();
+    let script = std::path::PathBuf::from("scripts/wave.rhai");
     let offsets = dir.path().join("offsets.toml");
     let _board = Board(
         Command::new("ip")
@@ -122,7 +117,7 @@ fn a_run_over_raw_ethernet_tracks_like_the_simulator() {
         .position(|h| h == "link_sent")
         .expect("link columns");
     let rows: Vec<csv::StringRecord> = r.records().map(|x| x.unwrap()).collect();
-    assert!(rows.len() > 3000, "{} rows", rows.len());
+    assert!(rows.len() > 16_000, "{} rows", rows.len());
     let count = |row: &csv::StringRecord| row[sent].parse::<u64>().unwrap();
     assert!(
         count(rows.last().unwrap()) > count(&rows[0]),
