@@ -204,7 +204,7 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
         println!("  where:      {name}");
     }
     if args.report {
-        report(&summary, &model, &args.backend)?;
+        report(&summary, &model)?;
     }
     outcome(&summary)
 }
@@ -219,11 +219,7 @@ fn origin_of(s: &RunSummary, origins: &Option<engine::names::SharedTable>) -> Op
     (!name.is_empty()).then(|| name.to_string())
 }
 
-fn report(
-    s: &RunSummary,
-    model: &engine::robot::RobotModel,
-    _b: &BackendArgs,
-) -> Result<(), Failure> {
+fn report(s: &RunSummary, model: &engine::robot::RobotModel) -> Result<(), Failure> {
     let Some(log) = &s.log_path else {
         return Ok(());
     };

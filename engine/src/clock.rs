@@ -10,7 +10,6 @@
 
 use nix::sys::time::TimeSpec;
 use nix::time::{clock_gettime, clock_nanosleep, ClockId, ClockNanosleepFlags};
-use std::time::Duration;
 
 /// A source of tick deadlines.
 pub trait Clock: Send {
@@ -189,11 +188,6 @@ pub fn realtime_setup(want_fifo: bool) -> RealtimeGrant {
     use nix::sys::mman::{mlockall, MlockAllFlags};
     grant.mlock = mlockall(MlockAllFlags::MCL_CURRENT | MlockAllFlags::MCL_FUTURE).is_ok();
     grant
-}
-
-/// Sleep for `d` (for non-real-time threads).
-pub fn sleep(d: Duration) {
-    std::thread::sleep(d)
 }
 
 #[cfg(test)]

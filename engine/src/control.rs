@@ -5,9 +5,9 @@
 //!
 //! 1. **read** — the backend's state (joint positions, velocities, currents, …);
 //! 2. **take** — one setpoint from the pose stream (an empty stream is an
-//!    *underrun*: the last target is held, counted, and the commanded motion
-//!    brakes on the jerk-limited ramp; held longer than the robot's
-//!    `underrun_timeout` it stops the run);
+//!    *underrun*: the last target is held (the filter brakes to it within
+//!    the acceleration limit) and counted; held longer than the robot's
+//!    `underrun_timeout`, or underruns adding up to `max_lag`, stop the run);
 //! 3. **filter** — NaN/inf rejected, the workspace box checked, per-axis
 //!    velocity and acceleration limited ([`SafetyFilter`]); during a stop the
 //!    jerk-limited [`StopRamp`] replaces the stream;
@@ -25,7 +25,7 @@
 
 use crate::backend::{Backend, BackendState, Fault, JointCommand};
 use crate::filter::{AxisState, MinJerkMove, SafetyFilter, StopRamp};
-use crate::kinematics::{forward, inverse, joint_velocities, IkError};
+use crate::kinematics::{check_workspace, forward, inverse, joint_velocities, IkError};
 use crate::log::*;
 use crate::pose::{coord_rates_to_twist, Pose};
 use crate::robot::{Joints, RobotModel, NJ};
@@ -259,6 +259,11 @@ impl Controller {
         self.reason
     }
 
+    /// Whether the next tick would take a setpoint from the stream.
+    pub fn wants_setpoint(&self) -> bool {
+        matches!(self.mode, Mode::Start | Mode::Track)
+    }
+
     /// Current phase.
     pub fn phase(&self) -> Phase {
         match self.mode {
@@ -449,7 +454,7 @@ impl Controller {
                             flags |= F_REJECTED;
                             self.counters.rejected += 1;
                             self.begin_stop(StopReason::NonFinite { t: sp.t, origin });
-                        } else if let Some(err) = workspace_error(&self.model, &sp.pose) {
+                        } else if let Err(err) = check_workspace(&self.model, &sp.pose) {
                             flags |= F_REJECTED;
                             self.counters.rejected += 1;
                             self.target = sp.pose;
@@ -671,20 +676,4 @@ impl Controller {
         self.counters.ticks = self.tick;
         rec
     }
-}
-
-/// The workspace box check of a relative pose.
-///
-/// # Real-time
-fn workspace_error(model: &RobotModel, p: &[f64; 6]) -> Option<IkError> {
-    let l = &model.limits;
-    (0..6).find_map(|axis| {
-        let v = p[axis];
-        (v < l.workspace_min[axis] || v > l.workspace_max[axis]).then_some(IkError::Workspace {
-            axis,
-            value: v,
-            min: l.workspace_min[axis],
-            max: l.workspace_max[axis],
-        })
-    })
 }

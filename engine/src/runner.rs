@@ -81,6 +81,17 @@ pub struct RingSink {
 pub struct Stopped;
 
 impl RingSink {
+    /// A sink over a ring producer that gives up when `signals` say the run
+    /// is stopping; `fast` yields instead of sleeping while the ring is full.
+    pub fn new(prod: SetpointProducer, signals: Arc<Signals>, fast: bool) -> Self {
+        RingSink {
+            prod,
+            signals,
+            fast,
+            pushed: 0,
+        }
+    }
+
     /// Push one setpoint, waiting while the ring is full. Returns `Err(Stopped)`
     /// as soon as the run stops.
     pub fn push(&mut self, sp: Setpoint) -> Result<(), Stopped> {
@@ -372,12 +383,7 @@ pub fn start(
 
     let script_thread = {
         let ctx = ProducerContext {
-            sink: RingSink {
-                prod: sp_prod,
-                signals: signals.clone(),
-                fast: opts.fast,
-                pushed: 0,
-            },
+            sink: RingSink::new(sp_prod, signals.clone(), opts.fast),
             control: control_rx,
             labels: labels.clone(),
             signals: signals.clone(),
@@ -402,10 +408,9 @@ pub fn start(
         let labels = labels.clone();
         let path = opts.log_path.clone();
         let fast = opts.fast;
-        let model = model.clone();
         std::thread::Builder::new()
             .name("mpscript-log".into())
-            .spawn(move || logger(rec_cons, path, labels, signals, fast, &model))
+            .spawn(move || logger(rec_cons, path, labels, signals, fast))
             .expect("spawn the logger thread")
     };
 
@@ -529,16 +534,6 @@ impl RunHandle {
     }
 }
 
-impl Controller {
-    /// Whether the next tick would take a setpoint from the stream.
-    pub fn wants_setpoint(&self) -> bool {
-        matches!(
-            self.phase(),
-            crate::status::Phase::Idle | crate::status::Phase::Track
-        )
-    }
-}
-
 struct LogOutcome {
     link: Option<LinkStats>,
     duration: f64,
@@ -659,9 +654,7 @@ fn logger(
     labels: Labels,
     signals: Arc<Signals>,
     fast: bool,
-    model: &RobotModel,
 ) -> LogOutcome {
-    let _ = model;
     let mut csv: Option<CsvLog> = None;
     let mut error: Option<String> = None;
     let mut names: Vec<String> = Vec::new();

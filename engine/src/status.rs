@@ -84,7 +84,7 @@ pub struct Status {
     pub worst_late: f64,
     /// Worst tick compute time so far (s).
     pub worst_compute: f64,
-    /// Smallest IK limit margin of the current setpoint, when known (rad or m).
+    /// The last tick's record flags (`log::F_*`).
     pub flags: u32,
 }
 

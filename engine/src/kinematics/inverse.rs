@@ -152,6 +152,27 @@ impl fmt::Display for IkError {
 
 impl std::error::Error for IkError {}
 
+/// The workspace box of the robot description (`limits.workspace_*`) for a
+/// pose relative to home (m, rad).
+///
+/// # Real-time
+/// No allocation.
+pub fn check_workspace(model: &RobotModel, rel: &[f64; 6]) -> Result<(), IkError> {
+    let lim = &model.limits;
+    for (axis, &value) in rel.iter().enumerate() {
+        let (min, max) = (lim.workspace_min[axis], lim.workspace_max[axis]);
+        if !(min..=max).contains(&value) {
+            return Err(IkError::Workspace {
+                axis,
+                value,
+                min,
+                max,
+            });
+        }
+    }
+    Ok(())
+}
+
 /// Absolute pose of P in W → joints, with every limit checked: the workspace
 /// box, solvability on the home branch, joint limits, ball-joint pivots (in
 /// that order; the first violation is returned).
@@ -391,19 +412,7 @@ pub(crate) fn solve(model: &RobotModel, pose: &Pose, checks: Checks) -> Result<S
         return Err(IkError::NotFinite);
     }
     if checks == Checks::All {
-        let rel = pose.relative(&model.home);
-        let lim = &model.limits;
-        for (axis, &value) in rel.iter().enumerate() {
-            let (min, max) = (lim.workspace_min[axis], lim.workspace_max[axis]);
-            if !(min..=max).contains(&value) {
-                return Err(IkError::Workspace {
-                    axis,
-                    value,
-                    min,
-                    max,
-                });
-            }
-        }
+        check_workspace(model, &pose.relative(&model.home))?;
     }
     let (rot, shift) = to_robot(&model.mount, pose);
     let normal = rot.column(2).into_owned();

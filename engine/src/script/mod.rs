@@ -41,6 +41,6 @@ mod tests;
 pub use error::{ErrorKind, ScriptError};
 pub use host::{build_engine, ScriptConfig};
 pub use producer::{
-    CountSink, NameTable, ProducerConfig, RingSink, SetpointSink, SharedTable, Stop, VecSink,
+    CountSink, NameTable, ProducerConfig, SetpointSink, SharedTable, Stop, VecSink,
 };
 pub use program::{Program, RunSummary};

@@ -5,20 +5,18 @@
 //! played motion is resolved against the state the previous one ended in
 //! (binding relative starts, inserting a minimum-jerk transition where they do
 //! not meet), then sampled at `k · dt` and pushed one setpoint at a time. A
-//! sink that blocks when its ring is full (backpressure, [`RingSink`]) makes
+//! sink that blocks when its ring is full (backpressure, [`crate::runner::RingSink`]) makes
 //! the script run ahead of the platform by exactly the ring's depth, so
 //! open-ended programs (`loop { play(...) }`) stream.
 //!
-//! Three sinks share this code: [`VecSink`] (tests, `check`), [`RingSink`]
+//! Three sinks share this code: [`VecSink`] (tests, `check`), [`crate::runner::RingSink`]
 //! (the real-time engine's ring) and any sink of the caller's.
 
 use crate::motion::{transition, JoinConfig, Kin, Motion, MotionError};
-use crate::stream::{Setpoint, SetpointProducer, SP_END, SP_SEGMENT_START, SP_STEP};
-use ringbuf::traits::Producer as _;
+use crate::stream::{Setpoint, SP_END, SP_SEGMENT_START, SP_STEP};
 use std::any::Any;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
-use std::time::Duration;
 
 /// Why a sink refused a setpoint.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
@@ -76,46 +74,6 @@ impl SetpointSink for CountSink {
         self.count += 1;
         self.last = sp;
         Ok(())
-    }
-}
-
-/// Pushes into the real-time engine's ring, waiting while it is full
-/// (backpressure) and giving up when the stop flag is raised.
-pub struct RingSink {
-    prod: SetpointProducer,
-    stop: Arc<AtomicBool>,
-    /// Sleep between attempts while the ring is full.
-    pub poll: Duration,
-}
-
-impl RingSink {
-    /// A sink over a ring producer and a stop flag.
-    pub fn new(prod: SetpointProducer, stop: Arc<AtomicBool>) -> Self {
-        RingSink {
-            prod,
-            stop,
-            poll: Duration::from_micros(200),
-        }
-    }
-    /// Give the producer back.
-    pub fn into_inner(self) -> SetpointProducer {
-        self.prod
-    }
-}
-
-impl SetpointSink for RingSink {
-    fn push(&mut self, sp: Setpoint) -> Result<(), Stop> {
-        let mut sp = sp;
-        loop {
-            match self.prod.try_push(sp) {
-                Ok(()) => return Ok(()),
-                Err(back) => sp = back,
-            }
-            if self.stop.load(Ordering::Relaxed) {
-                return Err(Stop::Requested);
-            }
-            std::thread::sleep(self.poll);
-        }
     }
 }
 
@@ -303,13 +261,23 @@ pub fn discontinuity(
     None
 }
 
-/// A ring sink and the consumer of its ring (for tests).
+/// The run's ring sink over a new ring, the ring's consumer and the run's
+/// signals (for tests).
 #[cfg(test)]
 pub(crate) fn pose_stream_sink_for_tests(
     depth: usize,
-) -> (RingSink, crate::stream::SetpointConsumer) {
+) -> (
+    crate::runner::RingSink,
+    crate::stream::SetpointConsumer,
+    Arc<crate::control::Signals>,
+) {
     let (p, c) = crate::stream::pose_stream(depth);
-    (RingSink::new(p, Arc::new(AtomicBool::new(false))), c)
+    let signals = Arc::new(crate::control::Signals::default());
+    (
+        crate::runner::RingSink::new(p, signals.clone(), false),
+        c,
+        signals,
+    )
 }
 
 /// The run's ring sink (with its stop signals) takes setpoints from programs.

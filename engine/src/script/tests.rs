@@ -311,7 +311,7 @@ fn lines_share_scope_functions_and_sink() {
 
 #[test]
 fn ring_sink_streams_with_backpressure() {
-    let (sink, mut cons) = pose_stream_sink_for_tests(8);
+    let (sink, mut cons, signals) = pose_stream_sink_for_tests(8);
     let mut p = Program::compile(
         "test.rhai",
         "loop { play(hold(0.01)); }",
@@ -331,6 +331,7 @@ fn ring_sink_streams_with_backpressure() {
         assert!(crate::stream::queued(&cons) <= 8);
     }
     stop.store(true, Ordering::Relaxed);
+    signals.stop.store(true, Ordering::Relaxed);
     let e = h.join().unwrap().unwrap_err();
     assert_eq!(e.kind, ErrorKind::Stopped);
     assert!(got
