@@ -17,6 +17,7 @@ mod common;
 mod fake_board;
 mod fk;
 mod ik;
+mod keyjog;
 mod recipes;
 mod repl;
 mod report;

@@ -222,6 +222,11 @@ struct Prompt {
     timing: bool,
     model: engine::robot::RobotModel,
     signatures: Vec<String>,
+    /// Continuous jog speed (m/s, rad/s).
+    jog_speed: (f64, f64),
+    /// While the continuous jog runs, engine messages go to `jog_notes`.
+    jog_active: Arc<AtomicBool>,
+    jog_notes: Receiver<String>,
 }
 
 impl Prompt {
@@ -233,6 +238,32 @@ impl Prompt {
     fn stop(&self) {
         self.stop_flag.store(true, Ordering::SeqCst);
         self.send(ControlMsg::Stop);
+    }
+
+    /// Queue a motion, or with `now` replace the running one by it (blending
+    /// out of its state; the queue is emptied).
+    fn motion(&self, msg: ControlMsg, now: bool) {
+        self.sent();
+        if now {
+            self.stop_flag.store(true, Ordering::SeqCst);
+            self.send(ControlMsg::Now(Box::new(msg)));
+        } else {
+            self.send(msg);
+        }
+    }
+
+    /// The continuous jog mode, until Esc.
+    fn jog_mode(&mut self) {
+        // Manual control: whatever plays stops first (silently when nothing does).
+        self.stop();
+        self.handle.signals.paused.store(false, Ordering::SeqCst);
+        self.jog_active.store(true, Ordering::SeqCst);
+        let r = crate::keyjog::run(&self.handle, &mut self.jog_speed, &self.jog_notes);
+        self.jog_active.store(false, Ordering::SeqCst);
+        match r {
+            Ok(()) => println!("left the continuous jog"),
+            Err(e) => println!("error: the continuous jog needs a terminal: {e}"),
+        }
     }
 
     fn sent(&self) {
@@ -316,30 +347,47 @@ impl Prompt {
                 delta,
                 duration,
                 now,
-            } => {
-                if now {
-                    self.stop();
-                }
-                self.sent();
-                self.send(ControlMsg::Jog {
+            } => self.motion(
+                ControlMsg::Jog {
                     delta,
                     duration: duration.unwrap_or(0.0),
-                });
-            }
+                },
+                now,
+            ),
             Command::Goto {
                 target,
                 duration,
                 now,
-            } => {
-                if now {
-                    self.stop();
-                }
-                self.sent();
-                self.send(ControlMsg::Goto {
+            } => self.motion(
+                ControlMsg::Goto {
                     target,
                     duration: duration.unwrap_or(0.0),
-                });
+                },
+                now,
+            ),
+            Command::JogMode => self.jog_mode(),
+            Command::JogSpeed(lin, ang) => {
+                self.jog_speed = (lin, ang);
+                println!(
+                    "continuous jog at {:.1} mm/s, {:.1} deg/s",
+                    lin * 1e3,
+                    ang.to_degrees()
+                );
             }
+            Command::LogStart(path) => match self.handle.start_side_log(&path) {
+                Ok(()) => println!("logging to {} too; `log stop` closes it", path.display()),
+                Err(e) => println!("error: log start: {e}"),
+            },
+            Command::LogStop => match self.handle.stop_side_log() {
+                Some(l) => println!(
+                    "log {}: {} rows, t = {:.3} … {:.3} s",
+                    l.path.display(),
+                    l.rows,
+                    l.from_t,
+                    l.to_t
+                ),
+                None => println!("no log was started (`log start FILE`)"),
+            },
             Command::Stop => self.stop(),
             Command::Pause => {
                 self.handle.signals.paused.store(true, Ordering::SeqCst);
@@ -384,14 +432,21 @@ impl Prompt {
     }
 }
 
-/// Print engine events above the prompt until the channel closes.
+/// Print engine events above the prompt until the channel closes (to
+/// `jog_notes` while the continuous jog owns the terminal).
 fn printer_thread(
     events: Receiver<LiveEvent>,
     mut printer: Option<impl ExternalPrinter + Send + 'static>,
+    jog_active: Arc<AtomicBool>,
+    jog_notes: crossbeam::channel::Sender<String>,
 ) {
     std::thread::spawn(move || {
         for ev in events {
             let text = ev.to_string();
+            if jog_active.load(Ordering::SeqCst) {
+                let _ = jog_notes.send(text);
+                continue;
+            }
             match printer.as_mut() {
                 Some(p) => {
                     if p.print(text.clone()).is_err() {
@@ -407,7 +462,7 @@ fn printer_thread(
 pub fn run(args: &ReplArgs) -> Result<(), Failure> {
     let model = args.robot.load()?;
     let mut opts = RunOptions::new(&model);
-    let program = live::interactive_program(std::env::current_dir().ok());
+    let program = live::interactive_program(std::env::current_dir().ok(), Some(&model));
     let (names, signatures) = api_names(&program);
     let stop_flag = program.stop_flag();
     opts.labels = Some(program.labels());
@@ -446,7 +501,14 @@ pub fn run(args: &ReplArgs) -> Result<(), Failure> {
     let backend = backends::make(&args.backend, &model)?;
     let handle = runner::start(&model, backend, opts, producer)
         .map_err(|e| Failure::Setup(format!("cannot arm the backend: {e}")))?;
-    printer_thread(ev_rx, rl.create_external_printer().ok());
+    let jog_active = Arc::new(AtomicBool::new(false));
+    let (notes_tx, jog_notes) = unbounded();
+    printer_thread(
+        ev_rx,
+        rl.create_external_printer().ok(),
+        jog_active.clone(),
+        notes_tx,
+    );
 
     // Ctrl-C outside the line editor (which reads it as a key) is a motion stop too.
     let sigint = signal_hook::iterator::Signals::new([signal_hook::consts::SIGINT])
@@ -473,6 +535,9 @@ pub fn run(args: &ReplArgs) -> Result<(), Failure> {
         timing: false,
         model,
         signatures,
+        jog_speed: engine::script::JogConfig::default().speed,
+        jog_active,
+        jog_notes,
     };
     loop {
         if prompt.handle.finished() {
@@ -545,7 +610,7 @@ mod tests {
 
     #[test]
     fn completes_commands_axes_and_api_functions() {
-        let program = live::interactive_program(None);
+        let program = live::interactive_program(None, None);
         let (names, sigs) = api_names(&program);
         assert!(sigs.iter().any(|s| s.starts_with("move_to(")));
         let search = ScriptConfig::for_script_dir(None).search_path;

@@ -97,6 +97,16 @@ pub struct Kin {
 }
 
 impl Kin {
+    /// The state `dt` later at constant acceleration (a state already
+    /// reached, moved on by one sample).
+    pub fn advanced(&self, dt: f64) -> Kin {
+        Kin {
+            p: std::array::from_fn(|i| self.p[i] + self.v[i] * dt + 0.5 * self.a[i] * dt * dt),
+            v: std::array::from_fn(|i| self.v[i] + self.a[i] * dt),
+            ..*self
+        }
+    }
+
     /// At rest at `p`.
     pub fn rest(p: Coords) -> Kin {
         Kin {

@@ -30,7 +30,7 @@ use ringbuf::traits::{Consumer, Observer, Producer as _, Split};
 use ringbuf::HeapRb;
 use std::fmt;
 use std::fmt::Write as _;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -64,6 +64,14 @@ pub enum ControlMsg {
     Goto { target: [f64; 6], duration: f64 },
     /// Scale the speed of every following motion.
     Speed(f64),
+    /// Replace the running motion by this one, blending out of its state
+    /// (velocity and acceleration included); the queue is emptied.
+    Now(Box<ControlMsg>),
+    /// Continuous jog: move at `vel` `[x, y, z, roll, pitch, yaw]` (m/s,
+    /// rad/s) until the next `Drive`, reaching it with the stop profile's
+    /// acceleration and jerk; zero comes to rest. A `Drive` holds for
+    /// `LiveConfig::drive_lease` only: refresh it while a key is held.
+    Drive([f64; 6]),
     /// Finish: no more input.
     Quit,
 }
@@ -346,6 +354,33 @@ pub struct RunHandle {
     control_thread: std::thread::JoinHandle<ControlOutcome>,
     script_thread: std::thread::JoinHandle<Result<(), String>>,
     logger_thread: std::thread::JoinHandle<LogOutcome>,
+    side_logs: Sender<SideRequest>,
+}
+
+/// A second log over part of a run (a prompt's `log start FILE` … `log stop`):
+/// the same columns as the run's log, for the ticks in between.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SideLog {
+    pub path: PathBuf,
+    /// Rows written.
+    pub rows: u64,
+    /// Run time of the first and the last row (s).
+    pub from_t: f64,
+    pub to_t: f64,
+}
+
+/// Requests to the logger thread.
+enum SideRequest {
+    /// Open a side log at the next record; answers once it is open.
+    Start(PathBuf, Sender<Result<(), String>>),
+    /// Close the side log; answers with what it holds.
+    Stop(Sender<Option<SideLog>>),
+}
+
+/// The side log the logger thread writes beside the run's log.
+struct SideWriter {
+    csv: CsvLog,
+    log: SideLog,
 }
 
 struct ControlOutcome {
@@ -403,6 +438,7 @@ pub fn start(
             .expect("spawn the script thread")
     };
 
+    let (side_logs, side_rx) = unbounded();
     let logger_thread = {
         let signals = signals.clone();
         let labels = labels.clone();
@@ -410,7 +446,7 @@ pub fn start(
         let fast = opts.fast;
         std::thread::Builder::new()
             .name("mpscript-log".into())
-            .spawn(move || logger(rec_cons, path, labels, signals, fast))
+            .spawn(move || logger(rec_cons, path, labels, signals, fast, side_rx))
             .expect("spawn the logger thread")
     };
 
@@ -486,6 +522,7 @@ pub fn start(
         backend_name,
         wall: !opts.fast,
         log_path: opts.log_path,
+        side_logs,
         origins: opts.origins,
         control_thread,
         script_thread,
@@ -500,6 +537,24 @@ impl RunHandle {
     }
 
     /// Whether the control loop has finished.
+    /// Start writing a second log to `path` from the next tick on (closing
+    /// one already open); waits until the file is open.
+    pub fn start_side_log(&self, path: &Path) -> Result<(), String> {
+        let (tx, rx) = crossbeam::channel::bounded(1);
+        self.side_logs
+            .send(SideRequest::Start(path.to_path_buf(), tx))
+            .map_err(|_| "the logger has stopped".to_string())?;
+        rx.recv_timeout(Duration::from_secs(5))
+            .map_err(|_| "the logger did not answer (is the run over?)".to_string())?
+    }
+
+    /// Close the second log; `None` when none was open.
+    pub fn stop_side_log(&self) -> Option<SideLog> {
+        let (tx, rx) = crossbeam::channel::bounded(1);
+        self.side_logs.send(SideRequest::Stop(tx)).ok()?;
+        rx.recv_timeout(Duration::from_secs(5)).ok().flatten()
+    }
+
     pub fn finished(&self) -> bool {
         self.signals.control_done.load(Ordering::Relaxed)
     }
@@ -654,8 +709,19 @@ fn logger(
     labels: Labels,
     signals: Arc<Signals>,
     fast: bool,
+    side_requests: Receiver<SideRequest>,
 ) -> LogOutcome {
     let mut csv: Option<CsvLog> = None;
+    let mut side: Option<SideWriter> = None;
+    let mut side_pending: Option<(PathBuf, Sender<Result<(), String>>)> = None;
+    let close_side = |side: &mut Option<SideWriter>| -> Option<SideLog> {
+        let mut w = side.take()?;
+        // A failed flush leaves fewer rows than counted: say so in the answer.
+        if w.csv.writer.flush().is_err() {
+            w.log.rows = 0;
+        }
+        Some(w.log)
+    };
     let mut error: Option<String> = None;
     let mut names: Vec<String> = Vec::new();
     let mut sq_est = [0.0; 6];
@@ -672,9 +738,44 @@ fn logger(
     loop {
         let done = signals.control_done.load(Ordering::Acquire);
         let mut got = false;
+        while let Ok(req) = side_requests.try_recv() {
+            match req {
+                SideRequest::Start(path, reply) => {
+                    close_side(&mut side);
+                    if let Some((_, old)) = side_pending.replace((path, reply)) {
+                        let _ = old.send(Err("replaced by a newer `log start`".into()));
+                    }
+                }
+                SideRequest::Stop(reply) => {
+                    if let Some((_, old)) = side_pending.take() {
+                        let _ = old.send(Err("stopped before the first row".into()));
+                    }
+                    let _ = reply.send(close_side(&mut side));
+                }
+            }
+        }
         while let Some(r) = cons.try_pop() {
             got = true;
             duration = r.t;
+            if let Some((path, reply)) = side_pending.take() {
+                match CsvLog::open(&path, &r) {
+                    Ok(c) => {
+                        side = Some(SideWriter {
+                            csv: c,
+                            log: SideLog {
+                                path,
+                                rows: 0,
+                                from_t: r.t,
+                                to_t: r.t,
+                            },
+                        });
+                        let _ = reply.send(Ok(()));
+                    }
+                    Err(e) => {
+                        let _ = reply.send(Err(e));
+                    }
+                }
+            }
             if csv.is_none() && error.is_none() {
                 if let Some(p) = &path {
                     has_link = r.has_link;
@@ -688,11 +789,19 @@ fn logger(
             if label_id >= names.len() {
                 names = labels.lock().expect("label table").names().to_vec();
             }
+            let label = names.get(label_id).map(String::as_str).unwrap_or("");
             if let Some(c) = csv.as_mut() {
-                let label = names.get(label_id).map(String::as_str).unwrap_or("");
                 if let Err(e) = c.row(&r, label, fast, has_link) {
                     error = Some(format!("writing the log failed: {e}"));
                     csv = None;
+                }
+            }
+            if let Some(w) = side.as_mut() {
+                if w.csv.row(&r, label, fast, r.has_link).is_err() {
+                    side = None;
+                } else {
+                    w.log.rows += 1;
+                    w.log.to_t = r.t;
                 }
             }
             // The state read at tick k answers the command of tick k − 1:
@@ -736,6 +845,7 @@ fn logger(
             error = Some(format!("flushing the log failed: {e}"));
         }
     }
+    close_side(&mut side);
     let rms = |sq: &[f64; 6]| -> [f64; 6] {
         std::array::from_fn(|i| {
             if n_track > 0 {

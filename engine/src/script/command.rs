@@ -25,9 +25,9 @@ use std::path::PathBuf;
 pub const AXES: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
 
 /// The words that start a short command (for completion and help).
-pub const WORDS: [&str; 15] = [
+pub const WORDS: [&str; 16] = [
     "jog", "goto", "home", "stop", "estop", "pause", "resume", "speed", "pose", "status", "run",
-    "help", "timing", "exit", "quit",
+    "log", "help", "timing", "exit", "quit",
 ];
 
 /// One line of the prompt.
@@ -44,6 +44,10 @@ pub enum Command {
         duration: Option<f64>,
         now: bool,
     },
+    /// The continuous jog mode (keys move the platform while held).
+    JogMode,
+    /// Speed of the continuous jog: linear (m/s) and angular (rad/s).
+    JogSpeed(f64, f64),
     /// A move to a pose relative to home (m, rad).
     Goto {
         target: [f64; 6],
@@ -66,6 +70,10 @@ pub enum Command {
     Status,
     /// Play a script file.
     Run(PathBuf),
+    /// Write a second log of the ticks from now on to this file.
+    LogStart(PathBuf),
+    /// Close the second log.
+    LogStop,
     /// Help, on a topic.
     Help(Option<String>),
     /// Print the engine time at which each motion command was sent.
@@ -113,6 +121,21 @@ fn tail(words: &[&str], usage: &str) -> Result<(Option<f64>, bool), String> {
 fn jog(words: &[&str]) -> Result<Command, String> {
     const USAGE: &str =
         "usage: jog AXIS AMOUNT [over SECONDS] [now], e.g. jog z +5 (mm) or jog roll -2 (deg)";
+    if words.is_empty() {
+        return Ok(Command::JogMode);
+    }
+    if words[0] == "speed" {
+        const SPEED: &str = "usage: jog speed MM_PER_S [DEG_PER_S], e.g. jog speed 10 5";
+        let lin = number(words.get(1).ok_or(SPEED)?, "jog speed")?;
+        let ang = match words.get(2) {
+            Some(w) => number(w, "jog speed")?,
+            None => lin / 2.0,
+        };
+        if words.len() > 3 || !(lin > 0.0 && ang > 0.0) {
+            return Err(SPEED.into());
+        }
+        return Ok(Command::JogSpeed(lin * 1e-3, ang.to_radians()));
+    }
     let (Some(axis), Some(amount)) = (words.first(), words.get(1)) else {
         return Err(USAGE.into());
     };
@@ -201,6 +224,11 @@ pub fn parse(line: &str) -> Result<Command, String> {
             [file] => Ok(Command::Run(PathBuf::from(file))),
             _ => Err("usage: run FILE.rhai".into()),
         },
+        "log" => match rest {
+            ["start", file] => Ok(Command::LogStart(PathBuf::from(file))),
+            ["stop"] => Ok(Command::LogStop),
+            _ => Err("usage: log start FILE.csv | log stop".into()),
+        },
         "help" => match rest {
             [] => Ok(Command::Help(None)),
             [topic] => Ok(Command::Help(Some(topic.to_string()))),
@@ -220,6 +248,8 @@ pub fn help(topic: Option<&str>) -> String {
     let all = "\
 commands (lengths in mm, angles in degrees, relative to home):
   jog AXIS AMOUNT [over S] [now]   relative move, e.g. jog z +5, jog roll -2 over 1
+  jog                              continuous jog: keys move while held (help jog); Esc leaves
+  jog speed MM/S [DEG/S]           speed of the continuous jog, e.g. jog speed 10 5
   goto X Y Z ROLL PITCH YAW [over S] [now]   move to a pose
   home [over S] [now]              move back to home
   stop                             smooth stop; empties the queue (also Ctrl-C)
@@ -229,6 +259,7 @@ commands (lengths in mm, angles in degrees, relative to home):
   pose                             target, setpoint, estimate (and true pose on the simulator)
   status                           phase, currents per joint, limit margin, loop timing, counters
   run FILE.rhai                    play a script file
+  log start FILE / log stop        also log the ticks from now on to FILE (CSV, same columns)
   timing on|off                    print the engine time each motion command was sent at
   help [TOPIC]                     this text; topics: jog, script, functions
   exit                             leave (also Ctrl-D); the log is flushed
@@ -241,8 +272,15 @@ Motions queue after the one playing, unless the command says `now`.";
 jog AXIS AMOUNT [over S] [now]: AXIS is x, y, z (mm) or roll, pitch, yaw (deg);
   without `over` the duration follows from the distance (20 mm/s, 10 deg/s, at least 0.3 s).
 goto X Y Z ROLL PITCH YAW [over S] [now] and home [over S] [now]: absolute moves.
-`now` stops the running motion smoothly and empties the queue first.
-A target out of reach is refused before anything moves."
+`now` replaces the running motion, blending out of its velocity, and empties the queue.
+A target out of reach is refused before anything moves.
+In scripts: jog(\"z\", 5), jog(\"roll\", -2, 0.5), go_to(pose(0, 0, 10, 0, 0, 0)), home().
+jog (alone): the continuous jog. While a key is held the platform moves:
+  Up/Down  x +/- (forward)   Left/Right  y +/- (left)   PageUp/PageDown  z +/-
+  with Shift: pitch +/- (Up/Down), roll -/+ (Left/Right), yaw +/- (PageUp/PageDown);
+  the same on letters: w/s x, a/d y, r/f z, i/k pitch, j/l roll, u/o yaw;
+  + / - double or halve the speed, Space stops, Esc (or q) leaves.
+Releasing the key brings the platform smoothly to rest."
             .into(),
         Some("script") => "\
 Any Rhai statement of the script API: play(m), wait(s), pose(...), sine(#{...}),
@@ -285,6 +323,24 @@ mod tests {
     }
 
     #[test]
+    fn continuous_jog_and_side_logs() {
+        assert_eq!(parse("jog").unwrap(), Command::JogMode);
+        let Command::JogSpeed(lin, ang) = parse("jog speed 10 4").unwrap() else {
+            panic!("not a jog speed");
+        };
+        assert!((lin - 0.010).abs() < 1e-15 && (ang - 4f64.to_radians()).abs() < 1e-15);
+        let Command::JogSpeed(_, ang) = parse("jog speed 10").unwrap() else {
+            panic!("not a jog speed");
+        };
+        assert!((ang - 5f64.to_radians()).abs() < 1e-15, "half the linear figure");
+        assert_eq!(
+            parse("log start a.csv").unwrap(),
+            Command::LogStart(PathBuf::from("a.csv"))
+        );
+        assert_eq!(parse("log stop").unwrap(), Command::LogStop);
+    }
+
+    #[test]
     fn goto_home_speed() {
         let Command::Goto { target, .. } = parse("goto 0 0 10 0 0 5").unwrap() else {
             panic!("not a goto");
@@ -308,6 +364,10 @@ mod tests {
         assert!(parse("jog q 5").unwrap_err().contains("unknown axis `q`"));
         assert!(parse("jog z five").unwrap_err().contains("not a number"));
         assert!(parse("jog z").unwrap_err().contains("usage: jog"));
+        assert!(parse("jog speed").unwrap_err().contains("usage: jog speed"));
+        assert!(parse("jog speed -1").unwrap_err().contains("usage: jog speed"));
+        assert!(parse("log").unwrap_err().contains("usage: log"));
+        assert!(parse("log start").unwrap_err().contains("usage: log"));
         assert!(parse("goto 1 2 3").unwrap_err().contains("six numbers"));
         assert!(parse("jog z 5 over -1").unwrap_err().contains("> 0 s"));
         assert!(parse("speed 0%").is_err());

@@ -13,6 +13,7 @@ use super::error::LimitFigures;
 use super::producer::{Producer, ProducerConfig, SharedTable};
 use super::resolver::{SandboxResolver, Sources};
 use super::{motion_mod, play_mod, pose_mod};
+use crate::robot::RobotModel;
 use rhai::{Dynamic, Engine, AST};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -42,6 +43,29 @@ pub struct ScriptConfig {
     pub max_modules: usize,
     /// Sampling and joins.
     pub producer: ProducerConfig,
+    /// `jog`, `go_to` and `home`: their speed when no duration is given.
+    pub jog: JogConfig,
+    /// A robot to check the targets of `jog`, `go_to` and `home` against before
+    /// anything moves (`None`: only the run's own checks apply).
+    pub reach: Option<Arc<RobotModel>>,
+}
+
+/// How `jog`, `go_to` and `home` choose a duration when none is given.
+#[derive(Clone, Debug)]
+pub struct JogConfig {
+    /// Linear speed (m/s, typical 0.02) and angular speed (rad/s, typical 10°/s).
+    pub speed: (f64, f64),
+    /// Shortest move (s, typical 0.3).
+    pub min_duration: f64,
+}
+
+impl Default for JogConfig {
+    fn default() -> Self {
+        JogConfig {
+            speed: (0.02, 10f64.to_radians()),
+            min_duration: 0.3,
+        }
+    }
 }
 
 impl Default for ScriptConfig {
@@ -57,6 +81,8 @@ impl Default for ScriptConfig {
             max_map_size: 1_000,
             max_modules: 64,
             producer: ProducerConfig::default(),
+            jog: JogConfig::default(),
+            reach: None,
         }
     }
 }

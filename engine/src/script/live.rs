@@ -36,16 +36,16 @@ use crate::filter::{AxisState, StopRamp};
 use crate::kinematics;
 use crate::motion::Kin;
 use crate::pose::Pose;
-use crate::robot::RobotModel;
+use crate::robot::{PoseLimits, RobotModel};
 use crate::runner::{ControlMsg, ProducerContext, RingSink};
 use crate::stream::Setpoint;
 use crate::units::coords_from_si;
-use crossbeam::channel::{Receiver, Sender, TryRecvError};
+use crossbeam::channel::{Receiver, RecvTimeoutError, Sender, TryRecvError};
 use std::collections::VecDeque;
 use std::fmt;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 /// How the live engine behaves.
 #[derive(Clone, Debug)]
@@ -54,12 +54,14 @@ pub struct LiveConfig {
     pub ring_depth: usize,
     /// Hold setpoints kept queued while idle (≈ ms of latency to a new motion; typical 10).
     pub idle_lead: usize,
-    /// Jog and goto speed without `over`: (m/s, rad/s), typical (0.02, 10°/s).
-    pub jog_speed: (f64, f64),
-    /// Shortest jog or goto (s), typical 0.3.
-    pub min_duration: f64,
     /// Control period (s), 0.001.
     pub period: f64,
+    /// Continuous jog: acceleration (m/s², rad/s²; typical 0.2, 2) and jerk
+    /// (m/s³, rad/s³; typical 2, 20) of speeding up and slowing down.
+    pub drive_accel: (f64, f64),
+    pub drive_jerk: (f64, f64),
+    /// How long one `Drive` message holds without a refresh (s, typical 0.5).
+    pub drive_lease: f64,
 }
 
 impl Default for LiveConfig {
@@ -67,9 +69,10 @@ impl Default for LiveConfig {
         LiveConfig {
             ring_depth: 20,
             idle_lead: 10,
-            jog_speed: (0.02, 10f64.to_radians()),
-            min_duration: 0.3,
             period: 1e-3,
+            drive_accel: (0.2, 2.0),
+            drive_jerk: (2.0, 20.0),
+            drive_lease: 0.5,
         }
     }
 }
@@ -83,8 +86,12 @@ pub enum LiveEvent {
     Value(String),
     /// A job failed; the platform was left where it was (braking if it moved).
     Error(String),
+    /// Something the user should know; the motion goes on.
+    Warning(String),
     /// A stop ended the motion and emptied `dropped` queued jobs.
     Stopped { dropped: usize },
+    /// A `now` command replaced the running motion (and `dropped` queued jobs).
+    Replaced { dropped: usize },
     /// The control loop ended the run (estop, fault): the session is over.
     Ended,
 }
@@ -95,9 +102,14 @@ impl fmt::Display for LiveEvent {
             LiveEvent::Done { what, seconds } => write!(f, "done: {what} ({seconds:.3} s)"),
             LiveEvent::Value(v) => write!(f, "{v}"),
             LiveEvent::Error(e) => write!(f, "error: {e}"),
+            LiveEvent::Warning(w) => write!(f, "warning: {w}"),
             LiveEvent::Stopped { dropped: 0 } => write!(f, "stopped"),
             LiveEvent::Stopped { dropped } => {
                 write!(f, "stopped ({dropped} queued motions dropped)")
+            }
+            LiveEvent::Replaced { dropped: 0 } => write!(f, "replaced the running motion"),
+            LiveEvent::Replaced { dropped } => {
+                write!(f, "replaced the running motion ({dropped} queued motions dropped)")
             }
             LiveEvent::Ended => write!(f, "the engine stopped"),
         }
@@ -127,8 +139,20 @@ pub struct LiveSink {
     period: f64,
     speed: f64,
     stop: bool,
+    /// A `Now` message arrived: end the running motion without braking.
+    replace: bool,
     quit: bool,
     ended: bool,
+    /// The latest continuous-jog velocity and when it expires.
+    drive: Option<([f64; 6], Instant)>,
+    drive_lease: Duration,
+    /// The continuous-jog velocity that met a limit: held at rest (and said
+    /// once) until the command changes.
+    blocked: Option<[f64; 6]>,
+    /// Warnings for the prompt.
+    notes: Vec<String>,
+    /// The pose stream's depth (setpoints).
+    depth: usize,
 }
 
 impl LiveSink {
@@ -144,38 +168,83 @@ impl LiveSink {
             period,
             speed: 1.0,
             stop: false,
+            replace: false,
             quit: false,
             ended: false,
+            drive: None,
+            drive_lease: Duration::from_millis(500),
+            blocked: None,
+            notes: Vec::new(),
+            depth: 1,
         }
+    }
+
+    /// Act on one control message.
+    fn handle(&mut self, msg: ControlMsg) {
+        match msg {
+            ControlMsg::Stop => {
+                // A stop empties what was queued before it, not what follows.
+                self.stop = true;
+                self.dropped += self.queue.len();
+                self.queue.clear();
+                if let Some(d) = self.drive.as_mut() {
+                    d.0 = [0.0; 6];
+                }
+            }
+            ControlMsg::Quit => self.quit = true,
+            ControlMsg::Speed(k) => {
+                if k.is_finite() && k > 0.0 {
+                    self.speed = k;
+                }
+            }
+            ControlMsg::Now(msg) => {
+                self.replace = true;
+                self.dropped += self.queue.len();
+                self.queue.clear();
+                self.queue.push_back(*msg);
+            }
+            ControlMsg::Drive(v) => {
+                let v_max = &self.model.limits.velocity;
+                let v = if v.iter().all(|x| x.is_finite()) {
+                    std::array::from_fn(|i| v[i].clamp(-v_max[i], v_max[i]))
+                } else {
+                    [0.0; 6]
+                };
+                self.drive = Some((v, Instant::now() + self.drive_lease));
+            }
+            msg => self.queue.push_back(msg),
+        }
+    }
+
+    /// Wait up to `timeout` for the message a raised stop flag announces.
+    fn wait_message(&mut self, timeout: Duration) {
+        match self.control.recv_timeout(timeout) {
+            Ok(msg) => self.handle(msg),
+            Err(RecvTimeoutError::Disconnected) => self.quit = true,
+            Err(RecvTimeoutError::Timeout) => {}
+        }
+        self.poll();
     }
 
     /// Read every waiting control message.
     fn poll(&mut self) {
         loop {
             match self.control.try_recv() {
-                Ok(ControlMsg::Stop) => {
-                    // A stop empties what was queued before it, not what follows.
-                    self.stop = true;
-                    self.dropped += self.queue.len();
-                    self.queue.clear();
-                }
-                Ok(ControlMsg::Quit) | Err(TryRecvError::Disconnected) => {
+                Ok(msg) => self.handle(msg),
+                Err(TryRecvError::Disconnected) => {
                     self.quit = true;
                     return;
                 }
-                Ok(ControlMsg::Speed(k)) => {
-                    if k.is_finite() && k > 0.0 {
-                        self.speed = k;
-                    }
-                }
-                Ok(msg) => self.queue.push_back(msg),
                 Err(TryRecvError::Empty) => return,
+            }
+            if self.quit {
+                return;
             }
         }
     }
 
     fn interrupted(&self) -> bool {
-        self.stop || self.quit || self.ended
+        self.stop || self.replace || self.quit || self.ended
     }
 
     /// Push without checks; `Err` when the run is over.
@@ -206,24 +275,66 @@ impl LiveSink {
 
     /// Where a stop ramp from `sp` comes to rest (m, rad).
     fn rest_of(&self, sp: &Setpoint) -> [f64; 6] {
-        if sp.vel.iter().chain(&sp.acc).all(|x| x.abs() <= 1e-12) {
-            return sp.pose;
+        rest_of(&self.model.limits, self.period, sp)
+    }
+
+    /// One setpoint of the continuous jog, at most `lead` queued; `false`
+    /// once it has come to rest with a zero velocity command (the drive ends).
+    fn drive_step(&mut self, limits: &PoseLimits, lead: usize) -> bool {
+        let Some((cmd, expiry)) = self.drive else {
+            return false;
+        };
+        if self.depth - self.ring.vacant() >= lead {
+            std::thread::sleep(Duration::from_micros(200));
+            return true;
         }
-        let mut ramp = StopRamp::new(
-            &self.model.limits,
-            self.period,
-            AxisState {
-                p: sp.pose,
-                v: sp.vel,
-                a: sp.acc,
-            },
-        );
-        for _ in 0..100_000 {
-            if ramp.step() {
-                break;
+        let cmd = if Instant::now() > expiry { [0.0; 6] } else { cmd };
+        let step = |cmd: &[f64; 6], last: &Kin| -> Setpoint {
+            // The stop ramp on the velocity error: reaches `cmd` with v and a
+            // landing together, jerk-limited.
+            let mut ramp = StopRamp::new(
+                limits,
+                self.period,
+                AxisState {
+                    p: [0.0; 6],
+                    v: std::array::from_fn(|i| last.v[i] - cmd[i]),
+                    a: last.a,
+                },
+            );
+            ramp.step();
+            let v: [f64; 6] = std::array::from_fn(|i| ramp.state.v[i] + cmd[i]);
+            Setpoint {
+                pose: std::array::from_fn(|i| last.p[i] + 0.5 * (last.v[i] + v[i]) * self.period),
+                vel: v,
+                acc: ramp.state.a,
+                ..Setpoint::default()
+            }
+        };
+        if self.blocked.is_some_and(|b| b != cmd) {
+            self.blocked = None;
+        }
+        let cmd = if self.blocked.is_some() { [0.0; 6] } else { cmd };
+        let moving = cmd.iter().any(|v| *v != 0.0);
+        let mut sp = step(&cmd, &self.last);
+        if moving {
+            let why = unreachable(&self.model, &sp.pose)
+                .or_else(|| unreachable(&self.model, &rest_of(limits, self.period, &sp)));
+            if let Some(why) = why {
+                // Brake to rest short of the limit, and stay until the keys change.
+                self.blocked = Some(cmd);
+                self.notes
+                    .push(format!("jog: a limit ahead, stopping short of it: {why}"));
+                sp = step(&[0.0; 6], &self.last);
             }
         }
-        ramp.state.p
+        let at_rest = sp.vel.iter().chain(&sp.acc).all(|x| x.abs() < 1e-9);
+        if !moving && at_rest && self.blocked.is_none() {
+            self.drive = None;
+            self.last.v = [0.0; 6];
+            self.last.a = [0.0; 6];
+            return false;
+        }
+        self.push_raw(sp).is_ok()
     }
 
     /// Brake from the last pushed state to rest on the stop ramp.
@@ -265,6 +376,28 @@ impl LiveSink {
     }
 }
 
+/// Where a stop ramp on `limits` from `sp` comes to rest (m, rad).
+fn rest_of(limits: &PoseLimits, period: f64, sp: &Setpoint) -> [f64; 6] {
+    if sp.vel.iter().chain(&sp.acc).all(|x| x.abs() <= 1e-12) {
+        return sp.pose;
+    }
+    let mut ramp = StopRamp::new(
+        limits,
+        period,
+        AxisState {
+            p: sp.pose,
+            v: sp.vel,
+            a: sp.acc,
+        },
+    );
+    for _ in 0..100_000 {
+        if ramp.step() {
+            break;
+        }
+    }
+    ramp.state.p
+}
+
 /// Why a pose is out of reach, in words, or `None` when it is reachable.
 pub fn unreachable(model: &RobotModel, p: &[f64; 6]) -> Option<String> {
     let pose = Pose::from_relative(&model.home, *p);
@@ -303,6 +436,8 @@ struct Live {
     stop_flag: Arc<AtomicBool>,
     events: Sender<LiveEvent>,
     cfg: LiveConfig,
+    /// The last job was cut short by a `Now`.
+    cut: bool,
 }
 
 impl Live {
@@ -334,6 +469,10 @@ impl Live {
         }
         let flagged = self.stop_flag.load(Ordering::SeqCst);
         let sink = self.sink();
+        if flagged && !sink.interrupted() {
+            // The prompt raises the flag just before it sends the message.
+            sink.wait_message(Duration::from_millis(200));
+        }
         let played = (sink.pushed - before) as f64 * sink.period;
         let interrupted = sink.interrupted() || flagged;
         match r {
@@ -356,30 +495,25 @@ impl Live {
             Err(_) if interrupted => {}
             Err(e) => self.send(LiveEvent::Error(e.to_string())),
         }
-        // A motion that ends moving (or was refused mid-way) comes to rest.
-        self.sink().brake();
+        // A motion that ends moving (or was refused mid-way) comes to rest,
+        // unless the next one replaces it from where it is.
+        self.cut = interrupted && played > 0.0;
+        if !self.sink().replace {
+            self.sink().brake();
+        }
     }
 
-    /// A minimum-jerk move to `target` (m, rad), checked before it starts.
+    /// A jog or goto: the script verbs `jog`, `go_to`, `home` (which check
+    /// the target before anything moves, and blend out of a moving state).
     fn goto(&mut self, target: [f64; 6], duration: f64, what: &str) {
-        if let Some(why) = unreachable(&self.sink().model, &target) {
-            self.send(LiveEvent::Error(format!(
-                "{what}: {why}; the platform did not move"
-            )));
-            return;
-        }
-        let from = self.sink().last.p;
-        let d = if duration > 0.0 {
-            duration
-        } else {
-            let (lin, ang) = self.cfg.jog_speed;
-            (0..6)
-                .map(|i| (target[i] - from[i]).abs() / if i < 3 { lin } else { ang })
-                .fold(self.cfg.min_duration, f64::max)
-        };
         let c = coords_from_si(target);
+        let over = if duration > 0.0 {
+            format!(", {duration:.6}")
+        } else {
+            String::new()
+        };
         let src = format!(
-            "play(move_to(pose({:.9}, {:.9}, {:.9}, {:.9}, {:.9}, {:.9}), {d:.6}));",
+            "go_to(pose({:.9}, {:.9}, {:.9}, {:.9}, {:.9}, {:.9}){over});",
             c[0], c[1], c[2], c[3], c[4], c[5]
         );
         self.eval(&src, what);
@@ -406,15 +540,28 @@ impl Live {
             // a paused loop stops draining the ring this thread writes to.
             ControlMsg::Pause | ControlMsg::Resume => {}
             // Read by the sink's poll; never queued.
-            ControlMsg::Stop | ControlMsg::Speed(_) | ControlMsg::Quit => {}
+            ControlMsg::Stop
+            | ControlMsg::Speed(_)
+            | ControlMsg::Quit
+            | ControlMsg::Now(_)
+            | ControlMsg::Drive(_) => {}
         }
     }
 
     fn run(mut self) -> Result<(), String> {
         let idle_lead = self.cfg.idle_lead.clamp(1, self.cfg.ring_depth.max(1));
         let depth = self.cfg.ring_depth.max(1);
+        let mut drive_limits = self.sink().model.limits.clone();
+        let (a, j) = (self.cfg.drive_accel, self.cfg.drive_jerk);
+        drive_limits.stop_acceleration = [a.0, a.0, a.0, a.1, a.1, a.1];
+        drive_limits.stop_jerk = [j.0, j.0, j.0, j.1, j.1, j.1];
+        self.sink().depth = depth;
+        self.sink().drive_lease = Duration::from_secs_f64(self.cfg.drive_lease.max(0.0));
         loop {
             self.sink().poll();
+            for note in std::mem::take(&mut self.sink().notes) {
+                self.send(LiveEvent::Warning(note));
+            }
             let s = self.sink();
             if s.ring.stopping() {
                 s.ended = true;
@@ -427,13 +574,33 @@ impl Live {
                 s.brake();
                 return Ok(());
             }
+            if s.replace {
+                s.replace = false;
+                // The cut motion's next state (the last one was pushed).
+                s.last = s.last.advanced(s.period);
+                let dropped = std::mem::take(&mut s.dropped);
+                self.stop_flag.store(false, Ordering::SeqCst);
+                if std::mem::take(&mut self.cut) || dropped > 0 {
+                    self.send(LiveEvent::Replaced { dropped });
+                }
+                continue;
+            }
             if s.stop {
                 s.stop = false;
                 let dropped = std::mem::take(&mut s.dropped);
+                let moving = s.last.v.iter().chain(&s.last.a).any(|x| x.abs() > 1e-12);
                 s.brake();
+                s.drive = None;
                 // Raised by the prompt before it sent the Stop just read.
                 self.stop_flag.store(false, Ordering::SeqCst);
-                self.send(LiveEvent::Stopped { dropped });
+                if std::mem::take(&mut self.cut) || moving || dropped > 0 {
+                    self.send(LiveEvent::Stopped { dropped });
+                }
+                continue;
+            }
+            if s.drive.is_some() {
+                // A continuous jog runs until it comes to rest; jobs wait.
+                s.drive_step(&drive_limits, idle_lead);
                 continue;
             }
             if let Some(msg) = s.queue.pop_front() {
@@ -474,15 +641,19 @@ pub fn producer(
             stop_flag,
             events,
             cfg,
+            cut: false,
         };
         live.run()
     })
 }
 
 /// The interactive program of a prompt started in `dir`: imports from there,
-/// `stdlib/` and `MPSCRIPT_PATH`.
-pub fn interactive_program(dir: Option<std::path::PathBuf>) -> Program {
-    Program::interactive("<input>", ScriptConfig::for_script_dir(dir))
+/// `stdlib/` and `MPSCRIPT_PATH`; `jog`, `go_to` and `home` check their
+/// targets against `model` before anything moves.
+pub fn interactive_program(dir: Option<std::path::PathBuf>, model: Option<&RobotModel>) -> Program {
+    let mut cfg = ScriptConfig::for_script_dir(dir);
+    cfg.reach = model.map(|m| Arc::new(m.clone()));
+    Program::interactive("<input>", cfg)
 }
 
 #[cfg(test)]
@@ -503,7 +674,7 @@ mod tests {
         let model = RobotModel::default_model();
         let mut opts = RunOptions::new(&model);
         opts.realtime = false;
-        let program = interactive_program(None);
+        let program = interactive_program(None, Some(&model));
         let stop_flag = program.stop_flag();
         opts.labels = Some(program.labels());
         let (tx, events) = unbounded();
@@ -586,5 +757,139 @@ mod tests {
         let summary = h.join();
         assert_eq!(summary.reason, crate::control::StopReason::EndOfScript);
         assert!(summary.script_error.is_none());
+    }
+
+    /// Largest third difference of a column (the jerk, in its units/s³).
+    fn max_jerk(x: &[f64], dt: f64) -> f64 {
+        (3..x.len())
+            .map(|i| ((x[i] - 3.0 * x[i - 1] + 3.0 * x[i - 2] - x[i - 3]) / dt.powi(3)).abs())
+            .fold(0.0, f64::max)
+    }
+
+    fn live_run(log: &std::path::Path) -> (runner::RunHandle, Receiver<LiveEvent>, Arc<AtomicBool>) {
+        let model = RobotModel::default_model();
+        let mut opts = RunOptions::new(&model);
+        opts.realtime = false;
+        opts.log_path = Some(log.to_path_buf());
+        let program = interactive_program(None, Some(&model));
+        let stop_flag = program.stop_flag();
+        opts.labels = Some(program.labels());
+        let (tx, events) = unbounded();
+        let producer = producer(model.clone(), LiveConfig::default(), program, tx);
+        let backend = Box::new(KinematicBackend::new(&model, model.home_joints()));
+        let h = runner::start(&model, backend, opts, producer).unwrap();
+        (h, events, stop_flag)
+    }
+
+    #[test]
+    fn now_blends_out_of_a_moving_sine() {
+        let dir = tempfile::tempdir().unwrap();
+        let log = dir.path().join("now.csv");
+        let (h, events, stop_flag) = live_run(&log);
+        let sine = r#"play(sine(#{ axis: "x", amplitude: 5, freq: 1, duration: 30 }))"#;
+        h.control.send(ControlMsg::Eval(sine.into())).unwrap();
+        h.control.send(ControlMsg::Eval(sine.into())).unwrap();
+        std::thread::sleep(Duration::from_millis(1600));
+        let before = h.status.read();
+        assert!(before.target[0].abs() > 1e-4, "the sine is moving: {:?}", before.target);
+        stop_flag.store(true, Ordering::SeqCst);
+        h.control
+            .send(ControlMsg::Now(Box::new(ControlMsg::Goto {
+                target: [0.0, 0.0, 0.01, 0.0, 0.0, 0.0],
+                duration: 0.0,
+            })))
+            .unwrap();
+        assert_eq!(next(&events), LiveEvent::Replaced { dropped: 1 });
+        match next(&events) {
+            LiveEvent::Done { what, seconds } => {
+                assert_eq!(what, "goto");
+                assert!(seconds >= 0.5 && seconds < 1.0, "{seconds}");
+            }
+            e => panic!("not done: {e}"),
+        }
+        std::thread::sleep(Duration::from_millis(60));
+        let s = h.status.read();
+        assert!((s.target[2] - 0.01).abs() < 1e-9 && s.target[0].abs() < 1e-9, "{:?}", s.target);
+        h.control.send(ControlMsg::Quit).unwrap();
+        h.join();
+
+        // The hand-over is as smooth as the motions: no stop, no jump.
+        let l = crate::report::read::RunLog::read(&log).unwrap();
+        let limits = &RobotModel::default_model().limits;
+        for axis in [0, 2] {
+            let j = max_jerk(&l.setpoint[axis], 1e-3) * 1e-3;
+            assert!(j < 0.2 * limits.stop_jerk[axis], "axis {axis}: jerk {j} m/s³");
+        }
+        // No brake to rest between the sine and the goto: the speed never
+        // drops to zero before the goto's end.
+        let x = &l.setpoint[0];
+        let cut = x.iter().rposition(|v| v.abs() > 1e-6).unwrap();
+        let still = (1..cut).filter(|&i| x[i] == x[i - 1]).count();
+        assert!(still < 1600, "held {still} ticks while moving");
+    }
+
+    #[test]
+    fn drive_moves_while_refreshed_and_stops_short_of_a_limit() {
+        let dir = tempfile::tempdir().unwrap();
+        let log = dir.path().join("drive.csv");
+        let side = dir.path().join("side.csv");
+        let (h, events, _stop) = live_run(&log);
+        std::thread::sleep(Duration::from_millis(100));
+        h.start_side_log(&side).unwrap();
+        // 20 mm/s up for 0.5 s, refreshed every 100 ms, then released.
+        let t0 = std::time::Instant::now();
+        while t0.elapsed() < Duration::from_millis(500) {
+            h.control.send(ControlMsg::Drive([0.0, 0.0, 0.02, 0.0, 0.0, 0.0])).unwrap();
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        h.control.send(ControlMsg::Drive([0.0; 6])).unwrap();
+        std::thread::sleep(Duration::from_millis(400));
+        let z = h.status.read().target[2];
+        assert!((z - 0.010).abs() < 0.002, "about 20 mm/s × 0.5 s: z = {z}");
+        std::thread::sleep(Duration::from_millis(100));
+        assert_eq!(h.status.read().target[2], z, "at rest after the release");
+        let side_log = h.stop_side_log().expect("the side log");
+        assert!(side_log.rows > 900, "{side_log:?}");
+
+        // A lapsed lease stops the drive too: one message, then nothing.
+        h.control.send(ControlMsg::Drive([0.0, 0.0, -0.02, 0.0, 0.0, 0.0])).unwrap();
+        std::thread::sleep(Duration::from_millis(1500));
+        let z2 = h.status.read().target[2];
+        assert!(z - z2 > 0.005 && z - z2 < 0.015, "moved for the 0.5 s lease: {z} → {z2}");
+
+        // Held towards the workspace's edge: brakes short of it, says so once.
+        let t0 = std::time::Instant::now();
+        while t0.elapsed() < Duration::from_secs(6) {
+            h.control.send(ControlMsg::Drive([0.0, 0.0, 0.1, 0.0, 0.0, 0.0])).unwrap();
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        h.control.send(ControlMsg::Drive([0.0; 6])).unwrap();
+        match next(&events) {
+            LiveEvent::Warning(w) => assert!(w.contains("limit ahead"), "{w}"),
+            e => panic!("not a warning: {e}"),
+        }
+        if let Ok(e) = events.try_recv() {
+            panic!("one warning only, then {e}");
+        }
+        let s = h.status.read();
+        let model = RobotModel::default_model();
+        assert!(s.target[2] > 0.05, "it went up: {:?}", s.target);
+        assert!(unreachable(&model, &s.target).is_none());
+        h.control.send(ControlMsg::Quit).unwrap();
+        let summary = h.join();
+        assert_eq!(
+            summary.counters.rejected, 0,
+            "the control thread never saw an unreachable pose"
+        );
+
+        let l = crate::report::read::RunLog::read(&log).unwrap();
+        let j = max_jerk(&l.setpoint[2], 1e-3) * 1e-3;
+        let cfg = LiveConfig::default();
+        // The third difference of trapezoid-integrated samples reaches 1.25 J
+        // where the jerk switches on.
+        assert!(j <= cfg.drive_jerk.0 * 1.3, "jerk {j} m/s³");
+        let s = crate::report::read::RunLog::read(&side).unwrap();
+        assert_eq!(s.len() as u64, side_log.rows);
+        assert!(s.tick.windows(2).all(|w| w[1] == w[0] + 1), "every tick in the side log");
     }
 }

@@ -39,7 +39,7 @@ pub mod value;
 mod tests;
 
 pub use error::{ErrorKind, ScriptError};
-pub use host::{build_engine, ScriptConfig};
+pub use host::{build_engine, JogConfig, ScriptConfig};
 pub use producer::{
     CountSink, NameTable, ProducerConfig, SetpointSink, SharedTable, Stop, VecSink,
 };

@@ -2,13 +2,25 @@
 //! into the run's sink (joined smoothly to what was played before; blocks
 //! while the sink's ring is full); `wait(s)` holds where the platform is.
 //! Each call renews the operation budget between plays.
+//!
+//! `jog(axis, amount)`, `go_to(pose)` and `home()` (each with an optional
+//! duration) are the prompt's short moves as verbs: a minimum-jerk move
+//! from where the last motion ended — moving or not, the move blends out of
+//! its velocity and acceleration — to rest at the target. Without a duration
+//! it follows from the distance ([`JogConfig`](super::host::JogConfig)). With
+//! a robot in the configuration (`ScriptConfig::reach`) a target out of
+//! reach is refused before anything moves.
 
 use super::error::{PlayFailure, StopSignal};
 use super::host::Session;
-use super::producer::PlayError;
-use super::value::{err, non_negative, HostResult, ScriptMotion};
-use crate::motion::{Motion, MotionError};
-use rhai::{Dynamic, Engine, EvalAltResult, FuncRegistration, Module, NativeCallContext, Position};
+use super::producer::{PlayError, Producer, Stop};
+use super::value::{err, finite, non_negative, pose_of, positive, HostResult, ScriptMotion, AXES};
+use crate::motion::{Coords, Motion, MotionError};
+use crate::units::coords_to_si;
+use rhai::{
+    Dynamic, Engine, EvalAltResult, FuncRegistration, ImmutableString, Module, NativeCallContext,
+    Position,
+};
 use std::sync::Arc;
 
 /// `file:line:col` of the current call.
@@ -28,6 +40,17 @@ fn origin_of(ctx: &NativeCallContext, session: &Session) -> String {
 }
 
 fn play_motion(ctx: &NativeCallContext, session: &Session, m: &Motion) -> HostResult<()> {
+    with_producer(ctx, session, "play", |p, id| p.play(m, id))
+}
+
+/// Run `f` on the program's sampler with the call's origin id, and map what
+/// it returns to a script result.
+fn with_producer(
+    ctx: &NativeCallContext,
+    session: &Session,
+    verb: &str,
+    f: impl FnOnce(&mut Producer, u32) -> Result<(), PlayError>,
+) -> HostResult<()> {
     let origin = origin_of(ctx, session);
     let id = session
         .origins
@@ -39,11 +62,11 @@ fn play_motion(ctx: &NativeCallContext, session: &Session, m: &Motion) -> HostRe
         .lock()
         .map_err(|_| "the sampler is poisoned".to_string())?;
     let Some(producer) = guard.as_mut() else {
-        return err(
-            "play() is not allowed here (outside a running program, e.g. in a module's top level)",
-        );
+        return err(format!(
+            "{verb}() is not allowed here (outside a running program, e.g. in a module's top level)"
+        ));
     };
-    let r = producer.play(m, id);
+    let r = f(producer, id);
     drop(guard);
     session.guard.renew();
     match r {
@@ -64,6 +87,128 @@ fn play_motion(ctx: &NativeCallContext, session: &Session, m: &Motion) -> HostRe
 }
 
 /// Build the `play` module.
+/// A move from where the last motion ended to rest at `target(from)` (m, rad).
+fn move_here(
+    ctx: &NativeCallContext,
+    session: &Session,
+    what: &str,
+    target: impl FnOnce(&Coords) -> Coords,
+    seconds: Option<f64>,
+) -> HostResult<()> {
+    let verb = what.split(' ').next().unwrap_or(what);
+    with_producer(ctx, session, verb, |p, id| {
+        let last = p.last();
+        let to = target(&last.p);
+        if let Some(model) = &session.config.reach {
+            if let Some(why) = super::live::unreachable(model, &to) {
+                return Err(Stop::Refused(format!("{what}: {why}; the platform did not move")).into());
+            }
+        }
+        let d = match seconds {
+            Some(s) => s / p.speed(),
+            None => {
+                let cfg = &session.config.jog;
+                let join = p.join();
+                let mut d = cfg.min_duration;
+                for i in 0..6 {
+                    let speed = if i < 3 { cfg.speed.0 } else { cfg.speed.1 };
+                    d = d
+                        .max((to[i] - last.p[i]).abs() / speed)
+                        // Time to take the velocity it moves at down to rest.
+                        .max(2.0 * last.v[i].abs() / join.accel[i]);
+                }
+                d / p.speed()
+            }
+        };
+        p.move_from_here(to, d, id)
+    })
+}
+
+fn axis_of(name: &str, verb: &str) -> HostResult<usize> {
+    match AXES.iter().position(|a| *a == name) {
+        Some(i) => Ok(i),
+        None => err(format!(
+            "{verb}: unknown axis \"{name}\" (axes: x, y, z in mm, roll, pitch, yaw in deg)"
+        )),
+    }
+}
+
+fn jog(
+    ctx: &NativeCallContext,
+    session: &Session,
+    axis: &str,
+    amount: &Dynamic,
+    seconds: Option<f64>,
+) -> HostResult<()> {
+    let i = axis_of(axis, "jog")?;
+    let amount = finite(amount, "jog: amount")?;
+    let mut c = [0.0; 6];
+    c[i] = amount;
+    let delta = coords_to_si(c);
+    let what = format!("jog {axis} {amount:+}");
+    move_here(
+        ctx,
+        session,
+        &what,
+        |from| std::array::from_fn(|k| from[k] + delta[k]),
+        seconds,
+    )
+}
+
+fn register_moves(m: &mut Module, session: &Arc<Session>) {
+    let s = session.clone();
+    FuncRegistration::new("jog")
+        .with_params_info(["axis: &str", "amount: mm|deg"])
+        .with_comments([
+            "/// Move `amount` along one axis (\"x\", \"y\", \"z\" in mm, \"roll\", \"pitch\", \"yaw\" in deg) from where the platform is, at the jog speed.",
+        ])
+        .set_into_module(m, move |ctx: NativeCallContext, axis: ImmutableString, a: Dynamic| {
+            jog(&ctx, &s, &axis, &a, None)
+        });
+    let s = session.clone();
+    FuncRegistration::new("jog")
+        .with_params_info(["axis: &str", "amount: mm|deg", "seconds: s"])
+        .with_comments(["/// Move `amount` along one axis over `seconds`."])
+        .set_into_module(
+            m,
+            move |ctx: NativeCallContext, axis: ImmutableString, a: Dynamic, d: Dynamic| {
+                let d = positive(&d, "jog: seconds")?;
+                jog(&ctx, &s, &axis, &a, Some(d))
+            },
+        );
+    let s = session.clone();
+    FuncRegistration::new("go_to")
+        .with_params_info(["target: Pose"])
+        .with_comments(["/// Move to `target` (relative to home) at the jog speed."])
+        .set_into_module(m, move |ctx: NativeCallContext, t: Dynamic| {
+            let to = pose_of(&t, "go_to: target")?.0;
+            move_here(&ctx, &s, "go_to", |_| to, None)
+        });
+    let s = session.clone();
+    FuncRegistration::new("go_to")
+        .with_params_info(["target: Pose", "seconds: s"])
+        .with_comments(["/// Move to `target` (relative to home) over `seconds`."])
+        .set_into_module(m, move |ctx: NativeCallContext, t: Dynamic, d: Dynamic| {
+            let to = pose_of(&t, "go_to: target")?.0;
+            let d = positive(&d, "go_to: seconds")?;
+            move_here(&ctx, &s, "go_to", |_| to, Some(d))
+        });
+    let s = session.clone();
+    FuncRegistration::new("home")
+        .with_comments(["/// Move back to home at the jog speed."])
+        .set_into_module(m, move |ctx: NativeCallContext| {
+            move_here(&ctx, &s, "home", |_| [0.0; 6], None)
+        });
+    let s = session.clone();
+    FuncRegistration::new("home")
+        .with_params_info(["seconds: s"])
+        .with_comments(["/// Move back to home over `seconds`."])
+        .set_into_module(m, move |ctx: NativeCallContext, d: Dynamic| {
+            let d = positive(&d, "home: seconds")?;
+            move_here(&ctx, &s, "home", |_| [0.0; 6], Some(d))
+        });
+}
+
 pub fn module(session: &Arc<Session>) -> Module {
     let mut m = Module::new();
     let s = session.clone();
@@ -101,6 +246,7 @@ pub fn module(session: &Arc<Session>) -> Module {
                 .map_err(|_| "the sampler is poisoned".to_string())?;
             HostResult::Ok(g.as_ref().map_or(0.0, |p| p.time()))
         });
+    register_moves(&mut m, session);
     m
 }
 

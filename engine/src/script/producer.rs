@@ -12,7 +12,7 @@
 //! Three sinks share this code: [`VecSink`] (tests, `check`), [`crate::runner::RingSink`]
 //! (the real-time engine's ring) and any sink of the caller's.
 
-use crate::motion::{transition, JoinConfig, Kin, Motion, MotionError};
+use crate::motion::{transition, Coords, JoinConfig, Kin, Motion, MotionError};
 use crate::stream::{Setpoint, SP_END, SP_SEGMENT_START, SP_STEP};
 use std::any::Any;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -160,6 +160,41 @@ impl Producer {
         if k.is_finite() && k > 0.0 {
             self.speed = k;
         }
+    }
+
+    /// The speed factor of following motions (1 = as written).
+    pub fn speed(&self) -> f64 {
+        self.speed
+    }
+
+    /// The join settings (transition speed and acceleration per axis).
+    pub fn join(&self) -> &JoinConfig {
+        &self.cfg.join
+    }
+
+    /// A minimum-jerk move from the last state, moving or not, to rest at
+    /// `target` (m, rad) over `duration` s (rounded to whole samples): the
+    /// quintic matches the last state's velocity and acceleration, so a move
+    /// that replaces a running motion blends out of it. Not scaled by the
+    /// speed factor (the caller chose the duration).
+    pub fn move_from_here(
+        &mut self,
+        target: Coords,
+        duration: f64,
+        origin: u32,
+    ) -> Result<(), PlayError> {
+        let d = (duration / self.dt).round().max(1.0) * self.dt;
+        let from = Kin {
+            label: 0,
+            step: false,
+            ..self.last
+        };
+        let m = Motion::Quintic {
+            from: Box::new(from),
+            to: Box::new(Kin::rest(target)),
+            duration: d,
+        };
+        self.sample(&m, origin)
     }
 
     /// Play a motion: resolve it against the last state, join smoothly,

@@ -1,0 +1,309 @@
+//! The prompt's continuous jog mode (`jog` alone): keys move the platform
+//! while they are held.
+//!
+//! The terminal is put in raw mode (crossterm) and every key maps to one
+//! axis and direction ([`key_axis`]); the velocity of all held keys goes to
+//! the live engine as `ControlMsg::Drive`, refreshed every
+//! [`REFRESH`] while it is not zero (the engine stops by itself when the
+//! refreshes stop: a lease). The engine reaches each velocity and comes to
+//! rest on a jerk-limited profile, and brakes short of any limit.
+//!
+//! A key counts as held until its release: terminals that speak the kitty
+//! keyboard protocol report releases, others only repeat a held key, so
+//! there a key is released when no repeat came for [`REPEAT_GAP`] (after the
+//! first press, [`FIRST_GAP`]: the terminal's auto-repeat delay).
+
+use crossbeam::channel::Receiver;
+use crossterm::event::{
+    self, Event, KeyCode, KeyEvent, KeyEventKind, KeyModifiers, KeyboardEnhancementFlags,
+    PopKeyboardEnhancementFlags, PushKeyboardEnhancementFlags,
+};
+use crossterm::{execute, terminal};
+use engine::runner::{ControlMsg, RunHandle};
+use engine::script::live::format_pose;
+use std::io::Write;
+use std::time::{Duration, Instant};
+
+/// Without release events: a first press holds this long (the usual
+/// auto-repeat delay is 250–600 ms)…
+pub const FIRST_GAP: Duration = Duration::from_millis(650);
+/// …and each repeat this long (repeats come every 30–50 ms).
+pub const REPEAT_GAP: Duration = Duration::from_millis(150);
+/// Drive refresh while moving (the engine's lease is longer).
+pub const REFRESH: Duration = Duration::from_millis(100);
+/// Slowest and fastest linear jog speed (m/s) for `+` / `-`.
+const SPEED_RANGE: (f64, f64) = (0.000_5, 0.1);
+
+/// What a key does in the jog mode.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum KeyAction {
+    /// Move along axis `0..6` (`x, y, z, roll, pitch, yaw`) in direction ±1.
+    Move(usize, f64),
+    Faster,
+    Slower,
+    Halt,
+    Leave,
+    None,
+}
+
+/// The axis and direction of a key (see `help jog`).
+pub fn key_axis(k: &KeyEvent) -> KeyAction {
+    let shift = k.modifiers.contains(KeyModifiers::SHIFT);
+    if k.modifiers.contains(KeyModifiers::CONTROL) {
+        return match k.code {
+            KeyCode::Char('c') | KeyCode::Char('d') => KeyAction::Leave,
+            _ => KeyAction::None,
+        };
+    }
+    use KeyAction::Move;
+    match (k.code, shift) {
+        (KeyCode::Up, false) => Move(0, 1.0),
+        (KeyCode::Down, false) => Move(0, -1.0),
+        (KeyCode::Left, false) => Move(1, 1.0),
+        (KeyCode::Right, false) => Move(1, -1.0),
+        (KeyCode::PageUp, false) => Move(2, 1.0),
+        (KeyCode::PageDown, false) => Move(2, -1.0),
+        (KeyCode::Up, true) => Move(4, 1.0),
+        (KeyCode::Down, true) => Move(4, -1.0),
+        (KeyCode::Left, true) => Move(3, -1.0),
+        (KeyCode::Right, true) => Move(3, 1.0),
+        (KeyCode::PageUp, true) => Move(5, 1.0),
+        (KeyCode::PageDown, true) => Move(5, -1.0),
+        (KeyCode::Char(c), _) => match c.to_ascii_lowercase() {
+            'w' => Move(0, 1.0),
+            's' => Move(0, -1.0),
+            'a' => Move(1, 1.0),
+            'd' => Move(1, -1.0),
+            'r' => Move(2, 1.0),
+            'f' => Move(2, -1.0),
+            'j' => Move(3, -1.0),
+            'l' => Move(3, 1.0),
+            'i' => Move(4, 1.0),
+            'k' => Move(4, -1.0),
+            'u' => Move(5, 1.0),
+            'o' => Move(5, -1.0),
+            '+' | '=' => KeyAction::Faster,
+            '-' | '_' => KeyAction::Slower,
+            ' ' => KeyAction::Halt,
+            'q' => KeyAction::Leave,
+            _ => KeyAction::None,
+        },
+        (KeyCode::Esc, _) => KeyAction::Leave,
+        _ => KeyAction::None,
+    }
+}
+
+/// Held keys: per axis and direction, until when (`None`: not held).
+#[derive(Default)]
+struct Held {
+    until: [[Option<Instant>; 2]; 6],
+}
+
+impl Held {
+    fn press(&mut self, axis: usize, dir: f64, now: Instant, releases: bool) {
+        let slot = &mut self.until[axis][usize::from(dir < 0.0)];
+        let gap = if releases {
+            // The release will say; hold a long time in case it is lost.
+            Duration::from_secs(5)
+        } else if slot.is_some_and(|t| t > now) {
+            REPEAT_GAP
+        } else {
+            FIRST_GAP
+        };
+        *slot = Some(now + gap);
+    }
+
+    fn release(&mut self, axis: usize, dir: f64) {
+        self.until[axis][usize::from(dir < 0.0)] = None;
+    }
+
+    fn clear(&mut self) {
+        *self = Held::default();
+    }
+
+    /// The velocity (m/s, rad/s) of the keys held at `now`.
+    fn velocity(&mut self, now: Instant, speed: (f64, f64)) -> [f64; 6] {
+        let mut v = [0.0; 6];
+        for (i, dirs) in self.until.iter_mut().enumerate() {
+            for (d, slot) in dirs.iter_mut().enumerate() {
+                if slot.is_some_and(|t| t <= now) {
+                    *slot = None;
+                }
+                if slot.is_some() {
+                    let s = if i < 3 { speed.0 } else { speed.1 };
+                    v[i] += if d == 0 { s } else { -s };
+                }
+            }
+        }
+        v
+    }
+}
+
+fn speed_text(speed: (f64, f64)) -> String {
+    format!(
+        "{:.1} mm/s, {:.1} deg/s",
+        speed.0 * 1e3,
+        speed.1.to_degrees()
+    )
+}
+
+/// Run the jog mode until Esc; `speed` (m/s, rad/s) may be changed with `+`/`-`.
+/// `notes` are engine messages to print above the status line.
+pub fn run(handle: &RunHandle, speed: &mut (f64, f64), notes: &Receiver<String>) -> std::io::Result<()> {
+    let mut out = std::io::stdout();
+    terminal::enable_raw_mode()?;
+    let releases = terminal::supports_keyboard_enhancement().unwrap_or(false);
+    if releases {
+        execute!(
+            out,
+            PushKeyboardEnhancementFlags(
+                KeyboardEnhancementFlags::DISAMBIGUATE_ESCAPE_CODES
+                    | KeyboardEnhancementFlags::REPORT_EVENT_TYPES
+            )
+        )?;
+    }
+    let r = keys(handle, speed, notes, releases, &mut out);
+    let _ = handle.control.send(ControlMsg::Drive([0.0; 6]));
+    if releases {
+        let _ = execute!(out, PopKeyboardEnhancementFlags);
+    }
+    terminal::disable_raw_mode()?;
+    writeln!(out)?;
+    r
+}
+
+fn keys(
+    handle: &RunHandle,
+    speed: &mut (f64, f64),
+    notes: &Receiver<String>,
+    releases: bool,
+    out: &mut std::io::Stdout,
+) -> std::io::Result<()> {
+    write!(
+        out,
+        "continuous jog at {}: arrows x/y, PageUp/PageDown z, Shift for rotations, + / - speed, Space stops, Esc leaves\r\n",
+        speed_text(*speed)
+    )?;
+    let mut held = Held::default();
+    let mut sent = [0.0; 6];
+    let mut sent_at = Instant::now();
+    let mut drawn = Instant::now() - Duration::from_secs(1);
+    loop {
+        if handle.finished() {
+            write!(out, "\r\nthe engine has stopped\r\n")?;
+            return Ok(());
+        }
+        if event::poll(Duration::from_millis(10))? {
+            if let Event::Key(k) = event::read()? {
+                let now = Instant::now();
+                match key_axis(&k) {
+                    KeyAction::Move(i, d) => match k.kind {
+                        KeyEventKind::Release => held.release(i, d),
+                        _ => held.press(i, d, now, releases),
+                    },
+                    _ if k.kind == KeyEventKind::Release => {}
+                    KeyAction::Faster => {
+                        *speed = scaled(*speed, 2.0);
+                        write!(out, "\r\x1b[Kjog speed {}\r\n", speed_text(*speed))?;
+                    }
+                    KeyAction::Slower => {
+                        *speed = scaled(*speed, 0.5);
+                        write!(out, "\r\x1b[Kjog speed {}\r\n", speed_text(*speed))?;
+                    }
+                    KeyAction::Halt => held.clear(),
+                    KeyAction::Leave => return Ok(()),
+                    KeyAction::None => {}
+                }
+            }
+        }
+        let now = Instant::now();
+        let v = held.velocity(now, *speed);
+        let moving = v.iter().any(|x| *x != 0.0);
+        if v != sent || (moving && now - sent_at >= REFRESH) {
+            let _ = handle.control.send(ControlMsg::Drive(v));
+            sent = v;
+            sent_at = now;
+        }
+        for note in notes.try_iter() {
+            write!(out, "\r\x1b[K{note}\r\n")?;
+            drawn = now - Duration::from_secs(1);
+        }
+        if now - drawn >= Duration::from_millis(100) {
+            let s = handle.status.read();
+            write!(
+                out,
+                "\r\x1b[Kjog {}  {}",
+                format_pose(&s.setpoint),
+                if moving { "moving" } else { "at rest" }
+            )?;
+            out.flush()?;
+            drawn = now;
+        }
+    }
+}
+
+fn scaled(speed: (f64, f64), k: f64) -> (f64, f64) {
+    let lin = (speed.0 * k).clamp(SPEED_RANGE.0, SPEED_RANGE.1);
+    let k = lin / speed.0;
+    (lin, speed.1 * k)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn key(code: KeyCode, modifiers: KeyModifiers) -> KeyEvent {
+        KeyEvent::new(code, modifiers)
+    }
+
+    #[test]
+    fn keys_map_to_axes_and_shift_to_rotations() {
+        let none = KeyModifiers::NONE;
+        let shift = KeyModifiers::SHIFT;
+        assert_eq!(key_axis(&key(KeyCode::Up, none)), KeyAction::Move(0, 1.0));
+        assert_eq!(key_axis(&key(KeyCode::Left, none)), KeyAction::Move(1, 1.0));
+        assert_eq!(key_axis(&key(KeyCode::PageDown, none)), KeyAction::Move(2, -1.0));
+        assert_eq!(key_axis(&key(KeyCode::Up, shift)), KeyAction::Move(4, 1.0));
+        assert_eq!(key_axis(&key(KeyCode::Right, shift)), KeyAction::Move(3, 1.0));
+        assert_eq!(key_axis(&key(KeyCode::PageUp, shift)), KeyAction::Move(5, 1.0));
+        assert_eq!(key_axis(&key(KeyCode::Char('R'), shift)), KeyAction::Move(2, 1.0));
+        assert_eq!(key_axis(&key(KeyCode::Esc, none)), KeyAction::Leave);
+        assert_eq!(
+            key_axis(&key(KeyCode::Char('c'), KeyModifiers::CONTROL)),
+            KeyAction::Leave
+        );
+    }
+
+    #[test]
+    fn a_key_is_held_until_its_repeats_stop() {
+        let t0 = Instant::now();
+        let speed = (0.02, 0.1);
+        let mut h = Held::default();
+        h.press(2, 1.0, t0, false);
+        assert_eq!(h.velocity(t0, speed)[2], 0.02);
+        // Before the auto-repeat delay ends the key still counts as held.
+        assert_eq!(h.velocity(t0 + FIRST_GAP / 2, speed)[2], 0.02);
+        // Repeats keep it held for REPEAT_GAP each.
+        let t1 = t0 + Duration::from_millis(500);
+        h.press(2, 1.0, t1, false);
+        assert_eq!(h.velocity(t1 + REPEAT_GAP / 2, speed)[2], 0.02);
+        assert_eq!(h.velocity(t1 + REPEAT_GAP * 2, speed), [0.0; 6]);
+        // Opposite keys cancel; a release ends a key at once.
+        h.press(0, 1.0, t1, true);
+        h.press(0, -1.0, t1, true);
+        assert_eq!(h.velocity(t1, speed)[0], 0.0);
+        h.release(0, -1.0);
+        assert_eq!(h.velocity(t1, speed)[0], 0.02);
+        h.press(4, -1.0, t1, true);
+        assert_eq!(h.velocity(t1, speed)[4], -0.1);
+    }
+
+    #[test]
+    fn speed_steps_keep_the_ratio_and_the_range() {
+        let s = scaled((0.02, 0.2), 2.0);
+        assert!((s.0 - 0.04).abs() < 1e-15 && (s.1 - 0.4).abs() < 1e-15);
+        let s = scaled((0.08, 0.8), 2.0);
+        assert_eq!(s.0, SPEED_RANGE.1);
+        assert!((s.1 - 1.0).abs() < 1e-12);
+    }
+}
