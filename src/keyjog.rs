@@ -149,7 +149,11 @@ fn speed_text(speed: (f64, f64)) -> String {
 
 /// Run the jog mode until Esc; `speed` (m/s, rad/s) may be changed with `+`/`-`.
 /// `notes` are engine messages to print above the status line.
-pub fn run(handle: &RunHandle, speed: &mut (f64, f64), notes: &Receiver<String>) -> std::io::Result<()> {
+pub fn run(
+    handle: &RunHandle,
+    speed: &mut (f64, f64),
+    notes: &Receiver<String>,
+) -> std::io::Result<()> {
     let mut out = std::io::stdout();
     terminal::enable_raw_mode()?;
     let releases = terminal::supports_keyboard_enhancement().unwrap_or(false);
@@ -262,11 +266,23 @@ mod tests {
         let shift = KeyModifiers::SHIFT;
         assert_eq!(key_axis(&key(KeyCode::Up, none)), KeyAction::Move(0, 1.0));
         assert_eq!(key_axis(&key(KeyCode::Left, none)), KeyAction::Move(1, 1.0));
-        assert_eq!(key_axis(&key(KeyCode::PageDown, none)), KeyAction::Move(2, -1.0));
+        assert_eq!(
+            key_axis(&key(KeyCode::PageDown, none)),
+            KeyAction::Move(2, -1.0)
+        );
         assert_eq!(key_axis(&key(KeyCode::Up, shift)), KeyAction::Move(4, 1.0));
-        assert_eq!(key_axis(&key(KeyCode::Right, shift)), KeyAction::Move(3, 1.0));
-        assert_eq!(key_axis(&key(KeyCode::PageUp, shift)), KeyAction::Move(5, 1.0));
-        assert_eq!(key_axis(&key(KeyCode::Char('R'), shift)), KeyAction::Move(2, 1.0));
+        assert_eq!(
+            key_axis(&key(KeyCode::Right, shift)),
+            KeyAction::Move(3, 1.0)
+        );
+        assert_eq!(
+            key_axis(&key(KeyCode::PageUp, shift)),
+            KeyAction::Move(5, 1.0)
+        );
+        assert_eq!(
+            key_axis(&key(KeyCode::Char('R'), shift)),
+            KeyAction::Move(2, 1.0)
+        );
         assert_eq!(key_axis(&key(KeyCode::Esc, none)), KeyAction::Leave);
         assert_eq!(
             key_axis(&key(KeyCode::Char('c'), KeyModifiers::CONTROL)),

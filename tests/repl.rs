@@ -444,3 +444,124 @@ fn estop_ends_the_session_in_safe_mode() {
         "did not end in safe mode"
     );
 }
+
+#[test]
+fn continuous_jog_moves_while_a_key_is_held_and_stops_on_release() {
+    let Some(r) = Repl::start("keyjog") else {
+        return;
+    };
+    r.tmux(&["send-keys", "-t", "0", "-l", "jog"]);
+    r.key("Enter");
+    r.wait_for("continuous jog at 20.0 mm/s", 1, 10.0);
+    // PageUp held for 1 s (auto-repeat every 40 ms), then Shift+Up briefly.
+    for _ in 0..25 {
+        r.key("PageUp");
+        std::thread::sleep(Duration::from_millis(40));
+    }
+    std::thread::sleep(Duration::from_millis(1500));
+    for _ in 0..5 {
+        r.key("S-Up");
+        std::thread::sleep(Duration::from_millis(40));
+    }
+    std::thread::sleep(Duration::from_millis(1500));
+    r.key("Escape");
+    r.wait_for("left the continuous jog", 1, 10.0);
+    let e = r.estimate();
+    // 20 mm/s for the 1 s of repeats plus the release gap.
+    assert!(e[2] > 15.0 && e[2] < 30.0, "z = {} mm", e[2]);
+    assert!(e[4] > 1.0 && e[4] < 10.0, "pitch = {} deg", e[4]);
+    for i in [0, 1, 3, 5] {
+        assert!(e[i].abs() < 0.01, "axis {i} moved: {e:?}");
+    }
+    r.exit();
+    let log = Log::read(&r.log());
+    let z = log.col("target_z_mm");
+    // At rest before Esc: the last second of the jog holds still.
+    let last_change = (1..z.len()).rev().find(|&k| z[k] != z[k - 1]).unwrap();
+    let pitch = log.col("target_pitch_deg");
+    let pitch_end = (1..pitch.len())
+        .rev()
+        .find(|&k| pitch[k] != pitch[k - 1])
+        .unwrap();
+    assert!(
+        last_change < pitch_end,
+        "z still moved after the pitch keys"
+    );
+    // Speeding up and slowing down within the jog's jerk.
+    let (_, _, d3) = motion_end_and_smoothness(&log, 0);
+    let j = engine::script::live::LiveConfig::default().drive_jerk.0 * 1e3;
+    assert!(d3 <= 1.3 * j * 1e-9, "third difference {d3} mm/tick³");
+}
+
+#[test]
+fn now_replaces_a_sine_with_a_smooth_blend() {
+    let Some(r) = Repl::start("now") else { return };
+    r.line(SINE);
+    std::thread::sleep(Duration::from_millis(1200));
+    r.line("jog x +5 now");
+    r.wait_for("replaced the running motion", 1, 5.0);
+    r.wait_for("done: jog x +5", 1, 10.0);
+    std::thread::sleep(Duration::from_millis(100));
+    assert!(
+        !r.screen().contains("done: input"),
+        "the sine ran to its end"
+    );
+    let e = r.estimate();
+    assert!((e[0] - 5.0).abs() < 0.1, "x = {} mm", e[0]);
+    r.exit();
+    let log = Log::read(&r.log());
+    let (_, d2, d3) = motion_end_and_smoothness(&log, 0);
+    assert_smooth(d2, d3);
+    // A blend, not a stop: z never rests between the sine and the jog's end.
+    let z = log.col("setpoint_z_mm");
+    let moving_from = (1..z.len()).find(|&k| z[k] != z[k - 1]).unwrap();
+    let moving_to = (1..z.len()).rev().find(|&k| z[k] != z[k - 1]).unwrap();
+    let still = (moving_from..moving_to)
+        .filter(|&k| z[k] == z[k - 1])
+        .count();
+    assert!(
+        still < 5,
+        "z held still for {still} ticks inside the motion"
+    );
+}
+
+#[test]
+fn log_start_and_stop_write_a_second_log_and_jogs_are_functions() {
+    let Some(r) = Repl::start("sidelog") else {
+        return;
+    };
+    let part = r.path().join("part.csv");
+    r.line(&format!("log start {}", part.display()));
+    r.wait_for("logging to", 1, 5.0);
+    r.line(r#"jog("z", 3); jog("roll", -2, 0.5)"#);
+    r.wait_for("done: input", 1, 10.0);
+    std::thread::sleep(Duration::from_millis(100));
+    let s = r.line("log stop");
+    assert!(s.contains("rows, t ="), "{s}");
+    let e = r.estimate();
+    assert!(
+        (e[2] - 3.0).abs() < 0.1 && (e[3] + 2.0).abs() < 0.01,
+        "{e:?}"
+    );
+    r.line("go_to(pose(0, 0, 500, 0, 0, 0))");
+    r.wait_for("out of reach", 1, 5.0);
+    r.line("home()");
+    r.wait_for("done: input", 2, 10.0);
+    r.exit();
+    let whole = Log::read(&r.log());
+    let side = Log::read(&part);
+    assert_eq!(side.header, whole.header);
+    let ticks = side.col("tick");
+    assert!(
+        ticks.windows(2).all(|w| w[1] == w[0] + 1.0),
+        "ticks missing"
+    );
+    assert!(ticks.len() > 800, "{} rows", ticks.len());
+    let z = side.col("target_z_mm");
+    assert!(z[0].abs() < 1e-9 && (z[z.len() - 1] - 3.0).abs() < 1e-6);
+    // The same rows as the whole session's log.
+    let first = ticks[0] as usize;
+    let wz = whole.col("target_z_mm");
+    assert_eq!(&wz[first..first + z.len()], &z[..]);
+    assert!(wz[wz.len() - 1].abs() < 1e-9, "home at the end");
+}

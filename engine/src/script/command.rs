@@ -332,7 +332,10 @@ mod tests {
         let Command::JogSpeed(_, ang) = parse("jog speed 10").unwrap() else {
             panic!("not a jog speed");
         };
-        assert!((ang - 5f64.to_radians()).abs() < 1e-15, "half the linear figure");
+        assert!(
+            (ang - 5f64.to_radians()).abs() < 1e-15,
+            "half the linear figure"
+        );
         assert_eq!(
             parse("log start a.csv").unwrap(),
             Command::LogStart(PathBuf::from("a.csv"))
@@ -365,7 +368,9 @@ mod tests {
         assert!(parse("jog z five").unwrap_err().contains("not a number"));
         assert!(parse("jog z").unwrap_err().contains("usage: jog"));
         assert!(parse("jog speed").unwrap_err().contains("usage: jog speed"));
-        assert!(parse("jog speed -1").unwrap_err().contains("usage: jog speed"));
+        assert!(parse("jog speed -1")
+            .unwrap_err()
+            .contains("usage: jog speed"));
         assert!(parse("log").unwrap_err().contains("usage: log"));
         assert!(parse("log start").unwrap_err().contains("usage: log"));
         assert!(parse("goto 1 2 3").unwrap_err().contains("six numbers"));

@@ -109,7 +109,10 @@ impl fmt::Display for LiveEvent {
             }
             LiveEvent::Replaced { dropped: 0 } => write!(f, "replaced the running motion"),
             LiveEvent::Replaced { dropped } => {
-                write!(f, "replaced the running motion ({dropped} queued motions dropped)")
+                write!(
+                    f,
+                    "replaced the running motion ({dropped} queued motions dropped)"
+                )
             }
             LiveEvent::Ended => write!(f, "the engine stopped"),
         }
@@ -288,7 +291,11 @@ impl LiveSink {
             std::thread::sleep(Duration::from_micros(200));
             return true;
         }
-        let cmd = if Instant::now() > expiry { [0.0; 6] } else { cmd };
+        let cmd = if Instant::now() > expiry {
+            [0.0; 6]
+        } else {
+            cmd
+        };
         let step = |cmd: &[f64; 6], last: &Kin| -> Setpoint {
             // The stop ramp on the velocity error: reaches `cmd` with v and a
             // landing together, jerk-limited.
@@ -313,7 +320,11 @@ impl LiveSink {
         if self.blocked.is_some_and(|b| b != cmd) {
             self.blocked = None;
         }
-        let cmd = if self.blocked.is_some() { [0.0; 6] } else { cmd };
+        let cmd = if self.blocked.is_some() {
+            [0.0; 6]
+        } else {
+            cmd
+        };
         let moving = cmd.iter().any(|v| *v != 0.0);
         let mut sp = step(&cmd, &self.last);
         if moving {
@@ -766,7 +777,9 @@ mod tests {
             .fold(0.0, f64::max)
     }
 
-    fn live_run(log: &std::path::Path) -> (runner::RunHandle, Receiver<LiveEvent>, Arc<AtomicBool>) {
+    fn live_run(
+        log: &std::path::Path,
+    ) -> (runner::RunHandle, Receiver<LiveEvent>, Arc<AtomicBool>) {
         let model = RobotModel::default_model();
         let mut opts = RunOptions::new(&model);
         opts.realtime = false;
@@ -791,7 +804,11 @@ mod tests {
         h.control.send(ControlMsg::Eval(sine.into())).unwrap();
         std::thread::sleep(Duration::from_millis(1600));
         let before = h.status.read();
-        assert!(before.target[0].abs() > 1e-4, "the sine is moving: {:?}", before.target);
+        assert!(
+            before.target[0].abs() > 1e-4,
+            "the sine is moving: {:?}",
+            before.target
+        );
         stop_flag.store(true, Ordering::SeqCst);
         h.control
             .send(ControlMsg::Now(Box::new(ControlMsg::Goto {
@@ -809,7 +826,11 @@ mod tests {
         }
         std::thread::sleep(Duration::from_millis(60));
         let s = h.status.read();
-        assert!((s.target[2] - 0.01).abs() < 1e-9 && s.target[0].abs() < 1e-9, "{:?}", s.target);
+        assert!(
+            (s.target[2] - 0.01).abs() < 1e-9 && s.target[0].abs() < 1e-9,
+            "{:?}",
+            s.target
+        );
         h.control.send(ControlMsg::Quit).unwrap();
         h.join();
 
@@ -818,7 +839,10 @@ mod tests {
         let limits = &RobotModel::default_model().limits;
         for axis in [0, 2] {
             let j = max_jerk(&l.setpoint[axis], 1e-3) * 1e-3;
-            assert!(j < 0.2 * limits.stop_jerk[axis], "axis {axis}: jerk {j} m/s³");
+            assert!(
+                j < 0.2 * limits.stop_jerk[axis],
+                "axis {axis}: jerk {j} m/s³"
+            );
         }
         // No brake to rest between the sine and the goto: the speed never
         // drops to zero before the goto's end.
@@ -839,7 +863,9 @@ mod tests {
         // 20 mm/s up for 0.5 s, refreshed every 100 ms, then released.
         let t0 = std::time::Instant::now();
         while t0.elapsed() < Duration::from_millis(500) {
-            h.control.send(ControlMsg::Drive([0.0, 0.0, 0.02, 0.0, 0.0, 0.0])).unwrap();
+            h.control
+                .send(ControlMsg::Drive([0.0, 0.0, 0.02, 0.0, 0.0, 0.0]))
+                .unwrap();
             std::thread::sleep(Duration::from_millis(100));
         }
         h.control.send(ControlMsg::Drive([0.0; 6])).unwrap();
@@ -852,15 +878,22 @@ mod tests {
         assert!(side_log.rows > 900, "{side_log:?}");
 
         // A lapsed lease stops the drive too: one message, then nothing.
-        h.control.send(ControlMsg::Drive([0.0, 0.0, -0.02, 0.0, 0.0, 0.0])).unwrap();
+        h.control
+            .send(ControlMsg::Drive([0.0, 0.0, -0.02, 0.0, 0.0, 0.0]))
+            .unwrap();
         std::thread::sleep(Duration::from_millis(1500));
         let z2 = h.status.read().target[2];
-        assert!(z - z2 > 0.005 && z - z2 < 0.015, "moved for the 0.5 s lease: {z} → {z2}");
+        assert!(
+            z - z2 > 0.005 && z - z2 < 0.015,
+            "moved for the 0.5 s lease: {z} → {z2}"
+        );
 
         // Held towards the workspace's edge: brakes short of it, says so once.
         let t0 = std::time::Instant::now();
         while t0.elapsed() < Duration::from_secs(6) {
-            h.control.send(ControlMsg::Drive([0.0, 0.0, 0.1, 0.0, 0.0, 0.0])).unwrap();
+            h.control
+                .send(ControlMsg::Drive([0.0, 0.0, 0.1, 0.0, 0.0, 0.0]))
+                .unwrap();
             std::thread::sleep(Duration::from_millis(100));
         }
         h.control.send(ControlMsg::Drive([0.0; 6])).unwrap();
@@ -890,6 +923,9 @@ mod tests {
         assert!(j <= cfg.drive_jerk.0 * 1.3, "jerk {j} m/s³");
         let s = crate::report::read::RunLog::read(&side).unwrap();
         assert_eq!(s.len() as u64, side_log.rows);
-        assert!(s.tick.windows(2).all(|w| w[1] == w[0] + 1), "every tick in the side log");
+        assert!(
+            s.tick.windows(2).all(|w| w[1] == w[0] + 1),
+            "every tick in the side log"
+        );
     }
 }

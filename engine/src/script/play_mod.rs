@@ -101,7 +101,9 @@ fn move_here(
         let to = target(&last.p);
         if let Some(model) = &session.config.reach {
             if let Some(why) = super::live::unreachable(model, &to) {
-                return Err(Stop::Refused(format!("{what}: {why}; the platform did not move")).into());
+                return Err(
+                    Stop::Refused(format!("{what}: {why}; the platform did not move")).into(),
+                );
             }
         }
         let d = match seconds {
