@@ -130,8 +130,10 @@ impl Completer for ReplHelper {
         } else if head.trim_start().starts_with("jog ") {
             AXES.iter()
                 .map(|w| format!("{w} "))
-                .chain(["over ".into(), "now".into()])
+                .chain(["over ".into(), "now".into(), "speed ".into()])
                 .collect()
+        } else if head.trim_start().starts_with("log ") {
+            vec!["start ".into(), "stop".into()]
         } else {
             Vec::new()
         };
@@ -623,6 +625,9 @@ mod tests {
         assert_eq!(complete(&h, "amplitude_"), vec!["amplitude_z"]);
         assert_eq!(complete(&h, "play(wig"), vec!["wiggle"]);
         assert_eq!(complete(&h, "jog ro"), vec!["roll "]);
+        assert_eq!(complete(&h, "jog sp"), vec!["speed "]);
+        assert_eq!(complete(&h, "log st"), vec!["start ", "stop"]);
+        assert!(complete(&h, "go_").contains(&"go_to".to_string()));
         assert!(complete(&h, "play(move_").contains(&"move_to".to_string()));
         assert!(complete(&h, "play(sin").contains(&"sine".to_string()));
         assert!(complete(&h, "zzz").is_empty());

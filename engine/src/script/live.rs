@@ -517,6 +517,14 @@ impl Live {
     /// A jog or goto: the script verbs `jog`, `go_to`, `home` (which check
     /// the target before anything moves, and blend out of a moving state).
     fn goto(&mut self, target: [f64; 6], duration: f64, what: &str) {
+        // Said here in the command's own words (the verb would quote the
+        // generated line).
+        if let Some(why) = unreachable(&self.sink().model, &target) {
+            self.send(LiveEvent::Error(format!(
+                "{what}: {why}; the platform did not move"
+            )));
+            return;
+        }
         let c = coords_from_si(target);
         let over = if duration > 0.0 {
             format!(", {duration:.6}")
