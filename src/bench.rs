@@ -2,7 +2,11 @@
 //!
 //! - `mpscript bench loop [SECONDS]`: the 1 kHz loop under the wall clock on
 //!   the kinematic backend, with a script streaming a sine; prints the
-//!   period-error histogram and deadline misses.
+//!   period-error histogram and deadline misses (`--spin MS` sets how long
+//!   it spins before each deadline instead of sleeping).
+//! - `mpscript bench stalls [SECONDS]`: the machine itself: a SCHED_FIFO
+//!   thread on the control core spins and counts the gaps it sees, the floor
+//!   of any loop's lateness here.
 //! - `mpscript bench fast [SECONDS]`: the same engine under the virtual clock
 //!   (script sampling + ring + tick with IK and FK, no physics), with and
 //!   without the CSV log; prints ticks per second.
@@ -10,7 +14,7 @@
 use crate::common::{Failure, RobotArgs};
 use clap::{Args, Subcommand};
 use engine::backend::KinematicBackend;
-use engine::runner::{self, Producer, ProducerContext, RunOptions, RunSummary};
+use engine::runner::{self, Producer, ProducerContext, RunOptions, RunSummary, LATENESS_BOUNDS_US};
 use engine::script::{Program, ScriptConfig};
 use std::time::Instant;
 
@@ -33,6 +37,17 @@ pub enum BenchWhat {
         /// Do not ask for SCHED_FIFO, core pinning and mlockall.
         #[arg(long)]
         no_realtime: bool,
+        /// Spin this long (ms) before each deadline instead of sleeping
+        /// (1 = never sleep: the control core stays busy).
+        #[arg(long, value_name = "MS")]
+        spin: Option<f64>,
+    },
+    /// The machine's own stalls: a SCHED_FIFO thread on the control core
+    /// spins and records every gap it sees (the floor of the loop's lateness).
+    Stalls {
+        /// Seconds to run.
+        #[arg(default_value_t = 60.0)]
+        seconds: f64,
     },
     /// The engine under the virtual clock: ticks per second.
     Fast {
@@ -64,17 +79,25 @@ fn run_once(
     seconds: f64,
     fast: bool,
     realtime: bool,
+    spin: Option<f64>,
     log: Option<std::path::PathBuf>,
 ) -> Result<(RunSummary, f64), Failure> {
     let mut opts = RunOptions::new(model);
     opts.fast = fast;
     opts.realtime = realtime;
     opts.log_path = log;
+    if let Some(ms) = spin {
+        opts.spin = (ms * 1e-3).clamp(0.0, opts.control.period);
+    }
+    let spin_s = opts.spin;
     let backend = Box::new(KinematicBackend::new(model, model.home_joints()));
     let t0 = Instant::now();
     let h = runner::start(model, backend, opts, producer(seconds)?)
         .map_err(|e| Failure::Setup(e.to_string()))?;
     let s = h.join();
+    if !fast {
+        println!("  spin before each deadline: {:.3} ms", spin_s * 1e3);
+    }
     Ok((s, t0.elapsed().as_secs_f64()))
 }
 
@@ -84,15 +107,31 @@ pub fn run(args: &BenchArgs) -> Result<(), Failure> {
         BenchWhat::Loop {
             seconds,
             no_realtime,
+            spin,
         } => {
-            let (s, wall) = run_once(&model, seconds, false, !no_realtime, None)?;
             println!("bench loop: {seconds} s of 1 kHz control on the kinematic backend");
+            let (s, wall) = run_once(&model, seconds, false, !no_realtime, spin, None)?;
             println!("  {}", s.grant.describe());
             let t = &s.timing;
             println!(
                 "  period error: p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs, max {:.1} µs",
                 t.p50_us, t.p99_us, t.p999_us, t.max_us
             );
+            let mut low = 0;
+            let cells: Vec<String> = t
+                .lateness_histogram
+                .iter()
+                .enumerate()
+                .map(|(i, n)| match LATENESS_BOUNDS_US.get(i) {
+                    Some(hi) => {
+                        let c = format!("{low}–{hi} µs: {n}");
+                        low = *hi;
+                        c
+                    }
+                    None => format!("≥ {low} µs: {n}"),
+                })
+                .collect();
+            println!("  lateness histogram (ticks): {}", cells.join(", "));
             println!(
                 "  deadline misses (a tick later than 1 ms): {}",
                 s.counters.deadline_misses
@@ -106,11 +145,35 @@ pub fn run(args: &BenchArgs) -> Result<(), Failure> {
                 s.counters.underruns, s.ticks
             );
         }
+        BenchWhat::Stalls { seconds } => {
+            let steal0 = steal_ticks();
+            let (grant, r) = std::thread::spawn(move || {
+                let grant = engine::clock::realtime_setup(true);
+                (grant, engine::clock::stall_probe(seconds, 0.8e-3))
+            })
+            .join()
+            .map_err(|_| Failure::Setup("the probe thread failed".into()))?;
+            let steal = steal_ticks().zip(steal0).map(|(a, b)| a.saturating_sub(b));
+            println!("bench stalls: {seconds} s, spinning 0.8 ms of every 1 ms");
+            println!("  {}", grant.describe());
+            println!(
+                "  watched {:.3} s; gaps ≥ 100 µs: {}, ≥ 500 µs: {}, ≥ 1 ms: {} ({:.1} per minute watched); longest {:.1} µs",
+                r.watched,
+                r.gaps_100us,
+                r.gaps_500us,
+                r.gaps_1ms,
+                r.gaps_1ms as f64 / r.watched.max(1e-9) * 60.0,
+                r.max_gap * 1e6
+            );
+            if let Some(t) = steal {
+                println!("  steal time reported by the hypervisor meanwhile: {} ms (all cores, 10 ms ticks)", t * 10);
+            }
+        }
         BenchWhat::Fast { seconds } => {
             println!(
                 "bench fast: {seconds} s of motion under the virtual clock, kinematic backend"
             );
-            let (s, wall) = run_once(&model, seconds, true, false, None)?;
+            let (s, wall) = run_once(&model, seconds, true, false, None, None)?;
             println!(
                 "  without log: {} ticks in {wall:.3} s = {:.0} ticks/s ({:.0}× real time)",
                 s.ticks,
@@ -119,7 +182,7 @@ pub fn run(args: &BenchArgs) -> Result<(), Failure> {
             );
             let log =
                 std::env::temp_dir().join(format!("mpscript-bench-{}.csv", std::process::id()));
-            let (s, wall) = run_once(&model, seconds, true, false, Some(log.clone()))?;
+            let (s, wall) = run_once(&model, seconds, true, false, None, Some(log.clone()))?;
             let _ = std::fs::remove_file(&log);
             println!(
                 "  with CSV log: {} ticks in {wall:.3} s = {:.0} ticks/s ({:.0}× real time)",
@@ -130,4 +193,12 @@ pub fn run(args: &BenchArgs) -> Result<(), Failure> {
         }
     }
     Ok(())
+}
+
+/// The hypervisor's steal time of all cores so far, in clock ticks
+/// (`/proc/stat`), when the kernel reports it.
+fn steal_ticks() -> Option<u64> {
+    let stat = std::fs::read_to_string("/proc/stat").ok()?;
+    let cpu = stat.lines().find(|l| l.starts_with("cpu "))?;
+    cpu.split_whitespace().nth(8)?.parse().ok()
 }

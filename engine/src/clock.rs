@@ -190,9 +190,69 @@ pub fn realtime_setup(want_fifo: bool) -> RealtimeGrant {
     grant
 }
 
+/// What a [`stall_probe`] saw: times the probing thread did not run while
+/// it was spinning (interrupts, the hypervisor running another guest on this
+/// vCPU, kernel work): the floor of any loop's lateness on this machine.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StallReport {
+    /// Time spent spinning (s): the part of the run that was watched.
+    pub watched: f64,
+    /// Gaps of at least 100 µs, 500 µs and 1 ms.
+    pub gaps_100us: u64,
+    pub gaps_500us: u64,
+    pub gaps_1ms: u64,
+    /// Longest gap (s).
+    pub max_gap: f64,
+}
+
+/// Watch for stalls on the calling thread for `seconds`: each millisecond,
+/// spin `busy` s reading the monotonic clock, recording every gap between
+/// two reads, then sleep the rest (so a SCHED_FIFO thread stays under the
+/// kernel's real-time throttling, 95 % by default).
+pub fn stall_probe(seconds: f64, busy: f64) -> StallReport {
+    let mut r = StallReport::default();
+    let end = now_ns() + (seconds * 1e9) as i64;
+    let busy_ns = (busy.clamp(0.0, 1e-3) * 1e9) as i64;
+    let mut next = now_ns();
+    while next < end {
+        let stop = next + busy_ns;
+        let mut prev = now_ns();
+        let start = prev;
+        while prev < stop {
+            let now = now_ns();
+            let gap = now - prev;
+            if gap >= 100_000 {
+                r.gaps_100us += 1;
+                r.gaps_500us += u64::from(gap >= 500_000);
+                r.gaps_1ms += u64::from(gap >= 1_000_000);
+                r.max_gap = r.max_gap.max(gap as f64 * 1e-9);
+            }
+            prev = now;
+        }
+        r.watched += (prev - start) as f64 * 1e-9;
+        next += 1_000_000;
+        let ts = TimeSpec::new(next / 1_000_000_000, next % 1_000_000_000);
+        let _ = clock_nanosleep(
+            ClockId::CLOCK_MONOTONIC,
+            ClockNanosleepFlags::TIMER_ABSTIME,
+            &ts,
+        );
+        next = next.max(now_ns());
+    }
+    r
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_stall_probe_watches_what_it_spins() {
+        let r = stall_probe(0.05, 5e-4);
+        // 50 periods of 0.5 ms spinning, less whatever the machine took.
+        assert!(r.watched > 0.010 && r.watched < 0.030, "{r:?}");
+        assert!(r.gaps_1ms <= r.gaps_500us && r.gaps_500us <= r.gaps_100us);
+    }
 
     #[test]
     fn virtual_clock_counts_ticks() {

@@ -206,7 +206,13 @@ pub struct Timing {
     pub max_us: f64,
     pub compute_p99_us: f64,
     pub compute_max_us: f64,
+    /// Ticks whose start was late by less than each of [`LATENESS_BOUNDS_US`]
+    /// (the last bucket: the rest).
+    pub lateness_histogram: [u64; LATENESS_BOUNDS_US.len() + 1],
 }
+
+/// Upper bounds (µs) of the period-error histogram's buckets.
+pub const LATENESS_BOUNDS_US: [u64; 6] = [10, 50, 100, 250, 500, 1000];
 
 /// The end of a run.
 #[derive(Clone, Debug)]
@@ -733,8 +739,11 @@ fn logger(
     let mut any_true = false;
     let mut peak = [0.0f64; 4];
     let mut duration = 0.0;
-    let mut period_hist = Histogram::<u64>::new_with_bounds(1, 10_000_000, 3).expect("histogram");
-    let mut compute_hist = Histogram::<u64>::new_with_bounds(1, 10_000_000, 3).expect("histogram");
+    // Up to 100 s in ns, so no stall falls off the top.
+    let mut period_hist =
+        Histogram::<u64>::new_with_bounds(1, 100_000_000_000, 3).expect("histogram");
+    let mut compute_hist =
+        Histogram::<u64>::new_with_bounds(1, 100_000_000_000, 3).expect("histogram");
     loop {
         let done = signals.control_done.load(Ordering::Acquire);
         let mut got = false;
@@ -830,8 +839,8 @@ fn logger(
             for j in 0..NJ {
                 peak[j / 3] = peak[j / 3].max(r.current[j].abs());
             }
-            let _ = period_hist.record(((r.period_error * 1e9) as u64).max(1));
-            let _ = compute_hist.record(((r.compute * 1e9) as u64).max(1));
+            period_hist.saturating_record(((r.period_error * 1e9) as u64).max(1));
+            compute_hist.saturating_record(((r.compute * 1e9) as u64).max(1));
         }
         if done && !got && cons.is_empty() {
             break;
@@ -869,6 +878,17 @@ fn logger(
             max_us: period_hist.max() as f64 / 1e3,
             compute_p99_us: us(&compute_hist, 0.99),
             compute_max_us: compute_hist.max() as f64 / 1e3,
+            lateness_histogram: {
+                let mut b = [0u64; LATENESS_BOUNDS_US.len() + 1];
+                let mut low = 0u64;
+                for (i, hi) in LATENESS_BOUNDS_US.iter().enumerate() {
+                    let hi_ns = hi * 1000 - 1;
+                    b[i] = period_hist.count_between(low, hi_ns);
+                    low = hi_ns + 1;
+                }
+                b[LATENESS_BOUNDS_US.len()] = period_hist.count_between(low, u64::MAX);
+                b
+            },
         },
         error,
     }
