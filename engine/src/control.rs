@@ -5,9 +5,9 @@
 //!
 //! 1. **read** — the backend's state (joint positions, velocities, currents, …);
 //! 2. **take** — one setpoint from the pose stream (an empty stream is an
-//!    *underrun*: the last target is held (the filter brakes to it within
-//!    the acceleration limit) and counted; held longer than the robot's
-//!    `underrun_timeout`, or underruns adding up to `max_lag`, stop the run);
+//!    *underrun*, counted; see *Holding and rejoining* below; held longer than
+//!    the robot's `underrun_timeout`, or underruns adding up to `max_lag`,
+//!    stop the run);
 //! 3. **filter** — NaN/inf rejected, the workspace box checked, per-axis
 //!    velocity and acceleration limited ([`SafetyFilter`]); during a stop the
 //!    jerk-limited [`StopRamp`] replaces the stream;
@@ -18,13 +18,40 @@
 //! 6. **estimate** — the pose from the measured joints (rigid-fit FK);
 //! 7. **record** — a fixed-size [`TickRecord`] and the [`Status`] snapshot.
 //!
+//! # Holding and rejoining
+//! Every motion the tick makes up itself continues the last three commanded
+//! poses through [`PoseHistory::state`], so no seam adds a jerk spike.
+//!
+//! - **Hold.** When the stream runs dry while tracking (an underrun, flag
+//!   `F_UNDERRUN`) or the operator pauses (`F_PAUSED`), the commanded pose
+//!   brakes on one jerk-limited [`StopRamp`] (`limits.stop_acceleration`,
+//!   `limits.stop_jerk`) from its present state, reaches rest and stays
+//!   there for as long as the hold lasts. A stop during a hold (the underrun
+//!   timeout, `max_lag`, Ctrl-C, …) is that same ramp going on.
+//! - **Rejoin.** When setpoints come back, the offset of the commanded poses
+//!   from the stream's (in position, velocity and acceleration) decays to
+//!   zero along a quintic ([`Rejoin`]) whose duration keeps the offset within
+//!   the stop ramp's acceleration and jerk limits; each tick commands the
+//!   stream's pose plus the offset, through the safety filter as usual
+//!   (`F_REJOIN`). After the blend the stream passes exactly again. Another
+//!   gap during a rejoin starts a new hold from where the pose is.
+//!
+//! So the commanded jerk is at most `limits.stop_jerk` on top of the script's
+//! own (while stream plus offset stay within the filter's limits, which then
+//! pass them exactly). In a 10 mm, 2 Hz z motion a stutter of 5–40 ms, or a
+//! pause, at speed is rejoined in T = 33–39 ms, the pose at most 1 mm off
+//! the stream's (`tests/hold_and_rejoin.rs`); in a 10 Hz motion (39 m/s²,
+//! more than the stop ramp's 20 m/s²) in 42–232 ms, up to 40 mm off it.
+//! Whatever the hold or the blend commands still passes the IK with every
+//! limit (stage 4): a pose it rejects is never sent, and the run stops.
+//!
 //! # Real-time
 //! Nothing reachable from [`Controller::tick`] allocates, locks, formats or
 //! blocks; a test with a counting global allocator runs 10 000 ticks and
 //! asserts zero allocations (`tests/no_alloc.rs` of this crate).
 
 use crate::backend::{Backend, BackendState, Fault, JointCommand};
-use crate::filter::{AxisState, MinJerkMove, SafetyFilter, StopRamp};
+use crate::filter::{AxisState, MinJerkMove, PoseHistory, Rejoin, SafetyFilter, StopRamp};
 use crate::kinematics::{check_workspace, forward, inverse, joint_velocities, IkError};
 use crate::log::*;
 use crate::pose::{coord_rates_to_twist, Pose};
@@ -182,6 +209,18 @@ pub struct StageTimes {
     pub sum: [f64; 7],
 }
 
+/// How the tick follows the stream while tracking.
+#[derive(Clone, Copy, Debug)]
+enum Follow {
+    /// Each setpoint goes to the safety filter as it comes.
+    Stream,
+    /// No setpoints (an underrun or a pause): the commanded pose brakes to
+    /// rest, and stays there, on this ramp. A stop continues it.
+    Hold(StopRamp),
+    /// Setpoints again after a hold: the stream plus a decaying offset.
+    Rejoin(Rejoin),
+}
+
 enum Mode {
     Start,
     Approach(MinJerkMove),
@@ -203,15 +242,22 @@ pub struct Controller {
     state: BackendState,
     cmd: JointCommand,
     last_q: Joints,
+    /// The script's pose of the last setpoint taken (m, rad).
     target: [f64; 6],
+    /// Its coordinate rates (m/s, rad/s).
+    target_vel: [f64; 6],
+    /// Following the stream, holding, or rejoining it.
+    follow: Follow,
+    /// The commanded poses (the filter's output) of the last three ticks.
+    sent: PoseHistory,
+    /// The poses of the last three setpoints taken from the stream.
+    seen: PoseHistory,
     label: u16,
     pending: Option<Setpoint>,
     end_after_tick: bool,
     underrun_ticks: u64,
     /// Underrun ticks of the whole run: how far the motion is behind its schedule.
     lag_ticks: u64,
-    target_vel: [f64; 6],
-    pause_ramp: Option<StopRamp>,
     reason: Option<StopReason>,
     tick: u64,
     pub counters: Counters,
@@ -233,13 +279,15 @@ impl Controller {
             cmd: JointCommand::track(home_q, [0.0; NJ], cfg.kp, cfg.kd, cfg.i_max),
             last_q: home_q,
             target: [0.0; 6],
+            target_vel: [0.0; 6],
+            follow: Follow::Stream,
+            sent: PoseHistory::default(),
+            seen: PoseHistory::default(),
             label: 0,
             pending: None,
             end_after_tick: false,
             underrun_ticks: 0,
             lag_ticks: 0,
-            target_vel: [0.0; 6],
-            pause_ramp: None,
             reason: None,
             tick: 0,
             counters: Counters::default(),
@@ -262,6 +310,14 @@ impl Controller {
     /// Whether the next tick would take a setpoint from the stream.
     pub fn wants_setpoint(&self) -> bool {
         matches!(self.mode, Mode::Start | Mode::Track)
+    }
+
+    /// The duration (s) of the rejoin blend in progress, if one is.
+    pub fn rejoin_duration(&self) -> Option<f64> {
+        match self.follow {
+            Follow::Rejoin(blend) => Some(blend.duration()),
+            _ => None,
+        }
     }
 
     /// Current phase.
@@ -287,11 +343,43 @@ impl Controller {
         if !matches!(self.mode, Mode::Start | Mode::Approach(_) | Mode::Track) {
             return;
         }
-        self.mode = Mode::Stopping(StopRamp::new(
-            &self.model.limits,
-            self.cfg.period,
-            self.filter.state,
-        ));
+        // A hold ramp (underrun, pause) is already braking: the stop is that
+        // ramp, going on. Otherwise a ramp from what was commanded.
+        let ramp = match self.follow {
+            Follow::Hold(ramp) => ramp,
+            _ => self.ramp_from_here(),
+        };
+        self.follow = Follow::Stream;
+        self.mode = Mode::Stopping(ramp);
+    }
+
+    /// A stop ramp from the commanded state, continuing the last commanded
+    /// poses without a jerk spike ([`PoseHistory::state`]).
+    ///
+    /// # Real-time
+    fn ramp_from_here(&self) -> StopRamp {
+        let period = self.cfg.period;
+        StopRamp::new(&self.model.limits, period, self.sent.state(period))
+    }
+
+    /// Start braking on the hold ramp, unless it already is.
+    ///
+    /// # Real-time
+    fn start_hold(&mut self) {
+        if !matches!(self.follow, Follow::Hold(_)) {
+            self.follow = Follow::Hold(self.ramp_from_here());
+        }
+    }
+
+    /// One tick of the hold ramp: the commanded pose brakes to rest, or stays there.
+    ///
+    /// # Real-time
+    fn step_hold(&mut self) {
+        self.start_hold();
+        if let Follow::Hold(ramp) = &mut self.follow {
+            ramp.step();
+            self.filter.reset(ramp.state);
+        }
     }
 
     fn begin_safe(&mut self, reason: StopReason) {
@@ -396,10 +484,14 @@ impl Controller {
                     p: here,
                     ..AxisState::default()
                 });
+                // At rest where the platform is: a stop from here starts still.
+                self.sent = PoseHistory::at(here);
                 match self.pending.take().or_else(|| take(stream)) {
                     Some(sp) => {
                         self.pending = Some(sp);
                         self.target = sp.pose;
+                        // The approach ends at rest on this pose.
+                        self.seen = PoseHistory::at(sp.pose);
                         if MinJerkMove::distance(&here, &sp.pose) > 1e-7
                             && sp.pose.iter().all(|v| v.is_finite())
                         {
@@ -433,15 +525,14 @@ impl Controller {
         }
         let paused = matches!(self.mode, Mode::Track) && signals.paused.load(Ordering::Relaxed);
         if paused {
-            // Brake to rest on the jerk-limited ramp; the stream waits (backpressure).
+            // Brake to rest on the hold ramp; the stream waits (backpressure).
             flags |= F_PAUSED;
-            let ramp = self.pause_ramp.get_or_insert_with(|| {
-                StopRamp::new(&self.model.limits, period, self.filter.state)
-            });
-            ramp.step();
-            self.filter.reset(ramp.state);
+            self.step_hold();
         } else if matches!(self.mode, Mode::Track) {
-            self.pause_ramp = None;
+            // What the filter is to follow this tick: the stream's target,
+            // plus the rejoin offset after a hold. A held tick sets the
+            // filter's state itself.
+            let mut goal = Some((self.target, self.target_vel));
             // The approach's last tick does not consume the stream.
             if flags & F_APPROACH == 0 {
                 match self.pending.take().or_else(|| take(stream)) {
@@ -466,6 +557,29 @@ impl Controller {
                         } else {
                             self.target = sp.pose;
                             self.target_vel = sp.vel;
+                            if matches!(self.follow, Follow::Hold(_)) {
+                                // Data again after a hold: the offset of the
+                                // commanded poses from the stream's, decaying
+                                // to zero within the stop ramp's limits.
+                                let offset = self.sent.minus(&self.seen).state(period);
+                                self.follow =
+                                    Follow::Rejoin(Rejoin::new(&self.model.limits, period, offset));
+                            }
+                            self.seen.push(sp.pose);
+                            let (mut p, mut v) = (sp.pose, sp.vel);
+                            if let Follow::Rejoin(blend) = &mut self.follow {
+                                match blend.step() {
+                                    Some(o) => {
+                                        flags |= F_REJOIN;
+                                        for i in 0..6 {
+                                            p[i] += o.p[i];
+                                            v[i] += o.v[i];
+                                        }
+                                    }
+                                    None => self.follow = Follow::Stream,
+                                }
+                            }
+                            goal = Some((p, v));
                             if sp.flags & SP_END != 0 {
                                 self.end_after_tick = true;
                             }
@@ -479,9 +593,10 @@ impl Controller {
                         self.counters.underruns += 1;
                         self.underrun_ticks += 1;
                         self.lag_ticks += 1;
-                        // Hold the last target: the filter brakes to it within
-                        // the acceleration limit; tracking resumes when data comes.
-                        self.target_vel = [0.0; 6];
+                        // Brake on the hold ramp from the commanded state; a
+                        // stop for the underrun continues that ramp.
+                        self.start_hold();
+                        goal = None;
                         let held = self.underrun_ticks as f64 * period;
                         let lag = self.lag_ticks as f64 * period;
                         if held > self.model.limits.underrun_timeout {
@@ -492,12 +607,14 @@ impl Controller {
                             self.begin_stop(StopReason::Behind {
                                 ms: (lag * 1e3).round() as u32,
                             });
+                        } else {
+                            self.step_hold();
                         }
                     }
                 }
             }
-            if matches!(self.mode, Mode::Track) {
-                let clamp = self.filter.step(&self.target, &self.target_vel);
+            if let (Mode::Track, Some((p, v))) = (&self.mode, goal) {
+                let clamp = self.filter.step(&p, &v);
                 if clamp != 0 {
                     self.counters.clamps += 1;
                 }
@@ -533,6 +650,7 @@ impl Controller {
             }
             _ => {}
         }
+        self.sent.push(self.filter.state.p);
         stage(2, &mut self.stages);
 
         // 4. ik

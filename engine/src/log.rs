@@ -10,7 +10,8 @@
 use crate::backend::LinkStats;
 use crate::robot::{Joints, JOINT_NAMES, NJ};
 
-/// Record flag: the pose stream was empty; the last setpoint was held.
+/// Record flag: the pose stream was empty: the commanded pose brakes to rest
+/// on the jerk-limited hold ramp (and stays there) until data comes back.
 pub const F_UNDERRUN: u32 = 1 << 0;
 /// Record flag: the safety filter limited velocity.
 pub const F_CLAMP_VEL: u32 = 1 << 1;
@@ -37,9 +38,13 @@ pub const F_PARK: u32 = 1 << 11;
 
 /// Record flag: paused: the stream is not consumed and the motion brakes to rest.
 pub const F_PAUSED: u32 = 1 << 12;
+/// Record flag: rejoining the stream after an underrun or a pause: the
+/// commanded pose is the stream's plus an offset decaying to zero within the
+/// stop ramp's acceleration and jerk limits.
+pub const F_REJOIN: u32 = 1 << 13;
 
 /// Names of the flag bits, for logs and reports.
-pub const FLAG_NAMES: [(u32, &str); 13] = [
+pub const FLAG_NAMES: [(u32, &str); 14] = [
     (F_UNDERRUN, "underrun"),
     (F_CLAMP_VEL, "clamp_vel"),
     (F_CLAMP_ACC, "clamp_acc"),
@@ -53,6 +58,7 @@ pub const FLAG_NAMES: [(u32, &str); 13] = [
     (F_APPROACH, "approach"),
     (F_PARK, "park"),
     (F_PAUSED, "paused"),
+    (F_REJOIN, "rejoin"),
 ];
 
 /// Everything one control tick saw and did. Fixed-size and `Copy`.

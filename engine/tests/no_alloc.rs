@@ -1,10 +1,12 @@
 //! The 1 kHz tick never allocates: a counting global allocator watches
 //! 10 000 ticks of the control loop on the kinematic backend, through every
 //! stage (read, take, filter, IK with velocity references, write, FK
-//! estimate, record), including a stop ramp and the hold after it.
+//! estimate, record), including a pause in motion (the hold ramp) and the
+//! rejoin after it, a stop ramp and the hold after that.
 
 use engine::backend::{Backend, KinematicBackend};
 use engine::control::{ControlConfig, Controller, Signals};
+use engine::log::{F_PAUSED, F_REJOIN};
 use engine::robot::RobotModel;
 use engine::status::StatusCell;
 use engine::stream::{pose_stream, Setpoint, SP_END};
@@ -103,9 +105,15 @@ fn ten_thousand_ticks_allocate_nothing() {
         "the counter works"
     );
     let mut ticks = 0;
+    let mut flags = 0;
     while ticks < n {
+        // A pause at t ≈ 3.1 s, in motion: the hold ramp, then the rejoin.
+        signals
+            .paused
+            .store((3000..3100).contains(&ticks), Ordering::Relaxed);
         let rec = ctl.tick(&mut backend, &mut cons, &signals, &status, 0.0);
         sum += rec.q_ref[2];
+        flags |= rec.flags;
         ticks += 1;
         if ctl.done() {
             break;
@@ -119,6 +127,8 @@ fn ten_thousand_ticks_allocate_nothing() {
         "the loop ran through the motion ({ticks} ticks)"
     );
     assert!(ctl.done(), "the stop ramp and the hold ran too");
+    assert_ne!(flags & F_PAUSED, 0, "the hold ramp ran");
+    assert_ne!(flags & F_REJOIN, 0, "the rejoin ran");
     assert_eq!(
         ALLOCATIONS.load(Ordering::SeqCst),
         0,
