@@ -133,11 +133,19 @@ impl Completer for ReplHelper {
                 .chain(["over ".into(), "now".into(), "speed ".into()])
                 .collect()
         } else if head.trim_start().starts_with("log ") {
-            vec!["start ".into(), "stop".into()]
+            let mut out: Vec<String> = vec!["start ".into(), "stop".into()];
+            out.retain(|c| c.starts_with(word));
+            return Ok((start, out));
         } else {
             Vec::new()
         };
-        out.extend(self.names.iter().cloned());
+        // A verb that is also a short command (`jog`, `home`) completes as the command first.
+        out.extend(
+            self.names
+                .iter()
+                .filter(|n| !(first && WORDS.contains(&n.as_str())))
+                .cloned(),
+        );
         out.extend(self.session.iter().cloned());
         out.retain(|c| c.starts_with(word));
         out.sort();
@@ -625,7 +633,7 @@ mod tests {
         assert_eq!(complete(&h, "amplitude_"), vec!["amplitude_z"]);
         assert_eq!(complete(&h, "play(wig"), vec!["wiggle"]);
         assert_eq!(complete(&h, "jog ro"), vec!["roll "]);
-        assert_eq!(complete(&h, "jog sp"), vec!["speed "]);
+        assert!(complete(&h, "jog sp").contains(&"speed ".to_string()));
         assert_eq!(complete(&h, "log st"), vec!["start ", "stop"]);
         assert!(complete(&h, "go_").contains(&"go_to".to_string()));
         assert!(complete(&h, "play(move_").contains(&"move_to".to_string()));

@@ -190,6 +190,9 @@ fn interrupt_mid_run_ramps_to_rest_and_keeps_the_log() {
     let s = h.join();
     assert_eq!(s.reason, StopReason::Interrupted);
     assert!(s.duration < 2.0, "stopped promptly: {}", s.duration);
+    // Every tick is in the lateness histogram, however late.
+    let h = s.timing.lateness_histogram;
+    assert_eq!(h.iter().sum::<u64>(), s.ticks, "{h:?}");
     let l = read_log(&log);
     l.assert_complete();
     let stopping = (0..l.rows.len())

@@ -274,7 +274,7 @@ jog AXIS AMOUNT [over S] [now]: AXIS is x, y, z (mm) or roll, pitch, yaw (deg);
 goto X Y Z ROLL PITCH YAW [over S] [now] and home [over S] [now]: absolute moves.
 `now` replaces the running motion, blending out of its velocity, and empties the queue.
 A target out of reach is refused before anything moves.
-In scripts: jog(\"z\", 5), jog(\"roll\", -2, 0.5), go_to(pose(0, 0, 10, 0, 0, 0)), home().
+In scripts: jog(\"z\", 5), jog(\"roll\", -2, 0.5), go_to(pose(0, 0, 10, 0, 0, 0)), go_home().
 jog (alone): the continuous jog. While a key is held the platform moves:
   Up/Down  x +/- (forward)   Left/Right  y +/- (left)   PageUp/PageDown  z +/-
   with Shift: pitch +/- (Up/Down), roll -/+ (Left/Right), yaw +/- (PageUp/PageDown);

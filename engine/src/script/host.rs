@@ -43,14 +43,14 @@ pub struct ScriptConfig {
     pub max_modules: usize,
     /// Sampling and joins.
     pub producer: ProducerConfig,
-    /// `jog`, `go_to` and `home`: their speed when no duration is given.
+    /// `jog`, `go_to` and `go_home`: their speed when no duration is given.
     pub jog: JogConfig,
-    /// A robot to check the targets of `jog`, `go_to` and `home` against before
+    /// A robot to check the targets of `jog`, `go_to` and `go_home` against before
     /// anything moves (`None`: only the run's own checks apply).
     pub reach: Option<Arc<RobotModel>>,
 }
 
-/// How `jog`, `go_to` and `home` choose a duration when none is given.
+/// How `jog`, `go_to` and `go_home` choose a duration when none is given.
 #[derive(Clone, Debug)]
 pub struct JogConfig {
     /// Linear speed (m/s, typical 0.02) and angular speed (rad/s, typical 10°/s).

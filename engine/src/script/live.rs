@@ -514,7 +514,7 @@ impl Live {
         }
     }
 
-    /// A jog or goto: the script verbs `jog`, `go_to`, `home` (which check
+    /// A jog or goto: the script verbs `jog`, `go_to`, `go_home` (which check
     /// the target before anything moves, and blend out of a moving state).
     fn goto(&mut self, target: [f64; 6], duration: f64, what: &str) {
         // Said here in the command's own words (the verb would quote the
@@ -570,7 +570,7 @@ impl Live {
     fn run(mut self) -> Result<(), String> {
         let idle_lead = self.cfg.idle_lead.clamp(1, self.cfg.ring_depth.max(1));
         let depth = self.cfg.ring_depth.max(1);
-        let mut drive_limits = self.sink().model.limits.clone();
+        let mut drive_limits = self.sink().model.limits;
         let (a, j) = (self.cfg.drive_accel, self.cfg.drive_jerk);
         drive_limits.stop_acceleration = [a.0, a.0, a.0, a.1, a.1, a.1];
         drive_limits.stop_jerk = [j.0, j.0, j.0, j.1, j.1, j.1];
@@ -667,7 +667,7 @@ pub fn producer(
 }
 
 /// The interactive program of a prompt started in `dir`: imports from there,
-/// `stdlib/` and `MPSCRIPT_PATH`; `jog`, `go_to` and `home` check their
+/// `stdlib/` and `MPSCRIPT_PATH`; `jog`, `go_to` and `go_home` check their
 /// targets against `model` before anything moves.
 pub fn interactive_program(dir: Option<std::path::PathBuf>, model: Option<&RobotModel>) -> Program {
     let mut cfg = ScriptConfig::for_script_dir(dir);
@@ -828,7 +828,7 @@ mod tests {
         match next(&events) {
             LiveEvent::Done { what, seconds } => {
                 assert_eq!(what, "goto");
-                assert!(seconds >= 0.5 && seconds < 1.0, "{seconds}");
+                assert!((0.5..1.0).contains(&seconds), "{seconds}");
             }
             e => panic!("not done: {e}"),
         }

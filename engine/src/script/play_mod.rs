@@ -3,7 +3,7 @@
 //! while the sink's ring is full); `wait(s)` holds where the platform is.
 //! Each call renews the operation budget between plays.
 //!
-//! `jog(axis, amount)`, `go_to(pose)` and `home()` (each with an optional
+//! `jog(axis, amount)`, `go_to(pose)` and `go_home()` (each with an optional
 //! duration) are the prompt's short moves as verbs: a minimum-jerk move
 //! from where the last motion ended — moving or not, the move blends out of
 //! its velocity and acceleration — to rest at the target. Without a duration
@@ -196,18 +196,18 @@ fn register_moves(m: &mut Module, session: &Arc<Session>) {
             move_here(&ctx, &s, "go_to", |_| to, Some(d))
         });
     let s = session.clone();
-    FuncRegistration::new("home")
+    FuncRegistration::new("go_home")
         .with_comments(["/// Move back to home at the jog speed."])
         .set_into_module(m, move |ctx: NativeCallContext| {
-            move_here(&ctx, &s, "home", |_| [0.0; 6], None)
+            move_here(&ctx, &s, "go_home", |_| [0.0; 6], None)
         });
     let s = session.clone();
-    FuncRegistration::new("home")
+    FuncRegistration::new("go_home")
         .with_params_info(["seconds: s"])
         .with_comments(["/// Move back to home over `seconds`."])
         .set_into_module(m, move |ctx: NativeCallContext, d: Dynamic| {
-            let d = positive(&d, "home: seconds")?;
-            move_here(&ctx, &s, "home", |_| [0.0; 6], Some(d))
+            let d = positive(&d, "go_home: seconds")?;
+            move_here(&ctx, &s, "go_home", |_| [0.0; 6], Some(d))
         });
 }
 
