@@ -41,6 +41,9 @@ pub enum BenchWhat {
         /// (1 = never sleep: the control core stays busy).
         #[arg(long, value_name = "MS")]
         spin: Option<f64>,
+        /// Keep the control core from idling between ticks (a SCHED_IDLE spinner).
+        #[arg(long)]
+        keep_awake: bool,
     },
     /// The machine's own stalls: a SCHED_FIFO thread on the control core
     /// spins and records every gap it sees (the floor of the loop's lateness).
@@ -80,9 +83,11 @@ fn run_once(
     fast: bool,
     realtime: bool,
     spin: Option<f64>,
+    keep_awake: bool,
     log: Option<std::path::PathBuf>,
 ) -> Result<(RunSummary, f64), Failure> {
     let mut opts = RunOptions::new(model);
+    opts.keep_awake = keep_awake;
     opts.fast = fast;
     opts.realtime = realtime;
     opts.log_path = log;
@@ -108,9 +113,10 @@ pub fn run(args: &BenchArgs) -> Result<(), Failure> {
             seconds,
             no_realtime,
             spin,
+            keep_awake,
         } => {
             println!("bench loop: {seconds} s of 1 kHz control on the kinematic backend");
-            let (s, wall) = run_once(&model, seconds, false, !no_realtime, spin, None)?;
+            let (s, wall) = run_once(&model, seconds, false, !no_realtime, spin, keep_awake, None)?;
             println!("  {}", s.grant.describe());
             let t = &s.timing;
             println!(
@@ -173,7 +179,7 @@ pub fn run(args: &BenchArgs) -> Result<(), Failure> {
             println!(
                 "bench fast: {seconds} s of motion under the virtual clock, kinematic backend"
             );
-            let (s, wall) = run_once(&model, seconds, true, false, None, None)?;
+            let (s, wall) = run_once(&model, seconds, true, false, None, false, None)?;
             println!(
                 "  without log: {} ticks in {wall:.3} s = {:.0} ticks/s ({:.0}× real time)",
                 s.ticks,
@@ -182,7 +188,7 @@ pub fn run(args: &BenchArgs) -> Result<(), Failure> {
             );
             let log =
                 std::env::temp_dir().join(format!("mpscript-bench-{}.csv", std::process::id()));
-            let (s, wall) = run_once(&model, seconds, true, false, None, Some(log.clone()))?;
+            let (s, wall) = run_once(&model, seconds, true, false, None, false, Some(log.clone()))?;
             let _ = std::fs::remove_file(&log);
             println!(
                 "  with CSV log: {} ticks in {wall:.3} s = {:.0} ticks/s ({:.0}× real time)",

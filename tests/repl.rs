@@ -516,7 +516,9 @@ fn now_replaces_a_sine_with_a_smooth_blend() {
     // still moving at sine speed (a stop first would have brought it to rest).
     let z = log.col("setpoint_z_mm");
     let x = log.col("setpoint_x_mm");
-    let k = (1..x.len()).find(|&k| x[k] != x[k - 1]).expect("x moved");
+    let k = (1..x.len())
+        .find(|&k| (x[k] - x[0]).abs() > 1e-3)
+        .expect("x moved");
     let vz = (z[k] - z[k - 1]) / 1e-3;
     // (Unless the script thread fell behind at the hand-over: then the
     // control thread held, flag 1, which a loaded machine may cause.)

@@ -138,6 +138,8 @@ pub struct RealtimeGrant {
     pub core: Option<usize>,
     /// Memory locked (`mlockall`).
     pub mlock: bool,
+    /// The control core kept awake ([`KeepAwake`]).
+    pub awake: bool,
 }
 
 impl RealtimeGrant {
@@ -152,6 +154,9 @@ impl RealtimeGrant {
                 .unwrap_or_else(|| "no".into()),
             yes_no(self.mlock)
         );
+        if self.awake {
+            s.push_str(", core kept awake");
+        }
         if !self.fifo || !self.mlock {
             s.push_str(" (grant CAP_SYS_NICE and CAP_IPC_LOCK, or run as root, for all three)");
         }
@@ -188,6 +193,69 @@ pub fn realtime_setup(want_fifo: bool) -> RealtimeGrant {
     use nix::sys::mman::{mlockall, MlockAllFlags};
     grant.mlock = mlockall(MlockAllFlags::MCL_CURRENT | MlockAllFlags::MCL_FUTURE).is_ok();
     grant
+}
+
+/// Keeps one core from going idle: a `SCHED_IDLE` thread pinned to it spins
+/// whenever nothing else wants the core. In a virtual machine whose idle
+/// vCPU halts (an exit to the hypervisor, which may then run something else
+/// on the physical CPU), the control thread's timer then wakes a running
+/// vCPU instead of a halted one. Anything else on the core preempts the
+/// spinner at once; the cost is the core shown 100 % busy.
+pub struct KeepAwake {
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl KeepAwake {
+    /// Start the spinner on the last core (where [`realtime_setup`] pins the
+    /// control thread); `None` when the core or the policy is refused.
+    pub fn start() -> Option<KeepAwake> {
+        use std::sync::atomic::{AtomicBool, Ordering};
+        use thread_priority::{
+            set_thread_priority_and_policy, thread_native_id, NormalThreadSchedulePolicy,
+            ThreadPriority, ThreadSchedulePolicy,
+        };
+        let core = *core_affinity::get_core_ids()?.last()?;
+        let stop = std::sync::Arc::new(AtomicBool::new(false));
+        let (tx, rx) = std::sync::mpsc::channel();
+        let flag = stop.clone();
+        let thread = std::thread::Builder::new()
+            .name("mpscript-awake".into())
+            .spawn(move || {
+                let ok = core_affinity::set_for_current(core)
+                    && set_thread_priority_and_policy(
+                        thread_native_id(),
+                        ThreadPriority::Min,
+                        ThreadSchedulePolicy::Normal(NormalThreadSchedulePolicy::Idle),
+                    )
+                    .is_ok();
+                let _ = tx.send(ok);
+                if ok {
+                    while !flag.load(Ordering::Relaxed) {
+                        std::hint::spin_loop();
+                    }
+                }
+            })
+            .ok()?;
+        if rx.recv().unwrap_or(false) {
+            Some(KeepAwake {
+                stop,
+                thread: Some(thread),
+            })
+        } else {
+            let _ = thread.join();
+            None
+        }
+    }
+}
+
+impl Drop for KeepAwake {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
 }
 
 /// What a [`stall_probe`] saw: times the probing thread did not run while

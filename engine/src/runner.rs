@@ -12,7 +12,7 @@
 //! `mpscript run` waits on [`RunHandle::join`] for the [`RunSummary`].
 
 use crate::backend::{Backend, BackendError, LinkStats};
-use crate::clock::{realtime_setup, Clock, RealtimeGrant, VirtualClock, WallClock};
+use crate::clock::{realtime_setup, Clock, KeepAwake, RealtimeGrant, VirtualClock, WallClock};
 use crate::control::{
     ControlConfig, Controller, Counters, Signals, StageTimes, StopReason, STAGES,
 };
@@ -171,6 +171,9 @@ pub struct RunOptions {
     /// (s). Typical 0.5 ms: a virtual machine's timer wake-up can be late by
     /// more than 200 µs, which a longer spin absorbs.
     pub spin: f64,
+    /// Keep the control core from idling between ticks ([`KeepAwake`]): on a
+    /// virtual machine, fewer late wake-ups for a busy core.
+    pub keep_awake: bool,
     /// Where to write the CSV log.
     pub log_path: Option<PathBuf>,
     /// Record ring depth (ticks buffered for the logger).
@@ -189,6 +192,7 @@ impl RunOptions {
             fast: false,
             realtime: true,
             spin: 5e-4,
+            keep_awake: false,
             log_path: None,
             record_depth: 8192,
             labels: None,
@@ -464,10 +468,18 @@ pub fn start(
         std::thread::Builder::new()
             .name("mpscript-control".into())
             .spawn(move || {
-                let grant = if opts.realtime && !opts.fast {
+                let mut grant = if opts.realtime && !opts.fast {
                     realtime_setup(true)
                 } else {
                     RealtimeGrant::default()
+                };
+                // Dropped with this thread, at the end of the loop.
+                let _awake = if opts.keep_awake && !opts.fast {
+                    let k = KeepAwake::start();
+                    grant.awake = k.is_some();
+                    k
+                } else {
+                    None
                 };
                 let mut clock: Box<dyn Clock> = if opts.fast {
                     Box::new(VirtualClock::new(period))
