@@ -41,9 +41,9 @@ pub enum BenchWhat {
         /// (1 = never sleep: the control core stays busy).
         #[arg(long, value_name = "MS")]
         spin: Option<f64>,
-        /// Keep the control core from idling between ticks (a SCHED_IDLE spinner).
+        /// Let the control core idle between ticks (no SCHED_IDLE spinner on it).
         #[arg(long)]
-        keep_awake: bool,
+        no_keep_awake: bool,
     },
     /// The machine's own stalls: a SCHED_FIFO thread on the control core
     /// spins and records every gap it sees (the floor of the loop's lateness).
@@ -113,10 +113,10 @@ pub fn run(args: &BenchArgs) -> Result<(), Failure> {
             seconds,
             no_realtime,
             spin,
-            keep_awake,
+            no_keep_awake,
         } => {
             println!("bench loop: {seconds} s of 1 kHz control on the kinematic backend");
-            let (s, wall) = run_once(&model, seconds, false, !no_realtime, spin, keep_awake, None)?;
+            let (s, wall) = run_once(&model, seconds, false, !no_realtime, spin, !no_keep_awake, None)?;
             println!("  {}", s.grant.describe());
             let t = &s.timing;
             println!(

@@ -171,8 +171,9 @@ pub struct RunOptions {
     /// (s). Typical 0.5 ms: a virtual machine's timer wake-up can be late by
     /// more than 200 µs, which a longer spin absorbs.
     pub spin: f64,
-    /// Keep the control core from idling between ticks ([`KeepAwake`]): on a
-    /// virtual machine, fewer late wake-ups for a busy core.
+    /// With `realtime`, keep the control core from idling between ticks
+    /// ([`KeepAwake`]): on a virtual machine whose idle vCPU halts, a tenth
+    /// to a half of the late ticks (docs/engine.md).
     pub keep_awake: bool,
     /// Where to write the CSV log.
     pub log_path: Option<PathBuf>,
@@ -192,7 +193,7 @@ impl RunOptions {
             fast: false,
             realtime: true,
             spin: 5e-4,
-            keep_awake: false,
+            keep_awake: true,
             log_path: None,
             record_depth: 8192,
             labels: None,
@@ -474,7 +475,7 @@ pub fn start(
                     RealtimeGrant::default()
                 };
                 // Dropped with this thread, at the end of the loop.
-                let _awake = if opts.keep_awake && !opts.fast {
+                let _awake = if opts.keep_awake && opts.realtime && !opts.fast {
                     let k = KeepAwake::start();
                     grant.awake = k.is_some();
                     k
