@@ -116,7 +116,15 @@ pub fn run(args: &BenchArgs) -> Result<(), Failure> {
             no_keep_awake,
         } => {
             println!("bench loop: {seconds} s of 1 kHz control on the kinematic backend");
-            let (s, wall) = run_once(&model, seconds, false, !no_realtime, spin, !no_keep_awake, None)?;
+            let (s, wall) = run_once(
+                &model,
+                seconds,
+                false,
+                !no_realtime,
+                spin,
+                !no_keep_awake,
+                None,
+            )?;
             println!("  {}", s.grant.describe());
             let t = &s.timing;
             println!(

@@ -248,6 +248,9 @@ fn an_error_prints_a_message_and_does_not_move() {
     // The session goes on: a correct line still works.
     r.line("let a = 2 + 3; a");
     r.wait_for("\n5", 1, 5.0);
+    // A pose value prints as a pose.
+    r.line("home()");
+    r.wait_for("pose(0, 0, 0, 0, 0, 0)", 1, 5.0);
     r.exit();
     let log = Log::read(&r.log());
     for name in [

@@ -500,7 +500,7 @@ impl Live {
                     });
                 }
                 if !v.is_unit() {
-                    self.send(LiveEvent::Value(v.to_string()));
+                    self.send(LiveEvent::Value(super::value::show(&v)));
                 }
             }
             Err(_) if interrupted => {}

@@ -64,6 +64,18 @@ impl ScriptMotion {
     }
 }
 
+/// A value as the prompt shows it: poses and motions as the script's own
+/// `to_string` prints them, anything else as Rhai does.
+pub fn show(d: &Dynamic) -> String {
+    if let Some(p) = d.read_lock::<ScriptPose>() {
+        return p.to_string();
+    }
+    if let Some(m) = d.read_lock::<ScriptMotion>() {
+        return format!("motion({})", m.0.describe());
+    }
+    d.to_string()
+}
+
 /// A runtime error with a message (position filled in by the caller's call site).
 pub fn err<T>(msg: impl Into<String>) -> HostResult<T> {
     Err(Box::new(EvalAltResult::ErrorRuntime(
