@@ -185,6 +185,17 @@ impl Run {
             .fold(0.0, f64::max)
     }
 
+    /// The whole run's jerk within the bound, on every axis (and the figures printed).
+    fn assert_jerk_bounded(&self) {
+        let worst = self.worst_jerk_ratio();
+        eprintln!(
+            "worst jerk: {worst:.6} of the bound (z: {:.1} m/s³); offset at most {:.3} mm",
+            self.z_jerk(),
+            self.max_offset(2) * 1e3
+        );
+        assert!(worst <= JERK_TOLERANCE, "jerk {worst} × the bound");
+    }
+
     /// Largest jerk ratio of the whole run on any axis.
     fn worst_jerk_ratio(&self) -> f64 {
         (0..6)
@@ -285,13 +296,7 @@ fn stutters_in_motion_hold_and_rejoin_with_bounded_jerk() {
         );
         assert!(ticks > 0 && ticks < 150, "event {e}: {ticks} ticks");
     }
-    let worst = run.worst_jerk_ratio();
-    eprintln!(
-        "worst jerk of the run: {worst:.6} of the bound (z: {:.1} m/s³); offset at most {:.3} mm",
-        run.z_jerk(),
-        run.max_offset(2) * 1e3
-    );
-    assert!(worst <= JERK_TOLERANCE, "jerk {worst} × the bound");
+    run.assert_jerk_bounded();
 }
 
 #[test]
@@ -309,13 +314,7 @@ fn a_gap_during_a_rejoin_holds_again_from_where_it_is() {
         assert!(run.flagged(i, F_REJOIN), "tick {i} rejoins");
     }
     run.rejoin_ticks(1);
-    let worst = run.worst_jerk_ratio();
-    eprintln!(
-        "worst jerk: {worst:.6} of the bound (z: {:.1} m/s³); offset at most {:.3} mm",
-        run.z_jerk(),
-        run.max_offset(2) * 1e3
-    );
-    assert!(worst <= JERK_TOLERANCE, "jerk {worst} × the bound");
+    run.assert_jerk_bounded();
 }
 
 #[test]
@@ -344,13 +343,7 @@ fn pause_and_resume_in_motion_stay_jerk_limited() {
         eprintln!("pause of {} ms: rejoined in {ticks} ms", event.ticks());
         assert!(ticks > 0 && ticks < 150, "event {e}: {ticks} ticks");
     }
-    let worst = run.worst_jerk_ratio();
-    eprintln!(
-        "worst jerk: {worst:.6} of the bound (z: {:.1} m/s³); offset at most {:.3} mm",
-        run.z_jerk(),
-        run.max_offset(2) * 1e3
-    );
-    assert!(worst <= JERK_TOLERANCE, "jerk {worst} × the bound");
+    run.assert_jerk_bounded();
 }
 
 #[test]
@@ -374,13 +367,7 @@ fn a_gap_longer_than_the_timeout_stops_on_the_hold_ramp() {
     assert_eq!(stop - from, ms as usize - 1, "the stop starts on that tick");
     assert!(run.flagged(stop, F_UNDERRUN));
     assert_eq!(run.counters.underruns, ms as u64);
-    let worst = run.worst_jerk_ratio();
-    eprintln!(
-        "worst jerk: {worst:.6} of the bound (z: {:.1} m/s³); offset at most {:.3} mm",
-        run.z_jerk(),
-        run.max_offset(2) * 1e3
-    );
-    assert!(worst <= JERK_TOLERANCE, "jerk {worst} × the bound");
+    run.assert_jerk_bounded();
     // It comes to rest and stays there.
     let last = run.recs.len() - 1;
     assert_eq!(run.recs[last].setpoint, run.recs[last - 1].setpoint);
@@ -413,11 +400,5 @@ fn stutters_in_a_fast_motion_stay_jerk_limited() {
         eprintln!("gap of {} ms: rejoined in {ticks} ms", event.ticks());
         assert!(ticks > 0 && ticks < 300, "event {e}: {ticks} ticks");
     }
-    let worst = run.worst_jerk_ratio();
-    eprintln!(
-        "worst jerk: {worst:.6} of the bound (z: {:.1} m/s³); offset at most {:.3} mm",
-        run.z_jerk(),
-        run.max_offset(2) * 1e3
-    );
-    assert!(worst <= JERK_TOLERANCE, "jerk {worst} × the bound");
+    run.assert_jerk_bounded();
 }

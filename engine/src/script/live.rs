@@ -860,6 +860,19 @@ mod tests {
         assert!(still < 1600, "held {still} ticks while moving");
     }
 
+    /// A key held for `d`: `Drive` at `vz` (m/s) upwards, refreshed every
+    /// 100 ms, then released.
+    fn hold_key(h: &runner::RunHandle, vz: f64, d: Duration) {
+        let t0 = std::time::Instant::now();
+        while t0.elapsed() < d {
+            h.control
+                .send(ControlMsg::Drive([0.0, 0.0, vz, 0.0, 0.0, 0.0]))
+                .unwrap();
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        h.control.send(ControlMsg::Drive([0.0; 6])).unwrap();
+    }
+
     #[test]
     fn drive_moves_while_refreshed_and_stops_short_of_a_limit() {
         let dir = tempfile::tempdir().unwrap();
@@ -869,14 +882,7 @@ mod tests {
         std::thread::sleep(Duration::from_millis(100));
         h.start_side_log(&side).unwrap();
         // 20 mm/s up for 0.5 s, refreshed every 100 ms, then released.
-        let t0 = std::time::Instant::now();
-        while t0.elapsed() < Duration::from_millis(500) {
-            h.control
-                .send(ControlMsg::Drive([0.0, 0.0, 0.02, 0.0, 0.0, 0.0]))
-                .unwrap();
-            std::thread::sleep(Duration::from_millis(100));
-        }
-        h.control.send(ControlMsg::Drive([0.0; 6])).unwrap();
+        hold_key(&h, 0.02, Duration::from_millis(500));
         std::thread::sleep(Duration::from_millis(400));
         let z = h.status.read().target[2];
         assert!((z - 0.010).abs() < 0.002, "about 20 mm/s × 0.5 s: z = {z}");
@@ -885,7 +891,7 @@ mod tests {
         let side_log = h.stop_side_log().expect("the side log");
         assert!(side_log.rows > 900, "{side_log:?}");
 
-        // A lapsed lease stops the drive too: one message, then nothing.
+        // A lapsed lease stops the drive too: one Drive message, no refresh.
         h.control
             .send(ControlMsg::Drive([0.0, 0.0, -0.02, 0.0, 0.0, 0.0]))
             .unwrap();
@@ -897,14 +903,7 @@ mod tests {
         );
 
         // Held towards the workspace's edge: brakes short of it, says so once.
-        let t0 = std::time::Instant::now();
-        while t0.elapsed() < Duration::from_secs(6) {
-            h.control
-                .send(ControlMsg::Drive([0.0, 0.0, 0.1, 0.0, 0.0, 0.0]))
-                .unwrap();
-            std::thread::sleep(Duration::from_millis(100));
-        }
-        h.control.send(ControlMsg::Drive([0.0; 6])).unwrap();
+        hold_key(&h, 0.1, Duration::from_secs(6));
         match next(&events) {
             LiveEvent::Warning(w) => assert!(w.contains("limit ahead"), "{w}"),
             e => panic!("not a warning: {e}"),
