@@ -691,15 +691,7 @@ mod tests {
     #[test]
     fn jog_refusal_stop_and_quit_on_a_live_run() {
         let model = RobotModel::default_model();
-        let mut opts = RunOptions::new(&model);
-        opts.realtime = false;
-        let program = interactive_program(None, Some(&model));
-        let stop_flag = program.stop_flag();
-        opts.labels = Some(program.labels());
-        let (tx, events) = unbounded();
-        let producer = producer(model.clone(), LiveConfig::default(), program, tx);
-        let backend = Box::new(KinematicBackend::new(&model, model.home_joints()));
-        let h = runner::start(&model, backend, opts, producer).unwrap();
+        let (h, events, stop_flag) = live_run(None);
 
         h.control
             .send(ControlMsg::Jog {
@@ -785,13 +777,14 @@ mod tests {
             .fold(0.0, f64::max)
     }
 
+    /// A live run on the kinematic backend, logging to `log`.
     fn live_run(
-        log: &std::path::Path,
+        log: Option<&std::path::Path>,
     ) -> (runner::RunHandle, Receiver<LiveEvent>, Arc<AtomicBool>) {
         let model = RobotModel::default_model();
         let mut opts = RunOptions::new(&model);
         opts.realtime = false;
-        opts.log_path = Some(log.to_path_buf());
+        opts.log_path = log.map(|l| l.to_path_buf());
         let program = interactive_program(None, Some(&model));
         let stop_flag = program.stop_flag();
         opts.labels = Some(program.labels());
@@ -806,7 +799,7 @@ mod tests {
     fn now_blends_out_of_a_moving_sine() {
         let dir = tempfile::tempdir().unwrap();
         let log = dir.path().join("now.csv");
-        let (h, events, stop_flag) = live_run(&log);
+        let (h, events, stop_flag) = live_run(Some(log.as_path()));
         let sine = r#"play(sine(#{ axis: "x", amplitude: 5, freq: 1, duration: 30 }))"#;
         h.control.send(ControlMsg::Eval(sine.into())).unwrap();
         h.control.send(ControlMsg::Eval(sine.into())).unwrap();
@@ -878,7 +871,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let log = dir.path().join("drive.csv");
         let side = dir.path().join("side.csv");
-        let (h, events, _stop) = live_run(&log);
+        let (h, events, _stop) = live_run(Some(log.as_path()));
         std::thread::sleep(Duration::from_millis(100));
         h.start_side_log(&side).unwrap();
         // 20 mm/s up for 0.5 s, refreshed every 100 ms, then released.
