@@ -473,6 +473,8 @@ pub struct MinJerkMove {
 impl MinJerkMove {
     /// The move from `from` to `to` at peak speeds no higher than `speed`
     /// per axis, lasting at least `min_duration`.
+    ///
+    /// # Real-time
     pub fn new(from: [f64; 6], to: [f64; 6], speed: &[f64; 6], min_duration: f64, dt: f64) -> Self {
         // Minimum-jerk peak speed is 1.875 · distance / duration.
         let mut duration = min_duration;
@@ -489,6 +491,8 @@ impl MinJerkMove {
     }
 
     /// Largest distance on any axis (m or rad).
+    ///
+    /// # Real-time
     pub fn distance(from: &[f64; 6], to: &[f64; 6]) -> f64 {
         (0..6).fold(0.0, |m, i| f64::max(m, (to[i] - from[i]).abs()))
     }

@@ -169,8 +169,8 @@ fn stalled_script_underruns_then_stops_smoothly() {
     let l = read_log(&log);
     l.assert_complete();
     // Braking through the underrun and the stop ramp are jerk-limited
-    // (limits.stop_jerk = 2000 m/s³ = 2e6 mm/s³; a third difference of the
-    // logged position sees it within 25 %); the sine before is smooth.
+    // (limits.stop_jerk = 2000 m/s³ = 2e6 mm/s³, which the logged positions'
+    // third difference meets; the margin is for the sine's own jerk).
     assert!(l.max_jerk(2) < 2.5e6, "jerk {} mm/s³", l.max_jerk(2));
 }
 
@@ -199,9 +199,9 @@ fn interrupt_mid_run_ramps_to_rest_and_keeps_the_log() {
         .filter(|i| l.f(*i, l.cols.flags) as u32 & F_STOPPING != 0)
         .count();
     assert!(stopping > 0, "a stop ramp ran");
-    // The ramp is jerk-limited (limits.stop_jerk = 2000 m/s³ = 2e6 mm/s³; a third difference of the
-    // logged position sees it within 25 %),
-    // and the sine before it is smooth.
+    // The ramp is jerk-limited (limits.stop_jerk = 2000 m/s³ = 2e6 mm/s³,
+    // which the logged positions' third difference meets, as do holds and
+    // rejoins on a stutter), and the sine before it is smooth.
     assert!(l.max_jerk(2) < 2.5e6, "jerk {} mm/s³", l.max_jerk(2));
 }
 
