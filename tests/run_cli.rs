@@ -23,6 +23,19 @@ fn run(args: &[&str]) -> Output {
     bin().args(args).output().expect("mpscript runs")
 }
 
+/// `mpscript run SCRIPT --backend kinematic FLAGS… [--log LOG]`.
+fn run_kinematic(script: &Path, flags: &[&str], log: Option<&Path>) -> Output {
+    let mut cmd = bin();
+    cmd.arg("run")
+        .arg(script)
+        .args(["--backend", "kinematic"])
+        .args(flags);
+    if let Some(l) = log {
+        cmd.arg("--log").arg(l);
+    }
+    cmd.output().expect("mpscript runs")
+}
+
 struct Log {
     header: Vec<String>,
     rows: Vec<Vec<String>>,
@@ -73,15 +86,7 @@ impl Log {
 fn wave_on_the_kinematic_backend_gives_a_complete_log() {
     let dir = tempfile::tempdir().unwrap();
     let log = dir.path().join("wave.csv");
-    let out = run(&[
-        "run",
-        "scripts/wave.rhai",
-        "--backend",
-        "kinematic",
-        "--fast",
-        "--log",
-        log.to_str().unwrap(),
-    ]);
+    let out = run_kinematic(Path::new("scripts/wave.rhai"), &["--fast"], Some(&log));
     assert!(
         out.status.success(),
         "{}{}",
@@ -114,15 +119,7 @@ fn fast_runs_are_byte_identical() {
     let dir = tempfile::tempdir().unwrap();
     let (a, b) = (dir.path().join("a.csv"), dir.path().join("b.csv"));
     for log in [&a, &b] {
-        let out = run(&[
-            "run",
-            "scripts/closure.rhai",
-            "--backend",
-            "kinematic",
-            "--fast",
-            "--log",
-            log.to_str().unwrap(),
-        ]);
+        let out = run_kinematic(Path::new("scripts/closure.rhai"), &["--fast"], Some(log));
         assert!(out.status.success(), "{}", text(&out.stderr));
     }
     assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
@@ -137,15 +134,7 @@ fn runtime_error_at_two_seconds_stops_smoothly() {
         "play(motion(4.0, |t| {\n    if t >= 2.0 { throw \"sensor table ran out\"; }\n    pose(#{ z: 10 * sin(6.283 * t) })\n}));\n",
     );
     let log = dir.path().join("fails.csv");
-    let out = run(&[
-        "run",
-        script.to_str().unwrap(),
-        "--backend",
-        "kinematic",
-        "--no-preflight",
-        "--log",
-        log.to_str().unwrap(),
-    ]);
+    let out = run_kinematic(&script, &["--no-preflight"], Some(&log));
     assert_eq!(out.status.code(), Some(1), "{}", text(&out.stdout));
     let stdout = text(&out.stdout);
     assert!(stdout.contains("stopped:    script error"), "{stdout}");
@@ -171,16 +160,7 @@ fn out_of_reach_without_preflight_is_refused_live() {
         "play(move_to(pose(#{ z: 10 }), 1.0));\nplay(move_to(pose(#{ x: 200 }), 1.0));\n",
     );
     let log = dir.path().join("reach.csv");
-    let out = run(&[
-        "run",
-        script.to_str().unwrap(),
-        "--backend",
-        "kinematic",
-        "--fast",
-        "--no-preflight",
-        "--log",
-        log.to_str().unwrap(),
-    ]);
+    let out = run_kinematic(&script, &["--fast", "--no-preflight"], Some(&log));
     assert_eq!(out.status.code(), Some(1));
     let stdout = text(&out.stdout);
     assert!(stdout.contains("is unreachable"), "{stdout}");
@@ -192,13 +172,7 @@ fn out_of_reach_without_preflight_is_refused_live() {
     assert!(x.iter().all(|v| *v < 200.0));
 
     // With the preflight, the platform never moves at all.
-    let out = run(&[
-        "run",
-        script.to_str().unwrap(),
-        "--backend",
-        "kinematic",
-        "--fast",
-    ]);
+    let out = run_kinematic(&script, &["--fast"], None);
     assert_eq!(out.status.code(), Some(1));
     assert!(
         text(&out.stderr).contains("preflight refused to arm"),
@@ -216,16 +190,7 @@ fn nan_from_a_closure_stops_the_run() {
         "play(motion(3.0, |t| pose(#{ z: if t < 1.5 { 5.0 * t } else { sqrt(-1.0) } })));\n",
     );
     let log = dir.path().join("nan.csv");
-    let out = run(&[
-        "run",
-        script.to_str().unwrap(),
-        "--backend",
-        "kinematic",
-        "--fast",
-        "--no-preflight",
-        "--log",
-        log.to_str().unwrap(),
-    ]);
+    let out = run_kinematic(&script, &["--fast", "--no-preflight"], Some(&log));
     assert_eq!(out.status.code(), Some(1), "{}", text(&out.stdout));
     let all = text(&out.stdout) + text(&out.stderr).as_str();
     assert!(all.contains("NaN") || all.contains("not a finite"), "{all}");
@@ -245,15 +210,7 @@ fn a_script_that_falls_behind_underruns_then_stops() {
         "play(motion(5.0, |t| {\n    let s = 0.0;\n    for i in 0..8000 { s += sin(i * 0.001); }\n    pose(#{ z: 2 * sin(t) + s * 0.0 })\n}));\n",
     );
     let log = dir.path().join("slow.csv");
-    let out = run(&[
-        "run",
-        script.to_str().unwrap(),
-        "--backend",
-        "kinematic",
-        "--no-preflight",
-        "--log",
-        log.to_str().unwrap(),
-    ]);
+    let out = run_kinematic(&script, &["--no-preflight"], Some(&log));
     assert_eq!(out.status.code(), Some(1), "{}", text(&out.stdout));
     let stdout = text(&out.stdout);
     assert!(stdout.contains("the script fell behind"), "{stdout}");
