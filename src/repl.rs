@@ -419,14 +419,14 @@ impl Prompt {
             }
             Command::Pose => self.pose(),
             Command::Status => self.status(),
-            Command::Run(path) => match std::fs::read_to_string(&path) {
-                Ok(src) => {
-                    self.sent();
-                    self.send(ControlMsg::Replace {
+            Command::Run { path, now } => match std::fs::read_to_string(&path) {
+                Ok(src) => self.motion(
+                    ControlMsg::Replace {
                         source: src,
                         name: format!("run {}", path.display()),
-                    });
-                }
+                    },
+                    now,
+                ),
                 Err(e) => println!("error: cannot read {}: {e}", path.display()),
             },
             Command::Help(Some(t)) if t == "functions" => {

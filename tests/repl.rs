@@ -511,6 +511,17 @@ fn now_replaces_a_sine_with_a_smooth_blend() {
     );
     let e = r.estimate();
     assert!((e[0] - 5.0).abs() < 0.1, "x = {} mm", e[0]);
+    // A script file in place of a running sine.
+    let file = r.path().join("up.rhai");
+    std::fs::write(&file, "play(move_to(pose(#{ y: 2 }), 0.5));\n").unwrap();
+    r.line(SINE);
+    std::thread::sleep(Duration::from_millis(700));
+    r.line(&format!("run {} now", file.display()));
+    r.wait_for("replaced the running motion", 2, 5.0);
+    r.wait_for("done: run", 1, 10.0);
+    std::thread::sleep(Duration::from_millis(100));
+    let e = r.estimate();
+    assert!((e[1] - 2.0).abs() < 0.1 && e[0].abs() < 0.1, "{e:?}");
     r.exit();
     let log = Log::read(&r.log());
     let (_, d2, d3) = motion_end_and_smoothness(&log, 0);

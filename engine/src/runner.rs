@@ -53,7 +53,8 @@ pub enum ControlMsg {
     Pause,
     /// Resume after a pause.
     Resume,
-    /// Replace the running program with this source (smooth hand-over).
+    /// Play a script's source, `name` naming it in messages: after what is
+    /// queued, or in place of the running motion inside a [`ControlMsg::Now`].
     Replace { source: String, name: String },
     /// Evaluate one line of script against the live engine.
     Eval(String),

@@ -68,8 +68,8 @@ pub enum Command {
     Pose,
     /// Print currents, limit margins, loop timing and counters.
     Status,
-    /// Play a script file.
-    Run(PathBuf),
+    /// Play a script file; `now` replaces the running motion.
+    Run { path: PathBuf, now: bool },
     /// Write a second log of the ticks from now on to this file.
     LogStart(PathBuf),
     /// Close the second log.
@@ -221,8 +221,15 @@ pub fn parse(line: &str) -> Result<Command, String> {
         "status" => alone(Command::Status),
         "exit" | "quit" => alone(Command::Exit),
         "run" => match rest {
-            [file] => Ok(Command::Run(PathBuf::from(file))),
-            _ => Err("usage: run FILE.rhai".into()),
+            [file] => Ok(Command::Run {
+                path: PathBuf::from(file),
+                now: false,
+            }),
+            [file, "now"] => Ok(Command::Run {
+                path: PathBuf::from(file),
+                now: true,
+            }),
+            _ => Err("usage: run FILE.rhai [now]".into()),
         },
         "log" => match rest {
             ["start", file] => Ok(Command::LogStart(PathBuf::from(file))),
@@ -258,7 +265,7 @@ commands (lengths in mm, angles in degrees, relative to home):
   speed PERCENT%                   speed of every following motion, e.g. speed 50%
   pose                             target, setpoint, estimate (and true pose on the simulator)
   status                           phase, currents per joint, limit margin, loop timing, counters
-  run FILE.rhai                    play a script file
+  run FILE.rhai [now]              play a script file
   log start FILE / log stop        also log the ticks from now on to FILE (CSV, same columns)
   timing on|off                    print the engine time each motion command was sent at
   help [TOPIC]                     this text; topics: jog, script, functions
@@ -341,6 +348,14 @@ mod tests {
             Command::LogStart(PathBuf::from("a.csv"))
         );
         assert_eq!(parse("log stop").unwrap(), Command::LogStop);
+        assert_eq!(
+            parse("run a.rhai now").unwrap(),
+            Command::Run {
+                path: PathBuf::from("a.rhai"),
+                now: true
+            }
+        );
+        assert!(parse("run a.rhai later").is_err());
     }
 
     #[test]
