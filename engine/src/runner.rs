@@ -313,6 +313,20 @@ impl fmt::Display for RunSummary {
             STAGES[worst],
             worst_t * 1e6
         )?;
+        if self.ticks > 0 {
+            let cells: Vec<String> = STAGES
+                .iter()
+                .enumerate()
+                .map(|(i, name)| {
+                    format!(
+                        "{name} {:.1}/{:.1}",
+                        self.stages.sum[i] / self.ticks as f64 * 1e6,
+                        self.stages.max[i] * 1e6
+                    )
+                })
+                .collect();
+            writeln!(f, "  stages (mean/max µs): {}", cells.join(", "))?;
+        }
         writeln!(
             f,
             "  events:     {} underruns, {} clamped ticks, {} rejected setpoints, {} ticks at the current limit, {} dropped records",
