@@ -234,9 +234,10 @@ fn keys(
         }
         if now - drawn >= Duration::from_millis(100) {
             let s = handle.status.read();
+            let i_max = s.current.iter().fold(0.0f64, |m, i| m.max(i.abs()));
             write!(
                 out,
-                "\r\x1b[Kjog {}  {}",
+                "\r\x1b[Kjog {}  |i| ≤ {i_max:.2} A  {}",
                 format_pose(&s.setpoint),
                 if moving { "moving" } else { "at rest" }
             )?;
