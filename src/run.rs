@@ -118,6 +118,8 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
     opts.fast = args.fast;
     opts.ring_depth = args.ring.max(1);
     opts.control.park = args.park;
+    // Without the preflight nothing has checked the stream: brake ahead of limits.
+    opts.control.brake_ahead = args.no_preflight;
     let log = args
         .log
         .clone()
@@ -211,7 +213,9 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
 
 fn origin_of(s: &RunSummary, origins: &Option<engine::names::SharedTable>) -> Option<String> {
     let id = match s.reason {
-        StopReason::Unreachable { origin, .. } | StopReason::NonFinite { origin, .. } => origin,
+        StopReason::Unreachable { origin, .. }
+        | StopReason::LimitAhead { origin, .. }
+        | StopReason::NonFinite { origin, .. } => origin,
         _ => return None,
     };
     let table = origins.as_ref()?.lock().ok()?;

@@ -163,13 +163,34 @@ fn out_of_reach_without_preflight_is_refused_live() {
     let out = run_kinematic(&script, &["--fast", "--no-preflight"], Some(&log));
     assert_eq!(out.status.code(), Some(1));
     let stdout = text(&out.stdout);
-    assert!(stdout.contains("is unreachable"), "{stdout}");
+    assert!(stdout.contains("heads out of reach"), "{stdout}");
+    assert!(stdout.contains("braked short of the limit"), "{stdout}");
     assert!(stdout.contains("reach.rhai:2"), "{stdout}");
     let l = Log::read(&log);
     l.assert_complete();
-    // The commanded x never went past what the IK accepted.
+    // It braked before the limit: no pose was ever rejected by the IK (flag
+    // 8), so the joints followed the stop ramp instead of halting at once.
+    let flags = l.col("flags");
+    assert!(flags.iter().all(|f| *f as u32 & 8 == 0), "a rejected pose");
+    assert!(flags.iter().any(|f| *f as u32 & 16 != 0), "no stop ramp");
     let x = l.col("setpoint_x_mm");
-    assert!(x.iter().all(|v| *v < 200.0));
+    assert!(x.iter().all(|v| *v < 98.0), "past the pivot limit");
+    assert!(l.max_jerk("x_mm") < 2.5e6, "jerk {}", l.max_jerk("x_mm"));
+    // Joint accelerations: the stop ramp (20 m/s²) needs ~110 rad/s²; holding
+    // the joints at the first rejected pose (the fallback) was a halt from
+    // 0.66 rad/s within a tick, 650 rad/s².
+    let acc = l
+        .header
+        .iter()
+        .filter(|h| h.starts_with("qref_"))
+        .map(|h| {
+            let q = l.col(h);
+            (2..q.len())
+                .map(|i| (q[i] - 2.0 * q[i - 1] + q[i - 2]).abs() / 1e-6)
+                .fold(0.0, f64::max)
+        })
+        .fold(0.0, f64::max);
+    assert!(acc < 250.0, "joint acceleration {acc} rad/s²");
 
     // With the preflight, the platform never moves at all.
     let out = run_kinematic(&script, &["--fast"], None);

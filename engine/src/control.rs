@@ -84,6 +84,9 @@ pub enum StopReason {
     Behind { ms: u32 },
     /// A setpoint the IK or the workspace rejects, at run time `t`, from script location `origin`.
     Unreachable { error: IkError, t: f64, origin: u32 },
+    /// Braking from the setpoint of run time `t` would end at a pose the IK
+    /// rejects (with brake-ahead): the motion stopped short of the limit.
+    LimitAhead { error: IkError, t: f64, origin: u32 },
     /// A setpoint with NaN or infinity.
     NonFinite { t: f64, origin: u32 },
     /// The backend latched a fault.
@@ -117,6 +120,10 @@ impl fmt::Display for StopReason {
             StopReason::Unreachable { error, t, .. } => {
                 write!(f, "pose at t = {t:.3} s is unreachable: {error}")
             }
+            StopReason::LimitAhead { error, t, .. } => write!(
+                f,
+                "the motion at t = {t:.3} s heads out of reach (a stop from there would end beyond a limit: {error}); it braked short of the limit"
+            ),
             StopReason::NonFinite { t, .. } => write!(
                 f,
                 "the script produced a NaN or infinite pose at t = {t:.3} s"
@@ -168,6 +175,11 @@ pub struct ControlConfig {
     pub approach_min: f64,
     /// Stay in safe mode this long before finishing (s).
     pub safe_duration: f64,
+    /// Brake ahead of limits (a run without preflight): before a pose is
+    /// commanded, the stop ramp from it must come to rest at a pose the IK
+    /// accepts; otherwise the motion stops now, from the previous pose (whose
+    /// rest was checked), and ends with [`StopReason::LimitAhead`].
+    pub brake_ahead: bool,
 }
 
 impl ControlConfig {
@@ -187,6 +199,7 @@ impl ControlConfig {
             hold_after: 0.2,
             approach_min: 0.5,
             safe_duration: 0.5,
+            brake_ahead: false,
         }
     }
 }
@@ -360,6 +373,25 @@ impl Controller {
     fn ramp_from_here(&self) -> StopRamp {
         let period = self.cfg.period;
         StopRamp::new(&self.model.limits, period, self.sent.state(period))
+    }
+
+    /// Whether the stop ramp from `st` comes to rest at a pose the IK accepts.
+    ///
+    /// # Real-time
+    fn rest_in_reach(&self, st: AxisState) -> Result<(), IkError> {
+        if st.v.iter().chain(&st.a).all(|x| x.abs() < 1e-12) {
+            // At rest: the pose itself goes through the IK this tick.
+            return Ok(());
+        }
+        let mut ramp = StopRamp::new(&self.model.limits, self.cfg.period, st);
+        // From the fastest allowed speed the ramp rests within ~0.2 s.
+        for _ in 0..5_000 {
+            if ramp.step() {
+                break;
+            }
+        }
+        let rest = Pose::from_relative(&self.model.home, ramp.state.p);
+        inverse(&self.model, &rest).map(|_| ())
     }
 
     /// Start braking on the hold ramp, unless it already is.
@@ -649,6 +681,32 @@ impl Controller {
                 }
             }
             _ => {}
+        }
+        // Brake ahead: a stop from the pose about to be commanded must end
+        // within reach; else brake now, from the last commanded state, whose
+        // own rest was checked a tick ago (a hold is such a stop already).
+        if self.cfg.brake_ahead
+            && matches!(self.mode, Mode::Track)
+            && !matches!(self.follow, Follow::Hold(_))
+        {
+            let mut next = self.sent;
+            next.push(self.filter.state.p);
+            if let Err(error) = self.rest_in_reach(next.state(period)) {
+                self.begin_stop(StopReason::LimitAhead {
+                    error,
+                    t: sp_time,
+                    origin,
+                });
+                if let Mode::Stopping(ramp) = &mut self.mode {
+                    flags |= F_STOPPING;
+                    let at_rest = ramp.step();
+                    let st = ramp.state;
+                    self.filter.reset(st);
+                    if at_rest {
+                        self.rest_after_stop();
+                    }
+                }
+            }
         }
         self.sent.push(self.filter.state.p);
         stage(2, &mut self.stages);

@@ -92,7 +92,12 @@ fn ten_thousand_ticks_allocate_nothing() {
     }
     let signals = Signals::default();
     let status = StatusCell::default();
-    let mut ctl = Controller::new(&model, ControlConfig::from_model(&model));
+    // Brake-ahead on: every tick also runs the stop ramp to rest and its IK.
+    let cfg = ControlConfig {
+        brake_ahead: true,
+        ..ControlConfig::from_model(&model)
+    };
+    let mut ctl = Controller::new(&model, cfg);
     let mut sum = 0.0;
 
     TICK_THREAD.store(nix::unistd::gettid().as_raw(), Ordering::SeqCst);
