@@ -654,6 +654,24 @@ impl Controller {
             }
         }
         stage(1, &mut self.stages);
+        // Brake ahead: a stop from the pose about to be commanded must end
+        // within reach; else brake now (the stop ramp below takes this tick),
+        // from the last commanded state, whose own rest was checked a tick
+        // ago (a hold is such a stop already).
+        if self.cfg.brake_ahead
+            && matches!(self.mode, Mode::Track)
+            && !matches!(self.follow, Follow::Hold(_))
+        {
+            let mut next = self.sent;
+            next.push(self.filter.state.p);
+            if let Err(error) = self.rest_in_reach(next.state(period)) {
+                self.begin_stop(StopReason::LimitAhead {
+                    error,
+                    t: sp_time,
+                    origin,
+                });
+            }
+        }
         match &mut self.mode {
             Mode::Stopping(ramp) => {
                 flags |= F_STOPPING;
@@ -681,32 +699,6 @@ impl Controller {
                 }
             }
             _ => {}
-        }
-        // Brake ahead: a stop from the pose about to be commanded must end
-        // within reach; else brake now, from the last commanded state, whose
-        // own rest was checked a tick ago (a hold is such a stop already).
-        if self.cfg.brake_ahead
-            && matches!(self.mode, Mode::Track)
-            && !matches!(self.follow, Follow::Hold(_))
-        {
-            let mut next = self.sent;
-            next.push(self.filter.state.p);
-            if let Err(error) = self.rest_in_reach(next.state(period)) {
-                self.begin_stop(StopReason::LimitAhead {
-                    error,
-                    t: sp_time,
-                    origin,
-                });
-                if let Mode::Stopping(ramp) = &mut self.mode {
-                    flags |= F_STOPPING;
-                    let at_rest = ramp.step();
-                    let st = ramp.state;
-                    self.filter.reset(st);
-                    if at_rest {
-                        self.rest_after_stop();
-                    }
-                }
-            }
         }
         self.sent.push(self.filter.state.p);
         stage(2, &mut self.stages);
