@@ -383,14 +383,9 @@ impl Controller {
             // At rest: the pose itself goes through the IK this tick.
             return Ok(());
         }
-        let mut ramp = StopRamp::new(&self.model.limits, self.cfg.period, st);
         // From the fastest allowed speed the ramp rests within ~0.2 s.
-        for _ in 0..5_000 {
-            if ramp.step() {
-                break;
-            }
-        }
-        let rest = Pose::from_relative(&self.model.home, ramp.state.p);
+        let p = StopRamp::new(&self.model.limits, self.cfg.period, st).rest(5_000);
+        let rest = Pose::from_relative(&self.model.home, p);
         inverse(&self.model, &rest).map(|_| ())
     }
 

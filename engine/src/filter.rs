@@ -19,6 +19,7 @@
 //! Everything here is plain arithmetic on fixed-size arrays.
 
 use crate::log::{F_CLAMP_ACC, F_CLAMP_VEL};
+use crate::motion::quintic_coefficients;
 use crate::robot::PoseLimits;
 
 /// Commanded state per axis.
@@ -139,6 +140,19 @@ impl StopRamp {
             j_max: limits.stop_jerk,
             dt,
         }
+    }
+
+    /// Where the ramp comes to rest (m, rad), stepping it at most
+    /// `max_ticks` times.
+    ///
+    /// # Real-time
+    pub fn rest(mut self, max_ticks: usize) -> [f64; 6] {
+        for _ in 0..max_ticks {
+            if self.step() {
+                break;
+            }
+        }
+        self.state.p
     }
 
     /// One tick; returns true when at rest.
@@ -316,7 +330,7 @@ impl Rejoin {
         let j_lim = limits.stop_jerk;
         let fits = |t: f64| {
             (0..6).all(|i| {
-                let c = quintic(offset.p[i], offset.v[i], offset.a[i], t);
+                let c = to_rest(offset.p[i], offset.v[i], offset.a[i], t);
                 quintic_within(&c, t, a_lim[i], j_lim[i])
             })
         };
@@ -349,7 +363,7 @@ impl Rejoin {
         let mut c = [[0.0; 6]; 6];
         if duration > 0.0 {
             for i in 0..6 {
-                let ci = quintic(offset.p[i], offset.v[i], offset.a[i], duration);
+                let ci = to_rest(offset.p[i], offset.v[i], offset.a[i], duration);
                 for k in 0..6 {
                     c[k][i] = ci[k];
                 }
@@ -393,19 +407,10 @@ impl Rejoin {
     }
 }
 
-/// Coefficients of `t⁰…t⁵` of the quintic from `(p, v, a)` at `t = 0` to rest
-/// at zero at `t = T`.
-fn quintic(p: f64, v: f64, a: f64, t_end: f64) -> [f64; 6] {
-    let (t, t2) = (t_end, t_end * t_end);
-    let (t3, t4, t5) = (t2 * t, t2 * t2, t2 * t2 * t);
-    [
-        p,
-        v,
-        0.5 * a,
-        -(20.0 * p + 12.0 * v * t + 3.0 * a * t2) / (2.0 * t3),
-        (30.0 * p + 16.0 * v * t + 3.0 * a * t2) / (2.0 * t4),
-        -(12.0 * p + 6.0 * v * t + a * t2) / (2.0 * t5),
-    ]
+/// Coefficients of the quintic from `(p, v, a)` at `t = 0` to rest at zero
+/// at `t = t_end`.
+fn to_rest(p: f64, v: f64, a: f64, t_end: f64) -> [f64; 6] {
+    quintic_coefficients((p, v, a), (0.0, 0.0, 0.0), t_end)
 }
 
 /// Whether the quintic `c` keeps `|acceleration| ≤ a_lim` and `|jerk| ≤

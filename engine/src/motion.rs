@@ -394,22 +394,36 @@ fn enveloped_sine(amp: f64, w: f64, phase: f64, t: f64, e: (f64, f64, f64)) -> (
     )
 }
 
-/// Quintic from `(p0, v0, a0)` to `(p1, v1, a1)` over `T`, evaluated at `t`.
-fn quintic(from: (f64, f64, f64), to: (f64, f64, f64), big_t: f64, t: f64) -> (f64, f64, f64) {
+/// Coefficients of `t⁰…t⁵` of the quintic from `(p0, v0, a0)` at `t = 0`
+/// to `(p1, v1, a1)` at `t = T`.
+///
+/// # Real-time
+pub(crate) fn quintic_coefficients(
+    from: (f64, f64, f64),
+    to: (f64, f64, f64),
+    big_t: f64,
+) -> [f64; 6] {
     let ((p0, v0, a0), (p1, v1, a1)) = (from, to);
-    let t = t.clamp(0.0, big_t);
     let tt = big_t;
     let h = p1 - p0;
-    let c0 = p0;
-    let c1 = v0;
-    let c2 = a0 / 2.0;
     let t2 = tt * tt;
     let t3 = t2 * tt;
     let t4 = t3 * tt;
     let t5 = t4 * tt;
-    let c3 = (20.0 * h - (8.0 * v1 + 12.0 * v0) * tt - (3.0 * a0 - a1) * t2) / (2.0 * t3);
-    let c4 = (-30.0 * h + (14.0 * v1 + 16.0 * v0) * tt + (3.0 * a0 - 2.0 * a1) * t2) / (2.0 * t4);
-    let c5 = (12.0 * h - 6.0 * (v1 + v0) * tt + (a1 - a0) * t2) / (2.0 * t5);
+    [
+        p0,
+        v0,
+        a0 / 2.0,
+        (20.0 * h - (8.0 * v1 + 12.0 * v0) * tt - (3.0 * a0 - a1) * t2) / (2.0 * t3),
+        (-30.0 * h + (14.0 * v1 + 16.0 * v0) * tt + (3.0 * a0 - 2.0 * a1) * t2) / (2.0 * t4),
+        (12.0 * h - 6.0 * (v1 + v0) * tt + (a1 - a0) * t2) / (2.0 * t5),
+    ]
+}
+
+/// Quintic from `(p0, v0, a0)` to `(p1, v1, a1)` over `T`, evaluated at `t`.
+fn quintic(from: (f64, f64, f64), to: (f64, f64, f64), big_t: f64, t: f64) -> (f64, f64, f64) {
+    let [c0, c1, c2, c3, c4, c5] = quintic_coefficients(from, to, big_t);
+    let t = t.clamp(0.0, big_t);
     let p = c0 + t * (c1 + t * (c2 + t * (c3 + t * (c4 + t * c5))));
     let v = c1 + t * (2.0 * c2 + t * (3.0 * c3 + t * (4.0 * c4 + t * 5.0 * c5)));
     let a = 2.0 * c2 + t * (6.0 * c3 + t * (12.0 * c4 + t * 20.0 * c5));

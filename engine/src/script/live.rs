@@ -392,7 +392,7 @@ fn rest_of(limits: &PoseLimits, period: f64, sp: &Setpoint) -> [f64; 6] {
     if sp.vel.iter().chain(&sp.acc).all(|x| x.abs() <= 1e-12) {
         return sp.pose;
     }
-    let mut ramp = StopRamp::new(
+    StopRamp::new(
         limits,
         period,
         AxisState {
@@ -400,13 +400,8 @@ fn rest_of(limits: &PoseLimits, period: f64, sp: &Setpoint) -> [f64; 6] {
             v: sp.vel,
             a: sp.acc,
         },
-    );
-    for _ in 0..100_000 {
-        if ramp.step() {
-            break;
-        }
-    }
-    ramp.state.p
+    )
+    .rest(100_000)
 }
 
 /// Why a pose is out of reach, in words, or `None` when it is reachable.
