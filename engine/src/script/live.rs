@@ -159,7 +159,12 @@ pub struct LiveSink {
 }
 
 impl LiveSink {
-    fn new(ring: RingSink, control: Receiver<ControlMsg>, model: RobotModel, period: f64) -> Self {
+    fn new(
+        ring: RingSink,
+        control: Receiver<ControlMsg>,
+        model: RobotModel,
+        cfg: &LiveConfig,
+    ) -> Self {
         LiveSink {
             ring,
             control,
@@ -168,18 +173,32 @@ impl LiveSink {
             dropped: 0,
             last: Kin::default(),
             pushed: 0,
-            period,
+            period: cfg.period,
             speed: 1.0,
             stop: false,
             replace: false,
             quit: false,
             ended: false,
             drive: None,
-            drive_lease: Duration::from_millis(500),
+            drive_lease: Duration::from_secs_f64(cfg.drive_lease.max(0.0)),
             blocked: None,
             notes: Vec::new(),
-            depth: 1,
+            depth: cfg.ring_depth.max(1),
         }
+    }
+
+    /// Setpoints waiting in the pose stream.
+    fn queued(&self) -> usize {
+        self.depth - self.ring.vacant()
+    }
+
+    /// Whether the last pushed state moves (velocity or acceleration).
+    fn moving(&self) -> bool {
+        self.last
+            .v
+            .iter()
+            .chain(&self.last.a)
+            .any(|x| x.abs() > 1e-12)
     }
 
     /// Act on one control message.
@@ -281,15 +300,15 @@ impl LiveSink {
         rest_of(&self.model.limits, self.period, sp)
     }
 
-    /// One setpoint of the continuous jog, at most `lead` queued; `false`
-    /// once it has come to rest with a zero velocity command (the drive ends).
-    fn drive_step(&mut self, limits: &PoseLimits, lead: usize) -> bool {
+    /// One setpoint of the continuous jog, at most `lead` queued; the drive
+    /// ends once it has come to rest with a zero velocity command.
+    fn drive_step(&mut self, limits: &PoseLimits, lead: usize) {
         let Some((cmd, expiry)) = self.drive else {
-            return false;
+            return;
         };
-        if self.depth - self.ring.vacant() >= lead {
+        if self.queued() >= lead {
             std::thread::sleep(Duration::from_micros(200));
-            return true;
+            return;
         }
         let cmd = if Instant::now() > expiry {
             [0.0; 6]
@@ -343,20 +362,15 @@ impl LiveSink {
             self.drive = None;
             self.last.v = [0.0; 6];
             self.last.a = [0.0; 6];
-            return false;
+            return;
         }
-        self.push_raw(sp).is_ok()
+        // A refused push means the run is over (`ended` says so).
+        let _ = self.push_raw(sp);
     }
 
     /// Brake from the last pushed state to rest on the stop ramp.
     fn brake(&mut self) {
-        let moving = self
-            .last
-            .v
-            .iter()
-            .chain(&self.last.a)
-            .any(|x| x.abs() > 1e-12);
-        if !moving {
+        if !self.moving() {
             return;
         }
         let mut ramp = StopRamp::new(
@@ -564,13 +578,10 @@ impl Live {
 
     fn run(mut self) -> Result<(), String> {
         let idle_lead = self.cfg.idle_lead.clamp(1, self.cfg.ring_depth.max(1));
-        let depth = self.cfg.ring_depth.max(1);
         let mut drive_limits = self.sink().model.limits;
         let (a, j) = (self.cfg.drive_accel, self.cfg.drive_jerk);
         drive_limits.stop_acceleration = [a.0, a.0, a.0, a.1, a.1, a.1];
         drive_limits.stop_jerk = [j.0, j.0, j.0, j.1, j.1, j.1];
-        self.sink().depth = depth;
-        self.sink().drive_lease = Duration::from_secs_f64(self.cfg.drive_lease.max(0.0));
         loop {
             self.sink().poll();
             for note in std::mem::take(&mut self.sink().notes) {
@@ -602,7 +613,7 @@ impl Live {
             if s.stop {
                 s.stop = false;
                 let dropped = std::mem::take(&mut s.dropped);
-                let moving = s.last.v.iter().chain(&s.last.a).any(|x| x.abs() > 1e-12);
+                let moving = s.moving();
                 s.brake();
                 s.drive = None;
                 // Raised by the prompt before it sent the Stop just read.
@@ -622,7 +633,7 @@ impl Live {
                 continue;
             }
             // Idle: keep `idle_lead` hold setpoints queued.
-            if depth - s.ring.vacant() < idle_lead {
+            if s.queued() < idle_lead {
                 if s.hold().is_err() {
                     continue;
                 }
@@ -648,7 +659,7 @@ pub fn producer(
 ) -> crate::runner::Producer {
     Box::new(move |ctx: ProducerContext| {
         let stop_flag = program.stop_flag();
-        let sink = LiveSink::new(ctx.sink, ctx.control, model, cfg.period);
+        let sink = LiveSink::new(ctx.sink, ctx.control, model, &cfg);
         let live = Live {
             program,
             sink: Some(sink),
