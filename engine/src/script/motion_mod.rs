@@ -12,8 +12,8 @@
 use super::error::{from_eval, LimitFigures};
 use super::host::Session;
 use super::value::{
-    check_keys, err, finite, non_negative, opt_num, opt_str, point_of, pose_of, positive,
-    HostResult, ScriptMotion, ScriptPose,
+    axis_index, check_keys, err, finite, non_negative, opt_num, opt_str, point_of, pose_of,
+    positive, HostResult, ScriptMotion, ScriptPose,
 };
 use crate::motion::{ChirpSpec, CircleSpec, CustomFn, Motion, MotionError, SineSpec};
 use rhai::{Array, Dynamic, Engine, EvalAltResult, FnPtr, FuncRegistration, Map, Module, INT};
@@ -53,24 +53,13 @@ pub const CIRCLE_KEYS: [&str; 7] = [
     "ramp",
 ];
 
-fn axis_index(name: &str) -> HostResult<usize> {
-    match super::value::AXES.iter().position(|a| *a == name) {
-        Some(i) => Ok(i),
-        None => {
-            let hint = super::value::closest(name, super::value::AXES.into_iter())
-                .map(|s| format!(": did you mean `{s}`?"))
-                .unwrap_or_default();
-            err(format!(
-                "sine: unknown axis \"{name}\"{hint} (axes: x, y, z, roll, pitch, yaw)"
-            ))
-        }
-    }
-}
-
 /// `sine(#{ axis, amplitude, freq, duration, phase, ramp, pivot })`.
 pub fn sine(p: &Map) -> HostResult<Motion> {
     check_keys(p, &SINE_KEYS, "sine")?;
-    let axis = axis_index(&opt_str(p, "axis", "sine")?.unwrap_or_else(|| "z".into()))?;
+    let axis = axis_index(
+        &opt_str(p, "axis", "sine")?.unwrap_or_else(|| "z".into()),
+        "sine",
+    )?;
     let amplitude = opt_num(p, "amplitude", "sine")?.unwrap_or(10.0);
     let freq = match p.get("freq") {
         Some(v) => positive(v, "sine: freq")?,
@@ -119,7 +108,10 @@ pub const CHIRP_KEYS: [&str; 6] = ["axis", "amplitude", "f0", "f1", "duration", 
 /// `chirp(#{ axis, amplitude, f0, f1, duration, ramp })`.
 pub fn chirp(p: &Map) -> HostResult<Motion> {
     check_keys(p, &CHIRP_KEYS, "chirp")?;
-    let axis = axis_index(&opt_str(p, "axis", "chirp")?.unwrap_or_else(|| "z".into()))?;
+    let axis = axis_index(
+        &opt_str(p, "axis", "chirp")?.unwrap_or_else(|| "z".into()),
+        "sine",
+    )?;
     let amplitude = opt_num(p, "amplitude", "chirp")?.unwrap_or(5.0);
     let get = |k: &str, d: f64| -> HostResult<f64> {
         match p.get(k) {
@@ -458,10 +450,10 @@ pub fn module(session: &Arc<Session>) -> Module {
         HostResult::Ok(a.0.duration())
     });
     m_.set_native_fn("to_string", |a: &mut ScriptMotion| {
-        HostResult::Ok(format!("motion({})", a.0.describe()))
+        HostResult::Ok(a.to_string())
     });
     m_.set_native_fn("to_debug", |a: &mut ScriptMotion| {
-        HostResult::Ok(format!("motion({})", a.0.describe()))
+        HostResult::Ok(a.to_string())
     });
     reg!(
         m_,

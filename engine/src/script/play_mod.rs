@@ -14,7 +14,9 @@
 use super::error::{PlayFailure, StopSignal};
 use super::host::Session;
 use super::producer::{PlayError, Producer, Stop};
-use super::value::{err, finite, non_negative, pose_of, positive, HostResult, ScriptMotion, AXES};
+use super::value::{
+    axis_index, err, finite, non_negative, pose_of, positive, HostResult, ScriptMotion,
+};
 use crate::motion::{Coords, Motion, MotionError};
 use crate::units::coords_to_si;
 use rhai::{
@@ -126,15 +128,6 @@ fn move_here(
     })
 }
 
-fn axis_of(name: &str, verb: &str) -> HostResult<usize> {
-    match AXES.iter().position(|a| *a == name) {
-        Some(i) => Ok(i),
-        None => err(format!(
-            "{verb}: unknown axis \"{name}\" (axes: x, y, z in mm, roll, pitch, yaw in deg)"
-        )),
-    }
-}
-
 fn jog(
     ctx: &NativeCallContext,
     session: &Session,
@@ -142,7 +135,7 @@ fn jog(
     amount: &Dynamic,
     seconds: Option<f64>,
 ) -> HostResult<()> {
-    let i = axis_of(axis, "jog")?;
+    let i = axis_index(axis, "jog")?;
     let amount = finite(amount, "jog: amount")?;
     let mut c = [0.0; 6];
     c[i] = amount;

@@ -57,6 +57,12 @@ pub fn short(x: f64) -> String {
 #[derive(Clone, Debug)]
 pub struct ScriptMotion(pub Arc<Motion>);
 
+impl std::fmt::Display for ScriptMotion {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "motion({})", self.0.describe())
+    }
+}
+
 impl ScriptMotion {
     /// Wrap a motion.
     pub fn new(m: Motion) -> Self {
@@ -71,9 +77,25 @@ pub fn show(d: &Dynamic) -> String {
         return p.to_string();
     }
     if let Some(m) = d.read_lock::<ScriptMotion>() {
-        return format!("motion({})", m.0.describe());
+        return m.to_string();
     }
     d.to_string()
+}
+
+/// The coordinate index of an axis name (`"x"` … `"yaw"`), or an error
+/// naming `verb`, with the closest name as a hint.
+pub fn axis_index(name: &str, verb: &str) -> HostResult<usize> {
+    match AXES.iter().position(|a| *a == name) {
+        Some(i) => Ok(i),
+        None => {
+            let hint = closest(name, AXES.into_iter())
+                .map(|s| format!(": did you mean `{s}`?"))
+                .unwrap_or_default();
+            err(format!(
+                "{verb}: unknown axis \"{name}\"{hint} (axes: x, y, z, roll, pitch, yaw)"
+            ))
+        }
+    }
 }
 
 /// A runtime error with a message (position filled in by the caller's call site).
