@@ -139,7 +139,8 @@ impl Held {
     }
 }
 
-fn speed_text(speed: (f64, f64)) -> String {
+/// A jog speed (m/s, rad/s) in the prompt's units.
+pub fn speed_text(speed: (f64, f64)) -> String {
     format!(
         "{:.1} mm/s, {:.1} deg/s",
         speed.0 * 1e3,

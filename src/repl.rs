@@ -379,9 +379,8 @@ impl Prompt {
             Command::JogSpeed(lin, ang) => {
                 self.jog_speed = (lin, ang);
                 println!(
-                    "continuous jog at {:.1} mm/s, {:.1} deg/s",
-                    lin * 1e3,
-                    ang.to_degrees()
+                    "continuous jog at {}",
+                    crate::keyjog::speed_text(self.jog_speed)
                 );
             }
             Command::LogStart(path) => match self.handle.start_side_log(&path) {

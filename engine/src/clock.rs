@@ -207,15 +207,15 @@ pub struct KeepAwake {
 }
 
 impl KeepAwake {
-    /// Start the spinner on the last core (where [`realtime_setup`] pins the
-    /// control thread); `None` when the core or the policy is refused.
-    pub fn start() -> Option<KeepAwake> {
+    /// Start the spinner on `core` (the control thread's, from
+    /// [`RealtimeGrant::core`]); `None` when the core or the policy is refused.
+    pub fn start(core: usize) -> Option<KeepAwake> {
         use std::sync::atomic::{AtomicBool, Ordering};
         use thread_priority::{
             set_thread_priority_and_policy, thread_native_id, NormalThreadSchedulePolicy,
             ThreadPriority, ThreadSchedulePolicy,
         };
-        let core = *core_affinity::get_core_ids()?.last()?;
+        let core = core_affinity::CoreId { id: core };
         let stop = std::sync::Arc::new(AtomicBool::new(false));
         let (tx, rx) = std::sync::mpsc::channel();
         let flag = stop.clone();

@@ -173,8 +173,8 @@ pub struct RunOptions {
     /// more than 200 µs, which a longer spin absorbs.
     pub spin: f64,
     /// With `realtime`, keep the control core from idling between ticks
-    /// ([`KeepAwake`]): on a virtual machine whose idle vCPU halts, a tenth
-    /// to a half of the late ticks (docs/engine.md).
+    /// ([`KeepAwake`]): on a virtual machine whose idle vCPU halts, 3 to 20
+    /// times fewer late ticks (docs/engine.md).
     pub keep_awake: bool,
     /// Where to write the CSV log.
     pub log_path: Option<PathBuf>,
@@ -491,7 +491,7 @@ pub fn start(
                 };
                 // Dropped with this thread, at the end of the loop.
                 let _awake = if opts.keep_awake && opts.realtime && !opts.fast {
-                    let k = KeepAwake::start();
+                    let k = grant.core.and_then(KeepAwake::start);
                     grant.awake = k.is_some();
                     k
                 } else {
