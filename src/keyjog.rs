@@ -39,8 +39,8 @@ const SPEED_RANGE: (f64, f64) = (0.000_5, 0.1);
 pub enum KeyAction {
     /// Move along axis `0..6` (`x, y, z, roll, pitch, yaw`) in direction ±1.
     Move(usize, f64),
-    Faster,
-    Slower,
+    /// Multiply the speed by this factor.
+    Speed(f64),
     Halt,
     Leave,
     None,
@@ -82,8 +82,8 @@ pub fn key_axis(k: &KeyEvent) -> KeyAction {
             'k' => Move(4, -1.0),
             'u' => Move(5, 1.0),
             'o' => Move(5, -1.0),
-            '+' | '=' => KeyAction::Faster,
-            '-' | '_' => KeyAction::Slower,
+            '+' | '=' => KeyAction::Speed(2.0),
+            '-' | '_' => KeyAction::Speed(0.5),
             ' ' => KeyAction::Halt,
             'q' => KeyAction::Leave,
             _ => KeyAction::None,
@@ -207,12 +207,8 @@ fn keys(
                         _ => held.press(i, d, now, releases),
                     },
                     _ if k.kind == KeyEventKind::Release => {}
-                    KeyAction::Faster => {
-                        *speed = scaled(*speed, 2.0);
-                        write!(out, "\r\x1b[Kjog speed {}\r\n", speed_text(*speed))?;
-                    }
-                    KeyAction::Slower => {
-                        *speed = scaled(*speed, 0.5);
+                    KeyAction::Speed(k) => {
+                        *speed = scaled(*speed, k);
                         write!(out, "\r\x1b[Kjog speed {}\r\n", speed_text(*speed))?;
                     }
                     KeyAction::Halt => held.clear(),
