@@ -11,13 +11,6 @@ use std::time::{Duration, Instant};
 
 const BIN: &str = env!("CARGO_BIN_EXE_mpscript");
 
-fn tmux_available() -> bool {
-    Command::new("tmux")
-        .arg("-V")
-        .output()
-        .is_ok_and(|o| o.status.success())
-}
-
 /// A REPL running in a private tmux server.
 struct Repl {
     socket: String,
@@ -33,10 +26,7 @@ impl Repl {
 
     /// Same, with more options for `mpscript repl`.
     fn start_with(name: &str, extra: &str) -> Option<Repl> {
-        if !tmux_available() {
-            eprintln!("skipping {name}: tmux is not installed (apt-get install tmux)");
-            return None;
-        }
+        testkit::prerequisite(name, testkit::have("tmux")).ok()?;
         let dir = tempfile::tempdir().expect("temp dir");
         let socket = format!("mpscript-test-{}-{name}", std::process::id());
         let log = dir.path().join("log.csv");

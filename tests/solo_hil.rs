@@ -43,10 +43,14 @@ fn rmse(summary: &str) -> [f64; 6] {
 fn a_run_over_raw_ethernet_tracks_like_the_simulator() {
     let net = match VethPair::create("hil") {
         Ok(n) => n,
-        Err(e) => {
-            eprintln!("skipped: {e}");
+        Err(e) if e.is_missing_prerequisite() => {
+            let _ = testkit::prerequisite(
+                "a_run_over_raw_ethernet_tracks_like_the_simulator",
+                Err(e.to_string()),
+            );
             return;
         }
+        Err(e) => panic!("{e}"),
     };
     let dir = tempfile::tempdir().unwrap();
     let script = std::path::PathBuf::from("scripts/wave.rhai");

@@ -279,6 +279,7 @@ pub struct RawLimits {
     pub acceleration: [f64; 6],
     pub stop_acceleration: [f64; 6],
     pub stop_jerk: [f64; 6],
+    pub jerk: [f64; 6],
     pub park_speed: [f64; 6],
     pub underrun_timeout: f64,
     pub max_lag: f64,
@@ -458,6 +459,9 @@ pub struct PoseLimits {
     pub stop_acceleration: [f64; 6],
     /// Jerk of the stop ramp (m/s³, rad/s³).
     pub stop_jerk: [f64; 6],
+    /// Largest jerk a commanded pose may have (m/s³, rad/s³): the safety
+    /// filter's output and the dry run are bounded by it.
+    pub jerk: [f64; 6],
     /// Speed of `--park` back home (m/s, rad/s).
     pub park_speed: [f64; 6],
     /// s: longest tolerated empty pose stream.
@@ -885,6 +889,7 @@ impl RobotModel {
             ("limits.acceleration", l.acceleration),
             ("limits.stop_acceleration", l.stop_acceleration),
             ("limits.stop_jerk", l.stop_jerk),
+            ("limits.jerk", l.jerk),
             ("limits.park_speed", l.park_speed),
         ] {
             for (i, x) in v.iter().enumerate() {
@@ -898,6 +903,7 @@ impl RobotModel {
             acceleration: l.acceleration,
             stop_acceleration: l.stop_acceleration,
             stop_jerk: l.stop_jerk,
+            jerk: l.jerk,
             park_speed: l.park_speed,
             underrun_timeout: c.positive("limits.underrun_timeout", l.underrun_timeout)?,
             max_lag: c.positive("limits.max_lag", l.max_lag)?,

@@ -772,6 +772,7 @@ fn logger(
         Histogram::<u64>::new_with_bounds(1, 100_000_000_000, 3).expect("histogram");
     let mut compute_hist =
         Histogram::<u64>::new_with_bounds(1, 100_000_000_000, 3).expect("histogram");
+    let mut lateness = [0u64; LATENESS_BOUNDS_US.len() + 1];
     loop {
         let done = signals.control_done.load(Ordering::Acquire);
         let mut got = false;
@@ -868,6 +869,14 @@ fn logger(
                 peak[j / 3] = peak[j / 3].max(r.current[j].abs());
             }
             period_hist.saturating_record(((r.period_error * 1e9) as u64).max(1));
+            // Exact counts: the histogram's buckets are only 3 digits precise
+            // at their edges.
+            let late_us = r.period_error * 1e6;
+            let bucket = LATENESS_BOUNDS_US
+                .iter()
+                .position(|hi| late_us < *hi as f64)
+                .unwrap_or(LATENESS_BOUNDS_US.len());
+            lateness[bucket] += 1;
             compute_hist.saturating_record(((r.compute * 1e9) as u64).max(1));
         }
         if done && !got && cons.is_empty() {
@@ -906,17 +915,7 @@ fn logger(
             max_us: period_hist.max() as f64 / 1e3,
             compute_p99_us: us(&compute_hist, 0.99),
             compute_max_us: compute_hist.max() as f64 / 1e3,
-            lateness_histogram: {
-                let mut b = [0u64; LATENESS_BOUNDS_US.len() + 1];
-                let mut low = 0u64;
-                for (i, hi) in LATENESS_BOUNDS_US.iter().enumerate() {
-                    let hi_ns = hi * 1000 - 1;
-                    b[i] = period_hist.count_between(low, hi_ns);
-                    low = hi_ns + 1;
-                }
-                b[LATENESS_BOUNDS_US.len()] = period_hist.count_between(low, u64::MAX);
-                b
-            },
+            lateness_histogram: lateness,
         },
         error,
     }

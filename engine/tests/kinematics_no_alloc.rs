@@ -7,75 +7,45 @@ use engine::kinematics::{
 };
 use engine::pose::Pose;
 use engine::robot::RobotModel;
-use std::alloc::{GlobalAlloc, Layout, System};
 use std::hint::black_box;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-
-struct Counting;
-
-static COUNTING: AtomicBool = AtomicBool::new(false);
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: forwarding the caller's layout to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: `ptr` came from `System.alloc` with this layout.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: `ptr` came from `System.alloc` with this layout.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static ALLOC: testkit::CountingAlloc = testkit::CountingAlloc;
 
 #[test]
 fn kinematics_allocates_nothing() {
     let m = RobotModel::default_model();
     let twist = [0.1, -0.05, 0.2, 0.5, -0.3, 1.0];
     let mut ok = 0;
-    COUNTING.store(true, Ordering::SeqCst);
-    for k in 0..1000 {
-        let s = k as f64 * 0.01;
-        // Reachable and unreachable poses: the error paths must not allocate either.
-        let off = [
-            150.0 * s.sin(),
-            40.0 * s.cos(),
-            30.0 * (2.0 * s).sin(),
-            8.0,
-            -5.0,
-            40.0 * s.sin(),
-        ];
-        let pose = Pose::from_relative_mm_deg(&m.home, off);
-        let _ = black_box(check(&m, &pose));
-        let _ = black_box(inverse_unchecked(&m, &pose));
-        if let Ok(q) = inverse(&m, &pose) {
-            ok += 1;
-            black_box(feet(&m, &q));
-            black_box(forward(&m, &q));
-            black_box(forward_paper(&m, &q));
-            black_box(jacobian(&m, &pose, &q));
-            let qd = joint_velocities(&m, &pose, &q, &twist);
-            black_box(twist_from_joint_velocities(&m, &pose, &q, &qd));
+    let ((), alloc) = testkit::count_allocations(|| {
+        for k in 0..1000 {
+            let s = k as f64 * 0.01;
+            // Reachable and unreachable poses: the error paths must not allocate either.
+            let off = [
+                150.0 * s.sin(),
+                40.0 * s.cos(),
+                30.0 * (2.0 * s).sin(),
+                8.0,
+                -5.0,
+                40.0 * s.sin(),
+            ];
+            let pose = Pose::from_relative_mm_deg(&m.home, off);
+            let _ = black_box(check(&m, &pose));
+            let _ = black_box(inverse_unchecked(&m, &pose));
+            if let Ok(q) = inverse(&m, &pose) {
+                ok += 1;
+                black_box(feet(&m, &q));
+                black_box(forward(&m, &q));
+                black_box(forward_paper(&m, &q));
+                black_box(jacobian(&m, &pose, &q));
+                let qd = joint_velocities(&m, &pose, &q, &twist);
+                black_box(twist_from_joint_velocities(&m, &pose, &q, &qd));
+            }
         }
-    }
-    COUNTING.store(false, Ordering::SeqCst);
+    });
     assert!(
         ok > 100 && ok < 1000,
         "{ok} reachable: both paths exercised"
     );
-    assert_eq!(ALLOCATIONS.load(Ordering::SeqCst), 0);
+    assert_eq!(alloc.count, 0);
 }

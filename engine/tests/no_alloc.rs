@@ -11,47 +11,10 @@ use engine::robot::RobotModel;
 use engine::status::StatusCell;
 use engine::stream::{pose_stream, Setpoint, SP_END};
 use ringbuf::traits::Producer;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicBool, AtomicI32, AtomicU64, Ordering};
-
-struct Counting;
-
-static COUNTING: AtomicBool = AtomicBool::new(false);
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
-/// Only the thread running the ticks is counted (the test harness's own
-/// threads may allocate meanwhile).
-static TICK_THREAD: AtomicI32 = AtomicI32::new(0);
-
-fn counted() -> bool {
-    COUNTING.load(Ordering::Relaxed)
-        && nix::unistd::gettid().as_raw() == TICK_THREAD.load(Ordering::Relaxed)
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if counted() {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: forwarding the caller's layout to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: `ptr` came from `System.alloc` with this layout.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if counted() {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: `ptr` came from `System.alloc` with this layout.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+use std::sync::atomic::Ordering;
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static ALLOC: testkit::CountingAlloc = testkit::CountingAlloc;
 
 #[test]
 fn ten_thousand_ticks_allocate_nothing() {
@@ -99,32 +62,25 @@ fn ten_thousand_ticks_allocate_nothing() {
     };
     let mut ctl = Controller::new(&model, cfg);
     let mut sum = 0.0;
-
-    TICK_THREAD.store(nix::unistd::gettid().as_raw(), Ordering::SeqCst);
-    COUNTING.store(true, Ordering::SeqCst);
-    // The counter sees this thread's allocations.
-    drop(std::hint::black_box(Box::new([0u8; 64])));
-    assert_eq!(
-        ALLOCATIONS.swap(0, Ordering::SeqCst),
-        1,
-        "the counter works"
-    );
-    let mut ticks = 0;
     let mut flags = 0;
-    while ticks < n {
-        // A pause at t ≈ 3.1 s, in motion: the hold ramp, then the rejoin.
-        signals
-            .paused
-            .store((3000..3100).contains(&ticks), Ordering::Relaxed);
-        let rec = ctl.tick(&mut backend, &mut cons, &signals, &status, 0.0);
-        sum += rec.q_ref[2];
-        flags |= rec.flags;
-        ticks += 1;
-        if ctl.done() {
-            break;
+
+    let (ticks, alloc) = testkit::count_allocations(|| {
+        let mut ticks = 0;
+        while ticks < n {
+            // A pause at t ≈ 3.1 s, in motion: the hold ramp, then the rejoin.
+            signals
+                .paused
+                .store((3000..3100).contains(&ticks), Ordering::Relaxed);
+            let rec = ctl.tick(&mut backend, &mut cons, &signals, &status, 0.0);
+            sum += rec.q_ref[2];
+            flags |= rec.flags;
+            ticks += 1;
+            if ctl.done() {
+                break;
+            }
         }
-    }
-    COUNTING.store(false, Ordering::SeqCst);
+        ticks
+    });
 
     assert!(sum.is_finite());
     assert!(
@@ -134,9 +90,5 @@ fn ten_thousand_ticks_allocate_nothing() {
     assert!(ctl.done(), "the stop ramp and the hold ran too");
     assert_ne!(flags & F_PAUSED, 0, "the hold ramp ran");
     assert_ne!(flags & F_REJOIN, 0, "the rejoin ran");
-    assert_eq!(
-        ALLOCATIONS.load(Ordering::SeqCst),
-        0,
-        "allocations on the 1 kHz path"
-    );
+    assert_eq!(alloc.count, 0, "allocations on the 1 kHz path");
 }

@@ -324,8 +324,12 @@ fn figures_are_pictures_and_the_page_renders() {
 
     // the HTML page in a headless browser
     let chromium = Path::new("/usr/bin/chromium");
-    if !chromium.exists() {
-        println!("SKIPPED: /usr/bin/chromium is not installed; the HTML page was not opened in a browser");
+    let ready = if chromium.exists() {
+        Ok(())
+    } else {
+        Err("/usr/bin/chromium is not installed (./test.sh installs it as root): the HTML page was not opened in a browser".to_string())
+    };
+    if testkit::prerequisite("figures_are_pictures_and_the_page_renders", ready).is_err() {
         return;
     }
     let shot = dir.path().join("shot.png");

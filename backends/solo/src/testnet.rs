@@ -29,6 +29,14 @@ pub enum TestNetError {
     Ip { args: String, stderr: String },
 }
 
+impl TestNetError {
+    /// Whether this machine lacks what the test needs (root, iproute2), as
+    /// opposed to a failure of the setup itself.
+    pub fn is_missing_prerequisite(&self) -> bool {
+        matches!(self, TestNetError::NotRoot | TestNetError::NoIp)
+    }
+}
+
 /// A network namespace of its own with a veth pair `board_iface` ⇄ `pc_iface`.
 #[derive(Debug)]
 pub struct VethPair {

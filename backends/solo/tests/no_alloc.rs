@@ -7,48 +7,9 @@ use engine::robot::{RobotModel, NJ};
 use solo::client::{SoloBackend, SoloOptions};
 use solo::fake_board::{BoardConfig, FakeBoard, JointModel};
 use solo::mapping::Offsets;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicU64, Ordering};
-
-struct Counting;
-
-thread_local! {
-    // Only the test's own thread counts: the test harness's threads may
-    // allocate at any time.
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-}
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
-
-fn counting() -> bool {
-    COUNTING.try_with(|c| c.get()).unwrap_or(false)
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if counting() {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: forwarding the caller's layout to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: `ptr` came from `System.alloc` with this layout.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if counting() {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: `ptr` came from `System.alloc` with this layout.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static ALLOC: testkit::CountingAlloc = testkit::CountingAlloc;
 
 #[test]
 fn five_thousand_ticks_allocate_nothing() {
@@ -71,26 +32,22 @@ fn five_thousand_ticks_allocate_nothing() {
     let home = m.reference_home();
     let mut state = BackendState::default();
     let mut faulted = 0;
-    COUNTING.with(|c| c.set(true));
-    for t in 0..5000 {
-        if t == 4000 {
-            link.with_board(|b| b.inject_driver_error(1, 4));
+    let ((), alloc) = testkit::count_allocations(|| {
+        for t in 0..5000 {
+            if t == 4000 {
+                link.with_board(|b| b.inject_driver_error(1, 4));
+            }
+            link.advance_us(1000);
+            if solo.read(&mut state).is_err() {
+                faulted += 1;
+            }
+            let mut q = home;
+            q[5] += 0.05 * (t as f64 * 0.005).sin();
+            let cmd = JointCommand::track(q, [0.0; NJ], m.gains.kp, m.gains.kd, 12.0);
+            let _ = solo.write(&cmd);
         }
-        link.advance_us(1000);
-        if solo.read(&mut state).is_err() {
-            faulted += 1;
-        }
-        let mut q = home;
-        q[5] += 0.05 * (t as f64 * 0.005).sin();
-        let cmd = JointCommand::track(q, [0.0; NJ], m.gains.kp, m.gains.kd, 12.0);
-        let _ = solo.write(&cmd);
-    }
-    COUNTING.with(|c| c.set(false));
-    assert_eq!(
-        ALLOCATIONS.load(Ordering::SeqCst),
-        0,
-        "allocations on the 1 kHz path"
-    );
+    });
+    assert_eq!(alloc.count, 0, "allocations on the 1 kHz path");
     assert!(
         faulted > 900,
         "the driver fault latched safe mode ({faulted} ticks)"

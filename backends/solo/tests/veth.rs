@@ -21,10 +21,12 @@ use std::sync::Arc;
 fn fake_board_and_client_over_a_veth_pair() {
     let net = match VethPair::create("veth") {
         Ok(n) => n,
-        Err(e) => {
-            eprintln!("skipped: {e}");
+        Err(e) if e.is_missing_prerequisite() => {
+            let _ =
+                testkit::prerequisite("fake_board_and_client_over_a_veth_pair", Err(e.to_string()));
             return;
         }
+        Err(e) => panic!("{e}"),
     };
     let m = RobotModel::default_model();
     let mut board_sock = RawSocket::open_in_netns(&net.board_iface, &net.netns).unwrap();

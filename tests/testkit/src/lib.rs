@@ -1,0 +1,161 @@
+//! Test support shared by every crate of the workspace (a dev-dependency
+//! only):
+//!
+//! - [`prerequisite`]: a test whose prerequisite is missing (not root, no
+//!   tmux, no Chromium) says `SKIPPED` where it can be seen — and fails when
+//!   `CI=true`, so a missing tool never passes as a test that ran;
+//! - [`CountingAlloc`] and [`count_allocations`]: a global allocator that
+//!   counts the allocations of one thread while a closure runs, for the
+//!   tests that prove a real-time path allocation-free.
+//!
+//! ```
+//! // In a test: skip (or fail under CI) when a tool is missing.
+//! if let Err(why) = testkit::prerequisite("my_test", testkit::have("sh")) {
+//!     return; // `why` was printed as a SKIPPED line
+//! }
+//! ```
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::io::Write;
+use std::sync::atomic::{AtomicI64, AtomicU64, Ordering};
+
+/// Whether the tests run under continuous integration (`CI=true`).
+pub fn ci() -> bool {
+    std::env::var("CI").is_ok_and(|v| v == "true" || v == "1")
+}
+
+/// `Ok` when `ready` is; otherwise a missing prerequisite of `test`: under
+/// `CI=true` a panic (the run fails), else a `SKIPPED test: why` line written
+/// straight to the terminal's stderr (past the test harness's capture, so it
+/// shows among the results) and `Err(why)`: the caller returns.
+pub fn prerequisite(test: &str, ready: Result<(), String>) -> Result<(), String> {
+    let Err(why) = ready else {
+        return Ok(());
+    };
+    if ci() {
+        panic!("{test}: prerequisite missing under CI=true: {why}");
+    }
+    let _ = writeln!(std::io::stderr().lock(), "SKIPPED {test}: {why}");
+    Err(why)
+}
+
+/// `Ok` when `program` is on the `PATH`, else why not.
+pub fn have(program: &str) -> Result<(), String> {
+    let found = std::env::var_os("PATH")
+        .is_some_and(|paths| std::env::split_paths(&paths).any(|dir| dir.join(program).is_file()));
+    if found {
+        Ok(())
+    } else {
+        Err(format!(
+            "{program} is not installed (./test.sh installs it when run as root)"
+        ))
+    }
+}
+
+/// `Ok` when running as root, else why it is needed.
+pub fn root(for_what: &str) -> Result<(), String> {
+    // The effective uid, from /proc (no libc call needed).
+    let uid = std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("Uid:"))
+                .and_then(|l| l.split_whitespace().nth(2).map(str::to_string))
+        })
+        .unwrap_or_default();
+    if uid == "0" {
+        Ok(())
+    } else {
+        Err(format!("{for_what} needs root"))
+    }
+}
+
+thread_local! {
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+}
+static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+static GROWN: AtomicI64 = AtomicI64::new(0);
+
+fn counted() -> bool {
+    COUNTING.try_with(Cell::get).unwrap_or(false)
+}
+
+/// A global allocator that forwards to the system's and counts the
+/// allocations (and reallocations) of the thread inside
+/// [`count_allocations`], and by how much they grew its heap. Install it in
+/// the test file:
+///
+/// ```ignore
+/// #[global_allocator]
+/// static ALLOC: testkit::CountingAlloc = testkit::CountingAlloc;
+/// ```
+pub struct CountingAlloc;
+
+// SAFETY: every call forwards the caller's pointer and layout unchanged to
+// the system allocator; the counters are atomics and a const thread-local
+// `Cell`, none of which allocates.
+unsafe impl GlobalAlloc for CountingAlloc {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        if counted() {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+            GROWN.fetch_add(layout.size() as i64, Ordering::Relaxed);
+        }
+        // SAFETY: forwarding the caller's layout to the system allocator.
+        unsafe { System.alloc(layout) }
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        if counted() {
+            GROWN.fetch_sub(layout.size() as i64, Ordering::Relaxed);
+        }
+        // SAFETY: `ptr` came from `System.alloc` with this layout.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        if counted() {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+            GROWN.fetch_add(new_size as i64 - layout.size() as i64, Ordering::Relaxed);
+        }
+        // SAFETY: `ptr` came from `System.alloc` with this layout.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+/// What [`count_allocations`] saw.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Allocations {
+    /// Allocations and reallocations made by the closure's thread.
+    pub count: u64,
+    /// Bytes by which they grew the heap (allocated minus freed; negative
+    /// when the closure freed more than it took).
+    pub grown: i64,
+}
+
+/// Run `f` on this thread and count its allocations. Panics first if
+/// [`CountingAlloc`] is not the global allocator (a counter that cannot
+/// count would pass every test).
+pub fn count_allocations<R>(f: impl FnOnce() -> R) -> (R, Allocations) {
+    fn measure(f: &mut dyn FnMut()) -> Allocations {
+        ALLOCATIONS.store(0, Ordering::SeqCst);
+        GROWN.store(0, Ordering::SeqCst);
+        COUNTING.with(|c| c.set(true));
+        f();
+        COUNTING.with(|c| c.set(false));
+        Allocations {
+            count: ALLOCATIONS.swap(0, Ordering::SeqCst),
+            grown: GROWN.swap(0, Ordering::SeqCst),
+        }
+    }
+    let probe = measure(&mut || drop(std::hint::black_box(Box::new([0u8; 64]))));
+    assert_eq!(
+        probe,
+        Allocations { count: 1, grown: 0 },
+        "the counting allocator is not installed: add `#[global_allocator] static ALLOC: testkit::CountingAlloc = testkit::CountingAlloc;`"
+    );
+    let mut f = Some(f);
+    let mut out = None;
+    let seen = measure(&mut || out = Some((f.take().expect("called once"))()));
+    (out.expect("ran"), seen)
+}
