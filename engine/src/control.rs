@@ -3,20 +3,25 @@
 //!
 //! Each [`Controller::tick`] runs, in order, and times each stage:
 //!
-//! 1. **read** — the backend's state (joint positions, velocities, currents, …);
-//! 2. **take** — one setpoint from the pose stream (an empty stream is an
-//!    *underrun*, counted; see *Holding and rejoining* below; held longer than
-//!    the robot's `underrun_timeout`, or underruns adding up to `max_lag`,
-//!    stop the run);
-//! 3. **filter** — NaN/inf rejected, the workspace box checked, per-axis
-//!    velocity and acceleration limited ([`SafetyFilter`]); during a stop the
-//!    jerk-limited [`StopRamp`] replaces the stream;
-//! 4. **ik** — exact inverse kinematics of the filtered pose with every limit,
+//! 1. **read** ([`Stage::Read`]) — the backend's state (joint positions,
+//!    velocities, currents, …) and the operator's signals;
+//! 2. **take** — one setpoint from the pose stream, NaN/inf and the
+//!    workspace box checked (an empty stream is an *underrun*, counted; see
+//!    *Holding and rejoining* below; held longer than the robot's
+//!    `underrun_timeout`, or underruns adding up to `max_lag`, stop the run);
+//! 3. **filter** — per-axis velocity and acceleration limited
+//!    ([`SafetyFilter`]); during a stop the jerk-limited [`StopRamp`], the
+//!    park move or the final hold replace the stream;
+//! 4. **brake_ahead** — without a preflight, a stop from the pose about to be
+//!    commanded must end within reach, else the motion brakes now;
+//! 5. **ik** — exact inverse kinematics of the filtered pose with every limit,
 //!    and joint velocity references from the Jacobian; a pose the IK rejects is
 //!    never commanded (the last good one is held and the run stops);
-//! 5. **write** — the joint command (position, velocity, gains, current limit);
-//! 6. **estimate** — the pose from the measured joints (rigid-fit FK);
-//! 7. **record** — a fixed-size [`TickRecord`] and the [`Status`] snapshot.
+//! 6. **write** — the joint command (position, velocity, gains, current limit);
+//! 7. **estimate** — the pose from the measured joints (rigid-fit FK);
+//! 8. **record** — a fixed-size [`TickRecord`] and the [`Status`] snapshot.
+//!
+//! Each stage is one method of [`Controller`], billed to its [`Stage`].
 //!
 //! # Holding and rejoining
 //! Every motion the tick makes up itself continues the last three commanded
@@ -52,7 +57,7 @@
 
 use crate::backend::{Backend, BackendState, Fault, JointCommand};
 use crate::filter::{AxisState, MinJerkMove, PoseHistory, Rejoin, SafetyFilter, StopRamp};
-use crate::kinematics::{check_workspace, forward, inverse, joint_velocities, IkError};
+use crate::kinematics::{check_workspace, forward, inverse, joint_velocities, Estimate, IkError};
 use crate::log::*;
 use crate::pose::{coord_rates_to_twist, Pose};
 use crate::robot::{Joints, RobotModel, NJ};
@@ -62,10 +67,49 @@ use std::fmt;
 use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::time::Instant;
 
-/// Stage names, in pipeline order.
-pub const STAGES: [&str; 7] = [
-    "read", "take", "filter", "ik", "write", "estimate", "record",
-];
+/// One stage of the tick, in pipeline order: every stage is timed under
+/// its own name (the summary and the log's stage columns use this list).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stage {
+    Read,
+    Take,
+    Filter,
+    BrakeAhead,
+    Ik,
+    Write,
+    Estimate,
+    Record,
+}
+
+impl Stage {
+    /// Every stage, in pipeline order.
+    pub const ALL: [Stage; 8] = [
+        Stage::Read,
+        Stage::Take,
+        Stage::Filter,
+        Stage::BrakeAhead,
+        Stage::Ik,
+        Stage::Write,
+        Stage::Estimate,
+        Stage::Record,
+    ];
+    /// Number of stages.
+    pub const COUNT: usize = Stage::ALL.len();
+
+    /// Short name, as in the summary and the log's column names.
+    pub fn name(self) -> &'static str {
+        match self {
+            Stage::Read => "read",
+            Stage::Take => "take",
+            Stage::Filter => "filter",
+            Stage::BrakeAhead => "brake_ahead",
+            Stage::Ik => "ik",
+            Stage::Write => "write",
+            Stage::Estimate => "estimate",
+            Stage::Record => "record",
+        }
+    }
+}
 
 /// Why the motion stopped. Small and `Copy`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -215,11 +259,74 @@ pub struct Counters {
     pub saturated_ticks: u64,
 }
 
-/// Per-stage timing (s): worst and total.
+/// Per-stage timing (s): worst and total, indexed by [`Stage`].
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct StageTimes {
-    pub max: [f64; 7],
-    pub sum: [f64; 7],
+    pub max: [f64; Stage::COUNT],
+    pub sum: [f64; Stage::COUNT],
+}
+
+impl StageTimes {
+    /// Worst time of `stage` (s).
+    pub fn max(&self, stage: Stage) -> f64 {
+        self.max[stage as usize]
+    }
+
+    /// Mean time of `stage` over `ticks` (s).
+    pub fn mean(&self, stage: Stage, ticks: u64) -> f64 {
+        self.sum[stage as usize] / ticks.max(1) as f64
+    }
+
+    /// The stage with the worst single time, and that time (s).
+    pub fn worst(&self) -> (Stage, f64) {
+        Stage::ALL
+            .iter()
+            .map(|s| (*s, self.max(*s)))
+            .fold((Stage::Read, 0.0), |w, c| if c.1 > w.1 { c } else { w })
+    }
+}
+
+/// What one tick carries from stage to stage.
+struct TickState {
+    /// `F_*` bits gathered so far.
+    flags: u32,
+    /// Script location and motion time of the setpoint taken.
+    origin: u32,
+    sp_time: f64,
+    /// Run time of the tick (s).
+    now: f64,
+    /// What the filter is to follow: pose and coordinate rates.
+    goal: Option<([f64; 6], [f64; 6])>,
+    start: Instant,
+    stamp: Instant,
+}
+
+impl TickState {
+    /// # Real-time
+    fn new(now: f64) -> Self {
+        let start = Instant::now();
+        TickState {
+            flags: 0,
+            origin: 0,
+            sp_time: now,
+            now,
+            goal: None,
+            start,
+            stamp: start,
+        }
+    }
+
+    /// Bill the time since the last lap to `stage`.
+    ///
+    /// # Real-time
+    fn lap(&mut self, stage: Stage, times: &mut StageTimes) {
+        let now = Instant::now();
+        let dt = now.duration_since(self.stamp).as_secs_f64();
+        self.stamp = now;
+        let k = stage as usize;
+        times.max[k] = times.max[k].max(dt);
+        times.sum[k] += dt;
+    }
 }
 
 /// How the tick follows the stream while tracking.
@@ -443,7 +550,8 @@ impl Controller {
         };
     }
 
-    /// One control tick. `late` is how late the tick started (s).
+    /// One control tick, the stages of the module's documentation in order,
+    /// each timed ([`Stage`]). `late` is how late the tick started (s).
     ///
     /// # Real-time
     /// No allocation, lock, formatting or blocking.
@@ -455,24 +563,47 @@ impl Controller {
         status: &StatusCell,
         late: f64,
     ) -> TickRecord {
-        let t_start = Instant::now();
-        let mut stamp = t_start;
-        let mut stage = |k: usize, stages: &mut StageTimes| {
-            let now = Instant::now();
-            let dt = now.duration_since(stamp).as_secs_f64();
-            stamp = now;
-            stages.max[k] = stages.max[k].max(dt);
-            stages.sum[k] += dt;
-        };
-        let period = self.cfg.period;
-        let mut flags = 0u32;
-        if late > period {
-            flags |= F_DEADLINE_MISS;
+        let mut t = TickState::new(self.tick as f64 * self.cfg.period);
+        self.signals(signals, late, &mut t);
+        self.read(backend, &mut t);
+        t.lap(Stage::Read, &mut self.stages);
+        self.take(stream, signals, &mut t);
+        t.lap(Stage::Take, &mut self.stages);
+        self.filter(&mut t);
+        t.lap(Stage::Filter, &mut self.stages);
+        self.brake_ahead(&t);
+        t.lap(Stage::BrakeAhead, &mut self.stages);
+        // The tick's own profiles (stop ramp, park, hold) are filter work.
+        self.profiles(&mut t);
+        t.lap(Stage::Filter, &mut self.stages);
+        self.ik(&mut t);
+        t.lap(Stage::Ik, &mut self.stages);
+        self.write(backend, &mut t);
+        t.lap(Stage::Write, &mut self.stages);
+        let estimate = self.estimate();
+        t.lap(Stage::Estimate, &mut self.stages);
+        let rec = self.record(backend, stream, status, estimate, late, &mut t);
+        t.lap(Stage::Record, &mut self.stages);
+
+        if self.end_after_tick && matches!(self.mode, Mode::Track) {
+            self.end_after_tick = false;
+            self.begin_stop(StopReason::EndOfScript);
+        }
+        self.tick += 1;
+        self.counters.ticks = self.tick;
+        rec
+    }
+
+    /// Deadline accounting and the operator's and threads' signals (timed
+    /// with the read stage).
+    ///
+    /// # Real-time
+    fn signals(&mut self, signals: &Signals, late: f64, t: &mut TickState) {
+        if late > self.cfg.period {
+            t.flags |= F_DEADLINE_MISS;
             self.counters.deadline_misses += 1;
         }
         self.worst_late = self.worst_late.max(late);
-
-        // Operator and thread signals.
         let interrupts = signals.interrupts.load(Ordering::Relaxed);
         let estop = signals.estop.load(Ordering::Relaxed);
         if estop || (interrupts >= 2 && !matches!(self.mode, Mode::Done)) {
@@ -487,189 +618,234 @@ impl Controller {
             };
             self.begin_stop(r);
         }
+    }
 
-        // 1. read
+    /// Stage 1: the backend's state; a fault latches safe mode.
+    ///
+    /// # Real-time
+    fn read(&mut self, backend: &mut dyn Backend, t: &mut TickState) {
         if let Err(fault) = backend.read(&mut self.state) {
-            flags |= F_FAULT;
+            t.flags |= F_FAULT;
             self.begin_safe(StopReason::Fault(fault));
         }
         if let Some(fault) = backend.fault() {
-            flags |= F_FAULT;
+            t.flags |= F_FAULT;
             self.begin_safe(StopReason::Fault(fault));
         }
-        stage(0, &mut self.stages);
+    }
 
-        // 2. take, 3. filter
-        let mut origin = 0u32;
-        let mut sp_time = self.tick as f64 * period;
-        match &mut self.mode {
-            Mode::Start => {
-                let est = forward(&self.model, &self.state.q);
-                let here = est.pose.relative(&self.model.home);
-                self.last_q = self.state.q;
-                self.filter.reset(AxisState {
-                    p: here,
-                    ..AxisState::default()
-                });
-                // At rest where the platform is: a stop from here starts still.
-                self.sent = PoseHistory::at(here);
-                match self.pending.take().or_else(|| take(stream)) {
-                    Some(sp) => {
-                        self.pending = Some(sp);
-                        self.target = sp.pose;
-                        // The approach ends at rest on this pose.
-                        self.seen = PoseHistory::at(sp.pose);
-                        if MinJerkMove::distance(&here, &sp.pose) > 1e-7
-                            && sp.pose.iter().all(|v| v.is_finite())
-                        {
-                            self.mode = Mode::Approach(MinJerkMove::new(
-                                here,
-                                sp.pose,
-                                &self.model.limits.park_speed,
-                                self.cfg.approach_min,
-                                period,
-                            ));
-                            flags |= F_APPROACH;
-                        } else {
-                            self.mode = Mode::Track;
-                        }
-                    }
-                    None if signals.producer_done.load(Ordering::Relaxed) => {
-                        self.begin_stop(StopReason::EndOfScript);
-                    }
-                    None => {}
+    /// Stage 2: at the start, where the platform is and the approach to the
+    /// first setpoint; while tracking, one setpoint from the stream (or the
+    /// hold through an underrun or a pause), which becomes the filter's goal.
+    ///
+    /// # Real-time
+    fn take(&mut self, stream: &mut SetpointConsumer, signals: &Signals, t: &mut TickState) {
+        let period = self.cfg.period;
+        if matches!(self.mode, Mode::Start) {
+            self.start(stream, signals, t);
+        } else if let Mode::Approach(mv) = &mut self.mode {
+            t.flags |= F_APPROACH;
+            let (st, complete) = mv.step();
+            self.filter.reset(st);
+            if complete {
+                self.mode = Mode::Track;
+            }
+        }
+        if !matches!(self.mode, Mode::Track) {
+            return;
+        }
+        if signals.paused.load(Ordering::Relaxed) {
+            // Brake to rest on the hold ramp; the stream waits (backpressure).
+            t.flags |= F_PAUSED;
+            self.step_hold();
+            return;
+        }
+        // What the filter is to follow this tick: the stream's target, plus
+        // the rejoin offset after a hold. A held tick sets the filter's state
+        // itself. The approach's last tick does not consume the stream.
+        t.goal = Some((self.target, self.target_vel));
+        if t.flags & F_APPROACH != 0 {
+            return;
+        }
+        match self.pending.take().or_else(|| take(stream)) {
+            Some(sp) => self.follow_setpoint(sp, t),
+            None if signals.producer_done.load(Ordering::Relaxed) => {
+                self.begin_stop(StopReason::EndOfScript);
+            }
+            None => {
+                t.flags |= F_UNDERRUN;
+                self.counters.underruns += 1;
+                self.underrun_ticks += 1;
+                self.lag_ticks += 1;
+                // Brake on the hold ramp from the commanded state; a stop for
+                // the underrun continues that ramp.
+                self.start_hold();
+                t.goal = None;
+                let held = self.underrun_ticks as f64 * period;
+                let lag = self.lag_ticks as f64 * period;
+                if held > self.model.limits.underrun_timeout {
+                    self.begin_stop(StopReason::Underrun {
+                        ms: (held * 1e3).round() as u32,
+                    });
+                } else if lag > self.model.limits.max_lag {
+                    self.begin_stop(StopReason::Behind {
+                        ms: (lag * 1e3).round() as u32,
+                    });
+                } else {
+                    self.step_hold();
                 }
             }
-            Mode::Approach(mv) => {
-                flags |= F_APPROACH;
-                let (st, complete) = mv.step();
-                self.filter.reset(st);
-                if complete {
+        }
+    }
+
+    /// The first tick: where the platform is, and the approach to the first
+    /// setpoint (if it is elsewhere).
+    ///
+    /// # Real-time
+    fn start(&mut self, stream: &mut SetpointConsumer, signals: &Signals, t: &mut TickState) {
+        let est = forward(&self.model, &self.state.q);
+        let here = est.pose.relative(&self.model.home);
+        self.last_q = self.state.q;
+        self.filter.reset(AxisState {
+            p: here,
+            ..AxisState::default()
+        });
+        // At rest where the platform is: a stop from here starts still.
+        self.sent = PoseHistory::at(here);
+        match self.pending.take().or_else(|| take(stream)) {
+            Some(sp) => {
+                self.pending = Some(sp);
+                self.target = sp.pose;
+                // The approach ends at rest on this pose.
+                self.seen = PoseHistory::at(sp.pose);
+                if MinJerkMove::distance(&here, &sp.pose) > 1e-7
+                    && sp.pose.iter().all(|v| v.is_finite())
+                {
+                    self.mode = Mode::Approach(MinJerkMove::new(
+                        here,
+                        sp.pose,
+                        &self.model.limits.park_speed,
+                        self.cfg.approach_min,
+                        self.cfg.period,
+                    ));
+                    t.flags |= F_APPROACH;
+                } else {
                     self.mode = Mode::Track;
                 }
             }
-            _ => {}
+            None if signals.producer_done.load(Ordering::Relaxed) => {
+                self.begin_stop(StopReason::EndOfScript);
+            }
+            None => {}
         }
-        let paused = matches!(self.mode, Mode::Track) && signals.paused.load(Ordering::Relaxed);
-        if paused {
-            // Brake to rest on the hold ramp; the stream waits (backpressure).
-            flags |= F_PAUSED;
-            self.step_hold();
-        } else if matches!(self.mode, Mode::Track) {
-            // What the filter is to follow this tick: the stream's target,
-            // plus the rejoin offset after a hold. A held tick sets the
-            // filter's state itself.
-            let mut goal = Some((self.target, self.target_vel));
-            // The approach's last tick does not consume the stream.
-            if flags & F_APPROACH == 0 {
-                match self.pending.take().or_else(|| take(stream)) {
-                    Some(sp) => {
-                        self.underrun_ticks = 0;
-                        origin = sp.origin;
-                        sp_time = sp.t;
-                        self.label = sp.label;
-                        if !sp.pose.iter().all(|v| v.is_finite()) {
-                            flags |= F_REJECTED;
-                            self.counters.rejected += 1;
-                            self.begin_stop(StopReason::NonFinite { t: sp.t, origin });
-                        } else if let Err(err) = check_workspace(&self.model, &sp.pose) {
-                            flags |= F_REJECTED;
-                            self.counters.rejected += 1;
-                            self.target = sp.pose;
-                            self.begin_stop(StopReason::Unreachable {
-                                error: err,
-                                t: sp.t,
-                                origin,
-                            });
-                        } else {
-                            self.target = sp.pose;
-                            self.target_vel = sp.vel;
-                            if matches!(self.follow, Follow::Hold(_)) {
-                                // Data again after a hold: the offset of the
-                                // commanded poses from the stream's, decaying
-                                // to zero within the stop ramp's limits.
-                                let offset = self.sent.minus(&self.seen).state(period);
-                                self.follow =
-                                    Follow::Rejoin(Rejoin::new(&self.model.limits, period, offset));
-                            }
-                            self.seen.push(sp.pose);
-                            let (mut p, mut v) = (sp.pose, sp.vel);
-                            if let Follow::Rejoin(blend) = &mut self.follow {
-                                match blend.step() {
-                                    Some(o) => {
-                                        flags |= F_REJOIN;
-                                        for i in 0..6 {
-                                            p[i] += o.p[i];
-                                            v[i] += o.v[i];
-                                        }
-                                    }
-                                    None => self.follow = Follow::Stream,
-                                }
-                            }
-                            goal = Some((p, v));
-                            if sp.flags & SP_END != 0 {
-                                self.end_after_tick = true;
-                            }
-                        }
-                    }
-                    None if signals.producer_done.load(Ordering::Relaxed) => {
-                        self.begin_stop(StopReason::EndOfScript);
-                    }
-                    None => {
-                        flags |= F_UNDERRUN;
-                        self.counters.underruns += 1;
-                        self.underrun_ticks += 1;
-                        self.lag_ticks += 1;
-                        // Brake on the hold ramp from the commanded state; a
-                        // stop for the underrun continues that ramp.
-                        self.start_hold();
-                        goal = None;
-                        let held = self.underrun_ticks as f64 * period;
-                        let lag = self.lag_ticks as f64 * period;
-                        if held > self.model.limits.underrun_timeout {
-                            self.begin_stop(StopReason::Underrun {
-                                ms: (held * 1e3).round() as u32,
-                            });
-                        } else if lag > self.model.limits.max_lag {
-                            self.begin_stop(StopReason::Behind {
-                                ms: (lag * 1e3).round() as u32,
-                            });
-                        } else {
-                            self.step_hold();
-                        }
+    }
+
+    /// A setpoint taken while tracking: checked (finite, inside the
+    /// workspace box), then the goal of the filter — with the decaying
+    /// offset of a rejoin after a hold.
+    ///
+    /// # Real-time
+    fn follow_setpoint(&mut self, sp: Setpoint, t: &mut TickState) {
+        self.underrun_ticks = 0;
+        t.origin = sp.origin;
+        t.sp_time = sp.t;
+        self.label = sp.label;
+        if !sp.pose.iter().all(|v| v.is_finite()) {
+            t.flags |= F_REJECTED;
+            self.counters.rejected += 1;
+            self.begin_stop(StopReason::NonFinite {
+                t: sp.t,
+                origin: sp.origin,
+            });
+            return;
+        }
+        if let Err(err) = check_workspace(&self.model, &sp.pose) {
+            t.flags |= F_REJECTED;
+            self.counters.rejected += 1;
+            self.target = sp.pose;
+            self.begin_stop(StopReason::Unreachable {
+                error: err,
+                t: sp.t,
+                origin: sp.origin,
+            });
+            return;
+        }
+        let period = self.cfg.period;
+        self.target = sp.pose;
+        self.target_vel = sp.vel;
+        if matches!(self.follow, Follow::Hold(_)) {
+            // Data again after a hold: the offset of the commanded poses from
+            // the stream's, decaying to zero within the stop ramp's limits.
+            let offset = self.sent.minus(&self.seen).state(period);
+            self.follow = Follow::Rejoin(Rejoin::new(&self.model.limits, period, offset));
+        }
+        self.seen.push(sp.pose);
+        let (mut p, mut v) = (sp.pose, sp.vel);
+        if let Follow::Rejoin(blend) = &mut self.follow {
+            match blend.step() {
+                Some(o) => {
+                    t.flags |= F_REJOIN;
+                    for i in 0..6 {
+                        p[i] += o.p[i];
+                        v[i] += o.v[i];
                     }
                 }
-            }
-            if let (Mode::Track, Some((p, v))) = (&self.mode, goal) {
-                let clamp = self.filter.step(&p, &v);
-                if clamp != 0 {
-                    self.counters.clamps += 1;
-                }
-                flags |= clamp;
+                None => self.follow = Follow::Stream,
             }
         }
-        stage(1, &mut self.stages);
-        // Brake ahead: a stop from the pose about to be commanded must end
-        // within reach; else brake now (the stop ramp below takes this tick),
-        // from the last commanded state, whose own rest was checked a tick
-        // ago (a hold is such a stop already).
-        if self.cfg.brake_ahead
-            && matches!(self.mode, Mode::Track)
-            && !matches!(self.follow, Follow::Hold(_))
+        t.goal = Some((p, v));
+        if sp.flags & SP_END != 0 {
+            self.end_after_tick = true;
+        }
+    }
+
+    /// Stage 3: the safety filter follows the goal while tracking.
+    ///
+    /// # Real-time
+    fn filter(&mut self, t: &mut TickState) {
+        if let (Mode::Track, Some((p, v))) = (&self.mode, t.goal) {
+            let clamp = self.filter.step(&p, &v);
+            if clamp != 0 {
+                self.counters.clamps += 1;
+            }
+            t.flags |= clamp;
+        }
+    }
+
+    /// Stage 4 (with `brake_ahead`): a stop from the pose about to be
+    /// commanded must end within reach; else brake now (the stop ramp of
+    /// [`Controller::profiles`] takes this tick), from the last commanded
+    /// state, whose own rest was checked a tick ago (a hold is such a stop
+    /// already).
+    ///
+    /// # Real-time
+    /// At most one stop ramp run to rest (≤ 5 000 steps) and one IK.
+    fn brake_ahead(&mut self, t: &TickState) {
+        if !self.cfg.brake_ahead
+            || !matches!(self.mode, Mode::Track)
+            || matches!(self.follow, Follow::Hold(_))
         {
-            let mut next = self.sent;
-            next.push(self.filter.state.p);
-            if let Err(error) = self.rest_in_reach(next.state(period)) {
-                self.begin_stop(StopReason::LimitAhead {
-                    error,
-                    t: sp_time,
-                    origin,
-                });
-            }
+            return;
         }
+        let mut next = self.sent;
+        next.push(self.filter.state.p);
+        if let Err(error) = self.rest_in_reach(next.state(self.cfg.period)) {
+            self.begin_stop(StopReason::LimitAhead {
+                error,
+                t: t.sp_time,
+                origin: t.origin,
+            });
+        }
+    }
+
+    /// The motions the tick makes up itself once it no longer tracks: the
+    /// stop ramp, the park move, the final hold.
+    ///
+    /// # Real-time
+    fn profiles(&mut self, t: &mut TickState) {
         match &mut self.mode {
             Mode::Stopping(ramp) => {
-                flags |= F_STOPPING;
+                t.flags |= F_STOPPING;
                 let at_rest = ramp.step();
                 let st = ramp.state;
                 self.filter.reset(st);
@@ -678,7 +854,7 @@ impl Controller {
                 }
             }
             Mode::Park(mv) => {
-                flags |= F_PARK;
+                t.flags |= F_PARK;
                 let (st, complete) = mv.step();
                 self.filter.reset(st);
                 if complete {
@@ -686,7 +862,7 @@ impl Controller {
                 }
             }
             Mode::Hold { until } => {
-                flags |= F_HOLD;
+                t.flags |= F_HOLD;
                 self.filter.state.v = [0.0; 6];
                 self.filter.state.a = [0.0; 6];
                 if self.tick >= *until {
@@ -696,78 +872,97 @@ impl Controller {
             _ => {}
         }
         self.sent.push(self.filter.state.p);
-        stage(2, &mut self.stages);
+    }
 
-        // 4. ik
-        let safe = matches!(self.mode, Mode::Safe { .. });
-        if !safe {
-            let s = self.filter.state;
-            let pose = Pose::from_relative(&self.model.home, s.p);
-            match inverse(&self.model, &pose) {
-                Ok(q) => {
-                    let v = if self.cfg.velocity_feedforward {
-                        let twist = coord_rates_to_twist(&s.p, &s.v);
-                        joint_velocities(&self.model, &pose, &q, &twist)
-                    } else {
-                        [0.0; NJ]
-                    };
-                    self.last_q = q;
-                    self.cmd.q = q;
-                    self.cmd.v = v;
-                }
-                Err(error) => {
-                    // Never command a rejected pose: hold the last good joints.
-                    flags |= F_REJECTED;
-                    self.counters.rejected += 1;
-                    self.cmd.q = self.last_q;
-                    self.cmd.v = [0.0; NJ];
-                    if matches!(self.mode, Mode::Track | Mode::Approach(_)) {
-                        self.begin_stop(StopReason::Unreachable {
-                            error,
-                            t: sp_time,
-                            origin,
-                        });
-                    }
+    /// Stage 5: the exact inverse kinematics of the commanded pose with every
+    /// limit, and joint velocity references from the Jacobian; a pose the IK
+    /// rejects is never commanded (the last good joints are held and the run
+    /// stops).
+    ///
+    /// # Real-time
+    fn ik(&mut self, t: &mut TickState) {
+        if matches!(self.mode, Mode::Safe { .. }) {
+            return;
+        }
+        let s = self.filter.state;
+        let pose = Pose::from_relative(&self.model.home, s.p);
+        match inverse(&self.model, &pose) {
+            Ok(q) => {
+                let v = if self.cfg.velocity_feedforward {
+                    let twist = coord_rates_to_twist(&s.p, &s.v);
+                    joint_velocities(&self.model, &pose, &q, &twist)
+                } else {
+                    [0.0; NJ]
+                };
+                self.last_q = q;
+                self.cmd.q = q;
+                self.cmd.v = v;
+            }
+            Err(error) => {
+                // Never command a rejected pose: hold the last good joints.
+                t.flags |= F_REJECTED;
+                self.counters.rejected += 1;
+                self.cmd.q = self.last_q;
+                self.cmd.v = [0.0; NJ];
+                if matches!(self.mode, Mode::Track | Mode::Approach(_)) {
+                    self.begin_stop(StopReason::Unreachable {
+                        error,
+                        t: t.sp_time,
+                        origin: t.origin,
+                    });
                 }
             }
         }
-        stage(3, &mut self.stages);
+    }
 
-        // 5. write
+    /// Stage 6: the joint command (or the safe command) to the backend.
+    ///
+    /// # Real-time
+    fn write(&mut self, backend: &mut dyn Backend, t: &mut TickState) {
         if let Mode::Safe { until } = self.mode {
-            flags |= F_SAFE;
+            t.flags |= F_SAFE;
             backend.safe();
             if self.tick >= until {
                 self.mode = Mode::Done;
             }
-        } else {
-            self.cmd.kp = [self.cfg.kp; NJ];
-            self.cmd.kd = [self.cfg.kd; NJ];
-            self.cmd.i_max = [self.cfg.i_max; NJ];
-            if let Err(fault) = backend.write(&self.cmd) {
-                flags |= F_FAULT;
-                self.begin_safe(StopReason::Fault(fault));
-            }
+            return;
         }
-        stage(4, &mut self.stages);
+        self.cmd.kp = [self.cfg.kp; NJ];
+        self.cmd.kd = [self.cfg.kd; NJ];
+        self.cmd.i_max = [self.cfg.i_max; NJ];
+        if let Err(fault) = backend.write(&self.cmd) {
+            t.flags |= F_FAULT;
+            self.begin_safe(StopReason::Fault(fault));
+        }
+    }
 
-        // 6. estimate
-        let est = forward(&self.model, &self.state.q);
+    /// Stage 7: the pose from the measured joints (rigid-fit FK).
+    ///
+    /// # Real-time
+    fn estimate(&self) -> Estimate {
+        forward(&self.model, &self.state.q)
+    }
+
+    /// Stage 8: the tick's [`TickRecord`] and [`Status`] snapshot.
+    ///
+    /// # Real-time
+    fn record(
+        &mut self,
+        backend: &dyn Backend,
+        stream: &SetpointConsumer,
+        status: &StatusCell,
+        est: Estimate,
+        late: f64,
+        t: &mut TickState,
+    ) -> TickRecord {
         let estimate = est.pose.relative(&self.model.home);
-        stage(5, &mut self.stages);
-
-        // 7. record
         let applied = backend.applied();
-        let mut saturated = false;
-        for j in 0..NJ {
-            if self.state.current[j].abs() >= applied.i_max[j] * 0.999 {
-                saturated = true;
-            }
-        }
+        let saturated = (0..NJ).any(|j| self.state.current[j].abs() >= applied.i_max[j] * 0.999);
         if saturated {
-            flags |= F_SATURATED;
+            t.flags |= F_SATURATED;
             self.counters.saturated_ticks += 1;
         }
+        let flags = t.flags;
         let (true_pose, has_true) = match self.state.true_pose {
             Some(c) => (Pose::from_coords(c).relative(&self.model.home), true),
             None => ([0.0; 6], false),
@@ -788,7 +983,7 @@ impl Controller {
         };
         let rec = TickRecord {
             tick: self.tick,
-            t: self.tick as f64 * period,
+            t: t.now,
             label: self.label,
             target: self.target,
             setpoint: self.filter.state.p,
@@ -806,7 +1001,7 @@ impl Controller {
             has_link: self.state.link.sent > 0 || self.state.link.received > 0,
             flags,
             period_error: late,
-            compute: t_start.elapsed().as_secs_f64(),
+            compute: t.start.elapsed().as_secs_f64(),
         };
         self.worst_compute = self.worst_compute.max(rec.compute);
         status.write(&Status {
@@ -829,14 +1024,7 @@ impl Controller {
             worst_compute: self.worst_compute,
             flags,
         });
-        stage(6, &mut self.stages);
-
-        if self.end_after_tick && matches!(self.mode, Mode::Track) {
-            self.end_after_tick = false;
-            self.begin_stop(StopReason::EndOfScript);
-        }
-        self.tick += 1;
-        self.counters.ticks = self.tick;
         rec
     }
+
 }

@@ -14,7 +14,7 @@
 use crate::backend::{Backend, BackendError, LinkStats};
 use crate::clock::{realtime_setup, Clock, KeepAwake, RealtimeGrant, VirtualClock, WallClock};
 use crate::control::{
-    ControlConfig, Controller, Counters, Signals, StageTimes, StopReason, STAGES,
+    ControlConfig, Controller, Counters, Signals, Stage, StageTimes, StopReason,
 };
 use crate::log::{
     header_with_link, TickRecord, F_APPROACH, F_HOLD, F_PARK, F_PAUSED, F_SAFE, F_STOPPING,
@@ -296,32 +296,24 @@ impl fmt::Display for RunSummary {
         } else {
             writeln!(f, "  loop timing: virtual clock (--fast)")?;
         }
-        let (worst, worst_t) =
-            self.stages
-                .max
-                .iter()
-                .enumerate()
-                .fold(
-                    (0, 0.0),
-                    |(k, m), (i, v)| if *v > m { (i, *v) } else { (k, m) },
-                );
+        let (worst, worst_t) = self.stages.worst();
         writeln!(
             f,
             "  tick compute: p99 {:.1} µs, max {:.1} µs; worst stage {} ({:.1} µs)",
             t.compute_p99_us,
             t.compute_max_us,
-            STAGES[worst],
+            worst.name(),
             worst_t * 1e6
         )?;
         if self.ticks > 0 {
-            let cells: Vec<String> = STAGES
+            let cells: Vec<String> = Stage::ALL
                 .iter()
-                .enumerate()
-                .map(|(i, name)| {
+                .map(|s| {
                     format!(
-                        "{name} {:.1}/{:.1}",
-                        self.stages.sum[i] / self.ticks as f64 * 1e6,
-                        self.stages.max[i] * 1e6
+                        "{} {:.1}/{:.1}",
+                        s.name(),
+                        self.stages.mean(*s, self.ticks) * 1e6,
+                        self.stages.max(*s) * 1e6
                     )
                 })
                 .collect();
