@@ -23,6 +23,24 @@ impl RobotArgs {
     }
 }
 
+/// Deepest pose stream `--ring` takes (setpoints): 10 s of motion queued
+/// ahead of the platform at 1 kHz (the default, 20, is 20 ms).
+pub const MAX_RING: usize = 10_000;
+
+/// `--ring N`: a pose stream depth from 1 to [`MAX_RING`] setpoints.
+pub fn ring_depth(s: &str) -> Result<usize, String> {
+    let n: usize = s
+        .parse()
+        .map_err(|_| format!("`{s}` is not a number of setpoints"))?;
+    if (1..=MAX_RING).contains(&n) {
+        Ok(n)
+    } else {
+        Err(format!(
+            "{n} setpoints: the pose stream holds 1 to {MAX_RING} (each is 1 ms of motion; 20 is the default)"
+        ))
+    }
+}
+
 /// How a subcommand failed: decides the exit code.
 #[derive(Debug)]
 pub enum Failure {
@@ -32,6 +50,8 @@ pub enum Failure {
     Setup(String),
     /// Stopped by Ctrl-C (exit 130, as a shell reports SIGINT).
     Interrupted,
+    /// Stopped smoothly on SIGTERM or SIGHUP (exit 128 + the signal: 143, 129).
+    Terminated(i32),
 }
 
 impl From<anyhow::Error> for Failure {
@@ -55,5 +75,6 @@ pub fn exit(result: Result<(), Failure>) -> ExitCode {
             ExitCode::from(2)
         }
         Err(Failure::Interrupted) => ExitCode::from(130),
+        Err(Failure::Terminated(signal)) => ExitCode::from((128 + signal).clamp(0, 255) as u8),
     }
 }

@@ -2,11 +2,12 @@
 //! while they are held.
 //!
 //! The terminal is put in raw mode (crossterm) and every key maps to one
-//! axis and direction ([`key_axis`]); the velocity of all held keys goes to
-//! the live engine as `ControlMsg::Drive`, refreshed every
-//! [`REFRESH`] while it is not zero (the engine stops by itself when the
-//! refreshes stop: a lease). The engine reaches each velocity and comes to
-//! rest on a jerk-limited profile, and brakes short of any limit.
+//! axis and direction ([`key_axis`]); the velocity of all held keys goes
+//! straight to the control thread through the run's jog cell
+//! (`engine::jog::DriveCell`), refreshed every [`REFRESH`] while it is not
+//! zero (the control thread stops by itself when the refreshes stop: a
+//! lease). The control thread reaches each velocity and comes to rest on a
+//! jerk-limited profile, and brakes short of any limit.
 //!
 //! A key counts as held until its release: terminals that speak the kitty
 //! keyboard protocol report releases, others only repeat a held key, so
@@ -19,8 +20,8 @@ use crossterm::event::{
     PopKeyboardEnhancementFlags, PushKeyboardEnhancementFlags,
 };
 use crossterm::{execute, terminal};
-use engine::runner::{ControlMsg, RunHandle};
-use engine::script::live::format_pose;
+use engine::runner::RunHandle;
+use engine::units::format_pose;
 use std::io::Write;
 use std::time::{Duration, Instant};
 
@@ -168,7 +169,7 @@ pub fn run(
         )?;
     }
     let r = keys(handle, speed, notes, releases, &mut out);
-    let _ = handle.control.send(ControlMsg::Drive([0.0; 6]));
+    handle.signals.jog.command([0.0; 6]);
     if releases {
         let _ = execute!(out, PopKeyboardEnhancementFlags);
     }
@@ -221,7 +222,7 @@ fn keys(
         let v = held.velocity(now, *speed);
         let moving = v.iter().any(|x| *x != 0.0);
         if v != sent || (moving && now - sent_at >= REFRESH) {
-            let _ = handle.control.send(ControlMsg::Drive(v));
+            handle.signals.jog.command(v);
             sent = v;
             sent_at = now;
         }

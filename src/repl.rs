@@ -1,8 +1,9 @@
 //! `mpscript repl`: a prompt that drives a live engine.
 //!
 //! The prompt runs on the main thread and only sends control messages; the
-//! script thread (`engine::script::live`) owns the Rhai program and keeps the
-//! pose stream fed. Engine messages are printed above the prompt with
+//! script thread (`engine::live`) owns the Rhai program and feeds the pose
+//! stream; the continuous jog goes straight to the control thread
+//! (`engine::jog`). Engine messages are printed above the prompt with
 //! rustyline's external printer.
 
 use crate::backends::{self, BackendArgs};
@@ -12,10 +13,11 @@ use crossbeam::channel::{unbounded, Receiver};
 use engine::control::StopReason;
 use engine::kinematics;
 use engine::pose::Pose;
-use engine::runner::{self, ControlMsg, RunHandle, RunOptions};
+use engine::live::command::{self, Command, AXES, WORDS};
+use engine::live::{self, ControlMsg, LiveConfig, LiveEvent};
+use engine::runner::{self, OperatorSignal, RunHandle, RunOptions};
 use engine::script::check::limit_name;
-use engine::script::command::{self, Command, AXES, WORDS};
-use engine::script::live::{self, format_pose, LiveConfig, LiveEvent};
+use engine::units::format_pose;
 use engine::script::recipes::{self, RecipeModule};
 use engine::script::ScriptConfig;
 use rustyline::completion::Completer;
@@ -40,11 +42,8 @@ pub struct ReplArgs {
     #[arg(long)]
     pub park: bool,
     /// Pose stream depth in setpoints (the buffer while a motion plays).
-    #[arg(long, default_value_t = 20, value_name = "N")]
+    #[arg(long, default_value_t = 20, value_name = "N", value_parser = crate::common::ring_depth)]
     pub ring: usize,
-    /// Hold setpoints kept queued while idle (≈ ms from Enter to motion).
-    #[arg(long, default_value_t = 10, value_name = "N")]
-    pub idle_lead: usize,
     #[command(flatten)]
     pub robot: RobotArgs,
 }
@@ -228,6 +227,8 @@ fn api_names(program: &engine::script::Program) -> (Vec<String>, Vec<String>) {
 
 struct Prompt {
     handle: RunHandle,
+    /// The live engine's control channel.
+    control: crossbeam::channel::Sender<ControlMsg>,
     stop_flag: Arc<AtomicBool>,
     timing: bool,
     model: engine::robot::RobotModel,
@@ -241,7 +242,7 @@ struct Prompt {
 
 impl Prompt {
     fn send(&self, msg: ControlMsg) {
-        let _ = self.handle.control.send(msg);
+        let _ = self.control.send(msg);
     }
 
     /// Smooth motion stop: abort a busy script, then tell the script thread.
@@ -481,17 +482,23 @@ pub fn run(args: &ReplArgs) -> Result<(), Failure> {
     let log = args.log.clone().unwrap_or_else(default_log);
     if let Some(dir) = log.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)
-            .map_err(|e| Failure::Setup(format!("cannot create {}: {e}", dir.display())))?;
+            .map_err(|e| {
+                Failure::Setup(format!(
+                    "cannot create the log's folder {}: {e} (choose another with --log)",
+                    dir.display()
+                ))
+            })?;
     }
+    runner::check_log(&log).map_err(Failure::Setup)?;
+    let opts_log = log.clone();
     opts.log_path = Some(log);
+    // A session: an underrun holds and rejoins, never ends it.
+    opts.control.open_ended = true;
     let cfg = LiveConfig {
-        ring_depth: opts.ring_depth,
-        idle_lead: args.idle_lead.max(1),
         period: opts.control.period,
-        ..LiveConfig::default()
     };
     let (ev_tx, ev_rx) = unbounded();
-    let producer = live::producer(model.clone(), cfg, program, ev_tx);
+    let (producer, control) = live::producer(model.clone(), cfg, program, ev_tx);
 
     let mut rl: Editor<ReplHelper, DefaultHistory> = Editor::with_config(
         Config::builder()
@@ -519,20 +526,38 @@ pub fn run(args: &ReplArgs) -> Result<(), Failure> {
         notes_tx,
     );
 
-    // Ctrl-C outside the line editor (which reads it as a key) is a motion stop too.
-    let sigint = signal_hook::iterator::Signals::new([signal_hook::consts::SIGINT])
-        .map_err(|e| Failure::Setup(format!("cannot install the Ctrl-C handler: {e}")))?;
-    let sig_handle = sigint.handle();
-    {
-        let (flag, control) = (stop_flag.clone(), handle.control.clone());
-        let mut sigint = sigint;
-        std::thread::spawn(move || {
-            for _ in sigint.forever() {
+    // Ctrl-C outside the line editor (which reads it as a key) is a motion
+    // stop too. SIGTERM and SIGHUP (a closed terminal) end the session as
+    // `exit` does: the platform brakes to rest, the log is completed, and the
+    // process ends with 128 + the signal.
+    let watch = {
+        let (flag, control) = (stop_flag.clone(), control.clone());
+        let log = opts_log.clone();
+        handle
+            .watch_signals(move |sig, signals| {
                 flag.store(true, Ordering::SeqCst);
-                let _ = control.send(ControlMsg::Stop);
-            }
-        });
-    }
+                match sig {
+                    OperatorSignal::Interrupt => {
+                        let _ = control.send(ControlMsg::Stop);
+                    }
+                    OperatorSignal::Terminate(n) => {
+                        let _ = control.send(ControlMsg::Quit);
+                        signals.terminate(n);
+                        // The prompt may be waiting for a line that never comes.
+                        while !signals.log_done.load(Ordering::SeqCst) {
+                            std::thread::sleep(Duration::from_millis(5));
+                        }
+                        eprintln!(
+                            "\n{}: the session stopped smoothly; log: {}",
+                            engine::control::signal_name(n),
+                            log.display()
+                        );
+                        std::process::exit(128 + n);
+                    }
+                }
+            })
+            .map_err(Failure::Setup)?
+    };
 
     println!(
         "mpscript repl on the {} backend: `help` for commands, Ctrl-C stops the motion, Ctrl-D leaves",
@@ -540,6 +565,7 @@ pub fn run(args: &ReplArgs) -> Result<(), Failure> {
     );
     let mut prompt = Prompt {
         handle,
+        control,
         stop_flag,
         timing: false,
         model,
@@ -590,7 +616,7 @@ pub fn run(args: &ReplArgs) -> Result<(), Failure> {
         std::thread::sleep(Duration::from_millis(10));
     }
     let summary = prompt.handle.join();
-    sig_handle.close();
+    drop(watch);
     println!("{summary}");
     if let Some(e) = &summary.log_error {
         return Err(Failure::Setup(format!("the log is incomplete: {e}")));
@@ -600,6 +626,7 @@ pub fn run(args: &ReplArgs) -> Result<(), Failure> {
     match summary.reason {
         StopReason::EndOfScript | StopReason::Requested | StopReason::Interrupted => Ok(()),
         StopReason::EmergencyStop => Err(Failure::Interrupted),
+        StopReason::Terminated { signal } => Err(Failure::Terminated(signal)),
         StopReason::Fault(_) => Err(Failure::Setup(summary.reason.to_string())),
         _ => Err(Failure::Violation(summary.reason.to_string())),
     }

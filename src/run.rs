@@ -4,8 +4,8 @@
 use crate::backends::{self, BackendArgs};
 use crate::common::{Failure, RobotArgs};
 use clap::Args;
-use engine::control::StopReason;
-use engine::runner::{self, Producer, ProducerContext, RunOptions, RunSummary};
+use engine::control::{signal_name, StopReason};
+use engine::runner::{self, OperatorSignal, Producer, ProducerContext, RunOptions, RunSummary};
 use engine::script::check::check_program;
 use engine::script::Program;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -42,7 +42,7 @@ pub struct RunArgs {
     #[arg(long, value_name = "NAME")]
     pub gains: Option<String>,
     /// Pose stream depth in setpoints (≈ ms of script-to-motion latency).
-    #[arg(long, default_value_t = 20, value_name = "N")]
+    #[arg(long, default_value_t = 20, value_name = "N", value_parser = crate::common::ring_depth)]
     pub ring: usize,
     #[command(flatten)]
     pub robot: RobotArgs,
@@ -126,8 +126,14 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
         .unwrap_or_else(|| default_log(&args.script));
     if let Some(dir) = log.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)
-            .map_err(|e| Failure::Setup(format!("cannot create {}: {e}", dir.display())))?;
+            .map_err(|e| {
+                Failure::Setup(format!(
+                    "cannot create the log's folder {}: {e} (choose another with --log)",
+                    dir.display()
+                ))
+            })?;
     }
+    runner::check_log(&log).map_err(Failure::Setup)?;
     opts.log_path = Some(log.clone());
     let producer: Producer = Box::new(move |ctx: ProducerContext| {
         let (_, result) = program.run(ctx.sink);
@@ -138,26 +144,29 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
     let handle = runner::start(&model, backend, opts, producer)
         .map_err(|e| Failure::Setup(format!("cannot arm the backend: {e}")))?;
 
-    // Ctrl-C: first a smooth stop, then an immediate safe stop.
+    // Ctrl-C: first a smooth stop, then an immediate safe stop; SIGTERM and
+    // SIGHUP as a first Ctrl-C.
     let signals = handle.signals.clone();
-    let mut sigint = signal_hook::iterator::Signals::new([signal_hook::consts::SIGINT])
-        .map_err(|e| Failure::Setup(format!("cannot install the Ctrl-C handler: {e}")))?;
-    let sig_handle = sigint.handle();
-    {
-        let signals = signals.clone();
+    let watch = {
         let stop_flag = stop_flag.clone();
-        std::thread::spawn(move || {
-            for _ in sigint.forever() {
-                let n = signals.interrupts.fetch_add(1, Ordering::SeqCst) + 1;
+        handle
+            .watch_signals(move |sig, signals| {
                 stop_flag.store(true, Ordering::SeqCst);
-                if n == 1 {
-                    eprintln!("\ninterrupted: stopping smoothly (Ctrl-C again for an immediate safe stop)");
-                } else {
-                    eprintln!("\nsecond interrupt: immediate safe stop (damping)");
+                match sig {
+                    OperatorSignal::Interrupt if signals.interrupt() == 1 => eprintln!(
+                        "\ninterrupted: stopping smoothly (Ctrl-C again for an immediate safe stop)"
+                    ),
+                    OperatorSignal::Interrupt => {
+                        eprintln!("\nsecond interrupt: immediate safe stop (damping)")
+                    }
+                    OperatorSignal::Terminate(n) => {
+                        signals.terminate(n);
+                        eprintln!("\n{}: stopping smoothly", signal_name(n));
+                    }
                 }
-            }
-        });
-    }
+            })
+            .map_err(Failure::Setup)?
+    };
 
     // 3. Progress while it runs.
     let bar = match expected {
@@ -198,7 +207,7 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
     bar.finish_and_clear();
     let origins = handle.origins();
     let summary = handle.join();
-    sig_handle.close();
+    drop(watch);
 
     // 4. Summary.
     println!("{summary}");
@@ -244,6 +253,7 @@ fn outcome(s: &RunSummary) -> Result<(), Failure> {
     match s.reason {
         _ if s.ok() => Ok(()),
         StopReason::Interrupted | StopReason::EmergencyStop => Err(Failure::Interrupted),
+        StopReason::Terminated { signal } => Err(Failure::Terminated(signal)),
         StopReason::Fault(_) => Err(Failure::Setup(s.reason.to_string())),
         // The summary above already shows the script's error with its location.
         _ if s.script_error.is_some() => Err(Failure::Violation(String::new())),

@@ -374,10 +374,8 @@ fn ctrl_d_exits_with_a_complete_log() {
 #[test]
 #[ignore]
 fn latency() {
-    let extra = std::env::var("REPL_IDLE_LEAD")
-        .map(|n| format!("--idle-lead {n}"))
-        .unwrap_or_default();
-    let Some(r) = Repl::start_with("latency", &extra) else {
+    let extra = "";
+    let Some(r) = Repl::start_with("latency", extra) else {
         return;
     };
     r.line("timing on");
@@ -447,10 +445,14 @@ fn continuous_jog_moves_while_a_key_is_held_and_stops_on_release() {
     r.key("Enter");
     r.wait_for("continuous jog at 20.0 mm/s", 1, 10.0);
     // PageUp held for 1 s (auto-repeat every 40 ms), then Shift+Up briefly.
+    // On a loaded machine each key takes longer to send: the bounds below
+    // use the time the keys really took.
+    let t0 = std::time::Instant::now();
     for _ in 0..25 {
         r.key("PageUp");
         std::thread::sleep(Duration::from_millis(40));
     }
+    let held = t0.elapsed().as_secs_f64();
     std::thread::sleep(Duration::from_millis(1500));
     for _ in 0..5 {
         r.key("S-Up");
@@ -460,8 +462,11 @@ fn continuous_jog_moves_while_a_key_is_held_and_stops_on_release() {
     r.key("Escape");
     r.wait_for("left the continuous jog", 1, 10.0);
     let e = r.estimate();
-    // 20 mm/s for the 1 s of repeats plus the release gap.
-    assert!(e[2] > 15.0 && e[2] < 30.0, "z = {} mm", e[2]);
+    // 20 mm/s while the repeats came, plus the release gap (150 ms after
+    // the last repeat, 650 ms after a first press); a repeat later than the
+    // gap (a loaded machine) releases the key for a while: half of it at least.
+    let (lo, hi) = (0.5 * 20.0 * held, 20.0 * (held + 0.65) + 2.0);
+    assert!(e[2] > lo && e[2] < hi, "z = {} mm, keys held {held:.2} s", e[2]);
     assert!(e[4] > 1.0 && e[4] < 10.0, "pitch = {} deg", e[4]);
     for i in [0, 1, 3, 5] {
         assert!(e[i].abs() < 0.01, "axis {i} moved: {e:?}");
@@ -480,10 +485,31 @@ fn continuous_jog_moves_while_a_key_is_held_and_stops_on_release() {
         last_change < pitch_end,
         "z still moved after the pitch keys"
     );
-    // Speeding up and slowing down within the jog's jerk.
-    let (_, _, d3) = motion_end_and_smoothness(&log, 0);
-    let j = engine::script::live::LiveConfig::default().drive_jerk.0 * 1e3;
-    assert!(d3 <= 1.3 * j * 1e-9, "third difference {d3} mm/tick³");
+    // The jog's own profile (the target) speeds up and slows down within
+    // the jog's jerk; what was commanded (the setpoint) within the stop
+    // limits whatever happened; and the control thread, which makes the
+    // jog itself, never ran dry.
+    let limits = engine::robot::RobotModel::default_model().limits;
+    let j = limits.jog_jerk[2] * 1e3 * 1e-9;
+    let d3_target = (3..z.len())
+        .map(|k| (z[k] - 3.0 * z[k - 1] + 3.0 * z[k - 2] - z[k - 3]).abs())
+        .fold(0.0, f64::max);
+    assert!(
+        d3_target <= 1.001 * j,
+        "target third difference {d3_target} mm/tick³ > {j}"
+    );
+    let (_, d2, d3) = motion_end_and_smoothness(&log, 0);
+    assert_smooth(d2, d3);
+    let flags = log.col("flags");
+    let underruns = flags
+        .iter()
+        .filter(|f| **f as u32 & engine::log::F_UNDERRUN != 0)
+        .count();
+    assert_eq!(underruns, 0, "underruns during a jog");
+    assert!(
+        flags.iter().any(|f| *f as u32 & engine::log::F_JOG != 0),
+        "the control thread made the jog"
+    );
 }
 
 #[test]

@@ -252,10 +252,12 @@ fn a_script_that_falls_behind_underruns_then_stops() {
     );
 }
 
-#[test]
-fn sigint_mid_run_stops_smoothly_with_a_complete_log() {
+/// A signal 1.5 s into `scripts/wave.rhai` on the kinematic backend: the
+/// run stops smoothly (the stop ramp's flag in the log, the jerk bounded),
+/// prints its summary and leaves a complete log.
+fn signal_mid_run(sig: nix::sys::signal::Signal, code: i32, said: &str) {
     let dir = tempfile::tempdir().unwrap();
-    let log = dir.path().join("sigint.csv");
+    let log = dir.path().join("signal.csv");
     let child = bin()
         .args([
             "run",
@@ -271,10 +273,11 @@ fn sigint_mid_run_stops_smoothly_with_a_complete_log() {
         .unwrap();
     std::thread::sleep(std::time::Duration::from_millis(1500));
     let pid = nix::unistd::Pid::from_raw(child.id() as i32);
-    nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGINT).unwrap();
+    nix::sys::signal::kill(pid, sig).unwrap();
     let out = child.wait_with_output().unwrap();
-    assert_eq!(out.status.code(), Some(130), "{}", text(&out.stderr));
-    assert!(text(&out.stdout).contains("interrupted (Ctrl-C): smooth stop"));
+    assert_eq!(out.status.code(), Some(code), "{}", text(&out.stderr));
+    assert!(text(&out.stdout).contains(said), "{}", text(&out.stdout));
+    assert!(text(&out.stdout).contains("run summary"), "{}", text(&out.stdout));
     let l = Log::read(&log);
     l.assert_complete();
     let t = *l.col("t_s").last().unwrap();
@@ -286,6 +289,89 @@ fn sigint_mid_run_stops_smoothly_with_a_complete_log() {
         .count();
     assert!(stopping > 0);
     assert!(l.max_jerk("z_mm") < 2.5e6);
+}
+
+#[test]
+fn sigint_mid_run_stops_smoothly_with_a_complete_log() {
+    signal_mid_run(nix::sys::signal::Signal::SIGINT, 130, "interrupted (Ctrl-C): smooth stop");
+}
+
+#[test]
+fn sigterm_and_sighup_do_what_the_first_ctrl_c_does() {
+    signal_mid_run(nix::sys::signal::Signal::SIGTERM, 143, "terminated (SIGTERM): smooth stop");
+    signal_mid_run(nix::sys::signal::Signal::SIGHUP, 129, "terminated (SIGHUP): smooth stop");
+}
+
+#[test]
+fn a_log_that_cannot_be_written_is_refused_before_arming() {
+    let dir = tempfile::tempdir().unwrap();
+    // A directory where the log should be; a path under a file.
+    let file = write(dir.path(), "plain", "x");
+    for log in [dir.path().to_path_buf(), file.join("log.csv")] {
+        let out = run(&[
+            "run",
+            "scripts/wave.rhai",
+            "--backend",
+            "kinematic",
+            "--fast",
+            "--log",
+            log.to_str().unwrap(),
+        ]);
+        assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
+        let err = text(&out.stderr);
+        assert!(err.contains("log") && err.contains("--log"), "{err}");
+        assert!(!text(&out.stdout).contains("run summary"), "it armed");
+    }
+}
+
+#[test]
+fn a_full_disk_is_refused_before_arming_and_stops_a_run_that_fills_it() {
+    // Full from the start: /dev/full takes no byte.
+    let out = run(&[
+        "run", "scripts/wave.rhai", "--backend", "kinematic", "--fast", "--log", "/dev/full",
+    ]);
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
+    assert!(text(&out.stderr).contains("is the disk full?"), "{}", text(&out.stderr));
+
+    // Full after a fraction of a second: a 256 KiB tmpfs (the log grows at
+    // ≈ 1.5 MB/s).
+    let Ok(()) = testkit::prerequisite(
+        "a_full_disk_stops_a_run",
+        testkit::root("to mount a small tmpfs"),
+    ) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let mnt = dir.path().join("small");
+    std::fs::create_dir(&mnt).unwrap();
+    let mounted = std::process::Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "size=256k", "tmpfs", mnt.to_str().unwrap()])
+        .status()
+        .is_ok_and(|s| s.success());
+    let Ok(()) = testkit::prerequisite(
+        "a_full_disk_stops_a_run",
+        if mounted { Ok(()) } else { Err("mount -t tmpfs failed".into()) },
+    ) else {
+        return;
+    };
+    let log = mnt.join("run.csv");
+    let out = run(&["run", "scripts/wave.rhai", "--backend", "kinematic", "--log", log.to_str().unwrap()]);
+    let _ = std::process::Command::new("umount").arg(&mnt).status();
+    let err = text(&out.stderr);
+    assert!(err.contains("writing the log failed at t = "), "{err}");
+    assert!(err.contains("stopping smoothly"), "{err}");
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    let stdout = text(&out.stdout);
+    assert!(stdout.contains("stop requested"), "a smooth stop: {stdout}");
+}
+
+#[test]
+fn the_ring_is_bounded() {
+    for n in ["0", "4000000000", "many"] {
+        let out = run(&["run", "scripts/wave.rhai", "--backend", "kinematic", "--fast", "--ring", n]);
+        assert_eq!(out.status.code(), Some(2), "--ring {n}");
+        assert!(text(&out.stderr).contains("setpoints"), "--ring {n}: {}", text(&out.stderr));
+    }
 }
 
 #[test]

@@ -57,14 +57,15 @@
 
 use crate::backend::{Backend, BackendState, Fault, JointCommand};
 use crate::filter::{AxisState, MinJerkMove, PoseHistory, Rejoin, SafetyFilter, StopRamp};
+use crate::jog::{Drive, DriveCell, JogInput};
 use crate::kinematics::{check_workspace, forward, inverse, joint_velocities, Estimate, IkError};
 use crate::log::*;
 use crate::pose::{coord_rates_to_twist, Pose};
 use crate::robot::{Joints, RobotModel, NJ};
 use crate::status::{Phase, Status, StatusCell};
-use crate::stream::{take, Setpoint, SetpointConsumer, SP_END};
+use crate::stream::{take, Setpoint, SetpointConsumer, SP_END, SP_IDLE};
 use std::fmt;
-use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicI32, AtomicU32, Ordering};
 use std::time::Instant;
 
 /// One stage of the tick, in pipeline order: every stage is timed under
@@ -137,6 +138,9 @@ pub enum StopReason {
     Fault(Fault),
     /// Immediate safe stop (second Ctrl-C, `estop`).
     EmergencyStop,
+    /// The process was asked to end (SIGTERM, SIGHUP: a service manager,
+    /// a closed terminal): a smooth stop, as a first Ctrl-C.
+    Terminated { signal: i32 },
 }
 
 impl StopReason {
@@ -174,7 +178,20 @@ impl fmt::Display for StopReason {
             ),
             StopReason::Fault(fault) => write!(f, "backend fault: {fault}"),
             StopReason::EmergencyStop => write!(f, "emergency stop: safe mode (damping)"),
+            StopReason::Terminated { signal } => {
+                write!(f, "terminated ({}): smooth stop", signal_name(*signal))
+            }
         }
+    }
+}
+
+/// A process signal's usual name.
+pub fn signal_name(signal: i32) -> &'static str {
+    match signal {
+        1 => "SIGHUP",
+        2 => "SIGINT",
+        15 => "SIGTERM",
+        _ => "a signal",
     }
 }
 
@@ -183,6 +200,9 @@ impl fmt::Display for StopReason {
 pub struct Signals {
     /// Ctrl-C count: 1 = smooth stop, 2 = immediate safe stop.
     pub interrupts: AtomicU32,
+    /// The process was asked to end by this signal (SIGTERM 15, SIGHUP 1;
+    /// 0 = not): a smooth stop.
+    pub terminate: AtomicI32,
     /// A smooth stop is requested.
     pub stop: AtomicBool,
     /// The script failed (set with `stop`).
@@ -196,6 +216,11 @@ pub struct Signals {
     pub producer_done: AtomicBool,
     /// The control loop has finished.
     pub control_done: AtomicBool,
+    /// The logger has written and flushed the whole log.
+    pub log_done: AtomicBool,
+    /// The operator's continuous-jog velocity ([`crate::jog`]): followed
+    /// while the producer is idle.
+    pub jog: DriveCell,
 }
 
 /// Settings of the control loop.
@@ -224,6 +249,26 @@ pub struct ControlConfig {
     /// accepts; otherwise the motion stops now, from the previous pose (whose
     /// rest was checked), and ends with [`StopReason::LimitAhead`].
     pub brake_ahead: bool,
+    /// An open-ended, interactive run (a prompt): an underrun holds and
+    /// rejoins as always, is counted, but never ends the run
+    /// (`underrun_timeout` and `max_lag` do not apply).
+    pub open_ended: bool,
+}
+
+impl Signals {
+    /// A Ctrl-C, as `mpscript run` takes it: the first a smooth stop, the
+    /// second an immediate safe stop. Returns the count so far.
+    pub fn interrupt(&self) -> u32 {
+        self.interrupts.fetch_add(1, Ordering::SeqCst) + 1
+    }
+
+    /// SIGTERM or SIGHUP: a smooth stop, as a first Ctrl-C (never an
+    /// immediate one, however many arrive).
+    pub fn terminate(&self, signal: i32) {
+        let _ = self
+            .terminate
+            .compare_exchange(0, signal, Ordering::SeqCst, Ordering::SeqCst);
+    }
 }
 
 impl ControlConfig {
@@ -244,6 +289,7 @@ impl ControlConfig {
             approach_min: 0.5,
             safe_duration: 0.5,
             brake_ahead: false,
+            open_ended: false,
         }
     }
 }
@@ -339,6 +385,9 @@ enum Follow {
     Hold(StopRamp),
     /// Setpoints again after a hold: the stream plus a decaying offset.
     Rejoin(Rejoin),
+    /// Idle, the operator jogs: the jog profile replaces the stream until it
+    /// comes to rest.
+    Jog(Drive),
 }
 
 enum Mode {
@@ -366,8 +415,15 @@ pub struct Controller {
     target: [f64; 6],
     /// Its coordinate rates (m/s, rad/s).
     target_vel: [f64; 6],
-    /// Following the stream, holding, or rejoining it.
+    /// Following the stream, holding, rejoining it, or jogging.
     follow: Follow,
+    /// The last setpoint taken said the producer is idle (`SP_IDLE`): an
+    /// empty stream is no underrun, and a jog may start.
+    idle: bool,
+    /// The operator's jog command as this loop has read it.
+    jog_input: JogInput,
+    /// A jog was in progress at the last tick (told to the prompt's side).
+    jogging: bool,
     /// The commanded poses (the filter's output) of the last three ticks.
     sent: PoseHistory,
     /// The poses of the last three setpoints taken from the stream.
@@ -401,6 +457,9 @@ impl Controller {
             target: [0.0; 6],
             target_vel: [0.0; 6],
             follow: Follow::Stream,
+            idle: false,
+            jog_input: JogInput::new(&model.limits, cfg.period),
+            jogging: false,
             sent: PoseHistory::default(),
             seen: PoseHistory::default(),
             label: 0,
@@ -505,6 +564,26 @@ impl Controller {
         }
     }
 
+    /// The hold of an idle producer: at rest where it said it rests, when
+    /// the commanded pose is there (the motion came to rest by itself);
+    /// else braking from the commanded state, as any hold.
+    ///
+    /// # Real-time
+    fn start_idle_hold(&mut self) {
+        if matches!(self.follow, Follow::Hold(_)) {
+            return;
+        }
+        let from = if self.filter.state.p == self.target {
+            AxisState {
+                p: self.target,
+                ..AxisState::default()
+            }
+        } else {
+            self.sent.state(self.cfg.period)
+        };
+        self.follow = Follow::Hold(StopRamp::new(&self.model.limits, self.cfg.period, from));
+    }
+
     /// One tick of the hold ramp: the commanded pose brakes to rest, or stays there.
     ///
     /// # Real-time
@@ -513,6 +592,63 @@ impl Controller {
         if let Follow::Hold(ramp) = &mut self.follow {
             ramp.step();
             self.filter.reset(ramp.state);
+        }
+    }
+
+    /// One tick of the jog in progress: towards the operator's velocity
+    /// (zero when `pause`d), braking short of any pose out of reach; at rest
+    /// with nothing commanded, back to the idle hold. The jog's pose is the
+    /// tick's target, and the filter's goal (within its limits, it passes
+    /// exactly).
+    ///
+    /// # Real-time
+    /// See [`Drive::step`]: two reach checks (IK with every limit) and one
+    /// jog-profile stop run to rest.
+    fn step_jog(&mut self, paused: bool, cell: &DriveCell, t: &mut TickState) {
+        let cmd = if paused {
+            [0.0; 6]
+        } else {
+            self.jog_input.velocity(self.tick)
+        };
+        let model = &self.model;
+        let Follow::Jog(drive) = &mut self.follow else {
+            return;
+        };
+        let step = drive.step(cmd, |p| {
+            check_workspace(model, p).is_ok()
+                && inverse(model, &Pose::from_relative(&model.home, *p)).is_ok()
+        });
+        let st = drive.state;
+        if step.blocked {
+            cell.count_blocked();
+        }
+        t.flags |= F_JOG;
+        self.target = st.p;
+        self.target_vel = st.v;
+        self.seen.push(st.p);
+        if paused {
+            self.filter.reset(st);
+        } else {
+            t.goal = Some((st.p, st.v));
+        }
+        if step.done {
+            self.follow = Follow::Hold(StopRamp::new(&self.model.limits, self.cfg.period, st));
+        }
+    }
+
+    /// Tell the prompt's side when a jog starts and ends (and where it
+    /// rested: the pose the next motion starts from).
+    ///
+    /// # Real-time
+    fn publish_jog(&mut self, cell: &DriveCell) {
+        let jogging = matches!(self.follow, Follow::Jog(_));
+        if jogging != self.jogging {
+            if jogging {
+                cell.begin();
+            } else {
+                cell.end(&self.filter.state.p);
+            }
+            self.jogging = jogging;
         }
     }
 
@@ -570,6 +706,7 @@ impl Controller {
         self.take(stream, signals, &mut t);
         t.lap(Stage::Take, &mut self.stages);
         self.filter(&mut t);
+        self.publish_jog(&signals.jog);
         t.lap(Stage::Filter, &mut self.stages);
         self.brake_ahead(&t);
         t.lap(Stage::BrakeAhead, &mut self.stages);
@@ -610,6 +747,10 @@ impl Controller {
             self.begin_safe(StopReason::EmergencyStop);
         } else if interrupts == 1 {
             self.begin_stop(StopReason::Interrupted);
+        } else if signals.terminate.load(Ordering::Relaxed) != 0 {
+            self.begin_stop(StopReason::Terminated {
+                signal: signals.terminate.load(Ordering::Relaxed),
+            });
         } else if signals.stop.load(Ordering::Relaxed) {
             let r = if signals.script_error.load(Ordering::Relaxed) {
                 StopReason::ScriptError
@@ -654,10 +795,22 @@ impl Controller {
         if !matches!(self.mode, Mode::Track) {
             return;
         }
-        if signals.paused.load(Ordering::Relaxed) {
-            // Brake to rest on the hold ramp; the stream waits (backpressure).
+        self.jog_input.update(signals.jog.read(), self.tick);
+        let paused = signals.paused.load(Ordering::Relaxed);
+        if paused {
+            // Brake to rest on the hold ramp (a jog on its own profile); the
+            // stream waits (backpressure).
             t.flags |= F_PAUSED;
-            self.step_hold();
+            if matches!(self.follow, Follow::Jog(_)) {
+                self.step_jog(true, &signals.jog, t);
+            } else {
+                self.step_hold();
+            }
+            return;
+        }
+        if matches!(self.follow, Follow::Jog(_)) {
+            // The jog goes on to rest; the stream waits (backpressure).
+            self.step_jog(false, &signals.jog, t);
             return;
         }
         // What the filter is to follow this tick: the stream's target, plus
@@ -672,6 +825,22 @@ impl Controller {
             None if signals.producer_done.load(Ordering::Relaxed) => {
                 self.begin_stop(StopReason::EndOfScript);
             }
+            None if self.idle => {
+                // Nothing to play: hold at rest; the operator may jog.
+                t.flags |= F_IDLE;
+                t.goal = None;
+                if self.jog_input.moving(self.tick) {
+                    self.follow = Follow::Jog(Drive::new(
+                        &self.model.limits,
+                        period,
+                        self.sent.state(period),
+                    ));
+                    self.step_jog(false, &signals.jog, t);
+                } else {
+                    self.start_idle_hold();
+                    self.step_hold();
+                }
+            }
             None => {
                 t.flags |= F_UNDERRUN;
                 self.counters.underruns += 1;
@@ -683,7 +852,9 @@ impl Controller {
                 t.goal = None;
                 let held = self.underrun_ticks as f64 * period;
                 let lag = self.lag_ticks as f64 * period;
-                if held > self.model.limits.underrun_timeout {
+                if self.cfg.open_ended {
+                    self.step_hold();
+                } else if held > self.model.limits.underrun_timeout {
                     self.begin_stop(StopReason::Underrun {
                         ms: (held * 1e3).round() as u32,
                     });
@@ -747,6 +918,7 @@ impl Controller {
     /// # Real-time
     fn follow_setpoint(&mut self, sp: Setpoint, t: &mut TickState) {
         self.underrun_ticks = 0;
+        self.idle = sp.flags & SP_IDLE != 0;
         t.origin = sp.origin;
         t.sp_time = sp.t;
         self.label = sp.label;
@@ -823,7 +995,7 @@ impl Controller {
     fn brake_ahead(&mut self, t: &TickState) {
         if !self.cfg.brake_ahead
             || !matches!(self.mode, Mode::Track)
-            || matches!(self.follow, Follow::Hold(_))
+            || matches!(self.follow, Follow::Hold(_) | Follow::Jog(_))
         {
             return;
         }

@@ -14,7 +14,12 @@
 //! - [`motion`]: motion values (time → pose, velocity, acceleration) and
 //!   their combinators, knowing nothing of Rhai;
 //! - [`script`]: the Rhai host — sandboxed engine, API modules, sampling of
-//!   played motions into setpoints, `check`, recipe listing.
+//!   played motions into setpoints, `check`, recipe listing;
+//! - [`live`]: the live engine behind an interactive prompt — its loop, its
+//!   setpoint sink, the messages it takes ([`live::ControlMsg`]) and the
+//!   prompt's short command language;
+//! - [`jog`]: the continuous jog the control thread generates from the
+//!   operator's velocity command.
 //!
 //! ```
 //! use engine::robot::RobotModel;
@@ -30,7 +35,9 @@ pub mod backend;
 pub mod clock;
 pub mod control;
 pub mod filter;
+pub mod jog;
 pub mod kinematics;
+pub mod live;
 pub mod log;
 pub mod motion;
 pub mod names;

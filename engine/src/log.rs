@@ -42,9 +42,15 @@ pub const F_PAUSED: u32 = 1 << 12;
 /// commanded pose is the stream's plus an offset decaying to zero within the
 /// stop ramp's acceleration and jerk limits.
 pub const F_REJOIN: u32 = 1 << 13;
+/// Record flag: idle: the producer has nothing to play (an interactive prompt
+/// between motions); the pose is held at rest, not an underrun.
+pub const F_IDLE: u32 = 1 << 14;
+/// Record flag: continuous jog: the control thread follows the operator's
+/// velocity command on the jog profile.
+pub const F_JOG: u32 = 1 << 15;
 
 /// Names of the flag bits, for logs and reports.
-pub const FLAG_NAMES: [(u32, &str); 14] = [
+pub const FLAG_NAMES: [(u32, &str); 16] = [
     (F_UNDERRUN, "underrun"),
     (F_CLAMP_VEL, "clamp_vel"),
     (F_CLAMP_ACC, "clamp_acc"),
@@ -59,6 +65,8 @@ pub const FLAG_NAMES: [(u32, &str); 14] = [
     (F_PARK, "park"),
     (F_PAUSED, "paused"),
     (F_REJOIN, "rejoin"),
+    (F_IDLE, "idle"),
+    (F_JOG, "jog"),
 ];
 
 /// Everything one control tick saw and did. Fixed-size and `Copy`.

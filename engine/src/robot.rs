@@ -281,6 +281,10 @@ pub struct RawLimits {
     pub stop_jerk: [f64; 6],
     pub jerk: [f64; 6],
     pub park_speed: [f64; 6],
+    pub jog_velocity: [f64; 6],
+    pub jog_acceleration: [f64; 6],
+    pub jog_jerk: [f64; 6],
+    pub jog_lease: f64,
     pub underrun_timeout: f64,
     pub max_lag: f64,
 }
@@ -464,6 +468,14 @@ pub struct PoseLimits {
     pub jerk: [f64; 6],
     /// Speed of `--park` back home (m/s, rad/s).
     pub park_speed: [f64; 6],
+    /// Continuous jog (the prompt's `jog` mode): fastest commanded velocity
+    /// (m/s, rad/s), and the acceleration (m/s², rad/s²) and jerk (m/s³,
+    /// rad/s³) of speeding up and slowing down.
+    pub jog_velocity: [f64; 6],
+    pub jog_acceleration: [f64; 6],
+    pub jog_jerk: [f64; 6],
+    /// s: how long one jog velocity command holds without a refresh.
+    pub jog_lease: f64,
     /// s: longest tolerated empty pose stream.
     pub underrun_timeout: f64,
     /// s: largest tolerated total of underruns over a run (the motion's delay).
@@ -891,6 +903,9 @@ impl RobotModel {
             ("limits.stop_jerk", l.stop_jerk),
             ("limits.jerk", l.jerk),
             ("limits.park_speed", l.park_speed),
+            ("limits.jog_velocity", l.jog_velocity),
+            ("limits.jog_acceleration", l.jog_acceleration),
+            ("limits.jog_jerk", l.jog_jerk),
         ] {
             for (i, x) in v.iter().enumerate() {
                 c.positive(&format!("{k}[{i}]"), *x)?;
@@ -905,6 +920,10 @@ impl RobotModel {
             stop_jerk: l.stop_jerk,
             jerk: l.jerk,
             park_speed: l.park_speed,
+            jog_velocity: l.jog_velocity,
+            jog_acceleration: l.jog_acceleration,
+            jog_jerk: l.jog_jerk,
+            jog_lease: c.positive("limits.jog_lease", l.jog_lease)?,
             underrun_timeout: c.positive("limits.underrun_timeout", l.underrun_timeout)?,
             max_lag: c.positive("limits.max_lag", l.max_lag)?,
         };

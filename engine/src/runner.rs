@@ -2,13 +2,15 @@
 //!
 //! ```text
 //!  script thread ──Setpoint ring (SPSC, ≈20 ms)──▶ control thread (1 kHz) ──TickRecord ring──▶ logger thread ──▶ CSV
-//!   (Producer)         backpressure when full        read→take→filter→IK→write→estimate→record     summary statistics
-//!       ▲                                                   │                ▲
-//!       └── ControlMsg (crossbeam) ◀── CLI / REPL ──reads── StatusCell ◀─────┘ (seqlock, never blocks)
+//!   (Producer)         backpressure when full          the staged tick (control::Stage)     summary statistics
+//!       ▲                                                   │  ▲               ▲
+//!       │                                 Signals (atomics; jog cell) ◀── CLI / REPL
+//!       └── the live engine's ControlMsg ◀── REPL ──reads── StatusCell ◀─────┘ (seqlock, never blocks)
 //! ```
 //!
 //! [`start`] connects and arms the backend, then spawns the threads and
-//! returns a [`RunHandle`]: the REPL keeps it and drives the live engine;
+//! returns a [`RunHandle`]: the REPL keeps it and drives the live engine
+//! ([`crate::live`], whose producer owns its control channel);
 //! `mpscript run` waits on [`RunHandle::join`] for the [`RunSummary`].
 
 use crate::backend::{Backend, BackendError, LinkStats};
@@ -42,39 +44,6 @@ pub type Labels = SharedTable;
 pub fn intern_label(labels: &Labels, name: &str) -> u16 {
     let id = labels.lock().expect("label table").intern(name);
     id.min(u16::MAX as u32) as u16
-}
-
-/// Messages to the script thread (from the CLI or the REPL).
-#[derive(Clone, Debug, PartialEq)]
-pub enum ControlMsg {
-    /// Smooth stop: end the motion and empty the queue.
-    Stop,
-    /// Pause the motion smoothly (time holds).
-    Pause,
-    /// Resume after a pause.
-    Resume,
-    /// Play a script's source, `name` naming it in messages: after what is
-    /// queued, or in place of the running motion inside a [`ControlMsg::Now`].
-    Replace { source: String, name: String },
-    /// Evaluate one line of script against the live engine.
-    Eval(String),
-    /// Jog: a relative move `[x, y, z, roll, pitch, yaw]` (m, rad) over `duration` s.
-    Jog { delta: [f64; 6], duration: f64 },
-    /// A minimum-jerk move to `target` `[x, y, z, roll, pitch, yaw]` relative
-    /// to home (m, rad) over `duration` s (≤ 0: a duration from the distance).
-    Goto { target: [f64; 6], duration: f64 },
-    /// Scale the speed of every following motion.
-    Speed(f64),
-    /// Replace the running motion by this one, blending out of its state
-    /// (velocity and acceleration included); the queue is emptied.
-    Now(Box<ControlMsg>),
-    /// Continuous jog: move at `vel` `[x, y, z, roll, pitch, yaw]` (m/s,
-    /// rad/s) until the next `Drive`, reaching it with the stop profile's
-    /// acceleration and jerk; zero comes to rest. A `Drive` holds for
-    /// `LiveConfig::drive_lease` only: refresh it while a key is held.
-    Drive([f64; 6]),
-    /// Finish: no more input.
-    Quit,
 }
 
 /// The producer end of the pose stream, with backpressure.
@@ -149,7 +118,6 @@ impl RingSink {
 /// What the script thread gets.
 pub struct ProducerContext {
     pub sink: RingSink,
-    pub control: Receiver<ControlMsg>,
     pub labels: Labels,
     pub signals: Arc<Signals>,
 }
@@ -364,7 +332,6 @@ pub struct RunHandle {
     pub signals: Arc<Signals>,
     pub status: Arc<StatusCell>,
     pub labels: Labels,
-    pub control: Sender<ControlMsg>,
     backend_name: &'static str,
     wall: bool,
     log_path: Option<PathBuf>,
@@ -373,6 +340,27 @@ pub struct RunHandle {
     script_thread: std::thread::JoinHandle<Result<(), String>>,
     logger_thread: std::thread::JoinHandle<LogOutcome>,
     side_logs: Sender<SideRequest>,
+}
+
+/// A process signal sent to a run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OperatorSignal {
+    /// SIGINT: Ctrl-C.
+    Interrupt,
+    /// SIGTERM or SIGHUP (its number): the process is asked to end.
+    Terminate(i32),
+}
+
+/// The signal watch of [`RunHandle::watch_signals`]; dropping it restores
+/// the default handling.
+pub struct SignalWatch {
+    handle: signal_hook::iterator::Handle,
+}
+
+impl Drop for SignalWatch {
+    fn drop(&mut self) {
+        self.handle.close();
+    }
 }
 
 /// A second log over part of a run (a prompt's `log start FILE` … `log stop`):
@@ -409,6 +397,31 @@ struct ControlOutcome {
     grant: RealtimeGrant,
 }
 
+/// Bytes [`check_log`] writes to prove the log's disk can take a run's
+/// start (about 40 ms of log).
+const LOG_PROBE: usize = 64 * 1024;
+
+/// Whether a log can be written at `path`, before anything is armed: the
+/// file is created and 64 KiB are written and synced (then truncated), so
+/// a directory, an unwritable place or a full disk is refused with a
+/// message that says what to do. The run itself still watches every write.
+pub fn check_log(path: &Path) -> Result<(), String> {
+    use std::io::Write;
+    let hint = "choose another with --log";
+    let mut file = std::fs::File::create(path)
+        .map_err(|e| format!("cannot create the log {}: {e} ({hint})", path.display()))?;
+    let written = file
+        .write_all(&[b'\n'; LOG_PROBE])
+        .and_then(|_| file.sync_data())
+        .and_then(|_| file.set_len(0));
+    written.map_err(|e| {
+        format!(
+            "cannot write the log {}: {e} (is the disk full? free some space or {hint})",
+            path.display()
+        )
+    })
+}
+
 /// Connect and arm `backend`, then start the script, control and logger threads.
 pub fn start(
     model: &RobotModel,
@@ -423,7 +436,6 @@ pub fn start(
     let signals = Arc::new(Signals::default());
     let status = Arc::new(StatusCell::default());
     let labels = opts.labels.clone().unwrap_or_default();
-    let (control_tx, control_rx) = unbounded();
     // Under the virtual clock the ring's depth is no latency: a deep one lets
     // the two threads run in batches instead of handing over every setpoint.
     let depth = if opts.fast {
@@ -437,7 +449,6 @@ pub fn start(
     let script_thread = {
         let ctx = ProducerContext {
             sink: RingSink::new(sp_prod, signals.clone(), opts.fast),
-            control: control_rx,
             labels: labels.clone(),
             signals: signals.clone(),
         };
@@ -464,7 +475,12 @@ pub fn start(
         let fast = opts.fast;
         std::thread::Builder::new()
             .name("mpscript-log".into())
-            .spawn(move || logger(rec_cons, path, labels, signals, fast, side_rx))
+            .spawn(move || {
+                let done = signals.clone();
+                let outcome = logger(rec_cons, path, labels, signals, fast, side_rx);
+                done.log_done.store(true, Ordering::SeqCst);
+                outcome
+            })
             .expect("spawn the logger thread")
     };
 
@@ -544,7 +560,6 @@ pub fn start(
         signals,
         status,
         labels,
-        control: control_tx,
         backend_name,
         wall: !opts.fast,
         log_path: opts.log_path,
@@ -583,6 +598,37 @@ impl RunHandle {
 
     pub fn finished(&self) -> bool {
         self.signals.control_done.load(Ordering::Relaxed)
+    }
+
+    /// Turn the process signals an operator or the system sends (SIGINT,
+    /// SIGTERM, SIGHUP) into calls of `on`, on a thread of their own, for as
+    /// long as the returned watch lives. Without a watch these signals
+    /// would kill the process mid-motion: no stop ramp, no summary, the log
+    /// cut. `on` decides what each one means for this run (typically
+    /// [`Signals::interrupt`] and [`Signals::terminate`]).
+    pub fn watch_signals(
+        &self,
+        mut on: impl FnMut(OperatorSignal, &Signals) + Send + 'static,
+    ) -> Result<SignalWatch, String> {
+        use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
+        let mut sigs = signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP])
+            .map_err(|e| format!("cannot install the signal handlers: {e}"))?;
+        let handle = sigs.handle();
+        let signals = self.signals.clone();
+        std::thread::Builder::new()
+            .name("mpscript-signals".into())
+            .spawn(move || {
+                for sig in sigs.forever() {
+                    let s = if sig == SIGINT {
+                        OperatorSignal::Interrupt
+                    } else {
+                        OperatorSignal::Terminate(sig)
+                    };
+                    on(s, &signals);
+                }
+            })
+            .map_err(|e| format!("cannot start the signal thread: {e}"))?;
+        Ok(SignalWatch { handle })
     }
 
     /// Wait for the end of the run.
@@ -811,7 +857,11 @@ fn logger(
                     has_link = r.has_link;
                     match CsvLog::open(p, &r) {
                         Ok(c) => csv = Some(c),
-                        Err(e) => error = Some(e),
+                        Err(e) => {
+                            eprintln!("\nerror: {e}; stopping smoothly");
+                            signals.stop.store(true, Ordering::SeqCst);
+                            error = Some(e);
+                        }
                     }
                 }
             }
@@ -822,7 +872,12 @@ fn logger(
             let label = names.get(label_id).map(String::as_str).unwrap_or("");
             if let Some(c) = csv.as_mut() {
                 if let Err(e) = c.row(&r, label, fast, has_link) {
-                    error = Some(format!("writing the log failed: {e}"));
+                    let e = format!("writing the log failed at t = {:.3} s: {e}", r.t);
+                    // Said at once, and the motion stops smoothly: a run
+                    // that cannot be reviewed must not go on.
+                    eprintln!("\nerror: {e}; stopping smoothly (free some space, or choose another --log)");
+                    signals.stop.store(true, Ordering::SeqCst);
+                    error = Some(e);
                     csv = None;
                 }
             }

@@ -15,6 +15,11 @@ pub const SP_STEP: u8 = 1 << 0;
 pub const SP_SEGMENT_START: u8 = 1 << 1;
 /// Setpoint flag: last sample of the script (a clean end follows).
 pub const SP_END: u8 = 1 << 2;
+/// Setpoint flag: the producer has nothing more to play for now (an
+/// interactive prompt between motions): the control thread holds this pose
+/// at rest until the next setpoint, without counting an underrun, and a
+/// continuous jog may start from it.
+pub const SP_IDLE: u8 = 1 << 3;
 
 /// One platform setpoint, sampled by the script thread at the control rate.
 ///

@@ -59,6 +59,16 @@ pub fn coords_from_si(c: [f64; 6]) -> [f64; 6] {
     ]
 }
 
+/// A pose relative to home (m, rad) in the prompt's units: `x y z mm, roll
+/// pitch yaw deg`, fixed width.
+pub fn format_pose(p: &[f64; 6]) -> String {
+    let c = coords_from_si(*p);
+    format!(
+        "x {:8.3} y {:8.3} z {:8.3} mm  roll {:7.3} pitch {:7.3} yaw {:7.3} deg",
+        c[0], c[1], c[2], c[3], c[4], c[5]
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -12,6 +12,19 @@ use super::inverse::{solve, Checks, IkError, Solution};
 use crate::pose::Pose;
 use crate::robot::{Joint, Joints, Leg, RobotModel};
 
+/// Why a pose relative to home (m, rad) is out of reach, in words (the pose
+/// in the prompt's units and the first limit it violates), or `None` when it
+/// is within every limit.
+pub fn why_unreachable(model: &RobotModel, p: &[f64; 6]) -> Option<String> {
+    let pose = Pose::from_relative(&model.home, *p);
+    check(model, &pose).err().map(|e| {
+        format!(
+            "the pose {} is out of reach: {e}",
+            crate::units::format_pose(p).trim()
+        )
+    })
+}
+
 /// A limit of a pose.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Limit {

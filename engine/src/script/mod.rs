@@ -5,8 +5,10 @@
 //! - [`resolver`]: imports from the script folder, `stdlib/` and `MPSCRIPT_PATH` only;
 //! - [`producer`]: sampling played motions into setpoints for a [`SetpointSink`];
 //! - [`program`]: [`Program`] — compile, run into a sink, evaluate lines;
-//! - [`error`]: [`ScriptError`] with `file:line:col`, caret and hint;
-//! - [`live`], [`command`]: the live engine of an interactive prompt and its short commands.
+//! - [`error`]: [`ScriptError`] with `file:line:col`, caret and hint.
+//!
+//! The live engine of an interactive prompt is [`crate::live`]: it drives a
+//! [`Program`] from outside.
 //!
 //! ```
 //! use engine::script::{Program, ScriptConfig, VecSink};
@@ -22,10 +24,8 @@
 #![allow(clippy::result_large_err)]
 
 pub mod check;
-pub mod command;
 pub mod error;
 pub mod host;
-pub mod live;
 pub mod motion_mod;
 pub mod play_mod;
 pub mod pose_mod;

@@ -102,7 +102,7 @@ fn move_here(
         let last = p.last();
         let to = target(&last.p);
         if let Some(model) = &session.config.reach {
-            if let Some(why) = super::live::unreachable(model, &to) {
+            if let Some(why) = crate::kinematics::why_unreachable(model, &to) {
                 return Err(
                     Stop::Refused(format!("{what}: {why}; the platform did not move")).into(),
                 );

@@ -1,0 +1,250 @@
+//! The live engine's setpoint sink: every setpoint checked against the
+//! robot's limits before it is pushed, the control channel read between
+//! pushes.
+
+use super::ControlMsg;
+use crate::filter::{AxisState, StopRamp};
+use crate::kinematics::why_unreachable;
+use crate::motion::Kin;
+use crate::robot::{PoseLimits, RobotModel};
+use crate::runner::RingSink;
+use crate::script::{SetpointSink, Stop};
+use crate::stream::{Setpoint, SP_IDLE};
+use crate::units::format_pose;
+use crossbeam::channel::{Receiver, RecvTimeoutError, TryRecvError};
+use std::collections::VecDeque;
+use std::time::Duration;
+
+/// The setpoint sink of the live engine: checks each setpoint, pushes it
+/// into the run's ring (blocking while it is full), and reads the control
+/// channel between pushes.
+pub struct LiveSink {
+    pub(super) ring: RingSink,
+    control: Receiver<ControlMsg>,
+    pub(super) model: RobotModel,
+    /// Jobs waiting, in order.
+    pub(super) queue: VecDeque<ControlMsg>,
+    /// Jobs a stop or a `now` dropped since the last report.
+    pub(super) dropped: usize,
+    /// The last pushed state.
+    pub(super) last: Kin,
+    pub(super) pushed: u64,
+    pub(super) period: f64,
+    pub(super) speed: f64,
+    pub(super) stop: bool,
+    /// A `Now` message arrived: end the running motion without braking.
+    pub(super) replace: bool,
+    pub(super) quit: bool,
+    pub(super) ended: bool,
+    /// The last push was the idle mark ([`SP_IDLE`]).
+    idle: bool,
+}
+
+impl LiveSink {
+    pub(super) fn new(ring: RingSink, control: Receiver<ControlMsg>, model: RobotModel) -> Self {
+        LiveSink {
+            ring,
+            control,
+            model,
+            queue: VecDeque::new(),
+            dropped: 0,
+            last: Kin::default(),
+            pushed: 0,
+            period: 1e-3,
+            speed: 1.0,
+            stop: false,
+            replace: false,
+            quit: false,
+            ended: false,
+            idle: false,
+        }
+    }
+
+    /// Whether the last pushed state moves (velocity or acceleration).
+    pub(super) fn moving(&self) -> bool {
+        self.last
+            .v
+            .iter()
+            .chain(&self.last.a)
+            .any(|x| x.abs() > 1e-12)
+    }
+
+    /// Act on one control message.
+    fn handle(&mut self, msg: ControlMsg) {
+        match msg {
+            ControlMsg::Stop => {
+                // A stop empties what was queued before it, not what follows.
+                self.stop = true;
+                self.dropped += self.queue.len();
+                self.queue.clear();
+            }
+            ControlMsg::Quit => self.quit = true,
+            ControlMsg::Speed(k) => {
+                if k.is_finite() && k > 0.0 {
+                    self.speed = k;
+                }
+            }
+            ControlMsg::Now(msg) => {
+                self.replace = true;
+                self.dropped += self.queue.len();
+                self.queue.clear();
+                self.queue.push_back(*msg);
+            }
+            msg => self.queue.push_back(msg),
+        }
+    }
+
+    /// Wait up to `timeout` for a control message, then read every other
+    /// one waiting.
+    pub(super) fn wait_message(&mut self, timeout: Duration) {
+        match self.control.recv_timeout(timeout) {
+            Ok(msg) => self.handle(msg),
+            Err(RecvTimeoutError::Disconnected) => self.quit = true,
+            Err(RecvTimeoutError::Timeout) => {}
+        }
+        self.poll();
+    }
+
+    /// Read every waiting control message.
+    pub(super) fn poll(&mut self) {
+        loop {
+            match self.control.try_recv() {
+                Ok(msg) => self.handle(msg),
+                Err(TryRecvError::Disconnected) => {
+                    self.quit = true;
+                    return;
+                }
+                Err(TryRecvError::Empty) => return,
+            }
+            if self.quit {
+                return;
+            }
+        }
+    }
+
+    pub(super) fn interrupted(&self) -> bool {
+        self.stop || self.replace || self.quit || self.ended
+    }
+
+    /// Push without checks; `Err` when the run is over.
+    fn push_raw(&mut self, mut sp: Setpoint) -> Result<(), Stop> {
+        sp.t = self.pushed as f64 * self.period;
+        if self.ring.push(sp).is_err() {
+            self.ended = true;
+            return Err(Stop::Requested);
+        }
+        self.pushed += 1;
+        self.idle = sp.flags & SP_IDLE != 0;
+        self.last = Kin {
+            p: sp.pose,
+            v: sp.vel,
+            a: sp.acc,
+            label: sp.label,
+            step: false,
+        };
+        Ok(())
+    }
+
+    /// Nothing more to play for now: one setpoint at rest at the last pose
+    /// marked [`SP_IDLE`] (once), after which the control thread holds
+    /// there by itself, counts no underrun, and lets the operator jog.
+    pub(super) fn mark_idle(&mut self) {
+        if self.idle || self.moving() {
+            return;
+        }
+        let _ = self.push_raw(Setpoint {
+            pose: self.last.p,
+            label: self.last.label,
+            flags: SP_IDLE,
+            ..Setpoint::default()
+        });
+    }
+
+    /// The platform was moved by the control thread itself (a jog) and
+    /// rests at `p`: the next motion starts there.
+    pub(super) fn moved_to(&mut self, p: [f64; 6]) {
+        self.last = Kin {
+            p,
+            label: self.last.label,
+            ..Kin::default()
+        };
+    }
+
+    /// Where a stop ramp from `sp` comes to rest (m, rad).
+    fn rest_of(&self, sp: &Setpoint) -> [f64; 6] {
+        rest_of(&self.model.limits, self.period, sp)
+    }
+
+    /// Brake from the last pushed state to rest on the stop ramp.
+    pub(super) fn brake(&mut self) {
+        if !self.moving() {
+            return;
+        }
+        let mut ramp = StopRamp::new(
+            &self.model.limits,
+            self.period,
+            AxisState {
+                p: self.last.p,
+                v: self.last.v,
+                a: self.last.a,
+            },
+        );
+        for _ in 0..100_000 {
+            let at_rest = ramp.step();
+            let s = ramp.state;
+            let sp = Setpoint {
+                pose: s.p,
+                vel: s.v,
+                acc: s.a,
+                label: self.last.label,
+                ..Setpoint::default()
+            };
+            if self.push_raw(sp).is_err() || at_rest {
+                break;
+            }
+        }
+        self.last.v = [0.0; 6];
+        self.last.a = [0.0; 6];
+    }
+}
+
+/// Where a stop ramp on `limits` from `sp` comes to rest (m, rad).
+fn rest_of(limits: &PoseLimits, period: f64, sp: &Setpoint) -> [f64; 6] {
+    if sp.vel.iter().chain(&sp.acc).all(|x| x.abs() <= 1e-12) {
+        return sp.pose;
+    }
+    StopRamp::new(
+        limits,
+        period,
+        AxisState {
+            p: sp.pose,
+            v: sp.vel,
+            a: sp.acc,
+        },
+    )
+    .rest(100_000)
+}
+
+impl SetpointSink for LiveSink {
+    fn push(&mut self, sp: Setpoint) -> Result<(), Stop> {
+        self.poll();
+        if self.interrupted() {
+            return Err(Stop::Requested);
+        }
+        if let Some(why) = why_unreachable(&self.model, &sp.pose) {
+            return Err(Stop::Refused(format!(
+                "{why}; the platform stopped short of it"
+            )));
+        }
+        // A stop from this setpoint must end within reach too: then braking
+        // from the last pushed setpoint is always possible.
+        let rest = self.rest_of(&sp);
+        if let Some(why) = why_unreachable(&self.model, &rest) {
+            return Err(Stop::Refused(format!(
+                "the motion heads out of reach (braking from it would end at {}): {why}; the platform stopped short of it",
+                format_pose(&rest).trim()
+            )));
+        }
+        self.push_raw(sp)
+    }
+}
