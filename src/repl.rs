@@ -419,7 +419,7 @@ impl Prompt {
             }
             Command::Pose => self.pose(),
             Command::Status => self.status(),
-            Command::Run { path, now } => match std::fs::read_to_string(&path) {
+            Command::Run { path, now } => match engine::files::read_text(&path, engine::files::MAX_SCRIPT_BYTES) {
                 Ok(src) => self.motion(
                     ControlMsg::Replace {
                         source: src,

@@ -34,6 +34,7 @@
 pub mod backend;
 pub mod clock;
 pub mod control;
+pub mod files;
 pub mod filter;
 pub mod jog;
 pub mod kinematics;

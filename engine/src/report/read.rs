@@ -59,14 +59,53 @@ fn arrays<const N: usize>(cap: usize) -> [Vec<f64>; N] {
     std::array::from_fn(|_| Vec::with_capacity(cap))
 }
 
+/// The start of a run log: a header line within
+/// [`crate::files::MAX_LOG_LINE`] bytes and no NUL byte in it.
+fn check_first_line(head: &[u8], source: &str) -> Result<(), ReportError> {
+    let line = match head.iter().position(|&b| b == b'\n') {
+        Some(end) => &head[..end],
+        None if head.len() < crate::files::MAX_LOG_LINE => head,
+        None => {
+            return Err(ReportError::Invalid {
+                source_name: source.to_string(),
+                message: format!(
+                    "line 1 is longer than {} KiB: this is not a run log written by `mpscript run`",
+                    crate::files::MAX_LOG_LINE >> 10
+                ),
+            })
+        }
+    };
+    if line.contains(&0) {
+        return Err(ReportError::Invalid {
+            source_name: source.to_string(),
+            message: "line 1 holds NUL bytes: this is a binary file, not a run log".into(),
+        });
+    }
+    Ok(())
+}
+
 impl RunLog {
     /// Read a run log file.
+    ///
+    /// The first line is read on its own first (at most
+    /// [`crate::files::MAX_LOG_LINE`] bytes): a file that does not start
+    /// with a run-log header — a device, a sparse or binary file — is
+    /// refused before the rest is read.
     pub fn read(path: &Path) -> Result<RunLog, ReportError> {
-        let bytes = std::fs::read(path).map_err(|e| ReportError::Io {
+        let io = |e| ReportError::Io {
             path: path.to_path_buf(),
             source: e,
-        })?;
-        Self::from_bytes(&bytes, &path.display().to_string())
+        };
+        let source = path.display().to_string();
+        let mut head = Vec::new();
+        std::fs::File::open(path)
+            .map_err(io)?
+            .take(crate::files::MAX_LOG_LINE as u64)
+            .read_to_end(&mut head)
+            .map_err(io)?;
+        check_first_line(&head, &source)?;
+        let bytes = std::fs::read(path).map_err(io)?;
+        Self::from_bytes(&bytes, &source)
     }
 
     /// Read a run log from any reader; `source` names it in messages.
@@ -88,6 +127,7 @@ impl RunLog {
             source_name: source.to_string(),
             message,
         };
+        check_first_line(bytes, source)?;
         let header_end = bytes
             .iter()
             .position(|&b| b == b'\n')
@@ -463,5 +503,19 @@ mod tests {
         let cut = &csv[..csv.len() - 40];
         let e = RunLog::from_reader(cut.as_bytes(), "mem").unwrap_err();
         assert!(e.to_string().contains("cut short"), "{e}");
+    }
+
+    #[test]
+    fn a_sparse_or_binary_file_is_refused_after_reading_its_first_line() {
+        let dir = tempfile::tempdir().unwrap();
+        let sparse = dir.path().join("sparse.csv");
+        // 2 GiB of zeros that take no disk: reading it whole would take 2 GiB.
+        std::fs::File::create(&sparse).unwrap().set_len(2 << 30).unwrap();
+        let e = RunLog::read(&sparse).unwrap_err().to_string();
+        assert!(e.contains("line 1 is longer than 64 KiB"), "{e}");
+        let binary = dir.path().join("binary.csv");
+        std::fs::write(&binary, b"tick,t_s\0\0\n1,2\n").unwrap();
+        let e = RunLog::read(&binary).unwrap_err().to_string();
+        assert!(e.contains("NUL"), "{e}");
     }
 }

@@ -54,7 +54,7 @@ impl Program {
     /// Read and compile a script file with a given configuration.
     pub fn from_file_with(path: &Path, cfg: ScriptConfig) -> Result<Program, ScriptError> {
         let name = path.display().to_string();
-        let src = std::fs::read_to_string(path).map_err(|e| {
+        let src = crate::files::read_text(path, crate::files::MAX_SCRIPT_BYTES).map_err(|e| {
             ScriptError::new(ErrorKind::Io, &name, format!("cannot read {name}: {e}"))
         })?;
         Self::compile(&name, &src, cfg)

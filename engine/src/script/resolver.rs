@@ -121,7 +121,7 @@ impl ModuleResolver for SandboxResolver {
         if let Some(m) = self.cache.lock().ok().and_then(|c| c.get(&file).cloned()) {
             return Ok(m);
         }
-        let text = std::fs::read_to_string(&file).map_err(|e| {
+        let text = crate::files::read_text(&file, crate::files::MAX_SCRIPT_BYTES).map_err(|e| {
             import_error(
                 ImportError {
                     name: path.to_string(),
