@@ -315,10 +315,13 @@ fn a_saturating_step_on_the_simulator_shows_in_the_log() {
         "play(hold(0.3));\nplay(step(pose(#{ z: 25 }), 0.7).label(\"step\"));\n",
     );
     let log = dir.path().join("step.csv");
+    // A true step is refused by the preflight (its jerk): run it without,
+    // as a test of what the platform does when the filter has to act.
     let out = run(&[
         "run",
         script.to_str().unwrap(),
         "--fast",
+        "--no-preflight",
         "--gains",
         "paper_sim",
         "--log",
@@ -349,4 +352,111 @@ fn a_saturating_step_on_the_simulator_shows_in_the_log() {
             "{name}: {peak} A over the {limit} A limit"
         );
     }
+}
+
+// ---------------------------------------------------------------------------
+// A script can never crash or hang the engine: each class end to end, with
+// and without the preflight (then the live run must refuse it itself).
+
+/// `run` with a deadline: a hang fails the test instead of blocking it.
+fn run_kinematic_within(script: &Path, flags: &[&str], log: &Path, secs: u64) -> Output {
+    let mut cmd = bin();
+    cmd.arg("run")
+        .arg(script)
+        .args(["--backend", "kinematic", "--fast"])
+        .args(flags)
+        .arg("--log")
+        .arg(log)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped());
+    let mut child = cmd.spawn().expect("mpscript runs");
+    let t0 = std::time::Instant::now();
+    loop {
+        if child.try_wait().unwrap().is_some() {
+            return child.wait_with_output().unwrap();
+        }
+        if t0.elapsed().as_secs() > secs {
+            let _ = child.kill();
+            let out = child.wait_with_output().unwrap();
+            panic!(
+                "mpscript run {} hung: {}{}",
+                script.display(),
+                text(&out.stdout),
+                text(&out.stderr)
+            );
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+}
+
+#[test]
+fn hostile_scripts_are_refused_before_arming_or_stopped_smoothly() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut deep = String::from(
+        "play(hold(0.5));\nlet m = sine(#{ axis: \"z\", amplitude: 5, freq: 1, duration: 3 })",
+    );
+    for _ in 0..2000 {
+        deep.push_str(".scale(1.0)");
+    }
+    deep.push_str(";\nplay(m);\n");
+    write(dir.path(), "cyc_a.rhai", "import \"cyc_b\" as b;\nfn f() { 1 }\n");
+    write(dir.path(), "cyc_b.rhai", "import \"cyc_a\" as a;\nfn g() { 2 }\n");
+    let cases = [
+        ("deep.rhai", deep.as_str(), "nests combinators 201 deep"),
+        (
+            "cycle.rhai",
+            "play(hold(0.5));\nimport \"cyc_a\" as a;\nplay(hold(0.5));\n",
+            "import cycle",
+        ),
+        (
+            "reentrant.rhai",
+            "play(hold(0.5));\nplay(motion(1, |t| { play(hold(1)); pose(#{ z: t }) }));\n",
+            "play() cannot be called inside a motion closure",
+        ),
+        (
+            "long.rhai",
+            "play(hold(0.5));\nplay(hold(1e30));\n",
+            "a program may last at most 24.0 h",
+        ),
+    ];
+    for (name, src, says) in cases {
+        let script = write(dir.path(), name, src);
+        // With the preflight: refused before anything moves.
+        let log = dir.path().join(format!("{name}.pre.csv"));
+        let out = run_kinematic_within(&script, &[], &log, 120);
+        let all = text(&out.stdout) + text(&out.stderr).as_str();
+        assert_eq!(out.status.code(), Some(1), "{name}: {all}");
+        assert!(all.contains(says), "{name}: {all}");
+        assert!(!log.exists(), "{name}: armed although refused");
+        // Without it: the live run stops smoothly, with a complete log.
+        let log = dir.path().join(format!("{name}.live.csv"));
+        let out = run_kinematic_within(&script, &["--no-preflight"], &log, 120);
+        let all = text(&out.stdout) + text(&out.stderr).as_str();
+        assert_eq!(out.status.code(), Some(1), "{name}: {all}");
+        assert!(all.contains(says), "{name}: {all}");
+        assert!(all.contains("stopped:    script error"), "{name}: {all}");
+        let l = Log::read(&log);
+        l.assert_complete();
+        assert!(l.max_jerk("z_mm") < 2.5e6, "{name}: jerk {}", l.max_jerk("z_mm"));
+    }
+}
+
+#[test]
+fn a_one_sample_move_is_refused_by_the_preflight_with_its_rate() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = write(
+        dir.path(),
+        "spike.rhai",
+        "play(move_to(pose(#{ z: 80 }), 0.001));\n",
+    );
+    let log = dir.path().join("spike.csv");
+    let out = run_kinematic_within(&script, &[], &log, 120);
+    let all = text(&out.stdout) + text(&out.stderr).as_str();
+    assert_eq!(out.status.code(), Some(1), "{all}");
+    assert!(all.contains("preflight refused to arm"), "{all}");
+    assert!(
+        all.contains("moves z by 80.000 mm in one sample: that needs 80000 mm/s"),
+        "{all}"
+    );
+    assert!(!log.exists());
 }

@@ -79,7 +79,19 @@ pub enum MotionError {
     /// A run was stopped.
     #[error("stopped")]
     Stopped,
+    /// Resolving the motion would expand it into more parts than
+    /// [`MAX_RESOLVED_PARTS`] (e.g. repeats of repeats).
+    #[error("the motion expands into more than {limit} parts when played (repeats of repeats?)")]
+    TooLarge {
+        /// The limit, [`MAX_RESOLVED_PARTS`].
+        limit: usize,
+    },
 }
+
+/// Most parts one played motion may expand into when it is resolved
+/// (sequence parts, repetitions and inserted joins counted together): a
+/// bound on the memory a `play` takes, whatever the script nests.
+pub const MAX_RESOLVED_PARTS: usize = 1_000_000;
 
 /// Pose, velocity and acceleration of a motion at one instant.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -263,8 +275,13 @@ pub enum Motion {
         /// Memo of recent evaluations (t in ns → pose).
         memo: Arc<Mutex<Memo>>,
     },
-    /// Parts one after another.
+    /// Parts one after another (resolved: joins inserted).
     Seq(Arc<Vec<Motion>>),
+    /// Parts one after another as `then` builds them: a persistent list, each
+    /// `then` adds one [`Link`] and shares the ones before, so a chain of `n`
+    /// parts costs `n` links, not `n²/2` copies. [`Motion::resolve`] turns it
+    /// into a [`Motion::Seq`].
+    Chain(Arc<Link>),
     /// Superposition of offsets (the shorter part holds its end).
     Sum(Arc<Motion>, Arc<Motion>),
     /// Every coordinate scaled.
@@ -281,6 +298,65 @@ pub enum Motion {
     About(Arc<Motion>, [f64; 3]),
     /// A label carried into the setpoints.
     Label(Arc<Motion>, u16, Arc<str>),
+}
+
+/// One part of a [`Motion::Chain`] and the chain before it.
+pub struct Link {
+    prev: Option<Arc<Link>>,
+    part: Motion,
+    /// Parts up to and including this one.
+    len: usize,
+    /// Duration of the parts up to and including this one (s).
+    end: f64,
+}
+
+impl Link {
+    fn push(prev: Option<Arc<Link>>, part: Motion) -> Arc<Link> {
+        let (len, end) = prev.as_ref().map_or((0, 0.0), |l| (l.len, l.end));
+        let end = end + part.duration();
+        Arc::new(Link {
+            prev,
+            part,
+            len: len + 1,
+            end,
+        })
+    }
+
+    /// The links from the last to the first.
+    fn iter(&self) -> impl Iterator<Item = &Link> {
+        std::iter::successors(Some(self), |l| l.prev.as_deref())
+    }
+
+    /// The parts in order.
+    pub fn parts(&self) -> Vec<Motion> {
+        let mut v: Vec<Motion> = self.iter().map(|l| l.part.clone()).collect();
+        v.reverse();
+        v
+    }
+
+    /// Number of parts.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Never empty (a chain has at least one part).
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+}
+
+impl Drop for Link {
+    /// Drops a long chain link by link, not recursively (a chain of 10⁶
+    /// parts would overflow the stack).
+    fn drop(&mut self) {
+        let mut prev = self.prev.take();
+        while let Some(l) = prev {
+            match Arc::try_unwrap(l) {
+                Ok(mut link) => prev = link.prev.take(),
+                Err(_) => break,
+            }
+        }
+    }
 }
 
 /// Memo of the last closure evaluations, keyed by time in whole nanoseconds.
@@ -493,16 +569,32 @@ impl Motion {
         }
     }
 
-    /// `self` then `other` (flattened into one sequence).
+    /// `self` then `other` (flattened into one chain). Costs one link when
+    /// `self` is a chain and `other` a single part, so building a chain of
+    /// `n` parts one `then` at a time is linear in `n`.
     pub fn then(&self, other: &Motion) -> Motion {
-        let mut parts = Vec::new();
-        for m in [self, other] {
-            match m {
-                Motion::Seq(p) => parts.extend(p.iter().cloned()),
-                m => parts.push(m.clone()),
+        let mut link = match self {
+            Motion::Chain(l) => Some(l.clone()),
+            Motion::Seq(p) => p.iter().fold(None, |l, m| Some(Link::push(l, m.clone()))),
+            m => Some(Link::push(None, m.clone())),
+        };
+        match other {
+            Motion::Chain(l) => {
+                for m in l.parts() {
+                    link = Some(Link::push(link, m));
+                }
             }
+            Motion::Seq(p) => {
+                for m in p.iter() {
+                    link = Some(Link::push(link, m.clone()));
+                }
+            }
+            m => link = Some(Link::push(link, m.clone())),
         }
-        Motion::Seq(Arc::new(parts))
+        match link {
+            Some(l) => Motion::Chain(l),
+            None => other.clone(),
+        }
     }
 
     /// Duration (s). For a sequence not yet resolved, joins are not counted.
@@ -518,6 +610,7 @@ impl Motion {
             Motion::Step { hold, .. } => *hold,
             Motion::Waypoints { points, .. } => points.iter().map(|p| p.1).sum(),
             Motion::Seq(parts) => parts.iter().map(|m| m.duration()).sum(),
+            Motion::Chain(l) => l.end,
             Motion::Sum(a, b) => a.duration().max(b.duration()),
             Motion::Scale(a, _)
             | Motion::Reverse(a)
@@ -543,6 +636,7 @@ impl Motion {
             Motion::Quintic { .. } => "join".into(),
             Motion::Custom { .. } => "motion(closure)".into(),
             Motion::Seq(p) => format!("sequence of {}", p.len()),
+            Motion::Chain(l) => format!("sequence of {}", l.len),
             Motion::Sum(..) => "sum".into(),
             Motion::Scale(_, k) => format!("scale({k})"),
             Motion::Repeat(_, n) => format!("repeat({n})"),
@@ -681,6 +775,20 @@ impl Motion {
                 }
                 Kin::default()
             }
+            Motion::Chain(last) => {
+                // The part that holds t: the earliest link whose chain
+                // before it ends at or before t.
+                let mut link: &Link = last;
+                while let Some(prev) = link.prev.as_deref() {
+                    if t >= prev.end {
+                        break;
+                    }
+                    link = prev;
+                }
+                let start = link.prev.as_ref().map_or(0.0, |p| p.end);
+                let d = link.part.duration();
+                link.part.eval_in((t - start).clamp(0.0, d))?
+            }
             Motion::Sum(a, b) => {
                 let ka = a.eval_in(t.min(a.duration()))?;
                 let kb = b.eval_in(t.min(b.duration()))?;
@@ -793,11 +901,40 @@ impl Motion {
         })
     }
 
+    /// When the motion is at rest at one pose (zero velocity and
+    /// acceleration, the same label, no step) from motion time `t` on: the
+    /// time that stretch ends, or `None` when it is not at rest at `t` (or
+    /// cannot tell). Evaluating at any time in `[t, end)` gives
+    /// `eval(t)` again. For a resolved motion.
+    pub fn rest_until(&self, t: f64) -> Option<f64> {
+        match self {
+            Motion::Hold { pose: Some(_), duration } => (t < *duration).then_some(*duration),
+            Motion::Step { hold, .. } => (t >= STEP_WINDOW && t < *hold).then_some(*hold),
+            Motion::Label(m, ..) | Motion::Scale(m, _) => m.rest_until(t),
+            Motion::Speed(m, k) => m.rest_until(t * k).map(|e| e / k),
+            Motion::Seq(parts) => {
+                let mut start = 0.0;
+                let last = parts.len().saturating_sub(1);
+                for (i, m) in parts.iter().enumerate() {
+                    let d = m.duration();
+                    if t < start + d || i == last {
+                        let end = m.rest_until(t - start)?;
+                        return Some(start + end.min(d));
+                    }
+                    start += d;
+                }
+                None
+            }
+            _ => None,
+        }
+    }
+
     /// Does the motion begin with a `step` (an intended jump)?
     pub fn starts_with_step(&self) -> bool {
         match self {
             Motion::Step { .. } => true,
             Motion::Seq(p) => p.first().is_some_and(|m| m.starts_with_step()),
+            Motion::Chain(l) => l.iter().last().is_some_and(|f| f.part.starts_with_step()),
             Motion::Scale(m, _)
             | Motion::Repeat(m, _)
             | Motion::Speed(m, _)
@@ -811,8 +948,24 @@ impl Motion {
 
     /// Bind relative starts (`hold`, `move_to`, `waypoints`) to `start`, and
     /// insert smooth transitions between parts of sequences that do not meet.
+    ///
+    /// Refused with [`MotionError::TooLarge`] when the resolved motion would
+    /// have more than [`MAX_RESOLVED_PARTS`] parts.
     pub fn resolve(&self, start: &Kin, cfg: &JoinConfig) -> Result<Motion, MotionError> {
+        let mut budget = MAX_RESOLVED_PARTS;
+        self.resolve_in(start, cfg, &mut budget)
+    }
+
+    fn resolve_in(
+        &self,
+        start: &Kin,
+        cfg: &JoinConfig,
+        budget: &mut usize,
+    ) -> Result<Motion, MotionError> {
         let rest = Kin::default();
+        *budget = budget
+            .checked_sub(1)
+            .ok_or(MotionError::TooLarge { limit: MAX_RESOLVED_PARTS })?;
         Ok(match self {
             Motion::Hold {
                 pose: None,
@@ -835,16 +988,20 @@ impl Motion {
                 points: points.clone(),
             },
             Motion::Seq(parts) => {
-                Motion::Seq(Arc::new(resolve_seq(parts.iter().cloned(), start, cfg)?))
+                Motion::Seq(Arc::new(resolve_seq(parts.iter().cloned(), start, cfg, budget)?))
+            }
+            Motion::Chain(l) => {
+                Motion::Seq(Arc::new(resolve_seq(l.parts().into_iter(), start, cfg, budget)?))
             }
             Motion::Repeat(m, n) => Motion::Seq(Arc::new(resolve_seq(
                 (0..*n).map(|_| (**m).clone()),
                 start,
                 cfg,
+                budget,
             )?)),
             Motion::Sum(a, b) => Motion::Sum(
-                Arc::new(a.resolve(start, cfg)?),
-                Arc::new(b.resolve(&rest, cfg)?),
+                Arc::new(a.resolve_in(start, cfg, budget)?),
+                Arc::new(b.resolve_in(&rest, cfg, budget)?),
             ),
             Motion::Scale(m, k) => {
                 let s = if *k != 0.0 {
@@ -857,7 +1014,7 @@ impl Motion {
                 } else {
                     rest
                 };
-                Motion::Scale(Arc::new(m.resolve(&s, cfg)?), *k)
+                Motion::Scale(Arc::new(m.resolve_in(&s, cfg, budget)?), *k)
             }
             Motion::Speed(m, k) => {
                 let s = Kin {
@@ -865,17 +1022,17 @@ impl Motion {
                     a: scale6(&start.a, 1.0 / (k * k)),
                     ..*start
                 };
-                Motion::Speed(Arc::new(m.resolve(&s, cfg)?), *k)
+                Motion::Speed(Arc::new(m.resolve_in(&s, cfg, budget)?), *k)
             }
-            Motion::Reverse(m) => Motion::Reverse(Arc::new(m.resolve(&Kin::rest(start.p), cfg)?)),
+            Motion::Reverse(m) => Motion::Reverse(Arc::new(m.resolve_in(&Kin::rest(start.p), cfg, budget)?)),
             Motion::Blend(a, b, s) => {
-                let a = a.resolve(start, cfg)?;
-                let b = b.resolve(&a.end()?, cfg)?;
+                let a = a.resolve_in(start, cfg, budget)?;
+                let b = b.resolve_in(&a.end()?, cfg, budget)?;
                 Motion::Blend(Arc::new(a), Arc::new(b), *s)
             }
-            Motion::About(m, c) => Motion::About(Arc::new(m.resolve(start, cfg)?), *c),
+            Motion::About(m, c) => Motion::About(Arc::new(m.resolve_in(start, cfg, budget)?), *c),
             Motion::Label(m, id, n) => {
-                Motion::Label(Arc::new(m.resolve(start, cfg)?), *id, n.clone())
+                Motion::Label(Arc::new(m.resolve_in(start, cfg, budget)?), *id, n.clone())
             }
             other => other.clone(),
         })
@@ -941,14 +1098,18 @@ fn resolve_seq(
     parts: impl Iterator<Item = Motion>,
     start: &Kin,
     cfg: &JoinConfig,
+    budget: &mut usize,
 ) -> Result<Vec<Motion>, MotionError> {
     let mut out = Vec::new();
     let mut cur = *start;
     let mut first = true;
     for m in parts {
-        let r = m.resolve(&cur, cfg)?;
+        let r = m.resolve_in(&cur, cfg, budget)?;
         if !first && !r.starts_with_step() {
             if let Some(tr) = transition(&cur, &r.eval(0.0)?, cfg) {
+                *budget = budget
+                    .checked_sub(1)
+                    .ok_or(MotionError::TooLarge { limit: MAX_RESOLVED_PARTS })?;
                 out.push(tr);
             }
         }

@@ -444,6 +444,7 @@ pub fn start(
         let signals = signals.clone();
         std::thread::Builder::new()
             .name("mpscript-script".into())
+            .stack_size(crate::script::host::SCRIPT_STACK)
             .spawn(move || {
                 let r = producer(ctx);
                 if r.is_err() {

@@ -75,6 +75,10 @@ pub struct CheckSink {
     home_margins: Margins,
     origins: SharedTable,
     keep: bool,
+    /// The last three sampled poses, newest first (start: at rest at home).
+    history: [[f64; 6]; 3],
+    /// Sample period (s).
+    dt: f64,
     /// The report so far.
     pub report: CheckReport,
 }
@@ -113,6 +117,8 @@ impl CheckSink {
             home_margins,
             origins,
             keep,
+            history: [[0.0; 6]; 3],
+            dt: 1.0 / super::producer::ProducerConfig::default().rate_hz,
             report: CheckReport {
                 range: [(f64::INFINITY, f64::NEG_INFINITY); 6],
                 ..CheckReport::default()
@@ -136,7 +142,88 @@ impl CheckSink {
     }
 }
 
+impl CheckSink {
+    /// The sampled motion's rates by backward differences, as the control
+    /// thread's safety filter sees them: velocity `(p − p₁)/dt`, its change
+    /// per sample against `acceleration·dt`, and the change of that against
+    /// `jerk·dt` (`limits.velocity`, `acceleration`, `jerk`). A setpoint
+    /// stream that passes is one the filter passes unaltered; a step or a
+    /// one-sample spike is refused here with the rate it needs.
+    fn sampled_rates(&mut self, sp: &Setpoint) -> Result<(), Stop> {
+        let lim = self.model.limits;
+        let dt = self.dt;
+        let [p1, p2, p3] = self.history;
+        for i in 0..6 {
+            let v = (sp.pose[i] - p1[i]) / dt;
+            let v1 = (p1[i] - p2[i]) / dt;
+            let v2 = (p2[i] - p3[i]) / dt;
+            let (dv, dv1) = (v - v1, v1 - v2);
+            let (unit, k) = if i < 3 {
+                ("mm", 1e3)
+            } else {
+                ("deg", 180.0 / std::f64::consts::PI)
+            };
+            let axis = AXIS[i];
+            let what = if v.abs() > lim.velocity[i] {
+                Some(format!(
+                    "moves {axis} by {:.3} {unit} in one sample: that needs {:.0} {unit}/s, beyond its velocity limit {:.0} {unit}/s: a step or a move too short for its distance; give it more time",
+                    (sp.pose[i] - p1[i]) * k,
+                    v.abs() * k,
+                    lim.velocity[i] * k
+                ))
+            } else if dv.abs() > lim.acceleration[i] * dt {
+                Some(format!(
+                    "changes the speed of {axis} by {:.1} {unit}/s in one sample: that needs {:.0} {unit}/s², beyond its acceleration limit {:.0} {unit}/s²: a step or a sudden start; make the motion smoother or slower",
+                    dv.abs() * k,
+                    dv.abs() / dt * k,
+                    lim.acceleration[i] * k
+                ))
+            } else if (dv - dv1).abs() / dt > lim.jerk[i] * dt {
+                Some(format!(
+                    "changes the acceleration of {axis} by {:.0} {unit}/s² in one sample: that needs a jerk of {:.3e} {unit}/s³, beyond its jerk limit {:.3e} {unit}/s³: a step, a one-sample spike or an abrupt start; make the motion smoother (a longer move, a ramp)",
+                    (dv - dv1).abs() / dt * k,
+                    (dv - dv1).abs() / (dt * dt) * k,
+                    lim.jerk[i] * k
+                ))
+            } else {
+                None
+            };
+            if let Some(what) = what {
+                return self.refuse(sp, what);
+            }
+        }
+        self.history = [sp.pose, p1, p2];
+        Ok(())
+    }
+}
+
 impl SetpointSink for CheckSink {
+    /// The first three samples of a constant stretch are checked in full
+    /// (their backward differences reach back before it); every later one
+    /// is the third again (same pose, all differences zero), so it is only
+    /// counted.
+    fn push_held(&mut self, sp: Setpoint, k0: u64, dt: f64, n: u64) -> Result<(), Stop> {
+        let full = n.min(3);
+        for i in 0..full {
+            self.push(Setpoint {
+                t: (k0 + i) as f64 * dt,
+                ..sp
+            })?;
+        }
+        if n > full {
+            let r = &mut self.report;
+            if self.keep {
+                r.samples.extend((full..n).map(|i| Setpoint {
+                    t: (k0 + i) as f64 * dt,
+                    ..sp
+                }));
+            }
+            r.setpoints += n - full;
+            r.duration = (k0 + n - 1) as f64 * dt;
+        }
+        Ok(())
+    }
+
     fn push(&mut self, sp: Setpoint) -> Result<(), Stop> {
         let r = &mut self.report;
         r.setpoints += 1;
@@ -199,6 +286,7 @@ impl SetpointSink for CheckSink {
                 return self.refuse(&sp, what);
             }
         }
+        self.sampled_rates(&sp)?;
         // `check` has verified every limit of this pose: solve once more for q.
         let q = match kinematics::inverse_unchecked(&self.model, &pose) {
             Ok(q) => q,
@@ -238,7 +326,23 @@ pub fn check_program(
             format!("home is not reachable: {e}"),
         )
     })?;
-    let (sink, r) = program.run(sink);
+    // On a thread with the run's script stack: what passes here cannot
+    // overflow the run's script thread.
+    let (sink, r) = std::thread::scope(|sc| {
+        std::thread::Builder::new()
+            .name("mpscript-check".into())
+            .stack_size(super::host::SCRIPT_STACK)
+            .spawn_scoped(sc, || program.run(sink))
+            .map(|h| h.join())
+    })
+    .map_err(|e| {
+        ScriptError::new(
+            super::ErrorKind::Runtime,
+            program.file(),
+            format!("cannot start the dry run: {e}"),
+        )
+    })?
+    .unwrap_or_else(|p| std::panic::resume_unwind(p));
     let mut report = sink.report;
     report.origins = program
         .origins()

@@ -125,12 +125,13 @@ impl fmt::Display for ScriptError {
         if let Some(src) = &self.source_line {
             let n = self.line.to_string();
             let pad = " ".repeat(n.len());
-            let caret_pad: String = src
+            let (shown, caret) = window(src, self.col.saturating_sub(1));
+            let caret_pad: String = shown
                 .chars()
-                .take(self.col.saturating_sub(1))
+                .take(caret)
                 .map(|c| if c == '\t' { '\t' } else { ' ' })
                 .collect();
-            write!(f, "\n {pad} |\n {n} | {src}\n {pad} | {caret_pad}^")?;
+            write!(f, "\n {pad} |\n {n} | {shown}\n {pad} | {caret_pad}^")?;
         }
         if let Some(h) = &self.hint {
             let pad = " ".repeat(if self.source_line.is_some() {
@@ -141,6 +142,50 @@ impl fmt::Display for ScriptError {
             write!(f, "\n {pad} = hint: {h}")?;
         }
         Ok(())
+    }
+}
+
+/// Longest piece of a source line an error shows (characters).
+pub const SHOWN_LINE: usize = 120;
+
+/// The part of `line` an error shows, at most [`SHOWN_LINE`] characters
+/// around character `col` (0-based), with `…` where it was cut, control
+/// characters made visible (`\0` for a NUL byte); and the caret's column in it.
+fn window(line: &str, col: usize) -> (String, usize) {
+    let chars: Vec<char> = line.chars().collect();
+    let col = col.min(chars.len());
+    let (mut start, mut end) = (0, chars.len());
+    if chars.len() > SHOWN_LINE {
+        start = col.saturating_sub(SHOWN_LINE / 2);
+        end = (start + SHOWN_LINE).min(chars.len());
+        start = end.saturating_sub(SHOWN_LINE).min(start);
+    }
+    let mut out = String::new();
+    let mut caret = 0;
+    if start > 0 {
+        out.push('…');
+        caret += 1;
+    }
+    for (i, c) in chars[start..end].iter().enumerate() {
+        let shown = visible(*c);
+        if start + i < col {
+            caret += shown.chars().count();
+        }
+        out.push_str(&shown);
+    }
+    if end < chars.len() {
+        out.push('…');
+    }
+    (out, caret)
+}
+
+/// A character as an error shows it: control characters escaped.
+fn visible(c: char) -> String {
+    match c {
+        '\t' => "\t".into(),
+        '\0' => "\\0".into(),
+        c if c.is_control() => c.escape_default().to_string(),
+        c => c.to_string(),
     }
 }
 
@@ -206,7 +251,16 @@ pub(crate) fn from_eval(
     let mk = |kind, msg: String| ScriptError::new(kind, &file, msg).at(pos, sources);
     match e {
         EvalAltResult::ErrorParsing(p, _) => {
-            mk(ErrorKind::Syntax, p.to_string()).hint("fix the script here; nothing has run")
+            let msg = p.to_string();
+            if msg.contains('\0') {
+                return mk(
+                    ErrorKind::Syntax,
+                    "a NUL byte (\\0) in the script".into(),
+                )
+                .hint("a script is text: is this a binary file, or was it saved in UTF-16? Save it as UTF-8; nothing has run");
+            }
+            let msg: String = msg.chars().map(visible).collect();
+            mk(ErrorKind::Syntax, msg).hint("fix the script here; nothing has run")
         }
         EvalAltResult::ErrorFunctionNotFound(sig, _) => {
             let name = sig.split([' ', '(']).next().unwrap_or(sig).to_string();
@@ -331,11 +385,13 @@ pub(crate) fn from_eval(
                         se
                     }
                     MotionError::NotFinite { t, what } => {
-                        let mut se = mk(ErrorKind::Closure, format!("the motion gave a non-finite {what} at motion time t = {t:.3} s"))
-                            .hint("check the closure for a division by zero or a square root of a negative number");
+                        let mut se = mk(ErrorKind::Runtime, format!("the motion played here gave a non-finite {what} at motion time t = {t:.3} s"))
+                            .hint("a number overflowed: look for a huge speed factor, scale or pose, or a closure dividing by zero");
                         se.motion_time = Some(*t);
                         se
                     }
+                    MotionError::TooLarge { .. } => mk(ErrorKind::Limit, pf.error.to_string())
+                        .hint("repeat a shorter motion fewer times, or play() inside a loop"),
                     MotionError::Stopped => mk(ErrorKind::Stopped, "the script was stopped".into()),
                 };
             }

@@ -19,6 +19,14 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, OnceLock, Weak};
 
+/// Stack of every thread that evaluates a script (bytes): the run's and the
+/// prompt's script thread, and the dry run of `check` and the preflight, so
+/// what the dry run evaluated the run can evaluate too. It holds the deepest
+/// evaluation the limits allow ([`ScriptConfig::max_call_levels`] function
+/// levels, [`super::value::MAX_MOTION_DEPTH`] motion levels,
+/// [`super::resolver::MAX_IMPORT_DEPTH`] imports) with room to spare.
+pub const SCRIPT_STACK: usize = 64 << 20;
+
 /// Everything that configures a script host.
 #[derive(Clone, Debug)]
 pub struct ScriptConfig {
@@ -160,9 +168,15 @@ impl Guard {
         self.reset.store(true, Ordering::Relaxed);
     }
 
-    /// Mark that a closure sample is (not) being evaluated.
-    pub(crate) fn set_in_closure(&self, on: bool) {
-        self.in_closure.store(on, Ordering::Relaxed);
+    /// Mark that a closure sample is (not) being evaluated; returns the
+    /// previous mark (to restore after a closure evaluated inside another).
+    pub(crate) fn set_in_closure(&self, on: bool) -> bool {
+        self.in_closure.swap(on, Ordering::Relaxed)
+    }
+
+    /// Is a motion closure being evaluated (for one sample) right now?
+    pub fn in_closure(&self) -> bool {
+        self.in_closure.load(Ordering::Relaxed)
     }
 
     fn progress(&self, ops: u64) -> Option<Dynamic> {

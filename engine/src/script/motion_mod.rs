@@ -237,9 +237,9 @@ fn closure_motion(session: &Arc<Session>, duration: f64, f: FnPtr) -> HostResult
             .as_ref()
             .and_then(|w| w.upgrade())
             .ok_or(MotionError::Stopped)?;
-        sess.guard.set_in_closure(true);
+        let outer = sess.guard.set_in_closure(true);
         let r = f.call::<Dynamic>(&engine, &ast, (t,));
-        sess.guard.set_in_closure(false);
+        sess.guard.set_in_closure(outer);
         match r {
             HostResult::Ok(d) => pose_of(&d, "the closure's result")
                 .map(|p| p.0)
@@ -265,6 +265,21 @@ fn closure_motion(session: &Arc<Session>, duration: f64, f: FnPtr) -> HostResult
         }
     });
     HostResult::Ok(Motion::custom(duration, cb))
+}
+
+/// Range of a speed factor: beyond it a motion's rates (×k, ×k²) or its
+/// duration (÷k) leave what floating point and the platform can mean.
+pub const SPEED_RANGE: (f64, f64) = (1e-6, 1e6);
+
+fn speed_factor(k: &Dynamic) -> HostResult<f64> {
+    let k = positive(k, "speed: k")?;
+    if !(SPEED_RANGE.0..=SPEED_RANGE.1).contains(&k) {
+        return err(format!(
+            "speed: k must be between {:e} and {:e}, not {k:e}",
+            SPEED_RANGE.0, SPEED_RANGE.1
+        ));
+    }
+    Ok(k)
 }
 
 /// Build the `motion` module.
@@ -296,7 +311,7 @@ pub fn module(session: &Arc<Session>) -> Module {
         m_,
         "step",
         ["target: Pose", "hold: s", "Motion"],
-        "Jump to target (an intended step) and hold it for `hold` s.",
+        "Jump to target (an intended step) and hold it for `hold` s. The dry run refuses a jump beyond the robot's velocity, acceleration or jerk limit (any but a tiny one): use move_to(target, 0.05) for the fastest smooth step.",
         |target: Dynamic, hold: Dynamic| wrap(Motion::Step {
             target: pose_of(&target, "step: target")?.0,
             hold: positive(&hold, "step: hold")?,
@@ -353,28 +368,37 @@ pub fn module(session: &Arc<Session>) -> Module {
         "then",
         ["a: Motion", "b: Motion", "Motion"],
         "a, then b (joined smoothly).",
-        |a: ScriptMotion, b: ScriptMotion| wrap(a.0.then(&b.0))
+        |a: ScriptMotion, b: ScriptMotion| ScriptMotion::node(a.0.then(&b.0), &[a.part_depth(), b.part_depth()])
     );
     reg!(
         m_,
         "+",
         ["a: Motion", "b: Motion", "Motion"],
         "Superposition of offsets (the shorter holds its end).",
-        |a: ScriptMotion, b: ScriptMotion| wrap(Motion::Sum(a.0, b.0))
+        |a: ScriptMotion, b: ScriptMotion| {
+            let d = [a.1, b.1];
+            ScriptMotion::node(Motion::Sum(a.0, b.0), &d)
+        }
     );
     reg!(
         m_,
         "scale",
         ["m: Motion", "k: number", "Motion"],
         "Every coordinate scaled by k.",
-        |a: ScriptMotion, k: Dynamic| wrap(Motion::Scale(a.0, finite(&k, "scale: k")?))
+        |a: ScriptMotion, k: Dynamic| {
+            let d = a.1;
+            ScriptMotion::node(Motion::Scale(a.0, finite(&k, "scale: k")?), &[d])
+        }
     );
     reg!(
         m_,
         "*",
         ["m: Motion", "k: number", "Motion"],
         "Same as m.scale(k).",
-        |a: ScriptMotion, k: Dynamic| wrap(Motion::Scale(a.0, finite(&k, "scale: k")?))
+        |a: ScriptMotion, k: Dynamic| {
+            let d = a.1;
+            ScriptMotion::node(Motion::Scale(a.0, finite(&k, "scale: k")?), &[d])
+        }
     );
     reg!(
         m_,
@@ -385,7 +409,8 @@ pub fn module(session: &Arc<Session>) -> Module {
             if !(1..=1_000_000).contains(&n) {
                 return err(format!("repeat: n must be between 1 and 1000000, not {n}"));
             }
-            wrap(Motion::Repeat(a.0, n as u32))
+            let d = a.1;
+            ScriptMotion::node(Motion::Repeat(a.0, n as u32), &[d])
         }
     );
     reg!(
@@ -393,14 +418,20 @@ pub fn module(session: &Arc<Session>) -> Module {
         "speed",
         ["m: Motion", "k: number", "Motion"],
         "Time scaled: k = 2 plays twice as fast.",
-        |a: ScriptMotion, k: Dynamic| wrap(Motion::Speed(a.0, positive(&k, "speed: k")?))
+        |a: ScriptMotion, k: Dynamic| {
+            let d = a.1;
+            ScriptMotion::node(Motion::Speed(a.0, speed_factor(&k)?), &[d])
+        }
     );
     reg!(
         m_,
         "reverse",
         ["m: Motion", "Motion"],
         "Played backwards.",
-        |a: ScriptMotion| wrap(Motion::Reverse(a.0))
+        |a: ScriptMotion| {
+            let d = a.1;
+            ScriptMotion::node(Motion::Reverse(a.0), &[d])
+        }
     );
     reg!(
         m_,
@@ -415,7 +446,8 @@ pub fn module(session: &Arc<Session>) -> Module {
                     "blend: the hand-over ({s} s) is longer than a motion ({da:.3} s and {db:.3} s)"
                 ));
             }
-            wrap(Motion::Blend(a.0, b.0, s))
+            let d = [a.1, b.1];
+            ScriptMotion::node(Motion::Blend(a.0, b.0, s), &d)
         }
     );
     reg!(
@@ -423,7 +455,10 @@ pub fn module(session: &Arc<Session>) -> Module {
         "about",
         ["m: Motion", "point: [x, y, z] mm", "Motion"],
         "The motion's rotations taken about a point of the platform (mm).",
-        |a: ScriptMotion, p: Dynamic| wrap(Motion::About(a.0, point_of(&p, "about: point")?))
+        |a: ScriptMotion, p: Dynamic| {
+            let d = a.1;
+            ScriptMotion::node(Motion::About(a.0, point_of(&p, "about: point")?), &[d])
+        }
     );
     let s = session.clone();
     reg!(
@@ -436,7 +471,8 @@ pub fn module(session: &Arc<Session>) -> Module {
             if id > u32::from(u16::MAX) {
                 return err("label: too many different labels (65535)");
             }
-            wrap(Motion::Label(a.0, id as u16, name.into()))
+            let d = a.1;
+            ScriptMotion::node(Motion::Label(a.0, id as u16, name.into()), &[d])
         }
     );
     reg!(

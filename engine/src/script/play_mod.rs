@@ -41,8 +41,35 @@ fn origin_of(ctx: &NativeCallContext, session: &Session) -> String {
     }
 }
 
-fn play_motion(ctx: &NativeCallContext, session: &Session, m: &Motion) -> HostResult<()> {
-    with_producer(ctx, session, "play", |p, id| p.play(m, id))
+fn play_motion(
+    ctx: &NativeCallContext,
+    session: &Session,
+    verb: &str,
+    m: &Motion,
+) -> HostResult<()> {
+    with_producer(ctx, session, verb, |p, id| p.play(m, id))
+}
+
+/// The program's sampler, refused inside a motion closure: a closure runs
+/// while its motion is being sampled (the sampler is busy with it), so a
+/// verb there could only deadlock on it or play into the middle of it.
+/// `try_lock` makes sure no path takes the sampler twice.
+fn sampler<'a>(
+    session: &'a Session,
+    verb: &str,
+) -> HostResult<std::sync::MutexGuard<'a, Option<Producer>>> {
+    if session.guard.in_closure() {
+        return err(format!(
+            "{verb}() cannot be called inside a motion closure: a closure only computes the pose at its time t; call {verb}() at the top level or in a function, outside motion(...)"
+        ));
+    }
+    match session.producer.try_lock() {
+        Ok(g) => Ok(g),
+        Err(std::sync::TryLockError::WouldBlock) => err(format!(
+            "{verb}() cannot be called while a motion is being sampled (inside a motion closure)"
+        )),
+        Err(std::sync::TryLockError::Poisoned(_)) => err("the sampler is poisoned"),
+    }
 }
 
 /// Run `f` on the program's sampler with the call's origin id, and map what
@@ -59,18 +86,21 @@ fn with_producer(
         .lock()
         .map(|mut t| t.intern(&origin))
         .unwrap_or(0);
-    let mut guard = session
-        .producer
-        .lock()
-        .map_err(|_| "the sampler is poisoned".to_string())?;
+    let mut guard = sampler(session, verb)?;
     let Some(producer) = guard.as_mut() else {
         return err(format!(
             "{verb}() is not allowed here (outside a running program, e.g. in a module's top level)"
         ));
     };
+    let before = producer.count();
     let r = f(producer, id);
+    let advanced = producer.count() != before;
     drop(guard);
-    session.guard.renew();
+    // Only motion that takes time renews the budget: `loop { play(hold(0)) }`
+    // still ends at the operation limit.
+    if advanced {
+        session.guard.renew();
+    }
     match r {
         Ok(()) => Ok(()),
         Err(PlayError::Stop(s)) => Err(Box::new(EvalAltResult::ErrorRuntime(
@@ -211,7 +241,7 @@ pub fn module(session: &Arc<Session>) -> Module {
         .with_params_info(["m: Motion"])
         .with_comments(["/// Play a motion now (after what was played before), joined smoothly."])
         .set_into_module(&mut m, move |ctx: NativeCallContext, mo: ScriptMotion| {
-            play_motion(&ctx, &s, &mo.0)
+            play_motion(&ctx, &s, "play", &mo.0)
         });
     let s = session.clone();
     FuncRegistration::new("wait")
@@ -222,6 +252,7 @@ pub fn module(session: &Arc<Session>) -> Module {
             play_motion(
                 &ctx,
                 &s,
+                "wait",
                 &Motion::Hold {
                     pose: None,
                     duration: d,
@@ -235,10 +266,7 @@ pub fn module(session: &Arc<Session>) -> Module {
             "/// Program time (s) at the end of what was played so far (not the wall clock).",
         ])
         .set_into_module(&mut m, move || -> HostResult<f64> {
-            let g = s
-                .producer
-                .lock()
-                .map_err(|_| "the sampler is poisoned".to_string())?;
+            let g = sampler(&s, "time")?;
             HostResult::Ok(g.as_ref().map_or(0.0, |p| p.time()))
         });
     register_moves(&mut m, session);

@@ -37,8 +37,20 @@ fn pose6(v: [&Dynamic; 6]) -> HostResult<ScriptPose> {
     HostResult::Ok(ScriptPose::from_mm_deg(c))
 }
 
-fn map2(a: &ScriptPose, b: &ScriptPose, f: impl Fn(f64, f64) -> f64) -> ScriptPose {
-    ScriptPose(std::array::from_fn(|i| f(a.0[i], b.0[i])))
+fn map2(a: &ScriptPose, b: &ScriptPose, f: impl Fn(f64, f64) -> f64) -> HostResult<ScriptPose> {
+    finite_pose(ScriptPose(std::array::from_fn(|i| f(a.0[i], b.0[i]))))
+}
+
+/// Pose arithmetic that overflowed is refused where it happens.
+fn finite_pose(p: ScriptPose) -> HostResult<ScriptPose> {
+    match p.0.iter().position(|x| !x.is_finite()) {
+        None => Ok(p),
+        Some(i) => super::value::err(format!(
+            "pose arithmetic overflowed: {} became {}",
+            super::value::AXES[i],
+            p.0[i]
+        )),
+    }
 }
 
 /// Build the `pose` module.
@@ -88,14 +100,14 @@ pub fn module() -> Module {
         "+",
         ["a: Pose", "b: Pose", "Pose"],
         "Sum of offsets.",
-        |a: ScriptPose, b: ScriptPose| HostResult::Ok(map2(&a, &b, |x, y| x + y))
+        |a: ScriptPose, b: ScriptPose| map2(&a, &b, |x, y| x + y)
     );
     reg!(
         m_,
         "-",
         ["a: Pose", "b: Pose", "Pose"],
         "Difference of offsets.",
-        |a: ScriptPose, b: ScriptPose| HostResult::Ok(map2(&a, &b, |x, y| x - y))
+        |a: ScriptPose, b: ScriptPose| map2(&a, &b, |x, y| x - y)
     );
     reg!(
         m_,
@@ -111,7 +123,7 @@ pub fn module() -> Module {
         "Scaled offset.",
         |a: ScriptPose, k: Dynamic| {
             let k = finite(&k, "scale factor")?;
-            HostResult::Ok(ScriptPose(a.0.map(|x| x * k)))
+            finite_pose(ScriptPose(a.0.map(|x| x * k)))
         }
     );
     reg!(
@@ -121,7 +133,7 @@ pub fn module() -> Module {
         "Scaled offset.",
         |k: Dynamic, a: ScriptPose| {
             let k = finite(&k, "scale factor")?;
-            HostResult::Ok(ScriptPose(a.0.map(|x| x * k)))
+            finite_pose(ScriptPose(a.0.map(|x| x * k)))
         }
     );
     reg!(
@@ -134,7 +146,7 @@ pub fn module() -> Module {
             if k == 0.0 {
                 return super::value::err("a pose cannot be divided by 0");
             }
-            HostResult::Ok(ScriptPose(a.0.map(|x| x / k)))
+            finite_pose(ScriptPose(a.0.map(|x| x / k)))
         }
     );
     reg!(

@@ -33,6 +33,20 @@ pub enum Stop {
 pub trait SetpointSink: Send {
     /// Take one setpoint; may block (backpressure). `Err` ends the program.
     fn push(&mut self, sp: Setpoint) -> Result<(), Stop>;
+
+    /// Take `n` copies of `sp` (a motion at rest at one pose), the `i`-th at
+    /// time `(k0 + i)·dt`. The default pushes them one by one; a sink that
+    /// can account for a constant stretch at once (the dry run) overrides it,
+    /// so a long `hold` costs what one sample costs.
+    fn push_held(&mut self, sp: Setpoint, k0: u64, dt: f64, n: u64) -> Result<(), Stop> {
+        for i in 0..n {
+            self.push(Setpoint {
+                t: (k0 + i) as f64 * dt,
+                ..sp
+            })?;
+        }
+        Ok(())
+    }
 }
 
 /// A sink that can be given back to its owner as its own type.
@@ -75,9 +89,27 @@ impl SetpointSink for CountSink {
         self.last = sp;
         Ok(())
     }
+
+    fn push_held(&mut self, sp: Setpoint, k0: u64, dt: f64, n: u64) -> Result<(), Stop> {
+        if n > 0 {
+            self.count += n;
+            self.last = Setpoint {
+                t: (k0 + n - 1) as f64 * dt,
+                ..sp
+            };
+        }
+        Ok(())
+    }
 }
 
 pub use crate::names::{NameTable, SharedTable};
+
+/// Longest a program's motion may last (s): 24 h. A `play` (or `wait`,
+/// `jog`, …) that would take the program's time past it is refused before
+/// any of it is sampled, so `play(hold(1e30))`, `speed(1e-12)` or a circle of
+/// 10¹² rounds end with an error at once instead of running without end.
+/// A prompt session counts its motion the same way.
+pub const MAX_PROGRAM_DURATION: f64 = 86_400.0;
 
 /// How the producer samples.
 #[derive(Clone, Debug)]
@@ -86,6 +118,8 @@ pub struct ProducerConfig {
     pub rate_hz: f64,
     /// Limits of the transitions inserted between motions.
     pub join: JoinConfig,
+    /// Longest program (s); [`MAX_PROGRAM_DURATION`].
+    pub max_duration: f64,
 }
 
 impl Default for ProducerConfig {
@@ -93,7 +127,24 @@ impl Default for ProducerConfig {
         ProducerConfig {
             rate_hz: 1000.0,
             join: JoinConfig::default(),
+            max_duration: MAX_PROGRAM_DURATION,
         }
+    }
+}
+
+/// A duration in words: seconds, minutes, hours or days as fits.
+pub fn duration_words(s: f64) -> String {
+    if !s.is_finite() {
+        return format!("{s} s");
+    }
+    if s < 120.0 {
+        format!("{s:.3} s")
+    } else if s < 7200.0 {
+        format!("{:.1} min", s / 60.0)
+    } else if s < 2.0 * 86_400.0 {
+        format!("{:.1} h", s / 3600.0)
+    } else {
+        format!("{:.3e} s ({:.3e} days)", s, s / 86_400.0)
     }
 }
 
@@ -117,6 +168,8 @@ pub struct Producer {
     last: Kin,
     stop: Arc<AtomicBool>,
     speed: f64,
+    /// Origin of the last sampled motion (the end setpoint carries it).
+    last_origin: u32,
 }
 
 impl Producer {
@@ -132,6 +185,7 @@ impl Producer {
             last: Kin::default(),
             stop,
             speed: 1.0,
+            last_origin: 0,
         }
     }
 
@@ -183,6 +237,7 @@ impl Producer {
         duration: f64,
         origin: u32,
     ) -> Result<(), PlayError> {
+        self.within_duration(duration)?;
         let d = (duration / self.dt).round().max(1.0) * self.dt;
         let from = Kin {
             label: 0,
@@ -207,6 +262,7 @@ impl Producer {
         } else {
             m
         };
+        self.within_duration(m.duration())?;
         let r = m.resolve(&self.last, &self.cfg.join)?;
         if !r.starts_with_step() {
             if let Some(tr) = transition(&self.last, &r.eval(0.0)?, &self.cfg.join) {
@@ -216,18 +272,44 @@ impl Producer {
         self.sample(&r, origin)
     }
 
+    /// Refuse a motion of `d` s that would take the program past
+    /// `max_duration` (joins are short and not counted).
+    fn within_duration(&self, d: f64) -> Result<(), PlayError> {
+        let max = self.cfg.max_duration;
+        let now = self.time();
+        if d.is_finite() && now + d <= max {
+            return Ok(());
+        }
+        let what = if now > 0.0 {
+            format!(
+                "this motion lasts {}, and the program is at {} already",
+                duration_words(d),
+                duration_words(now)
+            )
+        } else {
+            format!("this motion lasts {}", duration_words(d))
+        };
+        Err(Stop::Refused(format!(
+            "{what}: a program may last at most {} of motion ({max} s); shorten it (a smaller duration, fewer rounds or repeats, a speed factor nearer 1)",
+            duration_words(max)
+        ))
+        .into())
+    }
+
     fn sample(&mut self, m: &Motion, origin: u32) -> Result<(), PlayError> {
         let n = (m.duration() / self.dt).round().max(0.0) as u64;
-        for j in 0..n {
+        let mut j = 0;
+        while j < n {
             if self.stop.load(Ordering::Relaxed) {
                 return Err(Stop::Requested.into());
             }
-            let kin = m.eval(j as f64 * self.dt)?;
+            let t = j as f64 * self.dt;
+            let kin = m.eval(t)?;
             let mut flags = if j == 0 { SP_SEGMENT_START } else { 0 };
             if kin.step {
                 flags |= SP_STEP;
             }
-            self.sink.push(Setpoint {
+            let sp = Setpoint {
                 t: self.time(),
                 pose: kin.p,
                 vel: kin.v,
@@ -235,8 +317,26 @@ impl Producer {
                 label: kin.label,
                 origin,
                 flags,
-            })?;
+            };
+            self.sink.push(sp)?;
             self.k += 1;
+            j += 1;
+            // A stretch at rest at this pose: the samples up to its end are
+            // this one again, handed over at once.
+            if let Some(end) = m.rest_until(t) {
+                // Samples i ≥ j with i·dt < end (less a nanosecond).
+                let first_past = ((end - 1e-9) / self.dt).ceil().max(0.0);
+                let held = (first_past.min(n as f64) as u64).saturating_sub(j);
+                if held > 0 {
+                    let same = Setpoint { flags: 0, ..sp };
+                    self.sink.push_held(same, self.k, self.dt, held)?;
+                    self.k += held;
+                    j += held;
+                }
+            }
+        }
+        if n > 0 {
+            self.last_origin = origin;
         }
         let end = m.end()?;
         self.last = Kin { label: 0, ..end };
@@ -248,7 +348,9 @@ impl Producer {
     }
 
     /// The last setpoint of a program: the end state, flagged `SP_END`.
+    /// With `origin` 0 it carries the origin of the last motion played.
     pub fn finish(&mut self, origin: u32) -> Result<(), Stop> {
+        let origin = if origin == 0 { self.last_origin } else { origin };
         let sp = Setpoint {
             t: self.time(),
             pose: self.last.p,

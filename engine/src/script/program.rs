@@ -61,7 +61,9 @@ impl Program {
     }
 
     /// Compile source text named `name` (used in locations).
+    /// A UTF-8 byte-order mark at the start is skipped.
     pub fn compile(name: &str, src: &str, cfg: ScriptConfig) -> Result<Program, ScriptError> {
+        let src = src.strip_prefix('\u{feff}').unwrap_or(src);
         let (engine, session) = build_engine(&cfg);
         if let Ok(mut s) = session.sources.lock() {
             s.insert(name.to_string(), src.to_string());
@@ -243,6 +245,7 @@ impl Program {
         if let Ok(mut s) = self.session.sources.lock() {
             s.insert(name.to_string(), src.to_string());
         }
+        let src = src.strip_prefix('\u{feff}').unwrap_or(src);
         // Earlier imports go in front, on the first line: columns of line 1 shift by `shift`.
         let shift = self.imports.len();
         let text = format!("{}{src}", self.imports);

@@ -22,11 +22,31 @@ pub struct ImportError {
 /// Source texts by display name, for error messages.
 pub type Sources = Arc<Mutex<HashMap<String, String>>>;
 
+/// Deepest chain of imports (a module importing a module importing …):
+/// each level evaluates a module inside the one importing it, so this bounds
+/// the stack imports take.
+pub const MAX_IMPORT_DEPTH: usize = 16;
+
 /// Serves modules from the allowed folders only.
 pub struct SandboxResolver {
     roots: Vec<PathBuf>,
     cache: Mutex<HashMap<PathBuf, Shared<Module>>>,
     sources: Sources,
+    /// Modules being loaded, outermost first (file, display name): an
+    /// import of one of them is a cycle.
+    loading: Arc<Mutex<Vec<(PathBuf, String)>>>,
+}
+
+/// Pops the module it was made for off the loading stack, however its
+/// loading ends.
+struct Loading(Arc<Mutex<Vec<(PathBuf, String)>>>);
+
+impl Drop for Loading {
+    fn drop(&mut self) {
+        if let Ok(mut l) = self.0.lock() {
+            l.pop();
+        }
+    }
 }
 
 impl SandboxResolver {
@@ -36,6 +56,7 @@ impl SandboxResolver {
             roots,
             cache: Mutex::new(HashMap::new()),
             sources,
+            loading: Arc::default(),
         }
     }
 
@@ -121,6 +142,43 @@ impl ModuleResolver for SandboxResolver {
         if let Some(m) = self.cache.lock().ok().and_then(|c| c.get(&file).cloned()) {
             return Ok(m);
         }
+        let _loading = {
+            let mut l = self
+                .loading
+                .lock()
+                .map_err(|_| import_error(ImportError {
+                    name: path.to_string(),
+                    message: "the module loader is poisoned".into(),
+                    hint: "restart the program".into(),
+                }, pos))?;
+            if let Some(i) = l.iter().position(|(f, _)| *f == file) {
+                let mut names: Vec<&str> = l[i..].iter().map(|(_, d)| d.as_str()).collect();
+                names.push(display.as_str());
+                return Err(import_error(
+                    ImportError {
+                        name: path.to_string(),
+                        message: format!("import cycle: {}", names.join(" imports ")),
+                        hint: "modules may not import each other in a circle: move what both need into a third module".into(),
+                    },
+                    pos,
+                ));
+            }
+            if l.len() >= MAX_IMPORT_DEPTH {
+                return Err(import_error(
+                    ImportError {
+                        name: path.to_string(),
+                        message: format!(
+                            "imports nested deeper than {MAX_IMPORT_DEPTH} modules ({} imports {display})",
+                            l.last().map_or("", |(_, d)| d.as_str())
+                        ),
+                        hint: "import what a module needs from the script itself instead of chaining modules".into(),
+                    },
+                    pos,
+                ));
+            }
+            l.push((file.clone(), display.clone()));
+            Loading(self.loading.clone())
+        };
         let text = std::fs::read_to_string(&file).map_err(|e| {
             import_error(
                 ImportError {
@@ -131,6 +189,10 @@ impl ModuleResolver for SandboxResolver {
                 pos,
             )
         })?;
+        let text = match text.strip_prefix('\u{feff}') {
+            Some(t) => t.to_string(),
+            None => text,
+        };
         if let Ok(mut s) = self.sources.lock() {
             s.insert(display.clone(), text.clone());
         }

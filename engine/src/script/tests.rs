@@ -352,3 +352,356 @@ fn endless_loop_in_a_closure_is_stopped_per_sample() {
         Some("the motion was played at test.rhai:4:1")
     );
 }
+
+// ---------------------------------------------------------------------------
+// A script can never crash or hang the engine.
+
+fn check_src(src: &str) -> Result<check::CheckReport, ScriptError> {
+    let mut p = Program::compile("test.rhai", src, ScriptConfig::default())?;
+    check::check_program(&mut p, &crate::robot::RobotModel::default_model(), false)
+}
+
+/// `.scale(1.0)` applied `n` times, one statement each, to a 3 s sine.
+fn scale_loop(n: u32) -> String {
+    format!(
+        "play(hold(0.5));\nlet m = sine(#{{ axis: \"z\", amplitude: 5, freq: 1, duration: 3 }});\nfor i in 0..{n} {{ m = m.scale(1.0); }}\nplay(m);\n"
+    )
+}
+
+#[test]
+fn deep_motion_nesting_is_refused_before_anything_moves() {
+    for n in [2000, 20_000] {
+        let src = scale_loop(n);
+        let (sink, r) = run(&src);
+        let e = r.unwrap_err();
+        assert_eq!(
+            e.headline(),
+            format!(
+                "runtime error: this motion nests combinators {} deep, beyond the limit of {}: build long sequences with then() or a loop, not nested calls",
+                value::MAX_MOTION_DEPTH + 1,
+                value::MAX_MOTION_DEPTH
+            )
+        );
+        assert_eq!(e.line, 3);
+        assert_eq!(sink.setpoints.len(), 500, "the deep motion was not played");
+        // The dry run refuses it the same way.
+        assert_eq!(check_src(&src).unwrap_err().headline(), e.headline());
+    }
+    // Chained in one expression, Rhai's expression depth refuses it first.
+    let chained = format!("let m = hold(1){};", ".scale(1.0)".repeat(2000));
+    assert_eq!(
+        run_err(&chained).headline(),
+        "syntax error: Expression exceeds maximum complexity"
+    );
+    // At the limit it plays, in the dry run too.
+    let src = scale_loop(value::MAX_MOTION_DEPTH - 1);
+    let (sink, r) = run(&src);
+    assert_eq!(r.unwrap().setpoints, 3501);
+    assert_eq!(sink.setpoints.len(), 3501);
+    assert!(check_src(&src).unwrap().violation.is_none());
+}
+
+#[test]
+fn deepest_allowed_motion_evaluates_on_the_script_stack() {
+    // The deepest motion the limit allows, played from the deepest recursion
+    // the call limit allows, on a thread with the scripts' stack.
+    let src = format!(
+        "let m = sine(#{{ axis: \"z\", amplitude: 5, freq: 1, duration: 3 }});\nfor i in 0..{} {{ m = m.scale(1.0).label(\"a\"); }}\nfn down(n, m) {{ if n == 0 {{ play(m) }} else {{ down(n - 1, m) }} }}\ndown(60, m);\n",
+        (value::MAX_MOTION_DEPTH - 1) / 2
+    );
+    let h = std::thread::Builder::new()
+        .stack_size(host::SCRIPT_STACK)
+        .spawn(move || run(&src).1)
+        .unwrap();
+    let s = h.join().unwrap().unwrap();
+    assert_eq!(s.setpoints, 3001);
+}
+
+#[test]
+fn long_then_chains_are_sequences_not_nesting() {
+    let src = "let m = hold(0.001);\nfor i in 0..10000 { m = m.then(move_to(pose(#{ z: (i % 2) * 0.001 }), 0.001)); }\nplay(m);\n";
+    let (sink, r) = run(src);
+    let s = r.unwrap();
+    assert!(s.setpoints > 10_000, "{s:?}");
+    assert_eq!(sink.setpoints.len() as u64, s.setpoints);
+    // A chain shares its past: branching off an earlier chain leaves it whole.
+    let src = "let a = hold(1).then(hold(1));\nlet b = a.then(hold(2));\nlet c = a.then(hold(3));\nprint(a.duration); play(b); play(c);\n";
+    let (_, r) = run(src);
+    assert_eq!(r.unwrap().duration, 4.0 + 5.0);
+}
+
+#[test]
+fn repeats_of_repeats_are_bounded_when_played() {
+    let e = run_err("play(hold(0).repeat(1000000).repeat(1000000));");
+    assert_eq!(e.kind, ErrorKind::Limit, "{e}");
+    assert_eq!(
+        e.headline(),
+        "limit reached: the motion expands into more than 1000000 parts when played (repeats of repeats?)"
+    );
+}
+
+fn write_modules(tag: &str, files: &[(&str, &str)]) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("mpscript-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for (name, src) in files {
+        std::fs::write(dir.join(name), src).unwrap();
+    }
+    dir
+}
+
+#[test]
+fn import_cycles_are_named() {
+    let dir = write_modules(
+        "cycle",
+        &[
+            ("a.rhai", "import \"b\" as b;\nfn fa() { 1 }\n"),
+            ("b.rhai", "import \"a\" as a;\nfn fb() { 2 }\n"),
+            ("me.rhai", "import \"me\" as me;\nfn f() { 3 }\n"),
+        ],
+    );
+    let cfg = ScriptConfig {
+        search_path: vec![dir.clone()],
+        ..ScriptConfig::default()
+    };
+    let a = dir.join("a.rhai").display().to_string();
+    let b = dir.join("b.rhai").display().to_string();
+    let me = dir.join("me.rhai").display().to_string();
+    for (src, cycle) in [
+        ("import \"a\" as a;\nplay(hold(1));", format!("{a} imports {b} imports {a}")),
+        ("import \"me\" as m;", format!("{me} imports {me}")),
+    ] {
+        let e = match Program::compile("test.rhai", src, cfg.clone()) {
+            Err(e) => e,
+            Ok(mut p) => p.run(VecSink::default()).1.unwrap_err(),
+        };
+        assert_eq!(e.kind, ErrorKind::Import, "{e}");
+        assert_eq!(e.message, format!("import cycle: {cycle}"), "{e}");
+    }
+    // At the prompt too: the line fails, the session goes on.
+    let mut p = Program::interactive("<repl>", cfg.clone());
+    p.attach(VecSink::default());
+    let e = p.eval_line("import \"a\" as a;").unwrap_err();
+    assert_eq!(e.kind, ErrorKind::Import);
+    assert_eq!(p.eval_line("1 + 1").unwrap().as_int().unwrap(), 2);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn long_import_chains_are_bounded() {
+    let n = resolver::MAX_IMPORT_DEPTH + 2;
+    let files: Vec<(String, String)> = (0..n)
+        .map(|i| {
+            (
+                format!("m{i}.rhai"),
+                if i + 1 < n {
+                    format!("import \"m{}\" as next;\nfn f() {{ {i} }}\n", i + 1)
+                } else {
+                    "fn f() { 0 }\n".to_string()
+                },
+            )
+        })
+        .collect();
+    let refs: Vec<(&str, &str)> = files.iter().map(|(a, b)| (a.as_str(), b.as_str())).collect();
+    let dir = write_modules("chain", &refs);
+    let cfg = ScriptConfig {
+        search_path: vec![dir.clone()],
+        ..ScriptConfig::default()
+    };
+    let e = match Program::compile("test.rhai", "import \"m0\" as m;", cfg) {
+        Err(e) => e,
+        Ok(mut p) => p.run(VecSink::default()).1.unwrap_err(),
+    };
+    assert_eq!(e.kind, ErrorKind::Import, "{e}");
+    assert!(
+        e.message.starts_with(&format!(
+            "imports nested deeper than {} modules",
+            resolver::MAX_IMPORT_DEPTH
+        )),
+        "{e}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn verbs_inside_a_motion_closure_are_refused() {
+    for verb in ["play(hold(1))", "wait(1)", "time()", "jog(\"z\", 1)", "go_home()"] {
+        let name = verb.split('(').next().unwrap();
+        let src = format!("play(motion(1, |t| {{ {verb}; pose(#{{ z: t }}) }}));");
+        // Runs on another thread: a deadlock would hang the join, not the assert.
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let _ = tx.send(run(&src).1);
+        });
+        let r = rx
+            .recv_timeout(Duration::from_secs(60))
+            .unwrap_or_else(|_| panic!("{verb} inside a closure did not return"));
+        let e = r.unwrap_err();
+        assert_eq!(e.kind, ErrorKind::Closure, "{e}");
+        assert_eq!(
+            e.headline(),
+            format!("error in motion closure: {name}() cannot be called inside a motion closure: a closure only computes the pose at its time t; call {name}() at the top level or in a function, outside motion(...) (at motion time t = 0.000 s)")
+        );
+    }
+    // A closure may still build (not play) motions and read their poses.
+    let (_, r) = run("play(motion(1, |t| hold(pose(#{ z: t }), 1).pose_at(0.5)));");
+    assert!(r.is_ok(), "{r:?}");
+}
+
+#[test]
+fn absurd_durations_are_refused_at_once() {
+    for (src, lasts) in [
+        ("play(hold(1e30));", "1.000e30 s (1.157e25 days)"),
+        ("play(hold(1).speed(1e-6).repeat(100000));", "1.000e11 s (1.157e6 days)"),
+        ("play(circle(#{ rounds: 1e12 }));", "1.000e12 s (1.157e7 days)"),
+    ] {
+        let e = run_err(src);
+        assert_eq!(e.kind, ErrorKind::Refused, "{src}: {e}");
+        assert_eq!(
+            e.headline(),
+            format!("refused: this motion lasts {lasts}: a program may last at most 24.0 h of motion (86400 s); shorten it (a smaller duration, fewer rounds or repeats, a speed factor nearer 1)"),
+            "{src}"
+        );
+        assert_eq!(e.line, 1, "{src}: {e}");
+    }
+    // The total counts: 23 h, then 2 h more.
+    let e = run_err("play(hold(23 * 3600));\nplay(hold(2 * 3600));");
+    assert!(
+        e.message.starts_with("this motion lasts 2.0 h, and the program is at 23.0 h already"),
+        "{e}"
+    );
+    assert_eq!(e.line, 2);
+    let e = run_err("play(hold(1).speed(1e-12));");
+    assert_eq!(
+        e.headline(),
+        "runtime error: speed: k must be between 1e-6 and 1e6, not 1e-12"
+    );
+    // A loop that plays nothing is still an endless loop.
+    let e = run_err("loop { play(hold(0)); }");
+    assert_eq!(e.kind, ErrorKind::Limit, "{e}");
+}
+
+#[test]
+fn checking_a_long_hold_costs_one_sample() {
+    struct Counting(u64, u64);
+    impl SetpointSink for Counting {
+        fn push(&mut self, _sp: crate::stream::Setpoint) -> Result<(), Stop> {
+            self.0 += 1;
+            Ok(())
+        }
+        fn push_held(
+            &mut self,
+            _sp: crate::stream::Setpoint,
+            _k0: u64,
+            _dt: f64,
+            n: u64,
+        ) -> Result<(), Stop> {
+            self.1 += n;
+            Ok(())
+        }
+    }
+    let src = "play(move_to(pose(#{ z: 5 }), 1));\nplay(hold(20 * 3600));\nwait(3600);\nplay(hold(pose(#{ z: 5 }), 3600).label(\"x\"));";
+    let mut p = Program::compile("test.rhai", src, ScriptConfig::default()).unwrap();
+    let (c, r) = p.run(Counting(0, 0));
+    let s = r.unwrap();
+    assert_eq!(c.0 + c.1, s.setpoints);
+    assert!(c.0 < 2000, "samples handed over one by one: {}", c.0);
+    // The dry run of 22 h of holds: every sample counted, the limits checked.
+    let r = check_src(src).unwrap();
+    assert!(r.violation.is_none(), "{:?}", r.violation);
+    assert_eq!(r.setpoints, s.setpoints);
+    assert!((r.duration - (1.0 + 22.0 * 3600.0)).abs() < 1e-6, "{}", r.duration);
+    // A default sink still gets every sample, each at its own time.
+    let (sink, r) = run("play(hold(0.5));\nplay(hold(pose(#{ z: 1 }), 0.5));");
+    r.unwrap();
+    assert!(sink
+        .setpoints
+        .windows(2)
+        .all(|w| (w[1].t - w[0].t - 1e-3).abs() < 1e-12));
+    // 0.5 s, the 0.1 s join to z = 1 mm, 0.5 s, the end.
+    assert_eq!(sink.setpoints.len(), 500 + 100 + 500 + 1);
+}
+
+#[test]
+fn steps_and_spikes_are_refused_by_the_dry_run_with_the_rate_they_need() {
+    let r = check_src("play(move_to(pose(#{ z: 80 }), 0.001));").unwrap();
+    let v = r.violation.expect("refused");
+    assert_eq!(
+        v.message,
+        "pose at t = 0.001 s (test.rhai:1:1) moves z by 80.000 mm in one sample: that needs 80000 mm/s, beyond its velocity limit 1500 mm/s: a step or a move too short for its distance; give it more time"
+    );
+    // A small step passes velocity and acceleration but not jerk.
+    let r = check_src("play(hold(0.5));\nplay(step(pose(#{ z: 0.05 }), 0.5));").unwrap();
+    let v = r.violation.expect("refused");
+    assert_eq!(v.origin, "test.rhai:2:1");
+    assert!((v.t - 0.5).abs() < 1e-9, "{}", v.t);
+    assert!(
+        v.message.contains("beyond its jerk limit 1.000e7 mm/s³"),
+        "{}",
+        v.message
+    );
+    // A one-sample spike in a closure.
+    let r = check_src("play(motion(1, |t| pose(#{ z: if t > 0.4999 && t < 0.5001 { 0.5 } else { 0 } })));").unwrap();
+    let v = r.violation.expect("refused");
+    assert!((v.t - 0.5).abs() < 2e-3, "{}", v.t);
+    // The same move over a reasonable time passes.
+    let r = check_src("play(move_to(pose(#{ z: 20 }), 0.5));").unwrap();
+    assert!(r.violation.is_none(), "{:?}", r.violation);
+}
+
+#[test]
+fn sampled_motion_that_passes_check_passes_the_filter_unaltered() {
+    // Whatever the check accepts, the control thread's rate limiter passes
+    // exactly: run the checked setpoints through it.
+    let model = crate::robot::RobotModel::default_model();
+    for src in [
+        "play(sine(#{ axis: \"z\", amplitude: 20, freq: 2, duration: 3, ramp: 0 }));",
+        "play(move_to(pose(#{ z: 20, roll: 5 }), 0.3));\nplay(circle(#{ rounds: 2, freq: 1 }));",
+    ] {
+        let mut p = Program::compile("test.rhai", src, ScriptConfig::default()).unwrap();
+        let r = check::check_program(&mut p, &model, true).unwrap();
+        assert!(r.violation.is_none(), "{src}: {:?}", r.violation);
+        let mut f = crate::filter::SafetyFilter::new(&model.limits, 1e-3, [0.0; 6]);
+        for sp in &r.samples {
+            assert_eq!(f.step(&sp.pose, &sp.vel), 0, "{src}: clamped at t = {}", sp.t);
+            assert_eq!(f.state.p, sp.pose);
+        }
+    }
+}
+
+#[test]
+fn messages_cut_long_lines_name_nul_bytes_and_accept_a_bom() {
+    // Rhai counts columns up to 65535: a 10 MB line is cut all the same.
+    let huge = format!("let x = 1;{}play(hold(\"a\"));\n", " ".repeat(10_000_000));
+    let shown = run_err(&huge).to_string();
+    assert!(shown.len() < 1000, "{} bytes", shown.len());
+    let long = format!("let x = 1;{}play(hold(\"a\"));\n", " ".repeat(50_000));
+    let e = run_err(&long);
+    let shown = e.to_string();
+    assert!(shown.len() < 1000, "{} bytes", shown.len());
+    assert!(shown.contains("…"), "{shown}");
+    assert!(shown.contains("play(hold(\"a\"))"), "{shown}");
+    // The caret still points at the call.
+    let lines: Vec<&str> = shown.lines().collect();
+    let (src, caret) = (lines[3], lines[4]);
+    let at = src[..src.find("hold").unwrap()].chars().count();
+    assert_eq!(at, caret.find('^').unwrap(), "{shown}");
+
+    let e = run_err("play(hold(1));\x00\n");
+    assert_eq!(e.kind, ErrorKind::Syntax);
+    assert_eq!(e.headline(), "syntax error: a NUL byte (\\0) in the script");
+
+    let (sink, r) = run("\u{feff}play(hold(1));\n");
+    assert!(r.is_ok(), "{r:?}");
+    assert_eq!(sink.setpoints.len(), 1001);
+
+    for src in [
+        "play(hold(1).speed(1e300));",
+        "let p = pose(#{ z: 1e300 }) * 1e300;",
+    ] {
+        let e = run_err(src);
+        assert_ne!(e.kind, ErrorKind::Closure, "{src}: {e}");
+        assert!(!e.to_string().contains("closure"), "{src}: {e}");
+    }
+    let e = run_err("let p = pose(#{ z: 1e300 }) * 1e300;");
+    assert_eq!(e.headline(), "runtime error: pose arithmetic overflowed: z became inf");
+}

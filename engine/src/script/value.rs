@@ -53,9 +53,18 @@ pub fn short(x: f64) -> String {
     }
 }
 
-/// A motion value as scripts see it.
+/// A motion value as scripts see it, with the depth of its tree (a
+/// primitive is 1; each combinator adds one to the deepest of its parts).
 #[derive(Clone, Debug)]
-pub struct ScriptMotion(pub Arc<Motion>);
+pub struct ScriptMotion(pub Arc<Motion>, pub u32);
+
+/// Deepest motion tree a script may build: combinators nested (e.g.
+/// `.scale(1)` chained) more than this are refused where they are written.
+/// Every walk over a motion (sampling, resolving, dropping) recurses once per
+/// level, so this bounds the stack a motion needs the same way in `check`,
+/// the preflight, `run` and the prompt. A sequence built with `then` counts
+/// as one level, however long.
+pub const MAX_MOTION_DEPTH: u32 = 200;
 
 impl std::fmt::Display for ScriptMotion {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -64,9 +73,29 @@ impl std::fmt::Display for ScriptMotion {
 }
 
 impl ScriptMotion {
-    /// Wrap a motion.
+    /// Wrap a primitive motion (depth 1).
     pub fn new(m: Motion) -> Self {
-        ScriptMotion(Arc::new(m))
+        ScriptMotion(Arc::new(m), 1)
+    }
+
+    /// Wrap a combinator over `parts`: one level deeper than the deepest
+    /// part, refused beyond [`MAX_MOTION_DEPTH`].
+    pub fn node(m: Motion, parts: &[u32]) -> HostResult<Self> {
+        let depth = 1 + parts.iter().copied().max().unwrap_or(0);
+        if depth > MAX_MOTION_DEPTH {
+            return err(format!(
+                "this motion nests combinators {depth} deep, beyond the limit of {MAX_MOTION_DEPTH}: build long sequences with then() or a loop, not nested calls"
+            ));
+        }
+        Ok(ScriptMotion(Arc::new(m), depth))
+    }
+
+    /// Depth of the parts a `then` flattens this motion into.
+    pub fn part_depth(&self) -> u32 {
+        match &*self.0 {
+            Motion::Chain(_) | Motion::Seq(_) => self.1.saturating_sub(1),
+            _ => self.1,
+        }
     }
 }
 
