@@ -1,30 +1,28 @@
 //! Motions for tuning controller gains: steps and chirps on one axis.
 //! Amplitudes in mm (x, y, z) or degrees (roll, pitch, yaw).
 
-/// Rise time of the steps below (s): each is a minimum-jerk move this short.
-/// A true jump needs an unbounded jerk, which the dry run refuses and the
-/// safety filter would smooth; 50 ms keeps a 10 mm step at 4.8e3 m/s³,
-/// within the robot's jerk limit.
-fn rise() { 0.05 }
+// The steps below rise in 50 ms, minimum-jerk: a true jump needs an
+// unbounded jerk, which the dry run refuses and the safety filter would
+// smooth; 50 ms keeps a 10 mm step at 4.8e3 m/s³, within the jerk limit.
 
-/// Step response: hold 1 s, rise to +`amplitude` on `axis` in `rise()` s,
+/// Step response: hold 1 s, rise to +`amplitude` on `axis` in 50 ms,
 /// hold `hold` s, come back home the same way, hold `hold` s.
 fn step_response(axis, amplitude, hold) {
     let m = #{};
     m[axis] = amplitude;
     hold(home(), 1)
-        .then(move_to(pose(m), rise())).then(hold(hold))
-        .then(move_to(home(), rise())).then(hold(hold))
+        .then(move_to(pose(m), 0.05)).then(hold(hold))
+        .then(move_to(home(), 0.05)).then(hold(hold))
         .label(axis + "-step")
 }
 
-/// Staircase: `n` steps of `amplitude` each on `axis` (each rising in `rise()` s), `hold` s per level, then back home smoothly.
+/// Staircase: `n` steps of `amplitude` each on `axis` (each rising in 50 ms), `hold` s per level, then back home smoothly.
 fn staircase(axis, amplitude, n, hold) {
     let m = hold(home(), 1);
     for i in 1..=n {
         let p = #{};
         p[axis] = amplitude * i;
-        m = m.then(move_to(pose(p), rise())).then(hold(hold));
+        m = m.then(move_to(pose(p), 0.05)).then(hold(hold));
     }
     m.then(move_to(home(), 1)).label(axis + "-staircase")
 }

@@ -307,23 +307,25 @@ fn the_readme_script_passes_check() {
 #[test]
 fn a_saturating_step_on_the_simulator_shows_in_the_log() {
     // The paper's simulator gains (kp 20 N·m/rad) with their ±2 N·m limit
-    // (8.89 A): a 25 mm step drives the currents to the limit.
+    // (8.89 A): a fast 60 mm step with a 3 kg payload drives the currents to
+    // the limit.
     let dir = tempfile::tempdir().unwrap();
     let script = write(
         dir.path(),
         "step.rhai",
-        "play(hold(0.3));\nplay(step(pose(#{ z: 25 }), 0.7).label(\"step\"));\n",
+        // A fast 60 mm step within the jerk limit (a true jump is refused
+        // by the preflight): 75 ms, minimum-jerk.
+        "play(hold(0.3));\nplay(move_to(pose(#{ z: 60 }), 0.075).then(hold(0.625)).label(\"step\"));\n",
     );
     let log = dir.path().join("step.csv");
-    // A true step is refused by the preflight (its jerk): run it without,
-    // as a test of what the platform does when the filter has to act.
     let out = run(&[
         "run",
         script.to_str().unwrap(),
         "--fast",
-        "--no-preflight",
         "--gains",
         "paper_sim",
+        "--payload",
+        "3",
         "--log",
         log.to_str().unwrap(),
     ]);
@@ -392,17 +394,11 @@ fn run_kinematic_within(script: &Path, flags: &[&str], log: &Path, secs: u64) ->
 #[test]
 fn hostile_scripts_are_refused_before_arming_or_stopped_smoothly() {
     let dir = tempfile::tempdir().unwrap();
-    let mut deep = String::from(
-        "play(hold(0.5));\nlet m = sine(#{ axis: \"z\", amplitude: 5, freq: 1, duration: 3 })",
-    );
-    for _ in 0..2000 {
-        deep.push_str(".scale(1.0)");
-    }
-    deep.push_str(";\nplay(m);\n");
+    let deep = "play(hold(0.5));\nlet m = sine(#{ axis: \"z\", amplitude: 5, freq: 1, duration: 3 });\nfor i in 0..20000 { m = m.scale(1.0); }\nplay(m);\n";
     write(dir.path(), "cyc_a.rhai", "import \"cyc_b\" as b;\nfn f() { 1 }\n");
     write(dir.path(), "cyc_b.rhai", "import \"cyc_a\" as a;\nfn g() { 2 }\n");
     let cases = [
-        ("deep.rhai", deep.as_str(), "nests combinators 201 deep"),
+        ("deep.rhai", deep, "nests combinators 201 deep"),
         (
             "cycle.rhai",
             "play(hold(0.5));\nimport \"cyc_a\" as a;\nplay(hold(0.5));\n",
@@ -434,6 +430,11 @@ fn hostile_scripts_are_refused_before_arming_or_stopped_smoothly() {
         let all = text(&out.stdout) + text(&out.stderr).as_str();
         assert_eq!(out.status.code(), Some(1), "{name}: {all}");
         assert!(all.contains(says), "{name}: {all}");
+        if !log.exists() {
+            // Imports are resolved when the script compiles: refused before arming.
+            assert_eq!(name, "cycle.rhai", "{all}");
+            continue;
+        }
         assert!(all.contains("stopped:    script error"), "{name}: {all}");
         let l = Log::read(&log);
         l.assert_complete();
