@@ -154,8 +154,80 @@ fn move_here(
                 d / p.speed()
             }
         };
+        if let Some(model) = &session.config.reach {
+            let dt = 1.0 / session.config.producer.rate_hz;
+            if let Some(why) = too_fast(&model.limits, &last, &to, d, dt) {
+                return Err(Stop::Refused(format!("{what}: {why}; the platform did not move")).into());
+            }
+        }
         p.move_from_here(to, d, id)
     })
+}
+
+/// Whether the minimum-jerk move from `from` to rest at `to` over `d` s
+/// (rounded to whole samples, as it is played) needs more velocity,
+/// acceleration or jerk than `limits` allow on some axis: the first excess in
+/// words, with the shortest duration that would do.
+fn too_fast(
+    limits: &crate::robot::PoseLimits,
+    from: &crate::motion::Kin,
+    to: &Coords,
+    d: f64,
+    dt: f64,
+) -> Option<String> {
+    let d = (d / dt).round().max(1.0) * dt;
+    const AXES: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
+    let n = (d / dt).round() as usize;
+    for i in 0..6 {
+        let c = crate::motion::quintic_coefficients(
+            (from.p[i], from.v[i], from.a[i]),
+            (to[i], 0.0, 0.0),
+            d,
+        );
+        let (mut v, mut a, mut j) = (0.0f64, 0.0f64, 0.0f64);
+        for k in 0..=n {
+            let t = k as f64 * dt;
+            v = v.max((c[1] + t * (2.0 * c[2] + t * (3.0 * c[3] + t * (4.0 * c[4] + t * 5.0 * c[5])))).abs());
+            a = a.max((2.0 * c[2] + t * (6.0 * c[3] + t * (12.0 * c[4] + t * 20.0 * c[5]))).abs());
+            j = j.max((6.0 * c[3] + t * (24.0 * c[4] + t * 60.0 * c[5])).abs());
+        }
+        // A one-sample move is a jump: its rates are those of a step.
+        if n <= 1 {
+            let h = (to[i] - from.p[i]).abs();
+            v = v.max(h / dt);
+            a = a.max(h / (dt * dt));
+            j = j.max(h / (dt * dt * dt));
+        }
+        let ratio = (v / limits.velocity[i])
+            .max((a / limits.acceleration[i]).sqrt())
+            .max((j / limits.jerk[i]).cbrt());
+        if ratio > 1.0 {
+            let (unit, k) = if i < 3 {
+                ("mm", 1e3)
+            } else {
+                ("deg", 180.0 / std::f64::consts::PI)
+            };
+            let what = if v > limits.velocity[i] {
+                format!("{:.0} {unit}/s, beyond its velocity limit {:.0} {unit}/s", v * k, limits.velocity[i] * k)
+            } else if a > limits.acceleration[i] {
+                format!("{:.0} {unit}/s², beyond its acceleration limit {:.0} {unit}/s²", a * k, limits.acceleration[i] * k)
+            } else {
+                format!("a jerk of {:.3e} {unit}/s³, beyond its jerk limit {:.3e} {unit}/s³", j * k, limits.jerk[i] * k)
+            };
+            // The shortest rest-to-rest minimum-jerk move over this distance
+            // (peaks 1.875·h/T, 5.7735·h/T², 60·h/T³), with 5 % to spare.
+            let h = (to[i] - from.p[i]).abs();
+            let t_min = (1.875 * h / limits.velocity[i])
+                .max((5.7735 * h / limits.acceleration[i]).sqrt())
+                .max((60.0 * h / limits.jerk[i]).cbrt());
+            let shortest = ((t_min * 1.05 / dt) - 1e-6).ceil().max(10.0) * dt;
+            return Some(format!(
+                "over {d:.3} s it needs {} at {what}: give it at least {shortest:.3} s",
+                AXES[i]
+            ));
+        }
+    }
+    None
 }
 
 fn jog(

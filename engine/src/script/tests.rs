@@ -705,3 +705,32 @@ fn messages_cut_long_lines_name_nul_bytes_and_accept_a_bom() {
     let e = run_err("let p = pose(#{ z: 1e300 }) * 1e300;");
     assert_eq!(e.headline(), "runtime error: pose arithmetic overflowed: z became inf");
 }
+
+#[test]
+fn prompt_moves_too_fast_for_the_limits_are_refused_before_moving() {
+    // The prompt's `goto 0 0 80 0 0 0 over 0.0001` is `go_to(pose(...), 0.0001)`.
+    let cfg = ScriptConfig {
+        reach: Some(std::sync::Arc::new(crate::robot::RobotModel::default_model())),
+        ..ScriptConfig::default()
+    };
+    let mut p = Program::interactive("<repl>", cfg);
+    p.attach(VecSink::default());
+    let e = p
+        .eval_line("go_to(pose(0, 0, 80, 0, 0, 0), 0.0001);")
+        .unwrap_err();
+    assert_eq!(e.kind, ErrorKind::Refused, "{e}");
+    assert_eq!(
+        e.message,
+        "go_to: over 0.001 s it needs z at 80000 mm/s, beyond its velocity limit 1500 mm/s: give it at least 0.105 s; the platform did not move"
+    );
+    let e = p.eval_line("jog(\"z\", 5, 0.01);").unwrap_err();
+    assert_eq!(
+        e.message,
+        "jog z +5: over 0.010 s it needs z at 288000 mm/s², beyond its acceleration limit 100000 mm/s²: give it at least 0.033 s; the platform did not move"
+    );
+    // What it proposes passes, and so does the default speed.
+    let _ = p.eval_line("go_to(pose(0, 0, 80, 0, 0, 0), 0.105);").unwrap();
+    let _ = p.eval_line("go_home(); jog(\"z\", 5);").unwrap();
+    let sink: VecSink = p.detach().unwrap();
+    assert!(sink.setpoints.len() > 300);
+}
