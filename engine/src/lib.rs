@@ -6,6 +6,8 @@
 //! - [`robot`]: the robot description (TOML → validated [`robot::RobotModel`]);
 //! - [`kinematics`]: inverse, forward and differential kinematics of the
 //!   platform, and the limits of a pose;
+//! - [`dynamics`]: the closed chain's inverse dynamics, task-space mass
+//!   matrix, energy and identification regressor;
 //! - [`pose`], [`units`]: platform poses over `Isometry3<f64>`, mm/deg ⇄ SI;
 //! - [`backend`]: the [`backend::Backend`] contract of simulator and hardware,
 //!   and the `kinematic` test backend;
@@ -29,6 +31,7 @@
 pub mod backend;
 pub mod clock;
 pub mod control;
+pub mod dynamics;
 pub mod filter;
 pub mod kinematics;
 pub mod log;

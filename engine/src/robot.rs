@@ -143,6 +143,7 @@ impl fmt::Display for Joint {
 #[serde(deny_unknown_fields)]
 pub struct RawRobot {
     pub name: String,
+    pub gravity: f64,
     pub mounting: RawMounting,
     pub home: RawHome,
     pub legs: Vec<RawLeg>,
@@ -496,6 +497,8 @@ pub struct RobotModel {
     /// Every named gain set of the file.
     pub gain_sets: BTreeMap<String, Gains>,
     pub limits: PoseLimits,
+    /// Gravitational acceleration along −z of W (m/s²), typically 9.81.
+    pub gravity: f64,
 }
 
 /// What is wrong with a robot description.
@@ -618,6 +621,63 @@ impl Checker<'_> {
     }
 }
 
+/// Physical consistency of every mass property of the description, beyond
+/// the per-key checks of [`RobotModel::validate`]: the platform's principal
+/// moments and every link's inertia tensor must be those of a real body —
+/// positive definite and obeying the triangle inequality (each principal
+/// moment at most the sum of the other two) — and masses non-negative
+/// (the platform's positive).
+fn check_mass_properties(raw: &RawRobot, c: &Checker<'_>) -> Result<(), RobotError> {
+    let triangle = |key: &str, m: [f64; 3]| -> Result<(), RobotError> {
+        for i in 0..3 {
+            let (a, b) = (m[(i + 1) % 3], m[(i + 2) % 3]);
+            if m[i] > (a + b) * (1.0 + 1e-9) {
+                return Err(c.err(
+                    key,
+                    format!(
+                        "principal moment {:.6e} kg·m² exceeds the sum {:.6e} of the other two, \
+                         which no rigid body has (triangle inequality): check the moments of inertia",
+                        m[i],
+                        a + b
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    };
+    let p = &raw.platform;
+    c.positive("platform.mass", p.mass)?;
+    for (i, v) in p.inertia.iter().enumerate() {
+        c.positive(&format!("platform.inertia[{i}]"), *v)?;
+    }
+    triangle("platform.inertia", p.inertia)?;
+    c.non_negative("payload.mass", raw.payload.mass)?;
+    for (name, l) in [
+        ("shoulder", &raw.links.shoulder),
+        ("upper_leg", &raw.links.upper_leg),
+        ("lower_leg", &raw.links.lower_leg),
+        ("foot", &raw.links.foot),
+    ] {
+        let key = format!("links.{name}.inertia");
+        c.non_negative(&format!("links.{name}.mass"), l.mass)?;
+        c.finite(&key, &l.inertia)?;
+        let tensor = Inertial::from_raw(l).inertia;
+        let eig = tensor.symmetric_eigenvalues();
+        if eig.iter().any(|e| *e <= 0.0) {
+            return Err(c.err(
+                key,
+                format!(
+                    "is not positive definite (principal moments {:.3e}, {:.3e}, {:.3e} kg·m²): \
+                     check the signs and sizes of the products of inertia",
+                    eig[0], eig[1], eig[2]
+                ),
+            ));
+        }
+        triangle(&key, [eig[0], eig[1], eig[2]])?;
+    }
+    Ok(())
+}
+
 impl RobotModel {
     /// The embedded default description, validated.
     pub fn default_model() -> RobotModel {
@@ -649,6 +709,7 @@ impl RobotModel {
     /// Phase 2: check every figure and precompute the geometry.
     pub fn validate(raw: &RawRobot, source: &str) -> Result<RobotModel, RobotError> {
         let c = Checker { source };
+        check_mass_properties(raw, &c)?;
         let axis = c.unit("mounting.rotation_axis", raw.mounting.rotation_axis)?;
         c.finite("mounting.rotation_deg", &[raw.mounting.rotation_deg])?;
         c.finite("mounting.offset", &raw.mounting.offset)?;
@@ -925,6 +986,7 @@ impl RobotModel {
             gains,
             gain_sets,
             limits,
+            gravity: c.positive("gravity", raw.gravity)?,
         })
     }
 
