@@ -17,9 +17,16 @@
 //! 5. **ik** — exact inverse kinematics of the filtered pose with every limit,
 //!    and joint velocity references from the Jacobian; a pose the IK rejects is
 //!    never commanded (the last good one is held and the run stops);
-//! 6. **write** — the joint command (position, velocity, gains, current limit);
-//! 7. **estimate** — the pose from the measured joints (rigid-fit FK);
-//! 8. **record** — a fixed-size [`TickRecord`] and the [`Status`] snapshot.
+//! 6. **dynamics** ([`Stage::Dynamics`]) — the feed-forward current `i_ff`
+//!    of the commanded motion, by the [`ControlMode`]: none (`pd`), the
+//!    gravity torques of the commanded pose (`gravity`), or the closed
+//!    chain's inverse dynamics of its pose, rates and accelerations (`full`),
+//!    bounded to `control.feedforward_share` of the current limit (see
+//!    *Feed-forward* below);
+//! 7. **write** — the joint command (position, velocity, feed-forward
+//!    current, gains, current limit);
+//! 8. **estimate** — the pose from the measured joints (rigid-fit FK);
+//! 9. **record** — a fixed-size [`TickRecord`] and the [`Status`] snapshot.
 //!
 //! Each stage is one method of [`Controller`], billed to its [`Stage`].
 //!
@@ -50,17 +57,44 @@
 //! Whatever the hold or the blend commands still passes the IK with every
 //! limit (stage 4): a pose it rejects is never sent, and the run stops.
 //!
+//! # Feed-forward
+//! The motion the feed-forward is computed for is the commanded one, with
+//! its own exact derivatives: while the safety filter passes the stream
+//! unchanged, the setpoint's analytic rates and accelerations (the script
+//! sampler fills `Setpoint::vel` and `acc`), plus the rejoin offset's own;
+//! when the filter limits an axis, its output state (rates and accelerations
+//! bounded by `limits.velocity` and `limits.acceleration`, so a step or a
+//! seam never commands a spike beyond the filter's acceleration limit); the
+//! hold and stop ramps, the approach and the park moves the tick makes up
+//! itself give their own exact state. No differencing of the pose stream.
+//!
+//! The pose commanded at tick `k` is the PD's reference over the next
+//! period, and the platform reaches it at the end of that period (the state
+//! read at tick `k + 1`, which the run's errors compare with the target of
+//! tick `k`). The drivers hold `i_ff` over that whole period, so it is the
+//! torque of the period's middle: the commanded rates taken back half a
+//! period, `v − a·T/2` (the configuration is the commanded pose's; the
+//! half-period difference in pose changes the torques by far less).
+//!
+//! Each joint's `i_ff` is clamped to `±control.feedforward_share · i_max`,
+//! keeping the rest of the current for the feedback (`F_FF_BOUNDED` marks
+//! such a tick); a singular Jacobian (which the IK refuses before) gives no
+//! feed-forward at all. `gravity` and `full` give the same current at rest.
+//!
 //! # Real-time
 //! Nothing reachable from [`Controller::tick`] allocates, locks, formats or
 //! blocks; a test with a counting global allocator runs 10 000 ticks and
 //! asserts zero allocations (`tests/no_alloc.rs` of this crate).
 
 use crate::backend::{Backend, BackendState, Fault, JointCommand};
+use crate::dynamics::Dynamics;
 use crate::filter::{AxisState, MinJerkMove, PoseHistory, Rejoin, SafetyFilter, StopRamp};
-use crate::kinematics::{check_workspace, forward, inverse, joint_velocities, Estimate, IkError};
+use crate::kinematics::{check_workspace, forward, inverse, jacobian, Estimate, IkError};
 use crate::log::*;
 use crate::pose::{coord_rates_to_twist, Pose};
+pub use crate::robot::ControlMode;
 use crate::robot::{Joints, RobotModel, NJ};
+use nalgebra::{SMatrix, SVector};
 use crate::status::{Phase, Status, StatusCell};
 use crate::stream::{take, Setpoint, SetpointConsumer, SP_END};
 use std::fmt;
@@ -76,6 +110,7 @@ pub enum Stage {
     Filter,
     BrakeAhead,
     Ik,
+    Dynamics,
     Write,
     Estimate,
     Record,
@@ -83,12 +118,13 @@ pub enum Stage {
 
 impl Stage {
     /// Every stage, in pipeline order.
-    pub const ALL: [Stage; 8] = [
+    pub const ALL: [Stage; 9] = [
         Stage::Read,
         Stage::Take,
         Stage::Filter,
         Stage::BrakeAhead,
         Stage::Ik,
+        Stage::Dynamics,
         Stage::Write,
         Stage::Estimate,
         Stage::Record,
@@ -104,6 +140,7 @@ impl Stage {
             Stage::Filter => "filter",
             Stage::BrakeAhead => "brake_ahead",
             Stage::Ik => "ik",
+            Stage::Dynamics => "dynamics",
             Stage::Write => "write",
             Stage::Estimate => "estimate",
             Stage::Record => "record",
@@ -224,6 +261,11 @@ pub struct ControlConfig {
     /// accepts; otherwise the motion stops now, from the previous pose (whose
     /// rest was checked), and ends with [`StopReason::LimitAhead`].
     pub brake_ahead: bool,
+    /// What the controller adds to the PD (`[control] mode`, `--control`).
+    pub mode: ControlMode,
+    /// Largest share of `i_max` the feed-forward alone may take per joint
+    /// (`control.feedforward_share`, typically 0.75).
+    pub feedforward_share: f64,
 }
 
 impl ControlConfig {
@@ -244,9 +286,80 @@ impl ControlConfig {
             approach_min: 0.5,
             safe_duration: 0.5,
             brake_ahead: false,
+            mode: model.control.mode,
+            feedforward_share: model.control.feedforward_share,
+        }
+    }
+
+    /// The largest feed-forward current per joint (A): `feedforward_share · i_max`.
+    pub fn feedforward_bound(&self) -> f64 {
+        self.feedforward_share * self.i_max
+    }
+
+    /// Whether the controller can hold `model`'s platform and payload at
+    /// home: its gravity currents within the current limit, and, with a
+    /// feed-forward mode, within the feed-forward bound. Call before arming.
+    pub fn check_hold(&self, model: &RobotModel) -> Result<(), HoldError> {
+        let g = Dynamics::new(model)
+            .gravity(&[0.0; 6])
+            .map_err(|_| HoldError::HomeUnreachable)?;
+        let (joint, need) = g
+            .current
+            .iter()
+            .enumerate()
+            .fold((0, 0.0f64), |w, (j, i)| if i.abs() > w.1 { (j, i.abs()) } else { w });
+        let (bound, what) = match self.mode {
+            ControlMode::Pd => (self.i_max, "the current limit"),
+            _ => (self.feedforward_bound(), "the feed-forward bound"),
+        };
+        if need > bound {
+            return Err(HoldError::TooHeavy {
+                payload: model.payload.mass,
+                joint,
+                need,
+                bound,
+                what,
+            });
+        }
+        Ok(())
+    }
+}
+
+/// The platform and payload a controller cannot hold ([`ControlConfig::check_hold`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum HoldError {
+    /// Home is not reachable (the description is inconsistent).
+    HomeUnreachable,
+    /// Gravity alone needs `need` A on `joint` (robot order), beyond `bound` A.
+    TooHeavy {
+        payload: f64,
+        joint: usize,
+        need: f64,
+        bound: f64,
+        what: &'static str,
+    },
+}
+
+impl fmt::Display for HoldError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            HoldError::HomeUnreachable => write!(f, "the home pose is not reachable"),
+            HoldError::TooHeavy {
+                payload,
+                joint,
+                need,
+                bound,
+                what,
+            } => write!(
+                f,
+                "a {payload} kg payload needs {need:.2} A on {} just to stay at home, beyond {what} ({bound:.2} A): lighten the payload (the mass model is in the robot description)",
+                crate::robot::JOINT_NAMES[*joint]
+            ),
         }
     }
 }
+
+impl std::error::Error for HoldError {}
 
 /// Counters of a run.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -295,8 +408,10 @@ struct TickState {
     sp_time: f64,
     /// Run time of the tick (s).
     now: f64,
-    /// What the filter is to follow: pose and coordinate rates.
-    goal: Option<([f64; 6], [f64; 6])>,
+    /// What the filter is to follow: pose, coordinate rates and accelerations.
+    goal: Option<([f64; 6], [f64; 6], [f64; 6])>,
+    /// The filter passed the goal unchanged on every axis this tick.
+    exact: bool,
     start: Instant,
     stamp: Instant,
 }
@@ -311,6 +426,7 @@ impl TickState {
             sp_time: now,
             now,
             goal: None,
+            exact: false,
             start,
             stamp: start,
         }
@@ -364,8 +480,15 @@ pub struct Controller {
     last_q: Joints,
     /// The script's pose of the last setpoint taken (m, rad).
     target: [f64; 6],
-    /// Its coordinate rates (m/s, rad/s).
+    /// Its coordinate rates (m/s, rad/s) and accelerations (m/s², rad/s²).
     target_vel: [f64; 6],
+    target_acc: [f64; 6],
+    /// The mass model of the feed-forward (with the run's payload).
+    dynamics: Dynamics,
+    /// The commanded motion of this tick: pose, rates, accelerations.
+    motion: AxisState,
+    /// The Jacobian `Jq` at the commanded pose (from the IK stage).
+    jq: SMatrix<f64, 12, 6>,
     /// Following the stream, holding, or rejoining it.
     follow: Follow,
     /// The commanded poses (the filter's output) of the last three ticks.
@@ -400,6 +523,10 @@ impl Controller {
             last_q: home_q,
             target: [0.0; 6],
             target_vel: [0.0; 6],
+            target_acc: [0.0; 6],
+            dynamics: Dynamics::new(model),
+            motion: AxisState::default(),
+            jq: SMatrix::zeros(),
             follow: Follow::Stream,
             sent: PoseHistory::default(),
             seen: PoseHistory::default(),
@@ -578,6 +705,8 @@ impl Controller {
         t.lap(Stage::Filter, &mut self.stages);
         self.ik(&mut t);
         t.lap(Stage::Ik, &mut self.stages);
+        self.dynamics(&mut t);
+        t.lap(Stage::Dynamics, &mut self.stages);
         self.write(backend, &mut t);
         t.lap(Stage::Write, &mut self.stages);
         let estimate = self.estimate();
@@ -663,7 +792,7 @@ impl Controller {
         // What the filter is to follow this tick: the stream's target, plus
         // the rejoin offset after a hold. A held tick sets the filter's state
         // itself. The approach's last tick does not consume the stream.
-        t.goal = Some((self.target, self.target_vel));
+        t.goal = Some((self.target, self.target_vel, self.target_acc));
         if t.flags & F_APPROACH != 0 {
             return;
         }
@@ -773,6 +902,7 @@ impl Controller {
         let period = self.cfg.period;
         self.target = sp.pose;
         self.target_vel = sp.vel;
+        self.target_acc = sp.acc;
         if matches!(self.follow, Follow::Hold(_)) {
             // Data again after a hold: the offset of the commanded poses from
             // the stream's, decaying to zero within the stop ramp's limits.
@@ -780,7 +910,7 @@ impl Controller {
             self.follow = Follow::Rejoin(Rejoin::new(&self.model.limits, period, offset));
         }
         self.seen.push(sp.pose);
-        let (mut p, mut v) = (sp.pose, sp.vel);
+        let (mut p, mut v, mut a) = (sp.pose, sp.vel, sp.acc);
         if let Follow::Rejoin(blend) = &mut self.follow {
             match blend.step() {
                 Some(o) => {
@@ -788,12 +918,13 @@ impl Controller {
                     for i in 0..6 {
                         p[i] += o.p[i];
                         v[i] += o.v[i];
+                        a[i] += o.a[i];
                     }
                 }
                 None => self.follow = Follow::Stream,
             }
         }
-        t.goal = Some((p, v));
+        t.goal = Some((p, v, a));
         if sp.flags & SP_END != 0 {
             self.end_after_tick = true;
         }
@@ -803,11 +934,12 @@ impl Controller {
     ///
     /// # Real-time
     fn filter(&mut self, t: &mut TickState) {
-        if let (Mode::Track, Some((p, v))) = (&self.mode, t.goal) {
+        if let (Mode::Track, Some((p, v, _))) = (&self.mode, t.goal) {
             let clamp = self.filter.step(&p, &v);
             if clamp != 0 {
                 self.counters.clamps += 1;
             }
+            t.exact = clamp == 0;
             t.flags |= clamp;
         }
     }
@@ -872,6 +1004,14 @@ impl Controller {
             _ => {}
         }
         self.sent.push(self.filter.state.p);
+        // The commanded motion with its exact derivatives: the goal's own
+        // while the filter passed it unchanged, else the filter's or the
+        // profile's state.
+        self.motion = self.filter.state;
+        if let (true, Mode::Track, Some((_, v, a))) = (t.exact, &self.mode, t.goal) {
+            self.motion.v = v;
+            self.motion.a = a;
+        }
     }
 
     /// Stage 5: the exact inverse kinematics of the commanded pose with every
@@ -888,9 +1028,10 @@ impl Controller {
         let pose = Pose::from_relative(&self.model.home, s.p);
         match inverse(&self.model, &pose) {
             Ok(q) => {
+                self.jq = jacobian(&self.model, &pose, &q);
                 let v = if self.cfg.velocity_feedforward {
                     let twist = coord_rates_to_twist(&s.p, &s.v);
-                    joint_velocities(&self.model, &pose, &q, &twist)
+                    (self.jq * SVector::<f64, 6>::from(twist)).into()
                 } else {
                     [0.0; NJ]
                 };
@@ -904,6 +1045,7 @@ impl Controller {
                 self.counters.rejected += 1;
                 self.cmd.q = self.last_q;
                 self.cmd.v = [0.0; NJ];
+                self.jq = SMatrix::repeat(f64::NAN);
                 if matches!(self.mode, Mode::Track | Mode::Approach(_)) {
                     self.begin_stop(StopReason::Unreachable {
                         error,
@@ -915,7 +1057,42 @@ impl Controller {
         }
     }
 
-    /// Stage 6: the joint command (or the safe command) to the backend.
+    /// Stage 6: the feed-forward current of the commanded motion (see the
+    /// module's *Feed-forward*), bounded per joint.
+    ///
+    /// # Real-time
+    /// One inverse dynamics ([`Dynamics::torques_at`]) at the IK's joints and
+    /// Jacobian: fixed-size arithmetic only.
+    fn dynamics(&mut self, t: &mut TickState) {
+        self.cmd.i_ff = [0.0; NJ];
+        if matches!(self.mode, Mode::Safe { .. } | Mode::Done) || t.flags & F_REJECTED != 0 {
+            return;
+        }
+        let m = &self.motion;
+        let zero = [0.0; 6];
+        let (v, a) = match self.cfg.mode {
+            ControlMode::Pd => return,
+            ControlMode::Gravity => (zero, zero),
+            ControlMode::Full => {
+                let h = 0.5 * self.cfg.period;
+                (std::array::from_fn(|i| m.v[i] - m.a[i] * h), m.a)
+            }
+        };
+        let pm = self.dynamics.platform_motion(&m.p, &v, &a);
+        let torques = self.dynamics.torques_at(&pm, &self.cmd.q, &self.jq);
+        if !torques.current.iter().all(|i| i.is_finite()) {
+            return;
+        }
+        let bound = self.cfg.feedforward_bound();
+        for (out, i) in self.cmd.i_ff.iter_mut().zip(torques.current) {
+            if i.abs() > bound {
+                t.flags |= F_FF_BOUNDED;
+            }
+            *out = i.clamp(-bound, bound);
+        }
+    }
+
+    /// Stage 7: the joint command (or the safe command) to the backend.
     ///
     /// # Real-time
     fn write(&mut self, backend: &mut dyn Backend, t: &mut TickState) {
@@ -936,14 +1113,14 @@ impl Controller {
         }
     }
 
-    /// Stage 7: the pose from the measured joints (rigid-fit FK).
+    /// Stage 8: the pose from the measured joints (rigid-fit FK).
     ///
     /// # Real-time
     fn estimate(&self) -> Estimate {
         forward(&self.model, &self.state.q)
     }
 
-    /// Stage 8: the tick's [`TickRecord`] and [`Status`] snapshot.
+    /// Stage 9: the tick's [`TickRecord`] and [`Status`] snapshot.
     ///
     /// # Real-time
     fn record(
@@ -988,6 +1165,7 @@ impl Controller {
             target: self.target,
             setpoint: self.filter.state.p,
             q_ref: self.cmd.q,
+            i_ff: self.cmd.i_ff,
             q: self.state.q,
             v: self.state.v,
             current: self.state.current,

@@ -43,8 +43,12 @@ pub const F_PAUSED: u32 = 1 << 12;
 /// stop ramp's acceleration and jerk limits.
 pub const F_REJOIN: u32 = 1 << 13;
 
+/// Record flag: the feed-forward current of some joint was bounded to
+/// `control.feedforward_share` of the current limit.
+pub const F_FF_BOUNDED: u32 = 1 << 14;
+
 /// Names of the flag bits, for logs and reports.
-pub const FLAG_NAMES: [(u32, &str); 14] = [
+pub const FLAG_NAMES: [(u32, &str); 15] = [
     (F_UNDERRUN, "underrun"),
     (F_CLAMP_VEL, "clamp_vel"),
     (F_CLAMP_ACC, "clamp_acc"),
@@ -59,6 +63,7 @@ pub const FLAG_NAMES: [(u32, &str); 14] = [
     (F_PARK, "park"),
     (F_PAUSED, "paused"),
     (F_REJOIN, "rejoin"),
+    (F_FF_BOUNDED, "ff_bounded"),
 ];
 
 /// Everything one control tick saw and did. Fixed-size and `Copy`.
@@ -76,6 +81,8 @@ pub struct TickRecord {
     pub setpoint: [f64; 6],
     /// Joint position references sent (rad).
     pub q_ref: Joints,
+    /// Feed-forward currents sent (A): 0 with `--control pd`.
+    pub i_ff: Joints,
     /// Measured joint positions (rad).
     pub q: Joints,
     /// Measured joint velocities (rad/s).
@@ -145,6 +152,7 @@ pub fn header_with_link(has_true: bool, has_imu: bool, has_link: bool) -> Vec<St
     joints(&mut h, "q", "rad");
     joints(&mut h, "v", "rad_s");
     joints(&mut h, "i", "A");
+    joints(&mut h, "iff", "A");
     pose(&mut h, "est");
     h.push("fit_residual_mm".to_string());
     if has_true {
@@ -174,6 +182,8 @@ pub struct Columns {
     pub q: [usize; NJ],
     pub v: [usize; NJ],
     pub current: [usize; NJ],
+    /// `iff_<JOINT>_A`, absent in logs from before the feed-forward.
+    pub i_ff: Option<[usize; NJ]>,
     pub estimate: [usize; 6],
     pub residual: usize,
     pub true_pose: Option<[usize; 6]>,
@@ -227,6 +237,11 @@ impl Columns {
             q: joints("q", "rad")?,
             v: joints("v", "rad_s")?,
             current: joints("i", "A")?,
+            i_ff: if header.contains(&"iff_FL_HAA_A") {
+                Some(joints("iff", "A")?)
+            } else {
+                None
+            },
             estimate: pose("est")?,
             residual: idx("fit_residual_mm")?,
             true_pose: if header.contains(&"true_x_mm") {
@@ -267,7 +282,9 @@ mod tests {
             assert_eq!(refs[c.estimate[3]], "est_roll_deg");
             assert_eq!(c.compute, h.len() - 1);
         }
-        assert_eq!(header(false, false).len(), 3 + 12 + 48 + 6 + 1 + 3);
+        assert_eq!(header(false, false).len(), 3 + 12 + 60 + 6 + 1 + 3);
+        let c = Columns::find(&header(false, false).iter().map(|s| s.as_str()).collect::<Vec<_>>()).unwrap();
+        assert_eq!(header(false, false)[c.i_ff.unwrap()[11]], "iff_HR_KFE_A");
         let h = header_with_link(true, false, true);
         let refs: Vec<&str> = h.iter().map(|s| s.as_str()).collect();
         let c = Columns::find(&refs).unwrap();

@@ -156,7 +156,18 @@ pub struct RawRobot {
     pub links: RawLinks,
     pub actuator: RawActuator,
     pub gains: RawGains,
+    /// `[control]`: optional, every key has a default.
+    #[serde(default)]
+    pub control: RawControl,
     pub limits: RawLimits,
+}
+
+/// `[control]` as written.
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct RawControl {
+    pub mode: Option<String>,
+    pub feedforward_share: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -447,6 +458,67 @@ pub struct Gains {
     pub torque_limit: Option<f64>,
 }
 
+/// What the controller adds to the drivers' PD: the `--control` modes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum ControlMode {
+    /// The drivers' PD alone (the paper's controller): no feed-forward current.
+    Pd,
+    /// PD plus the gravity torques of the commanded pose.
+    Gravity,
+    /// PD plus the closed chain's inverse dynamics of the commanded motion
+    /// (pose, rates and accelerations): gravity, inertia, Coriolis.
+    #[default]
+    Full,
+}
+
+impl ControlMode {
+    /// Every mode, as `--control` and `[control] mode` spell them.
+    pub const ALL: [ControlMode; 3] = [ControlMode::Pd, ControlMode::Gravity, ControlMode::Full];
+
+    /// The mode's name: `pd`, `gravity` or `full`.
+    pub fn name(self) -> &'static str {
+        match self {
+            ControlMode::Pd => "pd",
+            ControlMode::Gravity => "gravity",
+            ControlMode::Full => "full",
+        }
+    }
+
+    /// The mode named `name`; the error lists the names there are.
+    pub fn parse(name: &str) -> Result<ControlMode, String> {
+        ControlMode::ALL
+            .into_iter()
+            .find(|m| m.name() == name)
+            .ok_or_else(|| format!("`{name}` is no control mode: give pd, gravity or full"))
+    }
+}
+
+impl fmt::Display for ControlMode {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// `[control]`: the controller's mode and the bound of its feed-forward.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ControlModel {
+    /// Default mode of `run` and `repl` (`--control` overrides it). Default `full`.
+    pub mode: ControlMode,
+    /// Largest share of the current limit the feed-forward current alone may
+    /// take on any joint (0 < share ≤ 1; default 0.75): the rest is headroom
+    /// for the feedback. B1 at 1.2 kg needs about 0.12, B3 at 0.3 kg about 0.2.
+    pub feedforward_share: f64,
+}
+
+impl Default for ControlModel {
+    fn default() -> Self {
+        ControlModel {
+            mode: ControlMode::Full,
+            feedforward_share: 0.75,
+        }
+    }
+}
+
 /// Pose-space safety limits, relative to home, per axis `[x, y, z, roll, pitch, yaw]`.
 #[derive(Clone, Copy, Debug)]
 pub struct PoseLimits {
@@ -496,6 +568,8 @@ pub struct RobotModel {
     pub gains: Gains,
     /// Every named gain set of the file.
     pub gain_sets: BTreeMap<String, Gains>,
+    /// `[control]`: the controller's mode and feed-forward bound.
+    pub control: ControlModel,
     pub limits: PoseLimits,
     /// Gravitational acceleration along −z of W (m/s²), typically 9.81.
     pub gravity: f64,
@@ -930,6 +1004,27 @@ impl RobotModel {
             )
         })?;
 
+        let defaults = ControlModel::default();
+        let control = ControlModel {
+            mode: match &raw.control.mode {
+                Some(m) => ControlMode::parse(m).map_err(|e| c.err("control.mode", e))?,
+                None => defaults.mode,
+            },
+            feedforward_share: match raw.control.feedforward_share {
+                Some(s) => {
+                    let s = c.positive("control.feedforward_share", s)?;
+                    if s > 1.0 {
+                        return Err(c.err(
+                            "control.feedforward_share",
+                            format!("is a share of the current limit: give 0 < share ≤ 1, got {s}"),
+                        ));
+                    }
+                    s
+                }
+                None => defaults.feedforward_share,
+            },
+        };
+
         let l = &raw.limits;
         for (k, v) in [
             ("limits.workspace_min", l.workspace_min),
@@ -985,6 +1080,7 @@ impl RobotModel {
             actuator,
             gains,
             gain_sets,
+            control,
             limits,
             gravity: c.positive("gravity", raw.gravity)?,
         })

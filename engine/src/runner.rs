@@ -17,10 +17,11 @@ use crate::control::{
     ControlConfig, Controller, Counters, Signals, Stage, StageTimes, StopReason,
 };
 use crate::log::{
-    header_with_link, TickRecord, F_APPROACH, F_HOLD, F_PARK, F_PAUSED, F_SAFE, F_STOPPING,
+    header_with_link, TickRecord, F_APPROACH, F_FF_BOUNDED, F_HOLD, F_PARK, F_PAUSED, F_SAFE,
+    F_STOPPING,
 };
 use crate::names::SharedTable;
-use crate::robot::{RobotModel, NJ};
+use crate::robot::{ControlMode, RobotModel, JOINT_NAMES, NJ};
 use crate::status::StatusCell;
 use crate::stream::{pose_stream, Setpoint, SetpointProducer};
 use crate::units::coords_from_si;
@@ -220,6 +221,45 @@ pub struct Timing {
 /// Upper bounds (µs) of the period-error histogram's buckets.
 pub const LATENESS_BOUNDS_US: [u64; 6] = [10, 50, 100, 250, 500, 1000];
 
+/// How much of the current the feed-forward was, over a run (every tick
+/// not at rest or in safe mode).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FeedForwardStats {
+    /// The controller's mode.
+    pub mode: ControlMode,
+    /// Largest |i_ff| (A) and its joint (robot order).
+    pub peak: f64,
+    pub peak_joint: usize,
+    /// The current limit the peak is a share of (A).
+    pub i_max: f64,
+    /// RMS of i_ff over every joint and tick (A).
+    pub rms: f64,
+    /// `rms(i_ff) / rms(i)`: the share of the measured current that is feed-forward.
+    pub rms_share: f64,
+    /// Ticks whose feed-forward was bounded (`F_FF_BOUNDED`).
+    pub bounded_ticks: u64,
+}
+
+impl fmt::Display for FeedForwardStats {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.mode == ControlMode::Pd {
+            return write!(f, "none (--control pd)");
+        }
+        write!(
+            f,
+            "{}: peak {:.2} A on {} ({:.1} % of the {:.1} A limit), RMS {:.2} A = {:.1} % of the RMS current; bounded on {} ticks",
+            self.mode,
+            self.peak,
+            JOINT_NAMES[self.peak_joint],
+            100.0 * self.peak / self.i_max.max(f64::MIN_POSITIVE),
+            self.i_max,
+            self.rms,
+            100.0 * self.rms_share,
+            self.bounded_ticks
+        )
+    }
+}
+
 /// The end of a run.
 #[derive(Clone, Debug)]
 pub struct RunSummary {
@@ -237,6 +277,8 @@ pub struct RunSummary {
     pub rmse_true: Option<[f64; 6]>,
     /// Peak |current| per leg FL, FR, HL, HR (A).
     pub peak_current: [f64; 4],
+    /// The feed-forward's share of the current.
+    pub feedforward: FeedForwardStats,
     pub timing: Timing,
     /// Records lost because the logger fell behind (0 in a normal run).
     pub dropped_records: u64,
@@ -285,6 +327,7 @@ impl fmt::Display for RunSummary {
             "  peak current: FL {:.2} A, FR {:.2} A, HL {:.2} A, HR {:.2} A",
             self.peak_current[0], self.peak_current[1], self.peak_current[2], self.peak_current[3]
         )?;
+        writeln!(f, "  feed-forward: {}", self.feedforward)?;
         let t = &self.timing;
         if self.wall_clock {
             writeln!(
@@ -462,9 +505,14 @@ pub fn start(
         let labels = labels.clone();
         let path = opts.log_path.clone();
         let fast = opts.fast;
+        let ff = FeedForwardStats {
+            mode: opts.control.mode,
+            i_max: opts.control.i_max,
+            ..FeedForwardStats::default()
+        };
         std::thread::Builder::new()
             .name("mpscript-log".into())
-            .spawn(move || logger(rec_cons, path, labels, signals, fast, side_rx))
+            .spawn(move || logger(rec_cons, path, labels, signals, fast, side_rx, ff))
             .expect("spawn the logger thread")
     };
 
@@ -604,6 +652,7 @@ impl RunHandle {
             rmse_estimate: log.rmse_estimate,
             rmse_true: log.rmse_true,
             peak_current: log.peak_current,
+            feedforward: log.feedforward,
             timing: log.timing,
             dropped_records: ctl.dropped,
             log_path: self.log_path,
@@ -621,6 +670,7 @@ struct LogOutcome {
     rmse_estimate: [f64; 6],
     rmse_true: Option<[f64; 6]>,
     peak_current: [f64; 4],
+    feedforward: FeedForwardStats,
     timing: Timing,
     error: Option<String>,
 }
@@ -681,7 +731,7 @@ impl CsvLog {
         for v in coords_from_si(r.setpoint) {
             self.num(v)?;
         }
-        for group in [&r.q_ref, &r.q, &r.v, &r.current] {
+        for group in [&r.q_ref, &r.q, &r.v, &r.current, &r.i_ff] {
             for v in group.iter() {
                 self.num(*v)?;
             }
@@ -736,7 +786,9 @@ fn logger(
     signals: Arc<Signals>,
     fast: bool,
     side_requests: Receiver<SideRequest>,
+    mut ff: FeedForwardStats,
 ) -> LogOutcome {
+    let (mut sq_ff, mut sq_i, mut n_ff) = (0.0, 0.0, 0u64);
     let mut csv: Option<CsvLog> = None;
     let mut side: Option<SideWriter> = None;
     let mut side_pending: Option<(PathBuf, Sender<Result<(), String>>)> = None;
@@ -860,6 +912,20 @@ fn logger(
             for j in 0..NJ {
                 peak[j / 3] = peak[j / 3].max(r.current[j].abs());
             }
+            if r.flags & (F_HOLD | F_SAFE) == 0 {
+                n_ff += 1;
+                for j in 0..NJ {
+                    if r.i_ff[j].abs() > ff.peak {
+                        ff.peak = r.i_ff[j].abs();
+                        ff.peak_joint = j;
+                    }
+                    sq_ff += r.i_ff[j] * r.i_ff[j];
+                    sq_i += r.current[j] * r.current[j];
+                }
+            }
+            if r.flags & F_FF_BOUNDED != 0 {
+                ff.bounded_ticks += 1;
+            }
             period_hist.saturating_record(((r.period_error * 1e9) as u64).max(1));
             // Exact counts: the histogram's buckets are only 3 digits precise
             // at their edges.
@@ -893,6 +959,10 @@ fn logger(
             }
         })
     };
+    if sq_i > 0.0 {
+        ff.rms = (sq_ff / (n_ff.max(1) * NJ as u64) as f64).sqrt();
+        ff.rms_share = (sq_ff / sq_i).sqrt();
+    }
     let us = |h: &Histogram<u64>, q: f64| h.value_at_quantile(q) as f64 / 1e3;
     LogOutcome {
         link,
@@ -900,6 +970,7 @@ fn logger(
         rmse_estimate: rms(&sq_est),
         rmse_true: any_true.then(|| rms(&sq_true)),
         peak_current: peak,
+        feedforward: ff,
         timing: Timing {
             p50_us: us(&period_hist, 0.5),
             p99_us: us(&period_hist, 0.99),

@@ -1,11 +1,11 @@
 //! The 1 kHz tick never allocates: a counting global allocator watches
 //! 10 000 ticks of the control loop on the kinematic backend, through every
-//! stage (read, take, filter, IK with velocity references, write, FK
-//! estimate, record), including a pause in motion (the hold ramp) and the
+//! stage (read, take, filter, IK with velocity references, the `full`
+//! feed-forward's inverse dynamics, write, FK estimate, record), including a pause in motion (the hold ramp) and the
 //! rejoin after it, a stop ramp and the hold after that.
 
 use engine::backend::{Backend, KinematicBackend};
-use engine::control::{ControlConfig, Controller, Signals};
+use engine::control::{ControlConfig, ControlMode, Controller, Signals};
 use engine::log::{F_PAUSED, F_REJOIN};
 use engine::robot::RobotModel;
 use engine::status::StatusCell;
@@ -18,7 +18,7 @@ static ALLOC: testkit::CountingAlloc = testkit::CountingAlloc;
 
 #[test]
 fn ten_thousand_ticks_allocate_nothing() {
-    let model = RobotModel::default_model();
+    let model = RobotModel::default_model().with_payload(1.2);
     let mut backend = KinematicBackend::new(&model, model.reference_home());
     backend.connect(1e-3).unwrap();
     backend.arm().unwrap();
@@ -45,6 +45,14 @@ fn ten_thousand_ticks_allocate_nothing() {
                 0.0,
                 0.0,
             ],
+            acc: [
+                0.0,
+                0.0,
+                0.01 * w * w * (w * t).cos(),
+                0.05 * w * w * (w * t).cos(),
+                0.0,
+                0.0,
+            ],
             label: 1,
             ..Setpoint::default()
         };
@@ -56,12 +64,15 @@ fn ten_thousand_ticks_allocate_nothing() {
     let signals = Signals::default();
     let status = StatusCell::default();
     // Brake-ahead on: every tick also runs the stop ramp to rest and its IK.
+    // The full feed-forward: one inverse dynamics per tick.
     let cfg = ControlConfig {
         brake_ahead: true,
+        mode: ControlMode::Full,
         ..ControlConfig::from_model(&model)
     };
     let mut ctl = Controller::new(&model, cfg);
     let mut sum = 0.0;
+    let mut ff: f64 = 0.0;
     let mut flags = 0;
 
     let (ticks, alloc) = testkit::count_allocations(|| {
@@ -73,6 +84,7 @@ fn ten_thousand_ticks_allocate_nothing() {
                 .store((3000..3100).contains(&ticks), Ordering::Relaxed);
             let rec = ctl.tick(&mut backend, &mut cons, &signals, &status, 0.0);
             sum += rec.q_ref[2];
+            ff = rec.i_ff.iter().fold(ff, |m, i| m.max(i.abs()));
             flags |= rec.flags;
             ticks += 1;
             if ctl.done() {
@@ -83,6 +95,7 @@ fn ten_thousand_ticks_allocate_nothing() {
     });
 
     assert!(sum.is_finite());
+    assert!(ff > 0.1, "the feed-forward ran ({ff} A)");
     assert!(
         ticks >= 7000,
         "the loop ran through the motion ({ticks} ticks)"

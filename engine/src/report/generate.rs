@@ -72,6 +72,8 @@ pub struct ReportMetrics {
     /// Joint RMSE `q − q_ref` per joint (deg).
     pub joint_rmse_deg: [f64; NJ],
     pub currents: CurrentStats,
+    /// The feed-forward currents' statistics, in logs that have them.
+    pub feedforward: Option<CurrentStats>,
     pub lag: Lag,
     pub timing: Timing,
     /// Rigid-fit residual (mm).
@@ -332,6 +334,9 @@ pub(crate) fn analyse<'a>(
             model.actuator.current_limit,
             dt,
         ),
+        feedforward: log.i_ff.as_ref().map(|i_ff| {
+            metrics::current_stats(i_ff, &log.flags, model.actuator.current_limit, dt)
+        }),
         lag: metrics::lag(&log.target, &est, dt, opts.lag_window_s),
         timing: metrics::timing(dt, &log.period_error_us, &log.compute_us, &log.flags),
         residual_mm: Stats::of(&residual),

@@ -39,6 +39,8 @@ pub struct RunLog {
     pub v: [Vec<f64>; NJ],
     /// Measured motor currents (A).
     pub current: [Vec<f64>; NJ],
+    /// Feed-forward currents sent (A), in logs that have them.
+    pub i_ff: Option<[Vec<f64>; NJ]>,
     /// The engine's estimate of the pose (mm, deg).
     pub estimate: [Vec<f64>; 6],
     /// Rigid-fit residual (mm).
@@ -179,6 +181,9 @@ impl RunLog {
         ext(&mut self.q, other.q.into());
         ext(&mut self.v, other.v.into());
         ext(&mut self.current, other.current.into());
+        if let (Some(d), Some(s)) = (self.i_ff.as_mut(), other.i_ff) {
+            ext(d, s.into());
+        }
         ext(&mut self.estimate, other.estimate.into());
         self.residual_mm.extend(other.residual_mm);
         if let (Some(d), Some(s)) = (self.true_pose.as_mut(), other.true_pose) {
@@ -279,6 +284,7 @@ fn parse_rows(
         q: arrays(capacity),
         v: arrays(capacity),
         current: arrays(capacity),
+        i_ff: cols.i_ff.map(|_| arrays(capacity)),
         estimate: arrays(capacity),
         residual_mm: Vec::with_capacity(capacity),
         true_pose: cols.true_pose.map(|_| arrays(capacity)),
@@ -364,6 +370,11 @@ fn parse_rows(
             log.q[j].push(num(cols.q[j])?);
             log.v[j].push(num(cols.v[j])?);
             log.current[j].push(num(cols.current[j])?);
+        }
+        if let (Some(c), Some(dst)) = (cols.i_ff, log.i_ff.as_mut()) {
+            for j in 0..NJ {
+                dst[j].push(num(c[j])?);
+            }
         }
         log.residual_mm.push(num(cols.residual)?);
         if let (Some(c), Some(dst)) = (cols.true_pose, log.true_pose.as_mut()) {

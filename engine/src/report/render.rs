@@ -248,22 +248,53 @@ fn sections(a: &Analysis) -> Vec<Section> {
 
     // Currents
     let c = &m.currents;
-    let mut t = Table::new(&["joint", "peak |i| (A)", "RMS (A)", "time at limit (s)"]);
+    let mut t = match &m.feedforward {
+        Some(_) => Table::new(&[
+            "joint",
+            "peak |i| (A)",
+            "RMS (A)",
+            "time at limit (s)",
+            "peak |i_ff| (A)",
+            "RMS i_ff (A)",
+        ]),
+        None => Table::new(&["joint", "peak |i| (A)", "RMS (A)", "time at limit (s)"]),
+    };
     for j in 0..JOINT_NAMES.len() {
-        t.row(vec![
+        let mut row = vec![
             JOINT_NAMES[j].into(),
             f(c.peak[j], 3),
             f(c.rms[j], 3),
             f(c.time_at_limit[j], 3),
-        ]);
+        ];
+        if let Some(ff) = &m.feedforward {
+            row.push(f(ff.peak[j], 3));
+            row.push(f(ff.rms[j], 3));
+        }
+        t.row(row);
     }
     out.push(Section {
         title: "Motor currents".into(),
         text: format!(
             "Current limit {} A (robot description); time at the limit counts samples with \
-             |i| within 0.1 % of it. The saturation flag was set for {} s.",
+             |i| within 0.1 % of it. The saturation flag was set for {} s.{}",
             c.limit,
-            f(c.saturated_flag_time, 3)
+            f(c.saturated_flag_time, 3),
+            match &m.feedforward {
+                Some(ff) => {
+                    let sum = |v: &[f64; 12]| v.iter().map(|x| x * x).sum::<f64>();
+                    let share = (sum(&ff.rms) / sum(&c.rms).max(f64::MIN_POSITIVE)).sqrt();
+                    let peak = ff.peak.iter().fold(0.0f64, |a, b| a.max(*b));
+                    format!(
+                        " The feed-forward current i_ff (the model's share, sent with the \
+                         PD references) peaked at {} A ({} % of the limit); its RMS is {} % \
+                         of the RMS current.",
+                        f(peak, 3),
+                        f(100.0 * peak / c.limit, 1),
+                        f(100.0 * share, 1)
+                    )
+                }
+                None => String::new(),
+            }
         ),
         tables: vec![t],
     });

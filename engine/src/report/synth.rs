@@ -102,6 +102,8 @@ impl SyntheticLog {
             self.q.iter().for_each(|c| put(c[i]));
             self.v.iter().for_each(|c| put(c[i]));
             self.current.iter().for_each(|c| put(c[i]));
+            // No feed-forward in a synthetic log.
+            (0..NJ).for_each(|_| put(0.0));
             self.estimate.iter().for_each(|c| put(c[i]));
             put(self.residual_mm[i]);
             if self.has_true {
