@@ -29,13 +29,80 @@ pub struct BackendArgs {
     /// Per-robot calibration offsets (`--backend solo`), from `mpscript calibrate --measure`.
     #[arg(long, value_name = "FILE")]
     pub offsets: Option<PathBuf>,
+    #[command(flatten)]
+    pub sim: SimTestArgs,
+}
+
+/// Model errors the simulator can carry that the controller does not know
+/// (`--backend sim` only): for measuring how the model-based control copes.
+/// The controller reads none of these; its model stays the description's.
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct SimTestArgs {
+    /// The payload the simulator carries (kg); default: the run's `--payload`.
+    #[arg(long, value_name = "KG")]
+    pub sim_payload: Option<f64>,
+    /// Shift of the simulated payload's centre of mass along the platform's x (mm).
+    #[arg(long, value_name = "MM")]
+    pub sim_com_offset: Option<f64>,
+    /// Viscous friction on every simulated joint (N·m·s/rad).
+    #[arg(long, value_name = "NMS")]
+    pub sim_viscous: Option<f64>,
+    /// Reflected rotor inertia on every simulated joint (kg·m²).
+    #[arg(long, value_name = "KGM2")]
+    pub sim_armature: Option<f64>,
+}
+
+impl SimTestArgs {
+    /// The simulator's own model and configuration for a run of `model`.
+    fn apply(&self, model: &RobotModel) -> Result<(RobotModel, sim::SimConfig), Failure> {
+        let mut m = model.clone();
+        let mut cfg = sim::SimConfig::default();
+        let check = |name: &str, v: f64| {
+            if v.is_finite() && v >= 0.0 {
+                Ok(v)
+            } else {
+                Err(Failure::Setup(format!("--{name} {v}: give a value ≥ 0")))
+            }
+        };
+        if let Some(kg) = self.sim_payload {
+            m = m.with_payload(check("sim-payload", kg)?);
+        }
+        if let Some(mm) = self.sim_com_offset {
+            if !mm.is_finite() {
+                return Err(Failure::Setup(format!("--sim-com-offset {mm}: give a finite length in mm")));
+            }
+            m.payload.com.x += mm * 1e-3;
+        }
+        if let Some(b) = self.sim_viscous {
+            cfg.viscous = [check("sim-viscous", b)?; 3];
+        }
+        if let Some(j) = self.sim_armature {
+            cfg.armature = [check("sim-armature", j)?; 3];
+        }
+        Ok((m, cfg))
+    }
+
+    fn any(&self) -> bool {
+        self.sim_payload.is_some()
+            || self.sim_com_offset.is_some()
+            || self.sim_viscous.is_some()
+            || self.sim_armature.is_some()
+    }
 }
 
 /// Build the backend `args` names for `model`.
 pub fn make(args: &BackendArgs, model: &RobotModel) -> Result<Box<dyn Backend>, Failure> {
+    if args.sim.any() && args.backend != BackendKind::Sim {
+        return Err(Failure::Setup(
+            "--sim-payload, --sim-com-offset, --sim-viscous and --sim-armature are options of --backend sim".into(),
+        ));
+    }
     Ok(match args.backend {
         BackendKind::Kinematic => Box::new(KinematicBackend::new(model, model.home_joints())),
-        BackendKind::Sim => Box::new(sim::SimBackend::new(model, sim::SimConfig::default())),
+        BackendKind::Sim => {
+            let (m, cfg) = args.sim.apply(model)?;
+            Box::new(sim::SimBackend::new(&m, cfg))
+        }
         BackendKind::Solo => {
             let iface = args.iface.as_deref().ok_or_else(|| {
                 Failure::Setup(

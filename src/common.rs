@@ -1,6 +1,7 @@
 //! What every subcommand shares: the `--robot` option and error → exit code.
 
 use clap::Args;
+use engine::control::{ControlConfig, ControlMode};
 use engine::robot::RobotModel;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -55,5 +56,32 @@ pub fn exit(result: Result<(), Failure>) -> ExitCode {
             ExitCode::from(2)
         }
         Err(Failure::Interrupted) => ExitCode::from(130),
+    }
+}
+
+/// `--control pd|gravity|full`: what the controller adds to the drivers' PD.
+#[derive(Args, Debug, Clone)]
+pub struct ControlArgs {
+    /// Controller mode: `pd` (the drivers' PD alone, the paper's), `gravity`
+    /// (plus gravity compensation) or `full` (plus the closed chain's inverse
+    /// dynamics); default: the robot description's `[control] mode`.
+    #[arg(long, value_name = "MODE")]
+    pub control: Option<String>,
+}
+
+impl ControlArgs {
+    /// Set the mode of `cfg`, then check that the controller can hold the
+    /// platform and payload of `model` at home: before anything is armed.
+    pub fn apply(&self, model: &RobotModel, cfg: &mut ControlConfig) -> Result<(), Failure> {
+        if let Some(name) = &self.control {
+            cfg.mode = ControlMode::parse(name)
+                .map_err(|e| Failure::Setup(format!("--control {name}: {e}")))?;
+        }
+        cfg.check_hold(model).map_err(|e| {
+            Failure::Setup(format!(
+                "cannot arm with --control {}: {e}; nothing moved",
+                cfg.mode
+            ))
+        })
     }
 }

@@ -6,7 +6,7 @@
 //! rustyline's external printer.
 
 use crate::backends::{self, BackendArgs};
-use crate::common::{Failure, RobotArgs};
+use crate::common::{ControlArgs, Failure, RobotArgs};
 use clap::Args;
 use crossbeam::channel::{unbounded, Receiver};
 use engine::control::StopReason;
@@ -45,6 +45,8 @@ pub struct ReplArgs {
     /// Hold setpoints kept queued while idle (≈ ms from Enter to motion).
     #[arg(long, default_value_t = 10, value_name = "N")]
     pub idle_lead: usize,
+    #[command(flatten)]
+    pub control: ControlArgs,
     #[command(flatten)]
     pub robot: RobotArgs,
 }
@@ -471,6 +473,7 @@ fn printer_thread(
 pub fn run(args: &ReplArgs) -> Result<(), Failure> {
     let model = args.robot.load()?;
     let mut opts = RunOptions::new(&model);
+    args.control.apply(&model, &mut opts.control)?;
     let program = live::interactive_program(std::env::current_dir().ok(), Some(&model));
     let (names, signatures) = api_names(&program);
     let stop_flag = program.stop_flag();

@@ -2,7 +2,7 @@
 //! cleanly and print the summary.
 
 use crate::backends::{self, BackendArgs};
-use crate::common::{Failure, RobotArgs};
+use crate::common::{ControlArgs, Failure, RobotArgs};
 use clap::Args;
 use engine::control::StopReason;
 use engine::runner::{self, Producer, ProducerContext, RunOptions, RunSummary};
@@ -44,6 +44,8 @@ pub struct RunArgs {
     /// Pose stream depth in setpoints (≈ ms of script-to-motion latency).
     #[arg(long, default_value_t = 20, value_name = "N")]
     pub ring: usize,
+    #[command(flatten)]
+    pub control: ControlArgs,
     #[command(flatten)]
     pub robot: RobotArgs,
 }
@@ -89,6 +91,7 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
             opts.control.i_max = t / model.actuator.torque_per_amp();
         }
     }
+    args.control.apply(&model, &mut opts.control)?;
     let script_err = |e: engine::script::ScriptError| Failure::Violation(e.to_string());
 
     // 1. Preflight: the whole script through IK and every limit.

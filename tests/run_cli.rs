@@ -350,3 +350,35 @@ fn a_saturating_step_on_the_simulator_shows_in_the_log() {
         );
     }
 }
+
+#[test]
+fn an_unknown_control_mode_is_refused_before_arming() {
+    let out = run_kinematic(Path::new("scripts/wave.rhai"), &["--fast", "--control", "nope"], None);
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
+    let err = text(&out.stderr);
+    assert!(
+        err.contains("--control nope") && err.contains("pd, gravity or full"),
+        "{err}"
+    );
+    assert!(!err.contains("preflight:"), "refused before the preflight: {err}");
+}
+
+#[test]
+fn a_payload_the_model_cannot_hold_is_refused_before_arming() {
+    // 100 kg on the platform: gravity alone needs more than the feed-forward
+    // bound (0.75 × 12 A) on the knees — and more than the 12 A limit, so
+    // the PD alone is refused too.
+    for mode in ["full", "gravity", "pd"] {
+        let out = run_kinematic(
+            Path::new("scripts/wave.rhai"),
+            &["--fast", "--payload", "100", "--control", mode],
+            None,
+        );
+        assert_eq!(out.status.code(), Some(2), "{mode}: {}", text(&out.stderr));
+        let err = text(&out.stderr);
+        assert!(
+            err.contains("100 kg payload needs") && err.contains("nothing moved"),
+            "{mode}: {err}"
+        );
+    }
+}
