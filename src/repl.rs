@@ -7,7 +7,7 @@
 //! rustyline's external printer.
 
 use crate::backends::{self, BackendArgs};
-use crate::common::{Failure, RobotArgs};
+use crate::common::{ControlArgs, Failure, RobotArgs};
 use clap::Args;
 use crossbeam::channel::{unbounded, Receiver};
 use engine::control::StopReason;
@@ -44,6 +44,8 @@ pub struct ReplArgs {
     /// Pose stream depth in setpoints (the buffer while a motion plays).
     #[arg(long, default_value_t = 20, value_name = "N", value_parser = crate::common::ring_depth)]
     pub ring: usize,
+    #[command(flatten)]
+    pub control: ControlArgs,
     #[command(flatten)]
     pub robot: RobotArgs,
 }
@@ -472,6 +474,7 @@ fn printer_thread(
 pub fn run(args: &ReplArgs) -> Result<(), Failure> {
     let model = args.robot.load()?;
     let mut opts = RunOptions::new(&model);
+    args.control.apply(&model, &mut opts.control)?;
     let program = live::interactive_program(std::env::current_dir().ok(), Some(&model));
     let (names, signatures) = api_names(&program);
     let stop_flag = program.stop_flag();

@@ -143,6 +143,7 @@ impl fmt::Display for Joint {
 #[serde(deny_unknown_fields)]
 pub struct RawRobot {
     pub name: String,
+    pub gravity: f64,
     pub mounting: RawMounting,
     pub home: RawHome,
     pub legs: Vec<RawLeg>,
@@ -155,7 +156,18 @@ pub struct RawRobot {
     pub links: RawLinks,
     pub actuator: RawActuator,
     pub gains: RawGains,
+    /// `[control]`: optional, every key has a default.
+    #[serde(default)]
+    pub control: RawControl,
     pub limits: RawLimits,
+}
+
+/// `[control]` as written.
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct RawControl {
+    pub mode: Option<String>,
+    pub feedforward_share: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -450,6 +462,67 @@ pub struct Gains {
     pub torque_limit: Option<f64>,
 }
 
+/// What the controller adds to the drivers' PD: the `--control` modes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum ControlMode {
+    /// The drivers' PD alone (the paper's controller): no feed-forward current.
+    Pd,
+    /// PD plus the gravity torques of the commanded pose.
+    Gravity,
+    /// PD plus the closed chain's inverse dynamics of the commanded motion
+    /// (pose, rates and accelerations): gravity, inertia, Coriolis.
+    #[default]
+    Full,
+}
+
+impl ControlMode {
+    /// Every mode, as `--control` and `[control] mode` spell them.
+    pub const ALL: [ControlMode; 3] = [ControlMode::Pd, ControlMode::Gravity, ControlMode::Full];
+
+    /// The mode's name: `pd`, `gravity` or `full`.
+    pub fn name(self) -> &'static str {
+        match self {
+            ControlMode::Pd => "pd",
+            ControlMode::Gravity => "gravity",
+            ControlMode::Full => "full",
+        }
+    }
+
+    /// The mode named `name`; the error lists the names there are.
+    pub fn parse(name: &str) -> Result<ControlMode, String> {
+        ControlMode::ALL
+            .into_iter()
+            .find(|m| m.name() == name)
+            .ok_or_else(|| format!("`{name}` is no control mode: give pd, gravity or full"))
+    }
+}
+
+impl fmt::Display for ControlMode {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// `[control]`: the controller's mode and the bound of its feed-forward.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ControlModel {
+    /// Default mode of `run` and `repl` (`--control` overrides it). Default `full`.
+    pub mode: ControlMode,
+    /// Largest share of the current limit the feed-forward current alone may
+    /// take on any joint (0 < share ≤ 1; default 0.75): the rest is headroom
+    /// for the feedback. B1 at 1.2 kg needs about 0.12, B3 at 0.3 kg about 0.2.
+    pub feedforward_share: f64,
+}
+
+impl Default for ControlModel {
+    fn default() -> Self {
+        ControlModel {
+            mode: ControlMode::Full,
+            feedforward_share: 0.75,
+        }
+    }
+}
+
 /// Pose-space safety limits, relative to home, per axis `[x, y, z, roll, pitch, yaw]`.
 #[derive(Clone, Copy, Debug)]
 pub struct PoseLimits {
@@ -507,7 +580,11 @@ pub struct RobotModel {
     pub gains: Gains,
     /// Every named gain set of the file.
     pub gain_sets: BTreeMap<String, Gains>,
+    /// `[control]`: the controller's mode and feed-forward bound.
+    pub control: ControlModel,
     pub limits: PoseLimits,
+    /// Gravitational acceleration along −z of W (m/s²), typically 9.81.
+    pub gravity: f64,
 }
 
 /// What is wrong with a robot description.
@@ -630,6 +707,63 @@ impl Checker<'_> {
     }
 }
 
+/// Physical consistency of every mass property of the description, beyond
+/// the per-key checks of [`RobotModel::validate`]: the platform's principal
+/// moments and every link's inertia tensor must be those of a real body —
+/// positive definite and obeying the triangle inequality (each principal
+/// moment at most the sum of the other two) — and masses non-negative
+/// (the platform's positive).
+fn check_mass_properties(raw: &RawRobot, c: &Checker<'_>) -> Result<(), RobotError> {
+    let triangle = |key: &str, m: [f64; 3]| -> Result<(), RobotError> {
+        for i in 0..3 {
+            let (a, b) = (m[(i + 1) % 3], m[(i + 2) % 3]);
+            if m[i] > (a + b) * (1.0 + 1e-9) {
+                return Err(c.err(
+                    key,
+                    format!(
+                        "principal moment {:.6e} kg·m² exceeds the sum {:.6e} of the other two, \
+                         which no rigid body has (triangle inequality): check the moments of inertia",
+                        m[i],
+                        a + b
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    };
+    let p = &raw.platform;
+    c.positive("platform.mass", p.mass)?;
+    for (i, v) in p.inertia.iter().enumerate() {
+        c.positive(&format!("platform.inertia[{i}]"), *v)?;
+    }
+    triangle("platform.inertia", p.inertia)?;
+    c.non_negative("payload.mass", raw.payload.mass)?;
+    for (name, l) in [
+        ("shoulder", &raw.links.shoulder),
+        ("upper_leg", &raw.links.upper_leg),
+        ("lower_leg", &raw.links.lower_leg),
+        ("foot", &raw.links.foot),
+    ] {
+        let key = format!("links.{name}.inertia");
+        c.non_negative(&format!("links.{name}.mass"), l.mass)?;
+        c.finite(&key, &l.inertia)?;
+        let tensor = Inertial::from_raw(l).inertia;
+        let eig = tensor.symmetric_eigenvalues();
+        if eig.iter().any(|e| *e <= 0.0) {
+            return Err(c.err(
+                key,
+                format!(
+                    "is not positive definite (principal moments {:.3e}, {:.3e}, {:.3e} kg·m²): \
+                     check the signs and sizes of the products of inertia",
+                    eig[0], eig[1], eig[2]
+                ),
+            ));
+        }
+        triangle(&key, [eig[0], eig[1], eig[2]])?;
+    }
+    Ok(())
+}
+
 impl RobotModel {
     /// The embedded default description, validated.
     pub fn default_model() -> RobotModel {
@@ -661,6 +795,7 @@ impl RobotModel {
     /// Phase 2: check every figure and precompute the geometry.
     pub fn validate(raw: &RawRobot, source: &str) -> Result<RobotModel, RobotError> {
         let c = Checker { source };
+        check_mass_properties(raw, &c)?;
         let axis = c.unit("mounting.rotation_axis", raw.mounting.rotation_axis)?;
         c.finite("mounting.rotation_deg", &[raw.mounting.rotation_deg])?;
         c.finite("mounting.offset", &raw.mounting.offset)?;
@@ -881,6 +1016,27 @@ impl RobotModel {
             )
         })?;
 
+        let defaults = ControlModel::default();
+        let control = ControlModel {
+            mode: match &raw.control.mode {
+                Some(m) => ControlMode::parse(m).map_err(|e| c.err("control.mode", e))?,
+                None => defaults.mode,
+            },
+            feedforward_share: match raw.control.feedforward_share {
+                Some(s) => {
+                    let s = c.positive("control.feedforward_share", s)?;
+                    if s > 1.0 {
+                        return Err(c.err(
+                            "control.feedforward_share",
+                            format!("is a share of the current limit: give 0 < share ≤ 1, got {s}"),
+                        ));
+                    }
+                    s
+                }
+                None => defaults.feedforward_share,
+            },
+        };
+
         let l = &raw.limits;
         for (k, v) in [
             ("limits.workspace_min", l.workspace_min),
@@ -943,7 +1099,9 @@ impl RobotModel {
             actuator,
             gains,
             gain_sets,
+            control,
             limits,
+            gravity: c.positive("gravity", raw.gravity)?,
         })
     }
 
