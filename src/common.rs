@@ -1,4 +1,5 @@
-//! What every subcommand shares: the `--robot` option and error → exit code.
+//! What every subcommand shares: the `--robot` option and error → exit code
+//! (0 ok, 1 violation, 2 usage or setup, 3 completed but degraded, 130 Ctrl-C).
 
 use clap::Args;
 use engine::robot::RobotModel;
@@ -30,6 +31,9 @@ pub enum Failure {
     Violation(String),
     /// Usage or setup error (exit 2).
     Setup(String),
+    /// The run completed but its result is degraded (exit 3): the tracking
+    /// verdict failed, or the link's quality was degraded.
+    Degraded(String),
     /// Stopped by Ctrl-C (exit 130, as a shell reports SIGINT).
     Interrupted,
 }
@@ -53,6 +57,12 @@ pub fn exit(result: Result<(), Failure>) -> ExitCode {
         Err(Failure::Setup(m)) => {
             eprintln!("error: {m}");
             ExitCode::from(2)
+        }
+        Err(Failure::Degraded(m)) => {
+            if !m.is_empty() {
+                eprintln!("error: {m}");
+            }
+            ExitCode::from(3)
         }
         Err(Failure::Interrupted) => ExitCode::from(130),
     }

@@ -78,6 +78,24 @@ pub fn run(args: &ReportArgs) -> Result<(), Failure> {
             s.name, e.rmse[0], e.rmse[1], e.rmse[2], e.rmse[3], e.rmse[4], e.rmse[5]
         );
     }
+    for r in &r.metrics.frequency {
+        for o in std::iter::once(&r.estimate).chain(r.imu.as_ref()) {
+            if let Some(res) = &o.features.resonance {
+                println!(
+                    "frequency response {} {} → {}: resonance {:.3} Hz, ζ {:.3}",
+                    r.segment,
+                    engine::report::metrics::AXES[r.axis],
+                    o.name,
+                    res.f_n,
+                    res.zeta
+                );
+            }
+        }
+    }
+    for (k, s) in r.metrics.verdict.segments.iter().enumerate() {
+        let head = if k == 0 { "verdict:" } else { "" };
+        println!("{head:<9} {s}");
+    }
     println!("wrote {}", r.markdown.display());
     println!("wrote {}", r.html.display());
     println!(

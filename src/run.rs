@@ -242,6 +242,20 @@ fn outcome(s: &RunSummary) -> Result<(), Failure> {
         return Err(Failure::Setup(format!("the log is incomplete: {e}")));
     }
     match s.reason {
+        _ if s.ok() && s.verdict.failed() => {
+            let failed: Vec<&str> = s
+                .verdict
+                .segments
+                .iter()
+                .filter(|v| v.grade == engine::verdict::Grade::Failed)
+                .map(|v| v.name.as_str())
+                .collect();
+            Err(Failure::Degraded(format!(
+                "the run completed but its tracking failed in {} (verdict above; thresholds: \
+                 `[limits] tracking_fail` of the robot description)",
+                failed.join(", ")
+            )))
+        }
         _ if s.ok() => Ok(()),
         StopReason::Interrupted | StopReason::EmergencyStop => Err(Failure::Interrupted),
         StopReason::Fault(_) => Err(Failure::Setup(s.reason.to_string())),

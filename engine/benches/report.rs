@@ -1,5 +1,6 @@
 //! Benchmark of the report: a 60 s, 1 kHz run log (60 000 rows, true pose and
-//! IMU columns) → tables, 6 figures (PNG + SVG), report.md and report.html.
+//! IMU columns; the first 10 s an x sweep, so the frequency response is part
+//! of it) → tables, figures (PNG + SVG), report.md and report.html.
 //!
 //! `cargo bench -p mpscript-engine --bench report`
 
@@ -11,14 +12,15 @@ use engine::robot::RobotModel;
 use std::f64::consts::PI;
 use std::time::Duration;
 
-/// A B1-like 60 s log: six 10 s segments, one axis each, 2 Hz sines.
+/// A B1-like 60 s log: six 10 s segments, one axis each: an x sweep
+/// 0.5 → 8 Hz, then 2 Hz sines; the estimate lags 12 ms at 97 % amplitude.
 fn b1_log(n: usize) -> SyntheticLog {
     let mut s = SyntheticLog::still(n, 0.001);
     s.has_true = true;
     s.has_imu = true;
     let w = 2.0 * PI * 2.0;
     let names = [
-        "x sine",
+        "x chirp",
         "y sine",
         "z sine",
         "roll sine",
@@ -30,12 +32,20 @@ fn b1_log(n: usize) -> SyntheticLog {
         let k = (i / 10_000).min(5);
         s.labels[i] = names[k].to_string();
         let amp = if k < 3 { 20.0 } else { 10.0 };
-        s.target[k][i] = amp * (w * t).sin();
+        // x: a linear sweep 0.5 → 8 Hz over its 10 s; the others 2 Hz sines
+        let wave = |t: f64| {
+            if k == 0 {
+                (2.0 * PI * (0.5 * t + 0.5 * 7.5 / 10.0 * t * t)).sin()
+            } else {
+                (w * t).sin()
+            }
+        };
+        s.target[k][i] = amp * wave(t);
         for a in 0..6 {
             s.setpoint[a][i] = s.target[a][i];
             s.estimate[a][i] =
                 0.97 * (if a == k {
-                    amp * (w * (t - 0.012)).sin()
+                    amp * wave(t - 0.012)
                 } else {
                     0.0
                 }) + 0.1;

@@ -11,6 +11,7 @@
 //!   and the `kinematic` test backend;
 //! - [`stream`]: the lock-free pose stream between script and control threads;
 //! - [`report`]: post-processing of run logs: estimation, filters, metrics, plots;
+//! - [`verdict`]: good / degraded / failed per labelled segment of a run;
 //! - [`motion`]: motion values (time → pose, velocity, acceleration) and
 //!   their combinators, knowing nothing of Rhai;
 //! - [`script`]: the Rhai host — sandboxed engine, API modules, sampling of
@@ -42,3 +43,4 @@ pub mod script;
 pub mod status;
 pub mod stream;
 pub mod units;
+pub mod verdict;

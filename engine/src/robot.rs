@@ -283,6 +283,9 @@ pub struct RawLimits {
     pub park_speed: [f64; 6],
     pub underrun_timeout: f64,
     pub max_lag: f64,
+    pub tracking_warn: crate::verdict::RawThreshold,
+    pub tracking_fail: crate::verdict::RawThreshold,
+    pub tracking_min_amplitude: [f64; 2],
 }
 
 // ---------------------------------------------------------------------------
@@ -468,6 +471,8 @@ pub struct PoseLimits {
     pub underrun_timeout: f64,
     /// s: largest tolerated total of underruns over a run (the motion's delay).
     pub max_lag: f64,
+    /// Thresholds of the tracking verdict per labelled segment.
+    pub tracking: crate::verdict::TrackingLimits,
 }
 
 /// The validated robot: what every part of mpscript reads its figures from.
@@ -907,6 +912,12 @@ impl RobotModel {
             park_speed: l.park_speed,
             underrun_timeout: c.positive("limits.underrun_timeout", l.underrun_timeout)?,
             max_lag: c.positive("limits.max_lag", l.max_lag)?,
+            tracking: crate::verdict::TrackingLimits::from_raw(
+                &l.tracking_warn,
+                &l.tracking_fail,
+                l.tracking_min_amplitude,
+            )
+            .map_err(|(key, message)| c.err(key, message))?,
         };
 
         Ok(RobotModel {

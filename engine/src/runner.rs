@@ -24,6 +24,7 @@ use crate::robot::{RobotModel, NJ};
 use crate::status::StatusCell;
 use crate::stream::{pose_stream, Setpoint, SetpointProducer};
 use crate::units::coords_from_si;
+use crate::verdict::{SegmentTally, Verdict};
 use crossbeam::channel::{unbounded, Receiver, Sender};
 use hdrhistogram::Histogram;
 use ringbuf::traits::{Consumer, Observer, Producer as _, Split};
@@ -244,6 +245,8 @@ pub struct RunSummary {
     pub log_error: Option<String>,
     /// Link statistics at the end, for a backend on a wire.
     pub link: Option<LinkStats>,
+    /// Good / degraded / failed per labelled segment.
+    pub verdict: Verdict,
     pub grant: RealtimeGrant,
     pub wall_clock: bool,
 }
@@ -355,6 +358,10 @@ impl fmt::Display for RunSummary {
             (Some(p), None) => writeln!(f, "  log:        {}", p.display())?,
             (None, None) => writeln!(f, "  log:        none")?,
         }
+        for (k, s) in self.verdict.segments.iter().enumerate() {
+            let head = if k == 0 { "verdict:" } else { "" };
+            writeln!(f, "  {head:<11} {s}")?;
+        }
         Ok(())
     }
 }
@@ -462,9 +469,10 @@ pub fn start(
         let labels = labels.clone();
         let path = opts.log_path.clone();
         let fast = opts.fast;
+        let tally = SegmentTally::new(model.limits.tracking);
         std::thread::Builder::new()
             .name("mpscript-log".into())
-            .spawn(move || logger(rec_cons, path, labels, signals, fast, side_rx))
+            .spawn(move || logger(rec_cons, path, labels, signals, fast, side_rx, tally))
             .expect("spawn the logger thread")
     };
 
@@ -609,6 +617,7 @@ impl RunHandle {
             log_path: self.log_path,
             log_error: log.error,
             link: log.link,
+            verdict: log.verdict,
             grant: ctl.grant,
             wall_clock: self.wall,
         }
@@ -622,6 +631,7 @@ struct LogOutcome {
     rmse_true: Option<[f64; 6]>,
     peak_current: [f64; 4],
     timing: Timing,
+    verdict: Verdict,
     error: Option<String>,
 }
 
@@ -736,6 +746,7 @@ fn logger(
     signals: Arc<Signals>,
     fast: bool,
     side_requests: Receiver<SideRequest>,
+    mut tally: SegmentTally,
 ) -> LogOutcome {
     let mut csv: Option<CsvLog> = None;
     let mut side: Option<SideWriter> = None;
@@ -854,6 +865,8 @@ fn logger(
                 }
             }
             prev_target = Some(r.target);
+            let (target, estimate) = (coords_from_si(r.target), coords_from_si(r.estimate));
+            tally.add(r.label as u32, label, r.t, &target, &estimate, r.flags);
             if r.has_link {
                 link = Some(r.link);
             }
@@ -909,6 +922,7 @@ fn logger(
             compute_max_us: compute_hist.max() as f64 / 1e3,
             lateness_histogram: lateness,
         },
+        verdict: tally.finish(),
         error,
     }
 }

@@ -290,7 +290,8 @@ fn figures_are_pictures_and_the_page_renders() {
         "pose.png",
         "motion.png",
         "imu.png",
-        "circle.png",
+        "path.png",
+        "worst_segment.png",
         "error_histograms.png",
         "pose.svg",
     ] {
@@ -302,8 +303,8 @@ fn figures_are_pictures_and_the_page_renders() {
     for p in r.images.iter().filter(|p| p.extension().unwrap() == "png") {
         let (w, h, buf, ct) = decode_png(p);
         let expect = match p.file_stem().unwrap().to_str().unwrap() {
-            "circle" => (1400, 700),
-            "error_histograms" => (1400, 800),
+            "path" => (1400, 700),
+            "error_histograms" | "worst_segment" => (1400, 800),
             "motion" => (1400, 1000),
             _ => (1400, 1050),
         };
@@ -470,4 +471,105 @@ fn filtered_sine_derivatives_match_analytic() {
         assert!((m.alpha_body[2][i] - az).abs() < 0.005 * almax, "α at {i}");
         assert!(m.omega_body[0][i].abs() < 1e-12 && m.velocity[0][i].abs() < 1e-12);
     }
+}
+
+/// A z chirp through a known second-order system (natural frequency 3 Hz,
+/// ζ = 0.1, numerator `2ζω s + ω²` as a position servo's), after a start-up
+/// approach with an acceleration spike: the report finds the mode, keeps the
+/// spike out of the peaks, and ends with the verdict.
+#[test]
+fn a_chirp_gives_the_frequency_response_and_the_start_up_stays_apart() {
+    let (fn_hz, zeta) = (3.0, 0.1);
+    let wn = 2.0 * PI * fn_hz;
+    let approach = 1000;
+    let n = approach + 40_000;
+    let mut s = SyntheticLog::still(n, DT);
+    s.has_imu = true;
+    // the approach: a jump of 5 mm in z, smoothed over 20 ms (≈ 50 m/s²)
+    for i in 0..approach {
+        s.flags[i] = engine::log::F_APPROACH;
+        let t = s.t[i];
+        let r = ((t - 0.5) / 0.02).clamp(0.0, 1.0);
+        s.target[2][i] = -5.0 + 5.0 * (3.0 * r * r - 2.0 * r * r * r);
+        s.estimate[2][i] = s.target[2][i];
+    }
+    // the chirp 0.5 → 8 Hz over 40 s, amplitude 1 mm; its response by
+    // integrating x'' = ω²(u − x) + 2ζω(u' − x') in 20 substeps per sample
+    let (f0, f1, dur) = (0.5, 8.0, 40.0);
+    let u = |t: f64| (2.0 * PI * (f0 * t + 0.5 * (f1 - f0) / dur * t * t)).sin();
+    let du = |t: f64| 2.0 * PI * (f0 + (f1 - f0) / dur * t) * (2.0 * PI * (f0 * t + 0.5 * (f1 - f0) / dur * t * t)).cos();
+    let (mut x, mut v) = (0.0f64, 0.0f64);
+    let sub = 20;
+    let h = DT / sub as f64;
+    for i in approach..n {
+        let t0 = (i - approach) as f64 * DT;
+        s.labels[i] = "z chirp".into();
+        s.target[2][i] = u(t0);
+        s.estimate[2][i] = x;
+        s.imu[2][i] = 9.81;
+        for k in 0..sub {
+            // RK2 (midpoint) on the state (x, v)
+            let t = t0 + k as f64 * h;
+            let acc = |t: f64, x: f64, v: f64| wn * wn * (u(t) - x) + 2.0 * zeta * wn * (du(t) - v);
+            let a1 = acc(t, x, v);
+            let (xm, vm) = (x + 0.5 * h * v, v + 0.5 * h * a1);
+            let a2 = acc(t + 0.5 * h, xm, vm);
+            x += h * vm;
+            v += h * a2;
+        }
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("chirp.csv");
+    s.write(&log).unwrap();
+    let r = generate(&log, &ReportOptions::default(), &RobotModel::default_model()).unwrap();
+    let m = &r.metrics;
+    let z = m.frequency.iter().find(|a| a.axis == 2).expect("a z response");
+    assert_eq!(z.segment, "z chirp");
+    assert!(m.frequency.iter().all(|a| a.axis == 2), "only z is excited");
+    let res = z.estimate.features.resonance.expect("the mode");
+    assert!((res.f_n - fn_hz).abs() < 0.02 * fn_hz, "{res:?}");
+    assert!((res.zeta - zeta).abs() < 0.10 * zeta, "{res:?}");
+    assert!(z.estimate.features.mean_coherence > 0.95, "{:?}", z.estimate.features);
+    // the −3 dB bandwidth of (2ζωs + ω²)/(s² + 2ζωs + ω²) solved numerically
+    let gain = |f: f64| num_complex_gain(f, wn, zeta);
+    let mut lo = fn_hz;
+    let mut hi = 3.0 * fn_hz;
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if gain(mid) > std::f64::consts::FRAC_1_SQRT_2 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    match z.estimate.features.bandwidth {
+        Some(engine::report::frequency::Bandwidth::At(f)) => {
+            assert!((f - lo).abs() < 0.03 * lo, "bandwidth {f} Hz, expected {lo} Hz")
+        }
+        other => panic!("bandwidth {other:?}"),
+    }
+    // the approach's spike (75 m/s² before the filters) is apart
+    let (_, engine_acc) = m.engine_peaks.expect("engine motion");
+    // tracked: at most max over the sweep of |H(f)|·(2πf)²·1 mm (steady state)
+    let bound = (0..=750)
+        .map(|k| 0.5 + 0.01 * k as f64)
+        .map(|f| gain(f) * (2.0 * PI * f).powi(2) * 1e-3)
+        .fold(0.0, f64::max);
+    assert!(engine_acc > 1.5 * bound, "{engine_acc} vs {bound}");
+    assert!(m.peak_acceleration < 1.1 * bound, "{} vs {bound}", m.peak_acceleration);
+    // figures and documents
+    assert!(r.images.iter().any(|p| p.ends_with("frequency_1.png")));
+    let md = std::fs::read_to_string(&r.markdown).unwrap();
+    assert!(md.contains("## Frequency response"), "{md}");
+    let tail = md.rsplit("## Verdict").next().unwrap();
+    assert!(tail.contains("z chirp (1.000–40.999 s)"), "{tail}");
+    assert!(md.trim_end().lines().last().unwrap().starts_with("- **good** z chirp") || md.contains("- **failed** z chirp") || md.contains("- **degraded** z chirp"), "{tail}");
+}
+
+/// |(2ζω s + ω²)/(s² + 2ζω s + ω²)| at `f` Hz.
+fn num_complex_gain(f: f64, wn: f64, zeta: f64) -> f64 {
+    let w = 2.0 * PI * f;
+    let (nr, ni) = (wn * wn, 2.0 * zeta * wn * w);
+    let (dr, di) = (wn * wn - w * w, 2.0 * zeta * wn * w);
+    ((nr * nr + ni * ni) / (dr * dr + di * di)).sqrt()
 }

@@ -5,8 +5,9 @@
 //! [`generate`] reads a log ([`read::RunLog`]), takes the pose estimate
 //! ([`estimate`]), low-pass filters it ([`filter::LowPass`], Butterworth,
 //! forward and backward), derives velocities, accelerations and body rates
-//! ([`derive`]), computes the tables ([`metrics`]), draws the figures
-//! ([`plot`]) and writes `report.md` and `report.html` ([`render`]).
+//! ([`derive`]), computes the tables ([`metrics`]), the frequency response
+//! of excited segments ([`frequency`]) and the tracking verdict
+//! ([`crate::verdict`]), draws the figures ([`plot`]) and writes `report.md` and `report.html` ([`render`]).
 //! [`synth`] writes synthetic logs with known content for tests.
 //!
 //! ```no_run
@@ -24,6 +25,7 @@ pub mod derive;
 pub mod error;
 pub mod estimate;
 pub mod filter;
+pub mod frequency;
 pub mod generate;
 pub mod metrics;
 pub mod plot;

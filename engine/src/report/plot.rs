@@ -1,8 +1,19 @@
 //! Figures of a report, drawn with `plotters` to PNG and SVG.
 //!
 //! A [`Figure`] is a grid of [`Panel`]s; each panel holds line series (time
-//! plots, x–y plots) or histograms, with a caption, axis labels with units
-//! and a legend. [`Figure::render`] writes `NAME.png` and `NAME.svg`.
+//! plots, x–y plots, frequency plots on a log axis) or histograms, with a
+//! caption, axis labels with units and a legend in a strip of its own above
+//! the plot (never over the data). [`Figure::render`] writes `NAME.png` and
+//! `NAME.svg`.
+//!
+//! - Colours are the Okabe–Ito palette ([`colors`]), which stays distinct for
+//!   the common colour-vision deficiencies; line styles tell the roles apart
+//!   as well: target solid, estimate dashed, true pose dotted ([`Dash`]).
+//! - [`Band`]s shade spans of the x axis (the labelled segments along a time
+//!   axis) and name them in the space kept free above the data.
+//! - A panel may fix its ranges ([`Panel::y_range`]); lines are clipped to
+//!   the plot area, so a start-up spike outside the range is cut at the frame
+//!   instead of being drawn over the next panel.
 //!
 //! Text on bitmaps needs a font: the engine bundles DejaVu Sans
 //! (`engine/assets/DejaVuSans.ttf`, Bitstream Vera licence, beside it) and
@@ -12,8 +23,12 @@
 //! Long time series are reduced to at most [`MAX_POINTS`] points per series
 //! by keeping each bucket's minimum and maximum, so peaks stay visible.
 
+use plotters::coord::ranged1d::{Ranged, ValueFormatter};
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
+use plotters::element::DashedPathElement;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use plotters::style::FontStyle;
 use std::path::{Path, PathBuf};
 use std::sync::Once;
@@ -37,15 +52,45 @@ pub fn register_font() {
     });
 }
 
-/// Series colours, in order.
-pub const PALETTE: [RGBColor; 6] = [
-    RGBColor(31, 119, 180),
-    RGBColor(214, 39, 40),
-    RGBColor(44, 160, 44),
-    RGBColor(255, 127, 14),
-    RGBColor(148, 103, 189),
-    RGBColor(90, 90, 90),
-];
+/// The Okabe–Ito palette (Okabe & Ito, *Color Universal Design*, 2008) and
+/// the role of each colour in the figures.
+pub mod colors {
+    use plotters::style::RGBColor;
+    pub const BLACK: RGBColor = RGBColor(0, 0, 0);
+    pub const ORANGE: RGBColor = RGBColor(230, 159, 0);
+    pub const SKY_BLUE: RGBColor = RGBColor(86, 180, 233);
+    pub const BLUISH_GREEN: RGBColor = RGBColor(0, 158, 115);
+    pub const YELLOW: RGBColor = RGBColor(240, 228, 66);
+    pub const BLUE: RGBColor = RGBColor(0, 114, 178);
+    pub const VERMILLION: RGBColor = RGBColor(213, 94, 0);
+    pub const REDDISH_PURPLE: RGBColor = RGBColor(204, 121, 167);
+    /// What was asked: drawn solid.
+    pub const TARGET: RGBColor = BLACK;
+    /// What the engine estimated: drawn dashed, on top.
+    pub const ESTIMATE: RGBColor = VERMILLION;
+    /// The simulator's true pose: drawn dotted.
+    pub const TRUE: RGBColor = BLUE;
+    /// What the IMU measured.
+    pub const IMU: RGBColor = SKY_BLUE;
+    /// Limits, reference lines.
+    pub const LIMIT: RGBColor = RGBColor(110, 110, 110);
+    /// The three components x, y, z of a vector.
+    pub const AXES: [RGBColor; 3] = [BLUE, VERMILLION, BLUISH_GREEN];
+    /// Shading of labelled segments, alternating.
+    pub const SEGMENT_FILL: [RGBColor; 2] = [RGBColor(226, 238, 248), RGBColor(250, 238, 214)];
+    /// Shading of the engine's own motion (approach, stop, hold).
+    pub const ENGINE_FILL: RGBColor = RGBColor(228, 228, 228);
+}
+
+/// How a line is stroked.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Dash {
+    Solid,
+    /// Dashes of 9 px with gaps of 5 px.
+    Dashed,
+    /// Dots 2 px long every 5 px.
+    Dotted,
+}
 
 /// One curve, or one histogram's values.
 #[derive(Clone, Debug)]
@@ -54,45 +99,70 @@ pub struct Series {
     pub color: RGBColor,
     /// Points `(x, y)`; for a histogram panel only `y` is used (the values).
     pub points: Vec<(f64, f64)>,
+    pub dash: Dash,
+    /// Stroke width (px).
+    pub width: u32,
 }
 
 impl Series {
-    /// A time series `y(t)`, decimated for drawing.
-    pub fn time(name: &str, color: RGBColor, t: &[f64], y: &[f64]) -> Series {
+    fn new(name: &str, color: RGBColor, points: Vec<(f64, f64)>) -> Series {
         Series {
             name: name.to_string(),
             color,
-            points: decimate(t, y, MAX_POINTS),
+            points,
+            dash: Dash::Solid,
+            width: 2,
         }
+    }
+
+    /// A time series `y(t)`, decimated for drawing.
+    pub fn time(name: &str, color: RGBColor, t: &[f64], y: &[f64]) -> Series {
+        Series::new(name, color, decimate(t, y, MAX_POINTS))
     }
 
     /// A parametric curve `(x, y)`, thinned by stride.
     pub fn xy(name: &str, color: RGBColor, x: &[f64], y: &[f64]) -> Series {
         let stride = x.len().div_ceil(MAX_POINTS).max(1);
-        Series {
-            name: name.to_string(),
+        Series::new(
+            name,
             color,
-            points: x
-                .iter()
+            x.iter()
                 .zip(y)
                 .step_by(stride)
                 .filter(|(a, b)| a.is_finite() && b.is_finite())
                 .map(|(a, b)| (*a, *b))
                 .collect(),
-        }
+        )
     }
 
     /// Values for a histogram.
     pub fn values(name: &str, color: RGBColor, v: &[f64]) -> Series {
-        Series {
-            name: name.to_string(),
+        Series::new(
+            name,
             color,
-            points: v
-                .iter()
+            v.iter()
                 .filter(|v| v.is_finite())
                 .map(|v| (0.0, *v))
                 .collect(),
-        }
+        )
+    }
+
+    /// Stroke it dashed.
+    pub fn dashed(mut self) -> Series {
+        self.dash = Dash::Dashed;
+        self
+    }
+
+    /// Stroke it dotted.
+    pub fn dotted(mut self) -> Series {
+        self.dash = Dash::Dotted;
+        self
+    }
+
+    /// Stroke width (px).
+    pub fn width(mut self, w: u32) -> Series {
+        self.width = w;
+        self
     }
 }
 
@@ -107,6 +177,33 @@ pub enum PanelKind {
     Histogram(usize),
 }
 
+/// A shaded span of the x axis with its name (a labelled segment).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Band {
+    pub x0: f64,
+    pub x1: f64,
+    pub label: String,
+    pub fill: RGBColor,
+}
+
+/// A reference line across the plot, `x = value` (vertical) or `y = value`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Rule {
+    pub vertical: bool,
+    pub value: f64,
+    pub label: String,
+    pub color: RGBColor,
+}
+
+/// A marked point with a label beside it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Marker {
+    pub x: f64,
+    pub y: f64,
+    pub label: String,
+    pub color: RGBColor,
+}
+
 /// One chart of a figure.
 #[derive(Clone, Debug)]
 pub struct Panel {
@@ -115,6 +212,37 @@ pub struct Panel {
     pub y_label: String,
     pub kind: PanelKind,
     pub series: Vec<Series>,
+    /// Shaded spans along x, drawn under the data, named above it.
+    pub bands: Vec<Band>,
+    pub rules: Vec<Rule>,
+    pub markers: Vec<Marker>,
+    /// Logarithmic x axis (frequency plots); needs a positive range.
+    pub x_log: bool,
+    /// Fixed ranges; otherwise from the data, 5 % padded. Lines outside are clipped.
+    pub x_range: Option<(f64, f64)>,
+    pub y_range: Option<(f64, f64)>,
+    /// One line of text in the legend strip after the entries (e.g. "estimate = true to 0.01 mm").
+    pub note: Option<String>,
+}
+
+impl Panel {
+    /// A line panel with these labels and series, nothing else.
+    pub fn lines(title: &str, x_label: &str, y_label: &str, series: Vec<Series>) -> Panel {
+        Panel {
+            title: title.to_string(),
+            x_label: x_label.to_string(),
+            y_label: y_label.to_string(),
+            kind: PanelKind::Lines,
+            series,
+            bands: Vec::new(),
+            rules: Vec::new(),
+            markers: Vec::new(),
+            x_log: false,
+            x_range: None,
+            y_range: None,
+            note: None,
+        }
+    }
 }
 
 /// A grid of panels, written as `name.png` and `name.svg`.
@@ -168,11 +296,78 @@ pub fn decimate(t: &[f64], y: &[f64], max: usize) -> Vec<(f64, f64)> {
     out
 }
 
+/// The parts of a polyline inside the rectangle `[x0, x1] × [y0, y1]`
+/// (Liang–Barsky on each segment): runs of points, each drawn as one line.
+pub fn clip_polyline(points: &[(f64, f64)], x: (f64, f64), y: (f64, f64)) -> Vec<Vec<(f64, f64)>> {
+    let mut runs: Vec<Vec<(f64, f64)>> = Vec::new();
+    let mut run: Vec<(f64, f64)> = Vec::new();
+    let clip = |p: (f64, f64), q: (f64, f64)| -> Option<((f64, f64), (f64, f64))> {
+        let (dx, dy) = (q.0 - p.0, q.1 - p.1);
+        let (mut t0, mut t1) = (0.0f64, 1.0f64);
+        for (den, num) in [
+            (-dx, p.0 - x.0),
+            (dx, x.1 - p.0),
+            (-dy, p.1 - y.0),
+            (dy, y.1 - p.1),
+        ] {
+            if den == 0.0 {
+                if num < 0.0 {
+                    return None;
+                }
+            } else {
+                let r = num / den;
+                if den < 0.0 {
+                    t0 = t0.max(r);
+                } else {
+                    t1 = t1.min(r);
+                }
+            }
+        }
+        (t0 <= t1).then(|| {
+            (
+                (p.0 + t0 * dx, p.1 + t0 * dy),
+                (p.0 + t1 * dx, p.1 + t1 * dy),
+            )
+        })
+    };
+    for w in points.windows(2) {
+        match clip(w[0], w[1]) {
+            Some((a, b)) => {
+                if run.last() != Some(&a) {
+                    if run.len() > 1 {
+                        runs.push(std::mem::take(&mut run));
+                    }
+                    run.clear();
+                    run.push(a);
+                }
+                run.push(b);
+            }
+            None => {
+                if run.len() > 1 {
+                    runs.push(std::mem::take(&mut run));
+                }
+                run.clear();
+            }
+        }
+    }
+    if run.len() > 1 {
+        runs.push(run);
+    }
+    if points.len() == 1 {
+        let p = points[0];
+        if p.0 >= x.0 && p.0 <= x.1 && p.1 >= y.0 && p.1 <= y.1 {
+            runs.push(vec![p]);
+        }
+    }
+    runs
+}
+
 fn err<E: std::fmt::Display>(e: E) -> String {
     e.to_string()
 }
 
-fn range(vals: impl Iterator<Item = f64>) -> (f64, f64) {
+/// Range of the finite values, padded by 5 % (a flat signal gets ±0.5).
+pub fn padded_range(vals: impl Iterator<Item = f64>) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for v in vals.filter(|v| v.is_finite()) {
         lo = lo.min(v);
@@ -188,6 +383,29 @@ fn range(vals: impl Iterator<Item = f64>) -> (f64, f64) {
         0.5 * lo.abs().max(1.0)
     };
     (lo - pad, hi + pad)
+}
+
+/// Tick text: short, without trailing zeros.
+fn tick(v: f64) -> String {
+    let a = v.abs();
+    let s = if a == 0.0 {
+        "0".to_string()
+    } else if a >= 1e4 || a < 1e-3 {
+        format!("{v:.1e}")
+    } else if a >= 100.0 {
+        format!("{v:.0}")
+    } else if a >= 10.0 {
+        format!("{v:.1}")
+    } else if a >= 1.0 {
+        format!("{v:.2}")
+    } else {
+        format!("{v:.3}")
+    };
+    if s.contains('.') && !s.contains('e') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    }
 }
 
 impl Figure {
@@ -212,7 +430,7 @@ impl Figure {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
         root.fill(&WHITE).map_err(err)?;
         let body = root
-            .titled(&self.title, (FAMILY, 26).into_font().color(&BLACK))
+            .titled(&self.title, (FAMILY, 24).into_font().color(&BLACK))
             .map_err(err)?;
         let areas = body.split_evenly((self.rows, self.cols));
         for (area, panel) in areas.iter().zip(&self.panels) {
@@ -222,60 +440,272 @@ impl Figure {
     }
 }
 
+/// Height of a panel's caption and of its legend strip (px).
+const CAPTION_H: u32 = 24;
+const LEGEND_H: u32 = 20;
+/// Left label area (px): the legend starts where the plot does.
+const Y_LABEL_W: u32 = 70;
+
 fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> Result<(), String> {
-    match p.kind {
-        PanelKind::Histogram(bins) => return draw_histogram(area, p, bins),
-        PanelKind::Lines | PanelKind::EqualAxes => {}
-    }
-    let (mut x0, mut x1) = range(p.series.iter().flat_map(|s| s.points.iter().map(|q| q.0)));
-    let (mut y0, mut y1) = range(p.series.iter().flat_map(|s| s.points.iter().map(|q| q.1)));
-    if p.kind == PanelKind::EqualAxes {
-        // same scale on both axes for a square-ish plot area
-        let half = ((x1 - x0).max(y1 - y0)) / 2.0;
-        let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
-        (x0, x1, y0, y1) = (cx - half, cx + half, cy - half, cy + half);
-    }
-    let mut chart = ChartBuilder::on(area)
-        .caption(&p.title, (FAMILY, 18))
-        .margin(10)
-        .x_label_area_size(40)
-        .y_label_area_size(64)
-        .build_cartesian_2d(x0..x1, y0..y1)
+    let (w, _) = area.dim_in_pixel();
+    let (caption, rest) = area.split_vertically(CAPTION_H);
+    caption
+        .draw_text(
+            &p.title,
+            &(FAMILY, 17)
+                .into_font()
+                .color(&BLACK)
+                .pos(Pos::new(HPos::Center, VPos::Center)),
+            (w as i32 / 2, CAPTION_H as i32 / 2 + 2),
+        )
         .map_err(err)?;
+    let entries: Vec<&Series> = p.series.iter().filter(|s| !s.name.is_empty()).collect();
+    let body = if entries.is_empty() && p.note.is_none() {
+        rest
+    } else {
+        let (strip, body) = rest.split_vertically(LEGEND_H);
+        draw_legend(&strip, p, &entries)?;
+        body
+    };
+    match p.kind {
+        PanelKind::Histogram(bins) => draw_histogram(&body, p, bins),
+        PanelKind::Lines | PanelKind::EqualAxes => {
+            let (x0, x1) = p.x_range.unwrap_or_else(|| {
+                let xs = p.series.iter().flat_map(|s| s.points.iter().map(|q| q.0));
+                if p.x_log {
+                    // a log axis pads by a factor, not by a share of the span
+                    let (lo, hi) = xs
+                        .filter(|v| v.is_finite() && *v > 0.0)
+                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| (l.min(v), h.max(v)));
+                    if lo.is_finite() && hi > lo {
+                        (lo / 1.05, hi * 1.05)
+                    } else {
+                        (0.1, 10.0)
+                    }
+                } else {
+                    padded_range(xs)
+                }
+            });
+            let (mut y0, mut y1) = p.y_range.unwrap_or_else(|| {
+                padded_range(p.series.iter().flat_map(|s| s.points.iter().map(|q| q.1)))
+            });
+            let (mut x0, mut x1) = (x0, x1);
+            if p.kind == PanelKind::EqualAxes {
+                let half = ((x1 - x0).max(y1 - y0)) / 2.0;
+                let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+                (x0, x1, y0, y1) = (cx - half, cx + half, cy - half, cy + half);
+            }
+            if !p.bands.is_empty() {
+                // room above the data for the segment names
+                y1 += 0.12 * (y1 - y0);
+            }
+            if p.x_log {
+                let (lo, hi) = (x0.max(1e-9), x1.max(x0.max(1e-9) * 1.01));
+                let chart = ChartBuilder::on(&body)
+                    .margin_top(4)
+                    .margin_right(14)
+                    .margin_bottom(4)
+                    .margin_left(4)
+                    .x_label_area_size(38)
+                    .y_label_area_size(Y_LABEL_W)
+                    .build_cartesian_2d((lo..hi).log_scale(), y0..y1)
+                    .map_err(err)?;
+                draw_lines(chart, p, (lo, hi), (y0, y1))
+            } else {
+                let chart = ChartBuilder::on(&body)
+                    .margin_top(4)
+                    .margin_right(14)
+                    .margin_bottom(4)
+                    .margin_left(4)
+                    .x_label_area_size(38)
+                    .y_label_area_size(Y_LABEL_W)
+                    .build_cartesian_2d(x0..x1, y0..y1)
+                    .map_err(err)?;
+                draw_lines(chart, p, (x0, x1), (y0, y1))
+            }
+        }
+    }
+}
+
+fn draw_legend<DB: DrawingBackend>(
+    strip: &DrawingArea<DB, Shift>,
+    p: &Panel,
+    entries: &[&Series],
+) -> Result<(), String> {
+    let font = (FAMILY, 13)
+        .into_font()
+        .color(&BLACK)
+        .pos(Pos::new(HPos::Left, VPos::Center));
+    let mid = LEGEND_H as i32 / 2;
+    let mut x = Y_LABEL_W as i32 + 6;
+    for s in entries {
+        let style = s.color.stroke_width(s.width.max(2));
+        let sample: Vec<(i32, i32)> = vec![(x, mid), (x + 26, mid)];
+        match s.dash {
+            Dash::Solid => strip
+                .draw(&PathElement::new(sample, style))
+                .map_err(err)?,
+            Dash::Dashed => strip
+                .draw(&DashedPathElement::new(sample.into_iter(), 9, 5, style))
+                .map_err(err)?,
+            Dash::Dotted => strip
+                .draw(&DashedPathElement::new(sample.into_iter(), 2, 4, style))
+                .map_err(err)?,
+        }
+        x += 32;
+        strip.draw_text(&s.name, &font, (x, mid)).map_err(err)?;
+        let (tw, _) = strip.estimate_text_size(&s.name, &font).map_err(err)?;
+        x += tw as i32 + 18;
+    }
+    if let Some(note) = &p.note {
+        let gray = RGBColor(90, 90, 90);
+        let f = (FAMILY, 12)
+            .into_font()
+            .color(&gray)
+            .pos(Pos::new(HPos::Left, VPos::Center));
+        strip.draw_text(note, &f, (x, mid)).map_err(err)?;
+    }
+    Ok(())
+}
+
+type Chart<'a, DB, X> = ChartContext<'a, DB, Cartesian2d<X, RangedCoordf64>>;
+
+fn draw_lines<DB, X>(
+    mut chart: Chart<'_, DB, X>,
+    p: &Panel,
+    xr: (f64, f64),
+    yr: (f64, f64),
+) -> Result<(), String>
+where
+    DB: DrawingBackend,
+    X: Ranged<ValueType = f64> + ValueFormatter<f64>,
+{
+    // 1. bands under everything
+    for b in &p.bands {
+        let (a, c) = (b.x0.max(xr.0), b.x1.min(xr.1));
+        if a >= c {
+            continue;
+        }
+        chart
+            .draw_series(std::iter::once(Rectangle::new(
+                [(a, yr.0), (c, yr.1)],
+                b.fill.filled(),
+            )))
+            .map_err(err)?;
+    }
+    // 2. the mesh
+    let fmt = |v: &f64| tick(*v);
     chart
         .configure_mesh()
         .x_desc(p.x_label.as_str())
         .y_desc(p.y_label.as_str())
         .label_style((FAMILY, 13))
         .axis_desc_style((FAMILY, 14))
-        .light_line_style(RGBColor(235, 235, 235))
-        .bold_line_style(RGBColor(210, 210, 210))
+        .light_line_style(RGBColor(238, 238, 238).mix(0.8))
+        .bold_line_style(RGBColor(200, 200, 200).mix(0.8))
         .x_labels(8)
         .y_labels(6)
+        .x_label_formatter(&fmt)
+        .y_label_formatter(&fmt)
         .draw()
         .map_err(err)?;
-    for s in &p.series {
-        let color = s.color;
-        let drawn = chart
-            .draw_series(LineSeries::new(
-                s.points.iter().copied(),
-                color.stroke_width(2),
-            ))
+    // 3. band names, in the room kept above the data
+    let name_font = (FAMILY, 12)
+        .into_font()
+        .color(&RGBColor(60, 60, 60))
+        .pos(Pos::new(HPos::Left, VPos::Top));
+    let area = chart.plotting_area();
+    for b in &p.bands {
+        let (a, c) = (b.x0.max(xr.0), b.x1.min(xr.1));
+        if a >= c || b.label.is_empty() {
+            continue;
+        }
+        let px = |x: f64| chart.backend_coord(&(x, yr.1)).0;
+        let room = (px(c) - px(a) - 6).max(0) as u32;
+        let (tw, _) = area
+            .estimate_text_size(&b.label, &name_font)
             .map_err(err)?;
-        if !s.name.is_empty() {
-            drawn.label(s.name.as_str()).legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(3))
-            });
+        if tw <= room {
+            area.draw(
+                &(EmptyElement::at((a, yr.1))
+                    + Text::new(b.label.clone(), (3, 3), name_font.clone())),
+            )
+            .map_err(err)?;
         }
     }
-    if !p.series.is_empty() {
+    // 4. rules
+    for r in &p.rules {
+        let pts = if r.vertical {
+            vec![(r.value, yr.0), (r.value, yr.1)]
+        } else {
+            vec![(xr.0, r.value), (xr.1, r.value)]
+        };
+        for run in clip_polyline(&pts, xr, yr) {
+            chart
+                .draw_series(std::iter::once(DashedPathElement::new(
+                    run.into_iter(),
+                    6,
+                    4,
+                    r.color.stroke_width(1),
+                )))
+                .map_err(err)?;
+        }
+        if !r.label.is_empty() {
+            let f = (FAMILY, 12).into_font().color(&r.color);
+            let (at, off) = if r.vertical {
+                ((r.value, yr.0 + 0.08 * (yr.1 - yr.0)), (4, -16))
+            } else {
+                ((xr.0, r.value), (6, -16))
+            };
+            if at.0 >= xr.0 && at.0 <= xr.1 && at.1 >= yr.0 && at.1 <= yr.1 {
+                chart
+                    .draw_series(std::iter::once(
+                        EmptyElement::at(at) + Text::new(r.label.clone(), off, f),
+                    ))
+                    .map_err(err)?;
+            }
+        }
+    }
+    // 5. the series, in order (later ones on top), clipped to the frame
+    for s in &p.series {
+        let style = s.color.stroke_width(s.width);
+        for run in clip_polyline(&s.points, xr, yr) {
+            match s.dash {
+                Dash::Solid => chart
+                    .draw_series(std::iter::once(PathElement::new(run, style)))
+                    .map(|_| ()),
+                Dash::Dashed => chart
+                    .draw_series(std::iter::once(DashedPathElement::new(
+                        run.into_iter(),
+                        9,
+                        5,
+                        style,
+                    )))
+                    .map(|_| ()),
+                Dash::Dotted => chart
+                    .draw_series(std::iter::once(DashedPathElement::new(
+                        run.into_iter(),
+                        2,
+                        4,
+                        style,
+                    )))
+                    .map(|_| ()),
+            }
+            .map_err(err)?;
+        }
+    }
+    // 6. markers with their labels
+    for m in &p.markers {
+        if !(m.x >= xr.0 && m.x <= xr.1 && m.y >= yr.0 && m.y <= yr.1) {
+            continue;
+        }
+        let f = (FAMILY, 13).into_font().color(&m.color);
         chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(160, 160, 160))
-            .label_font((FAMILY, 13))
-            .draw()
+            .draw_series(std::iter::once(
+                EmptyElement::at((m.x, m.y))
+                    + Circle::new((0, 0), 5, m.color.stroke_width(2))
+                    + Text::new(m.label.clone(), (9, -6), f),
+            ))
             .map_err(err)?;
     }
     Ok(())
@@ -287,7 +717,8 @@ fn draw_histogram<DB: DrawingBackend>(
     bins: usize,
 ) -> Result<(), String> {
     let bins = bins.max(1);
-    let (lo, hi) = range(p.series.iter().flat_map(|s| s.points.iter().map(|q| q.1)));
+    let (lo, hi) =
+        padded_range(p.series.iter().flat_map(|s| s.points.iter().map(|q| q.1)));
     let width = (hi - lo) / bins as f64;
     let counts: Vec<Vec<usize>> = p
         .series
@@ -303,22 +734,26 @@ fn draw_histogram<DB: DrawingBackend>(
         .collect();
     let top = counts.iter().flatten().copied().max().unwrap_or(1).max(1) as f64 * 1.08;
     let mut chart = ChartBuilder::on(area)
-        .caption(&p.title, (FAMILY, 18))
-        .margin(10)
-        .x_label_area_size(40)
-        .y_label_area_size(64)
+        .margin_top(4)
+        .margin_right(14)
+        .margin_bottom(4)
+        .margin_left(4)
+        .x_label_area_size(38)
+        .y_label_area_size(Y_LABEL_W)
         .build_cartesian_2d(lo..hi, 0.0..top)
         .map_err(err)?;
+    let fmt = |v: &f64| tick(*v);
     chart
         .configure_mesh()
         .x_desc(p.x_label.as_str())
         .y_desc(p.y_label.as_str())
         .label_style((FAMILY, 13))
         .axis_desc_style((FAMILY, 14))
-        .light_line_style(RGBColor(235, 235, 235))
+        .light_line_style(RGBColor(238, 238, 238))
         .bold_line_style(RGBColor(210, 210, 210))
         .x_labels(6)
         .y_labels(5)
+        .x_label_formatter(&fmt)
         .y_label_formatter(&|v| format!("{v:.0}"))
         .draw()
         .map_err(err)?;
@@ -329,23 +764,11 @@ fn draw_histogram<DB: DrawingBackend>(
                 let x0 = lo + b as f64 * width;
                 Rectangle::new(
                     [(x0, 0.0), (x0 + width, k as f64)],
-                    color.mix(0.55).filled(),
+                    color.mix(0.7).filled(),
                 )
             }))
-            .map_err(err)?
-            .label(s.name.as_str())
-            .legend(move |(x, y)| {
-                Rectangle::new([(x, y - 5), (x + 14, y + 5)], color.mix(0.55).filled())
-            });
+            .map_err(err)?;
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(RGBColor(160, 160, 160))
-        .label_font((FAMILY, 13))
-        .draw()
-        .map_err(err)?;
     Ok(())
 }
 
@@ -363,5 +786,32 @@ mod tests {
         assert!(d.len() <= 1000);
         assert!(d.contains(&(54_321.0, 7.0)) && d.contains(&(12_345.0, -3.0)));
         assert!(d.windows(2).all(|w| w[0].0 < w[1].0));
+    }
+
+    #[test]
+    fn clipping_cuts_lines_at_the_frame() {
+        // a spike from 0 to 10 and back in a frame y ∈ [−1, 1]
+        let pts = [(0.0, 0.0), (1.0, 0.0), (2.0, 10.0), (3.0, 0.0), (4.0, 0.0)];
+        let runs = clip_polyline(&pts, (0.0, 4.0), (-1.0, 1.0));
+        assert_eq!(runs.len(), 2, "{runs:?}");
+        assert_eq!(runs[0][0], (0.0, 0.0));
+        let last = *runs[0].last().unwrap();
+        assert!((last.0 - 1.1).abs() < 1e-12 && (last.1 - 1.0).abs() < 1e-12, "{last:?}");
+        assert!((runs[1][0].0 - 2.9).abs() < 1e-12 && (runs[1][0].1 - 1.0).abs() < 1e-12);
+        assert_eq!(*runs[1].last().unwrap(), (4.0, 0.0));
+        for r in &runs {
+            assert!(r.iter().all(|p| p.1 <= 1.0 + 1e-12 && p.1 >= -1.0 - 1e-12));
+        }
+        // wholly outside: nothing
+        assert!(clip_polyline(&[(0.0, 5.0), (4.0, 6.0)], (0.0, 4.0), (-1.0, 1.0)).is_empty());
+    }
+
+    #[test]
+    fn ticks_are_short() {
+        assert_eq!(tick(2.5), "2.5");
+        assert_eq!(tick(20.0), "20");
+        assert_eq!(tick(-0.125), "-0.125");
+        assert_eq!(tick(0.0), "0");
+        assert_eq!(tick(150.0), "150");
     }
 }

@@ -4,7 +4,9 @@
 
 use super::error::ReportError;
 use super::generate::Analysis;
+use super::frequency::{Bandwidth, MIN_COHERENCE};
 use super::metrics::{PoseErrors, Stats, AXES};
+use crate::verdict::Verdict;
 use crate::robot::{Leg, JOINT_NAMES};
 use base64::Engine as _;
 use std::fmt::Write as _;
@@ -279,6 +281,24 @@ fn sections(a: &Analysis) -> Vec<Section> {
         "peak acceleration (g)".into(),
         f(m.peak_acceleration / 9.80665, 3),
     ]);
+    t.row(vec![
+        "peak angular speed (rad/s)".into(),
+        f(m.peak_angular_speed, 3),
+    ]);
+    t.row(vec![
+        "peak angular acceleration (rad/s²)".into(),
+        f(m.peak_angular_acceleration, 2),
+    ]);
+    if let Some((v, acc)) = m.engine_peaks {
+        t.row(vec![
+            "engine's own motion (approach, stops): peak speed (m/s)".into(),
+            f(v, 4),
+        ]);
+        t.row(vec![
+            "engine's own motion: peak acceleration (g)".into(),
+            f(acc / 9.80665, 3),
+        ]);
+    }
     if let Some((fr, gr)) = &m.imu_rms_difference {
         for k in 0..3 {
             t.row(vec![
@@ -300,13 +320,72 @@ fn sections(a: &Analysis) -> Vec<Section> {
         title: "Motion".into(),
         text: format!(
             "From the estimate low-passed forward and backward (Butterworth, order {}, \
-             cutoff {} Hz, sample rate {} Hz from the log's time column).",
+             cutoff {} Hz, sample rate {} Hz from the log's time column); accelerations \
+             from the velocities low-passed again at {} Hz (a second derivative amplifies \
+             noise as f²). Peaks over the rows where the platform tracks the script: \
+             the engine's own motion (approach to the start, stops, holds) apart.",
             a.filter.order,
             a.filter.cutoff_hz,
-            f(a.filter.sample_rate_hz, 3)
+            f(a.filter.sample_rate_hz, 3),
+            a.opts.accel_cutoff_hz.min(a.opts.cutoff_hz)
         ),
         tables: vec![t],
     });
+
+    // Frequency response
+    if !m.frequency.is_empty() {
+        let mut t = Table::new(&[
+            "segment",
+            "axis",
+            "output",
+            "band (Hz)",
+            "mean γ²",
+            "−3 dB bandwidth (Hz)",
+            "resonance f_n (Hz)",
+            "ζ",
+            "peak gain (dB)",
+        ]);
+        for r in &m.frequency {
+            for o in std::iter::once(&r.estimate).chain(r.imu.as_ref()) {
+                let ft = &o.features;
+                let bw = match ft.bandwidth {
+                    Some(Bandwidth::At(v)) => f(v, 2),
+                    Some(Bandwidth::Above(v)) => format!("> {}", f(v, 2)),
+                    Some(Bandwidth::Below(v)) => format!("< {}", f(v, 2)),
+                    None => "–".into(),
+                };
+                let (fnat, zeta, peak) = match &ft.resonance {
+                    Some(res) => (f(res.f_n, 3), f(res.zeta, 3), f(20.0 * res.peak_gain.log10(), 1)),
+                    None => ("–".into(), "–".into(), "–".into()),
+                };
+                t.row(vec![
+                    r.segment.clone(),
+                    AXES[r.axis].into(),
+                    o.name.clone(),
+                    format!("{}–{}", f(r.f[0], 2), f(r.f[r.f.len() - 1], 2)),
+                    f(ft.mean_coherence, 3),
+                    bw,
+                    fnat,
+                    zeta,
+                    peak,
+                ]);
+            }
+        }
+        out.push(Section {
+            title: "Frequency response".into(),
+            text: format!(
+                "Per axis of each segment whose target has broadband excitation (a sweep, a \
+                 multisine, steps), the transfer function from the target to the estimate \
+                 (and to the IMU: target acceleration or rate against specific force or gyro, \
+                 1 = perfect tracking): H1 = S_xy / S_xx with Welch averaging (Hann windows, \
+                 50 % overlap), coherence γ². Bandwidth: where the gain first falls below \
+                 −3 dB; resonance: the gain's peak, with natural frequency and damping from a \
+                 second-order fit around it. Only bins with γ² ≥ {} count.",
+                MIN_COHERENCE
+            ),
+            tables: vec![t],
+        });
+    }
 
     // Timing
     let tm = &m.timing;
@@ -404,6 +483,25 @@ fn intro(a: &Analysis) -> Vec<(String, String)> {
     ]
 }
 
+const VERDICT_TEXT: &str = "One line per labelled segment, over the rows where the platform \
+     tracks the script: the RMS error vector over the motion's amplitude (translations and \
+     rotations apart) and the share of time at the current limit, against `[limits] \
+     tracking_warn` and `tracking_fail` of the robot description. `mpscript run` prints the \
+     same lines and exits with 3 when a segment failed.";
+
+/// `(grade, rest of the line)` per segment of the verdict.
+fn verdict_lines(v: &Verdict) -> Vec<(&'static str, String)> {
+    v.segments
+        .iter()
+        .map(|s| {
+            (
+                s.grade.name(),
+                format!("{} ({}–{} s): {}", s.name, f(s.t0, 3), f(s.t1, 3), s.reason()),
+            )
+        })
+        .collect()
+}
+
 /// Write `report.md` and `report.html` into `dir`; `images` are the
 /// figures' titles and PNG paths (in `dir`).
 pub(crate) fn write(
@@ -433,6 +531,14 @@ pub(crate) fn write(
         let _ = writeln!(md, "### {title}\n\n![{title}]({file})\n\n([SVG]({svg}))\n");
     }
 
+    let verdict = verdict_lines(&a.metrics.verdict);
+    md.push_str("## Verdict\n\n");
+    md.push_str(VERDICT_TEXT);
+    md.push_str("\n\n");
+    for (grade, line) in &verdict {
+        let _ = writeln!(md, "- **{grade}** {line}");
+    }
+
     let mut html = String::from(
         "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n\
          <meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n\
@@ -444,6 +550,7 @@ pub(crate) fn write(
          thead{background:#f0f3f7}\n\
          img{max-width:100%;border:1px solid #ddd}\n\
          dt{font-weight:bold;float:left;width:7em}dd{margin-left:8em}\n\
+         ul.verdict li.good b{color:#009e73}ul.verdict li.degraded b{color:#e69f00}ul.verdict li.failed b{color:#d55e00}\n\
          </style>\n</head>\n<body>\n<h1>Run report</h1>\n<dl>\n",
     );
     for (k, v) in &info {
@@ -476,7 +583,15 @@ pub(crate) fn write(
             t = html_escape(title)
         );
     }
-    html.push_str("</body>\n</html>\n");
+    let _ = writeln!(html, "<h2>Verdict</h2>\n<p>{}</p>\n<ul class=\"verdict\">", html_escape(VERDICT_TEXT));
+    for (grade, line) in &verdict {
+        let _ = writeln!(
+            html,
+            "<li class=\"{grade}\"><b>{grade}</b> {}</li>",
+            html_escape(line)
+        );
+    }
+    html.push_str("</ul>\n</body>\n</html>\n");
 
     let md_path = dir.join("report.md");
     let html_path = dir.join("report.html");
