@@ -350,3 +350,39 @@ fn a_saturating_step_on_the_simulator_shows_in_the_log() {
         );
     }
 }
+
+/// A run that completes with a segment's tracking worse than
+/// `[limits] tracking_fail` exits with 3 and says which; within it, 0.
+#[test]
+fn failed_tracking_exits_3_with_the_verdict() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = write(
+        dir.path(),
+        "sine.rhai",
+        "play(sine(#{ axis: \"x\", amplitude: 10, freq: 2, duration: 2 }).label(\"x-sine\"));\n",
+    );
+    // the kinematic backend answers one tick late: 2 Hz × 1 ms ≈ 0.9 % of the amplitude
+    let out = run_kinematic(&script, &["--fast"], None);
+    let stdout = text(&out.stdout);
+    assert!(out.status.success(), "{stdout}{}", text(&out.stderr));
+    assert!(stdout.contains("verdict:") && stdout.contains("x-sine") && stdout.contains("good"), "{stdout}");
+    // the same run judged against a 0.1 % fail level
+    let desc = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/engine/robot/solo12-platform.toml")).unwrap();
+    let strict = desc.replace(
+        "tracking_fail = { relative_rmse = 0.50, saturation = 0.10 }",
+        "tracking_fail = { relative_rmse = 0.001, saturation = 0.10 }",
+    );
+    assert_ne!(desc, strict, "the description's tracking_fail line changed");
+    let strict = strict.replace(
+        "tracking_warn = { relative_rmse = 0.10, saturation = 0.01 }",
+        "tracking_warn = { relative_rmse = 0.001, saturation = 0.01 }",
+    );
+    let robot = write(dir.path(), "strict.toml", &strict);
+    let mut cmd = bin();
+    cmd.arg("run").arg(&script).args(["--backend", "kinematic", "--fast", "--robot"]).arg(&robot);
+    let out = cmd.output().unwrap();
+    let (stdout, stderr) = (text(&out.stdout), text(&out.stderr));
+    assert_eq!(out.status.code(), Some(3), "{stdout}{stderr}");
+    assert!(stdout.contains("x-sine") && stdout.contains("failed"), "{stdout}");
+    assert!(stderr.contains("tracking failed in x-sine") && stderr.contains("tracking_fail"), "{stderr}");
+}

@@ -388,7 +388,8 @@ pub fn padded_range(vals: impl Iterator<Item = f64>) -> (f64, f64) {
 /// Tick text: short, without trailing zeros.
 fn tick(v: f64) -> String {
     let a = v.abs();
-    let s = if a == 0.0 {
+    // tick positions a rounding error off zero (1e-17) read as zero
+    let s = if a < 1e-12 {
         "0".to_string()
     } else if a >= 1e4 || a < 1e-3 {
         format!("{v:.1e}")
@@ -812,6 +813,7 @@ mod tests {
         assert_eq!(tick(20.0), "20");
         assert_eq!(tick(-0.125), "-0.125");
         assert_eq!(tick(0.0), "0");
+        assert_eq!(tick(-5.6e-17), "0");
         assert_eq!(tick(150.0), "150");
     }
 }
