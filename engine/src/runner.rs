@@ -27,6 +27,7 @@ use crate::robot::{ControlMode, RobotModel, JOINT_NAMES, NJ};
 use crate::status::StatusCell;
 use crate::stream::{pose_stream, Setpoint, SetpointProducer};
 use crate::units::coords_from_si;
+use crate::verdict::{SegmentTally, Verdict};
 use crossbeam::channel::{unbounded, Receiver, Sender};
 use hdrhistogram::Histogram;
 use ringbuf::traits::{Consumer, Observer, Producer as _, Split};
@@ -254,6 +255,8 @@ pub struct RunSummary {
     pub log_error: Option<String>,
     /// Link statistics at the end, for a backend on a wire.
     pub link: Option<LinkStats>,
+    /// Good / degraded / failed per labelled segment.
+    pub verdict: Verdict,
     pub grant: RealtimeGrant,
     pub wall_clock: bool,
 }
@@ -365,6 +368,10 @@ impl fmt::Display for RunSummary {
             (_, Some(e)) => writeln!(f, "  log:        FAILED: {e}")?,
             (Some(p), None) => writeln!(f, "  log:        {}", p.display())?,
             (None, None) => writeln!(f, "  log:        none")?,
+        }
+        for (k, s) in self.verdict.segments.iter().enumerate() {
+            let head = if k == 0 { "verdict:" } else { "" };
+            writeln!(f, "  {head:<11} {s}")?;
         }
         Ok(())
     }
@@ -522,11 +529,12 @@ pub fn start(
             i_max: opts.control.i_max,
             ..FeedForwardStats::default()
         };
+        let tally = SegmentTally::new(model.limits.tracking);
         std::thread::Builder::new()
             .name("mpscript-log".into())
             .spawn(move || {
                 let done = signals.clone();
-                let outcome = logger(rec_cons, path, labels, signals, fast, side_rx, ff);
+                let outcome = logger(rec_cons, path, labels, signals, fast, side_rx, ff, tally);
                 done.log_done.store(true, Ordering::SeqCst);
                 outcome
             })
@@ -705,6 +713,7 @@ impl RunHandle {
             log_path: self.log_path,
             log_error: log.error,
             link: log.link,
+            verdict: log.verdict,
             grant: ctl.grant,
             wall_clock: self.wall,
         }
@@ -719,6 +728,7 @@ struct LogOutcome {
     peak_current: [f64; 4],
     feedforward: FeedForwardStats,
     timing: Timing,
+    verdict: Verdict,
     error: Option<String>,
 }
 
@@ -834,6 +844,7 @@ fn logger(
     fast: bool,
     side_requests: Receiver<SideRequest>,
     mut ff: FeedForwardStats,
+    mut tally: SegmentTally,
 ) -> LogOutcome {
     let (mut sq_ff, mut sq_i, mut n_ff) = (0.0, 0.0, 0u64);
     let mut csv: Option<CsvLog> = None;
@@ -962,6 +973,8 @@ fn logger(
                 }
             }
             prev_target = Some(r.target);
+            let (target, estimate) = (coords_from_si(r.target), coords_from_si(r.estimate));
+            tally.add(r.label as u32, label, r.t, &target, &estimate, r.flags);
             if r.has_link {
                 link = Some(r.link);
             }
@@ -1036,6 +1049,7 @@ fn logger(
             compute_max_us: compute_hist.max() as f64 / 1e3,
             lateness_histogram: lateness,
         },
+        verdict: tally.finish(),
         error,
     }
 }
