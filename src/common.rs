@@ -32,6 +32,9 @@ pub enum Failure {
     Setup(String),
     /// Stopped by Ctrl-C (exit 130, as a shell reports SIGINT).
     Interrupted,
+    /// The run completed, but degraded: its link to the robot was beyond a
+    /// threshold of the description's `[link]` (exit 3); the summary says how.
+    Degraded(String),
 }
 
 impl From<anyhow::Error> for Failure {
@@ -55,5 +58,9 @@ pub fn exit(result: Result<(), Failure>) -> ExitCode {
             ExitCode::from(2)
         }
         Err(Failure::Interrupted) => ExitCode::from(130),
+        Err(Failure::Degraded(m)) => {
+            eprintln!("warning: {m}");
+            ExitCode::from(3)
+        }
     }
 }

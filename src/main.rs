@@ -2,7 +2,8 @@
 //!
 //! Parses arguments, dispatches to one file per subcommand, and maps errors
 //! to exit codes: 0 ok, 1 the script or run found a violation, 2 a usage or
-//! setup error, 130 stopped by Ctrl-C. Logic lives in the libraries.
+//! setup error, 3 the run completed but degraded (its link to the robot beyond
+//! the description's `[link]` thresholds), 130 stopped by Ctrl-C. Logic lives in the libraries.
 
 #![forbid(unsafe_code)]
 

@@ -241,7 +241,14 @@ fn outcome(s: &RunSummary) -> Result<(), Failure> {
     if let Some(e) = &s.log_error {
         return Err(Failure::Setup(format!("the log is incomplete: {e}")));
     }
+    let degraded = || {
+        Failure::Degraded(format!(
+            "the run is degraded: the link to the robot was {}",
+            engine::runner::link_verdict(&s.link.unwrap_or_default(), &s.link_limits)
+        ))
+    };
     match s.reason {
+        _ if s.ok() && s.degraded() => Err(degraded()),
         _ if s.ok() => Ok(()),
         StopReason::Interrupted | StopReason::EmergencyStop => Err(Failure::Interrupted),
         StopReason::Fault(_) => Err(Failure::Setup(s.reason.to_string())),

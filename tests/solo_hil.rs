@@ -128,3 +128,162 @@ fn a_run_over_raw_ethernet_tracks_like_the_simulator() {
         "commands counted"
     );
 }
+
+/// A fake board (built-in joint model, at home, indexes known) on `net`'s
+/// board end with `extra` options; returns it and the offsets file it wrote.
+fn board(net: &VethPair, dir: &Path, extra: &[&str]) -> (Board, std::path::PathBuf) {
+    let offsets = dir.join("offsets.toml");
+    let b = Board(
+        Command::new("ip")
+            .args(["netns", "exec", &net.netns, BIN, "fake-board", "--iface"])
+            .arg(&net.board_iface)
+            .args(["--at-home", "--indexes-known", "--alignment-ms", "100"])
+            .args(extra)
+            .arg("--write-offsets")
+            .arg(&offsets)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let t0 = Instant::now();
+    while !offsets.exists() {
+        assert!(t0.elapsed() < Duration::from_secs(10), "the fake board did not start");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(100));
+    (b, offsets)
+}
+
+/// `mpscript run SCRIPT --backend solo` on `net`'s client end.
+fn solo_run(net: &VethPair, script: &Path, offsets: &Path, log: &Path) -> Command {
+    let mut c = Command::new("ip");
+    c.args(["netns", "exec", &net.netns, BIN, "run"])
+        .arg(script)
+        .args(["--backend", "solo", "--iface"])
+        .arg(&net.pc_iface)
+        .arg("--offsets")
+        .arg(offsets)
+        .arg("--log")
+        .arg(log);
+    c
+}
+
+fn script(dir: &Path, seconds: f64) -> std::path::PathBuf {
+    let p = dir.join("heave.rhai");
+    std::fs::write(
+        &p,
+        format!("play(sine(#{{ axis: \"z\", amplitude: 5, freq: 0.5, duration: {seconds} }}));\n"),
+    )
+    .unwrap();
+    p
+}
+
+fn veth(test: &str, tag: &str) -> Option<VethPair> {
+    match VethPair::create(tag) {
+        Ok(n) => Some(n),
+        Err(e) if e.is_missing_prerequisite() => {
+            let _ = testkit::prerequisite(test, Err(e.to_string()));
+            None
+        }
+        Err(e) => panic!("{e}"),
+    }
+}
+
+#[test]
+fn a_lossy_link_ends_degraded_with_exit_3_and_a_very_lossy_one_stops() {
+    let test = "a_lossy_link_ends_degraded_with_exit_3_and_a_very_lossy_one_stops";
+    for (drop, tag) in [("0.1", "d10"), ("0.5", "d50")] {
+        let Some(net) = veth(test, tag) else {
+            return;
+        };
+        let dir = tempfile::tempdir().unwrap();
+        let (_board, offsets) = board(&net, dir.path(), &["--drop", drop]);
+        let out = solo_run(&net, &script(dir.path(), 4.0), &offsets, &dir.path().join("l.csv"))
+            .output()
+            .unwrap();
+        let (stdout, stderr) = (text(&out.stdout), text(&out.stderr));
+        assert_eq!(out.status.code(), Some(3), "--drop {drop}\n{stdout}{stderr}");
+        assert!(stderr.contains("warning at t = "), "live warning: {stderr}");
+        if drop == "0.1" {
+            assert!(stdout.contains("stopped:    end of script"), "{stdout}");
+            assert!(stdout.contains("link quality: DEGRADED"), "{stdout}");
+        } else {
+            assert!(
+                stdout.contains("stopped:    the link to the robot was too bad to go on"),
+                "{stdout}"
+            );
+            assert!(stdout.contains("TOO BAD TO GO ON"), "{stdout}");
+        }
+        assert!(stdout.contains("exit status 3"), "{stdout}");
+    }
+}
+
+#[test]
+fn a_second_run_on_the_same_interface_is_refused_and_the_first_completes() {
+    let test = "a_second_run_on_the_same_interface_is_refused_and_the_first_completes";
+    let Some(net) = veth(test, "second") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let (_board, offsets) = board(&net, dir.path(), &[]);
+    let first = solo_run(&net, &script(dir.path(), 4.0), &offsets, &dir.path().join("a.csv"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(2500));
+    let second = solo_run(&net, &script(dir.path(), 1.0), &offsets, &dir.path().join("b.csv"))
+        .output()
+        .unwrap();
+    let first = first.wait_with_output().unwrap();
+    let err = text(&second.stderr);
+    assert_eq!(second.status.code(), Some(2), "{err}");
+    assert!(err.contains("is already commanding the master board on"), "{err}");
+    assert!(err.contains("mpscript run"), "names the holder: {err}");
+    let summary = text(&first.stdout);
+    assert!(
+        first.status.success(),
+        "the first run is undisturbed: {summary}{}",
+        text(&first.stderr)
+    );
+    assert!(summary.contains("stopped:    end of script"), "{summary}");
+    assert!(summary.contains("link quality: good"), "{summary}");
+}
+
+#[test]
+fn a_run_refused_for_its_offsets_leaves_the_board_for_the_next_run() {
+    let test = "a_run_refused_for_its_offsets_leaves_the_board_for_the_next_run";
+    let Some(net) = veth(test, "offs") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let (_board, offsets) = board(&net, dir.path(), &[]);
+    let good = std::fs::read_to_string(&offsets).unwrap();
+    let bad_path = dir.path().join("bad.toml");
+    let bad: String = good
+        .lines()
+        .map(|l| {
+            if l.starts_with("FL_HAA") {
+                "FL_HAA = 1e9".to_string()
+            } else {
+                l.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    std::fs::write(&bad_path, bad).unwrap();
+    let s = script(dir.path(), 1.0);
+    let refused = solo_run(&net, &s, &bad_path, &dir.path().join("r.csv"))
+        .output()
+        .unwrap();
+    let err = text(&refused.stderr);
+    assert_eq!(refused.status.code(), Some(2), "{err}");
+    assert!(err.contains("FL_HAA = 1000000000 rad"), "{err}");
+    assert!(err.contains("nothing was sent to the board"), "{err}");
+    // The correctly configured run arms on the same board, not restarted.
+    let ok = solo_run(&net, &s, &offsets, &dir.path().join("ok.csv"))
+        .output()
+        .unwrap();
+    assert!(ok.status.success(), "{}{}", text(&ok.stdout), text(&ok.stderr));
+}

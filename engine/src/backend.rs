@@ -107,8 +107,22 @@ pub struct LinkStats {
     pub commands_lost: u64,
     /// Sensor packets missed (gaps in the sensor index).
     pub sensors_lost: u64,
-    /// Frames received and ignored as malformed.
+    /// Frames received and ignored as malformed: not a valid packet, of any
+    /// length (shorter than the header, a length field beyond the frame, a
+    /// payload length the protocol does not have).
     pub malformed: u64,
+    /// Packets of this session whose sequence index falls outside the
+    /// plausibility window (spoofed, duplicated or stray): ignored, and never
+    /// counted as loss.
+    pub stray: u64,
+    /// Frames of another session or another sender (a second client, a
+    /// board restarted by someone else's Init).
+    pub foreign: u64,
+    /// Worst loss over any window of the link's `window` (‰ of the commands
+    /// or of the sensor packets, whichever is worse).
+    pub worst_loss_permille: u32,
+    /// The link's verdict so far (latched at its worst).
+    pub quality: LinkQuality,
     /// Ticks the last sensor packet was late by, worst case.
     pub worst_gap_ticks: u32,
     /// Commands sent since the one the other end last reported applied
@@ -116,6 +130,30 @@ pub struct LinkStats {
     pub latency_ticks: u32,
     /// The same, worst case.
     pub worst_latency_ticks: u32,
+}
+
+/// How good a link has been, latched at its worst: the robot description's
+/// `[link]` thresholds decide.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord)]
+pub enum LinkQuality {
+    /// Within `link.warn_loss` and `link.warn_latency_ticks`.
+    #[default]
+    Good,
+    /// Beyond a warning threshold: the run is degraded (exit status 3).
+    Warned,
+    /// Beyond `link.stop_loss`: the run stops smoothly (exit status 3).
+    Stop,
+}
+
+impl LinkQuality {
+    /// Lower-case name.
+    pub fn name(self) -> &'static str {
+        match self {
+            LinkQuality::Good => "good",
+            LinkQuality::Warned => "degraded",
+            LinkQuality::Stop => "too bad to go on",
+        }
+    }
 }
 
 /// What a backend measures, read once per tick.
@@ -167,6 +205,9 @@ pub enum Fault {
     Diverged,
     /// The backend is not armed.
     NotArmed,
+    /// Another program took the robot over: the board answers (or was sent
+    /// an Init of) session `session`, not this one's (0 when unknown).
+    TakenOver { session: u16 },
 }
 
 impl fmt::Display for Fault {
@@ -194,6 +235,14 @@ impl fmt::Display for Fault {
             ),
             Fault::Diverged => write!(f, "the simulation diverged (non-finite state)"),
             Fault::NotArmed => write!(f, "the backend is not armed"),
+            Fault::TakenOver { session: 0 } => write!(
+                f,
+                "the master board stopped answering this session: another program sent it an Init and took the robot over (two programs must never command one robot: stop the other one)"
+            ),
+            Fault::TakenOver { session } => write!(
+                f,
+                "another program took the robot over: the master board now answers session {session:#06x}, not this run's (two programs must never command one robot: stop the other one)"
+            ),
         }
     }
 }

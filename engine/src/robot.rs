@@ -156,6 +156,18 @@ pub struct RawRobot {
     pub actuator: RawActuator,
     pub gains: RawGains,
     pub limits: RawLimits,
+    pub link: RawLinkLimits,
+}
+
+/// `[link]`: what a run tolerates of the wire to the hardware.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawLinkLimits {
+    pub window: f64,
+    pub warn_loss: f64,
+    pub stop_loss: f64,
+    pub warn_latency_ticks: u32,
+    pub sequence_window: u32,
 }
 
 #[derive(Debug, Deserialize)]
@@ -496,6 +508,28 @@ pub struct RobotModel {
     /// Every named gain set of the file.
     pub gain_sets: BTreeMap<String, Gains>,
     pub limits: PoseLimits,
+    /// Link-quality thresholds of a backend on a wire.
+    pub link: LinkLimits,
+}
+
+/// `[link]`: what a run tolerates of the wire to the hardware (master board).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LinkLimits {
+    /// Losses are counted over any window this long (s), typically 1.
+    pub window: f64,
+    /// Fraction of the commands or of the sensor packets lost in a window
+    /// above which the run warns and is degraded (exit status 3), 0.01.
+    pub warn_loss: f64,
+    /// The fraction above which the run stops smoothly (exit status 3), 0.2.
+    pub stop_loss: f64,
+    /// Commands in flight (sent, not yet reported applied) above which the
+    /// run warns and is degraded, 10.
+    pub warn_latency_ticks: u32,
+    /// Plausibility window of the packet indices: a packet whose index is
+    /// more than this ahead of the last one (or not ahead at all) is stray,
+    /// not a loss, 100 (more than the 50 packets a link may miss before it
+    /// counts as lost).
+    pub sequence_window: u32,
 }
 
 /// What is wrong with a robot description.
@@ -909,6 +943,27 @@ impl RobotModel {
             max_lag: c.positive("limits.max_lag", l.max_lag)?,
         };
 
+        let k = &raw.link;
+        let link = LinkLimits {
+            window: c.positive("link.window", k.window)?,
+            warn_loss: c.positive("link.warn_loss", k.warn_loss)?,
+            stop_loss: c.positive("link.stop_loss", k.stop_loss)?,
+            warn_latency_ticks: k.warn_latency_ticks,
+            sequence_window: k.sequence_window,
+        };
+        if !(link.warn_loss < link.stop_loss && link.stop_loss < 1.0) {
+            return Err(c.err(
+                "link.stop_loss",
+                "must lie between link.warn_loss and 1 (fractions of the packets lost)",
+            ));
+        }
+        if !(1..=0x4000).contains(&link.sequence_window) {
+            return Err(c.err(
+                "link.sequence_window",
+                "must be 1 to 16384 packets (the 16-bit indices wrap at 65536)",
+            ));
+        }
+
         Ok(RobotModel {
             name: raw.name.clone(),
             mount,
@@ -925,6 +980,7 @@ impl RobotModel {
             gains,
             gain_sets,
             limits,
+            link,
         })
     }
 

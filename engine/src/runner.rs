@@ -11,7 +11,7 @@
 //! returns a [`RunHandle`]: the REPL keeps it and drives the live engine;
 //! `mpscript run` waits on [`RunHandle::join`] for the [`RunSummary`].
 
-use crate::backend::{Backend, BackendError, LinkStats};
+use crate::backend::{Backend, BackendError, LinkQuality, LinkStats};
 use crate::clock::{realtime_setup, Clock, KeepAwake, RealtimeGrant, VirtualClock, WallClock};
 use crate::control::{
     ControlConfig, Controller, Counters, Signals, Stage, StageTimes, StopReason,
@@ -20,7 +20,7 @@ use crate::log::{
     header_with_link, TickRecord, F_APPROACH, F_HOLD, F_PARK, F_PAUSED, F_SAFE, F_STOPPING,
 };
 use crate::names::SharedTable;
-use crate::robot::{RobotModel, NJ};
+use crate::robot::{LinkLimits, RobotModel, NJ};
 use crate::status::StatusCell;
 use crate::stream::{pose_stream, Setpoint, SetpointProducer};
 use crate::units::coords_from_si;
@@ -244,6 +244,8 @@ pub struct RunSummary {
     pub log_error: Option<String>,
     /// Link statistics at the end, for a backend on a wire.
     pub link: Option<LinkStats>,
+    /// The robot description's link thresholds the link was judged by.
+    pub link_limits: LinkLimits,
     pub grant: RealtimeGrant,
     pub wall_clock: bool,
 }
@@ -253,13 +255,51 @@ impl RunSummary {
     pub fn ok(&self) -> bool {
         self.reason.is_clean() && self.script_error.is_none() && self.log_error.is_none()
     }
+
+    /// The link's verdict ([`LinkQuality::Good`] without a wire).
+    pub fn link_quality(&self) -> LinkQuality {
+        self.link.map_or(LinkQuality::Good, |l| l.quality)
+    }
+
+    /// The run completed but its link was beyond a threshold: what it did is
+    /// not what its log's targets say (exit status 3).
+    pub fn degraded(&self) -> bool {
+        self.link_quality() != LinkQuality::Good
+    }
+}
+
+/// What a link beyond its thresholds means, in words (live and in the summary).
+pub fn link_verdict(l: &LinkStats, limits: &LinkLimits) -> String {
+    let pct = l.worst_loss_permille as f64 / 10.0;
+    let loss = format!(
+        "worst {:.0} s window lost {pct:.1} % of its packets (link.warn_loss {:.1} %, link.stop_loss {:.1} %)",
+        limits.window,
+        limits.warn_loss * 100.0,
+        limits.stop_loss * 100.0
+    );
+    match l.quality {
+        LinkQuality::Good => format!("good: {loss}"),
+        LinkQuality::Warned if l.worst_loss_permille as f64 <= limits.warn_loss * 1000.0 => format!(
+            "DEGRADED: {} commands in flight at worst, above link.warn_latency_ticks {}; {loss}",
+            l.worst_latency_ticks, limits.warn_latency_ticks
+        ),
+        LinkQuality::Warned => format!("DEGRADED: {loss}"),
+        LinkQuality::Stop => format!("TOO BAD TO GO ON, the run was stopped: {loss}"),
+    }
 }
 
 impl fmt::Display for RunSummary {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let axes = ["x", "y", "z", "roll", "pitch", "yaw"];
         writeln!(f, "run summary ({} backend)", self.backend)?;
-        writeln!(f, "  stopped:    {}", self.reason)?;
+        if self.link_quality() == LinkQuality::Stop && self.reason == StopReason::Requested {
+            writeln!(
+                f,
+                "  stopped:    the link to the robot was too bad to go on: smooth stop"
+            )?;
+        } else {
+            writeln!(f, "  stopped:    {}", self.reason)?;
+        }
         if let Some(e) = &self.script_error {
             writeln!(f, "  script:     {e}")?;
         }
@@ -349,6 +389,18 @@ impl fmt::Display for RunSummary {
                 l.latency_ticks,
                 l.worst_latency_ticks
             )?;
+            writeln!(
+                f,
+                "              {} stray (out of sequence), {} of another session",
+                l.stray, l.foreign
+            )?;
+            writeln!(f, "  link quality: {}", link_verdict(l, &self.link_limits))?;
+            if self.degraded() {
+                writeln!(
+                    f,
+                    "              the motion did not follow the log's targets as planned: the run is degraded (exit status 3)"
+                )?;
+            }
         }
         match (&self.log_path, &self.log_error) {
             (_, Some(e)) => writeln!(f, "  log:        FAILED: {e}")?,
@@ -373,6 +425,7 @@ pub struct RunHandle {
     script_thread: std::thread::JoinHandle<Result<(), String>>,
     logger_thread: std::thread::JoinHandle<LogOutcome>,
     side_logs: Sender<SideRequest>,
+    link_limits: LinkLimits,
 }
 
 /// A second log over part of a run (a prompt's `log start FILE` … `log stop`):
@@ -462,9 +515,10 @@ pub fn start(
         let labels = labels.clone();
         let path = opts.log_path.clone();
         let fast = opts.fast;
+        let link_limits = model.link;
         std::thread::Builder::new()
             .name("mpscript-log".into())
-            .spawn(move || logger(rec_cons, path, labels, signals, fast, side_rx))
+            .spawn(move || logger(rec_cons, path, labels, signals, fast, side_rx, link_limits))
             .expect("spawn the logger thread")
     };
 
@@ -550,6 +604,7 @@ pub fn start(
         log_path: opts.log_path,
         side_logs,
         origins: opts.origins,
+        link_limits: model.link,
         control_thread,
         script_thread,
         logger_thread,
@@ -609,6 +664,7 @@ impl RunHandle {
             log_path: self.log_path,
             log_error: log.error,
             link: log.link,
+            link_limits: self.link_limits,
             grant: ctl.grant,
             wall_clock: self.wall,
         }
@@ -736,7 +792,9 @@ fn logger(
     signals: Arc<Signals>,
     fast: bool,
     side_requests: Receiver<SideRequest>,
+    link_limits: LinkLimits,
 ) -> LogOutcome {
+    let mut quality = LinkQuality::Good;
     let mut csv: Option<CsvLog> = None;
     let mut side: Option<SideWriter> = None;
     let mut side_pending: Option<(PathBuf, Sender<Result<(), String>>)> = None;
@@ -856,6 +914,24 @@ fn logger(
             prev_target = Some(r.target);
             if r.has_link {
                 link = Some(r.link);
+                // The backend judges its link; the run acts on the verdict:
+                // a warning, or a smooth stop (the same as a requested one).
+                if r.link.quality > quality {
+                    quality = r.link.quality;
+                    if quality == LinkQuality::Stop {
+                        signals.stop.store(true, Ordering::SeqCst);
+                    }
+                    eprintln!(
+                        "\nwarning at t = {:.3} s: the link to the robot is {}{}",
+                        r.t,
+                        link_verdict(&r.link, &link_limits),
+                        if quality == LinkQuality::Stop {
+                            "; stopping smoothly"
+                        } else {
+                            ""
+                        }
+                    );
+                }
             }
             for j in 0..NJ {
                 peak[j / 3] = peak[j / 3].max(r.current[j].abs());

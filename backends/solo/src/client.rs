@@ -34,9 +34,11 @@ use crate::fake_board::FakeBoard;
 use crate::link::{LinkOpenError, RawSocket};
 use crate::mapping::{Conversion, Offsets, Wiring};
 use crate::protocol::*;
+use crate::link::InterfaceLock;
+use crate::quality::QualityMonitor;
 use crate::transport::{Clock, LinkError, Lockstep, MonotonicClock, Transport};
 use engine::backend::{Backend, BackendError, BackendState, Fault, JointCommand, LinkStats};
-use engine::robot::{Joints, RobotModel, JOINT_NAMES, NJ};
+use engine::robot::{Joints, LinkLimits, RobotModel, JOINT_NAMES, NJ};
 use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::sync::Arc;
 use std::thread::JoinHandle;
@@ -62,6 +64,12 @@ pub struct SoloOptions {
     pub link_timeout_ms: u32,
     /// The drivers' own SPI timeout (ms) in the mode word, 5.
     pub spi_timeout_ms: u8,
+    /// Listen this long (ms) before the Init for another client commanding
+    /// the board, 30 (the board sends a packet every ms).
+    pub listen_ms: u32,
+    /// An arm that fails once the motors are enabled damps them this long
+    /// (ms) before disabling them, 300.
+    pub refusal_damping_ms: u32,
 }
 
 impl Default for SoloOptions {
@@ -75,6 +83,8 @@ impl Default for SoloOptions {
             ready_timeout_ms: 5000,
             link_timeout_ms: 50,
             spi_timeout_ms: 5,
+            listen_ms: 30,
+            refusal_damping_ms: 300,
         }
     }
 }
@@ -111,6 +121,27 @@ pub enum SessionError {
     LinkLost,
     #[error("control period {period} s is too long: the board stops after 20 ms without a command; use 0.001 s")]
     Period { period: f64 },
+    #[error("another client is commanding this master board ({intruder}): refusing to arm — two programs must never command one robot; stop the other program first (nothing was sent to the board)")]
+    BoardBusy { intruder: Intruder },
+    #[error("another client took the master board over while arming ({intruder}): two programs must never command one robot; stop the other program first")]
+    TakenOver { intruder: Intruder },
+    #[error("{0}")]
+    Lock(String),
+    #[error("offsets: {joint} = {value} rad cannot be the joint angle at an index pulse (the joint's travel, plus one motor turn, is [{min:.3}, {max:.3}] rad): check the offsets file, or measure it again with `mpscript calibrate --iface NAME --measure` (nothing was sent to the board)")]
+    BadOffset {
+        joint: &'static str,
+        value: f64,
+        min: f64,
+        max: f64,
+    },
+    #[error("{what} = {value} cannot be sent to the drivers (the wire holds {min} to {max}{unit}): fix it in the robot description")]
+    BadFigure {
+        what: &'static str,
+        value: f64,
+        min: f64,
+        max: f64,
+        unit: &'static str,
+    },
 }
 
 impl From<SessionError> for BackendError {
@@ -137,6 +168,81 @@ struct SensorSlot {
     valid: bool,
 }
 
+/// A frame off the wire, told apart by payload length as the board does.
+#[derive(Clone, Copy, Debug)]
+enum Seen {
+    Sensor(SensorPacket),
+    Ack(AckPacket),
+    OldAck,
+    /// A PC → board frame (Init or Command) and its session: this host's
+    /// own, another program's on this host, or another host's.
+    FromPc {
+        session: u16,
+        init: bool,
+    },
+    Malformed,
+}
+
+fn classify(frame: &[u8]) -> Seen {
+    let Ok(p) = parse_frame(frame) else {
+        return Seen::Malformed;
+    };
+    match p.len() {
+        SENSOR_LEN => SensorPacket::decode(p).map_or(Seen::Malformed, Seen::Sensor),
+        ACK_LEN => AckPacket::decode(p).map_or(Seen::Malformed, Seen::Ack),
+        OLD_ACK_LEN => Seen::OldAck,
+        INIT_LEN => InitPacket::decode(p).map_or(Seen::Malformed, |i| Seen::FromPc {
+            session: i.session_id,
+            init: true,
+        }),
+        COMMAND_LEN => Seen::FromPc {
+            session: u16::from_le_bytes([p[0], p[1]]),
+            init: false,
+        },
+        _ => Seen::Malformed,
+    }
+}
+
+/// The first sign that another client talks to the board.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Intruder {
+    /// Its session id.
+    pub session: u16,
+    /// What showed it.
+    pub sign: IntruderSign,
+}
+
+/// What showed another client.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum IntruderSign {
+    /// Its Init on the wire.
+    Init,
+    /// Its Commands on the wire.
+    Command,
+    /// The board acking its Init.
+    Ack,
+    /// The board's sensor packets for its session, commands arriving.
+    Sensor,
+    /// The board restarted (drivers limp, none of our commands its last):
+    /// an Init that was not ours reached it.
+    Restart,
+}
+
+impl std::fmt::Display for Intruder {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let what = match self.sign {
+            IntruderSign::Init => "an Init of session",
+            IntruderSign::Command => "Commands of session",
+            IntruderSign::Ack => "the board acking session",
+            IntruderSign::Sensor => "the board answering the live session",
+            IntruderSign::Restart => {
+                return write!(f, "the board restarted by an Init that was not ours")
+            }
+        };
+        write!(f, "{what} {:#06x} on the wire", self.session)
+    }
+}
+
 /// One session with a master board: frames in and out, statistics.
 pub struct Session<T: Transport, C: Clock> {
     pub transport: T,
@@ -153,19 +259,32 @@ pub struct Session<T: Transport, C: Clock> {
     last_packet_loss: u16,
     stats: LinkStats,
     spi_connected: u8,
-    /// A frame of another session was seen (the board restarted or another
-    /// program talks to it).
-    pub foreign: u64,
     /// Ticks between the last two sensor packets.
     gap_ticks: u32,
     /// Index of the next command.
     next_index: u16,
+    /// Plausibility window of the indices (packets).
+    seq_window: u16,
+    /// Losses over the description's window.
+    pub quality: QualityMonitor,
+    /// The board acked this session: from now on another session is an intruder.
+    established: bool,
+    /// The first sign of another client since the ack.
+    intruder: Option<Intruder>,
+    /// Index of the last sensor packet found stray, if the last one was.
+    stray_tail: Option<u16>,
+    /// Taking the packets queued while the hold thread commanded.
+    pub draining: bool,
+    /// The next packet's gap is from the start-up (the receive buffer may
+    /// have overflowed while the engine started): not the link's to judge.
+    pub skip_next_gap: bool,
 }
 
 impl<T: Transport, C: Clock> Session<T, C> {
-    /// A session over `transport`, not yet initialised.
-    pub fn new(transport: T, clock: C, session_id: u16) -> Self {
+    /// A session over `transport`, not yet initialised, judged by `limits`.
+    pub fn new(mut transport: T, clock: C, session_id: u16, limits: &LinkLimits) -> Self {
         let mac = transport.mac();
+        transport.watch_outgoing(true);
         Session {
             transport,
             clock,
@@ -180,9 +299,16 @@ impl<T: Transport, C: Clock> Session<T, C> {
             last_packet_loss: 0,
             stats: LinkStats::default(),
             spi_connected: 0,
-            foreign: 0,
             gap_ticks: 0,
-            next_index: 0,
+            // Far from the 0 a restarted board reports as its last command.
+            next_index: 0x8000,
+            seq_window: limits.sequence_window.min(0x4000) as u16,
+            quality: QualityMonitor::new(limits),
+            established: false,
+            intruder: None,
+            stray_tail: None,
+            draining: false,
+            skip_next_gap: false,
         }
     }
 
@@ -201,17 +327,71 @@ impl<T: Transport, C: Clock> Session<T, C> {
         self.spi_connected
     }
 
-    /// Init every 1 ms until the Ack. Blocking.
-    pub fn init(&mut self, timeout_ms: u32) -> Result<u8, SessionError> {
+    /// The first sign of another client since the board acked this session.
+    pub fn intruder(&self) -> Option<Intruder> {
+        self.intruder
+    }
+
+    /// Listen for `ms` without sending anything: is another client
+    /// commanding the board? Sensor packets of a session whose command index
+    /// moves, Commands, Inits or Acks of a session not ours all say so. A
+    /// board left in error by an earlier run (its sensor packets frozen on
+    /// the old session) or a silent one is free.
+    pub fn listen(&mut self, ms: u32) -> Result<Option<Intruder>, SessionError> {
+        let start = self.clock.now_us();
+        let mut last: Option<(u16, u16)> = None; // (session, last_cmd_index)
+        loop {
+            while let Some(n) = self
+                .transport
+                .recv(&mut self.rx)
+                .map_err(SessionError::Link)?
+            {
+                let found = match classify(&self.rx[..n]) {
+                    Seen::Sensor(s) if s.session_id != self.session_id && s.session_id != 0 => {
+                        let moved = matches!(last, Some((sid, idx)) if sid == s.session_id && idx != s.last_cmd_index);
+                        last = Some((s.session_id, s.last_cmd_index));
+                        moved.then_some(IntruderSign::Sensor).map(|g| (s.session_id, g))
+                    }
+                    Seen::Ack(a) if a.session_id != self.session_id => {
+                        Some((a.session_id, IntruderSign::Ack))
+                    }
+                    Seen::FromPc { session, init } if session != self.session_id => Some((
+                        session,
+                        if init {
+                            IntruderSign::Init
+                        } else {
+                            IntruderSign::Command
+                        },
+                    )),
+                    _ => None,
+                };
+                if let Some((session, sign)) = found {
+                    self.stats.foreign += 1;
+                    return Ok(Some(Intruder { session, sign }));
+                }
+            }
+            if self.clock.now_us() - start >= ms as u64 * 1000 {
+                return Ok(None);
+            }
+            self.clock.sleep_us(1000);
+        }
+    }
+
+    /// Init every 1 ms until the Ack. Blocking. Gives up `timeout_ms` after
+    /// `since_us` (the start of the set-up, listening included).
+    pub fn init(&mut self, timeout_ms: u32, since_us: u64) -> Result<u8, SessionError> {
         let mut p = [0u8; INIT_LEN];
         InitPacket {
             version: PROTOCOL_VERSION,
             session_id: self.session_id,
         }
         .encode(&mut p);
-        let start = self.clock.now_us();
         self.latest.valid = false;
         self.last_sensor_index = None;
+        self.last_packet_loss = 0;
+        self.established = false;
+        self.intruder = None;
+        self.stray_tail = None;
         loop {
             let n = write_frame(&self.mac, &p, &mut self.tx);
             self.transport
@@ -223,28 +403,44 @@ impl<T: Transport, C: Clock> Session<T, C> {
                 .recv(&mut self.rx)
                 .map_err(SessionError::Link)?
             {
-                let Ok(payload) = parse_frame(&self.rx[..n]) else {
-                    self.stats.malformed += 1;
-                    continue;
-                };
-                match payload.len() {
-                    ACK_LEN => {
-                        let a = AckPacket::decode(payload).expect("length checked");
+                match classify(&self.rx[..n]) {
+                    Seen::Malformed => self.stats.malformed += 1,
+                    Seen::Ack(a) => {
                         if a.version != PROTOCOL_VERSION {
                             return Err(SessionError::VersionMismatch { board: a.version });
                         }
                         if a.session_id == self.session_id {
                             self.spi_connected = a.spi_connected;
+                            self.established = true;
                             return Ok(a.spi_connected);
                         }
-                        self.foreign += 1;
+                        self.stats.foreign += 1;
+                        return Err(SessionError::BoardBusy {
+                            intruder: Intruder {
+                                session: a.session_id,
+                                sign: IntruderSign::Ack,
+                            },
+                        });
                     }
-                    OLD_ACK_LEN => return Err(SessionError::FirmwareTooOld),
-                    SENSOR_LEN => {} // autodetect, old session
-                    _ => self.stats.malformed += 1,
+                    Seen::OldAck => return Err(SessionError::FirmwareTooOld),
+                    Seen::FromPc { session, init } if session != self.session_id => {
+                        self.stats.foreign += 1;
+                        return Err(SessionError::BoardBusy {
+                            intruder: Intruder {
+                                session,
+                                sign: if init {
+                                    IntruderSign::Init
+                                } else {
+                                    IntruderSign::Command
+                                },
+                            },
+                        });
+                    }
+                    // Autodetect reports the old session; our own frames.
+                    Seen::Sensor(_) | Seen::FromPc { .. } => {}
                 }
             }
-            if self.clock.now_us() - start > timeout_ms as u64 * 1000 {
+            if self.clock.now_us() - since_us > timeout_ms as u64 * 1000 {
                 return Err(SessionError::NoAnswer { ms: timeout_ms });
             }
         }
@@ -260,6 +456,7 @@ impl<T: Transport, C: Clock> Session<T, C> {
         self.command.encode(&mut self.tx_payload);
         let n = write_frame(&self.mac, &self.tx_payload, &mut self.tx);
         self.stats.sent += 1;
+        self.quality.sent(self.clock.now_us());
         self.transport.send(&self.tx[..n])
     }
 
@@ -283,6 +480,11 @@ impl<T: Transport, C: Clock> Session<T, C> {
 
     /// [`Session::poll`], at most `max` frames.
     ///
+    /// Every frame that is no valid packet, of any length, counts as
+    /// malformed; a sensor packet of this session outside the index window
+    /// as stray; a frame of another session as foreign (and, once the board
+    /// acked this session, as the sign of an intruder).
+    ///
     /// # Real-time
     pub fn poll_up_to(&mut self, max: usize) -> Result<u32, LinkError> {
         let mut fresh = 0;
@@ -290,22 +492,20 @@ impl<T: Transport, C: Clock> Session<T, C> {
             let Some(n) = self.transport.recv(&mut self.rx)? else {
                 break;
             };
-            let payload = match parse_frame(&self.rx[..n]) {
-                Ok(p) => p,
-                Err(_) => {
-                    self.stats.malformed += 1;
-                    continue;
-                }
-            };
-            match payload.len() {
-                SENSOR_LEN => {
-                    let s = SensorPacket::decode(payload).expect("length checked");
+            match classify(&self.rx[..n]) {
+                Seen::Malformed => self.stats.malformed += 1,
+                Seen::Sensor(s) => {
                     if s.session_id != self.session_id {
-                        self.foreign += 1;
+                        self.stats.foreign += 1;
+                        if s.session_id != 0 {
+                            self.note_intruder(s.session_id, IntruderSign::Sensor);
+                        }
                         continue;
                     }
                     let now = self.clock.now_us();
-                    self.account(&s, now);
+                    if !self.account(&s, now) {
+                        continue;
+                    }
                     self.latest = SensorSlot {
                         packet: s,
                         at_us: now,
@@ -313,38 +513,115 @@ impl<T: Transport, C: Clock> Session<T, C> {
                     };
                     fresh += 1;
                 }
-                ACK_LEN | OLD_ACK_LEN => {} // acks until the first command lands
-                _ => self.stats.malformed += 1,
+                Seen::Ack(a) => {
+                    // Our own acks until the first command lands.
+                    if a.session_id != self.session_id {
+                        self.stats.foreign += 1;
+                        self.note_intruder(a.session_id, IntruderSign::Ack);
+                    }
+                }
+                Seen::OldAck => self.stats.foreign += 1,
+                Seen::FromPc { session, init } => {
+                    if session != self.session_id {
+                        self.stats.foreign += 1;
+                        let sign = if init {
+                            IntruderSign::Init
+                        } else {
+                            IntruderSign::Command
+                        };
+                        self.note_intruder(session, sign);
+                    }
+                }
             }
         }
         Ok(fresh)
     }
 
-    fn account(&mut self, s: &SensorPacket, now: u64) {
-        self.stats.received += 1;
-        if let Some(last) = self.last_sensor_index {
-            let gap = s.sensor_index.wrapping_sub(last).wrapping_sub(1);
-            if gap < 0x8000 {
-                self.stats.sensors_lost += gap as u64;
-            }
+    fn note_intruder(&mut self, session: u16, sign: IntruderSign) {
+        if self.established && self.intruder.is_none() {
+            self.intruder = Some(Intruder { session, sign });
         }
+    }
+
+    /// Count a sensor packet of this session; `false` (and counted stray)
+    /// when it cannot be the next one: its index not ahead of the last one,
+    /// or further ahead than the window; the board's loss counter going back
+    /// or jumping; its last command index not one sent lately. A packet right
+    /// after a stray one, in sequence with it and otherwise plausible, is the
+    /// board's stream picked up again (after a socket overflow, say): it is
+    /// taken, and the gap, unknown, is not counted as loss.
+    fn account(&mut self, s: &SensorPacket, now: u64) -> bool {
+        let w = self.seq_window;
+        let cmd_lost = s.packet_loss.wrapping_sub(self.last_packet_loss);
+        let latest_sent = self.next_index.wrapping_sub(1);
+        let latency = latest_sent.wrapping_sub(s.last_cmd_index);
+        // Packets queued while the hold thread commanded answer older commands.
+        let latency_ok = self.stats.sent == 0 || latency <= w || self.draining;
+        let ahead = self
+            .last_sensor_index
+            .map(|last| s.sensor_index.wrapping_sub(last));
+        let in_sequence = ahead.is_none_or(|a| a != 0 && a <= w);
+        let picked_up = !in_sequence && self.stray_tail == Some(s.sensor_index.wrapping_sub(1));
+        if !(cmd_lost <= w && latency_ok && (in_sequence || picked_up)) {
+            self.stats.stray += 1;
+            self.stray_tail = Some(s.sensor_index);
+            let limp = s
+                .drivers
+                .iter()
+                .all(|d| !d.has(STATUS_MOTOR_ENABLED[0]) && !d.has(STATUS_MOTOR_ENABLED[1]));
+            if in_sequence && !latency_ok && limp {
+                // In sequence, but the board forgot our commands and let go.
+                self.note_intruder(0, IntruderSign::Restart);
+            }
+            return false;
+        }
+        self.stray_tail = None;
+        let gap = match ahead {
+            Some(a) if in_sequence => a - 1,
+            _ => 0,
+        };
+        self.stats.received += 1;
+        self.stats.sensors_lost += gap as u64;
         self.last_sensor_index = Some(s.sensor_index);
         if self.latest.valid {
             let ticks = ((now.saturating_sub(self.latest.at_us) + 500) / 1000) as u32;
             self.stats.worst_gap_ticks = self.stats.worst_gap_ticks.max(ticks);
             self.gap_ticks = ticks;
         }
-        self.stats.commands_lost += s.packet_loss.wrapping_sub(self.last_packet_loss) as u64;
+        self.stats.commands_lost += cmd_lost as u64;
         self.last_packet_loss = s.packet_loss;
-        // The last command sent has index sent − 1.
-        if self.stats.sent > 0 {
-            let latest_sent = self.next_index.wrapping_sub(1);
-            let lat = latest_sent.wrapping_sub(s.last_cmd_index) as u32;
-            if lat < 0x8000 {
-                self.stats.latency_ticks = lat;
-                self.stats.worst_latency_ticks = self.stats.worst_latency_ticks.max(lat);
-            }
+        let latency = if self.stats.sent > 0 && latency <= w {
+            latency as u32
+        } else {
+            0
+        };
+        if !self.draining {
+            self.stats.latency_ticks = latency;
+            self.stats.worst_latency_ticks = self.stats.worst_latency_ticks.max(latency);
         }
+        let judged_gap = if self.draining || self.skip_next_gap {
+            0
+        } else {
+            gap as u64
+        };
+        if !self.draining {
+            self.skip_next_gap = false;
+        }
+        self.quality.received(
+            now,
+            judged_gap,
+            cmd_lost as u64,
+            if self.draining { 0 } else { latency },
+        );
+        self.stats.quality = self.quality.quality();
+        self.stats.worst_loss_permille = self.quality.worst_permille();
+        true
+    }
+
+    /// Whether `index` is one of the commands sent lately (within the window).
+    pub fn recently_sent(&self, index: u16) -> bool {
+        let back = self.next_index.wrapping_sub(1).wrapping_sub(index);
+        self.stats.sent > 0 && back <= self.seq_window
     }
 
     /// Ticks between the last two sensor packets.
@@ -371,7 +648,11 @@ impl<T: Transport, C: Clock> Session<T, C> {
     pub fn setup_tick(&mut self) -> Result<u32, SessionError> {
         self.send_command().map_err(SessionError::Link)?;
         self.clock.sleep_us(1000);
-        self.poll().map_err(SessionError::Link)
+        let n = self.poll().map_err(SessionError::Link)?;
+        if let Some(intruder) = self.intruder {
+            return Err(SessionError::TakenOver { intruder });
+        }
+        Ok(n)
     }
 }
 
@@ -410,6 +691,10 @@ pub struct SoloBackend<T: Transport = RawSocket, C: Clock = MonotonicClock> {
     keepalive_running: bool,
     /// The next `read` is the first since arming: drain the socket.
     first_read: bool,
+    /// This process's claim on the interface (one client per robot on a host).
+    lock: Option<InterfaceLock>,
+    safety_damping: f64,
+    gear: f64,
 }
 
 /// A thread that repeats the hold command every ms from the end of `arm`
@@ -482,14 +767,13 @@ impl SoloBackend<RawSocket, MonotonicClock> {
         iface: &str,
         options: SoloOptions,
     ) -> Result<Self, BackendError> {
+        // Nothing is opened on an interface another client of this host holds.
+        let lock = InterfaceLock::acquire(iface).map_err(|e| BackendError::new(e.to_string()))?;
         let socket =
             RawSocket::open(iface).map_err(|e: LinkOpenError| BackendError::new(e.to_string()))?;
-        Ok(SoloBackend::with_transport(
-            model,
-            socket,
-            MonotonicClock::new(),
-            options,
-        ))
+        let mut solo = SoloBackend::with_transport(model, socket, MonotonicClock::new(), options);
+        solo.hold_lock(lock);
+        Ok(solo)
     }
 }
 
@@ -521,7 +805,7 @@ impl<T: Transport, C: Clock> SoloBackend<T, C> {
         let conv = Conversion::new(model, options.wiring);
         let a = &model.actuator;
         SoloBackend {
-            session: Session::new(transport, clock, session_id),
+            session: Session::new(transport, clock, session_id, &model.link),
             conv,
             mode: (MODE_RUN & !MODE_TIMEOUT_MASK) | options.spi_timeout_ms as u16,
             options,
@@ -541,7 +825,99 @@ impl<T: Transport, C: Clock> SoloBackend<T, C> {
             keepalive: None,
             keepalive_running: false,
             first_read: false,
+            lock: None,
+            safety_damping: a.safety_damping,
+            gear: a.gear,
         }
+    }
+
+    /// Keep `lock` (this process's claim on the interface) while the backend lives.
+    pub fn hold_lock(&mut self, lock: InterfaceLock) {
+        self.lock = Some(lock);
+    }
+
+    /// The link thresholds in use (the robot description's `[link]`).
+    pub fn link_limits(&self) -> LinkLimits {
+        *self.session.quality.limits()
+    }
+
+    /// Every check that needs no board: the offsets, the gains and limits
+    /// the drivers will be sent. Runs before anything goes on the wire.
+    pub fn validate(&self) -> Result<(), SessionError> {
+        if self.options.require_calibration && self.options.offsets.is_none() {
+            return Err(SessionError::NotCalibrated(
+                "no offsets file: measure one with `mpscript calibrate --iface NAME --measure` with the robot in its mechanical zero pose".into(),
+            ));
+        }
+        self.validate_figures()
+    }
+
+    /// The figures of [`SoloBackend::validate`] (offsets given, gains,
+    /// limits), without asking for an offsets file: what `connect` checks.
+    pub fn validate_figures(&self) -> Result<(), SessionError> {
+        if let Some(o) = &self.options.offsets {
+            // An index the drivers saw lies within the joint's travel, give
+            // or take the one motor turn between two index pulses.
+            let turn = 2.0 * std::f64::consts::PI / self.gear;
+            for j in 0..NJ {
+                let v = o.q_at_index[j];
+                let (lo, hi) = (self.joint_min[j] - turn, self.joint_max[j] + turn);
+                if !(v.is_finite() && (lo..=hi).contains(&v)) {
+                    return Err(SessionError::BadOffset {
+                        joint: JOINT_NAMES[j],
+                        value: v,
+                        min: lo,
+                        max: hi,
+                    });
+                }
+            }
+        }
+        let c = &self.conv;
+        let kp_max = u16::MAX as f64 / (1u64 << q::KP) as f64;
+        let kd_max = u16::MAX as f64 / (1u64 << q::KD) as f64;
+        let i_max = u8::MAX as f64 / (1u64 << q::SATURATION) as f64;
+        let figure = |what, value: f64, max: f64, unit| {
+            if value.is_finite() && (0.0..=max).contains(&value) {
+                Ok(())
+            } else {
+                Err(SessionError::BadFigure {
+                    what,
+                    value,
+                    min: 0.0,
+                    max,
+                    unit,
+                })
+            }
+        };
+        figure(
+            "gains.kp (hold)",
+            self.hold_kp,
+            c.from_kp_wire(kp_max),
+            " N·m/rad",
+        )?;
+        figure(
+            "gains.kd (hold)",
+            self.hold_kd,
+            c.from_kd_wire(kd_max),
+            " N·m·s/rad",
+        )?;
+        figure(
+            "actuator.safety_damping",
+            self.safety_damping,
+            c.from_kd_wire(kd_max),
+            " N·m·s/rad",
+        )?;
+        figure("actuator.current_limit", self.current_limit, i_max, " A")?;
+        if self.current_limit <= 0.0 {
+            return Err(SessionError::BadFigure {
+                what: "actuator.current_limit",
+                value: self.current_limit,
+                min: 1.0 / 8.0,
+                max: i_max,
+                unit: " A",
+            });
+        }
+        Ok(())
     }
 
     /// Bit i set: driver i answered the board's autodetect.
@@ -564,9 +940,17 @@ impl<T: Transport, C: Clock> SoloBackend<T, C> {
         self.mode
     }
 
-    /// Handshake with the board (Init until Ack) and check every driver answered.
+    /// Listen for another client (refusing, with nothing sent, when one
+    /// commands the board), then the handshake (Init until Ack), and check
+    /// every driver answered.
     pub fn start_session(&mut self) -> Result<(), SessionError> {
-        let answered = self.session.init(self.options.init_timeout_ms)?;
+        let since = self.session.clock.now_us();
+        if let Some(intruder) = self.session.listen(self.options.listen_ms)? {
+            return Err(SessionError::BoardBusy { intruder });
+        }
+        let answered = self
+            .session
+            .init(self.options.init_timeout_ms, since)?;
         let all = (1u8 << N_DRIVERS) - 1;
         if answered & all != all {
             let missing = (0..N_DRIVERS)
@@ -666,35 +1050,147 @@ impl<T: Transport, C: Clock> SoloBackend<T, C> {
         mask
     }
 
-    /// Switch index compensation on and read joint angles through the
-    /// offsets, or refuse when the robot is not calibrated.
-    fn apply_calibration(&mut self) -> Result<(), SessionError> {
-        if !self.options.require_calibration && self.options.offsets.is_none() {
-            return Ok(());
+    /// The index-compensation bits and offsets this arm reads positions
+    /// through (none for an uncalibrated rehearsal).
+    fn calibration(&self) -> (u16, Joints) {
+        match self.options.offsets {
+            Some(o) => (
+                MODE_INDEX_COMPENSATION[0] | MODE_INDEX_COMPENSATION[1],
+                o.q_at_index,
+            ),
+            None => (0, [0.0; NJ]),
         }
-        let s = *self.session.latest().ok_or(SessionError::LinkLost)?;
-        let unseen = self.motor_mask(&s, |d, slot| !d.has(STATUS_INDEX_SEEN[slot]));
-        if unseen != 0 {
-            return Err(SessionError::NotCalibrated(format!(
-                "the drivers have not seen the index of {}: run `mpscript calibrate --iface NAME` first",
-                joint_list(unseen)
-            )));
-        }
-        let Some(offsets) = self.options.offsets else {
-            return Err(SessionError::NotCalibrated(
-                "no offsets file: measure one with `mpscript calibrate --iface NAME --measure` with the robot in its mechanical zero pose".into(),
-            ));
-        };
-        self.mode |= MODE_INDEX_COMPENSATION[0] | MODE_INDEX_COMPENSATION[1];
-        self.conv.offset = offsets.q_at_index;
+    }
+
+    /// Look before enabling: commands with every motor *disabled* (enable-
+    /// system only, as the board itself leaves the drivers after a timeout)
+    /// and index compensation on, until the board answers; then every check
+    /// that needs the board — driver errors, the calibration (every index
+    /// seen), the calibrated pose within the joint limits. A refusal sends
+    /// the same disabled command a few more times: no motor was enabled.
+    fn probe(&mut self) -> Result<(), SessionError> {
+        let (bits, offsets) = self.calibration();
+        self.mode = (self.mode & !(MODE_INDEX_COMPENSATION[0] | MODE_INDEX_COMPENSATION[1])) | bits;
+        self.conv.offset = offsets;
+        let probe_mode = MODE_ENABLE_SYSTEM | bits | (self.mode & MODE_TIMEOUT_MASK);
         let zero = JointCommand::zero(self.current_limit);
         self.conv
-            .encode_command(&zero, self.mode, &mut self.session.command);
-        // The compensated positions show from the next exchange on.
-        for _ in 0..3 {
-            self.session.setup_tick()?;
+            .encode_command(&zero, probe_mode, &mut self.session.command);
+        let start = self.session.clock.now_us();
+        let result = (|| {
+            // The compensated positions show from the next exchanges on.
+            let mut answered = 0;
+            while answered < 5 {
+                answered += self.session.setup_tick()?.min(1);
+                if self.session.silence_us(start) > self.options.link_timeout_ms as u64 * 1000 {
+                    return Err(SessionError::LinkLost);
+                }
+            }
+            let s = *self.session.latest().ok_or(SessionError::LinkLost)?;
+            for (i, d) in s.drivers.iter().enumerate() {
+                if d.error() != 0 && d.error() != ERROR_SPI_FAILED {
+                    return Err(SessionError::Driver {
+                        driver: i as u8,
+                        code: d.error(),
+                    });
+                }
+            }
+            if self.options.require_calibration || self.options.offsets.is_some() {
+                let unseen = self.motor_mask(&s, |d, slot| !d.has(STATUS_INDEX_SEEN[slot]));
+                if unseen != 0 {
+                    return Err(SessionError::NotCalibrated(format!(
+                        "the drivers have not seen the index of {}: run `mpscript calibrate --iface NAME` first",
+                        joint_list(unseen)
+                    )));
+                }
+            }
+            self.check_pose(&s)
+        })();
+        if result.is_err() {
+            self.release(false);
+        }
+        result
+    }
+
+    /// The joints of `s` within their limits, else which is not.
+    fn check_pose(&mut self, s: &SensorPacket) -> Result<(), SessionError> {
+        let r = self.conv.decode_sensor(s);
+        self.state.q = r.q;
+        self.state.v = r.v;
+        self.state.current = r.current;
+        for j in 0..NJ {
+            let q = r.q[j];
+            if !(q >= self.joint_min[j] && q <= self.joint_max[j]) {
+                return Err(SessionError::OutsideLimits {
+                    joint: JOINT_NAMES[j],
+                    value: q,
+                    min: self.joint_min[j],
+                    max: self.joint_max[j],
+                });
+            }
         }
         Ok(())
+    }
+
+    /// Let go after a refused arm: with the motors enabled, the safe
+    /// command (damping only) for `refusal_damping_ms` first; then the motors
+    /// disabled (enable-system only), a few times against packet loss. The
+    /// board then times out into the same state. Errors are ignored: this is
+    /// the way out.
+    fn release(&mut self, enabled: bool) {
+        if enabled {
+            let safe = self.safe_cmd;
+            self.conv
+                .encode_command(&safe, self.mode, &mut self.session.command);
+            for _ in 0..self.options.refusal_damping_ms {
+                if self.session.setup_tick().is_err() && self.session.intruder().is_some() {
+                    break; // not ours to command any more
+                }
+            }
+        }
+        self.session.command = CommandPacket::default();
+        for d in self.session.command.drivers.iter_mut() {
+            d.mode = MODE_ENABLE_SYSTEM;
+        }
+        for _ in 0..3 {
+            let _ = self.session.setup_tick();
+        }
+        self.connected = false;
+    }
+
+    /// Enabled motors, ready: check again (errors, pose) and hold.
+    fn enable_and_hold(&mut self) -> Result<(), SessionError> {
+        self.enable_motors()?;
+        let s = *self.session.latest().ok_or(SessionError::LinkLost)?;
+        self.check_pose(&s)?;
+        let hold = JointCommand::track(
+            self.state.q,
+            [0.0; NJ],
+            self.hold_kp,
+            self.hold_kd,
+            self.current_limit,
+        );
+        self.conv
+            .encode_command(&hold, self.mode, &mut self.session.command);
+        self.applied = self.conv.decode_command(&self.session.command.drivers);
+        self.session.send_command().map_err(SessionError::Link)?;
+        Ok(())
+    }
+
+    /// The engine's loop has begun: take commanding over from the hold
+    /// thread (a store and a load: no lock), so that the command indices
+    /// this session judges the board's replies by are the ones sent.
+    ///
+    /// # Real-time
+    fn take_over_from_keepalive(&mut self) {
+        if self.keepalive_running {
+            if let Some(k) = &self.keepalive {
+                k.stop.store(true, Ordering::Release);
+                let next = k.next_index.load(Ordering::Acquire) as u16;
+                self.session.set_next_index(next);
+            }
+            self.keepalive_running = false;
+        }
     }
 
     /// Read the latest packet into `self.state`, latching faults.
@@ -704,8 +1200,27 @@ impl<T: Transport, C: Clock> SoloBackend<T, C> {
         // After arming, packets may have queued while the engine started.
         let max = if self.first_read { 4096 } else { 64 };
         self.first_read = false;
+        let draining = max > 64;
+        self.session.draining = draining;
+        self.take_over_from_keepalive();
         let fresh = self.session.poll_up_to(max).unwrap_or(0);
+        self.session.draining = false;
+        if draining {
+            // The link is judged from the engine's first tick on.
+            let now = self.session.clock.now_us();
+            self.session.quality.start(now);
+            self.session.skip_next_gap = true;
+        }
         self.state.link = self.session.stats();
+        if let Some(intruder) = self.session.intruder() {
+            // Another client is on the wire: whatever the packets say next,
+            // the board is not (or soon not) this run's.
+            if self.armed && self.fault.is_none() {
+                self.fault = Some(Fault::TakenOver {
+                    session: intruder.session,
+                });
+            }
+        }
         if fresh == 0 {
             if self.armed && self.fault.is_none() {
                 let silence = self.session.silence_us(self.armed_at_us);
@@ -744,9 +1259,15 @@ impl<T: Transport, C: Clock> SoloBackend<T, C> {
                 continue;
             }
             if !s.drivers[d].has(STATUS_MOTOR_ENABLED[slot]) {
-                // The board timed out (> 20 ms without a command) and went limp.
-                let gap = self.session.last_gap_ticks().max(20);
-                self.fault = Some(Fault::LinkLost { ms: gap });
+                self.fault = Some(if self.session.recently_sent(s.last_cmd_index) {
+                    // The board timed out (> 20 ms without a command) and went limp.
+                    let gap = self.session.last_gap_ticks().max(20);
+                    Fault::LinkLost { ms: gap }
+                } else {
+                    // Limp, and not after any command of ours: someone's Init
+                    // restarted the board.
+                    Fault::TakenOver { session: 0 }
+                });
             } else if r.q[j] < self.joint_min[j] || r.q[j] > self.joint_max[j] {
                 self.fault = Some(Fault::JointLimit {
                     joint: j as u8,
@@ -771,45 +1292,30 @@ impl<T: Transport, C: Clock> Backend for SoloBackend<T, C> {
         if !(period > 0.0 && period <= 0.01) {
             return Err(SessionError::Period { period }.into());
         }
+        self.validate_figures()?;
         self.start_session()?;
         Ok(())
     }
 
+    /// Arm in three steps, each refusing before the next:
+    ///
+    /// 1. [`SoloBackend::validate`]: offsets, gains, limits — nothing sent;
+    /// 2. the session (listening first for another client) and the probe
+    ///    with every motor disabled: driver errors, calibration, the pose
+    ///    within limits — a refusal leaves the motors disabled;
+    /// 3. the motors enabled and ready, the pose checked again, the hold —
+    ///    a failure here damps the motors, then disables them.
     fn arm(&mut self) -> Result<(), BackendError> {
+        self.validate()?;
         if !self.connected {
             self.start_session()?;
         }
         self.fault = None;
-        self.enable_motors()?;
-        self.apply_calibration()?;
-        let s = *self.session.latest().ok_or(SessionError::LinkLost)?;
-        let r = self.conv.decode_sensor(&s);
-        self.state.q = r.q;
-        self.state.v = r.v;
-        self.state.current = r.current;
-        for j in 0..NJ {
-            let q = self.state.q[j];
-            if q < self.joint_min[j] || q > self.joint_max[j] {
-                return Err(SessionError::OutsideLimits {
-                    joint: JOINT_NAMES[j],
-                    value: q,
-                    min: self.joint_min[j],
-                    max: self.joint_max[j],
-                }
-                .into());
-            }
+        self.probe()?;
+        if let Err(e) = self.enable_and_hold() {
+            self.release(true);
+            return Err(e.into());
         }
-        let hold = JointCommand::track(
-            self.state.q,
-            [0.0; NJ],
-            self.hold_kp,
-            self.hold_kd,
-            self.current_limit,
-        );
-        self.conv
-            .encode_command(&hold, self.mode, &mut self.session.command);
-        self.applied = self.conv.decode_command(&self.session.command.drivers);
-        self.session.send_command().map_err(SessionError::Link)?;
         if let Some(mut k) = self.keepalive.take() {
             k.join();
         }
@@ -822,6 +1328,7 @@ impl<T: Transport, C: Clock> Backend for SoloBackend<T, C> {
         self.armed = true;
         self.first_read = true;
         self.armed_at_us = self.session.clock.now_us();
+        self.session.quality.start(self.armed_at_us);
         Ok(())
     }
 
@@ -842,15 +1349,7 @@ impl<T: Transport, C: Clock> Backend for SoloBackend<T, C> {
         if !self.armed {
             return Err(Fault::NotArmed);
         }
-        if self.keepalive_running {
-            // Take over from the hold thread (a store and a load: no lock).
-            if let Some(k) = &self.keepalive {
-                k.stop.store(true, Ordering::Release);
-                let next = k.next_index.load(Ordering::Acquire) as u16;
-                self.session.set_next_index(next);
-            }
-            self.keepalive_running = false;
-        }
+        self.take_over_from_keepalive();
         let c = if self.fault.is_some() || !cmd.is_valid() {
             &self.safe_cmd
         } else {
@@ -893,6 +1392,7 @@ impl<T: Transport, C: Clock> Backend for SoloBackend<T, C> {
             k.join();
         }
         self.keepalive_running = false;
+        self.session.quality.stop();
         for _ in 0..3 {
             let _ = self.session.setup_tick();
         }

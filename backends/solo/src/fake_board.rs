@@ -225,6 +225,8 @@ pub struct BoardStats {
     pub sensors: u64,
     /// Times the board went to error.
     pub errors: u64,
+    /// Ticks in which at least one motor was enabled.
+    pub enabled_ticks: u64,
 }
 
 #[derive(Clone, Copy, Debug, Default)]
@@ -356,6 +358,19 @@ impl FakeBoard {
     /// The plant's true joint state.
     pub fn joints(&self) -> (Joints, Joints) {
         self.plant.state()
+    }
+
+    /// Motors enabled now (bit per motor).
+    pub fn motors_enabled(&self) -> u16 {
+        let mut mask = 0;
+        for (i, d) in self.drivers.iter().enumerate() {
+            for s in 0..2 {
+                if d.motors[s].enabled {
+                    mask |= 1 << (2 * i + s);
+                }
+            }
+        }
+        mask
     }
 
     /// Latched error code of driver `d`.
@@ -646,6 +661,14 @@ impl FakeBoard {
                     }
                 }
             }
+        }
+
+        if self
+            .drivers
+            .iter()
+            .any(|d| d.motors.iter().any(|m| m.enabled))
+        {
+            self.stats.enabled_ticks += 1;
         }
 
         let steps = self.plant.steps_per_tick().max(1);

@@ -13,7 +13,9 @@
 //! - [`client`]: the session and [`client::SoloBackend`], the engine's
 //!   `Backend` for the Solo-12;
 //! - [`fake_board`]: the fake master board, its drivers and motors;
-//! - [`calibrate`]: the index search and the offsets measurement.
+//! - [`calibrate`]: the index search and the offsets measurement;
+//! - [`quality`]: losses over a sliding window against the description's
+//!   `[link]` thresholds.
 //!
 //! ```
 //! use engine::backend::{Backend, JointCommand, BackendState};
@@ -48,6 +50,7 @@ pub mod fake_board;
 pub mod link;
 pub mod mapping;
 pub mod protocol;
+pub mod quality;
 pub mod testnet;
 pub mod transport;
 

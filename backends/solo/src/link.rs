@@ -47,6 +47,9 @@ pub struct RawSocket {
     mac: [u8; 6],
     priority: bool,
     iface: String,
+    /// Deliver the frames this host sends too (other programs' Inits and
+    /// Commands); the session tells its own apart by session id.
+    watch_outgoing: bool,
 }
 
 fn errno() -> i32 {
@@ -170,12 +173,33 @@ impl RawSocket {
             )
         };
 
+        // Room for seconds of frames (the hold thread's start-up phase):
+        // beyond the system's limit where permitted (root), else up to it.
+        let rcvbuf: libc::c_int = 4 << 20;
+        for opt in [libc::SO_RCVBUFFORCE, libc::SO_RCVBUF] {
+            // SAFETY: `rcvbuf` is a live c_int and the length given is its
+            // size; setsockopt(2) only reads it during the call.
+            let rc = unsafe {
+                libc::setsockopt(
+                    fd.as_raw_fd(),
+                    libc::SOL_SOCKET,
+                    opt,
+                    &rcvbuf as *const libc::c_int as *const libc::c_void,
+                    std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+                )
+            };
+            if rc == 0 {
+                break;
+            }
+        }
+
         let mut s = RawSocket {
             fd,
             ifindex,
             mac: read_mac(iface),
             priority: rc == 0,
             iface: iface.to_string(),
+            watch_outgoing: false,
         };
         // Frames of this EtherType from other interfaces may have queued
         // between socket(2) and bind(2): drop them.
@@ -290,8 +314,10 @@ impl Transport for RawSocket {
                     e => Err(LinkError::Os { errno: e }),
                 };
             }
-            if from.sll_pkttype == libc::PACKET_OUTGOING || from.sll_ifindex != self.ifindex {
-                continue; // our own frames, or another interface's
+            if from.sll_ifindex != self.ifindex
+                || (from.sll_pkttype == libc::PACKET_OUTGOING && !self.watch_outgoing)
+            {
+                continue; // another interface's frames, or this host's own
             }
             return Ok(Some((n as usize).min(buf.len())));
         }
@@ -299,6 +325,10 @@ impl Transport for RawSocket {
 
     fn mac(&self) -> [u8; 6] {
         self.mac
+    }
+
+    fn watch_outgoing(&mut self, on: bool) {
+        self.watch_outgoing = on;
     }
 
     fn sender(&self) -> Option<Box<dyn Transport>> {
@@ -309,7 +339,134 @@ impl Transport for RawSocket {
             mac: self.mac,
             priority: self.priority,
             iface: self.iface.clone(),
+            watch_outgoing: false,
         }))
+    }
+}
+
+/// Why the interface is not ours to command.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LockError {
+    #[error("another program ({holder}) is already commanding the master board on {iface}: two programs must never command one robot; stop it first (or wait for its run to end)")]
+    Held { iface: String, holder: String },
+    #[error("cannot take the lock of {iface}: {message}")]
+    Os { iface: String, message: String },
+}
+
+/// An exclusive claim on one interface for this process: one client per
+/// robot on this host. It is an abstract Unix socket named after the
+/// interface (scoped to the network namespace, released by the kernel when
+/// the process ends however it ends: no stale lock files). A second claim
+/// fails with [`LockError::Held`], naming the holder's pid and command line.
+///
+/// Clients on other hosts cannot see it: the session detects them on the
+/// wire (see [`crate::client`]).
+#[derive(Debug)]
+pub struct InterfaceLock {
+    _listener: std::os::unix::net::UnixListener,
+    iface: String,
+}
+
+fn lock_name(iface: &str) -> String {
+    format!("mpscript-solo-link/{iface}")
+}
+
+/// `pid N (command line)` of the process at the other end of `stream`.
+fn peer_of(stream: &std::os::unix::net::UnixStream) -> String {
+    let mut cred = libc::ucred {
+        pid: 0,
+        uid: 0,
+        gid: 0,
+    };
+    let mut len = std::mem::size_of::<libc::ucred>() as libc::socklen_t;
+    // SAFETY: `cred`/`len` are a live ucred and its size, which getsockopt(2)
+    // fills in during the call; the descriptor is the live stream's.
+    let rc = unsafe {
+        libc::getsockopt(
+            stream.as_raw_fd(),
+            libc::SOL_SOCKET,
+            libc::SO_PEERCRED,
+            &mut cred as *mut libc::ucred as *mut libc::c_void,
+            &mut len,
+        )
+    };
+    if rc < 0 || cred.pid <= 0 {
+        return "a process of this host".into();
+    }
+    let cmd = std::fs::read(format!("/proc/{}/cmdline", cred.pid))
+        .map(|b| {
+            b.split(|&c| c == 0)
+                .filter(|a| !a.is_empty())
+                .map(|a| String::from_utf8_lossy(a).into_owned())
+                .collect::<Vec<_>>()
+                .join(" ")
+        })
+        .unwrap_or_default();
+    if cmd.is_empty() {
+        format!("pid {}", cred.pid)
+    } else {
+        format!("pid {}: {cmd}", cred.pid)
+    }
+}
+
+impl InterfaceLock {
+    /// Claim `iface` in this thread's network namespace.
+    pub fn acquire(iface: &str) -> Result<InterfaceLock, LockError> {
+        use std::os::linux::net::SocketAddrExt;
+        use std::os::unix::net::{SocketAddr, UnixListener, UnixStream};
+        let name = lock_name(iface);
+        let addr = SocketAddr::from_abstract_name(name.as_bytes()).map_err(|e| LockError::Os {
+            iface: iface.into(),
+            message: e.to_string(),
+        })?;
+        match UnixListener::bind_addr(&addr) {
+            Ok(l) => Ok(InterfaceLock {
+                _listener: l,
+                iface: iface.into(),
+            }),
+            Err(e) if e.kind() == std::io::ErrorKind::AddrInUse => {
+                let holder = UnixStream::connect_addr(&addr)
+                    .map(|s| peer_of(&s))
+                    .unwrap_or_else(|_| "a process of this host".into());
+                Err(LockError::Held {
+                    iface: iface.into(),
+                    holder,
+                })
+            }
+            Err(e) => Err(LockError::Os {
+                iface: iface.into(),
+                message: e.to_string(),
+            }),
+        }
+    }
+
+    /// Claim `iface` inside network namespace `netns` (tests over veth pairs).
+    pub fn acquire_in_netns(iface: &str, netns: &str) -> Result<InterfaceLock, LockError> {
+        let path = format!("/var/run/netns/{netns}");
+        let os = |message: String| LockError::Os {
+            iface: iface.into(),
+            message,
+        };
+        let ns = std::fs::File::open(&path).map_err(|e| os(e.to_string()))?;
+        std::thread::scope(|scope| {
+            scope
+                .spawn(|| {
+                    // SAFETY: `ns` is an open namespace file; setns(2) switches
+                    // the network namespace of this short-lived thread only.
+                    let rc = unsafe { libc::setns(ns.as_raw_fd(), libc::CLONE_NEWNET) };
+                    if rc < 0 {
+                        return Err(os(std::io::Error::from_raw_os_error(errno()).to_string()));
+                    }
+                    InterfaceLock::acquire(iface)
+                })
+                .join()
+                .unwrap_or_else(|_| Err(os("the locking thread panicked".into())))
+        })
+    }
+
+    /// The interface claimed.
+    pub fn iface(&self) -> &str {
+        &self.iface
     }
 }
 
@@ -326,6 +483,25 @@ mod tests {
             }
             other => panic!("unexpected {other:?}"),
         }
+    }
+
+    #[test]
+    fn a_second_claim_on_an_interface_is_refused_and_names_the_holder() {
+        let a = InterfaceLock::acquire("mps-lock-test0").unwrap();
+        match InterfaceLock::acquire("mps-lock-test0") {
+            Err(LockError::Held { iface, holder }) => {
+                assert_eq!(iface, "mps-lock-test0");
+                assert!(
+                    holder.contains(&format!("pid {}", std::process::id())),
+                    "{holder}"
+                );
+            }
+            other => panic!("unexpected {other:?}"),
+        }
+        // Another interface is free; the first is free again once released.
+        let _b = InterfaceLock::acquire("mps-lock-test1").unwrap();
+        drop(a);
+        InterfaceLock::acquire("mps-lock-test0").unwrap();
     }
 
     #[test]

@@ -61,6 +61,12 @@ pub trait Transport: Send {
     /// The MAC address frames are sent from.
     fn mac(&self) -> [u8; 6];
 
+    /// Also deliver the frames this host sends on the link, where the
+    /// transport gets them at all (a raw socket bound to one EtherType does
+    /// not: the kernel hands outgoing frames only to all-protocol sockets);
+    /// the session tells its own apart by session id.
+    fn watch_outgoing(&mut self, _on: bool) {}
+
     /// A second, independent sender on the same link, for a keep-alive
     /// thread; `None` where that makes no sense (a virtual-time link).
     fn sender(&self) -> Option<Box<dyn Transport>> {
@@ -195,6 +201,12 @@ impl Lockstep {
         };
         fr.bytes[..fr.len].copy_from_slice(&frame[..fr.len]);
         self.lock().injected.push_back(fr);
+    }
+
+    /// Deliver `frame` to the board as if another host sent it (a second
+    /// client, a spoofer).
+    pub fn send_to_board(&self, frame: &[u8]) {
+        self.lock().board.receive(frame);
     }
 
     /// Virtual time (µs).

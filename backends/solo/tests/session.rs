@@ -9,7 +9,8 @@ use engine::robot::{Joints, RobotModel, NJ};
 use solo::client::{SoloBackend, SoloOptions};
 use solo::fake_board::{BoardConfig, BoardState, FakeBoard, JointModel};
 use solo::mapping::Offsets;
-use solo::protocol::{write_frame, MAX_FRAME};
+use engine::backend::LinkQuality;
+use solo::protocol::*;
 use solo::transport::Lockstep;
 
 fn model() -> RobotModel {
@@ -310,6 +311,7 @@ fn silent_board_times_out_after_2_5_s() {
         "{e}"
     );
     let t = link.now();
+    // 2.5 s from the start of the set-up, listening for another client included.
     assert!((2_500_000..2_510_000).contains(&t), "gave up at {t} µs");
 }
 
@@ -404,4 +406,243 @@ fn an_invalid_command_is_replaced_by_the_safe_one_for_that_tick() {
     assert!(solo.applied().kp.iter().all(|&k| k == 0.0));
     run(&mut solo, &link, 1, &hold(&m));
     assert!(solo.applied().kp.iter().all(|&k| k > 7.0));
+}
+
+/// A frame carrying `payload`, from a MAC of nobody in particular.
+fn frame_of(payload: &[u8]) -> Vec<u8> {
+    let mut f = [0u8; MAX_FRAME];
+    let n = write_frame(&[2, 0, 0, 0, 0, 0x66], payload, &mut f);
+    f[..n].to_vec()
+}
+
+/// A sensor packet of session `session`: index, the board's loss counter,
+/// the last command index, each at its byte offset (202, 204, 206).
+fn sensor_frame(session: u16, index: u16, packet_loss: u16, last_cmd: u16) -> Vec<u8> {
+    let mut p = [0u8; SENSOR_LEN];
+    p[0..2].copy_from_slice(&session.to_le_bytes());
+    for d in 0..N_DRIVERS {
+        // Drivers enabled and ready, so that the frame is otherwise plausible.
+        p[2 + 28 * d..4 + 28 * d].copy_from_slice(&0xFE00u16.to_le_bytes());
+    }
+    p[202..204].copy_from_slice(&index.to_le_bytes());
+    p[204..206].copy_from_slice(&packet_loss.to_le_bytes());
+    p[206..208].copy_from_slice(&last_cmd.to_le_bytes());
+    frame_of(&p)
+}
+
+#[test]
+fn spoofed_sensor_frames_of_this_session_are_stray_not_loss() {
+    let m = model();
+    let (mut solo, link) = armed(|_| {});
+    let (before, _) = run(&mut solo, &link, 100, &hold(&m));
+    let sid = solo.session().id();
+    // The sniffed session id with an odd index (half the index space away),
+    // one just behind, a duplicate of the last, and one with a plausible
+    // index but a loss counter gone wild.
+    let last = link.with_board(|b| b.stats().sensors) as u16;
+    for f in [
+        sensor_frame(sid, last.wrapping_add(0x7fff), 0, 0),
+        sensor_frame(sid, last.wrapping_add(30_000), 0, 0),
+        sensor_frame(sid, last.wrapping_sub(5), 0, 0),
+        sensor_frame(sid, last, 0, 0),
+        sensor_frame(sid, last.wrapping_add(1), 0xfff0, 0),
+    ] {
+        link.inject_to_pc(&f);
+    }
+    let (s, fault) = run(&mut solo, &link, 2000, &hold(&m));
+    assert_eq!(fault, None, "spoofed frames do not stop the run");
+    assert_eq!(s.link.stray, 5, "{:?}", s.link);
+    assert_eq!(s.link.sensors_lost, 0, "no loss invented: {:?}", s.link);
+    assert_eq!(s.link.commands_lost, 0, "{:?}", s.link);
+    assert!(s.link.received >= before.link.received + 1999);
+    assert!(s.link.worst_latency_ticks <= 2, "{:?}", s.link);
+    assert_eq!(s.link.quality, LinkQuality::Good);
+}
+
+#[test]
+fn every_frame_that_is_no_packet_is_malformed_whatever_its_length() {
+    let m = model();
+    let (mut solo, link) = armed(|_| {});
+    run(&mut solo, &link, 10, &hold(&m));
+    let good = frame_of(&[0u8; 100]);
+    let mut n = 0;
+    // Shorter than the 16-byte header: 0, 1, 9, 13, 14 and 15 bytes.
+    for len in [0usize, 1, 9, 13, 14, 15] {
+        link.inject_to_pc(&good[..len]);
+        n += 1;
+    }
+    // A whole header announcing no payload, and payloads of lengths no
+    // packet has (2, 6, 171, 207).
+    for len in [0usize, 2, 6, 171, 207] {
+        link.inject_to_pc(&frame_of(&vec![0u8; len]));
+        n += 1;
+    }
+    let (s, fault) = run(&mut solo, &link, 10, &hold(&m));
+    assert_eq!(fault, None);
+    assert_eq!(s.link.malformed, n, "{:?}", s.link);
+    assert_eq!(s.link.stray + s.link.sensors_lost + s.link.commands_lost, 0);
+}
+
+fn init_frame(session: u16) -> Vec<u8> {
+    let mut p = [0u8; INIT_LEN];
+    InitPacket {
+        version: PROTOCOL_VERSION,
+        session_id: session,
+    }
+    .encode(&mut p);
+    frame_of(&p)
+}
+
+#[test]
+fn a_second_clients_init_is_a_takeover_named_as_such() {
+    let m = model();
+    let (mut solo, link) = armed(|_| {});
+    run(&mut solo, &link, 50, &hold(&m));
+    // Another host's client: its Init reaches the board and, broadcast, us.
+    let f = init_frame(0x4242);
+    link.send_to_board(&f);
+    link.inject_to_pc(&f);
+    let (_, fault) = run(&mut solo, &link, 10, &hold(&m));
+    let (t, f) = fault.expect("the takeover stops the run");
+    assert_eq!(t, 0, "at once");
+    assert_eq!(f, Fault::TakenOver { session: 0x4242 });
+    let text = f.to_string();
+    assert!(text.contains("another program took the robot over"), "{text}");
+    assert!(!text.contains("cable"), "{text}");
+}
+
+#[test]
+fn a_takeover_seen_only_through_the_board_is_named_too() {
+    let m = model();
+    let (mut solo, link) = armed(|_| {});
+    run(&mut solo, &link, 1500, &hold(&m));
+    // The Init reached the board but not us: the board restarts (limp
+    // drivers, its command count reset), then acks the other session.
+    link.send_to_board(&init_frame(0x4343));
+    let (_, fault) = run(&mut solo, &link, 100, &hold(&m));
+    let (_, f) = fault.expect("the takeover stops the run");
+    assert!(matches!(f, Fault::TakenOver { .. }), "{f:?}");
+    assert!(!f.to_string().contains("cable"), "{f}");
+}
+
+#[test]
+fn a_refused_arm_for_absurd_offsets_sends_nothing_and_the_next_arms() {
+    let m = model();
+    let board = board_with(m.reference_home(), |_| {});
+    let truth = board.true_index_offsets().unwrap();
+    let mut bad = truth;
+    bad[0] = 1e9;
+    let options = SoloOptions {
+        offsets: Some(Offsets { q_at_index: bad }),
+        ..SoloOptions::default()
+    };
+    let (mut solo, link) = SoloBackend::in_process(&m, board, options);
+    let e = solo.connect(1e-3).unwrap_err();
+    assert!(e.message.contains("FL_HAA = 1000000000 rad"), "{e}");
+    assert!(e.message.contains("nothing was sent"), "{e}");
+    assert_eq!(link.with_board(|b| b.state()), BoardState::Waiting);
+    assert_eq!(solo.arm().unwrap_err(), e, "arm refuses the same way");
+    link.advance_us(100_000);
+    let (q, _) = link.with_board(|b| b.joints());
+    assert_eq!(q, m.reference_home(), "the legs did not move");
+    assert_eq!(link.with_board(|b| b.stats().enabled_ticks), 0);
+
+    // The correctly configured run arms on the same board.
+    let options = SoloOptions {
+        offsets: Some(Offsets { q_at_index: truth }),
+        ..SoloOptions::default()
+    };
+    let board = link.with_board(|b| std::mem::replace(b, board_with([0.0; NJ], |_| {})));
+    let (mut solo, link) = SoloBackend::in_process(&m, board, options);
+    solo.connect(1e-3).unwrap();
+    solo.arm().unwrap();
+    let (_, fault) = run(&mut solo, &link, 100, &hold(&m));
+    assert_eq!(fault, None);
+}
+
+#[test]
+fn a_pose_outside_the_limits_is_refused_before_any_motor_is_enabled() {
+    let m = model();
+    let mut q0 = m.reference_home();
+    q0[0] = m.joint_max[0] + 0.1; // FL_HAA beyond its limit
+    let board = board_with(q0, |_| {});
+    let offsets = board.true_index_offsets().unwrap();
+    let options = SoloOptions {
+        offsets: Some(Offsets { q_at_index: offsets }),
+        ..SoloOptions::default()
+    };
+    let (mut solo, link) = SoloBackend::in_process(&m, board, options);
+    solo.connect(1e-3).unwrap();
+    let e = solo.arm().unwrap_err();
+    assert!(e.message.contains("FL_HAA"), "{e}");
+    assert!(e.message.contains("outside its limits"), "{e}");
+    link.advance_us(50_000);
+    assert_eq!(
+        link.with_board(|b| b.stats().enabled_ticks),
+        0,
+        "no motor was ever enabled"
+    );
+    let (q, v) = link.with_board(|b| b.joints());
+    assert_eq!(q, q0);
+    assert!(v.iter().all(|&x| x == 0.0));
+}
+
+#[test]
+fn an_uncalibrated_robot_is_refused_with_its_motors_never_enabled() {
+    let m = model();
+    let board = board_with(m.reference_home(), |c| c.indexes_known = false);
+    let options = SoloOptions {
+        offsets: Some(Offsets {
+            q_at_index: [0.0; NJ],
+        }),
+        ..SoloOptions::default()
+    };
+    let (mut solo, link) = SoloBackend::in_process(&m, board, options);
+    solo.connect(1e-3).unwrap();
+    let e = solo.arm().unwrap_err();
+    assert!(e.message.contains("not calibrated"), "{e}");
+    assert_eq!(link.with_board(|b| b.stats().enabled_ticks), 0);
+}
+
+#[test]
+fn an_arm_failing_once_enabled_damps_then_disables() {
+    let m = model();
+    let board = board_with(m.reference_home(), |c| c.alignment_ms = 10_000);
+    let offsets = board.true_index_offsets().unwrap();
+    let options = SoloOptions {
+        offsets: Some(Offsets { q_at_index: offsets }),
+        ready_timeout_ms: 200,
+        ..SoloOptions::default()
+    };
+    let (mut solo, link) = SoloBackend::in_process(&m, board, options);
+    solo.connect(1e-3).unwrap();
+    let ticks0 = link.with_board(|b| b.stats().commands);
+    let e = solo.arm().unwrap_err();
+    assert!(e.message.contains("not enabled and ready"), "{e}");
+    // Damping commands after the failure, then the motors disabled.
+    let sent = link.with_board(|b| b.stats().commands) - ticks0;
+    assert!(sent >= 200 + 300, "{sent} commands");
+    assert_eq!(link.with_board(|b| b.motors_enabled()), 0, "disabled at the end");
+    link.advance_us(50_000);
+    assert_eq!(link.with_board(|b| b.state()), BoardState::Error);
+}
+
+#[test]
+fn ten_percent_loss_warns_fifty_percent_asks_to_stop() {
+    for (fraction, expect) in [
+        (0.0, LinkQuality::Good),
+        (0.10, LinkQuality::Warned),
+        (0.50, LinkQuality::Stop),
+    ] {
+        let m = model();
+        let (mut solo, link) = armed(|c| c.seed = 7);
+        link.with_board(|b| b.faults().drop_fraction = fraction);
+        let (s, _) = run(&mut solo, &link, 2500, &hold(&m));
+        assert_eq!(s.link.quality, expect, "{fraction}: {:?}", s.link);
+        let permille = s.link.worst_loss_permille as f64;
+        assert!(
+            (permille - fraction * 1000.0).abs() <= fraction * 300.0 + 1.0,
+            "{fraction}: worst window {permille} ‰"
+        );
+    }
 }

@@ -99,3 +99,327 @@ fn fake_board_and_client_over_a_veth_pair() {
     eprintln!("veth link: {:?}", state.link);
     drop(net);
 }
+
+// ---------------------------------------------------------------------------
+// One client per robot, honest loss figures, refused arms: over real raw
+// sockets, the fake board in a thread of its own.
+
+use engine::backend::{Fault, LinkQuality, LinkStats};
+use solo::fake_board::{BoardStats, Faults};
+use solo::link::{InterfaceLock, LockError};
+use solo::protocol::*;
+use solo::transport::Transport;
+use std::time::Duration;
+
+/// The wall-clock tests run one at a time: each is a 1 kHz loop and a board
+/// that must keep real time, on a machine that may have two cores.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// A veth pair, or `None` (a SKIPPED line; a failure under CI=true).
+fn net(test: &str, tag: &str) -> Option<(VethPair, std::sync::MutexGuard<'static, ()>)> {
+    let guard = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    match VethPair::create(tag) {
+        Ok(n) => Some((n, guard)),
+        Err(e) if e.is_missing_prerequisite() => {
+            let _ = testkit::prerequisite(test, Err(e.to_string()));
+            None
+        }
+        Err(e) => panic!("{e}"),
+    }
+}
+
+/// The fake board serving `net`'s board end until the returned flag is set.
+struct BoardThread {
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<(BoardState, BoardStats, u16)>>,
+    offsets: Offsets,
+}
+
+impl BoardThread {
+    fn start(net: &VethPair, faults: Faults) -> BoardThread {
+        let m = RobotModel::default_model();
+        let mut sock = RawSocket::open_in_netns(&net.board_iface, &net.netns).unwrap();
+        let mut c = BoardConfig::solo12(&m);
+        c.alignment_ms = 50;
+        c.indexes_known = true;
+        c.seed = 11;
+        let mut board = FakeBoard::new(c, Box::new(JointModel::new(&m, m.reference_home())));
+        *board.faults() = faults;
+        let offsets = Offsets {
+            q_at_index: board.true_index_offsets().unwrap(),
+        };
+        let stop = Arc::new(AtomicBool::new(false));
+        let s2 = stop.clone();
+        let thread = std::thread::spawn(move || {
+            fake_board::run(&mut board, &mut sock, &mut MonotonicClock::new(), &s2).unwrap();
+            (board.state(), board.stats(), board.session())
+        });
+        BoardThread {
+            stop,
+            thread: Some(thread),
+            offsets,
+        }
+    }
+
+    fn finish(mut self) -> (BoardState, BoardStats, u16) {
+        self.stop.store(true, Ordering::SeqCst);
+        self.thread.take().unwrap().join().unwrap()
+    }
+}
+
+impl Drop for BoardThread {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::SeqCst);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+fn client(net: &VethPair, offsets: Offsets) -> SoloBackend<RawSocket, MonotonicClock> {
+    let m = RobotModel::default_model();
+    let sock = RawSocket::open_in_netns(&net.pc_iface, &net.netns).unwrap();
+    let options = SoloOptions {
+        offsets: Some(offsets),
+        ..SoloOptions::default()
+    };
+    SoloBackend::with_transport(&m, sock, MonotonicClock::new(), options)
+}
+
+/// `ms` control ticks at 1 kHz on the wall clock; the first fault ends it.
+fn control(solo: &mut SoloBackend<RawSocket, MonotonicClock>, ms: usize) -> (LinkStats, Option<Fault>) {
+    let m = RobotModel::default_model();
+    let cmd = JointCommand::track(m.reference_home(), [0.0; NJ], m.gains.kp, m.gains.kd, 12.0);
+    let clock = MonotonicClock::new();
+    let mut state = BackendState::default();
+    let mut next = clock.now_us();
+    for _ in 0..ms {
+        next += 1000;
+        let now = clock.now_us();
+        if next > now {
+            std::thread::sleep(Duration::from_micros(next - now));
+        }
+        let r = solo.read(&mut state).and(solo.write(&cmd));
+        if let Err(f) = r {
+            return (state.link, Some(f));
+        }
+    }
+    (state.link, None)
+}
+
+#[test]
+fn a_second_client_is_refused_and_the_first_runs_on() {
+    let Some((net, _one)) = net("a_second_client_is_refused_and_the_first_runs_on", "two") else {
+        return;
+    };
+    let board = BoardThread::start(&net, Faults::default());
+    let mut a = client(&net, board.offsets);
+    a.hold_lock(InterfaceLock::acquire_in_netns(&net.pc_iface, &net.netns).unwrap());
+    a.connect(1e-3).unwrap();
+    a.arm().unwrap();
+    let a_session = a.session().id();
+    let offsets = board.offsets;
+    let (netns, iface) = (net.netns.clone(), net.pc_iface.clone());
+    let second = std::thread::spawn(move || {
+        std::thread::sleep(Duration::from_millis(300));
+        // On this host: the interface is claimed.
+        let lock = InterfaceLock::acquire_in_netns(&iface, &netns);
+        // As from another host (no lock to see): the wire shows A commanding.
+        let m = RobotModel::default_model();
+        let sock = RawSocket::open_in_netns(&iface, &netns).unwrap();
+        let options = SoloOptions {
+            offsets: Some(offsets),
+            ..SoloOptions::default()
+        };
+        let mut b = SoloBackend::with_transport(&m, sock, MonotonicClock::new(), options);
+        let e = b.connect(1e-3).unwrap_err();
+        (lock.err(), e.message)
+    });
+    let (link, fault) = control(&mut a, 1500);
+    let (lock, refusal) = second.join().unwrap();
+    assert_eq!(fault, None, "the first client runs on: {link:?}");
+    a.disarm();
+    let (_, stats, session) = board.finish();
+    assert_eq!(session, a_session, "the board never left the first client");
+    assert!(stats.commands > 1400, "{stats:?}");
+    match lock {
+        Some(LockError::Held { holder, .. }) => {
+            assert!(holder.contains(&format!("pid {}", std::process::id())), "{holder}")
+        }
+        other => panic!("the interface lock let a second client in: {other:?}"),
+    }
+    assert!(
+        refusal.contains("another client is commanding this master board"),
+        "{refusal}"
+    );
+    assert!(refusal.contains(&format!("{a_session:#06x}")), "{refusal}");
+    assert!(refusal.contains("nothing was sent"), "{refusal}");
+}
+
+#[test]
+fn a_client_whose_board_is_taken_over_says_so_and_stops() {
+    let Some((net, _one)) = net("a_client_whose_board_is_taken_over_says_so_and_stops", "take") else {
+        return;
+    };
+    let board = BoardThread::start(&net, Faults::default());
+    let mut a = client(&net, board.offsets);
+    a.connect(1e-3).unwrap();
+    a.arm().unwrap();
+    let (netns, iface) = (net.netns.clone(), net.pc_iface.clone());
+    // A careless program on this host: it sends its Init without looking.
+    let intruder = std::thread::spawn(move || {
+        std::thread::sleep(Duration::from_millis(300));
+        let mut sock = RawSocket::open_in_netns(&iface, &netns).unwrap();
+        let mut p = [0u8; INIT_LEN];
+        InitPacket {
+            version: PROTOCOL_VERSION,
+            session_id: 0x4242,
+        }
+        .encode(&mut p);
+        let mut f = [0u8; MAX_FRAME];
+        let n = write_frame(&sock.mac(), &p, &mut f);
+        for _ in 0..5 {
+            sock.send(&f[..n]).unwrap();
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    });
+    let (_, fault) = control(&mut a, 1500);
+    intruder.join().unwrap();
+    let f = fault.expect("the takeover stops the first client");
+    // A raw socket bound to the protocol's EtherType does not get the frames
+    // another socket of this host sends: the board's restart shows it.
+    assert!(
+        matches!(f, Fault::TakenOver { session: 0 | 0x4242 }),
+        "{f:?}"
+    );
+    let text = f.to_string();
+    assert!(text.contains("another program"), "{text}");
+    assert!(text.contains("took the robot over"), "{text}");
+    assert!(!text.contains("cable"), "{text}");
+    a.disarm();
+    let (_, _, session) = board.finish();
+    assert_eq!(session, 0x4242);
+}
+
+/// 2.5 s of control with `drop` of the frames lost each way.
+fn lossy_run(test: &str, tag: &str, drop: f64) -> Option<(LinkStats, Option<Fault>)> {
+    let (net, _one) = net(test, tag)?;
+    let faults = Faults {
+        drop_fraction: drop,
+        ..Faults::default()
+    };
+    let board = BoardThread::start(&net, faults);
+    let mut a = client(&net, board.offsets);
+    a.connect(1e-3).unwrap();
+    a.arm().unwrap();
+    let r = control(&mut a, 2500);
+    a.disarm();
+    Some(r)
+}
+
+#[test]
+fn ten_percent_loss_warns_and_runs_on() {
+    let Some((link, fault)) = lossy_run("ten_percent_loss_warns_and_runs_on", "l10", 0.10) else {
+        return;
+    };
+    assert_eq!(fault, None, "{link:?}");
+    assert_eq!(link.quality, LinkQuality::Warned, "{link:?}");
+    assert!((60..=140).contains(&link.worst_loss_permille), "{link:?}");
+    let lost = link.sensors_lost as f64 / (link.received + link.sensors_lost) as f64;
+    assert!((0.06..0.14).contains(&lost), "{lost}: {link:?}");
+    assert_eq!(link.stray, 0, "{link:?}");
+}
+
+#[test]
+fn fifty_percent_loss_asks_for_a_stop() {
+    let Some((link, _)) = lossy_run("fifty_percent_loss_asks_for_a_stop", "l50", 0.50) else {
+        return;
+    };
+    assert_eq!(link.quality, LinkQuality::Stop, "{link:?}");
+    assert!(link.worst_loss_permille > 300, "{link:?}");
+    // Plausible figures: no more lost than sent.
+    assert!(link.commands_lost < link.sent, "{link:?}");
+    assert!(link.sensors_lost < link.sent, "{link:?}");
+}
+
+#[test]
+fn spoofed_and_short_frames_leave_the_counters_plausible() {
+    let test = "spoofed_and_short_frames_leave_the_counters_plausible";
+    let Some((net, _one)) = net(test, "spoof") else {
+        return;
+    };
+    let board = BoardThread::start(&net, Faults::default());
+    let mut a = client(&net, board.offsets);
+    a.connect(1e-3).unwrap();
+    a.arm().unwrap();
+    let sid = a.session().id();
+    let (netns, iface) = (net.netns.clone(), net.board_iface.clone());
+    // A spoofer on the wire (the board's end): sensor frames with the sniffed
+    // session id and odd indices, and frames shorter than a header.
+    let spoofer = std::thread::spawn(move || {
+        let mut sock = RawSocket::open_in_netns(&iface, &netns).unwrap();
+        std::thread::sleep(Duration::from_millis(300));
+        let mut f = [0u8; MAX_FRAME];
+        let mut sent = (0u64, 0u64);
+        for k in 0..200u16 {
+            let s = SensorPacket {
+                session_id: sid,
+                sensor_index: k.wrapping_mul(7919).wrapping_add(0x7fff),
+                packet_loss: k.wrapping_mul(331),
+                last_cmd_index: k.wrapping_mul(17),
+                ..SensorPacket::default()
+            };
+            let mut p = [0u8; SENSOR_LEN];
+            s.encode(&mut p);
+            let n = write_frame(&[2, 0x66, 0, 0, 0, 1], &p, &mut f);
+            sock.send(&f[..n]).unwrap();
+            sent.0 += 1;
+            // A header cut short after the EtherType (14 and 15 bytes).
+            let len = 14 + (k as usize % 2);
+            sock.send(&f[..len]).unwrap();
+            sent.1 += 1;
+            std::thread::sleep(Duration::from_millis(3));
+        }
+        sent
+    });
+    let (link, fault) = control(&mut a, 1500);
+    let (spoofed, short) = spoofer.join().unwrap();
+    a.disarm();
+    assert_eq!(fault, None, "{link:?}");
+    eprintln!("spoofed {spoofed}, short {short}: {link:?}");
+    assert_eq!(link.malformed, short, "every short frame counted: {link:?}");
+    // A few spoofed indices may happen to fall in the window: still never
+    // counted as loss beyond it.
+    assert!(link.stray >= spoofed - 5, "{link:?}");
+    assert!(link.sensors_lost < 50, "{link:?}");
+    assert!(link.commands_lost < 50, "{link:?}");
+    assert!(link.received > 1400, "{link:?}");
+}
+
+#[test]
+fn a_refused_arm_leaves_the_board_ready_for_the_next_one() {
+    let test = "a_refused_arm_leaves_the_board_ready_for_the_next_one";
+    let Some((net, _one)) = net(test, "refuse") else {
+        return;
+    };
+    let board = BoardThread::start(&net, Faults::default());
+    let mut bad = board.offsets;
+    bad.q_at_index[0] = 1e9;
+    let mut a = client(&net, bad);
+    let e = a.connect(1e-3).unwrap_err();
+    assert!(e.message.contains("FL_HAA = 1000000000 rad"), "{e}");
+    assert!(a.arm().is_err());
+    drop(a);
+    std::thread::sleep(Duration::from_millis(100));
+    // The correctly configured client arms on the same board, not restarted.
+    let mut b = client(&net, board.offsets);
+    b.connect(1e-3).unwrap();
+    b.arm().unwrap();
+    let (link, fault) = control(&mut b, 300);
+    assert_eq!(fault, None, "{link:?}");
+    b.disarm();
+    let (_, stats, _) = board.finish();
+    // The refused client never had a motor enabled: every enabled tick is
+    // the second client's (its ≈ 50 ms alignment, 300 ms of control).
+    assert!(stats.enabled_ticks < 600, "{stats:?}");
+}
