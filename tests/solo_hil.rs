@@ -148,7 +148,10 @@ fn board(net: &VethPair, dir: &Path, extra: &[&str]) -> (Board, std::path::PathB
     );
     let t0 = Instant::now();
     while !offsets.exists() {
-        assert!(t0.elapsed() < Duration::from_secs(10), "the fake board did not start");
+        assert!(
+            t0.elapsed() < Duration::from_secs(10),
+            "the fake board did not start"
+        );
         std::thread::sleep(Duration::from_millis(20));
     }
     std::thread::sleep(Duration::from_millis(100));
@@ -199,11 +202,20 @@ fn a_lossy_link_ends_degraded_with_exit_3_and_a_very_lossy_one_stops() {
         };
         let dir = tempfile::tempdir().unwrap();
         let (_board, offsets) = board(&net, dir.path(), &["--drop", drop]);
-        let out = solo_run(&net, &script(dir.path(), 4.0), &offsets, &dir.path().join("l.csv"))
-            .output()
-            .unwrap();
+        let out = solo_run(
+            &net,
+            &script(dir.path(), 4.0),
+            &offsets,
+            &dir.path().join("l.csv"),
+        )
+        .output()
+        .unwrap();
         let (stdout, stderr) = (text(&out.stdout), text(&out.stderr));
-        assert_eq!(out.status.code(), Some(3), "--drop {drop}\n{stdout}{stderr}");
+        assert_eq!(
+            out.status.code(),
+            Some(3),
+            "--drop {drop}\n{stdout}{stderr}"
+        );
         assert!(stderr.contains("warning at t = "), "live warning: {stderr}");
         if drop == "0.1" {
             assert!(stdout.contains("stopped:    end of script"), "{stdout}");
@@ -227,19 +239,32 @@ fn a_second_run_on_the_same_interface_is_refused_and_the_first_completes() {
     };
     let dir = tempfile::tempdir().unwrap();
     let (_board, offsets) = board(&net, dir.path(), &[]);
-    let first = solo_run(&net, &script(dir.path(), 4.0), &offsets, &dir.path().join("a.csv"))
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let first = solo_run(
+        &net,
+        &script(dir.path(), 4.0),
+        &offsets,
+        &dir.path().join("a.csv"),
+    )
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped())
+    .spawn()
+    .unwrap();
     std::thread::sleep(Duration::from_millis(2500));
-    let second = solo_run(&net, &script(dir.path(), 1.0), &offsets, &dir.path().join("b.csv"))
-        .output()
-        .unwrap();
+    let second = solo_run(
+        &net,
+        &script(dir.path(), 1.0),
+        &offsets,
+        &dir.path().join("b.csv"),
+    )
+    .output()
+    .unwrap();
     let first = first.wait_with_output().unwrap();
     let err = text(&second.stderr);
     assert_eq!(second.status.code(), Some(2), "{err}");
-    assert!(err.contains("is already commanding the master board on"), "{err}");
+    assert!(
+        err.contains("is already commanding the master board on"),
+        "{err}"
+    );
     assert!(err.contains("mpscript run"), "names the holder: {err}");
     let summary = text(&first.stdout);
     assert!(
@@ -285,5 +310,10 @@ fn a_run_refused_for_its_offsets_leaves_the_board_for_the_next_run() {
     let ok = solo_run(&net, &s, &offsets, &dir.path().join("ok.csv"))
         .output()
         .unwrap();
-    assert!(ok.status.success(), "{}{}", text(&ok.stdout), text(&ok.stderr));
+    assert!(
+        ok.status.success(),
+        "{}{}",
+        text(&ok.stdout),
+        text(&ok.stderr)
+    );
 }

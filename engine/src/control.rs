@@ -1026,5 +1026,4 @@ impl Controller {
         });
         rec
     }
-
 }

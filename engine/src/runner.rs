@@ -13,9 +13,7 @@
 
 use crate::backend::{Backend, BackendError, LinkQuality, LinkStats};
 use crate::clock::{realtime_setup, Clock, KeepAwake, RealtimeGrant, VirtualClock, WallClock};
-use crate::control::{
-    ControlConfig, Controller, Counters, Signals, Stage, StageTimes, StopReason,
-};
+use crate::control::{ControlConfig, Controller, Counters, Signals, Stage, StageTimes, StopReason};
 use crate::log::{
     header_with_link, TickRecord, F_APPROACH, F_HOLD, F_PARK, F_PAUSED, F_SAFE, F_STOPPING,
 };
@@ -279,10 +277,12 @@ pub fn link_verdict(l: &LinkStats, limits: &LinkLimits) -> String {
     );
     match l.quality {
         LinkQuality::Good => format!("good: {loss}"),
-        LinkQuality::Warned if l.worst_loss_permille as f64 <= limits.warn_loss * 1000.0 => format!(
+        LinkQuality::Warned if l.worst_loss_permille as f64 <= limits.warn_loss * 1000.0 => {
+            format!(
             "DEGRADED: {} commands in flight at worst, above link.warn_latency_ticks {}; {loss}",
             l.worst_latency_ticks, limits.warn_latency_ticks
-        ),
+        )
+        }
         LinkQuality::Warned => format!("DEGRADED: {loss}"),
         LinkQuality::Stop => format!("TOO BAD TO GO ON, the run was stopped: {loss}"),
     }

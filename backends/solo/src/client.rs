@@ -31,10 +31,10 @@
 //! allocated at construction.
 
 use crate::fake_board::FakeBoard;
+use crate::link::InterfaceLock;
 use crate::link::{LinkOpenError, RawSocket};
 use crate::mapping::{Conversion, Offsets, Wiring};
 use crate::protocol::*;
-use crate::link::InterfaceLock;
 use crate::quality::QualityMonitor;
 use crate::transport::{Clock, LinkError, Lockstep, MonotonicClock, Transport};
 use engine::backend::{Backend, BackendError, BackendState, Fault, JointCommand, LinkStats};
@@ -350,7 +350,9 @@ impl<T: Transport, C: Clock> Session<T, C> {
                     Seen::Sensor(s) if s.session_id != self.session_id && s.session_id != 0 => {
                         let moved = matches!(last, Some((sid, idx)) if sid == s.session_id && idx != s.last_cmd_index);
                         last = Some((s.session_id, s.last_cmd_index));
-                        moved.then_some(IntruderSign::Sensor).map(|g| (s.session_id, g))
+                        moved
+                            .then_some(IntruderSign::Sensor)
+                            .map(|g| (s.session_id, g))
                     }
                     Seen::Ack(a) if a.session_id != self.session_id => {
                         Some((a.session_id, IntruderSign::Ack))
@@ -948,9 +950,7 @@ impl<T: Transport, C: Clock> SoloBackend<T, C> {
         if let Some(intruder) = self.session.listen(self.options.listen_ms)? {
             return Err(SessionError::BoardBusy { intruder });
         }
-        let answered = self
-            .session
-            .init(self.options.init_timeout_ms, since)?;
+        let answered = self.session.init(self.options.init_timeout_ms, since)?;
         let all = (1u8 << N_DRIVERS) - 1;
         if answered & all != all {
             let missing = (0..N_DRIVERS)

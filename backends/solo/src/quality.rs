@@ -223,7 +223,11 @@ mod tests {
         assert_eq!(q.quality(), LinkQuality::Good, "{}", q.worst_permille());
         feed(&mut q, 3001, 3000, 50);
         assert_eq!(q.quality(), LinkQuality::Warned);
-        assert!((15..=25).contains(&q.worst_permille()), "{}", q.worst_permille());
+        assert!(
+            (15..=25).contains(&q.worst_permille()),
+            "{}",
+            q.worst_permille()
+        );
         feed(&mut q, 6001, 3000, 2);
         assert_eq!(q.quality(), LinkQuality::Stop);
     }
@@ -240,7 +244,11 @@ mod tests {
         q.received(20_151_000, 150, 150, 1);
         feed(&mut q, 20_152, 2000, 0);
         assert_eq!(q.quality(), LinkQuality::Warned);
-        assert!((140..=180).contains(&q.worst_permille()), "{}", q.worst_permille());
+        assert!(
+            (140..=180).contains(&q.worst_permille()),
+            "{}",
+            q.worst_permille()
+        );
     }
 
     #[test]

@@ -4,12 +4,12 @@
 
 #![allow(clippy::needless_range_loop)]
 
+use engine::backend::LinkQuality;
 use engine::backend::{Backend, BackendState, Fault, JointCommand};
 use engine::robot::{Joints, RobotModel, NJ};
 use solo::client::{SoloBackend, SoloOptions};
 use solo::fake_board::{BoardConfig, BoardState, FakeBoard, JointModel};
 use solo::mapping::Offsets;
-use engine::backend::LinkQuality;
 use solo::protocol::*;
 use solo::transport::Lockstep;
 
@@ -507,7 +507,10 @@ fn a_second_clients_init_is_a_takeover_named_as_such() {
     assert_eq!(t, 0, "at once");
     assert_eq!(f, Fault::TakenOver { session: 0x4242 });
     let text = f.to_string();
-    assert!(text.contains("another program took the robot over"), "{text}");
+    assert!(
+        text.contains("another program took the robot over"),
+        "{text}"
+    );
     assert!(!text.contains("cable"), "{text}");
 }
 
@@ -568,7 +571,9 @@ fn a_pose_outside_the_limits_is_refused_before_any_motor_is_enabled() {
     let board = board_with(q0, |_| {});
     let offsets = board.true_index_offsets().unwrap();
     let options = SoloOptions {
-        offsets: Some(Offsets { q_at_index: offsets }),
+        offsets: Some(Offsets {
+            q_at_index: offsets,
+        }),
         ..SoloOptions::default()
     };
     let (mut solo, link) = SoloBackend::in_process(&m, board, options);
@@ -610,7 +615,9 @@ fn an_arm_failing_once_enabled_damps_then_disables() {
     let board = board_with(m.reference_home(), |c| c.alignment_ms = 10_000);
     let offsets = board.true_index_offsets().unwrap();
     let options = SoloOptions {
-        offsets: Some(Offsets { q_at_index: offsets }),
+        offsets: Some(Offsets {
+            q_at_index: offsets,
+        }),
         ready_timeout_ms: 200,
         ..SoloOptions::default()
     };
@@ -622,7 +629,11 @@ fn an_arm_failing_once_enabled_damps_then_disables() {
     // Damping commands after the failure, then the motors disabled.
     let sent = link.with_board(|b| b.stats().commands) - ticks0;
     assert!(sent >= 200 + 300, "{sent} commands");
-    assert_eq!(link.with_board(|b| b.motors_enabled()), 0, "disabled at the end");
+    assert_eq!(
+        link.with_board(|b| b.motors_enabled()),
+        0,
+        "disabled at the end"
+    );
     link.advance_us(50_000);
     assert_eq!(link.with_board(|b| b.state()), BoardState::Error);
 }

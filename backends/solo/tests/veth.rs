@@ -187,7 +187,10 @@ fn client(net: &VethPair, offsets: Offsets) -> SoloBackend<RawSocket, MonotonicC
 }
 
 /// `ms` control ticks at 1 kHz on the wall clock; the first fault ends it.
-fn control(solo: &mut SoloBackend<RawSocket, MonotonicClock>, ms: usize) -> (LinkStats, Option<Fault>) {
+fn control(
+    solo: &mut SoloBackend<RawSocket, MonotonicClock>,
+    ms: usize,
+) -> (LinkStats, Option<Fault>) {
     let m = RobotModel::default_model();
     let cmd = JointCommand::track(m.reference_home(), [0.0; NJ], m.gains.kp, m.gains.kd, 12.0);
     let clock = MonotonicClock::new();
@@ -244,7 +247,10 @@ fn a_second_client_is_refused_and_the_first_runs_on() {
     assert!(stats.commands > 1400, "{stats:?}");
     match lock {
         Some(LockError::Held { holder, .. }) => {
-            assert!(holder.contains(&format!("pid {}", std::process::id())), "{holder}")
+            assert!(
+                holder.contains(&format!("pid {}", std::process::id())),
+                "{holder}"
+            )
         }
         other => panic!("the interface lock let a second client in: {other:?}"),
     }
@@ -258,7 +264,10 @@ fn a_second_client_is_refused_and_the_first_runs_on() {
 
 #[test]
 fn a_client_whose_board_is_taken_over_says_so_and_stops() {
-    let Some((net, _one)) = net("a_client_whose_board_is_taken_over_says_so_and_stops", "take") else {
+    let Some((net, _one)) = net(
+        "a_client_whose_board_is_taken_over_says_so_and_stops",
+        "take",
+    ) else {
         return;
     };
     let board = BoardThread::start(&net, Faults::default());
@@ -289,7 +298,12 @@ fn a_client_whose_board_is_taken_over_says_so_and_stops() {
     // A raw socket bound to the protocol's EtherType does not get the frames
     // another socket of this host sends: the board's restart shows it.
     assert!(
-        matches!(f, Fault::TakenOver { session: 0 | 0x4242 }),
+        matches!(
+            f,
+            Fault::TakenOver {
+                session: 0 | 0x4242
+            }
+        ),
         "{f:?}"
     );
     let text = f.to_string();
