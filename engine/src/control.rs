@@ -1026,4 +1026,5 @@ impl Controller {
         });
         rec
     }
+
 }
