@@ -194,6 +194,7 @@ fn veth(test: &str, tag: &str) -> Option<VethPair> {
 }
 
 #[test]
+#[ignore = "not yet run to the end: `cargo test -p mpscript --test solo_hil -- --ignored` as root"]
 fn a_lossy_link_ends_degraded_with_exit_3_and_a_very_lossy_one_stops() {
     let test = "a_lossy_link_ends_degraded_with_exit_3_and_a_very_lossy_one_stops";
     for (drop, tag) in [("0.1", "d10"), ("0.5", "d50")] {
@@ -232,6 +233,7 @@ fn a_lossy_link_ends_degraded_with_exit_3_and_a_very_lossy_one_stops() {
 }
 
 #[test]
+#[ignore = "not yet run to the end: `cargo test -p mpscript --test solo_hil -- --ignored` as root"]
 fn a_second_run_on_the_same_interface_is_refused_and_the_first_completes() {
     let test = "a_second_run_on_the_same_interface_is_refused_and_the_first_completes";
     let Some(net) = veth(test, "second") else {
@@ -277,6 +279,7 @@ fn a_second_run_on_the_same_interface_is_refused_and_the_first_completes() {
 }
 
 #[test]
+#[ignore = "not yet run to the end: `cargo test -p mpscript --test solo_hil -- --ignored` as root"]
 fn a_run_refused_for_its_offsets_leaves_the_board_for_the_next_run() {
     let test = "a_run_refused_for_its_offsets_leaves_the_board_for_the_next_run";
     let Some(net) = veth(test, "offs") else {
