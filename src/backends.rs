@@ -69,7 +69,9 @@ impl SimTestArgs {
         }
         if let Some(mm) = self.sim_com_offset {
             if !mm.is_finite() {
-                return Err(Failure::Setup(format!("--sim-com-offset {mm}: give a finite length in mm")));
+                return Err(Failure::Setup(format!(
+                    "--sim-com-offset {mm}: give a finite length in mm"
+                )));
             }
             m.payload.com.x += mm * 1e-3;
         }

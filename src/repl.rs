@@ -12,14 +12,14 @@ use clap::Args;
 use crossbeam::channel::{unbounded, Receiver};
 use engine::control::StopReason;
 use engine::kinematics;
-use engine::pose::Pose;
 use engine::live::command::{self, Command, AXES, WORDS};
 use engine::live::{self, ControlMsg, LiveConfig, LiveEvent};
+use engine::pose::Pose;
 use engine::runner::{self, OperatorSignal, RunHandle, RunOptions};
 use engine::script::check::limit_name;
-use engine::units::format_pose;
 use engine::script::recipes::{self, RecipeModule};
 use engine::script::ScriptConfig;
+use engine::units::format_pose;
 use rustyline::completion::Completer;
 use rustyline::error::ReadlineError;
 use rustyline::history::DefaultHistory;
@@ -421,16 +421,18 @@ impl Prompt {
             }
             Command::Pose => self.pose(),
             Command::Status => self.status(),
-            Command::Run { path, now } => match engine::files::read_text(&path, engine::files::MAX_SCRIPT_BYTES) {
-                Ok(src) => self.motion(
-                    ControlMsg::Replace {
-                        source: src,
-                        name: format!("run {}", path.display()),
-                    },
-                    now,
-                ),
-                Err(e) => println!("error: cannot read {}: {e}", path.display()),
-            },
+            Command::Run { path, now } => {
+                match engine::files::read_text(&path, engine::files::MAX_SCRIPT_BYTES) {
+                    Ok(src) => self.motion(
+                        ControlMsg::Replace {
+                            source: src,
+                            name: format!("run {}", path.display()),
+                        },
+                        now,
+                    ),
+                    Err(e) => println!("error: cannot read {}: {e}", path.display()),
+                }
+            }
             Command::Help(Some(t)) if t == "functions" => {
                 for s in &self.signatures {
                     println!("  {s}");
@@ -484,13 +486,12 @@ pub fn run(args: &ReplArgs) -> Result<(), Failure> {
     opts.control.park = args.park;
     let log = args.log.clone().unwrap_or_else(default_log);
     if let Some(dir) = log.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| {
-                Failure::Setup(format!(
-                    "cannot create the log's folder {}: {e} (choose another with --log)",
-                    dir.display()
-                ))
-            })?;
+        std::fs::create_dir_all(dir).map_err(|e| {
+            Failure::Setup(format!(
+                "cannot create the log's folder {}: {e} (choose another with --log)",
+                dir.display()
+            ))
+        })?;
     }
     runner::check_log(&log).map_err(Failure::Setup)?;
     let opts_log = log.clone();

@@ -466,7 +466,11 @@ fn continuous_jog_moves_while_a_key_is_held_and_stops_on_release() {
     // the last repeat, 650 ms after a first press); a repeat later than the
     // gap (a loaded machine) releases the key for a while: half of it at least.
     let (lo, hi) = (0.5 * 20.0 * held, 20.0 * (held + 0.65) + 2.0);
-    assert!(e[2] > lo && e[2] < hi, "z = {} mm, keys held {held:.2} s", e[2]);
+    assert!(
+        e[2] > lo && e[2] < hi,
+        "z = {} mm, keys held {held:.2} s",
+        e[2]
+    );
     assert!(e[4] > 1.0 && e[4] < 10.0, "pitch = {} deg", e[4]);
     for i in [0, 1, 3, 5] {
         assert!(e[i].abs() < 0.01, "axis {i} moved: {e:?}");

@@ -277,7 +277,11 @@ fn signal_mid_run(sig: nix::sys::signal::Signal, code: i32, said: &str) {
     let out = child.wait_with_output().unwrap();
     assert_eq!(out.status.code(), Some(code), "{}", text(&out.stderr));
     assert!(text(&out.stdout).contains(said), "{}", text(&out.stdout));
-    assert!(text(&out.stdout).contains("run summary"), "{}", text(&out.stdout));
+    assert!(
+        text(&out.stdout).contains("run summary"),
+        "{}",
+        text(&out.stdout)
+    );
     let l = Log::read(&log);
     l.assert_complete();
     let t = *l.col("t_s").last().unwrap();
@@ -293,13 +297,25 @@ fn signal_mid_run(sig: nix::sys::signal::Signal, code: i32, said: &str) {
 
 #[test]
 fn sigint_mid_run_stops_smoothly_with_a_complete_log() {
-    signal_mid_run(nix::sys::signal::Signal::SIGINT, 130, "interrupted (Ctrl-C): smooth stop");
+    signal_mid_run(
+        nix::sys::signal::Signal::SIGINT,
+        130,
+        "interrupted (Ctrl-C): smooth stop",
+    );
 }
 
 #[test]
 fn sigterm_and_sighup_do_what_the_first_ctrl_c_does() {
-    signal_mid_run(nix::sys::signal::Signal::SIGTERM, 143, "terminated (SIGTERM): smooth stop");
-    signal_mid_run(nix::sys::signal::Signal::SIGHUP, 129, "terminated (SIGHUP): smooth stop");
+    signal_mid_run(
+        nix::sys::signal::Signal::SIGTERM,
+        143,
+        "terminated (SIGTERM): smooth stop",
+    );
+    signal_mid_run(
+        nix::sys::signal::Signal::SIGHUP,
+        129,
+        "terminated (SIGHUP): smooth stop",
+    );
 }
 
 #[test]
@@ -328,10 +344,20 @@ fn a_log_that_cannot_be_written_is_refused_before_arming() {
 fn a_full_disk_is_refused_before_arming_and_stops_a_run_that_fills_it() {
     // Full from the start: /dev/full takes no byte.
     let out = run(&[
-        "run", "scripts/wave.rhai", "--backend", "kinematic", "--fast", "--log", "/dev/full",
+        "run",
+        "scripts/wave.rhai",
+        "--backend",
+        "kinematic",
+        "--fast",
+        "--log",
+        "/dev/full",
     ]);
     assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
-    assert!(text(&out.stderr).contains("is the disk full?"), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("is the disk full?"),
+        "{}",
+        text(&out.stderr)
+    );
 
     // Full after a fraction of a second: a 256 KiB tmpfs (the log grows at
     // ≈ 1.5 MB/s).
@@ -345,17 +371,35 @@ fn a_full_disk_is_refused_before_arming_and_stops_a_run_that_fills_it() {
     let mnt = dir.path().join("small");
     std::fs::create_dir(&mnt).unwrap();
     let mounted = std::process::Command::new("mount")
-        .args(["-t", "tmpfs", "-o", "size=256k", "tmpfs", mnt.to_str().unwrap()])
+        .args([
+            "-t",
+            "tmpfs",
+            "-o",
+            "size=256k",
+            "tmpfs",
+            mnt.to_str().unwrap(),
+        ])
         .status()
         .is_ok_and(|s| s.success());
     let Ok(()) = testkit::prerequisite(
         "a_full_disk_stops_a_run",
-        if mounted { Ok(()) } else { Err("mount -t tmpfs failed".into()) },
+        if mounted {
+            Ok(())
+        } else {
+            Err("mount -t tmpfs failed".into())
+        },
     ) else {
         return;
     };
     let log = mnt.join("run.csv");
-    let out = run(&["run", "scripts/wave.rhai", "--backend", "kinematic", "--log", log.to_str().unwrap()]);
+    let out = run(&[
+        "run",
+        "scripts/wave.rhai",
+        "--backend",
+        "kinematic",
+        "--log",
+        log.to_str().unwrap(),
+    ]);
     let _ = std::process::Command::new("umount").arg(&mnt).status();
     let err = text(&out.stderr);
     assert!(err.contains("writing the log failed at t = "), "{err}");
@@ -368,9 +412,21 @@ fn a_full_disk_is_refused_before_arming_and_stops_a_run_that_fills_it() {
 #[test]
 fn the_ring_is_bounded() {
     for n in ["0", "4000000000", "many"] {
-        let out = run(&["run", "scripts/wave.rhai", "--backend", "kinematic", "--fast", "--ring", n]);
+        let out = run(&[
+            "run",
+            "scripts/wave.rhai",
+            "--backend",
+            "kinematic",
+            "--fast",
+            "--ring",
+            n,
+        ]);
         assert_eq!(out.status.code(), Some(2), "--ring {n}");
-        assert!(text(&out.stderr).contains("setpoints"), "--ring {n}: {}", text(&out.stderr));
+        assert!(
+            text(&out.stderr).contains("setpoints"),
+            "--ring {n}: {}",
+            text(&out.stderr)
+        );
     }
 }
 
@@ -481,8 +537,16 @@ fn run_kinematic_within(script: &Path, flags: &[&str], log: &Path, secs: u64) ->
 fn hostile_scripts_are_refused_before_arming_or_stopped_smoothly() {
     let dir = tempfile::tempdir().unwrap();
     let deep = "play(hold(0.5));\nlet m = sine(#{ axis: \"z\", amplitude: 5, freq: 1, duration: 3 });\nfor i in 0..20000 { m = m.scale(1.0); }\nplay(m);\n";
-    write(dir.path(), "cyc_a.rhai", "import \"cyc_b\" as b;\nfn f() { 1 }\n");
-    write(dir.path(), "cyc_b.rhai", "import \"cyc_a\" as a;\nfn g() { 2 }\n");
+    write(
+        dir.path(),
+        "cyc_a.rhai",
+        "import \"cyc_b\" as b;\nfn f() { 1 }\n",
+    );
+    write(
+        dir.path(),
+        "cyc_b.rhai",
+        "import \"cyc_a\" as a;\nfn g() { 2 }\n",
+    );
     let cases = [
         ("deep.rhai", deep, "nests combinators 201 deep"),
         (
@@ -524,7 +588,11 @@ fn hostile_scripts_are_refused_before_arming_or_stopped_smoothly() {
         assert!(all.contains("stopped:    script error"), "{name}: {all}");
         let l = Log::read(&log);
         l.assert_complete();
-        assert!(l.max_jerk("z_mm") < 2.5e6, "{name}: jerk {}", l.max_jerk("z_mm"));
+        assert!(
+            l.max_jerk("z_mm") < 2.5e6,
+            "{name}: jerk {}",
+            l.max_jerk("z_mm")
+        );
     }
 }
 
@@ -546,16 +614,25 @@ fn a_one_sample_move_is_refused_by_the_preflight_with_its_rate() {
         "{all}"
     );
     assert!(!log.exists());
+}
+
 #[test]
 fn an_unknown_control_mode_is_refused_before_arming() {
-    let out = run_kinematic(Path::new("scripts/wave.rhai"), &["--fast", "--control", "nope"], None);
+    let out = run_kinematic(
+        Path::new("scripts/wave.rhai"),
+        &["--fast", "--control", "nope"],
+        None,
+    );
     assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
     let err = text(&out.stderr);
     assert!(
         err.contains("--control nope") && err.contains("pd, gravity or full"),
         "{err}"
     );
-    assert!(!err.contains("preflight:"), "refused before the preflight: {err}");
+    assert!(
+        !err.contains("preflight:"),
+        "refused before the preflight: {err}"
+    );
 }
 
 #[test]
@@ -576,6 +653,8 @@ fn a_payload_the_model_cannot_hold_is_refused_before_arming() {
             "{mode}: {err}"
         );
     }
+}
+
 /// A run that completes with a segment's tracking worse than
 /// `[limits] tracking_fail` exits with 3 and says which; within it, 0.
 #[test]
@@ -590,9 +669,16 @@ fn failed_tracking_exits_3_with_the_verdict() {
     let out = run_kinematic(&script, &["--fast"], None);
     let stdout = text(&out.stdout);
     assert!(out.status.success(), "{stdout}{}", text(&out.stderr));
-    assert!(stdout.contains("verdict:") && stdout.contains("x-sine") && stdout.contains("good"), "{stdout}");
+    assert!(
+        stdout.contains("verdict:") && stdout.contains("x-sine") && stdout.contains("good"),
+        "{stdout}"
+    );
     // the same run judged against a 0.1 % fail level
-    let desc = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/engine/robot/solo12-platform.toml")).unwrap();
+    let desc = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/engine/robot/solo12-platform.toml"
+    ))
+    .unwrap();
     let strict = desc.replace(
         "tracking_fail = { relative_rmse = 0.50, saturation = 0.10 }",
         "tracking_fail = { relative_rmse = 0.001, saturation = 0.10 }",
@@ -604,10 +690,19 @@ fn failed_tracking_exits_3_with_the_verdict() {
     );
     let robot = write(dir.path(), "strict.toml", &strict);
     let mut cmd = bin();
-    cmd.arg("run").arg(&script).args(["--backend", "kinematic", "--fast", "--robot"]).arg(&robot);
+    cmd.arg("run")
+        .arg(&script)
+        .args(["--backend", "kinematic", "--fast", "--robot"])
+        .arg(&robot);
     let out = cmd.output().unwrap();
     let (stdout, stderr) = (text(&out.stdout), text(&out.stderr));
     assert_eq!(out.status.code(), Some(3), "{stdout}{stderr}");
-    assert!(stdout.contains("x-sine") && stdout.contains("failed"), "{stdout}");
-    assert!(stderr.contains("tracking failed in x-sine") && stderr.contains("tracking_fail"), "{stderr}");
+    assert!(
+        stdout.contains("x-sine") && stdout.contains("failed"),
+        "{stdout}"
+    );
+    assert!(
+        stderr.contains("tracking failed in x-sine") && stderr.contains("tracking_fail"),
+        "{stderr}"
+    );
 }

@@ -43,12 +43,7 @@ fn b1_log(n: usize) -> SyntheticLog {
         s.target[k][i] = amp * wave(t);
         for a in 0..6 {
             s.setpoint[a][i] = s.target[a][i];
-            s.estimate[a][i] =
-                0.97 * (if a == k {
-                    amp * wave(t - 0.012)
-                } else {
-                    0.0
-                }) + 0.1;
+            s.estimate[a][i] = 0.97 * (if a == k { amp * wave(t - 0.012) } else { 0.0 }) + 0.1;
             s.true_pose[a][i] = s.estimate[a][i] + 0.01;
         }
         s.imu[2][i] = 9.81 + 0.1 * (w * t).cos();

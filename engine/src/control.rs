@@ -95,9 +95,9 @@ use crate::log::*;
 use crate::pose::{coord_rates_to_twist, Pose};
 pub use crate::robot::ControlMode;
 use crate::robot::{Joints, RobotModel, NJ};
-use nalgebra::{SMatrix, SVector};
 use crate::status::{Phase, Status, StatusCell};
 use crate::stream::{take, Setpoint, SetpointConsumer, SP_END, SP_IDLE};
+use nalgebra::{SMatrix, SVector};
 use std::fmt;
 use std::sync::atomic::{AtomicBool, AtomicI32, AtomicU32, Ordering};
 use std::time::Instant;
@@ -349,11 +349,13 @@ impl ControlConfig {
         let g = Dynamics::new(model)
             .gravity(&[0.0; 6])
             .map_err(|_| HoldError::HomeUnreachable)?;
-        let (joint, need) = g
-            .current
-            .iter()
-            .enumerate()
-            .fold((0, 0.0f64), |w, (j, i)| if i.abs() > w.1 { (j, i.abs()) } else { w });
+        let (joint, need) = g.current.iter().enumerate().fold((0, 0.0f64), |w, (j, i)| {
+            if i.abs() > w.1 {
+                (j, i.abs())
+            } else {
+                w
+            }
+        });
         let (bound, what) = match self.mode {
             ControlMode::Pd => (self.i_max, "the current limit"),
             _ => (self.feedforward_bound(), "the feed-forward bound"),
@@ -1377,5 +1379,4 @@ impl Controller {
         });
         rec
     }
-
 }

@@ -407,7 +407,11 @@ mod tests {
             }
             let s = r.step(reach);
             blocked += s.blocked as u32;
-            assert!(r.drive.state.p[0] <= edge, "past the limit: {}", r.drive.state.p[0]);
+            assert!(
+                r.drive.state.p[0] <= edge,
+                "past the limit: {}",
+                r.drive.state.p[0]
+            );
             assert!(!s.done, "a blocked jog waits for the keys to change");
         }
         assert_eq!(blocked, 1, "said once");
@@ -424,7 +428,11 @@ mod tests {
         let mut r = Rig::new();
         r.cell.command([10.0, f64::NAN, 0.0, 0.0, 0.0, 0.0]);
         r.step(|_| true);
-        assert_eq!(r.input.velocity(r.tick), [0.0; 6], "a NaN anywhere commands rest");
+        assert_eq!(
+            r.input.velocity(r.tick),
+            [0.0; 6],
+            "a NaN anywhere commands rest"
+        );
         r.cell.command([10.0, 0.0, 0.0, 0.0, 0.0, -100.0]);
         r.step(|_| true);
         let v = r.input.velocity(r.tick);

@@ -291,7 +291,13 @@ mod tests {
             assert_eq!(c.compute, h.len() - 1);
         }
         assert_eq!(header(false, false).len(), 3 + 12 + 60 + 6 + 1 + 3);
-        let c = Columns::find(&header(false, false).iter().map(|s| s.as_str()).collect::<Vec<_>>()).unwrap();
+        let c = Columns::find(
+            &header(false, false)
+                .iter()
+                .map(|s| s.as_str())
+                .collect::<Vec<_>>(),
+        )
+        .unwrap();
         assert_eq!(header(false, false)[c.i_ff.unwrap()[11]], "iff_HR_KFE_A");
         let h = header_with_link(true, false, true);
         let refs: Vec<&str> = h.iter().map(|s| s.as_str()).collect();

@@ -908,7 +908,10 @@ impl Motion {
     /// `eval(t)` again. For a resolved motion.
     pub fn rest_until(&self, t: f64) -> Option<f64> {
         match self {
-            Motion::Hold { pose: Some(_), duration } => (t < *duration).then_some(*duration),
+            Motion::Hold {
+                pose: Some(_),
+                duration,
+            } => (t < *duration).then_some(*duration),
             Motion::Step { hold, .. } => (t >= STEP_WINDOW && t < *hold).then_some(*hold),
             Motion::Label(m, ..) | Motion::Scale(m, _) => m.rest_until(t),
             Motion::Speed(m, k) => m.rest_until(t * k).map(|e| e / k),
@@ -963,9 +966,9 @@ impl Motion {
         budget: &mut usize,
     ) -> Result<Motion, MotionError> {
         let rest = Kin::default();
-        *budget = budget
-            .checked_sub(1)
-            .ok_or(MotionError::TooLarge { limit: MAX_RESOLVED_PARTS })?;
+        *budget = budget.checked_sub(1).ok_or(MotionError::TooLarge {
+            limit: MAX_RESOLVED_PARTS,
+        })?;
         Ok(match self {
             Motion::Hold {
                 pose: None,
@@ -987,12 +990,18 @@ impl Motion {
                 from: Some(start.p),
                 points: points.clone(),
             },
-            Motion::Seq(parts) => {
-                Motion::Seq(Arc::new(resolve_seq(parts.iter().cloned(), start, cfg, budget)?))
-            }
-            Motion::Chain(l) => {
-                Motion::Seq(Arc::new(resolve_seq(l.parts().into_iter(), start, cfg, budget)?))
-            }
+            Motion::Seq(parts) => Motion::Seq(Arc::new(resolve_seq(
+                parts.iter().cloned(),
+                start,
+                cfg,
+                budget,
+            )?)),
+            Motion::Chain(l) => Motion::Seq(Arc::new(resolve_seq(
+                l.parts().into_iter(),
+                start,
+                cfg,
+                budget,
+            )?)),
             Motion::Repeat(m, n) => Motion::Seq(Arc::new(resolve_seq(
                 (0..*n).map(|_| (**m).clone()),
                 start,
@@ -1024,7 +1033,9 @@ impl Motion {
                 };
                 Motion::Speed(Arc::new(m.resolve_in(&s, cfg, budget)?), *k)
             }
-            Motion::Reverse(m) => Motion::Reverse(Arc::new(m.resolve_in(&Kin::rest(start.p), cfg, budget)?)),
+            Motion::Reverse(m) => {
+                Motion::Reverse(Arc::new(m.resolve_in(&Kin::rest(start.p), cfg, budget)?))
+            }
             Motion::Blend(a, b, s) => {
                 let a = a.resolve_in(start, cfg, budget)?;
                 let b = b.resolve_in(&a.end()?, cfg, budget)?;
@@ -1107,9 +1118,9 @@ fn resolve_seq(
         let r = m.resolve_in(&cur, cfg, budget)?;
         if !first && !r.starts_with_step() {
             if let Some(tr) = transition(&cur, &r.eval(0.0)?, cfg) {
-                *budget = budget
-                    .checked_sub(1)
-                    .ok_or(MotionError::TooLarge { limit: MAX_RESOLVED_PARTS })?;
+                *budget = budget.checked_sub(1).ok_or(MotionError::TooLarge {
+                    limit: MAX_RESOLVED_PARTS,
+                })?;
                 out.push(tr);
             }
         }

@@ -588,8 +588,17 @@ pub fn start(
             .name("mpscript-log".into())
             .spawn(move || {
                 let done = signals.clone();
-                let outcome =
-                    logger(rec_cons, path, labels, signals, fast, side_rx, ff, tally, link_limits);
+                let outcome = logger(
+                    rec_cons,
+                    path,
+                    labels,
+                    signals,
+                    fast,
+                    side_rx,
+                    ff,
+                    tally,
+                    link_limits,
+                );
                 done.log_done.store(true, Ordering::SeqCst);
                 outcome
             })

@@ -91,7 +91,10 @@ impl TrackingLimits {
         min_amplitude_si: [f64; 2],
     ) -> Result<TrackingLimits, (String, String)> {
         let check = |key: &str, r: &RawThreshold| -> Result<Threshold, (String, String)> {
-            for (name, v) in [("relative_rmse", r.relative_rmse), ("saturation", r.saturation)] {
+            for (name, v) in [
+                ("relative_rmse", r.relative_rmse),
+                ("saturation", r.saturation),
+            ] {
                 if !(v.is_finite() && v > 0.0) {
                     return Err((
                         format!("limits.{key}.{name}"),
@@ -199,10 +202,7 @@ impl SegmentVerdict {
         if self.tracked == 0 {
             return "no tracked rows (the engine held or moved on its own throughout)".into();
         }
-        let rmse = format!(
-            "{group} RMSE {} of the motion's amplitude",
-            pct(rel)
-        );
+        let rmse = format!("{group} RMSE {} of the motion's amplitude", pct(rel));
         let sat = format!("{} of the time at the current limit", pct(self.saturation));
         let against = |t: &Threshold, word: &str| {
             let mut parts = Vec::new();
@@ -479,7 +479,11 @@ mod tests {
     #[test]
     fn relative_error_of_a_scaled_sine() {
         // estimate = g · target: RMSE = |g − 1| · A / √2, relative |g − 1| / √2
-        for (gain, grade) in [(1.05, Grade::Good), (1.4, Grade::Degraded), (2.0, Grade::Failed)] {
+        for (gain, grade) in [
+            (1.05, Grade::Good),
+            (1.4, Grade::Degraded),
+            (2.0, Grade::Failed),
+        ] {
             let mut t = SegmentTally::new(limits());
             sine(&mut t, 1, "x", 0, 20.0, gain);
             let v = t.finish();
@@ -525,7 +529,11 @@ mod tests {
         assert!((s.relative[0] - 0.5).abs() < 1e-12);
         assert!((s.saturation - 0.05).abs() < 1e-12);
         assert_eq!(s.grade, Grade::Degraded, "{s}");
-        assert!(s.reason().contains("5.0 % of the time at the current limit"), "{s}");
+        assert!(
+            s.reason()
+                .contains("5.0 % of the time at the current limit"),
+            "{s}"
+        );
     }
 
     #[test]
@@ -557,6 +565,8 @@ mod tests {
         let e = TrackingLimits::from_raw(&ok, &pct, [0.002, 0.02]).unwrap_err();
         assert!(e.1.contains("0.05 for 5 %"), "{e:?}");
         let l = TrackingLimits::from_raw(&ok, &ok, [0.002, 1f64.to_radians()]).unwrap();
-        assert!((l.min_amplitude[0] - 2.0).abs() < 1e-12 && (l.min_amplitude[1] - 1.0).abs() < 1e-12);
+        assert!(
+            (l.min_amplitude[0] - 2.0).abs() < 1e-12 && (l.min_amplitude[1] - 1.0).abs() < 1e-12
+        );
     }
 }

@@ -53,7 +53,13 @@ impl Rig {
         if let Some(sp) = sp {
             assert!(self.prod.try_push(sp).is_ok());
         }
-        let r = self.ctl.tick(&mut self.backend, &mut self.cons, &self.signals, &self.status, 0.0);
+        let r = self.ctl.tick(
+            &mut self.backend,
+            &mut self.cons,
+            &self.signals,
+            &self.status,
+            0.0,
+        );
         self.recs.push(r);
         r
     }
@@ -91,7 +97,11 @@ fn an_idle_producer_is_held_without_underruns_and_the_next_motion_follows_at_onc
         assert_eq!(rec.setpoint, [0.0; 6]);
     }
     assert_eq!(r.ctl.counters.underruns, 0);
-    assert!(r.ctl.reason().is_none(), "still running: {:?}", r.ctl.reason());
+    assert!(
+        r.ctl.reason().is_none(),
+        "still running: {:?}",
+        r.ctl.reason()
+    );
     assert!(r.count(F_IDLE) >= 2000);
     // A motion: its first setpoint is commanded on the tick it arrives.
     let n = 1000;
@@ -161,7 +171,11 @@ fn a_jog_starts_only_from_the_idle_hold_and_ends_where_the_cell_says() {
     }
     for _ in 0..200 {
         let rec = r.tick(None);
-        assert_eq!(rec.flags & F_JOG, 0, "a command older than its lease is none");
+        assert_eq!(
+            rec.flags & F_JOG,
+            0,
+            "a command older than its lease is none"
+        );
     }
     // A fresh one from the idle hold: the control thread makes the motion.
     r.signals.jog.command([0.02, 0.0, 0.0, 0.0, 0.0, 0.0]);

@@ -497,7 +497,11 @@ fn a_chirp_gives_the_frequency_response_and_the_start_up_stays_apart() {
     // integrating x'' = ω²(u − x) + 2ζω(u' − x') in 20 substeps per sample
     let (f0, f1, dur) = (0.5, 8.0, 40.0);
     let u = |t: f64| (2.0 * PI * (f0 * t + 0.5 * (f1 - f0) / dur * t * t)).sin();
-    let du = |t: f64| 2.0 * PI * (f0 + (f1 - f0) / dur * t) * (2.0 * PI * (f0 * t + 0.5 * (f1 - f0) / dur * t * t)).cos();
+    let du = |t: f64| {
+        2.0 * PI
+            * (f0 + (f1 - f0) / dur * t)
+            * (2.0 * PI * (f0 * t + 0.5 * (f1 - f0) / dur * t * t)).cos()
+    };
     let (mut x, mut v) = (0.0f64, 0.0f64);
     let sub = 20;
     let h = DT / sub as f64;
@@ -521,15 +525,28 @@ fn a_chirp_gives_the_frequency_response_and_the_start_up_stays_apart() {
     let dir = tempfile::tempdir().unwrap();
     let log = dir.path().join("chirp.csv");
     s.write(&log).unwrap();
-    let r = generate(&log, &ReportOptions::default(), &RobotModel::default_model()).unwrap();
+    let r = generate(
+        &log,
+        &ReportOptions::default(),
+        &RobotModel::default_model(),
+    )
+    .unwrap();
     let m = &r.metrics;
-    let z = m.frequency.iter().find(|a| a.axis == 2).expect("a z response");
+    let z = m
+        .frequency
+        .iter()
+        .find(|a| a.axis == 2)
+        .expect("a z response");
     assert_eq!(z.segment, "z chirp");
     assert!(m.frequency.iter().all(|a| a.axis == 2), "only z is excited");
     let res = z.estimate.features.resonance.expect("the mode");
     assert!((res.f_n - fn_hz).abs() < 0.02 * fn_hz, "{res:?}");
     assert!((res.zeta - zeta).abs() < 0.10 * zeta, "{res:?}");
-    assert!(z.estimate.features.mean_coherence > 0.95, "{:?}", z.estimate.features);
+    assert!(
+        z.estimate.features.mean_coherence > 0.95,
+        "{:?}",
+        z.estimate.features
+    );
     // the −3 dB bandwidth of (2ζωs + ω²)/(s² + 2ζωs + ω²) solved numerically
     let gain = |f: f64| num_complex_gain(f, wn, zeta);
     let mut lo = fn_hz;
@@ -544,7 +561,10 @@ fn a_chirp_gives_the_frequency_response_and_the_start_up_stays_apart() {
     }
     match z.estimate.features.bandwidth {
         Some(engine::report::frequency::Bandwidth::At(f)) => {
-            assert!((f - lo).abs() < 0.03 * lo, "bandwidth {f} Hz, expected {lo} Hz")
+            assert!(
+                (f - lo).abs() < 0.03 * lo,
+                "bandwidth {f} Hz, expected {lo} Hz"
+            )
         }
         other => panic!("bandwidth {other:?}"),
     }
@@ -556,14 +576,27 @@ fn a_chirp_gives_the_frequency_response_and_the_start_up_stays_apart() {
         .map(|f| gain(f) * (2.0 * PI * f).powi(2) * 1e-3)
         .fold(0.0, f64::max);
     assert!(engine_acc > 1.5 * bound, "{engine_acc} vs {bound}");
-    assert!(m.peak_acceleration < 1.1 * bound, "{} vs {bound}", m.peak_acceleration);
+    assert!(
+        m.peak_acceleration < 1.1 * bound,
+        "{} vs {bound}",
+        m.peak_acceleration
+    );
     // figures and documents
     assert!(r.images.iter().any(|p| p.ends_with("frequency_1.png")));
     let md = std::fs::read_to_string(&r.markdown).unwrap();
     assert!(md.contains("## Frequency response"), "{md}");
     let tail = md.rsplit("## Verdict").next().unwrap();
     assert!(tail.contains("z chirp (1.000–40.999 s)"), "{tail}");
-    assert!(md.trim_end().lines().last().unwrap().starts_with("- **good** z chirp") || md.contains("- **failed** z chirp") || md.contains("- **degraded** z chirp"), "{tail}");
+    assert!(
+        md.trim_end()
+            .lines()
+            .last()
+            .unwrap()
+            .starts_with("- **good** z chirp")
+            || md.contains("- **failed** z chirp")
+            || md.contains("- **degraded** z chirp"),
+        "{tail}"
+    );
 }
 
 /// |(2ζω s + ω²)/(s² + 2ζω s + ω²)| at `f` Hz.

@@ -54,7 +54,12 @@ fn run(model: &RobotModel, motion: &Motion, mode: ControlMode) -> Vec<TickRecord
     while !ctl.done() && out.len() < n + 2000 {
         out.push(ctl.tick(&mut sim, &mut cons, &signals, &status, 0.0));
     }
-    assert_eq!(ctl.reason().map(|r| r.is_clean()), Some(true), "{:?}", ctl.reason());
+    assert_eq!(
+        ctl.reason().map(|r| r.is_clean()),
+        Some(true),
+        "{:?}",
+        ctl.reason()
+    );
     out
 }
 
@@ -105,7 +110,10 @@ fn full_feed_forward_tracks_the_b1_x_sine_where_the_pd_swings() {
             e[4].to_degrees(),
             e[5].to_degrees()
         );
-        assert_eq!(bounded, 0, "{mode}: the feed-forward stayed within its bound");
+        assert_eq!(
+            bounded, 0,
+            "{mode}: the feed-forward stayed within its bound"
+        );
         results.push(e);
     }
     let (pd, full) = (results[0], results[2]);
@@ -117,7 +125,11 @@ fn full_feed_forward_tracks_the_b1_x_sine_where_the_pd_swings() {
         assert!(full[i] < 1e-3, "full: axis {i} {:.3} mm", full[i] * 1e3);
     }
     for i in 3..6 {
-        assert!(full[i] < 0.3f64.to_radians(), "full: axis {i} {:.3}°", full[i].to_degrees());
+        assert!(
+            full[i] < 0.3f64.to_radians(),
+            "full: axis {i} {:.3}°",
+            full[i].to_degrees()
+        );
     }
     assert!(full[0] < pd[0] / 20.0);
 }
@@ -144,7 +156,11 @@ fn gravity_compensation_removes_the_static_sag() {
         println!("{mode:>7}: sag {:.4} mm", e[2] * 1e3);
         sag.push(e[2]);
     }
-    assert!(sag[0] > 3e-3, "pd sags millimetres ({:.3} mm)", sag[0] * 1e3);
+    assert!(
+        sag[0] > 3e-3,
+        "pd sags millimetres ({:.3} mm)",
+        sag[0] * 1e3
+    );
     assert!(sag[1] < 1e-4, "gravity: {:.4} mm", sag[1] * 1e3);
     assert!(sag[2] < 1e-4, "full: {:.4} mm", sag[2] * 1e3);
 }

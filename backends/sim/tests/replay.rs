@@ -109,7 +109,11 @@ fn feed_forward_alone_replays_a_b1_segment_in_the_simulator() {
         let (mid_p, mid_r) = errors[1];
         assert!(mid_p < 1e-3, "{name}: {:.3} mm", mid_p * 1e3);
         // Open loop: see the module's documentation for the rotation bound.
-        assert!(mid_r < 0.5f64.to_radians(), "{name}: {:.3}°", mid_r.to_degrees());
+        assert!(
+            mid_r < 0.5f64.to_radians(),
+            "{name}: {:.3}°",
+            mid_r.to_degrees()
+        );
         // The drivers hold i_ff over the whole period: its middle is the
         // instant whose torque is the period's mean.
         assert!(

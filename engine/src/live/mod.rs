@@ -263,10 +263,7 @@ impl Live {
             // a paused loop stops draining the ring this thread writes to.
             ControlMsg::Pause | ControlMsg::Resume => {}
             // Read by the sink's poll; never queued.
-            ControlMsg::Stop
-            | ControlMsg::Speed(_)
-            | ControlMsg::Quit
-            | ControlMsg::Now(_) => {}
+            ControlMsg::Stop | ControlMsg::Speed(_) | ControlMsg::Quit | ControlMsg::Now(_) => {}
         }
     }
 
@@ -400,4 +397,3 @@ pub fn interactive_program(dir: Option<std::path::PathBuf>, model: Option<&Robot
     cfg.reach = model.map(|m| Arc::new(m.clone()));
     Program::interactive("<input>", cfg)
 }
-

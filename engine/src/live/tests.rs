@@ -257,7 +257,10 @@ fn a_jog_moves_while_refreshed_and_stops_short_of_a_limit() {
         summary.counters.rejected, 0,
         "the control thread never saw an unreachable pose"
     );
-    assert_eq!(summary.counters.underruns, 0, "idle and jogging are no underrun");
+    assert_eq!(
+        summary.counters.underruns, 0,
+        "idle and jogging are no underrun"
+    );
 
     // The jogs' own profile within the jog's jerk, seams with the idle
     // holds included, and what was commanded too (the filter passes it
@@ -313,5 +316,8 @@ fn a_slow_line_at_the_prompt_neither_starves_the_platform_nor_ends_the_session()
     assert!((h.status.read().target[2] - 0.002).abs() < 1e-9);
     h.control.send(ControlMsg::Quit).unwrap();
     let summary = h.h.join();
-    assert_eq!(summary.counters.underruns, 0, "the idle hold is no underrun");
+    assert_eq!(
+        summary.counters.underruns, 0,
+        "the idle hold is no underrun"
+    );
 }

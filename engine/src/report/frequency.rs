@@ -191,7 +191,13 @@ fn h1(
     let h = sxy
         .iter()
         .zip(sxx)
-        .map(|(c, p)| if *p > tiny { c / *p } else { Complex64::new(0.0, 0.0) })
+        .map(|(c, p)| {
+            if *p > tiny {
+                c / *p
+            } else {
+                Complex64::new(0.0, 0.0)
+            }
+        })
         .collect();
     let coherence = (0..sxx.len())
         .map(|k| {
@@ -337,7 +343,10 @@ fn resonance(t: &Transfer, ks: &[usize]) -> Option<Resonance> {
     }
     let wp = 2.0 * PI * t.f[kp];
     let fit = fit_second_order(
-        &fit_bins.iter().map(|&k| 2.0 * PI * t.f[k] / wp).collect::<Vec<_>>(),
+        &fit_bins
+            .iter()
+            .map(|&k| 2.0 * PI * t.f[k] / wp)
+            .collect::<Vec<_>>(),
         &fit_bins.iter().map(|&k| t.h[k]).collect::<Vec<_>>(),
     )?;
     // back from ω/ω_p to rad/s
@@ -408,7 +417,10 @@ pub struct OutputResponse {
 impl OutputResponse {
     /// Gain in dB per bin.
     pub fn gain_db(&self) -> Vec<f64> {
-        self.h.iter().map(|c| 20.0 * c.norm().max(1e-300).log10()).collect()
+        self.h
+            .iter()
+            .map(|c| 20.0 * c.norm().max(1e-300).log10())
+            .collect()
     }
 
     /// Phase in degrees per bin, unwrapped from the first bin.
@@ -501,7 +513,11 @@ pub fn segment_responses(
                 } else {
                     jw * (PI / 180.0)
                 };
-                *h = if d.norm() > 0.0 { *h / d } else { Complex64::new(0.0, 0.0) };
+                *h = if d.norm() > 0.0 {
+                    *h / d
+                } else {
+                    Complex64::new(0.0, 0.0)
+                };
             }
         }
         let cut = |tr: &Transfer, name: &str| OutputResponse {
@@ -534,7 +550,9 @@ mod tests {
     fn noise(seed: u64) -> impl FnMut() -> f64 {
         let mut s = seed;
         move || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
         }
     }
@@ -548,7 +566,9 @@ mod tests {
             wn * wn / (s * s + s * 2.0 * zeta * wn + wn * wn)
         };
         let mut r = noise(3);
-        let tones: Vec<(f64, f64)> = (0..260).map(|k| (0.3 + 0.037 * k as f64, 2.0 * PI * (r() + 0.5))).collect();
+        let tones: Vec<(f64, f64)> = (0..260)
+            .map(|k| (0.3 + 0.037 * k as f64, 2.0 * PI * (r() + 0.5)))
+            .collect();
         let mut x = vec![0.0; n];
         let mut y = vec![0.0; n];
         for (f, ph) in &tones {
@@ -576,7 +596,11 @@ mod tests {
         assert_eq!(np, 16384);
         let t = response(&x, &y, dt, np).unwrap();
         let band = excited_band(&t.f, &t.input_psd, t.resolution_hz).unwrap();
-        assert!(t.f[band.0] < 0.4 && t.f[band.1] > 9.5, "{:?}", (t.f[band.0], t.f[band.1]));
+        assert!(
+            t.f[band.0] < 0.4 && t.f[band.1] > 9.5,
+            "{:?}",
+            (t.f[band.0], t.f[band.1])
+        );
         let wn = 2.0 * PI * fn_hz;
         let exact = |f: f64| {
             let s = Complex64::new(0.0, 2.0 * PI * f);
@@ -596,10 +620,21 @@ mod tests {
             } else {
                 worst_peak = worst_peak.max(e);
             }
-            assert!(t.coherence[k] > 0.95, "coherence {} at {} Hz", t.coherence[k], t.f[k]);
+            assert!(
+                t.coherence[k] > 0.95,
+                "coherence {} at {} Hz",
+                t.coherence[k],
+                t.f[k]
+            );
         }
-        assert!(worst < 0.03, "worst relative error of H off the peak {worst}");
-        assert!(worst_peak < 0.12, "worst relative error of H at the peak {worst_peak}");
+        assert!(
+            worst < 0.03,
+            "worst relative error of H off the peak {worst}"
+        );
+        assert!(
+            worst_peak < 0.12,
+            "worst relative error of H at the peak {worst_peak}"
+        );
         let feat = features(&t, band);
         let r = feat.resonance.unwrap();
         assert!((r.f_n - fn_hz).abs() < 0.01 * fn_hz, "{r:?}");
@@ -654,7 +689,9 @@ mod tests {
     #[test]
     fn a_sine_is_not_broadband_excitation() {
         let dt = 0.001;
-        let x: Vec<f64> = (0..20_000).map(|i| (2.0 * PI * 2.0 * i as f64 * dt).sin()).collect();
+        let x: Vec<f64> = (0..20_000)
+            .map(|i| (2.0 * PI * 2.0 * i as f64 * dt).sin())
+            .collect();
         let t = response(&x, &x, dt, 8192).unwrap();
         assert!(excited_band(&t.f, &t.input_psd, t.resolution_hz).is_none());
         // two sines an octave apart (a figure-eight's x and y on one axis) neither

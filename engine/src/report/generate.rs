@@ -17,8 +17,8 @@ use super::derive::{self, Motion};
 use super::error::ReportError;
 use super::estimate::{estimate, Estimator};
 use super::filter::LowPass;
-use super::metrics::{self, CurrentStats, Lag, PoseErrors, Segment, Stats, Timing};
 use super::frequency::{self, AxisResponse};
+use super::metrics::{self, CurrentStats, Lag, PoseErrors, Segment, Stats, Timing};
 use super::plot::{colors, Band, Figure, Marker, Panel, PanelKind, Rule, Series};
 use super::read::RunLog;
 use super::render;
@@ -307,7 +307,11 @@ pub(crate) fn analyse<'a>(
     };
     let tracked: Vec<bool> = log.flags.iter().map(|f| f & ENGINE_MOTION == 0).collect();
     // Second derivatives from a lower cutoff: the acceleration's noise grows as f².
-    let accel_filter = LowPass::new(opts.order, opts.accel_cutoff_hz.min(opts.cutoff_hz), 1.0 / dt)?;
+    let accel_filter = LowPass::new(
+        opts.order,
+        opts.accel_cutoff_hz.min(opts.cutoff_hz),
+        1.0 / dt,
+    )?;
     let mut acceleration: [Vec<f64>; 3] = Default::default();
     let mut alpha_body: [Vec<f64>; 3] = Default::default();
     for k in 0..3 {
@@ -338,7 +342,14 @@ pub(crate) fn analyse<'a>(
         let tg: [f64; 6] = std::array::from_fn(|k| log.target[k][i]);
         let es: [f64; 6] = std::array::from_fn(|k| est[k][i]);
         let id = log.label[i];
-        tally.add(id, &log.label_names[id as usize], log.t[i], &tg, &es, log.flags[i]);
+        tally.add(
+            id,
+            &log.label_names[id as usize],
+            log.t[i],
+            &tg,
+            &es,
+            log.flags[i],
+        );
     }
     let verdict = tally.finish();
 
@@ -355,7 +366,10 @@ pub(crate) fn analyse<'a>(
         let (a, b) = (*a, *b);
         let tg: [&[f64]; 6] = std::array::from_fn(|k| &log.target[k][a..b]);
         let es: [&[f64]; 6] = std::array::from_fn(|k| &est[k][a..b]);
-        let imu: Option<[&[f64]; 6]> = log.imu.as_ref().map(|m| std::array::from_fn(|k| &m[k][a..b]));
+        let imu: Option<[&[f64]; 6]> = log
+            .imu
+            .as_ref()
+            .map(|m| std::array::from_fn(|k| &m[k][a..b]));
         responses.extend(frequency::segment_responses(
             name,
             (log.t[a], log.t[b - 1]),
@@ -408,9 +422,10 @@ pub(crate) fn analyse<'a>(
             model.actuator.current_limit,
             dt,
         ),
-        feedforward: log.i_ff.as_ref().map(|i_ff| {
-            metrics::current_stats(i_ff, &log.flags, model.actuator.current_limit, dt)
-        }),
+        feedforward: log
+            .i_ff
+            .as_ref()
+            .map(|i_ff| metrics::current_stats(i_ff, &log.flags, model.actuator.current_limit, dt)),
         lag: metrics::lag(&log.target, &est, dt, opts.lag_window_s),
         timing: metrics::timing(dt, &log.period_error_us, &log.compute_us, &log.flags),
         residual_mm: Stats::of(&residual),
@@ -547,9 +562,11 @@ fn moving_segments(a: &Analysis, ax: usize, ay: usize) -> String {
         .filter(|s| {
             let amp = |k: usize| {
                 let v = &a.log.target[k][s.start..s.end];
-                let (lo, hi) = v.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), x| {
-                    (l.min(*x), h.max(*x))
-                });
+                let (lo, hi) = v
+                    .iter()
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), x| {
+                        (l.min(*x), h.max(*x))
+                    });
                 hi - lo
             };
             amp(ax) > 1e-3 && amp(ay) > 1e-3
@@ -572,7 +589,8 @@ fn pose_series(
 ) -> (Vec<Series>, Option<String>) {
     let log = a.log;
     let t = &log.t[range.clone()];
-    let mut series = vec![Series::time("target", colors::TARGET, t, &log.target[k][range.clone()]).width(2)];
+    let mut series =
+        vec![Series::time("target", colors::TARGET, t, &log.target[k][range.clone()]).width(2)];
     let mut note = None;
     if let Some(tp) = &log.true_pose {
         let (lo, hi) = super::plot::padded_range(
@@ -593,10 +611,18 @@ fn pose_series(
                 metrics::AXIS_UNITS[k]
             ));
         } else {
-            series.push(Series::time("true", colors::TRUE, t, &tp[k][range.clone()]).dotted().width(3));
+            series.push(
+                Series::time("true", colors::TRUE, t, &tp[k][range.clone()])
+                    .dotted()
+                    .width(3),
+            );
         }
     }
-    series.push(Series::time("estimate", colors::ESTIMATE, t, &a.estimate[k][range]).dashed().width(2));
+    series.push(
+        Series::time("estimate", colors::ESTIMATE, t, &a.estimate[k][range])
+            .dashed()
+            .width(2),
+    );
     (series, note)
 }
 
@@ -631,7 +657,11 @@ fn figures(a: &Analysis) -> Vec<Figure> {
             p.rules.push(Rule {
                 vertical: false,
                 value: v,
-                label: if v > 0.0 { format!("limit ±{lim} A") } else { String::new() },
+                label: if v > 0.0 {
+                    format!("limit ±{lim} A")
+                } else {
+                    String::new()
+                },
                 color: colors::LIMIT,
             });
         }
@@ -660,7 +690,8 @@ fn figures(a: &Analysis) -> Vec<Figure> {
     out.push(Figure {
         name: "pose".into(),
         title: if log.true_pose.is_some() {
-            "Platform pose relative to home: target (solid), true (dotted), estimate (dashed)".into()
+            "Platform pose relative to home: target (solid), true (dotted), estimate (dashed)"
+                .into()
         } else {
             "Platform pose relative to home: target (solid), estimate (dashed)".into()
         },
@@ -683,7 +714,8 @@ fn figures(a: &Analysis) -> Vec<Figure> {
         if clip {
             p.y_range = a.tracked_range(&v);
             if p.y_range.is_some() {
-                p.note = Some("range of the tracked motion; the engine's own motion is clipped".into());
+                p.note =
+                    Some("range of the tracked motion; the engine's own motion is clipped".into());
             }
         }
         p
@@ -739,8 +771,18 @@ fn figures(a: &Analysis) -> Vec<Figure> {
         for k in 0..3 {
             let ax = ["x", "y", "z"][k];
             for (title, unit, mv, pv) in [
-                (format!("specific force {ax}"), "specific force (m/s²)", &meas[k], &f[k]),
-                (format!("gyro {ax}"), "angular velocity (rad/s)", &meas[3 + k], &g[k]),
+                (
+                    format!("specific force {ax}"),
+                    "specific force (m/s²)",
+                    &meas[k],
+                    &f[k],
+                ),
+                (
+                    format!("gyro {ax}"),
+                    "angular velocity (rad/s)",
+                    &meas[3 + k],
+                    &g[k],
+                ),
             ] {
                 let mut p = a.time_panel(
                     &title,
@@ -756,7 +798,8 @@ fn figures(a: &Analysis) -> Vec<Figure> {
         }
         out.push(Figure {
             name: "imu".into(),
-            title: "IMU (platform frame): measured (solid) vs predicted from the estimate (dashed)".into(),
+            title: "IMU (platform frame): measured (solid) vs predicted from the estimate (dashed)"
+                .into(),
             rows: 3,
             cols: 2,
             size: (1400, 1050),
@@ -770,12 +813,23 @@ fn figures(a: &Analysis) -> Vec<Figure> {
             let lx = format!("{} ({})", metrics::AXES[kx], metrics::AXIS_UNITS[kx]);
             let ly = format!("{} ({})", metrics::AXES[ky], metrics::AXIS_UNITS[ky]);
             let mut p = Panel::lines(
-                &format!("{}–{}: {}", metrics::AXES[kx], metrics::AXES[ky], moving_segments(a, kx, ky)),
+                &format!(
+                    "{}–{}: {}",
+                    metrics::AXES[kx],
+                    metrics::AXES[ky],
+                    moving_segments(a, kx, ky)
+                ),
                 &lx,
                 &ly,
                 vec![
                     Series::xy("target", colors::TARGET, &log.target[kx], &log.target[ky]),
-                    Series::xy("estimate", colors::ESTIMATE, &a.estimate[kx], &a.estimate[ky]).dashed(),
+                    Series::xy(
+                        "estimate",
+                        colors::ESTIMATE,
+                        &a.estimate[kx],
+                        &a.estimate[ky],
+                    )
+                    .dashed(),
                 ],
             );
             p.kind = PanelKind::EqualAxes;
@@ -808,7 +862,11 @@ fn figures(a: &Analysis) -> Vec<Figure> {
             .collect();
         let u = metrics::AXIS_UNITS[k];
         let mut p = Panel::lines(
-            &format!("{} error, RMSE {:.3} {u}", metrics::AXES[k], a.metrics.whole.rmse[k]),
+            &format!(
+                "{} error, RMSE {:.3} {u}",
+                metrics::AXES[k],
+                a.metrics.whole.rmse[k]
+            ),
             &format!("estimate − target ({u})"),
             "samples",
             vec![Series::values("", colors::AXES[k % 3], &e)],
@@ -849,7 +907,10 @@ fn worst_segment_figure(a: &Analysis) -> Option<Figure> {
     // the target's dominant period from its crossings of the mean
     let x = &log.target[k][i0..i1];
     let mean = x.iter().sum::<f64>() / x.len() as f64;
-    let crossings = x.windows(2).filter(|w| (w[0] - mean) * (w[1] - mean) < 0.0).count();
+    let crossings = x
+        .windows(2)
+        .filter(|w| (w[0] - mean) * (w[1] - mean) < 0.0)
+        .count();
     let span = log.t[i1 - 1] - log.t[i0];
     let window = if crossings >= 2 {
         (3.0 * 2.0 * span / crossings as f64).clamp(0.5, span)
@@ -879,7 +940,12 @@ fn worst_segment_figure(a: &Analysis) -> Option<Figure> {
         &format!("error, RMSE {:.3} {u} over the segment", v.rmse[k]),
         "time (s)",
         &format!("estimate − target ({u})"),
-        vec![Series::time("estimate − target", colors::ESTIMATE, &log.t[j0..j1], &err)],
+        vec![Series::time(
+            "estimate − target",
+            colors::ESTIMATE,
+            &log.t[j0..j1],
+            &err,
+        )],
     );
     e.rules.push(Rule {
         vertical: false,
@@ -949,7 +1015,10 @@ fn frequency_figures(a: &Analysis) -> Vec<Figure> {
                 color: colors::LIMIT,
             }];
             if let Some(res) = &feat.resonance {
-                let fit: Vec<f64> = r.f.iter().map(|f| 20.0 * res.model(*f).norm().log10()).collect();
+                let fit: Vec<f64> =
+                    r.f.iter()
+                        .map(|f| 20.0 * res.model(*f).norm().log10())
+                        .collect();
                 series.push(Series::time("2nd-order fit", colors::BLACK, &r.f, &fit).dotted());
                 markers.push(Marker {
                     x: res.f_peak,

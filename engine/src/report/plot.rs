@@ -477,7 +477,9 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> R
                     // a log axis pads by a factor, not by a share of the span
                     let (lo, hi) = xs
                         .filter(|v| v.is_finite() && *v > 0.0)
-                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| (l.min(v), h.max(v)));
+                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
+                            (l.min(v), h.max(v))
+                        });
                     if lo.is_finite() && hi > lo {
                         (lo / 1.05, hi * 1.05)
                     } else {
@@ -543,9 +545,7 @@ fn draw_legend<DB: DrawingBackend>(
         let style = s.color.stroke_width(s.width.max(2));
         let sample: Vec<(i32, i32)> = vec![(x, mid), (x + 26, mid)];
         match s.dash {
-            Dash::Solid => strip
-                .draw(&PathElement::new(sample, style))
-                .map_err(err)?,
+            Dash::Solid => strip.draw(&PathElement::new(sample, style)).map_err(err)?,
             Dash::Dashed => strip
                 .draw(&DashedPathElement::new(sample.into_iter(), 9, 5, style))
                 .map_err(err)?,
@@ -623,9 +623,7 @@ where
         }
         let px = |x: f64| chart.backend_coord(&(x, yr.1)).0;
         let room = (px(c) - px(a) - 6).max(0) as u32;
-        let (tw, _) = area
-            .estimate_text_size(&b.label, &name_font)
-            .map_err(err)?;
+        let (tw, _) = area.estimate_text_size(&b.label, &name_font).map_err(err)?;
         if tw <= room {
             area.draw(
                 &(EmptyElement::at((a, yr.1))
@@ -718,8 +716,7 @@ fn draw_histogram<DB: DrawingBackend>(
     bins: usize,
 ) -> Result<(), String> {
     let bins = bins.max(1);
-    let (lo, hi) =
-        padded_range(p.series.iter().flat_map(|s| s.points.iter().map(|q| q.1)));
+    let (lo, hi) = padded_range(p.series.iter().flat_map(|s| s.points.iter().map(|q| q.1)));
     let width = (hi - lo) / bins as f64;
     let counts: Vec<Vec<usize>> = p
         .series
@@ -763,10 +760,7 @@ fn draw_histogram<DB: DrawingBackend>(
         chart
             .draw_series(c.iter().enumerate().map(|(b, &k)| {
                 let x0 = lo + b as f64 * width;
-                Rectangle::new(
-                    [(x0, 0.0), (x0 + width, k as f64)],
-                    color.mix(0.7).filled(),
-                )
+                Rectangle::new([(x0, 0.0), (x0 + width, k as f64)], color.mix(0.7).filled())
             }))
             .map_err(err)?;
     }
@@ -797,7 +791,10 @@ mod tests {
         assert_eq!(runs.len(), 2, "{runs:?}");
         assert_eq!(runs[0][0], (0.0, 0.0));
         let last = *runs[0].last().unwrap();
-        assert!((last.0 - 1.1).abs() < 1e-12 && (last.1 - 1.0).abs() < 1e-12, "{last:?}");
+        assert!(
+            (last.0 - 1.1).abs() < 1e-12 && (last.1 - 1.0).abs() < 1e-12,
+            "{last:?}"
+        );
         assert!((runs[1][0].0 - 2.9).abs() < 1e-12 && (runs[1][0].1 - 1.0).abs() < 1e-12);
         assert_eq!(*runs[1].last().unwrap(), (4.0, 0.0));
         for r in &runs {

@@ -521,7 +521,10 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let sparse = dir.path().join("sparse.csv");
         // 2 GiB of zeros that take no disk: reading it whole would take 2 GiB.
-        std::fs::File::create(&sparse).unwrap().set_len(2 << 30).unwrap();
+        std::fs::File::create(&sparse)
+            .unwrap()
+            .set_len(2 << 30)
+            .unwrap();
         let e = RunLog::read(&sparse).unwrap_err().to_string();
         assert!(e.contains("line 1 is longer than 64 KiB"), "{e}");
         let binary = dir.path().join("binary.csv");

@@ -3,11 +3,11 @@
 //! as base64 data URIs, no scripts, no external resources).
 
 use super::error::ReportError;
-use super::generate::Analysis;
 use super::frequency::{Bandwidth, MIN_COHERENCE};
+use super::generate::Analysis;
 use super::metrics::{PoseErrors, Stats, AXES};
-use crate::verdict::Verdict;
 use crate::robot::{Leg, JOINT_NAMES};
+use crate::verdict::Verdict;
 use base64::Engine as _;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -386,7 +386,11 @@ fn sections(a: &Analysis) -> Vec<Section> {
                     None => "–".into(),
                 };
                 let (fnat, zeta, peak) = match &ft.resonance {
-                    Some(res) => (f(res.f_n, 3), f(res.zeta, 3), f(20.0 * res.peak_gain.log10(), 1)),
+                    Some(res) => (
+                        f(res.f_n, 3),
+                        f(res.zeta, 3),
+                        f(20.0 * res.peak_gain.log10(), 1),
+                    ),
                     None => ("–".into(), "–".into(), "–".into()),
                 };
                 t.row(vec![
@@ -527,7 +531,13 @@ fn verdict_lines(v: &Verdict) -> Vec<(&'static str, String)> {
         .map(|s| {
             (
                 s.grade.name(),
-                format!("{} ({}–{} s): {}", s.name, f(s.t0, 3), f(s.t1, 3), s.reason()),
+                format!(
+                    "{} ({}–{} s): {}",
+                    s.name,
+                    f(s.t0, 3),
+                    f(s.t1, 3),
+                    s.reason()
+                ),
             )
         })
         .collect()
@@ -614,7 +624,11 @@ pub(crate) fn write(
             t = html_escape(title)
         );
     }
-    let _ = writeln!(html, "<h2>Verdict</h2>\n<p>{}</p>\n<ul class=\"verdict\">", html_escape(VERDICT_TEXT));
+    let _ = writeln!(
+        html,
+        "<h2>Verdict</h2>\n<p>{}</p>\n<ul class=\"verdict\">",
+        html_escape(VERDICT_TEXT)
+    );
     for (grade, line) in &verdict {
         let _ = writeln!(
             html,

@@ -368,7 +368,10 @@ pub fn module(session: &Arc<Session>) -> Module {
         "then",
         ["a: Motion", "b: Motion", "Motion"],
         "a, then b (joined smoothly).",
-        |a: ScriptMotion, b: ScriptMotion| ScriptMotion::node(a.0.then(&b.0), &[a.part_depth(), b.part_depth()])
+        |a: ScriptMotion, b: ScriptMotion| ScriptMotion::node(
+            a.0.then(&b.0),
+            &[a.part_depth(), b.part_depth()]
+        )
     );
     reg!(
         m_,

@@ -157,7 +157,9 @@ fn move_here(
         if let Some(model) = &session.config.reach {
             let dt = 1.0 / session.config.producer.rate_hz;
             if let Some(why) = too_fast(&model.limits, &last, &to, d, dt) {
-                return Err(Stop::Refused(format!("{what}: {why}; the platform did not move")).into());
+                return Err(
+                    Stop::Refused(format!("{what}: {why}; the platform did not move")).into(),
+                );
             }
         }
         p.move_from_here(to, d, id)
@@ -187,7 +189,10 @@ fn too_fast(
         let (mut v, mut a, mut j) = (0.0f64, 0.0f64, 0.0f64);
         for k in 0..=n {
             let t = k as f64 * dt;
-            v = v.max((c[1] + t * (2.0 * c[2] + t * (3.0 * c[3] + t * (4.0 * c[4] + t * 5.0 * c[5])))).abs());
+            v = v.max(
+                (c[1] + t * (2.0 * c[2] + t * (3.0 * c[3] + t * (4.0 * c[4] + t * 5.0 * c[5]))))
+                    .abs(),
+            );
             a = a.max((2.0 * c[2] + t * (6.0 * c[3] + t * (12.0 * c[4] + t * 20.0 * c[5]))).abs());
             j = j.max((6.0 * c[3] + t * (24.0 * c[4] + t * 60.0 * c[5])).abs());
         }
@@ -208,11 +213,23 @@ fn too_fast(
                 ("deg", 180.0 / std::f64::consts::PI)
             };
             let what = if v > limits.velocity[i] {
-                format!("{:.0} {unit}/s, beyond its velocity limit {:.0} {unit}/s", v * k, limits.velocity[i] * k)
+                format!(
+                    "{:.0} {unit}/s, beyond its velocity limit {:.0} {unit}/s",
+                    v * k,
+                    limits.velocity[i] * k
+                )
             } else if a > limits.acceleration[i] {
-                format!("{:.0} {unit}/s², beyond its acceleration limit {:.0} {unit}/s²", a * k, limits.acceleration[i] * k)
+                format!(
+                    "{:.0} {unit}/s², beyond its acceleration limit {:.0} {unit}/s²",
+                    a * k,
+                    limits.acceleration[i] * k
+                )
             } else {
-                format!("a jerk of {:.3e} {unit}/s³, beyond its jerk limit {:.3e} {unit}/s³", j * k, limits.jerk[i] * k)
+                format!(
+                    "a jerk of {:.3e} {unit}/s³, beyond its jerk limit {:.3e} {unit}/s³",
+                    j * k,
+                    limits.jerk[i] * k
+                )
             };
             // The shortest rest-to-rest minimum-jerk move over this distance
             // (peaks 1.875·h/T, 5.7735·h/T², 60·h/T³), with 5 % to spare.

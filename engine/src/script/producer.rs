@@ -350,7 +350,11 @@ impl Producer {
     /// The last setpoint of a program: the end state, flagged `SP_END`.
     /// With `origin` 0 it carries the origin of the last motion played.
     pub fn finish(&mut self, origin: u32) -> Result<(), Stop> {
-        let origin = if origin == 0 { self.last_origin } else { origin };
+        let origin = if origin == 0 {
+            self.last_origin
+        } else {
+            origin
+        };
         let sp = Setpoint {
             t: self.time(),
             pose: self.last.p,

@@ -143,14 +143,16 @@ impl ModuleResolver for SandboxResolver {
             return Ok(m);
         }
         let _loading = {
-            let mut l = self
-                .loading
-                .lock()
-                .map_err(|_| import_error(ImportError {
-                    name: path.to_string(),
-                    message: "the module loader is poisoned".into(),
-                    hint: "restart the program".into(),
-                }, pos))?;
+            let mut l = self.loading.lock().map_err(|_| {
+                import_error(
+                    ImportError {
+                        name: path.to_string(),
+                        message: "the module loader is poisoned".into(),
+                        hint: "restart the program".into(),
+                    },
+                    pos,
+                )
+            })?;
             if let Some(i) = l.iter().position(|(f, _)| *f == file) {
                 let mut names: Vec<&str> = l[i..].iter().map(|(_, d)| d.as_str()).collect();
                 names.push(display.as_str());

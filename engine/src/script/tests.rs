@@ -467,7 +467,10 @@ fn import_cycles_are_named() {
     let b = dir.join("b.rhai").display().to_string();
     let me = dir.join("me.rhai").display().to_string();
     for (src, cycle) in [
-        ("import \"a\" as a;\nplay(hold(1));", format!("{a} imports {b} imports {a}")),
+        (
+            "import \"a\" as a;\nplay(hold(1));",
+            format!("{a} imports {b} imports {a}"),
+        ),
         ("import \"me\" as m;", format!("{me} imports {me}")),
     ] {
         let e = match Program::compile("test.rhai", src, cfg.clone()) {
@@ -501,7 +504,10 @@ fn long_import_chains_are_bounded() {
             )
         })
         .collect();
-    let refs: Vec<(&str, &str)> = files.iter().map(|(a, b)| (a.as_str(), b.as_str())).collect();
+    let refs: Vec<(&str, &str)> = files
+        .iter()
+        .map(|(a, b)| (a.as_str(), b.as_str()))
+        .collect();
     let dir = write_modules("chain", &refs);
     let cfg = ScriptConfig {
         search_path: vec![dir.clone()],
@@ -524,7 +530,13 @@ fn long_import_chains_are_bounded() {
 
 #[test]
 fn verbs_inside_a_motion_closure_are_refused() {
-    for verb in ["play(hold(1))", "wait(1)", "time()", "jog(\"z\", 1)", "go_home()"] {
+    for verb in [
+        "play(hold(1))",
+        "wait(1)",
+        "time()",
+        "jog(\"z\", 1)",
+        "go_home()",
+    ] {
         let name = verb.split('(').next().unwrap();
         let src = format!("play(motion(1, |t| {{ {verb}; pose(#{{ z: t }}) }}));");
         // Runs on another thread: a deadlock would hang the join, not the assert.
@@ -551,8 +563,14 @@ fn verbs_inside_a_motion_closure_are_refused() {
 fn absurd_durations_are_refused_at_once() {
     for (src, lasts) in [
         ("play(hold(1e30));", "1.000e30 s (1.157e25 days)"),
-        ("play(hold(1).speed(1e-6).repeat(100000));", "1.000e11 s (1.157e6 days)"),
-        ("play(circle(#{ rounds: 1e12 }));", "1.000e12 s (1.157e7 days)"),
+        (
+            "play(hold(1).speed(1e-6).repeat(100000));",
+            "1.000e11 s (1.157e6 days)",
+        ),
+        (
+            "play(circle(#{ rounds: 1e12 }));",
+            "1.000e12 s (1.157e7 days)",
+        ),
     ] {
         let e = run_err(src);
         assert_eq!(e.kind, ErrorKind::Refused, "{src}: {e}");
@@ -566,7 +584,8 @@ fn absurd_durations_are_refused_at_once() {
     // The total counts: 23 h, then 2 h more.
     let e = run_err("play(hold(23 * 3600));\nplay(hold(2 * 3600));");
     assert!(
-        e.message.starts_with("this motion lasts 2.0 h, and the program is at 23.0 h already"),
+        e.message
+            .starts_with("this motion lasts 2.0 h, and the program is at 23.0 h already"),
         "{e}"
     );
     assert_eq!(e.line, 2);
@@ -609,7 +628,11 @@ fn checking_a_long_hold_costs_one_sample() {
     let r = check_src(src).unwrap();
     assert!(r.violation.is_none(), "{:?}", r.violation);
     assert_eq!(r.setpoints, s.setpoints);
-    assert!((r.duration - (1.0 + 22.0 * 3600.0)).abs() < 1e-6, "{}", r.duration);
+    assert!(
+        (r.duration - (1.0 + 22.0 * 3600.0)).abs() < 1e-6,
+        "{}",
+        r.duration
+    );
     // A default sink still gets every sample, each at its own time.
     let (sink, r) = run("play(hold(0.5));\nplay(hold(pose(#{ z: 1 }), 0.5));");
     r.unwrap();
@@ -640,7 +663,10 @@ fn steps_and_spikes_are_refused_by_the_dry_run_with_the_rate_they_need() {
         v.message
     );
     // A one-sample spike in a closure.
-    let r = check_src("play(motion(1, |t| pose(#{ z: if t > 0.4999 && t < 0.5001 { 0.5 } else { 0 } })));").unwrap();
+    let r = check_src(
+        "play(motion(1, |t| pose(#{ z: if t > 0.4999 && t < 0.5001 { 0.5 } else { 0 } })));",
+    )
+    .unwrap();
     let v = r.violation.expect("refused");
     assert!((v.t - 0.5).abs() < 2e-3, "{}", v.t);
     // The same move over a reasonable time passes.
@@ -662,7 +688,12 @@ fn sampled_motion_that_passes_check_passes_the_filter_unaltered() {
         assert!(r.violation.is_none(), "{src}: {:?}", r.violation);
         let mut f = crate::filter::SafetyFilter::new(&model.limits, 1e-3, [0.0; 6]);
         for sp in &r.samples {
-            assert_eq!(f.step(&sp.pose, &sp.vel), 0, "{src}: clamped at t = {}", sp.t);
+            assert_eq!(
+                f.step(&sp.pose, &sp.vel),
+                0,
+                "{src}: clamped at t = {}",
+                sp.t
+            );
             assert_eq!(f.state.p, sp.pose);
         }
     }
@@ -703,14 +734,19 @@ fn messages_cut_long_lines_name_nul_bytes_and_accept_a_bom() {
         assert!(!e.to_string().contains("closure"), "{src}: {e}");
     }
     let e = run_err("let p = pose(#{ z: 1e300 }) * 1e300;");
-    assert_eq!(e.headline(), "runtime error: pose arithmetic overflowed: z became inf");
+    assert_eq!(
+        e.headline(),
+        "runtime error: pose arithmetic overflowed: z became inf"
+    );
 }
 
 #[test]
 fn prompt_moves_too_fast_for_the_limits_are_refused_before_moving() {
     // The prompt's `goto 0 0 80 0 0 0 over 0.0001` is `go_to(pose(...), 0.0001)`.
     let cfg = ScriptConfig {
-        reach: Some(std::sync::Arc::new(crate::robot::RobotModel::default_model())),
+        reach: Some(std::sync::Arc::new(
+            crate::robot::RobotModel::default_model(),
+        )),
         ..ScriptConfig::default()
     };
     let mut p = Program::interactive("<repl>", cfg);
@@ -729,7 +765,9 @@ fn prompt_moves_too_fast_for_the_limits_are_refused_before_moving() {
         "jog z +5: over 0.010 s it needs z at 288000 mm/s², beyond its acceleration limit 100000 mm/s²: give it at least 0.033 s; the platform did not move"
     );
     // What it proposes passes, and so does the default speed.
-    let _ = p.eval_line("go_to(pose(0, 0, 80, 0, 0, 0), 0.105);").unwrap();
+    let _ = p
+        .eval_line("go_to(pose(0, 0, 80, 0, 0, 0), 0.105);")
+        .unwrap();
     let _ = p.eval_line("go_home(); jog(\"z\", 5);").unwrap();
     let sink: VecSink = p.detach().unwrap();
     assert!(sink.setpoints.len() > 300);
