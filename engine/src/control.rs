@@ -494,6 +494,9 @@ impl TickState {
 }
 
 /// How the tick follows the stream while tracking.
+// The jog variant carries its limits; the one `Follow` of a controller is
+// never moved on the hot path, and boxing it would allocate there.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Copy, Debug)]
 enum Follow {
     /// Each setpoint goes to the safety filter as it comes.

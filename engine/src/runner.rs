@@ -902,6 +902,8 @@ impl CsvLog {
     }
 }
 
+// The logger thread's whole state comes in once, at spawn.
+#[allow(clippy::too_many_arguments)]
 fn logger(
     mut cons: ringbuf::HeapCons<TickRecord>,
     path: Option<PathBuf>,

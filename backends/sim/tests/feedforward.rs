@@ -3,6 +3,9 @@
 //! of a real run, with the robot gains, and the true pose is compared with
 //! the target of the previous tick (as the run's errors are).
 
+// Per-axis loops over parallel fixed-size arrays read best as index loops.
+#![allow(clippy::needless_range_loop)]
+
 mod common;
 
 use common::*;

@@ -169,6 +169,8 @@ struct SensorSlot {
 }
 
 /// A frame off the wire, told apart by payload length as the board does.
+// Decoded on the receive path without allocating: the sensor packet stays inline.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Copy, Debug)]
 enum Seen {
     Sensor(SensorPacket),

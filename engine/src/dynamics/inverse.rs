@@ -176,7 +176,7 @@ impl Dynamics {
             ball_force,
             wrench: wrench.into(),
             peak_current,
-            saturated: !(peak_current <= self.current_limit),
+            saturated: peak_current.is_nan() || peak_current > self.current_limit,
         }
     }
 

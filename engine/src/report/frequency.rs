@@ -223,7 +223,7 @@ fn h1(
 /// peak), if the excitation is broadband (see the module documentation).
 pub fn excited_band(f: &[f64], psd: &[f64], resolution_hz: f64) -> Option<(usize, usize)> {
     let peak = psd.iter().skip(1).fold(0.0f64, |m, v| m.max(*v));
-    if !(peak > 0.0) {
+    if peak.is_nan() || peak <= 0.0 {
         return None;
     }
     let thr = peak * 1e-2;
@@ -231,7 +231,7 @@ pub fn excited_band(f: &[f64], psd: &[f64], resolution_hz: f64) -> Option<(usize
     let hi = (1..psd.len()).rev().find(|&k| psd[k] >= thr)?;
     let filled = (lo..=hi).filter(|&k| psd[k] >= thr).count();
     let wide = f[hi] >= 1.5 * f[lo] && f[hi] - f[lo] >= 8.0 * resolution_hz;
-    (wide && 2 * filled >= hi - lo + 1).then_some((lo, hi))
+    (wide && 2 * filled > hi - lo).then_some((lo, hi))
 }
 
 /// The −3 dB bandwidth (|H| = 1/√2, relative to perfect tracking).

@@ -323,7 +323,7 @@ pub fn clip_polyline(points: &[(f64, f64)], x: (f64, f64), y: (f64, f64)) -> Vec
                 }
             }
         }
-        (t0 <= t1).then(|| {
+        (t0 <= t1).then_some({
             (
                 (p.0 + t0 * dx, p.1 + t0 * dy),
                 (p.0 + t1 * dx, p.1 + t1 * dy),
@@ -391,7 +391,7 @@ fn tick(v: f64) -> String {
     // tick positions a rounding error off zero (1e-17) read as zero
     let s = if a < 1e-12 {
         "0".to_string()
-    } else if a >= 1e4 || a < 1e-3 {
+    } else if !(1e-3..1e4).contains(&a) {
         format!("{v:.1e}")
     } else if a >= 100.0 {
         format!("{v:.0}")
@@ -547,10 +547,10 @@ fn draw_legend<DB: DrawingBackend>(
         match s.dash {
             Dash::Solid => strip.draw(&PathElement::new(sample, style)).map_err(err)?,
             Dash::Dashed => strip
-                .draw(&DashedPathElement::new(sample.into_iter(), 9, 5, style))
+                .draw(&DashedPathElement::new(sample, 9, 5, style))
                 .map_err(err)?,
             Dash::Dotted => strip
-                .draw(&DashedPathElement::new(sample.into_iter(), 2, 4, style))
+                .draw(&DashedPathElement::new(sample, 2, 4, style))
                 .map_err(err)?,
         }
         x += 32;
@@ -642,7 +642,7 @@ where
         for run in clip_polyline(&pts, xr, yr) {
             chart
                 .draw_series(std::iter::once(DashedPathElement::new(
-                    run.into_iter(),
+                    run,
                     6,
                     4,
                     r.color.stroke_width(1),
@@ -674,20 +674,10 @@ where
                     .draw_series(std::iter::once(PathElement::new(run, style)))
                     .map(|_| ()),
                 Dash::Dashed => chart
-                    .draw_series(std::iter::once(DashedPathElement::new(
-                        run.into_iter(),
-                        9,
-                        5,
-                        style,
-                    )))
+                    .draw_series(std::iter::once(DashedPathElement::new(run, 9, 5, style)))
                     .map(|_| ()),
                 Dash::Dotted => chart
-                    .draw_series(std::iter::once(DashedPathElement::new(
-                        run.into_iter(),
-                        2,
-                        4,
-                        style,
-                    )))
+                    .draw_series(std::iter::once(DashedPathElement::new(run, 2, 4, style)))
                     .map(|_| ()),
             }
             .map_err(err)?;
