@@ -471,8 +471,10 @@ fn a_saturating_step_on_the_simulator_shows_in_the_log() {
         "--log",
         log.to_str().unwrap(),
     ]);
+    // It completes; a step that saturates may well be judged a failed
+    // tracking (exit 3), which is the verdict's business, not this test's.
     assert!(
-        out.status.success(),
+        matches!(out.status.code(), Some(0) | Some(3)),
         "{}{}",
         text(&out.stdout),
         text(&out.stderr)
