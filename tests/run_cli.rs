@@ -406,7 +406,10 @@ fn a_full_disk_is_refused_before_arming_and_stops_a_run_that_fills_it() {
     assert!(err.contains("stopping smoothly"), "{err}");
     assert_eq!(out.status.code(), Some(2), "{err}");
     let stdout = text(&out.stdout);
-    assert!(stdout.contains("stop requested"), "a smooth stop: {stdout}");
+    assert!(
+        stdout.contains("stopped:    the log could not be written: smooth stop"),
+        "a smooth stop: {stdout}"
+    );
 }
 
 #[test]

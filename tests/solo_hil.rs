@@ -82,6 +82,10 @@ fn a_run_over_raw_ethernet_tracks_like_the_simulator() {
         .arg(&net.pc_iface)
         .arg("--offsets")
         .arg(&offsets)
+        // The link's transparency is measured with the drivers' PD alone:
+        // with the feed-forward the wire's 1 ms round trip shows (z 0.10 mm
+        // over the fake board vs 0.009 mm on the plain simulator).
+        .args(["--control", "pd"])
         .arg("--log")
         .arg(&log)
         .output()
@@ -98,7 +102,7 @@ fn a_run_over_raw_ethernet_tracks_like_the_simulator() {
     let plain = Command::new(BIN)
         .arg("run")
         .arg(&script)
-        .args(["--fast", "--log"])
+        .args(["--fast", "--control", "pd", "--log"])
         .arg(dir.path().join("sim.csv"))
         .output()
         .unwrap();

@@ -178,6 +178,9 @@ pub enum StopReason {
     /// The process was asked to end (SIGTERM, SIGHUP: a service manager,
     /// a closed terminal): a smooth stop, as a first Ctrl-C.
     Terminated { signal: i32 },
+    /// The log could not be written: a run that cannot be reviewed stops
+    /// smoothly.
+    LogFailed,
 }
 
 impl StopReason {
@@ -215,6 +218,10 @@ impl fmt::Display for StopReason {
             ),
             StopReason::Fault(fault) => write!(f, "backend fault: {fault}"),
             StopReason::EmergencyStop => write!(f, "emergency stop: safe mode (damping)"),
+            StopReason::LogFailed => write!(
+                f,
+                "the log could not be written: smooth stop (free some space, or choose another --log)"
+            ),
             StopReason::Terminated { signal } => {
                 write!(f, "terminated ({}): smooth stop", signal_name(*signal))
             }
@@ -255,6 +262,8 @@ pub struct Signals {
     pub control_done: AtomicBool,
     /// The logger has written and flushed the whole log.
     pub log_done: AtomicBool,
+    /// The log could not be written (set with `stop`).
+    pub log_failed: AtomicBool,
     /// The operator's continuous-jog velocity ([`crate::jog`]): followed
     /// while the producer is idle.
     pub jog: DriveCell,
@@ -886,6 +895,8 @@ impl Controller {
             self.begin_stop(StopReason::Terminated {
                 signal: signals.terminate.load(Ordering::Relaxed),
             });
+        } else if signals.log_failed.load(Ordering::Relaxed) {
+            self.begin_stop(StopReason::LogFailed);
         } else if signals.stop.load(Ordering::Relaxed) {
             let r = if signals.script_error.load(Ordering::Relaxed) {
                 StopReason::ScriptError

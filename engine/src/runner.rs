@@ -993,6 +993,7 @@ fn logger(
                         Ok(c) => csv = Some(c),
                         Err(e) => {
                             eprintln!("\nerror: {e}; stopping smoothly");
+                            signals.log_failed.store(true, Ordering::SeqCst);
                             signals.stop.store(true, Ordering::SeqCst);
                             error = Some(e);
                         }
@@ -1010,6 +1011,7 @@ fn logger(
                     // Said at once, and the motion stops smoothly: a run
                     // that cannot be reviewed must not go on.
                     eprintln!("\nerror: {e}; stopping smoothly (free some space, or choose another --log)");
+                    signals.log_failed.store(true, Ordering::SeqCst);
                     signals.stop.store(true, Ordering::SeqCst);
                     error = Some(e);
                     csv = None;

@@ -6,7 +6,7 @@
 //! holds SI values (m, rad), relative to home.
 //!
 //! ```
-//! use engine::script::command::{parse, Command};
+//! use engine::live::command::{parse, Command};
 //! match parse("jog z +5 over 0.5").unwrap() {
 //!     Command::Jog { delta, duration, now } => {
 //!         assert!((delta[2] - 0.005).abs() < 1e-12);
