@@ -15,7 +15,13 @@ const BIN: &str = env!("CARGO_BIN_EXE_mpscript");
 struct Repl {
     socket: String,
     dir: tempfile::TempDir,
+    /// One session at a time: each arms a real-time control thread (SCHED_FIFO,
+    /// a pinned core kept awake), and on a 2-core machine two of them starve
+    /// the prompts' own threads.
+    _one_at_a_time: std::sync::MutexGuard<'static, ()>,
 }
+
+static SESSIONS: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 impl Repl {
     /// Start `mpscript repl --backend kinematic` with a log in a fresh folder;
@@ -27,6 +33,7 @@ impl Repl {
     /// Same, with more options for `mpscript repl`.
     fn start_with(name: &str, extra: &str) -> Option<Repl> {
         testkit::prerequisite(name, testkit::have("tmux")).ok()?;
+        let one_at_a_time = SESSIONS.lock().unwrap_or_else(|e| e.into_inner());
         let dir = tempfile::tempdir().expect("temp dir");
         let socket = format!("mpscript-test-{}-{name}", std::process::id());
         let log = dir.path().join("log.csv");
@@ -54,7 +61,11 @@ impl Repl {
         let _ = Command::new("tmux")
             .args(["-L", &socket, "set-option", "-g", "history-limit", "20000"])
             .status();
-        let r = Repl { socket, dir };
+        let r = Repl {
+            socket,
+            dir,
+            _one_at_a_time: one_at_a_time,
+        };
         r.wait_for("mp> ", 1, 20.0);
         Some(r)
     }
