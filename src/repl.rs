@@ -485,14 +485,6 @@ pub fn run(args: &ReplArgs) -> Result<(), Failure> {
     opts.ring_depth = args.ring.max(2);
     opts.control.park = args.park;
     let log = args.log.clone().unwrap_or_else(default_log);
-    if let Some(dir) = log.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| {
-            Failure::Setup(format!(
-                "cannot create the log's folder {}: {e} (choose another with --log)",
-                dir.display()
-            ))
-        })?;
-    }
     runner::check_log(&log).map_err(Failure::Setup)?;
     let opts_log = log.clone();
     opts.log_path = Some(log);

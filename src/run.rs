@@ -127,14 +127,6 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
         .log
         .clone()
         .unwrap_or_else(|| default_log(&args.script));
-    if let Some(dir) = log.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| {
-            Failure::Setup(format!(
-                "cannot create the log's folder {}: {e} (choose another with --log)",
-                dir.display()
-            ))
-        })?;
-    }
     runner::check_log(&log).map_err(Failure::Setup)?;
     opts.log_path = Some(log.clone());
     let producer: Producer = Box::new(move |ctx: ProducerContext| {

@@ -504,13 +504,21 @@ struct ControlOutcome {
 /// start (about 40 ms of log).
 const LOG_PROBE: usize = 64 * 1024;
 
-/// Whether a log can be written at `path`, before anything is armed: the
-/// file is created and 64 KiB are written and synced (then truncated), so
+/// Whether a log can be written at `path`, before anything is armed: its
+/// folder is made if missing, the file is created and 64 KiB are written and synced (then truncated), so
 /// a directory, an unwritable place or a full disk is refused with a
 /// message that says what to do. The run itself still watches every write.
 pub fn check_log(path: &Path) -> Result<(), String> {
     use std::io::Write;
     let hint = "choose another with --log";
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| {
+            format!(
+                "cannot create the log's folder {}: {e} ({hint})",
+                dir.display()
+            )
+        })?;
+    }
     let mut file = std::fs::File::create(path)
         .map_err(|e| format!("cannot create the log {}: {e} ({hint})", path.display()))?;
     let written = file
