@@ -558,13 +558,17 @@ fn now_replaces_a_sine_with_a_smooth_blend() {
     let (_, d2, d3) = motion_end_and_smoothness(&log, 0);
     assert_smooth(d2, d3);
     // A blend, not a stop: when the jog begins (x starts to move), z is
-    // still moving at sine speed (a stop first would have brought it to rest).
+    // still in the sine's motion. A stop first would have brought it to rest
+    // (speed and acceleration both zero, the stop profile ends that way);
+    // at the sine's crest the speed is near zero but the acceleration is
+    // the sine's full 395 mm/s², so either one shows the blend.
     let z = log.col("setpoint_z_mm");
     let x = log.col("setpoint_x_mm");
-    let k = (1..x.len())
+    let k = (2..x.len())
         .find(|&k| (x[k] - x[0]).abs() > 1e-3)
         .expect("x moved");
     let vz = (z[k] - z[k - 1]) / 1e-3;
+    let az = (z[k] - 2.0 * z[k - 1] + z[k - 2]) / 1e-6;
     // (Unless the script thread fell behind at the hand-over: then the
     // control thread held, flag 1, which a loaded machine may cause.)
     let flags = log.col("flags");
@@ -572,8 +576,8 @@ fn now_replaces_a_sine_with_a_smooth_blend() {
         .iter()
         .any(|f| *f as u32 & 1 != 0);
     assert!(
-        held || vz.abs() > 1.0,
-        "z at {vz} mm/s when the jog began (tick {k}); z {:?}",
+        held || vz.abs() > 1.0 || az.abs() > 50.0,
+        "z at {vz} mm/s and {az} mm/s² when the jog began (tick {k}); z {:?}",
         &z[k.saturating_sub(5)..k + 1]
     );
 }
