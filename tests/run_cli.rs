@@ -711,3 +711,72 @@ fn failed_tracking_exits_3_with_the_verdict() {
         "{stderr}"
     );
 }
+
+#[test]
+fn a_one_sample_step_without_preflight_is_jerk_limited_on_the_simulator() {
+    // The 80 mm z step in one sample that the preflight refuses: run live,
+    // the safety filter turns it into a move within `limits.velocity`,
+    // `acceleration` and `jerk`, and the simulated platform stays within
+    // reach (the IK's bound along z, and the workspace box).
+    use engine::kinematics::inverse;
+    use engine::pose::Pose;
+    use engine::robot::RobotModel;
+    let model = RobotModel::default_model();
+    let reach_z = {
+        // The highest z the IK accepts (every joint and pivot limit).
+        let ok = |z: f64| inverse(&model, &Pose::from_relative(&model.home, [0.0, 0.0, z, 0.0, 0.0, 0.0])).is_ok();
+        let (mut lo, mut hi) = (0.0, model.limits.workspace_max[2] * 2.0);
+        assert!(ok(lo) && !ok(hi));
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if ok(mid) {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        lo
+    };
+    let z_max = reach_z.min(model.limits.workspace_max[2]);
+    assert!(z_max > 0.08, "the step's target is in reach: {z_max}");
+    let dir = tempfile::tempdir().unwrap();
+    let script = write(
+        dir.path(),
+        "spike.rhai",
+        "play(move_to(pose(#{ z: 80 }), 0.001));\nplay(hold(0.5));\n",
+    );
+    let log = dir.path().join("spike.csv");
+    let out = run(&[
+        "run",
+        script.to_str().unwrap(),
+        "--fast",
+        "--no-preflight",
+        "--log",
+        log.to_str().unwrap(),
+    ]);
+    let all = text(&out.stdout) + text(&out.stderr).as_str();
+    assert!(matches!(out.status.code(), Some(0) | Some(3)), "{all}");
+    let l = Log::read(&log);
+    l.assert_complete();
+    let clamped = l
+        .col("flags")
+        .iter()
+        .filter(|f| **f as u32 & (engine::log::F_CLAMP_ACC | engine::log::F_CLAMP_VEL) != 0)
+        .count();
+    assert!(clamped > 10, "the step is limited ({clamped} ticks)");
+    let dt = 1e-3;
+    let z: Vec<f64> = l.col("setpoint_z_mm").iter().map(|v| v * 1e-3).collect();
+    let lim = &model.limits;
+    for w in z.windows(4) {
+        let v = (w[3] - w[2]).abs() / dt;
+        let a = (w[3] - 2.0 * w[2] + w[1]).abs() / (dt * dt);
+        let j = (w[3] - 3.0 * w[2] + 3.0 * w[1] - w[0]).abs() / (dt * dt * dt);
+        assert!(v <= lim.velocity[2] * (1.0 + 1e-6), "v {v}");
+        assert!(a <= lim.acceleration[2] * (1.0 + 1e-6), "a {a}");
+        assert!(j <= lim.jerk[2] * (1.0 + 1e-6), "j {j}");
+    }
+    let peak_set = z.iter().fold(f64::MIN, |m, v| m.max(*v));
+    assert!((peak_set - 0.08).abs() < 1e-4, "setpoint peak {peak_set}");
+    let peak = l.col("true_z_mm").iter().fold(f64::MIN, |m, v| m.max(*v)) * 1e-3;
+    assert!(peak < z_max, "true z {peak} m beyond {z_max} m");
+}

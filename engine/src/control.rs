@@ -1123,8 +1123,13 @@ impl Controller {
     ///
     /// # Real-time
     fn filter(&mut self, t: &mut TickState) {
-        if let (Mode::Track, Some((p, v, _))) = (&self.mode, t.goal) {
-            let clamp = self.filter.step(&p, &v);
+        if let (Mode::Track, Some((p, _, _))) = (&self.mode, t.goal) {
+            // After poses the tick made up itself, the filter's limits
+            // continue what was commanded, to the sample.
+            if self.filter.past() != &self.sent {
+                self.filter.resume(&self.sent);
+            }
+            let clamp = self.filter.step(&p);
             if clamp != 0 {
                 self.counters.clamps += 1;
             }

@@ -30,79 +30,328 @@ pub struct AxisState {
     pub a: [f64; 6],
 }
 
-/// The rate limiter.
+/// Time constant of the filter's position loop while it limits an axis (s):
+/// the speed it closes a small gap at is the gap over this.
+const TRACK_POSITION_TAU: f64 = 0.025;
+/// Time constant of its velocity loop (s); a sixth of the position loop's,
+/// so the two together close a small gap without overshoot.
+const TRACK_VELOCITY_TAU: f64 = 0.004;
+/// Share of `limits.acceleration` and `limits.jerk` the closing profile
+/// plans its braking with; the rest is room for the lag of the loops.
+const TRACK_SHARE: f64 = 0.5;
+
+/// The safety filter: whatever it is given, its output (the commanded pose)
+/// moves within `limits.velocity`, `limits.acceleration` and `limits.jerk`.
+///
+/// All three are limits on the output's samples: its first, second and
+/// third backward differences over `dt`, `dt²` and `dt³` — the rates the dry
+/// run checks a script's samples against (`script::check`).
+///
+/// - **Exact.** A target that continues the last three outputs within the
+///   three limits is met exactly (the same arithmetic as the dry run's, so a
+///   checked script passes bit for bit), if the velocity it gives can still
+///   be kept within `limits.velocity` by the jerk limit (see
+///   [`velocity_in_reach`]).
+/// - **Limiting.** Otherwise each axis picks its next acceleration itself:
+///   a closing profile (a velocity that the acceleration and jerk limits can
+///   still brake to the target's, on a gap that shrinks as `gap /`
+///   [`TRACK_POSITION_TAU`] once small; the acceleration toward it as a
+///   velocity loop, with the target's own velocity and acceleration fed
+///   forward), clamped to the acceleration a jerk of at most `limits.jerk`
+///   reaches, to `limits.acceleration`, and to what keeps the velocity
+///   within reach of `limits.velocity`. Those bounds always leave a choice
+///   from a state the filter produced, so all three limits hold on every
+///   tick, for any input.
+/// - **Back to exact.** A limited axis passes exactly again only when the
+///   target's next three samples, extrapolated from its last ones, would
+///   all pass: it lands on the target instead of jumping onto it with a
+///   speed it cannot keep.
+///
+/// A step to a still target comes to rest on it exactly, without overshoot
+/// for steps beyond a few `J·dt³`, at most `4·J·dt³` beyond it for smaller
+/// ones (0.04 mm on x, y, z at 1 kHz). The z step of 80 mm settles in
+/// ~0.21 s. A target moving within the limits is caught up with and then
+/// followed exactly; one that runs away beyond `limits.velocity` is
+/// followed at that velocity.
+///
+/// # Real-time
+/// Fixed-size state, plain arithmetic, O(1) per tick.
 #[derive(Clone, Copy, Debug)]
 pub struct SafetyFilter {
+    /// The commanded state: the newest output `p`, and its first and second
+    /// backward differences over `dt` and `dt²` as `v` and `a` (m, m/s,
+    /// m/s²; rad, rad/s, rad/s²).
     pub state: AxisState,
+    /// The last three outputs (newest first).
+    past: PoseHistory,
+    /// The last three targets (newest first).
+    seen: PoseHistory,
+    /// Per axis: whether the last output met its target exactly.
+    exact: [bool; 6],
+    /// `limits.velocity` (m/s, rad/s).
     v_max: [f64; 6],
+    /// `limits.acceleration` (m/s², rad/s²).
     a_max: [f64; 6],
+    /// `limits.jerk` (m/s³, rad/s³).
+    j_max: [f64; 6],
+    /// Tick period (s).
     dt: f64,
 }
 
 impl SafetyFilter {
+    /// The filter at rest at `start`.
     pub fn new(limits: &PoseLimits, dt: f64, start: [f64; 6]) -> Self {
-        SafetyFilter {
-            state: AxisState {
-                p: start,
-                ..AxisState::default()
-            },
+        let mut f = SafetyFilter {
+            state: AxisState::default(),
+            past: PoseHistory::default(),
+            seen: PoseHistory::default(),
+            exact: [true; 6],
             v_max: limits.velocity,
             a_max: limits.acceleration,
+            j_max: limits.jerk,
             dt,
-        }
+        };
+        f.resume(&PoseHistory::at(start));
+        f
     }
 
-    /// Move towards `target`, which moves at `target_vel`; returns the
-    /// `F_CLAMP_*` bits that applied.
-    ///
-    /// A target reachable within the acceleration limit is met exactly.
-    /// Otherwise the filter accelerates towards it at the limit, and brakes
-    /// (relative to the target's own velocity) as soon as it could not stop
-    /// in time, so it closes the gap without overshooting it again and again.
+    /// Move towards `target`; returns the `F_CLAMP_*` bits that applied
+    /// (`F_CLAMP_VEL` where the velocity limit bound the axis, else
+    /// `F_CLAMP_ACC` for the acceleration or the jerk limit).
     ///
     /// # Real-time
-    pub fn step(&mut self, target: &[f64; 6], target_vel: &[f64; 6]) -> u32 {
+    pub fn step(&mut self, target: &[f64; 6]) -> u32 {
         let mut flags = 0;
         let dt = self.dt;
-        let s = &mut self.state;
+        let (past, seen) = (self.past.p, self.seen.p);
+        let mut out = [0.0; 6];
         for i in 0..6 {
-            let e = target[i] - s.p[i];
-            let v_des = e / dt;
-            let dv_max = self.a_max[i] * dt;
-            let mut v = v_des;
-            if (v_des - s.v[i]).abs() > dv_max {
-                flags |= F_CLAMP_ACC;
-                let vr = s.v[i] - target_vel[i];
-                let closing = vr != 0.0 && (e == 0.0 || sgn(vr) == sgn(e));
-                // Stopping distance, with one tick of look-ahead.
-                let stopping = vr * vr / (2.0 * self.a_max[i]) + vr.abs() * dt;
-                v = if closing && stopping >= e.abs() {
-                    s.v[i] - sgn(vr) * dv_max
-                } else {
-                    s.v[i] + sgn(v_des - s.v[i]) * dv_max
-                };
+            let axis = Axis {
+                v_max: self.v_max[i],
+                a_max: self.a_max[i],
+                j_max: self.j_max[i],
+                dt,
+            };
+            let p = [past[0][i], past[1][i], past[2][i]];
+            let x = target[i];
+            // The target's own motion, from its last samples.
+            let dx = x - seen[0][i];
+            let dx1 = seen[0][i] - seen[1][i];
+            let ddx = dx - dx1;
+            let ddx1 = dx1 - (seen[1][i] - seen[2][i]);
+            let mut exact = axis.passes(p, x);
+            if exact && !self.exact[i] {
+                exact = axis.lands(p, x, dx, ddx);
             }
-            if v.abs() > self.v_max[i] {
-                v = v.signum() * self.v_max[i];
-                flags |= F_CLAMP_VEL;
+            self.exact[i] = exact;
+            if exact {
+                out[i] = x;
+                continue;
             }
-            let a = (v - s.v[i]) / dt;
-            if v == v_des {
-                s.p[i] = target[i];
+            // Its acceleration only counts while it moves within the limits
+            // itself: a stuttering or jumping target's is noise.
+            let smooth = (ddx - ddx1).abs() <= axis.j_max * dt * dt * dt
+                && ddx.abs() <= axis.a_max * dt * dt;
+            let ddx = if smooth { ddx } else { 0.0 };
+            let (a1, limited_by_velocity) = axis.limited(p, x, dx, ddx);
+            flags |= if limited_by_velocity {
+                F_CLAMP_VEL
             } else {
-                s.p[i] += v * dt;
-            }
-            s.a[i] = a;
-            s.v[i] = v;
+                F_CLAMP_ACC
+            };
+            let v0 = (p[0] - p[1]) / dt;
+            out[i] = p[0] + (v0 + a1 * dt) * dt;
         }
+        self.seen.push(*target);
+        self.past.push(out);
+        self.state = backward_state(&self.past, dt);
         flags
     }
 
-    /// Restart from a state (after the controller moved on its own).
+    /// The last three outputs (newest first).
+    pub fn past(&self) -> &PoseHistory {
+        &self.past
+    }
+
+    /// Restart from a state (after the controller moved on its own), in the
+    /// convention of [`PoseHistory::state`]; the outputs before it are taken
+    /// as those that continue into it, and it counts as exact.
     ///
     /// # Real-time
     pub fn reset(&mut self, state: AxisState) {
-        self.state = state;
+        let dt = self.dt;
+        let mut h = PoseHistory::default();
+        for i in 0..6 {
+            let (p, v, a) = (state.p[i], state.v[i], state.a[i]);
+            let v_b = v - 0.5 * a * dt;
+            h.p[0][i] = p;
+            h.p[1][i] = p - v_b * dt;
+            h.p[2][i] = h.p[1][i] - (v_b - a * dt) * dt;
+        }
+        self.resume(&h);
+    }
+
+    /// Restart from the poses actually commanded last (newest first): the
+    /// limits then hold across the seam exactly. The last output counts as
+    /// exact, and as the target it met.
+    ///
+    /// # Real-time
+    pub fn resume(&mut self, past: &PoseHistory) {
+        self.past = *past;
+        self.seen = *past;
+        self.exact = [true; 6];
+        self.state = backward_state(past, self.dt);
+    }
+}
+
+/// `p` the newest pose, `v` and `a` its first and second backward
+/// differences.
+fn backward_state(h: &PoseHistory, dt: f64) -> AxisState {
+    let mut s = AxisState::default();
+    for i in 0..6 {
+        let (p0, p1, p2) = (h.p[0][i], h.p[1][i], h.p[2][i]);
+        s.p[i] = p0;
+        s.v[i] = (p0 - p1) / dt;
+        s.a[i] = (p0 - 2.0 * p1 + p2) / (dt * dt);
+    }
+    s
+}
+
+/// Whether a velocity `v` with acceleration `a` (backward differences of a
+/// sequence sampled every `dt`) can still be kept within `±v_max` by a jerk
+/// of at most `j_max`: braking the acceleration to zero at `j_max` from
+/// here, the velocity peaks at most at `v + max(|a| − j_max·dt/2, 0)² /
+/// (2·j_max)` (in the direction of `a`). The dry run refuses a sample
+/// beyond this, so the safety filter passes what it checked; the bound is
+/// within `j_max·dt²/8` of the exact peak (1.25 mm/s at 1 kHz).
+///
+/// # Real-time
+pub fn velocity_in_reach(v: f64, a: f64, v_max: f64, j_max: f64, dt: f64) -> bool {
+    let over = (a.abs() - 0.5 * j_max * dt).max(0.0);
+    let peak = v + a.signum() * over * over / (2.0 * j_max);
+    v.abs() <= v_max && peak.abs() <= v_max
+}
+
+/// One axis's limits, and the arithmetic of a filter step on it.
+struct Axis {
+    v_max: f64,
+    a_max: f64,
+    j_max: f64,
+    dt: f64,
+}
+
+impl Axis {
+    /// Whether `x` continues the outputs `p` (newest first) within the
+    /// three limits: the dry run's own test (`script::check`).
+    fn passes(&self, p: [f64; 3], x: f64) -> bool {
+        let dt = self.dt;
+        let v = (x - p[0]) / dt;
+        let v1 = (p[0] - p[1]) / dt;
+        let v2 = (p[1] - p[2]) / dt;
+        let (dv, dv1) = (v - v1, v1 - v2);
+        v.abs() <= self.v_max
+            && dv.abs() <= self.a_max * dt
+            && (dv - dv1).abs() / dt <= self.j_max * dt
+            && velocity_in_reach(v, dv / dt, self.v_max, self.j_max, dt)
+    }
+
+    /// Whether meeting `x` now, and the target's next two samples
+    /// extrapolated from its last differences `dx`, `ddx`, all pass: after
+    /// those three the outputs continue the target's own motion.
+    fn lands(&self, p: [f64; 3], x: f64, dx: f64, ddx: f64) -> bool {
+        let mut h = [x, p[0], p[1]];
+        let (mut x, mut dx) = (x, dx);
+        for _ in 0..2 {
+            dx += ddx;
+            x += dx;
+            if !self.passes(h, x) {
+                return false;
+            }
+            h = [x, h[0], h[1]];
+        }
+        true
+    }
+
+    /// The next acceleration (second difference over `dt²`) of a limited
+    /// axis, and whether the velocity limit bound it (the closing speed
+    /// wanted is beyond it, or it capped the acceleration).
+    fn limited(&self, p: [f64; 3], x: f64, dx: f64, ddx: f64) -> (f64, bool) {
+        let dt = self.dt;
+        let (v_max, a_max, j_max) = (self.v_max, self.a_max, self.j_max);
+        let v0 = (p[0] - p[1]) / dt;
+        let a0 = (p[0] - 2.0 * p[1] + p[2]) / (dt * dt);
+        let xv = (dx / dt).clamp(-v_max, v_max);
+        let xa = (ddx / (dt * dt)).clamp(-a_max, a_max);
+        // The gap left if this tick moved at the target's velocity, and the
+        // speed to close it at: one the braking profile can bring to zero
+        // within it, linear in it once small.
+        let gap = x - p[0] - xv * dt;
+        let (a_plan, j_plan) = (TRACK_SHARE * a_max, TRACK_SHARE * j_max);
+        let closing = sgn(gap)
+            * braking_speed(gap.abs(), a_plan, j_plan).min(gap.abs() / TRACK_POSITION_TAU);
+        let v_wanted = xv + closing;
+        let v_want = v_wanted.clamp(-v_max, v_max);
+        // The acceleration toward it: one the jerk can run down to zero as
+        // the velocity arrives, linear in the difference once small.
+        let dv = v_want - (v0 + a0 * dt);
+        let a_want = xa
+            + sgn(dv)
+                * a_max
+                    .min((2.0 * j_plan * dv.abs()).sqrt())
+                    .min(dv.abs() / TRACK_VELOCITY_TAU);
+        // The bounds, the jerk's first: a state the filter produced always
+        // meets all three; one set from outside may not, and then the jerk
+        // and the acceleration limits come first.
+        let (lo, hi) = (a0 - j_max * dt, a0 + j_max * dt);
+        let (lo, hi) = narrow((lo, hi), (-a_max, a_max));
+        let v_lo = -highest_acceleration(-v0, v_max, j_max, dt);
+        let v_hi = highest_acceleration(v0, v_max, j_max, dt);
+        let (lo, hi) = narrow((lo, hi), (v_lo, v_hi));
+        // (max/min, not clamp: no panic on a NaN from absurd inputs.)
+        let a1 = a_want.max(lo).min(hi);
+        let by_velocity = v_wanted.abs() > v_max
+            || (a1 == v_hi && a_want > v_hi)
+            || (a1 == v_lo && a_want < v_lo);
+        (a1, by_velocity)
+    }
+}
+
+/// The highest next acceleration `a₁` (second difference over `dt²`) from
+/// the velocity `v0` for which [`velocity_in_reach`] still holds on the
+/// upper side: `v0 + a₁·dt + max(a₁ − J·dt/2, 0)²/(2·J) ≤ v_max`.
+fn highest_acceleration(v0: f64, v_max: f64, j_max: f64, dt: f64) -> f64 {
+    let room = v_max - v0;
+    let half = 0.5 * j_max * dt * dt;
+    if room <= half {
+        return room / dt;
+    }
+    // w = a₁ − J·dt/2 ≥ 0:  w²/(2J) + w·dt − (room − J·dt²/2) = 0
+    let w = j_max * (-dt + (dt * dt + 2.0 * (room - half) / j_max).sqrt());
+    w + 0.5 * j_max * dt
+}
+
+/// `(lo, hi)` within `(lo2, hi2)`, or, if they do not meet, the end of
+/// `(lo, hi)` nearest to them.
+fn narrow((lo, hi): (f64, f64), (lo2, hi2): (f64, f64)) -> (f64, f64) {
+    if hi2 < lo {
+        (lo, lo)
+    } else if lo2 > hi {
+        (hi, hi)
+    } else {
+        (lo.max(lo2), hi.min(hi2))
+    }
+}
+
+/// The speed from which a braking at most `a` (with the deceleration
+/// ramped up and down at a jerk of at most `j`) stops within `d`.
+fn braking_speed(d: f64, a: f64, j: f64) -> f64 {
+    if d < a * a * a / (j * j) {
+        // Triangular deceleration: d = s·√(s/j).
+        (d * d * j).cbrt()
+    } else {
+        // Trapezoidal: d = s²/(2a) + s·a/(2j).
+        let k = a * a / j;
+        0.5 * (-k + (k * k + 8.0 * a * d).sqrt())
     }
 }
 
@@ -550,65 +799,251 @@ mod tests {
         RobotModel::default_model().limits
     }
 
+    /// The rates of a sequence of outputs (one axis): the largest first,
+    /// second and third backward differences over `dt`, `dt²`, `dt³`.
+    fn rates(p: &[f64], dt: f64) -> (f64, f64, f64) {
+        let (mut v, mut a, mut j) = (0.0f64, 0.0f64, 0.0f64);
+        for w in p.windows(4) {
+            v = v.max((w[3] - w[2]).abs() / dt);
+            a = a.max((w[3] - 2.0 * w[2] + w[1]).abs() / (dt * dt));
+            j = j.max((w[3] - 3.0 * w[2] + 3.0 * w[1] - w[0]).abs() / (dt * dt * dt));
+        }
+        (v, a, j)
+    }
+
+    /// The outputs of a filter at rest at zero fed `targets`, per axis, with
+    /// the three poses before the first (at rest) in front.
+    fn outputs(targets: &[[f64; 6]], dt: f64) -> (Vec<[f64; 6]>, Vec<u32>) {
+        let mut f = SafetyFilter::new(&limits(), dt, [0.0; 6]);
+        let mut out = vec![[0.0; 6]; 3];
+        let mut flags = Vec::new();
+        for x in targets {
+            flags.push(f.step(x));
+            assert_eq!(f.state.p, f.past().p[0]);
+            out.push(f.state.p);
+        }
+        (out, flags)
+    }
+
+    fn axis(out: &[[f64; 6]], i: usize) -> Vec<f64> {
+        out.iter().map(|p| p[i]).collect()
+    }
+
     #[test]
     fn filter_passes_motion_within_limits_exactly() {
+        // A sin³ on every axis (at rest at t = 0, then no jump in velocity
+        // or acceleration), scaled to 90 % of the jerk limit; the test checks
+        // it is within the velocity and acceleration limits too.
+        let l = limits();
         let dt = 1e-3;
-        let mut f = SafetyFilter::new(&limits(), dt, [0.0; 6]);
-        for k in 1..2000 {
-            let t = k as f64 * dt;
-            // Starts at rest (a sine would start with a velocity step).
-            let target = [
-                0.01 * (1.0 - (std::f64::consts::TAU * 2.0 * t).cos()),
-                0.0,
-                0.0,
-                0.0,
-                0.0,
-                0.0,
-            ];
-            assert_eq!(f.step(&target, &[0.0; 6]), 0);
-            assert_eq!(f.state.p, target);
+        let w = std::f64::consts::TAU * 10.0;
+        let raw: Vec<f64> = (1..1500).map(|k| (w * k as f64 * dt).sin().powi(3)).collect();
+        let mut padded = vec![0.0; 3];
+        padded.extend(&raw);
+        let (_, _, j_raw) = rates(&padded, dt);
+        let mut targets = vec![[0.0; 6]; raw.len()];
+        for i in 0..6 {
+            let scale = if i % 2 == 0 { 0.9 } else { -0.5 } * l.jerk[i] / j_raw;
+            for (t, r) in targets.iter_mut().zip(&raw) {
+                t[i] = scale * r;
+            }
+            let mut p = vec![0.0; 3];
+            p.extend(targets.iter().map(|t| t[i]));
+            let (v, a, j) = rates(&p, dt);
+            assert!(v < 0.9 * l.velocity[i] && a < 0.9 * l.acceleration[i], "axis {i}");
+            assert!(j > 0.49 * l.jerk[i], "axis {i}: the jerk limit is used");
+        }
+        let mut f = SafetyFilter::new(&l, dt, [0.0; 6]);
+        for (k, target) in targets.iter().enumerate() {
+            assert_eq!(f.step(target), 0, "tick {k}");
+            assert_eq!(f.state.p, *target, "tick {k}");
         }
     }
 
     #[test]
-    fn filter_clamps_a_jump() {
+    fn filter_limits_a_jump_in_jerk_and_lands_on_it() {
+        // A still target steps away, on every axis and over many sizes (from
+        // a fraction of J·dt³ to far beyond the reach of one tick): the
+        // outputs keep all three limits, come to rest exactly on the target
+        // within the time a braking at the limits needs (plus the closing
+        // loop's own), and never pass it by more than 4·J·dt³.
         let l = limits();
         let dt = 1e-3;
-        let mut f = SafetyFilter::new(&l, dt, [0.0; 6]);
-        let flags = f.step(&[0.05, 0.0, 0.0, 0.0, 0.0, 0.0], &[0.0; 6]);
-        assert_ne!(flags & F_CLAMP_ACC, 0);
-        assert!((f.state.v[0] - l.acceleration[0] * dt).abs() < 1e-12);
-        let mut peak: f64 = 0.0;
-        for _ in 0..5000 {
-            f.step(&[0.05, 0.0, 0.0, 0.0, 0.0, 0.0], &[0.0; 6]);
-            assert!(f.state.v[0].abs() <= l.velocity[0] + 1e-12);
-            peak = peak.max(f.state.p[0]);
+        for i in 0..6 {
+            let (v_max, a_max, j_max) = (l.velocity[i], l.acceleration[i], l.jerk[i]);
+            let quantum = j_max * dt * dt * dt;
+            for k in 0..60 {
+                let size = quantum * 0.1 * 1.3f64.powi(k);
+                if size > 0.3 * v_max {
+                    break;
+                }
+                for sign in [1.0, -1.0] {
+                    let mut target = [0.0; 6];
+                    target[i] = sign * size;
+                    let n = 3000;
+                    let (out, flags) = outputs(&vec![target; n], dt);
+                    let p = axis(&out, i);
+                    let (v, a, j) = rates(&p, dt);
+                    let slack = 1.0 + 1e-9;
+                    assert!(v <= v_max * slack && a <= a_max * slack && j <= j_max * slack);
+                    let settled = flags.iter().rposition(|f| *f != 0).map_or(0, |k| k + 1);
+                    // Time-optimal would be about d/V + V/A + A/J; allow
+                    // three times that and the loops' 0.15 s.
+                    let bound = 3.0 * (size / v_max + v_max / a_max + a_max / j_max) + 0.15;
+                    assert!(
+                        (settled as f64) * dt < bound,
+                        "axis {i} step {size}: settled after {settled} ticks"
+                    );
+                    assert!(p[3 + settled..].iter().all(|x| *x == target[i]));
+                    let past = p.iter().map(|x| sign * (x - target[i])).fold(0.0, f64::max);
+                    assert!(
+                        past <= 4.0 * quantum,
+                        "axis {i} step {size}: {past} past it ({} J·dt³)",
+                        past / quantum
+                    );
+                }
+            }
         }
-        assert_eq!(f.state.p[0], 0.05, "converges exactly");
-        // At most one tick at full speed past the target (1.5 mm).
-        assert!(peak < 0.05 + l.velocity[0] * dt, "overshoot: {peak}");
+    }
+
+    #[test]
+    fn filter_catches_up_with_a_moving_target_and_caps_a_runaway() {
+        let l = limits();
+        let dt = 1e-3;
+        // A target that jumps 20 mm and then moves at 0.3 m/s, and a sine
+        // that starts with a jump in position: both followed exactly again.
+        let ramp: Vec<[f64; 6]> = (0..2000)
+            .map(|k| [0.0, 0.0, 0.02 + 0.3 * k as f64 * dt, 0.0, 0.0, 0.0])
+            .collect();
+        let w = std::f64::consts::TAU * 2.0;
+        let sine: Vec<[f64; 6]> = (0..2000)
+            .map(|k| [0.0, 0.0, 0.0, 0.2 * (w * k as f64 * dt).cos(), 0.0, 0.0])
+            .collect();
+        for (name, targets) in [("ramp", ramp), ("sine", sine)] {
+            let (out, flags) = outputs(&targets, dt);
+            let last = flags.iter().rposition(|f| *f != 0).unwrap();
+            assert!(last < 500, "{name}: still limited at tick {last}");
+            for k in last + 1..targets.len() {
+                assert_eq!(out[k + 3], targets[k], "{name}: tick {k}");
+            }
+        }
+        // Beyond the velocity limit: followed at the limit, all the way.
+        let v_max = l.velocity[0];
+        let run: Vec<[f64; 6]> = (0..1000)
+            .map(|k| [2.0 * v_max * k as f64 * dt, 0.0, 0.0, 0.0, 0.0, 0.0])
+            .collect();
+        let (out, flags) = outputs(&run, dt);
+        assert!(flags[1..].iter().all(|f| *f != 0));
+        assert_ne!(flags[999] & F_CLAMP_VEL, 0);
+        let p = axis(&out, 0);
+        let v_end = (p[p.len() - 1] - p[p.len() - 2]) / dt;
+        assert!((v_end - v_max).abs() < 1e-9 * v_max, "{v_end}");
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+
+        /// Whatever the input — steps, one-sample spikes, random walks,
+        /// ramps that run away beyond the velocity limit, on every axis at
+        /// once — every output keeps the three limits.
+        #[test]
+        fn filter_output_keeps_every_limit(
+            segments in proptest::collection::vec(
+                (0u8..4, -1.0f64..1.0, 1usize..300, proptest::prelude::any::<u64>()),
+                1..12,
+            ),
+        ) {
+            let l = limits();
+            let dt = 1e-3;
+            // Per-axis scale: a fraction of the workspace (m, rad).
+            let scale = [0.2, 0.1, 0.1, 0.5, 0.5, 0.5];
+            let mut targets = Vec::new();
+            let mut x = [0.0; 6];
+            for (kind, value, len, seed) in segments {
+                let mut rng = seed | 1;
+                let mut noise = || {
+                    // xorshift64: a random walk without an allocation.
+                    rng ^= rng << 13;
+                    rng ^= rng >> 7;
+                    rng ^= rng << 17;
+                    (rng >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+                };
+                for k in 0..len {
+                    let mut t = x;
+                    for i in 0..6 {
+                        let s = scale[i] * value;
+                        match kind {
+                            0 => t[i] = s,
+                            1 => t[i] = if k == 0 { x[i] + s } else { x[i] },
+                            2 => t[i] = x[i] + 0.02 * s * noise(),
+                            _ => t[i] = x[i] + 3.0 * l.velocity[i] * value * dt,
+                        }
+                    }
+                    if kind != 1 || k > 0 {
+                        x = t;
+                    }
+                    targets.push(t);
+                }
+            }
+            let (out, _) = outputs(&targets, dt);
+            for i in 0..6 {
+                let (v, a, j) = rates(&axis(&out, i), dt);
+                let slack = 1.0 + 1e-9;
+                proptest::prop_assert!(v <= l.velocity[i] * slack, "axis {i}: v {v}");
+                proptest::prop_assert!(a <= l.acceleration[i] * slack, "axis {i}: a {a}");
+                proptest::prop_assert!(j <= l.jerk[i] * slack, "axis {i}: j {j}");
+            }
+        }
     }
 
     #[test]
     fn filter_stays_bounded_when_the_stream_stutters() {
         // A sine whose setpoints arrive only on some ticks (held in between):
         // the filtered pose stays within the sine's range.
-        let l = limits();
         let dt = 1e-3;
-        let mut f = SafetyFilter::new(&l, dt, [0.0; 6]);
+        let mut f = SafetyFilter::new(&limits(), dt, [0.0; 6]);
         let w = std::f64::consts::TAU * 2.0;
-        let (mut target, mut vel) = ([0.0; 6], [0.0; 6]);
+        let mut target = [0.0; 6];
         for k in 0..20_000 {
             let t = k as f64 * dt;
             if k % 2 == 0 || k % 7 == 0 {
                 target[2] = 0.02 * (w * t).sin();
-                vel[2] = 0.02 * w * (w * t).cos();
-            } else {
-                vel[2] = 0.0;
             }
-            f.step(&target, &vel);
+            f.step(&target);
             assert!(f.state.p[2].abs() < 0.021, "tick {k}: {}", f.state.p[2]);
         }
+    }
+
+    #[test]
+    fn filter_resumes_from_the_commanded_poses() {
+        // After poses made elsewhere (a stop ramp), the filter's limits
+        // apply across the seam: its first outputs continue them.
+        let l = limits();
+        let dt = 1e-3;
+        let mut from = AxisState::default();
+        from.v[2] = 0.5;
+        from.a[2] = -10.0;
+        let mut r = StopRamp::new(&l, dt, from);
+        let mut h = PoseHistory::default();
+        let mut p = Vec::new();
+        for _ in 0..20 {
+            r.step();
+            h.push(r.state.p);
+            p.push(r.state.p[2]);
+        }
+        let mut f = SafetyFilter::new(&l, dt, [0.0; 6]);
+        f.resume(&h);
+        assert_eq!(f.past(), &h);
+        // A target far behind: limited from the ramp's state on.
+        assert_ne!(f.step(&[0.0; 6]), 0);
+        p.push(f.state.p[2]);
+        for _ in 0..50 {
+            f.step(&[0.0; 6]);
+            p.push(f.state.p[2]);
+        }
+        let (v, a, j) = rates(&p, dt);
+        assert!(v <= l.velocity[2] && a <= l.acceleration[2]);
+        assert!(j <= l.jerk[2] * (1.0 + 1e-9), "{j}");
     }
 
     #[test]

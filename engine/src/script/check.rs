@@ -13,6 +13,7 @@
 use super::producer::{SetpointSink, SharedTable, Stop};
 use super::program::Program;
 use super::ScriptError;
+use crate::filter::velocity_in_reach;
 use crate::kinematics::{self, IkError, Limit, Margins};
 use crate::pose::{coord_rates_to_twist, Pose};
 use crate::robot::{Joint, RobotModel};
@@ -146,7 +147,9 @@ impl CheckSink {
     /// The sampled motion's rates by backward differences, as the control
     /// thread's safety filter sees them: velocity `(p − p₁)/dt`, its change
     /// per sample against `acceleration·dt`, and the change of that against
-    /// `jerk·dt` (`limits.velocity`, `acceleration`, `jerk`). A setpoint
+    /// `jerk·dt` (`limits.velocity`, `acceleration`, `jerk`), and whether
+    /// the jerk limit can still keep the velocity within its limit
+    /// ([`velocity_in_reach`]). A setpoint
     /// stream that passes is one the filter passes unaltered; a step or a
     /// one-sample spike is refused here with the rate it needs.
     fn sampled_rates(&mut self, sp: &Setpoint) -> Result<(), Stop> {
@@ -183,6 +186,14 @@ impl CheckSink {
                     "changes the acceleration of {axis} by {:.0} {unit}/s² in one sample: that needs a jerk of {:.3e} {unit}/s³, beyond its jerk limit {:.3e} {unit}/s³: a step, a one-sample spike or an abrupt start; make the motion smoother (a longer move, a ramp)",
                     (dv - dv1).abs() / dt * k,
                     (dv - dv1).abs() / (dt * dt) * k,
+                    lim.jerk[i] * k
+                ))
+            } else if !velocity_in_reach(v, dv / dt, lim.velocity[i], lim.jerk[i], dt) {
+                Some(format!(
+                    "accelerates {axis} at {:.0} {unit}/s² at {:.0} {unit}/s: slowing down before its velocity limit {:.0} {unit}/s needs a jerk beyond its jerk limit {:.3e} {unit}/s³; accelerate more gently near top speed, or give the move more time",
+                    dv.abs() / dt * k,
+                    v.abs() * k,
+                    lim.velocity[i] * k,
                     lim.jerk[i] * k
                 ))
             } else {

@@ -689,7 +689,7 @@ fn sampled_motion_that_passes_check_passes_the_filter_unaltered() {
         let mut f = crate::filter::SafetyFilter::new(&model.limits, 1e-3, [0.0; 6]);
         for sp in &r.samples {
             assert_eq!(
-                f.step(&sp.pose, &sp.vel),
+                f.step(&sp.pose),
                 0,
                 "{src}: clamped at t = {}",
                 sp.t
