@@ -7,7 +7,9 @@
 
 use engine::backend::{Backend, KinematicBackend};
 use engine::control::{ControlConfig, Controller, Counters, Signals, StopReason};
-use engine::log::{TickRecord, F_PAUSED, F_REJOIN, F_STOPPING, F_UNDERRUN};
+use engine::log::{
+    TickRecord, F_CLAMP_ACC, F_CLAMP_VEL, F_PAUSED, F_REJOIN, F_STOPPING, F_UNDERRUN,
+};
 use engine::robot::RobotModel;
 use engine::status::StatusCell;
 use engine::stream::{pose_stream, queued, Setpoint, SP_END};
@@ -393,12 +395,32 @@ fn stutters_in_a_fast_motion_stay_jerk_limited() {
     assert_eq!(run.reason, Some(StopReason::EndOfScript));
     assert_eq!(run.counters.underruns, 65);
     assert_eq!(run.counters.rejected, 0, "every commanded pose reachable");
-    // Within the filter's velocity and acceleration limits all along.
-    assert_eq!(run.counters.clamps, 0);
+    // Within the filter's limits all along, but for the motion's own start:
+    // from rest, 1 − cos at 10 Hz jumps to 39 m/s² at once, a jerk of
+    // 39 m/s² per tick, beyond limits.jerk (the dry run would refuse it),
+    // which the filter limits until it has caught up, well before the
+    // first gap.
+    let clamped: Vec<usize> = (0..run.recs.len())
+        .filter(|i| run.flagged(*i, F_CLAMP_VEL | F_CLAMP_ACC))
+        .collect();
+    assert!(!clamped.is_empty() && clamped[0] < 3, "{clamped:?}");
+    assert!(clamped.windows(2).all(|w| w[1] == w[0] + 1), "{clamped:?}");
+    assert!(*clamped.last().unwrap() < run.spans[0].0, "{clamped:?}");
+    assert_eq!(run.counters.clamps, clamped.len() as u64);
     for (e, event) in events.iter().enumerate() {
         let ticks = run.rejoin_ticks(e);
         eprintln!("gap of {} ms: rejoined in {ticks} ms", event.ticks());
         assert!(ticks > 0 && ticks < 300, "event {e}: {ticks} ticks");
     }
-    run.assert_jerk_bounded();
+    // The start-up the filter limited keeps limits.jerk; from its end on,
+    // the jerk is the motion's own plus at most stop_jerk.
+    let settled = clamped.last().unwrap() + 1;
+    for axis in 0..6 {
+        let lim = run.model.limits.jerk[axis];
+        let bound = run.model.limits.stop_jerk[axis] + run.own_jerk(axis);
+        let start = run.jerk_ratio(axis, 0, settled + 3) * bound / lim;
+        assert!(start <= JERK_TOLERANCE, "axis {axis}: start-up jerk {start} × limits.jerk");
+        let rest = run.jerk_ratio(axis, settled + 3, run.recs.len());
+        assert!(rest <= JERK_TOLERANCE, "axis {axis}: jerk {rest} × the bound");
+    }
 }
