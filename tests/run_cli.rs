@@ -714,17 +714,26 @@ fn failed_tracking_exits_3_with_the_verdict() {
 
 #[test]
 fn a_one_sample_step_without_preflight_is_jerk_limited_on_the_simulator() {
-    // The 80 mm z step in one sample that the preflight refuses: run live,
+    // The 80 mm z step in one sample that the preflight refuses, run live:
     // the safety filter turns it into a move within `limits.velocity`,
-    // `acceleration` and `jerk`, and the simulated platform stays within
-    // reach (the IK's bound along z, and the workspace box).
+    // `acceleration` and `jerk`. Without a preflight the run also brakes
+    // ahead of any limit (a stop on the stop ramp, `limits.stop_acceleration`
+    // and `stop_jerk`, from the commanded state must end within reach; 80 mm
+    // is 6.6 mm short of the IK's bound): either way the simulated platform
+    // stays within reach (the IK's bound along z, and the workspace box).
     use engine::kinematics::inverse;
     use engine::pose::Pose;
     use engine::robot::RobotModel;
     let model = RobotModel::default_model();
     let reach_z = {
         // The highest z the IK accepts (every joint and pivot limit).
-        let ok = |z: f64| inverse(&model, &Pose::from_relative(&model.home, [0.0, 0.0, z, 0.0, 0.0, 0.0])).is_ok();
+        let ok = |z: f64| {
+            inverse(
+                &model,
+                &Pose::from_relative(&model.home, [0.0, 0.0, z, 0.0, 0.0, 0.0]),
+            )
+            .is_ok()
+        };
         let (mut lo, mut hi) = (0.0, model.limits.workspace_max[2] * 2.0);
         assert!(ok(lo) && !ok(hi));
         for _ in 0..60 {
@@ -755,7 +764,11 @@ fn a_one_sample_step_without_preflight_is_jerk_limited_on_the_simulator() {
         log.to_str().unwrap(),
     ]);
     let all = text(&out.stdout) + text(&out.stderr).as_str();
-    assert!(matches!(out.status.code(), Some(0) | Some(3)), "{all}");
+    match out.status.code() {
+        Some(0) | Some(3) => {}
+        Some(1) => assert!(all.contains("braked short of the limit"), "{all}"),
+        _ => panic!("{all}"),
+    }
     let l = Log::read(&log);
     l.assert_complete();
     let clamped = l
@@ -763,7 +776,7 @@ fn a_one_sample_step_without_preflight_is_jerk_limited_on_the_simulator() {
         .iter()
         .filter(|f| **f as u32 & (engine::log::F_CLAMP_ACC | engine::log::F_CLAMP_VEL) != 0)
         .count();
-    assert!(clamped > 10, "the step is limited ({clamped} ticks)");
+    assert!(clamped > 0, "the step is limited");
     let dt = 1e-3;
     let z: Vec<f64> = l.col("setpoint_z_mm").iter().map(|v| v * 1e-3).collect();
     let lim = &model.limits;
@@ -776,7 +789,8 @@ fn a_one_sample_step_without_preflight_is_jerk_limited_on_the_simulator() {
         assert!(j <= lim.jerk[2] * (1.0 + 1e-6), "j {j}");
     }
     let peak_set = z.iter().fold(f64::MIN, |m, v| m.max(*v));
-    assert!((peak_set - 0.08).abs() < 1e-4, "setpoint peak {peak_set}");
     let peak = l.col("true_z_mm").iter().fold(f64::MIN, |m, v| m.max(*v)) * 1e-3;
+    eprintln!("setpoint z at most {peak_set} m, true z at most {peak} m, bound {z_max} m");
+    assert!(peak_set < z_max, "setpoint z {peak_set} m beyond {z_max} m");
     assert!(peak < z_max, "true z {peak} m beyond {z_max} m");
 }

@@ -9,7 +9,7 @@
 //!    workspace box checked (an empty stream is an *underrun*, counted; see
 //!    *Holding and rejoining* below; held longer than the robot's
 //!    `underrun_timeout`, or underruns adding up to `max_lag`, stop the run);
-//! 3. **filter** — per-axis velocity and acceleration limited
+//! 3. **filter** — per-axis velocity, acceleration and jerk limited
 //!    ([`SafetyFilter`]); during a stop the jerk-limited [`StopRamp`], the
 //!    park move or the final hold replace the stream;
 //! 4. **brake_ahead** — without a preflight, a stop from the pose about to be
@@ -62,9 +62,9 @@
 //! its own exact derivatives: while the safety filter passes the stream
 //! unchanged, the setpoint's analytic rates and accelerations (the script
 //! sampler fills `Setpoint::vel` and `acc`), plus the rejoin offset's own;
-//! when the filter limits an axis, its output state (rates and accelerations
-//! bounded by `limits.velocity` and `limits.acceleration`, so a step or a
-//! seam never commands a spike beyond the filter's acceleration limit); the
+//! when the filter limits an axis, its output state (rates, accelerations and
+//! jerks bounded by `limits.velocity`, `limits.acceleration` and
+//! `limits.jerk`, so a step or a seam never commands a spike); the
 //! hold and stop ramps, the approach and the park moves the tick makes up
 //! itself give their own exact state. No differencing of the pose stream.
 //!

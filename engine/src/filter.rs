@@ -1,11 +1,13 @@
 //! The pose-space safety filter and the motion profiles the control thread
 //! generates itself (approach, stop ramp, hold, rejoin, park).
 //!
-//! The filter keeps a commanded state `(p, v, a)` per axis (relative to home;
-//! m and rad). A setpoint within the velocity and acceleration limits passes
-//! through exactly; one beyond them is rate-limited and the clamp flagged.
+//! The filter keeps the last three commanded poses per axis (relative to
+//! home; m and rad). A setpoint within the velocity, acceleration and jerk
+//! limits passes through exactly; for one beyond them the filter's output
+//! still keeps all three limits, and the clamp is flagged.
 //!
-//! - [`SafetyFilter`]: the velocity- and acceleration-limited rate limiter.
+//! - [`SafetyFilter`]: the velocity-, acceleration- and jerk-limited
+//!   tracking filter.
 //! - [`StopRamp`]: a jerk-limited ramp to rest from any state (stops, pauses,
 //!   and the hold through an underrun).
 //! - [`Rejoin`]: an offset that decays to zero along a quintic whose duration
@@ -287,8 +289,8 @@ impl Axis {
         // within it, linear in it once small.
         let gap = x - p[0] - xv * dt;
         let (a_plan, j_plan) = (TRACK_SHARE * a_max, TRACK_SHARE * j_max);
-        let closing = sgn(gap)
-            * braking_speed(gap.abs(), a_plan, j_plan).min(gap.abs() / TRACK_POSITION_TAU);
+        let closing =
+            sgn(gap) * braking_speed(gap.abs(), a_plan, j_plan).min(gap.abs() / TRACK_POSITION_TAU);
         let v_wanted = xv + closing;
         let v_want = v_wanted.clamp(-v_max, v_max);
         // The acceleration toward it: one the jerk can run down to zero as
@@ -837,7 +839,9 @@ mod tests {
         let l = limits();
         let dt = 1e-3;
         let w = std::f64::consts::TAU * 10.0;
-        let raw: Vec<f64> = (1..1500).map(|k| (w * k as f64 * dt).sin().powi(3)).collect();
+        let raw: Vec<f64> = (1..1500)
+            .map(|k| (w * k as f64 * dt).sin().powi(3))
+            .collect();
         let mut padded = vec![0.0; 3];
         padded.extend(&raw);
         let (_, _, j_raw) = rates(&padded, dt);
@@ -850,7 +854,10 @@ mod tests {
             let mut p = vec![0.0; 3];
             p.extend(targets.iter().map(|t| t[i]));
             let (v, a, j) = rates(&p, dt);
-            assert!(v < 0.9 * l.velocity[i] && a < 0.9 * l.acceleration[i], "axis {i}");
+            assert!(
+                v < 0.9 * l.velocity[i] && a < 0.9 * l.acceleration[i],
+                "axis {i}"
+            );
             assert!(j > 0.49 * l.jerk[i], "axis {i}: the jerk limit is used");
         }
         let mut f = SafetyFilter::new(&l, dt, [0.0; 6]);

@@ -419,8 +419,14 @@ fn stutters_in_a_fast_motion_stay_jerk_limited() {
         let lim = run.model.limits.jerk[axis];
         let bound = run.model.limits.stop_jerk[axis] + run.own_jerk(axis);
         let start = run.jerk_ratio(axis, 0, settled + 3) * bound / lim;
-        assert!(start <= JERK_TOLERANCE, "axis {axis}: start-up jerk {start} × limits.jerk");
+        assert!(
+            start <= JERK_TOLERANCE,
+            "axis {axis}: start-up jerk {start} × limits.jerk"
+        );
         let rest = run.jerk_ratio(axis, settled + 3, run.recs.len());
-        assert!(rest <= JERK_TOLERANCE, "axis {axis}: jerk {rest} × the bound");
+        assert!(
+            rest <= JERK_TOLERANCE,
+            "axis {axis}: jerk {rest} × the bound"
+        );
     }
 }
