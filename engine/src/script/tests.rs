@@ -675,6 +675,27 @@ fn steps_and_spikes_are_refused_by_the_dry_run_with_the_rate_they_need() {
 }
 
 #[test]
+fn accelerating_into_the_velocity_limit_is_refused() {
+    // x from rest at a jerk of 5000 m/s³ up to 90 m/s², then on at 90 m/s²:
+    // every sample within the velocity, acceleration and jerk limits until
+    // the velocity nears 1.5 m/s, but from 1.14 m/s on no jerk within the
+    // limit can stop the acceleration before the velocity passes its limit.
+    let src = "play(motion(0.03, |t| {\n    if t < 0.018 { pose(833333.3 * t * t * t, 0, 0, 0, 0, 0) }\n    else { let u = t - 0.018; pose(4.86 + 810 * u + 45000 * u * u, 0, 0, 0, 0, 0) }\n}));\n";
+    let r = check_src(src).unwrap();
+    let v = r.violation.expect("refused");
+    assert!(
+        v.message.contains("slowing down before its velocity limit"),
+        "{}",
+        v.message
+    );
+    assert!(
+        v.message.contains("accelerates x at 90000 mm/s²"),
+        "{}",
+        v.message
+    );
+}
+
+#[test]
 fn sampled_motion_that_passes_check_passes_the_filter_unaltered() {
     // Whatever the check accepts, the control thread's rate limiter passes
     // exactly: run the checked setpoints through it.
