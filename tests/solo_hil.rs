@@ -11,6 +11,15 @@ use std::time::{Duration, Instant};
 
 const BIN: &str = env!("CARGO_BIN_EXE_mpscript");
 
+/// One rehearsal at a time: each `run` arms a SCHED_FIFO control thread
+/// pinned to a kept-awake core, and two of them at once on a 2-core machine
+/// starve each other's link past the 20 ms loss detection.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 /// Kills the fake board however the test ends.
 struct Board(Child);
 
@@ -41,6 +50,7 @@ fn rmse(summary: &str) -> [f64; 6] {
 
 #[test]
 fn a_run_over_raw_ethernet_tracks_like_the_simulator() {
+    let _serial = one_at_a_time();
     let net = match VethPair::create("hil") {
         Ok(n) => n,
         Err(e) if e.is_missing_prerequisite() => {
@@ -162,7 +172,9 @@ fn board(net: &VethPair, dir: &Path, extra: &[&str]) -> (Board, std::path::PathB
     (b, offsets)
 }
 
-/// `mpscript run SCRIPT --backend solo` on `net`'s client end.
+/// `mpscript run SCRIPT --backend solo` on `net`'s client end, with the
+/// drivers' PD alone: the built-in joint model has no platform, so the
+/// feed-forward of the platform's dynamics would have nothing to hold.
 fn solo_run(net: &VethPair, script: &Path, offsets: &Path, log: &Path) -> Command {
     let mut c = Command::new("ip");
     c.args(["netns", "exec", &net.netns, BIN, "run"])
@@ -171,6 +183,7 @@ fn solo_run(net: &VethPair, script: &Path, offsets: &Path, log: &Path) -> Comman
         .arg(&net.pc_iface)
         .arg("--offsets")
         .arg(offsets)
+        .args(["--control", "pd"])
         .arg("--log")
         .arg(log);
     c
@@ -198,8 +211,9 @@ fn veth(test: &str, tag: &str) -> Option<VethPair> {
 }
 
 #[test]
-#[ignore = "not yet run to the end: `cargo test -p mpscript --test solo_hil -- --ignored` as root"]
+#[ignore = "needs a quiet machine: `cargo test --workspace --test solo_hil -- --ignored` as root"]
 fn a_lossy_link_ends_degraded_with_exit_3_and_a_very_lossy_one_stops() {
+    let _serial = one_at_a_time();
     let test = "a_lossy_link_ends_degraded_with_exit_3_and_a_very_lossy_one_stops";
     for (drop, tag) in [("0.1", "d10"), ("0.5", "d50")] {
         let Some(net) = veth(test, tag) else {
@@ -237,8 +251,9 @@ fn a_lossy_link_ends_degraded_with_exit_3_and_a_very_lossy_one_stops() {
 }
 
 #[test]
-#[ignore = "not yet run to the end: `cargo test -p mpscript --test solo_hil -- --ignored` as root"]
+#[ignore = "needs a quiet machine: `cargo test --workspace --test solo_hil -- --ignored` as root"]
 fn a_second_run_on_the_same_interface_is_refused_and_the_first_completes() {
+    let _serial = one_at_a_time();
     let test = "a_second_run_on_the_same_interface_is_refused_and_the_first_completes";
     let Some(net) = veth(test, "second") else {
         return;
@@ -283,8 +298,9 @@ fn a_second_run_on_the_same_interface_is_refused_and_the_first_completes() {
 }
 
 #[test]
-#[ignore = "not yet run to the end: `cargo test -p mpscript --test solo_hil -- --ignored` as root"]
+#[ignore = "needs a quiet machine: `cargo test --workspace --test solo_hil -- --ignored` as root"]
 fn a_run_refused_for_its_offsets_leaves_the_board_for_the_next_run() {
+    let _serial = one_at_a_time();
     let test = "a_run_refused_for_its_offsets_leaves_the_board_for_the_next_run";
     let Some(net) = veth(test, "offs") else {
         return;
