@@ -1,22 +1,32 @@
 //! `mpscript check SCRIPT`: the dry run. Samples the whole script at 1 kHz
-//! through IK and every limit, without a backend, and prints what it found.
-//! Exit 1 on the first violation, 2 on a script or setup error.
+//! through IK, every limit and the motor-current budget (the controller's
+//! own feed-forward law, with `--payload`, `--gains` and `--control` as a
+//! run takes them), without a backend, and prints what it found. Exit 1 on
+//! the first violation, 2 on a script or setup error.
 
-use crate::common::{Failure, RobotArgs};
+use crate::common::{ControlArgs, Failure, LoadArgs, RobotArgs};
 use clap::Args;
+use engine::control::ControlConfig;
 use engine::kinematics::Joint;
+use engine::robot::JOINT_NAMES;
+use engine::script::budget::{BudgetConfig, BudgetReport};
 use engine::script::check::{check_program, limit_name, CheckReport};
 use engine::script::Program;
 use std::path::PathBuf;
 
-/// Dry-run a script through IK and every limit.
+/// Dry-run a script through IK, every limit and the motor-current budget.
 #[derive(Args, Debug)]
 pub struct CheckArgs {
     /// The script (`.rhai`).
     pub script: PathBuf,
-    /// Write every sampled setpoint (t, pose in mm/deg, label) to this CSV file.
+    /// Write every sampled setpoint (t, pose in mm/deg, label, the current
+    /// each joint needs in A) to this CSV file.
     #[arg(long, value_name = "FILE")]
     pub dump: Option<PathBuf>,
+    #[command(flatten)]
+    pub load: LoadArgs,
+    #[command(flatten)]
+    pub control: ControlArgs,
     #[command(flatten)]
     pub robot: RobotArgs,
 }
@@ -27,7 +37,7 @@ fn dump(path: &PathBuf, r: &CheckReport, labels: &[String]) -> Result<(), Failur
     let mut w = csv::Writer::from_path(path)
         .map_err(|e| Failure::Setup(format!("cannot write {}: {e}", path.display())))?;
     let io = |e: csv::Error| Failure::Setup(format!("cannot write {}: {e}", path.display()));
-    w.write_record([
+    let mut head: Vec<String> = [
         "t_s",
         "x_mm",
         "y_mm",
@@ -36,13 +46,19 @@ fn dump(path: &PathBuf, r: &CheckReport, labels: &[String]) -> Result<(), Failur
         "pitch_deg",
         "yaw_deg",
         "label",
-    ])
-    .map_err(io)?;
-    for sp in &r.samples {
+    ]
+    .map(String::from)
+    .to_vec();
+    head.extend(JOINT_NAMES.iter().map(|n| format!("i_{n}_A")));
+    w.write_record(&head).map_err(io)?;
+    for (k, sp) in r.samples.iter().enumerate() {
         let c = engine::units::coords_from_si(sp.pose);
         let mut rec: Vec<String> = vec![format!("{:.3}", sp.t)];
         rec.extend(c.iter().map(|v| format!("{v:.6}")));
         rec.push(labels.get(sp.label as usize).cloned().unwrap_or_default());
+        if let Some(i) = r.currents.get(k) {
+            rec.extend(i.iter().map(|v| format!("{v:.4}")));
+        }
         w.write_record(&rec).map_err(io)?;
     }
     w.flush()
@@ -50,10 +66,20 @@ fn dump(path: &PathBuf, r: &CheckReport, labels: &[String]) -> Result<(), Failur
 }
 
 pub fn run(args: &CheckArgs) -> Result<(), Failure> {
-    let model = args.robot.load()?;
+    let model = args.load.model(args.robot.load()?)?;
+    let mut cfg = ControlConfig::from_model(&model);
+    args.load.apply_gains(&model, &mut cfg)?;
+    args.control.apply_mode(&mut cfg)?;
+    cfg.check_hold(&model).map_err(|e| {
+        Failure::Setup(format!(
+            "with --control {}: {e}; a run would refuse to arm",
+            cfg.mode
+        ))
+    })?;
+    let budget = BudgetConfig::new(&model, &cfg);
     let mut program =
         Program::from_file(&args.script).map_err(|e| Failure::Setup(e.to_string()))?;
-    let report = check_program(&mut program, &model, args.dump.is_some())
+    let report = check_program(&mut program, &model, Some(budget), args.dump.is_some())
         .map_err(|e| Failure::Setup(e.to_string()))?;
     if let Some(path) = &args.dump {
         let labels = program
@@ -72,7 +98,66 @@ pub fn run(args: &CheckArgs) -> Result<(), Failure> {
         return Err(Failure::Violation(v.message.clone()));
     }
     print_report(&args.script, &report);
+    if let Some(b) = &report.budget {
+        print_budget(b, &report, model.payload.mass);
+    }
     Ok(())
+}
+
+/// The motor-current budget: per joint the peak and RMS current the motion
+/// needs, where the peak is, the ball-joint force and the headroom.
+fn print_budget(b: &BudgetReport, r: &CheckReport, payload: f64) {
+    let c = b.config;
+    let name = |ids: (u16, u32)| {
+        let label = r.labels.get(ids.0 as usize).cloned().unwrap_or_default();
+        let origin = r.origins.get(ids.1 as usize).cloned().unwrap_or_default();
+        match (label.is_empty(), origin.is_empty()) {
+            (false, _) => format!("\"{label}\", {origin}"),
+            (true, _) => origin,
+        }
+    };
+    println!(
+        "  motor current (payload {payload:.2} kg, --control {}; needed by the motion: the `full` feed-forward)",
+        c.mode
+    );
+    println!("    joint     peak A   RMS A   at t (s)  segment");
+    let rms = b.rms();
+    for (j, p) in b.peak.iter().enumerate() {
+        println!(
+            "    {:<8} {:>7.2} {:>7.2} {:>10.3}  {}",
+            JOINT_NAMES[j],
+            p.value,
+            rms[j],
+            p.t,
+            name((p.label, p.origin))
+        );
+    }
+    let (j, w) = b.worst();
+    println!(
+        "  headroom        {:.2} A of the {:.2} A limit ({:.0} %) at t = {:.3} s on {} ({}); the budget allows {:.2} A ([limits] current_margin {:.0} %)",
+        b.headroom(),
+        c.i_max,
+        b.headroom() / c.i_max * 100.0,
+        w.t,
+        JOINT_NAMES[j],
+        name((w.label, w.origin)),
+        c.available(),
+        c.margin * 100.0
+    );
+    let f = b.ball_force;
+    println!(
+        "  peak ball-joint force {:.1} N (leg {}) at t = {:.3} s",
+        f.value,
+        engine::robot::Leg::ALL[b.ball_leg].name(),
+        f.t
+    );
+    if b.ff_bounded > 0 {
+        println!(
+            "  feed-forward   above its bound ({:.0} % of the limit, `[control] feedforward_share`) for {} ms: the feedback makes up the rest there",
+            c.feedforward_share * 100.0,
+            b.ff_bounded
+        );
+    }
 }
 
 fn print_report(script: &std::path::Path, r: &CheckReport) {

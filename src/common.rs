@@ -90,6 +90,61 @@ pub fn exit(result: Result<(), Failure>) -> ExitCode {
     }
 }
 
+/// `--payload KG` and `--gains NAME`: what the platform carries and the
+/// gains it runs with (`run` and `check` alike).
+#[derive(Args, Debug, Clone)]
+pub struct LoadArgs {
+    /// Payload mass on the platform (kg); default: the robot description's
+    /// `[payload] mass`, at most its `[limits] payload_max`.
+    #[arg(long, value_name = "KG", allow_negative_numbers = true)]
+    pub payload: Option<f64>,
+    /// Gain set of the robot description (`[gains.NAME]`).
+    #[arg(long, value_name = "NAME")]
+    pub gains: Option<String>,
+}
+
+impl LoadArgs {
+    /// `model` with the payload of `--payload`: a finite mass from 0 to the
+    /// description's `payload_max`.
+    pub fn model(&self, model: RobotModel) -> Result<RobotModel, Failure> {
+        let Some(kg) = self.payload else {
+            return Ok(model);
+        };
+        let max = model.limits.payload_max;
+        if !(kg.is_finite() && kg >= 0.0) {
+            return Err(Failure::Setup(format!(
+                "--payload {kg}: give a mass in kg, from 0 to {max} (`[limits] payload_max` of the robot description)"
+            )));
+        }
+        if kg > max {
+            return Err(Failure::Setup(format!(
+                "--payload {kg}: heavier than the {max} kg the robot description allows (`[limits] payload_max`): give a mass in kg, from 0 to {max}"
+            )));
+        }
+        Ok(model.with_payload(kg))
+    }
+
+    /// Set the gains (and the current limit a gain set's torque limit gives)
+    /// of `--gains` into `cfg`.
+    pub fn apply_gains(&self, model: &RobotModel, cfg: &mut ControlConfig) -> Result<(), Failure> {
+        let Some(name) = &self.gains else {
+            return Ok(());
+        };
+        let g = model.gain_sets.get(name).ok_or_else(|| {
+            Failure::Setup(format!(
+                "--gains {name}: no such gain set (have: {})",
+                model.gain_sets.keys().cloned().collect::<Vec<_>>().join(", ")
+            ))
+        })?;
+        cfg.kp = g.kp;
+        cfg.kd = g.kd;
+        if let Some(t) = g.torque_limit {
+            cfg.i_max = t / model.actuator.torque_per_amp();
+        }
+        Ok(())
+    }
+}
+
 /// `--control pd|gravity|full`: what the controller adds to the drivers' PD.
 #[derive(Args, Debug, Clone)]
 pub struct ControlArgs {
@@ -104,15 +159,21 @@ impl ControlArgs {
     /// Set the mode of `cfg`, then check that the controller can hold the
     /// platform and payload of `model` at home: before anything is armed.
     pub fn apply(&self, model: &RobotModel, cfg: &mut ControlConfig) -> Result<(), Failure> {
-        if let Some(name) = &self.control {
-            cfg.mode = ControlMode::parse(name)
-                .map_err(|e| Failure::Setup(format!("--control {name}: {e}")))?;
-        }
+        self.apply_mode(cfg)?;
         cfg.check_hold(model).map_err(|e| {
             Failure::Setup(format!(
                 "cannot arm with --control {}: {e}; nothing moved",
                 cfg.mode
             ))
         })
+    }
+
+    /// Set the mode of `cfg` (without the hold check).
+    pub fn apply_mode(&self, cfg: &mut ControlConfig) -> Result<(), Failure> {
+        if let Some(name) = &self.control {
+            cfg.mode = ControlMode::parse(name)
+                .map_err(|e| Failure::Setup(format!("--control {name}: {e}")))?;
+        }
+        Ok(())
     }
 }

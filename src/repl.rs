@@ -16,7 +16,9 @@ use engine::live::command::{self, Command, AXES, WORDS};
 use engine::live::{self, ControlMsg, LiveConfig, LiveEvent};
 use engine::pose::Pose;
 use engine::runner::{self, OperatorSignal, RunHandle, RunOptions};
-use engine::script::check::limit_name;
+use engine::script::budget::BudgetConfig;
+use engine::script::check::{check_program, limit_name};
+use engine::script::Program;
 use engine::script::recipes::{self, RecipeModule};
 use engine::script::ScriptConfig;
 use engine::units::format_pose;
@@ -234,6 +236,9 @@ struct Prompt {
     stop_flag: Arc<AtomicBool>,
     timing: bool,
     model: engine::robot::RobotModel,
+    /// The motor-current budget of the session's controller: `run FILE`
+    /// dry-runs the file through it before anything moves.
+    budget: BudgetConfig,
     signatures: Vec<String>,
     /// Continuous jog speed (m/s, rad/s).
     jog_speed: (f64, f64),
@@ -276,6 +281,32 @@ impl Prompt {
         match r {
             Ok(()) => println!("left the continuous jog"),
             Err(e) => println!("error: the continuous jog needs a terminal: {e}"),
+        }
+    }
+
+    /// `run FILE`'s dry run: the file from home through IK, every limit
+    /// and the current budget, as `mpscript check` does it. `false` (said
+    /// why) when it breaks one: then nothing is sent and nothing moves. A
+    /// script error is left to the live engine, which says it in its own
+    /// words (the file may use what the session defined).
+    fn preflight(&self, path: &std::path::Path, src: &str) -> bool {
+        let dir = path.parent().map(|d| d.to_path_buf());
+        let name = path.display().to_string();
+        let Ok(mut p) = Program::compile(&name, src, ScriptConfig::for_script_dir(dir)) else {
+            return true;
+        };
+        match check_program(&mut p, &self.model, Some(self.budget), false) {
+            Ok(r) => match r.violation {
+                Some(v) => {
+                    println!(
+                        "error: run {name}: refused: {}; the platform did not move",
+                        v.message
+                    );
+                    false
+                }
+                None => true,
+            },
+            Err(_) => true,
         }
     }
 
@@ -423,6 +454,7 @@ impl Prompt {
             Command::Status => self.status(),
             Command::Run { path, now } => {
                 match engine::files::read_text(&path, engine::files::MAX_SCRIPT_BYTES) {
+                    Ok(src) if !self.preflight(&path, &src) => {}
                     Ok(src) => self.motion(
                         ControlMsg::Replace {
                             source: src,
@@ -490,8 +522,10 @@ pub fn run(args: &ReplArgs) -> Result<(), Failure> {
     opts.log_path = Some(log);
     // A session: an underrun holds and rejoins, never ends it.
     opts.control.open_ended = true;
+    let budget = BudgetConfig::new(&model, &opts.control);
     let cfg = LiveConfig {
         period: opts.control.period,
+        budget: Some(budget),
     };
     let (ev_tx, ev_rx) = unbounded();
     let (producer, control) = live::producer(model.clone(), cfg, program, ev_tx);
@@ -565,6 +599,7 @@ pub fn run(args: &ReplArgs) -> Result<(), Failure> {
         stop_flag,
         timing: false,
         model,
+        budget,
         signatures,
         jog_speed: engine::script::JogConfig::default().speed,
         jog_active,

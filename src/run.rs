@@ -2,10 +2,11 @@
 //! cleanly and print the summary.
 
 use crate::backends::{self, BackendArgs};
-use crate::common::{ControlArgs, Failure, RobotArgs};
+use crate::common::{ControlArgs, Failure, LoadArgs, RobotArgs};
 use clap::Args;
 use engine::control::{signal_name, StopReason};
 use engine::runner::{self, OperatorSignal, Producer, ProducerContext, RunOptions, RunSummary};
+use engine::script::budget::BudgetConfig;
 use engine::script::check::check_program;
 use engine::script::Program;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -26,9 +27,8 @@ pub struct RunArgs {
     /// Log file (CSV); default `logs/<script>-<unix time>.csv`.
     #[arg(long, value_name = "FILE")]
     pub log: Option<PathBuf>,
-    /// Payload mass on the platform (kg).
-    #[arg(long, value_name = "KG")]
-    pub payload: Option<f64>,
+    #[command(flatten)]
+    pub load: LoadArgs,
     /// Skip the dry run (for open-ended scripts); limits still apply live.
     #[arg(long)]
     pub no_preflight: bool,
@@ -38,9 +38,6 @@ pub struct RunArgs {
     /// Write the report of the run next to the log.
     #[arg(long)]
     pub report: bool,
-    /// Gain set of the robot description (`[gains.NAME]`).
-    #[arg(long, value_name = "NAME")]
-    pub gains: Option<String>,
     /// Pose stream depth in setpoints (≈ ms of script-to-motion latency).
     #[arg(long, default_value_t = 20, value_name = "N", value_parser = crate::common::ring_depth)]
     pub ring: usize,
@@ -63,42 +60,19 @@ fn default_log(script: &Path) -> PathBuf {
 }
 
 pub fn run(args: &RunArgs) -> Result<(), Failure> {
-    let mut model = args.robot.load()?;
-    if let Some(kg) = args.payload {
-        if !(kg.is_finite() && kg >= 0.0) {
-            return Err(Failure::Setup(format!(
-                "--payload {kg}: give a mass in kg, ≥ 0"
-            )));
-        }
-        model = model.with_payload(kg);
-    }
+    let model = args.load.model(args.robot.load()?)?;
     let mut opts = RunOptions::new(&model);
-    if let Some(name) = &args.gains {
-        let g = model.gain_sets.get(name).ok_or_else(|| {
-            Failure::Setup(format!(
-                "--gains {name}: no such gain set (have: {})",
-                model
-                    .gain_sets
-                    .keys()
-                    .cloned()
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            ))
-        })?;
-        opts.control.kp = g.kp;
-        opts.control.kd = g.kd;
-        if let Some(t) = g.torque_limit {
-            opts.control.i_max = t / model.actuator.torque_per_amp();
-        }
-    }
+    args.load.apply_gains(&model, &mut opts.control)?;
     args.control.apply(&model, &mut opts.control)?;
     let script_err = |e: engine::script::ScriptError| Failure::Violation(e.to_string());
 
-    // 1. Preflight: the whole script through IK and every limit.
+    // 1. Preflight: the whole script through IK, every limit and the
+    //    motor-current budget.
     let mut expected = None;
     if !args.no_preflight {
         let mut dry = Program::from_file(&args.script).map_err(script_err)?;
-        let report = check_program(&mut dry, &model, false).map_err(script_err)?;
+        let budget = BudgetConfig::new(&model, &opts.control);
+        let report = check_program(&mut dry, &model, Some(budget), false).map_err(script_err)?;
         if let Some(v) = &report.violation {
             return Err(Failure::Violation(format!(
                 "preflight refused to arm: {}\n(the platform did not move; `mpscript check {}` shows the details)",
@@ -107,7 +81,7 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
             )));
         }
         eprintln!(
-            "preflight: {:.3} s of motion within every limit",
+            "preflight: {:.3} s of motion within every limit and the current budget",
             report.duration
         );
         expected = Some(report.duration);

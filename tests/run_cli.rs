@@ -453,7 +453,8 @@ fn the_readme_script_passes_check() {
 fn a_saturating_step_on_the_simulator_shows_in_the_log() {
     // The paper's simulator gains (kp 20 N·m/rad) with their ±2 N·m limit
     // (8.89 A): a fast 60 mm step with a 3 kg payload drives the currents to
-    // the limit.
+    // the limit. The preflight's current budget refuses such a step, so it
+    // runs without it.
     let dir = tempfile::tempdir().unwrap();
     let script = write(
         dir.path(),
@@ -471,6 +472,7 @@ fn a_saturating_step_on_the_simulator_shows_in_the_log() {
         "paper_sim",
         "--payload",
         "3",
+        "--no-preflight",
         "--log",
         log.to_str().unwrap(),
     ]);
@@ -644,11 +646,37 @@ fn an_unknown_control_mode_is_refused_before_arming() {
 fn a_payload_the_model_cannot_hold_is_refused_before_arming() {
     // 100 kg on the platform: gravity alone needs more than the feed-forward
     // bound (0.75 × 12 A) on the knees — and more than the 12 A limit, so
-    // the PD alone is refused too.
+    // the PD alone is refused too. (A description that allows that payload.)
+    let dir = tempfile::tempdir().unwrap();
+    let text_of = engine::robot::DEFAULT_DESCRIPTION;
+    assert!(text_of.contains("payload_max = "));
+    let robot = write(
+        dir.path(),
+        "heavy.toml",
+        &text_of
+            .lines()
+            .map(|l| {
+                if l.starts_with("payload_max = ") {
+                    "payload_max = 200.0".to_string()
+                } else {
+                    l.to_string()
+                }
+            })
+            .collect::<Vec<_>>()
+            .join("\n"),
+    );
     for mode in ["full", "gravity", "pd"] {
         let out = run_kinematic(
             Path::new("scripts/wave.rhai"),
-            &["--fast", "--payload", "100", "--control", mode],
+            &[
+                "--fast",
+                "--payload",
+                "100",
+                "--control",
+                mode,
+                "--robot",
+                robot.to_str().unwrap(),
+            ],
             None,
         );
         assert_eq!(out.status.code(), Some(2), "{mode}: {}", text(&out.stderr));

@@ -2,11 +2,13 @@
 //! in Rust) and a closure motion (one call into Rhai per sample), both
 //! through `play` into a counting sink.
 //!
-//! Also the dry run of the paper's B1 (`check/paper_sine_b1`).
+//! Also the dry run of the paper's B1 (`check/paper_sine_b1`), and the same
+//! with the motor-current budget at 1.2 kg (`check/paper_sine_b1_budget`).
 //!
 //! `cargo bench -p mpscript-engine --bench script`
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use engine::script::budget::BudgetConfig;
 use engine::script::{CountSink, Program, ScriptConfig};
 
 const SECONDS: u64 = 10;
@@ -41,7 +43,21 @@ fn bench(c: &mut Criterion) {
     g.bench_function("paper_sine_b1", |b| {
         b.iter(|| {
             let mut p = Program::from_file(path).expect("compiles");
-            let r = engine::script::check::check_program(&mut p, &model, false).expect("runs");
+            let r =
+                engine::script::check::check_program(&mut p, &model, None, false).expect("runs");
+            assert!(r.violation.is_none());
+            r.setpoints
+        })
+    });
+    // The same with the motor-current budget (1.2 kg, the description's
+    // gains and mode): one inverse dynamics more per setpoint.
+    let heavy = model.with_payload(1.2);
+    let budget = BudgetConfig::from_model(&heavy);
+    g.bench_function("paper_sine_b1_budget", |b| {
+        b.iter(|| {
+            let mut p = Program::from_file(path).expect("compiles");
+            let r = engine::script::check::check_program(&mut p, &heavy, Some(budget), false)
+                .expect("runs");
             assert!(r.violation.is_none());
             r.setpoints
         })

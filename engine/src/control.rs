@@ -87,7 +87,7 @@
 //! asserts zero allocations (`tests/no_alloc.rs` of this crate).
 
 use crate::backend::{Backend, BackendState, Fault, JointCommand};
-use crate::dynamics::Dynamics;
+use crate::dynamics::{Dynamics, Torques};
 use crate::filter::{AxisState, MinJerkMove, PoseHistory, Rejoin, SafetyFilter, StopRamp};
 use crate::jog::{Drive, DriveCell, JogInput};
 use crate::kinematics::{check_workspace, forward, inverse, jacobian, Estimate, IkError};
@@ -380,6 +380,37 @@ impl ControlConfig {
         }
         Ok(())
     }
+}
+
+/// The feed-forward law of the dynamics stage (see the module's
+/// *Feed-forward*), before its bound: the torques of commanded motion `m`
+/// (pose, rates, accelerations relative to home) at its IK joints `q` and
+/// Jacobian `jq`, by `mode` — none for `pd`, the gravity torques of the pose
+/// for `gravity`, the inverse dynamics of the motion with its rates taken
+/// back half a control `period` for `full`. The dry run
+/// (`script::check`) budgets the motor current with this same function.
+///
+/// # Real-time
+/// One inverse dynamics: fixed-size arithmetic only.
+pub fn feedforward(
+    dynamics: &Dynamics,
+    mode: ControlMode,
+    period: f64,
+    m: &AxisState,
+    q: &Joints,
+    jq: &SMatrix<f64, 12, 6>,
+) -> Option<Torques> {
+    let zero = [0.0; 6];
+    let (v, a) = match mode {
+        ControlMode::Pd => return None,
+        ControlMode::Gravity => (zero, zero),
+        ControlMode::Full => {
+            let h = 0.5 * period;
+            (std::array::from_fn(|i| m.v[i] - m.a[i] * h), m.a)
+        }
+    };
+    let pm = dynamics.platform_motion(&m.p, &v, &a);
+    Some(dynamics.torques_at(&pm, q, jq))
 }
 
 /// The platform and payload a controller cannot hold ([`ControlConfig::check_hold`]).
@@ -1257,18 +1288,16 @@ impl Controller {
         if matches!(self.mode, Mode::Safe { .. } | Mode::Done) || t.flags & F_REJECTED != 0 {
             return;
         }
-        let m = &self.motion;
-        let zero = [0.0; 6];
-        let (v, a) = match self.cfg.mode {
-            ControlMode::Pd => return,
-            ControlMode::Gravity => (zero, zero),
-            ControlMode::Full => {
-                let h = 0.5 * self.cfg.period;
-                (std::array::from_fn(|i| m.v[i] - m.a[i] * h), m.a)
-            }
+        let Some(torques) = feedforward(
+            &self.dynamics,
+            self.cfg.mode,
+            self.cfg.period,
+            &self.motion,
+            &self.cmd.q,
+            &self.jq,
+        ) else {
+            return;
         };
-        let pm = self.dynamics.platform_motion(&m.p, &v, &a);
-        let torques = self.dynamics.torques_at(&pm, &self.cmd.q, &self.jq);
         if !torques.current.iter().all(|i| i.is_finite()) {
             return;
         }

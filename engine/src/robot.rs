@@ -314,6 +314,8 @@ pub struct RawLimits {
     pub tracking_warn: crate::verdict::RawThreshold,
     pub tracking_fail: crate::verdict::RawThreshold,
     pub tracking_min_amplitude: [f64; 2],
+    pub current_margin: f64,
+    pub payload_max: f64,
 }
 
 // ---------------------------------------------------------------------------
@@ -570,6 +572,12 @@ pub struct PoseLimits {
     pub max_lag: f64,
     /// Thresholds of the tracking verdict per labelled segment.
     pub tracking: crate::verdict::TrackingLimits,
+    /// Share of the current limit the dry run keeps free (0 to < 1,
+    /// typically 0.1): a motion whose feed-forward current needs more than
+    /// `(1 − current_margin) · i_max` on a joint is refused.
+    pub current_margin: f64,
+    /// Heaviest payload a run or a dry run accepts (kg), typically 5.
+    pub payload_max: f64,
 }
 
 /// The validated robot: what every part of mpscript reads its figures from.
@@ -1127,7 +1135,27 @@ impl RobotModel {
                 l.tracking_min_amplitude,
             )
             .map_err(|(key, message)| c.err(key, message))?,
+            current_margin: c.non_negative("limits.current_margin", l.current_margin)?,
+            payload_max: c.positive("limits.payload_max", l.payload_max)?,
         };
+        if limits.current_margin >= 1.0 {
+            return Err(c.err(
+                "limits.current_margin",
+                format!(
+                    "is the share of the current limit kept free, from 0 to below 1 (0.1 keeps 10 %), got {}",
+                    limits.current_margin
+                ),
+            ));
+        }
+        if raw.payload.mass > limits.payload_max {
+            return Err(c.err(
+                "payload.mass",
+                format!(
+                    "{} kg is beyond `limits.payload_max` {} kg: lighten the payload or raise the maximum",
+                    raw.payload.mass, limits.payload_max
+                ),
+            ));
+        }
 
         let k = &raw.link;
         let link = LinkLimits {
@@ -1258,6 +1286,23 @@ mod tests {
             .index()],
             2.8
         );
+    }
+
+    #[test]
+    fn current_margin_and_payload_max_are_validated() {
+        let m = RobotModel::default_model();
+        assert!(m.limits.current_margin > 0.0 && m.limits.current_margin < 1.0);
+        assert!(m.limits.payload_max > 1.2);
+        for (from, to, key) in [
+            ("current_margin = 0.1", "current_margin = 1.0", "limits.current_margin"),
+            ("current_margin = 0.1", "current_margin = -0.1", "limits.current_margin"),
+            ("payload_max = 5.0", "payload_max = 0.0", "limits.payload_max"),
+            ("mass = 0.0                          # kg", "mass = 6.0", "payload.mass"),
+        ] {
+            assert!(DEFAULT_DESCRIPTION.contains(from), "{from}");
+            let e = with(|t| t.replace(from, to)).unwrap_err();
+            assert_eq!(e.key, key, "{to}: {e}");
+        }
     }
 
     #[test]

@@ -49,6 +49,7 @@ use crate::control::Signals;
 use crate::kinematics::why_unreachable;
 use crate::robot::RobotModel;
 use crate::runner::ProducerContext;
+use crate::script::budget::Budget;
 use crate::script::{Program, ScriptConfig};
 use crate::units::coords_from_si;
 use command::AXES;
@@ -92,11 +93,17 @@ pub enum ControlMsg {
 pub struct LiveConfig {
     /// Control period (s), 0.001.
     pub period: f64,
+    /// The controller's motor-current budget: a setpoint that needs more
+    /// current than it allows is refused (see [`LiveSink`]).
+    pub budget: Option<crate::script::budget::BudgetConfig>,
 }
 
 impl Default for LiveConfig {
     fn default() -> Self {
-        LiveConfig { period: 1e-3 }
+        LiveConfig {
+            period: 1e-3,
+            budget: None,
+        }
     }
 }
 
@@ -374,6 +381,7 @@ pub fn producer(
         let stop_flag = program.stop_flag();
         let mut sink = LiveSink::new(ctx.sink, rx, model);
         sink.period = cfg.period;
+        sink.budget = cfg.budget.map(|b| Budget::new(&sink.model, b));
         let live = Live {
             program,
             sink: Some(sink),

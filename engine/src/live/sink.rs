@@ -4,7 +4,10 @@
 
 use super::ControlMsg;
 use crate::filter::{AxisState, StopRamp};
-use crate::kinematics::why_unreachable;
+use crate::kinematics::{inverse_unchecked, jacobian, why_unreachable};
+use crate::pose::Pose;
+use crate::robot::Joint;
+use crate::script::budget::Budget;
 use crate::motion::Kin;
 use crate::robot::{PoseLimits, RobotModel};
 use crate::runner::RingSink;
@@ -38,6 +41,8 @@ pub struct LiveSink {
     pub(super) ended: bool,
     /// The last push was the idle mark ([`SP_IDLE`]).
     idle: bool,
+    /// The motor-current budget every setpoint of a motion must fit.
+    pub(super) budget: Option<Budget>,
 }
 
 impl LiveSink {
@@ -57,6 +62,7 @@ impl LiveSink {
             quit: false,
             ended: false,
             idle: false,
+            budget: None,
         }
     }
 
@@ -245,6 +251,35 @@ impl SetpointSink for LiveSink {
                 format_pose(&rest).trim()
             )));
         }
+        if let Some(why) = self.over_budget(&sp) {
+            return Err(Stop::Refused(format!(
+                "{why}; the platform stopped short of it"
+            )));
+        }
         self.push_raw(sp)
+    }
+}
+
+impl LiveSink {
+    /// Why `sp` does not fit the motor-current budget, if it does not.
+    fn over_budget(&mut self, sp: &Setpoint) -> Option<String> {
+        let b = self.budget.as_mut()?;
+        let pose = Pose::from_relative(&self.model.home, sp.pose);
+        let q = inverse_unchecked(&self.model, &pose).ok()?;
+        let jq = jacobian(&self.model, &pose, &q);
+        let m = AxisState {
+            p: sp.pose,
+            v: sp.vel,
+            a: sp.acc,
+        };
+        let e = b
+            .sample(&m, &q, &jq, sp.t, sp.label, sp.origin, 1)
+            .err()?;
+        Some(format!(
+            "the motion needs {:.2} A on joint {}, beyond the {:.2} A the motors have for it (`[limits] current_margin`): make it slower or smaller, or lighten the payload",
+            e.need,
+            Joint::from_index(e.joint),
+            e.available
+        ))
     }
 }

@@ -9,13 +9,21 @@
 //! setpoint's twist). It stops at the first violation and says where: the
 //! motion time, the script location of the `play` that produced it, the
 //! limit and the value.
+//!
+//! With a [`BudgetConfig`], every setpoint also goes through the
+//! controller's feed-forward law ([`super::budget`]): the current each joint
+//! needs, its peak and RMS, the ball-joint forces, and a violation (time,
+//! script line, joint, needed and available current) where a joint needs
+//! more than the description's `limits.current_margin` leaves.
 
+use super::budget::{Budget, BudgetConfig, BudgetReport};
 use super::producer::{SetpointSink, SharedTable, Stop};
+use crate::filter::AxisState;
 use super::program::Program;
 use super::ScriptError;
 use crate::kinematics::{self, IkError, Limit, Margins};
 use crate::pose::{coord_rates_to_twist, Pose};
-use crate::robot::{Joint, RobotModel};
+use crate::robot::{Joint, Joints, RobotModel};
 use crate::stream::Setpoint;
 
 /// The first limit a program breaks.
@@ -67,6 +75,12 @@ pub struct CheckReport {
     pub samples: Vec<Setpoint>,
     /// Origin table, to name `smallest.origin`.
     pub origins: Vec<String>,
+    /// Label table, to name a setpoint's segment.
+    pub labels: Vec<String>,
+    /// The motor-current budget, when asked for.
+    pub budget: Option<BudgetReport>,
+    /// The current each joint needs at every kept setpoint (A; with `samples`).
+    pub currents: Vec<Joints>,
 }
 
 /// Checks every setpoint against the robot's limits.
@@ -74,7 +88,11 @@ pub struct CheckSink {
     model: RobotModel,
     home_margins: Margins,
     origins: SharedTable,
+    labels: SharedTable,
     keep: bool,
+    budget: Option<Budget>,
+    /// The currents of the last setpoint budgeted (repeated by a held stretch).
+    last_current: Joints,
     /// The last three sampled poses, newest first (start: at rest at home).
     history: [[f64; 6]; 3],
     /// Sample period (s).
@@ -109,14 +127,24 @@ pub fn limit_name(l: Limit) -> String {
 const AXIS: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
 
 impl CheckSink {
-    /// A sink checking against `model`; `keep` keeps every setpoint (for `--dump`).
-    pub fn new(model: &RobotModel, origins: SharedTable, keep: bool) -> Result<Self, IkError> {
+    /// A sink checking against `model` (with its payload), budgeting the
+    /// current by `budget` if given; `keep` keeps every setpoint (for `--dump`).
+    pub fn new(
+        model: &RobotModel,
+        origins: SharedTable,
+        labels: SharedTable,
+        budget: Option<BudgetConfig>,
+        keep: bool,
+    ) -> Result<Self, IkError> {
         let home_margins = kinematics::check(model, &model.home)?;
         Ok(CheckSink {
             model: model.clone(),
             home_margins,
             origins,
+            labels,
             keep,
+            budget: budget.map(|c| Budget::new(model, c)),
+            last_current: [0.0; 12],
             history: [[0.0; 6]; 3],
             dt: 1.0 / super::producer::ProducerConfig::default().rate_hz,
             report: CheckReport {
@@ -220,6 +248,13 @@ impl SetpointSink for CheckSink {
             }
             r.setpoints += n - full;
             r.duration = (k0 + n - 1) as f64 * dt;
+            if let Some(b) = &mut self.budget {
+                b.repeat(&self.last_current, n - full);
+                if self.keep {
+                    r.currents
+                        .extend(std::iter::repeat_n(self.last_current, (n - full) as usize));
+                }
+            }
         }
         Ok(())
     }
@@ -308,7 +343,51 @@ impl SetpointSink for CheckSink {
             );
             return self.refuse(&sp, what);
         }
-        Ok(())
+        self.budget_current(&sp, &pose, &q)
+    }
+}
+
+impl CheckSink {
+    /// The current setpoint `sp` needs (at its IK joints `q`), into the budget.
+    fn budget_current(&mut self, sp: &Setpoint, pose: &Pose, q: &Joints) -> Result<(), Stop> {
+        let Some(b) = &mut self.budget else {
+            return Ok(());
+        };
+        let jq = kinematics::jacobian(&self.model, pose, q);
+        let m = AxisState {
+            p: sp.pose,
+            v: sp.vel,
+            a: sp.acc,
+        };
+        match b.sample(&m, q, &jq, sp.t, sp.label, sp.origin, 1) {
+            Ok(i) => {
+                self.last_current = i;
+                if self.keep {
+                    self.report.currents.push(i);
+                }
+                Ok(())
+            }
+            Err(e) => {
+                let c = b.report.config;
+                let segment = self
+                    .labels
+                    .lock()
+                    .ok()
+                    .map(|l| l.name(u32::from(sp.label)).to_string())
+                    .filter(|s| !s.is_empty())
+                    .map(|s| format!(" in segment \"{s}\""))
+                    .unwrap_or_default();
+                let what = format!(
+                    "needs {:.2} A on joint {}{segment}, beyond the {:.2} A available (the {:.2} A current limit less the {:.0} % kept free by `[limits] current_margin`): make the motion slower or smaller, or lighten the payload",
+                    e.need,
+                    Joint::from_index(e.joint),
+                    e.available,
+                    c.i_max,
+                    c.margin * 100.0
+                );
+                self.refuse(sp, what)
+            }
+        }
     }
 }
 
@@ -317,9 +396,10 @@ impl SetpointSink for CheckSink {
 pub fn check_program(
     program: &mut Program,
     model: &RobotModel,
+    budget: Option<BudgetConfig>,
     keep: bool,
 ) -> Result<CheckReport, ScriptError> {
-    let sink = CheckSink::new(model, program.origins(), keep).map_err(|e| {
+    let sink = CheckSink::new(model, program.origins(), program.labels(), budget, keep).map_err(|e| {
         ScriptError::new(
             super::ErrorKind::Refused,
             program.file(),
@@ -344,8 +424,14 @@ pub fn check_program(
     })?
     .unwrap_or_else(|p| std::panic::resume_unwind(p));
     let mut report = sink.report;
+    report.budget = sink.budget.map(|b| b.report);
     report.origins = program
         .origins()
+        .lock()
+        .map(|o| o.names().to_vec())
+        .unwrap_or_default();
+    report.labels = program
+        .labels()
         .lock()
         .map(|o| o.names().to_vec())
         .unwrap_or_default();
@@ -363,7 +449,7 @@ mod tests {
 
     fn check(src: &str) -> CheckReport {
         let mut p = Program::compile("check.rhai", src, ScriptConfig::default()).unwrap();
-        check_program(&mut p, &RobotModel::default_model(), false).unwrap()
+        check_program(&mut p, &RobotModel::default_model(), None, false).unwrap()
     }
 
     #[test]

@@ -23,6 +23,7 @@
 // the API: returning them unboxed is deliberate.
 #![allow(clippy::result_large_err)]
 
+pub mod budget;
 pub mod check;
 pub mod error;
 pub mod host;

@@ -358,7 +358,7 @@ fn endless_loop_in_a_closure_is_stopped_per_sample() {
 
 fn check_src(src: &str) -> Result<check::CheckReport, ScriptError> {
     let mut p = Program::compile("test.rhai", src, ScriptConfig::default())?;
-    check::check_program(&mut p, &crate::robot::RobotModel::default_model(), false)
+    check::check_program(&mut p, &crate::robot::RobotModel::default_model(), None, false)
 }
 
 /// `.scale(1.0)` applied `n` times, one statement each, to a 3 s sine.
@@ -684,7 +684,7 @@ fn sampled_motion_that_passes_check_passes_the_filter_unaltered() {
         "play(move_to(pose(#{ z: 20, roll: 5 }), 0.3));\nplay(circle(#{ rounds: 2, freq: 1 }));",
     ] {
         let mut p = Program::compile("test.rhai", src, ScriptConfig::default()).unwrap();
-        let r = check::check_program(&mut p, &model, true).unwrap();
+        let r = check::check_program(&mut p, &model, None, true).unwrap();
         assert!(r.violation.is_none(), "{src}: {:?}", r.violation);
         let mut f = crate::filter::SafetyFilter::new(&model.limits, 1e-3, [0.0; 6]);
         for sp in &r.samples {
