@@ -111,9 +111,10 @@ fn print_budget(b: &BudgetReport, r: &CheckReport, payload: f64) {
     let name = |ids: (u16, u32)| {
         let label = r.labels.get(ids.0 as usize).cloned().unwrap_or_default();
         let origin = r.origins.get(ids.1 as usize).cloned().unwrap_or_default();
-        match (label.is_empty(), origin.is_empty()) {
-            (false, _) => format!("\"{label}\", {origin}"),
-            (true, _) => origin,
+        if label.is_empty() {
+            origin
+        } else {
+            format!("\"{label}\", {origin}")
         }
     };
     println!(

@@ -133,7 +133,12 @@ impl LoadArgs {
         let g = model.gain_sets.get(name).ok_or_else(|| {
             Failure::Setup(format!(
                 "--gains {name}: no such gain set (have: {})",
-                model.gain_sets.keys().cloned().collect::<Vec<_>>().join(", ")
+                model
+                    .gain_sets
+                    .keys()
+                    .cloned()
+                    .collect::<Vec<_>>()
+                    .join(", ")
             ))
         })?;
         cfg.kp = g.kp;

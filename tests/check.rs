@@ -117,13 +117,21 @@ fn dump_writes_every_setpoint() {
     assert!(out.status.success());
     let text = std::fs::read_to_string(&csv).unwrap();
     let mut lines = text.lines();
+    let currents: Vec<String> = engine::robot::JOINT_NAMES
+        .iter()
+        .map(|n| format!("i_{n}_A"))
+        .collect();
     assert_eq!(
-        lines.next(),
-        Some("t_s,x_mm,y_mm,z_mm,roll_deg,pitch_deg,yaw_deg,label")
+        lines.next().map(String::from),
+        Some(format!(
+            "t_s,x_mm,y_mm,z_mm,roll_deg,pitch_deg,yaw_deg,label,{}",
+            currents.join(",")
+        ))
     );
     let rows: Vec<&str> = lines.collect();
     assert_eq!(rows.len(), 16001);
-    assert!(rows[5000].ends_with(",wave"), "{}", rows[5000]);
+    assert!(rows[5000].contains(",wave,"), "{}", rows[5000]);
+    assert_eq!(rows[5000].split(',').count(), 8 + 12);
 }
 
 #[test]

@@ -57,7 +57,13 @@ fn peaks(stdout: &str) -> Vec<(String, f64)> {
 fn budget_violation(src: &str, payload: f64) -> Option<f64> {
     let model = RobotModel::default_model().with_payload(payload);
     let mut p = Program::compile("heave.rhai", src, ScriptConfig::default()).unwrap();
-    let r = check_program(&mut p, &model, Some(BudgetConfig::from_model(&model)), false).unwrap();
+    let r = check_program(
+        &mut p,
+        &model,
+        Some(BudgetConfig::from_model(&model)),
+        false,
+    )
+    .unwrap();
     r.violation.map(|v| v.t)
 }
 
@@ -71,7 +77,11 @@ fn the_paper_scripts_pass_with_their_payloads_and_report_each_joint() {
     ] {
         let out = mpscript(&["check", script, "--payload", kg]);
         let stdout = text(&out.stdout);
-        assert!(out.status.success(), "{script}: {stdout}{}", text(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{script}: {stdout}{}",
+            text(&out.stderr)
+        );
         let p = peaks(&stdout);
         assert_eq!(p.len(), 12, "{script}: {stdout}");
         for (name, i) in &p {
@@ -126,7 +136,10 @@ fn a_ten_hertz_heave_fails_on_current_with_a_heavy_payload_and_passes_below_the_
         err.contains(&format!("t = {t:.3} s (")) && err.contains("heave.rhai:2:1"),
         "{err}"
     );
-    assert!(err.contains("on joint") && err.contains("A available"), "{err}");
+    assert!(
+        err.contains("on joint") && err.contains("A available"),
+        "{err}"
+    );
     assert!(err.contains("in segment \"heave\""), "{err}");
     assert!(err.contains("lighten the payload"), "{err}");
     assert!(t > 0.2 && t < 1.2, "{t}");
@@ -137,7 +150,12 @@ fn a_ten_hertz_heave_fails_on_current_with_a_heavy_payload_and_passes_below_the_
     let out = mpscript(&["check", s, "--payload", &below]);
     assert!(out.status.success(), "{below} kg: {}", text(&out.stderr));
     let out = mpscript(&["check", s, "--payload", &above]);
-    assert_eq!(out.status.code(), Some(1), "{above} kg: {}", text(&out.stdout));
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "{above} kg: {}",
+        text(&out.stdout)
+    );
 
     // `run`'s preflight refuses it before arming.
     let log = dir.path().join("heave.csv");
@@ -170,7 +188,11 @@ fn a_short_sharp_move_is_refused_at_the_instant_it_needs_too_much_current() {
     let model = RobotModel::default_model().with_payload(1.2);
     let mut p = Program::compile("jump.rhai", src, ScriptConfig::default()).unwrap();
     let r = check_program(&mut p, &model, None, false).unwrap();
-    assert!(r.violation.is_none(), "kinematically fine: {:?}", r.violation);
+    assert!(
+        r.violation.is_none(),
+        "kinematically fine: {:?}",
+        r.violation
+    );
     let t = budget_violation(src, 1.2).expect("refused on current");
     assert!(t >= 0.5 && t <= 0.565, "during the move: {t}");
 
@@ -200,7 +222,12 @@ fn bad_payload_gains_or_control_exit_2_before_any_sampling() {
         let mut a = vec!["check", "scripts/paper_sine.rhai"];
         a.extend(&args);
         let out = mpscript(&a);
-        assert_eq!(out.status.code(), Some(2), "{args:?}: {}", text(&out.stderr));
+        assert_eq!(
+            out.status.code(),
+            Some(2),
+            "{args:?}: {}",
+            text(&out.stderr)
+        );
         let err = text(&out.stderr);
         assert!(err.contains(says), "{args:?}: {err}");
         assert!(out.stdout.is_empty(), "{args:?}: sampled anyway");
@@ -255,7 +282,12 @@ fn measured_peaks(log: &Path) -> [f64; 12] {
     let header: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
     let cols: Vec<usize> = JOINT_NAMES
         .iter()
-        .map(|n| header.iter().position(|h| *h == format!("i_{n}_A")).unwrap())
+        .map(|n| {
+            header
+                .iter()
+                .position(|h| *h == format!("i_{n}_A"))
+                .unwrap()
+        })
         .collect();
     let mut peak = [0.0f64; 12];
     for row in r.records() {
@@ -326,5 +358,16 @@ fn predicted_peak_currents_match_a_simulator_run_with_the_full_feed_forward() {
             measured.map(|v| (v * 100.0).round() / 100.0)
         );
         assert!(rel < 0.10, "{name}: predicted {predicted} A, measured {top} A");
+        // Joint by joint too, for the joints that carry the motion.
+        for (j, m) in measured.iter().enumerate() {
+            if *m > 1.0 {
+                let p = b.peak[j].value;
+                assert!(
+                    (p - m).abs() / m < 0.10,
+                    "{name} {}: predicted {p} A, measured {m} A",
+                    JOINT_NAMES[j]
+                );
+            }
+        }
     }
 }

@@ -264,6 +264,44 @@ fn an_error_prints_a_message_and_does_not_move() {
     }
 }
 
+#[test]
+fn run_refuses_a_script_that_needs_too_much_current_before_anything_moves() {
+    // A description carrying 1.2 kg: a 10 Hz ±20 mm heave, within every
+    // kinematic limit, needs more current than the budget leaves.
+    let robots = tempfile::tempdir().unwrap();
+    let robot = robots.path().join("heavy.toml");
+    let from = "mass = 0.0                          # kg";
+    assert!(engine::robot::DEFAULT_DESCRIPTION.contains(from));
+    std::fs::write(
+        &robot,
+        engine::robot::DEFAULT_DESCRIPTION.replace(from, "mass = 1.2"),
+    )
+    .unwrap();
+    let Some(r) = Repl::start_with("budget", &format!("--robot {}", robot.display())) else {
+        return;
+    };
+    let file = r.path().join("heave.rhai");
+    std::fs::write(
+        &file,
+        "play(sine(#{ axis: \"z\", amplitude: 20, freq: 10, duration: 1 }));\n",
+    )
+    .unwrap();
+    r.line(&format!("run {}", file.display()));
+    let screen = r.wait_for("the platform did not move", 1, 20.0);
+    assert!(screen.contains("A available"), "{screen}");
+    let e = r.estimate();
+    assert!(
+        e.iter().all(|v| v.abs() < 1e-3),
+        "the platform moved: {e:?}"
+    );
+    r.exit();
+    let log = Log::read(&r.log());
+    assert!(
+        log.col("target_z_mm").iter().all(|v| *v == 0.0),
+        "the target left home"
+    );
+}
+
 /// Ticks after `from` until the target stops changing, and the largest
 /// second and third differences of the z setpoint (mm per tick², tick³).
 fn motion_end_and_smoothness(log: &Log, from: usize) -> (usize, f64, f64) {

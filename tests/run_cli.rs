@@ -452,9 +452,10 @@ fn the_readme_script_passes_check() {
 #[test]
 fn a_saturating_step_on_the_simulator_shows_in_the_log() {
     // The paper's simulator gains (kp 20 N·m/rad) with their ±2 N·m limit
-    // (8.89 A): a fast 60 mm step with a 3 kg payload drives the currents to
-    // the limit. The preflight's current budget refuses such a step, so it
-    // runs without it.
+    // (8.89 A) and the PD alone: a fast 60 mm step with 0.45 kg. The motion
+    // itself needs less than the limit (a description keeping no current
+    // margin lets the preflight's budget pass it), but the PD's transient
+    // drives the currents to the limit.
     let dir = tempfile::tempdir().unwrap();
     let script = write(
         dir.path(),
@@ -463,6 +464,13 @@ fn a_saturating_step_on_the_simulator_shows_in_the_log() {
         // by the preflight): 75 ms, minimum-jerk.
         "play(hold(0.3));\nplay(move_to(pose(#{ z: 60 }), 0.075).then(hold(0.625)).label(\"step\"));\n",
     );
+    let from = "current_margin = 0.1";
+    assert!(engine::robot::DEFAULT_DESCRIPTION.contains(from));
+    let robot = write(
+        dir.path(),
+        "no_margin.toml",
+        &engine::robot::DEFAULT_DESCRIPTION.replace(from, "current_margin = 0.0"),
+    );
     let log = dir.path().join("step.csv");
     let out = run(&[
         "run",
@@ -470,9 +478,12 @@ fn a_saturating_step_on_the_simulator_shows_in_the_log() {
         "--fast",
         "--gains",
         "paper_sim",
+        "--control",
+        "pd",
         "--payload",
-        "3",
-        "--no-preflight",
+        "0.45",
+        "--robot",
+        robot.to_str().unwrap(),
         "--log",
         log.to_str().unwrap(),
     ]);

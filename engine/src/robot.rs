@@ -1294,10 +1294,26 @@ mod tests {
         assert!(m.limits.current_margin > 0.0 && m.limits.current_margin < 1.0);
         assert!(m.limits.payload_max > 1.2);
         for (from, to, key) in [
-            ("current_margin = 0.1", "current_margin = 1.0", "limits.current_margin"),
-            ("current_margin = 0.1", "current_margin = -0.1", "limits.current_margin"),
-            ("payload_max = 5.0", "payload_max = 0.0", "limits.payload_max"),
-            ("mass = 0.0                          # kg", "mass = 6.0", "payload.mass"),
+            (
+                "current_margin = 0.1",
+                "current_margin = 1.0",
+                "limits.current_margin",
+            ),
+            (
+                "current_margin = 0.1",
+                "current_margin = -0.1",
+                "limits.current_margin",
+            ),
+            (
+                "payload_max = 5.0",
+                "payload_max = 0.0",
+                "limits.payload_max",
+            ),
+            (
+                "mass = 0.0                          # kg",
+                "mass = 6.0",
+                "payload.mass",
+            ),
         ] {
             assert!(DEFAULT_DESCRIPTION.contains(from), "{from}");
             let e = with(|t| t.replace(from, to)).unwrap_err();

@@ -5,12 +5,12 @@
 use super::ControlMsg;
 use crate::filter::{AxisState, StopRamp};
 use crate::kinematics::{inverse_unchecked, jacobian, why_unreachable};
+use crate::motion::Kin;
 use crate::pose::Pose;
 use crate::robot::Joint;
-use crate::script::budget::Budget;
-use crate::motion::Kin;
 use crate::robot::{PoseLimits, RobotModel};
 use crate::runner::RingSink;
+use crate::script::budget::Budget;
 use crate::script::{SetpointSink, Stop};
 use crate::stream::{Setpoint, SP_IDLE};
 use crate::units::format_pose;
@@ -272,9 +272,7 @@ impl LiveSink {
             v: sp.vel,
             a: sp.acc,
         };
-        let e = b
-            .sample(&m, &q, &jq, sp.t, sp.label, sp.origin, 1)
-            .err()?;
+        let e = b.sample(&m, &q, &jq, sp.t, sp.label, sp.origin, 1).err()?;
         Some(format!(
             "the motion needs {:.2} A on joint {}, beyond the {:.2} A the motors have for it (`[limits] current_margin`): make it slower or smaller, or lighten the payload",
             e.need,

@@ -18,9 +18,9 @@
 
 use super::budget::{Budget, BudgetConfig, BudgetReport};
 use super::producer::{SetpointSink, SharedTable, Stop};
-use crate::filter::AxisState;
 use super::program::Program;
 use super::ScriptError;
+use crate::filter::AxisState;
 use crate::kinematics::{self, IkError, Limit, Margins};
 use crate::pose::{coord_rates_to_twist, Pose};
 use crate::robot::{Joint, Joints, RobotModel};
@@ -399,13 +399,14 @@ pub fn check_program(
     budget: Option<BudgetConfig>,
     keep: bool,
 ) -> Result<CheckReport, ScriptError> {
-    let sink = CheckSink::new(model, program.origins(), program.labels(), budget, keep).map_err(|e| {
-        ScriptError::new(
-            super::ErrorKind::Refused,
-            program.file(),
-            format!("home is not reachable: {e}"),
-        )
-    })?;
+    let sink =
+        CheckSink::new(model, program.origins(), program.labels(), budget, keep).map_err(|e| {
+            ScriptError::new(
+                super::ErrorKind::Refused,
+                program.file(),
+                format!("home is not reachable: {e}"),
+            )
+        })?;
     // On a thread with the run's script stack: what passes here cannot
     // overflow the run's script thread.
     let (sink, r) = std::thread::scope(|sc| {

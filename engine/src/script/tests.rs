@@ -358,7 +358,12 @@ fn endless_loop_in_a_closure_is_stopped_per_sample() {
 
 fn check_src(src: &str) -> Result<check::CheckReport, ScriptError> {
     let mut p = Program::compile("test.rhai", src, ScriptConfig::default())?;
-    check::check_program(&mut p, &crate::robot::RobotModel::default_model(), None, false)
+    check::check_program(
+        &mut p,
+        &crate::robot::RobotModel::default_model(),
+        None,
+        false,
+    )
 }
 
 /// `.scale(1.0)` applied `n` times, one statement each, to a 3 s sine.
