@@ -194,7 +194,7 @@ fn a_short_sharp_move_is_refused_at_the_instant_it_needs_too_much_current() {
         r.violation
     );
     let t = budget_violation(src, 1.2).expect("refused on current");
-    assert!(t >= 0.5 && t <= 0.565, "during the move: {t}");
+    assert!((0.5..=0.565).contains(&t), "during the move: {t}");
 
     let dir = tempfile::tempdir().unwrap();
     let script = write(dir.path(), "jump.rhai", src);

@@ -203,12 +203,10 @@ impl Budget {
         n: u64,
     ) -> Result<Joints, OverBudget> {
         let c = self.report.config;
+        // A singular Jacobian (which the IK and the pose limits refuse
+        // first) gives no feed-forward in the controller either.
         let Some(need) = self.needed(m, q, jq) else {
-            return Err(OverBudget {
-                joint: 0,
-                need: f64::INFINITY,
-                available: c.available(),
-            });
+            return Ok([0.0; NJ]);
         };
         let bound = c.feedforward_share * c.i_max;
         let sent = match c.mode {
