@@ -452,8 +452,10 @@ fn the_readme_script_passes_check() {
 #[test]
 fn a_saturating_step_on_the_simulator_shows_in_the_log() {
     // The paper's simulator gains (kp 20 N·m/rad) with their ±2 N·m limit
-    // (8.89 A): a fast 60 mm step with a 3 kg payload drives the currents to
-    // the limit.
+    // (8.89 A) and the PD alone: a fast 60 mm step with 0.45 kg. The motion
+    // itself needs less than the limit (a description keeping no current
+    // margin lets the preflight's budget pass it), but the PD's transient
+    // drives the currents to the limit.
     let dir = tempfile::tempdir().unwrap();
     let script = write(
         dir.path(),
@@ -462,6 +464,13 @@ fn a_saturating_step_on_the_simulator_shows_in_the_log() {
         // by the preflight): 75 ms, minimum-jerk.
         "play(hold(0.3));\nplay(move_to(pose(#{ z: 60 }), 0.075).then(hold(0.625)).label(\"step\"));\n",
     );
+    let from = "current_margin = 0.1";
+    assert!(engine::robot::DEFAULT_DESCRIPTION.contains(from));
+    let robot = write(
+        dir.path(),
+        "no_margin.toml",
+        &engine::robot::DEFAULT_DESCRIPTION.replace(from, "current_margin = 0.0"),
+    );
     let log = dir.path().join("step.csv");
     let out = run(&[
         "run",
@@ -469,8 +478,12 @@ fn a_saturating_step_on_the_simulator_shows_in_the_log() {
         "--fast",
         "--gains",
         "paper_sim",
+        "--control",
+        "pd",
         "--payload",
-        "3",
+        "0.45",
+        "--robot",
+        robot.to_str().unwrap(),
         "--log",
         log.to_str().unwrap(),
     ]);
@@ -644,11 +657,37 @@ fn an_unknown_control_mode_is_refused_before_arming() {
 fn a_payload_the_model_cannot_hold_is_refused_before_arming() {
     // 100 kg on the platform: gravity alone needs more than the feed-forward
     // bound (0.75 × 12 A) on the knees — and more than the 12 A limit, so
-    // the PD alone is refused too.
+    // the PD alone is refused too. (A description that allows that payload.)
+    let dir = tempfile::tempdir().unwrap();
+    let text_of = engine::robot::DEFAULT_DESCRIPTION;
+    assert!(text_of.contains("payload_max = "));
+    let robot = write(
+        dir.path(),
+        "heavy.toml",
+        &text_of
+            .lines()
+            .map(|l| {
+                if l.starts_with("payload_max = ") {
+                    "payload_max = 200.0".to_string()
+                } else {
+                    l.to_string()
+                }
+            })
+            .collect::<Vec<_>>()
+            .join("\n"),
+    );
     for mode in ["full", "gravity", "pd"] {
         let out = run_kinematic(
             Path::new("scripts/wave.rhai"),
-            &["--fast", "--payload", "100", "--control", mode],
+            &[
+                "--fast",
+                "--payload",
+                "100",
+                "--control",
+                mode,
+                "--robot",
+                robot.to_str().unwrap(),
+            ],
             None,
         );
         assert_eq!(out.status.code(), Some(2), "{mode}: {}", text(&out.stderr));
