@@ -189,3 +189,115 @@ fn free_decay_matches_the_lowest_linearised_mode() {
         mode.zeta
     );
 }
+
+/// The x sweep of the report's check: `amplitude` m from `f0` to `f1` Hz
+/// over `duration` s (linear in frequency, as `tuning::sweep`).
+fn sweep_x(amplitude: f64, f0: f64, f1: f64, duration: f64) -> impl Fn(f64) -> [f64; 6] {
+    move |t: f64| {
+        let t = t.clamp(0.0, duration);
+        let phase = TAU * (f0 * t + 0.5 * (f1 - f0) / duration * t * t);
+        [amplitude * phase.sin(), 0.0, 0.0, 0.0, 0.0, 0.0]
+    }
+}
+
+/// The report's frequency response of an x sweep on the simulator (with
+/// gravity, the PD alone, 1.2 kg) against the linear model of the same
+/// machine at its loaded equilibrium: the mode within 5 % in frequency and
+/// 20 % in damping, the requirement of `docs/report.md`.
+#[test]
+fn the_reports_resonance_of_a_sweep_matches_the_loaded_linearisation() {
+    use engine::dynamics::Dynamics;
+    use engine::kinematics::forward;
+    use engine::report::frequency::{features, segment_responses, Transfer};
+    let model = RobotModel::default_model().with_payload(1.2);
+    let (kp, kd) = (model.gains.kp, model.gains.kd);
+    let lin = Dynamics::new(&model)
+        .linearise(&[0.0; 6], kp, kd)
+        .unwrap();
+    // The mode the x sweep excites: the one whose shape moves x most.
+    let modes = lin.modes();
+    let mode = *modes
+        .iter()
+        .max_by(|a, b| a.shape[0].abs().total_cmp(&b.shape[0].abs()))
+        .unwrap();
+    let no_gravity = {
+        let mut m = model.clone();
+        m.gravity = 0.0;
+        Dynamics::new(&m).linearise(&[0.0; 6], kp, kd).unwrap().modes()[0]
+    };
+    // 32.8 s: the report's Welch windows are then 16 384 samples (0.061 Hz).
+    let (f0, f1, duration) = (1.5, 3.5, 32.8);
+    let pose = sweep_x(1e-3, f0, f1, duration);
+    let mut sim = simulator(&model, SimConfig::fast());
+    let (mut target, mut estimate) = (Vec::new(), Vec::new());
+    play(
+        &mut sim,
+        &|t| rel(&model, pose(t)),
+        duration,
+        |_, p, s| {
+            target.push(p.relative_mm_deg(&model.home));
+            let e = forward(&model, &s.q);
+            estimate.push(e.pose.relative_mm_deg(&model.home));
+        },
+    );
+    let col = |v: &[[f64; 6]], a: usize| v.iter().map(|r| r[a]).collect::<Vec<f64>>();
+    let tg: Vec<Vec<f64>> = (0..6).map(|a| col(&target, a)).collect();
+    let es: Vec<Vec<f64>> = (0..6).map(|a| col(&estimate, a)).collect();
+    let tg: [&[f64]; 6] = std::array::from_fn(|a| tg[a].as_slice());
+    let es: [&[f64]; 6] = std::array::from_fn(|a| es[a].as_slice());
+    let responses = segment_responses("x-chirp", (0.0, duration), &tg, &es, None, PERIOD);
+    let x = responses.iter().find(|r| r.axis == 0).expect("x is excited");
+    assert!(
+        responses.iter().all(|r| r.axis == 0),
+        "only x is excited"
+    );
+    let feat = &x.estimate.features;
+    let got = feat.resonance.expect("a resonance in x");
+    // The same fit on the linear model's exact response at the same bins:
+    // what a perfect estimate would read (the x–pitch coupling and the fit
+    // band, without the window's smoothing).
+    let exact = Transfer {
+        f: x.f.clone(),
+        h: x
+            .f
+            .iter()
+            .map(|f| lin.response(*f, 0, 0))
+            .collect(),
+        coherence: vec![1.0; x.f.len()],
+        input_psd: x.input_psd.clone(),
+        averages: x.averages,
+        resolution_hz: x.resolution_hz,
+    };
+    let ideal = features(&exact, (0, x.f.len() - 1)).resonance.unwrap();
+    println!(
+        "sag {:.2} mm z; modes {:?}; x mode {:.3} Hz ζ {:.4} (no gravity {:.3} Hz ζ {:.4}); \
+         the report: {:.3} Hz ζ {:.4} (mean γ² {:.3}, {} averages, {:.3} Hz bins); \
+         the fit on the exact H: {:.3} Hz ζ {:.4}",
+        lin.sag()[2] * 1e3,
+        modes.iter().map(|m| (m.frequency_hz, m.zeta)).collect::<Vec<_>>(),
+        mode.frequency_hz,
+        mode.zeta,
+        no_gravity.frequency_hz,
+        no_gravity.zeta,
+        got.f_n,
+        got.zeta,
+        feat.mean_coherence,
+        x.averages,
+        x.resolution_hz,
+        ideal.f_n,
+        ideal.zeta
+    );
+    assert!(feat.mean_coherence > 0.95, "mean coherence {}", feat.mean_coherence);
+    assert!(
+        (got.f_n - mode.frequency_hz).abs() < 0.05 * mode.frequency_hz,
+        "f_n {} Hz vs {} Hz",
+        got.f_n,
+        mode.frequency_hz
+    );
+    assert!(
+        (got.zeta - mode.zeta).abs() < 0.2 * mode.zeta,
+        "ζ {} vs {}",
+        got.zeta,
+        mode.zeta
+    );
+}

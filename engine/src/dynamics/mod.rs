@@ -20,7 +20,10 @@
 //!   `h(x, ẋ)` with `M ṫ + h = Jqᵀ τ`, and the mechanism's energy;
 //! - [`regressor`](mod@regressor): the identification regressor, linear in
 //!   the payload's ten inertial parameters and the joints' friction and
-//!   armature ([`Theta`]).
+//!   armature ([`Theta`]);
+//! - [`modes`](mod@modes): the PD law linearised at the loaded equilibrium
+//!   with gravity ([`Linearisation`]): stiffness, damping, mass, the modes
+//!   and the transfer function from the reference to the pose.
 //!
 //! The model ([`body`](mod@body)) is the simulator's: leg links from
 //! `RobotModel::leg_links` (the foot merged into the lower leg), the
@@ -45,6 +48,7 @@ pub mod body;
 pub mod inverse;
 pub mod lagrange;
 pub mod model;
+pub mod modes;
 pub mod motion;
 pub mod regressor;
 
@@ -55,5 +59,6 @@ pub use body::Body;
 pub use inverse::Torques;
 pub use lagrange::Energy;
 pub use model::Dynamics;
+pub use modes::{Linearisation, Mode};
 pub use motion::{JointMotion, PlatformMotion};
 pub use regressor::{smooth_sign, ConsistencyError, Regressor, Theta, N_THETA, THETA_NAMES};
