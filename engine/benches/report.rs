@@ -1,6 +1,8 @@
 //! Benchmark of the report: a 60 s, 1 kHz run log (60 000 rows, true pose and
 //! IMU columns; the first 10 s an x sweep, so the frequency response is part
-//! of it) → tables, figures (PNG + SVG), report.md and report.html.
+//! of it) → tables, figures (PNG + SVG), report.md and report.html; and a
+//! 60 s log that is one x sweep through a lightly damped mode (the frequency
+//! response over the whole log: 16 384-sample windows and the resonance fit).
 //!
 //! `cargo bench -p mpscript-engine --bench report`
 
@@ -60,6 +62,39 @@ fn b1_log(n: usize) -> SyntheticLog {
     s
 }
 
+/// A 60 s x sweep 0.5 → 5 Hz (±1 mm) through a 2.2 Hz, ζ = 0.09 mode,
+/// integrated per sample (semi-implicit Euler): one labelled segment.
+fn sweep_log(n: usize) -> SyntheticLog {
+    let mut s = SyntheticLog::still(n, 0.001);
+    s.has_true = true;
+    s.has_imu = true;
+    let (dt, duration) = (0.001, n as f64 * 0.001);
+    let (wn, zeta) = (2.0 * PI * 2.2, 0.09);
+    let (mut y, mut dy) = (0.0, 0.0);
+    for i in 0..n {
+        let t = s.t[i];
+        s.labels[i] = "x-chirp".to_string();
+        let x = (2.0 * PI * (0.5 * t + 0.5 * 4.5 / duration * t * t)).sin();
+        dy += dt * (wn * wn * (x - y) - 2.0 * zeta * wn * dy);
+        y += dt * dy;
+        s.target[0][i] = x;
+        s.setpoint[0][i] = x;
+        s.estimate[0][i] = y;
+        s.true_pose[0][i] = y;
+        s.imu[2][i] = 9.81;
+        for j in 0..12 {
+            s.q_ref[j][i] = 0.8 + 0.01 * x;
+            s.q[j][i] = 0.8 + 0.01 * y;
+            s.v[j][i] = 0.01 * dy;
+            s.current[j][i] = 0.5 * y;
+        }
+        s.residual_mm[i] = 0.01;
+        s.period_error_us[i] = (i % 13) as f64;
+        s.compute_us[i] = 30.0 + (i % 17) as f64;
+    }
+    s
+}
+
 fn bench(c: &mut Criterion) {
     let dir = tempfile::tempdir().unwrap();
     let log = dir.path().join("b1-60s.csv");
@@ -74,6 +109,11 @@ fn bench(c: &mut Criterion) {
     g.bench_function("read 60 s log", |b| b.iter(|| RunLog::read(&log).unwrap()));
     g.bench_function("generate 60 s log", |b| {
         b.iter(|| generate(&log, &opts, &model).unwrap())
+    });
+    let sweep = dir.path().join("sweep-60s.csv");
+    sweep_log(60_000).write(&sweep).unwrap();
+    g.bench_function("generate 60 s sweep log", |b| {
+        b.iter(|| generate(&sweep, &opts, &model).unwrap())
     });
     g.finish();
 }

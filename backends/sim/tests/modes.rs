@@ -211,9 +211,7 @@ fn the_reports_resonance_of_a_sweep_matches_the_loaded_linearisation() {
     use engine::report::frequency::{features, segment_responses, Transfer};
     let model = RobotModel::default_model().with_payload(1.2);
     let (kp, kd) = (model.gains.kp, model.gains.kd);
-    let lin = Dynamics::new(&model)
-        .linearise(&[0.0; 6], kp, kd)
-        .unwrap();
+    let lin = Dynamics::new(&model).linearise(&[0.0; 6], kp, kd).unwrap();
     // The mode the x sweep excites: the one whose shape moves x most.
     let modes = lin.modes();
     let mode = *modes
@@ -223,34 +221,32 @@ fn the_reports_resonance_of_a_sweep_matches_the_loaded_linearisation() {
     let no_gravity = {
         let mut m = model.clone();
         m.gravity = 0.0;
-        Dynamics::new(&m).linearise(&[0.0; 6], kp, kd).unwrap().modes()[0]
+        Dynamics::new(&m)
+            .linearise(&[0.0; 6], kp, kd)
+            .unwrap()
+            .modes()[0]
     };
     // 32.8 s: the report's Welch windows are then 16 384 samples (0.061 Hz).
     let (f0, f1, duration) = (1.5, 3.5, 32.8);
     let pose = sweep_x(1e-3, f0, f1, duration);
     let mut sim = simulator(&model, SimConfig::fast());
     let (mut target, mut estimate) = (Vec::new(), Vec::new());
-    play(
-        &mut sim,
-        &|t| rel(&model, pose(t)),
-        duration,
-        |_, p, s| {
-            target.push(p.relative_mm_deg(&model.home));
-            let e = forward(&model, &s.q);
-            estimate.push(e.pose.relative_mm_deg(&model.home));
-        },
-    );
+    play(&mut sim, &|t| rel(&model, pose(t)), duration, |_, p, s| {
+        target.push(p.relative_mm_deg(&model.home));
+        let e = forward(&model, &s.q);
+        estimate.push(e.pose.relative_mm_deg(&model.home));
+    });
     let col = |v: &[[f64; 6]], a: usize| v.iter().map(|r| r[a]).collect::<Vec<f64>>();
     let tg: Vec<Vec<f64>> = (0..6).map(|a| col(&target, a)).collect();
     let es: Vec<Vec<f64>> = (0..6).map(|a| col(&estimate, a)).collect();
     let tg: [&[f64]; 6] = std::array::from_fn(|a| tg[a].as_slice());
     let es: [&[f64]; 6] = std::array::from_fn(|a| es[a].as_slice());
     let responses = segment_responses("x-chirp", (0.0, duration), &tg, &es, None, PERIOD);
-    let x = responses.iter().find(|r| r.axis == 0).expect("x is excited");
-    assert!(
-        responses.iter().all(|r| r.axis == 0),
-        "only x is excited"
-    );
+    let x = responses
+        .iter()
+        .find(|r| r.axis == 0)
+        .expect("x is excited");
+    assert!(responses.iter().all(|r| r.axis == 0), "only x is excited");
     let feat = &x.estimate.features;
     let got = feat.resonance.expect("a resonance in x");
     // The same fit on the linear model's exact response at the same bins:
@@ -258,11 +254,7 @@ fn the_reports_resonance_of_a_sweep_matches_the_loaded_linearisation() {
     // band, without the window's smoothing).
     let exact = Transfer {
         f: x.f.clone(),
-        h: x
-            .f
-            .iter()
-            .map(|f| lin.response(*f, 0, 0))
-            .collect(),
+        h: x.f.iter().map(|f| lin.response(*f, 0, 0)).collect(),
         coherence: vec![1.0; x.f.len()],
         input_psd: x.input_psd.clone(),
         averages: x.averages,
@@ -274,7 +266,10 @@ fn the_reports_resonance_of_a_sweep_matches_the_loaded_linearisation() {
          the report: {:.3} Hz ζ {:.4} (mean γ² {:.3}, {} averages, {:.3} Hz bins); \
          the fit on the exact H: {:.3} Hz ζ {:.4}",
         lin.sag()[2] * 1e3,
-        modes.iter().map(|m| (m.frequency_hz, m.zeta)).collect::<Vec<_>>(),
+        modes
+            .iter()
+            .map(|m| (m.frequency_hz, m.zeta))
+            .collect::<Vec<_>>(),
         mode.frequency_hz,
         mode.zeta,
         no_gravity.frequency_hz,
@@ -287,7 +282,11 @@ fn the_reports_resonance_of_a_sweep_matches_the_loaded_linearisation() {
         ideal.f_n,
         ideal.zeta
     );
-    assert!(feat.mean_coherence > 0.95, "mean coherence {}", feat.mean_coherence);
+    assert!(
+        feat.mean_coherence > 0.95,
+        "mean coherence {}",
+        feat.mean_coherence
+    );
     assert!(
         (got.f_n - mode.frequency_hz).abs() < 0.05 * mode.frequency_hz,
         "f_n {} Hz vs {} Hz",

@@ -142,7 +142,12 @@ impl Dynamics {
     /// `kd` N·m·s/rad, the same on every joint) holding the pose `reference`
     /// (relative to home) under the description's gravity. See the module
     /// documentation.
-    pub fn linearise(&self, reference: &Coords, kp: f64, kd: f64) -> Result<Linearisation, IkError> {
+    pub fn linearise(
+        &self,
+        reference: &Coords,
+        kp: f64,
+        kd: f64,
+    ) -> Result<Linearisation, IkError> {
         let qr = self.ik(reference)?;
         let stiffness_at = |p: &Coords| -> Result<M6, IkError> {
             let mut k = M6::zeros();

@@ -494,3 +494,112 @@ fn consistency_checks_catch_impossible_parameters() {
         Err(ConsistencyError::NotPositive { .. })
     ));
 }
+
+/// The PD springs' and gravity's potential energy at pose coordinates `p`
+/// with the joints holding `qr`: `½ kp |q_r − q(p)|² + V_g(p)`.
+fn held_potential(d: &Dynamics, p: &Coords, qr: &Joints, kp: f64) -> f64 {
+    let m = d.model();
+    let q = inverse_unchecked(m, &Pose::from_relative(&m.home, *p)).unwrap();
+    let springs: f64 = (0..NJ).map(|j| 0.5 * kp * (qr[j] - q[j]).powi(2)).sum();
+    springs + d.energy(p, &[0.0; 6]).unwrap().potential
+}
+
+#[test]
+fn the_loaded_linearisation_is_the_energys_minimum_and_hessian() {
+    let m = model();
+    let (kp, kd) = (m.gains.kp, m.gains.kd);
+    let d = Dynamics::new(&m);
+    let lin = d.linearise(&[0.0; 6], kp, kd).unwrap();
+    let qr = inverse_unchecked(&m, &m.home).unwrap();
+    let v = |p: &Coords| held_potential(&d, p, &qr, kp);
+    let p0 = lin.equilibrium;
+    // The equilibrium: the potential's gradient vanishes there (against
+    // the weight's scale: m g ≈ 40 N times 1 mm).
+    let h = 1e-4;
+    let shifted = |i: usize, a: f64, j: usize, b: f64| {
+        let mut p = p0;
+        p[i] += a;
+        p[j] += b;
+        p
+    };
+    // (the load pushes with ≈ K · sag ≈ 20 N at the reference itself)
+    let hg = 1e-5;
+    for i in 0..6 {
+        let g = (v(&shifted(i, hg, i, 0.0)) - v(&shifted(i, -hg, i, 0.0))) / (2.0 * hg);
+        assert!(g.abs() < 1e-3, "∂V/∂p[{i}] = {g} at the equilibrium");
+    }
+    // K is V's Hessian there: conservative springs and weight.
+    let mut worst: f64 = 0.0;
+    let scale = (0..6)
+        .map(|i| lin.stiffness[(i, i)].abs())
+        .fold(0.0, f64::max);
+    for i in 0..6 {
+        for j in 0..6 {
+            let hij =
+                (v(&shifted(i, h, j, h)) - v(&shifted(i, h, j, -h)) - v(&shifted(i, -h, j, h))
+                    + v(&shifted(i, -h, j, -h)))
+                    / (4.0 * h * h);
+            worst = worst.max((hij - lin.stiffness[(i, j)]).abs());
+        }
+    }
+    assert!(
+        worst < 2e-3 * scale,
+        "K differs from the Hessian by {worst} (scale {scale})"
+    );
+    // The load sags the platform and softens it: the lowest mode is lower
+    // than without gravity, where home is the equilibrium.
+    let mut free = m.clone();
+    free.gravity = 0.0;
+    let lin0 = Dynamics::new(&free).linearise(&[0.0; 6], kp, kd).unwrap();
+    assert!(
+        lin0.sag().iter().all(|s| s.abs() < 1e-9),
+        "{:?}",
+        lin0.sag()
+    );
+    assert!(lin.sag()[2].abs() > 1e-3, "{:?}", lin.sag());
+    assert!(lin.modes()[0].frequency_hz < lin0.modes()[0].frequency_hz);
+}
+
+#[test]
+fn without_gravity_the_platform_follows_a_slow_reference_exactly() {
+    let mut m = model();
+    m.gravity = 0.0;
+    let lin = Dynamics::new(&m)
+        .linearise(&[0.0; 6], m.gains.kp, m.gains.kd)
+        .unwrap();
+    // No load: the stiffness is the elastic Jpᵀ kp Jp alone...
+    let d = (lin.stiffness - lin.reference_stiffness).abs().max();
+    assert!(d < 1e-4 * lin.stiffness.abs().max(), "{d}");
+    // ...so at 0 Hz a reference displacement moves the pose by itself.
+    for from in 0..6 {
+        for to in 0..6 {
+            let h = lin.response(0.0, from, to);
+            let want = if from == to { 1.0 } else { 0.0 };
+            assert!(
+                (h.re - want).abs() < 1e-6 && h.im.abs() < 1e-9,
+                "{from}→{to}: {h}"
+            );
+        }
+    }
+    // Every mode lightly damped and in order; the poles' damping matches
+    // the modal damping φᵀ D φ / 2ω of the mass-normalised shapes to 10 %.
+    let modes = lin.modes();
+    for w in modes.windows(2) {
+        assert!(w[0].frequency_hz <= w[1].frequency_hz);
+    }
+    for mode in modes {
+        assert!(mode.zeta > 0.0 && mode.zeta < 1.0, "{mode:?}");
+        let phi = SVector::<f64, 6>::from(mode.shape);
+        let mass = (phi.transpose() * lin.mass * phi)[0];
+        let omega = ((phi.transpose() * lin.stiffness * phi)[0] / mass).sqrt();
+        let modal = (phi.transpose() * lin.damping * phi)[0] / (2.0 * omega * mass);
+        assert!(
+            (omega / TAU - mode.frequency_hz).abs() < 0.05 * mode.frequency_hz,
+            "{mode:?}"
+        );
+        assert!(
+            (modal - mode.zeta).abs() < 0.1 * mode.zeta,
+            "{modal} vs {mode:?}"
+        );
+    }
+}
