@@ -8,12 +8,16 @@
 //!   thread on the control core spins and counts the gaps it sees, the floor
 //!   of any loop's lateness here.
 //! - `mpscript bench fast [SECONDS]`: the same engine under the virtual clock
-//!   (script sampling + ring + tick with IK and FK, no physics), with and
-//!   without the CSV log; prints ticks per second.
+//!   (script sampling + ring + tick with IK, dynamics and FK, no physics);
+//!   prints ticks per second for the controller modes `pd` and `full` in
+//!   the same run (alternating, the best of three rounds each, and their
+//!   ratio: the machine is shared and noisy), then with the CSV log.
+//!   `--control MODE` measures that one mode only.
 
 use crate::common::{Failure, RobotArgs};
 use clap::{Args, Subcommand};
 use engine::backend::KinematicBackend;
+use engine::robot::ControlMode;
 use engine::runner::{self, Producer, ProducerContext, RunOptions, RunSummary, LATENESS_BOUNDS_US};
 use engine::script::{Program, ScriptConfig};
 use std::time::Instant;
@@ -52,11 +56,16 @@ pub enum BenchWhat {
         #[arg(default_value_t = 60.0)]
         seconds: f64,
     },
-    /// The engine under the virtual clock: ticks per second.
+    /// The engine under the virtual clock: ticks per second, `pd` against
+    /// `full` in the same run.
     Fast {
         /// Seconds of motion to run.
         #[arg(default_value_t = 60.0)]
         seconds: f64,
+        /// Measure this controller mode only (`pd`, `gravity` or `full`);
+        /// default: `pd` and `full`, alternating, and their ratio.
+        #[arg(long, value_name = "MODE")]
+        control: Option<String>,
     },
 }
 
@@ -77,8 +86,10 @@ fn producer(seconds: f64) -> Result<Producer, Failure> {
     }))
 }
 
+#[allow(clippy::too_many_arguments)]
 fn run_once(
     model: &engine::robot::RobotModel,
+    mode: Option<ControlMode>,
     seconds: f64,
     fast: bool,
     realtime: bool,
@@ -91,6 +102,9 @@ fn run_once(
     opts.fast = fast;
     opts.realtime = realtime;
     opts.log_path = log;
+    if let Some(mode) = mode {
+        opts.control.mode = mode;
+    }
     if let Some(ms) = spin {
         opts.spin = (ms * 1e-3).clamp(0.0, opts.control.period);
     }
@@ -118,6 +132,7 @@ pub fn run(args: &BenchArgs) -> Result<(), Failure> {
             println!("bench loop: {seconds} s of 1 kHz control on the kinematic backend");
             let (s, wall) = run_once(
                 &model,
+                None,
                 seconds,
                 false,
                 !no_realtime,
@@ -183,23 +198,52 @@ pub fn run(args: &BenchArgs) -> Result<(), Failure> {
                 println!("  steal time reported by the hypervisor meanwhile: {} ms (all cores, 10 ms ticks)", t * 10);
             }
         }
-        BenchWhat::Fast { seconds } => {
+        BenchWhat::Fast {
+            seconds,
+            ref control,
+        } => {
+            let modes = match control {
+                Some(name) => vec![ControlMode::parse(name)
+                    .map_err(|e| Failure::Setup(format!("--control {name}: {e}")))?],
+                None => vec![ControlMode::Pd, ControlMode::Full],
+            };
             println!(
                 "bench fast: {seconds} s of motion under the virtual clock, kinematic backend"
             );
-            let (s, wall) = run_once(&model, seconds, true, false, None, false, None)?;
-            println!(
-                "  without log: {} ticks in {wall:.3} s = {:.0} ticks/s ({:.0}× real time)",
-                s.ticks,
-                s.ticks as f64 / wall,
-                s.ticks as f64 / wall / 1000.0
-            );
+            // Alternate the modes, best of three rounds each: a shared
+            // machine's load then weighs on both alike.
+            let mut best = vec![0.0f64; modes.len()];
+            let mut ticks = 0;
+            for _ in 0..3 {
+                for (mode, best) in modes.iter().zip(best.iter_mut()) {
+                    let (s, wall) =
+                        run_once(&model, Some(*mode), seconds, true, false, None, false, None)?;
+                    *best = best.max(s.ticks as f64 / wall);
+                    ticks = s.ticks;
+                }
+            }
+            for (mode, rate) in modes.iter().zip(&best) {
+                println!(
+                    "  --control {mode}, without log: {ticks} ticks, best of 3: {rate:.0} ticks/s ({:.0}× real time, {:.2} µs/tick)",
+                    rate / 1000.0,
+                    1e6 / rate
+                );
+            }
+            if let [pd, full] = best[..] {
+                println!(
+                    "  full / pd: {:.3} of the rate; the dynamics stage costs {:.2} µs/tick",
+                    full / pd,
+                    1e6 / full - 1e6 / pd
+                );
+            }
+            let mode = *modes.last().unwrap_or(&ControlMode::Full);
             let log =
                 std::env::temp_dir().join(format!("mpscript-bench-{}.csv", std::process::id()));
-            let (s, wall) = run_once(&model, seconds, true, false, None, false, Some(log.clone()))?;
+            let (s, wall) =
+                run_once(&model, Some(mode), seconds, true, false, None, false, Some(log.clone()))?;
             let _ = std::fs::remove_file(&log);
             println!(
-                "  with CSV log: {} ticks in {wall:.3} s = {:.0} ticks/s ({:.0}× real time)",
+                "  --control {mode}, with CSV log: {} ticks in {wall:.3} s = {:.0} ticks/s ({:.0}× real time)",
                 s.ticks,
                 s.ticks as f64 / wall,
                 s.ticks as f64 / wall / 1000.0

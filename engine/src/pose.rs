@@ -115,8 +115,12 @@ impl Pose {
 /// `ω = Rz Ry ex·droll + Rz ey·dpitch + ez·dyaw`.
 pub fn euler_rate_matrix(roll: f64, pitch: f64, yaw: f64) -> Matrix3<f64> {
     let _ = roll;
-    let (sp, cp) = pitch.sin_cos();
-    let (sy, cy) = yaw.sin_cos();
+    euler_rate_matrix_sc(pitch.sin_cos(), yaw.sin_cos())
+}
+
+/// [`euler_rate_matrix`] from the sine and cosine of pitch and of yaw.
+#[inline]
+pub(crate) fn euler_rate_matrix_sc((sp, cp): (f64, f64), (sy, cy): (f64, f64)) -> Matrix3<f64> {
     Matrix3::new(
         cy * cp,
         -sy,

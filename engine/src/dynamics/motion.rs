@@ -21,7 +21,7 @@
 
 use super::model::{Dynamics, LegDyn};
 use crate::kinematics::{inverse_unchecked, jacobian, IkError};
-use crate::pose::{euler_rate_matrix, Coords, Pose};
+use crate::pose::{euler_rate_matrix_sc, Coords, Pose};
 use crate::robot::Joints;
 use nalgebra::{Matrix3, Rotation3, SMatrix, Unit, Vector3};
 
@@ -50,12 +50,14 @@ pub struct JointMotion {
     pub qdd: Joints,
 }
 
-/// `dE/dt` of the Euler-rate matrix along rates `dc` at angles `c` (roll,
-/// pitch, yaw); E depends on pitch and yaw only.
+/// `dE/dt` of the Euler-rate matrix along rates `dc`, from the sine and
+/// cosine of pitch and of yaw (E depends on those two angles only).
 #[inline]
-pub(crate) fn euler_rate_matrix_dot(c: &[f64; 3], dc: &[f64; 3]) -> Matrix3<f64> {
-    let (sp, cp) = c[1].sin_cos();
-    let (sy, cy) = c[2].sin_cos();
+pub(crate) fn euler_rate_matrix_dot(
+    (sp, cp): (f64, f64),
+    (sy, cy): (f64, f64),
+    dc: &[f64; 3],
+) -> Matrix3<f64> {
     let (dp, dy) = (dc[1], dc[2]);
     Matrix3::new(
         -cy * sp * dp - sy * cp * dy,
@@ -78,10 +80,12 @@ impl PlatformMotion {
     /// No allocation.
     pub fn new(home: &Pose, home_r: &Matrix3<f64>, p: &Coords, v: &Coords, a: &Coords) -> Self {
         let pose = Pose::from_relative(home, *p);
-        let ang = [p[3], p[4], p[5]];
         let dang = [v[3], v[4], v[5]];
-        let e = euler_rate_matrix(ang[0], ang[1], ang[2]);
-        let de = euler_rate_matrix_dot(&ang, &dang);
+        // E and Ė from one sine and cosine of pitch and yaw.
+        let (sp, cp) = p[4].sin_cos();
+        let (sy, cy) = p[5].sin_cos();
+        let e = euler_rate_matrix_sc((sp, cp), (sy, cy));
+        let de = euler_rate_matrix_dot((sp, cp), (sy, cy), &dang);
         let rate = Vector3::new(v[3], v[4], v[5]);
         let acc_rot = Vector3::new(a[3], a[4], a[5]);
         PlatformMotion {
@@ -154,19 +158,16 @@ pub(crate) struct LegRates {
 /// No allocation.
 #[inline]
 pub(crate) fn leg_kin(ld: &LegDyn, q: &[f64]) -> LegKin {
-    let mut rot = [Matrix3::identity(); 3];
-    let mut p = [Vector3::zeros(); 3];
-    let mut z = [Vector3::zeros(); 3];
-    let mut parent = Matrix3::identity();
-    let mut origin = Vector3::zeros();
-    for k in 0..3 {
-        origin += parent * ld.origins[k];
-        z[k] = parent * ld.axes[k];
-        let r = Rotation3::from_axis_angle(&Unit::new_unchecked(ld.axes[k]), q[k]);
-        parent *= r.matrix();
-        rot[k] = parent;
-        p[k] = origin;
-    }
+    // Link 0's parent is the robot frame itself: no product with the identity.
+    let r0 = *Rotation3::from_axis_angle(&Unit::new_unchecked(ld.axes[0]), q[0]).matrix();
+    let r1 = *Rotation3::from_axis_angle(&Unit::new_unchecked(ld.axes[1]), q[1]).matrix();
+    let r2 = *Rotation3::from_axis_angle(&Unit::new_unchecked(ld.axes[2]), q[2]).matrix();
+    let rot1 = r0 * r1;
+    let rot = [r0, rot1, rot1 * r2];
+    let p0 = ld.origins[0];
+    let p1 = p0 + r0 * ld.origins[1];
+    let p = [p0, p1, p1 + rot1 * ld.origins[2]];
+    let z = [ld.axes[0], r0 * ld.axes[1], rot1 * ld.axes[2]];
     let foot = p[2] + rot[2] * ld.foot;
     let com = [0, 1, 2].map(|k| p[k] + rot[k] * ld.bodies[k].com);
     LegKin {

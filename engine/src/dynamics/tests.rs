@@ -372,6 +372,70 @@ fn min_norm_distribution_is_the_least_current_and_saturation_is_flagged() {
     assert!(t.saturated && t.peak_current > m.actuator.current_limit);
 }
 
+/// The torques of the module's steps 2–5 as written: each leg's motion
+/// and Newton–Euler with its inertia turned into the robot frame
+/// ([`Dynamics::generalized_force`]), then `Jq (JqᵀJq)⁻¹ Q` by nalgebra's
+/// Cholesky: the reference the per-tick [`Dynamics::torques_at`] must match.
+fn torques_reference(
+    d: &Dynamics,
+    pm: &PlatformMotion,
+    q: &Joints,
+    jq: &SMatrix<f64, 12, 6>,
+) -> (Joints, [Vector3<f64>; 4], [f64; 6]) {
+    let (tau_free, wrench) = d.generalized_force(pm, q, jq);
+    let tau = jq * (jq.transpose() * jq).cholesky().unwrap().solve(&wrench);
+    let balls = [0, 1, 2, 3].map(|i| {
+        let a_inv = jq.fixed_view::<3, 3>(3 * i, 0);
+        a_inv.transpose() * (tau.fixed_rows::<3>(3 * i) - tau_free.fixed_rows::<3>(3 * i))
+    });
+    (tau.into(), balls, wrench.into())
+}
+
+/// Largest |a − b| over the largest |b|.
+fn rel_err(a: &[f64], b: &[f64]) -> f64 {
+    let scale = b.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let err = a.iter().zip(b).fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+    err / scale
+}
+
+#[test]
+fn per_tick_torques_match_the_reference_computation() {
+    let mut worst: f64 = 0.0;
+    for payload in [0.0, 1.2] {
+        let m = RobotModel::default_model().with_payload(payload);
+        let d = Dynamics::new(&m);
+        for seed in 0..10 {
+            let motion = Smooth::new(100 + seed);
+            for k in 0..20 {
+                // Rates and accelerations scaled apart from the pose: states
+                // no single smooth path goes through, up to ~10 g and 30 rad/s².
+                let (p, mut v, mut a) = motion.at(0.037 * k as f64);
+                let (sv, sa) = (0.5 + 0.25 * (k % 7) as f64, 0.2 + 0.4 * (k % 5) as f64);
+                v.iter_mut().for_each(|x| *x *= sv);
+                a.iter_mut().for_each(|x| *x *= sa);
+                let pm = d.platform_motion(&p, &v, &a);
+                let q = ik(&m, &p);
+                let jq = jacobian(&m, &pm.pose, &q);
+                let fast = d.torques_at(&pm, &q, &jq);
+                let (tau, balls, wrench) = torques_reference(&d, &pm, &q, &jq);
+                let flat = |b: &[Vector3<f64>; 4]| -> Vec<f64> {
+                    b.iter().flat_map(|f| [f.x, f.y, f.z]).collect()
+                };
+                for e in [
+                    rel_err(&fast.tau, &tau),
+                    rel_err(&fast.wrench, &wrench),
+                    rel_err(&flat(&fast.ball_force), &flat(&balls)),
+                ] {
+                    worst = worst.max(e);
+                }
+                assert_eq!(fast.current, d.currents(&fast.tau));
+            }
+        }
+    }
+    println!("per-tick torques vs reference: worst relative error {worst:.2e}");
+    assert!(worst < 1e-9, "off by {worst:e} (relative)");
+}
+
 /// Torques of the motor on friction and rotor inertia.
 fn friction_torques(theta: &Theta, jm: &JointMotion, eps: f64) -> Joints {
     let mut tau = [0.0; NJ];
