@@ -239,8 +239,16 @@ pub fn run(args: &BenchArgs) -> Result<(), Failure> {
             let mode = *modes.last().unwrap_or(&ControlMode::Full);
             let log =
                 std::env::temp_dir().join(format!("mpscript-bench-{}.csv", std::process::id()));
-            let (s, wall) =
-                run_once(&model, Some(mode), seconds, true, false, None, false, Some(log.clone()))?;
+            let (s, wall) = run_once(
+                &model,
+                Some(mode),
+                seconds,
+                true,
+                false,
+                None,
+                false,
+                Some(log.clone()),
+            )?;
             let _ = std::fs::remove_file(&log);
             println!(
                 "  --control {mode}, with CSV log: {} ticks in {wall:.3} s = {:.0} ticks/s ({:.0}× real time)",

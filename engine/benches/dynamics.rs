@@ -97,11 +97,12 @@ fn ticks(model: &RobotModel, mode: ControlMode, iters: u64) -> Duration {
     let mut ctl = Controller::new(model, cfg);
     let (signals, status) = (Signals::default(), StatusCell::default());
     let mut total = Duration::ZERO;
-    let mut k = 0u64;
+    let (mut k, mut next) = (0u64, 0u64);
     while k < iters {
         let n = CHUNK.min(iters - k);
-        for j in k..k + n {
-            let t = j as f64 * 1e-3;
+        // Top the stream up (a tick takes at most one setpoint).
+        loop {
+            let t = next as f64 * 1e-3;
             // `mpscript bench fast`'s motion: z 0–20 mm at 2 Hz, roll 0–10° at 1 Hz.
             let (z, zv, za) = sine(0.010, 2.0, t);
             let (r, rv, ra) = sine(5f64.to_radians(), 1.0, t);
@@ -113,7 +114,10 @@ fn ticks(model: &RobotModel, mode: ControlMode, iters: u64) -> Duration {
                 label: 1,
                 ..Setpoint::default()
             };
-            assert!(prod.try_push(sp).is_ok());
+            if prod.try_push(sp).is_err() {
+                break;
+            }
+            next += 1;
         }
         let start = cpu_now();
         for _ in 0..n {
