@@ -336,10 +336,12 @@ mod tests {
     #[test]
     fn wall_clock_keeps_absolute_deadlines() {
         // 50 ticks of 2 ms take at least 98 ms (the first is immediate) and
-        // every tick starts at or after its deadline.
+        // every tick starts at or after its deadline. The reference instant
+        // is read before the clock starts: a preemption between the two
+        // (a loaded machine) then only lengthens the measured time.
         let mut c = WallClock::new(2e-3, 2e-4);
-        c.start();
         let t0 = std::time::Instant::now();
+        c.start();
         for _ in 0..50 {
             let late = c.wait_next();
             assert!(late >= 0.0);
