@@ -92,7 +92,8 @@ impl RunLog {
     /// The first line is read on its own first (at most
     /// [`crate::files::MAX_LOG_LINE`] bytes): a file that does not start
     /// with a run-log header — a device, a sparse or binary file — is
-    /// refused before the rest is read.
+    /// refused before the rest is read. So is a log too large for the
+    /// memory available ([`crate::files::log_fits`]).
     pub fn read(path: &Path) -> Result<RunLog, ReportError> {
         let io = |e| ReportError::Io {
             path: path.to_path_buf(),
@@ -106,6 +107,13 @@ impl RunLog {
             .read_to_end(&mut head)
             .map_err(io)?;
         check_first_line(&head, &source)?;
+        let len = std::fs::metadata(path).map_err(io)?.len();
+        crate::files::log_fits(len, crate::files::available_memory()).map_err(|message| {
+            ReportError::Invalid {
+                source_name: source.clone(),
+                message,
+            }
+        })?;
         let bytes = std::fs::read(path).map_err(io)?;
         Self::from_bytes(&bytes, &source)
     }
@@ -531,5 +539,19 @@ mod tests {
         std::fs::write(&binary, b"tick,t_s\0\0\n1,2\n").unwrap();
         let e = RunLog::read(&binary).unwrap_err().to_string();
         assert!(e.contains("NUL"), "{e}");
+        // A genuine header, then more than the memory could hold (sparse:
+        // no disk taken): refused from its size, nothing more read.
+        let Some(available) = crate::files::available_memory() else {
+            panic!("/proc/meminfo has no MemAvailable");
+        };
+        let huge = dir.path().join("huge.csv");
+        let csv = SyntheticLog::still(3, 0.001).to_csv();
+        let header = &csv[..=csv.find('\n').unwrap()];
+        let mut f = std::fs::File::create(&huge).unwrap();
+        std::io::Write::write_all(&mut f, header.as_bytes()).unwrap();
+        f.set_len(available / 2 + (1 << 30)).unwrap();
+        // (Read whole, it would be refused at line 2, for its NUL bytes.)
+        let e = RunLog::read(&huge).unwrap_err().to_string();
+        assert!(e.contains("GB of memory") && e.contains("huge.csv"), "{e}");
     }
 }
