@@ -241,6 +241,11 @@ fn outcome(s: &RunSummary) -> Result<(), Failure> {
         }
         _ if s.ok() && s.degraded() => Err(degraded()),
         _ if s.ok() => Ok(()),
+        // The link's own smooth stop: the script was stopped for it, the
+        // run is degraded (exit 3), not a script error.
+        StopReason::Requested if s.link_quality() == engine::backend::LinkQuality::Stop => {
+            Err(degraded())
+        }
         StopReason::Interrupted | StopReason::EmergencyStop => Err(Failure::Interrupted),
         StopReason::Terminated { signal } => Err(Failure::Terminated(signal)),
         StopReason::Fault(_) => Err(Failure::Setup(s.reason.to_string())),

@@ -211,7 +211,7 @@ fn veth(test: &str, tag: &str) -> Option<VethPair> {
 }
 
 #[test]
-#[ignore = "needs a quiet machine: `cargo test --workspace --test solo_hil -- --ignored` as root"]
+#[ignore = "needs an otherwise idle machine (at load average 4 to 11 the fake board's answers over the veth pair come late enough to trip the 20 ms loss detection): `cargo test --workspace --test solo_hil -- --ignored` as root"]
 fn a_lossy_link_ends_degraded_with_exit_3_and_a_very_lossy_one_stops() {
     let _serial = one_at_a_time();
     let test = "a_lossy_link_ends_degraded_with_exit_3_and_a_very_lossy_one_stops";
@@ -251,7 +251,7 @@ fn a_lossy_link_ends_degraded_with_exit_3_and_a_very_lossy_one_stops() {
 }
 
 #[test]
-#[ignore = "needs a quiet machine: `cargo test --workspace --test solo_hil -- --ignored` as root"]
+#[ignore = "needs an otherwise idle machine (at load average 4 to 11 the fake board's answers over the veth pair come late enough to trip the 20 ms loss detection): `cargo test --workspace --test solo_hil -- --ignored` as root"]
 fn a_second_run_on_the_same_interface_is_refused_and_the_first_completes() {
     let _serial = one_at_a_time();
     let test = "a_second_run_on_the_same_interface_is_refused_and_the_first_completes";
@@ -298,7 +298,7 @@ fn a_second_run_on_the_same_interface_is_refused_and_the_first_completes() {
 }
 
 #[test]
-#[ignore = "needs a quiet machine: `cargo test --workspace --test solo_hil -- --ignored` as root"]
+#[ignore = "needs an otherwise idle machine (at load average 4 to 11 the fake board's answers over the veth pair come late enough to trip the 20 ms loss detection): `cargo test --workspace --test solo_hil -- --ignored` as root"]
 fn a_run_refused_for_its_offsets_leaves_the_board_for_the_next_run() {
     let _serial = one_at_a_time();
     let test = "a_run_refused_for_its_offsets_leaves_the_board_for_the_next_run";
