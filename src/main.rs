@@ -26,6 +26,11 @@ mod repl;
 mod report;
 mod run;
 
+/// Every allocation of the process, counted: scripts' data is bounded by it
+/// (see `engine::script::memory`).
+#[global_allocator]
+static ALLOC: cap::Cap<std::alloc::System> = cap::Cap::new(std::alloc::System, usize::MAX);
+
 /// Real-time motion engine for the upside-down Solo-12 6-DoF motion platform.
 #[derive(Parser)]
 #[command(name = "mpscript", version, about)]
@@ -59,6 +64,7 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    engine::script::set_memory_meter(|| ALLOC.allocated());
     let cli = Cli::parse();
     let result: Result<(), common::Failure> = match &cli.command {
         Command::Run(a) => run::run(a),

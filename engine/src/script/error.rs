@@ -198,6 +198,7 @@ pub(crate) struct LimitFigures {
     pub string: usize,
     pub array: usize,
     pub map: usize,
+    pub memory_mib: usize,
 }
 
 /// The motion error a closure raised, travelling through `play`.
@@ -302,6 +303,22 @@ pub(crate) fn from_eval(
                 ),
             )
             .hint("keep closures short: compute tables before play(), not per sample"),
+            "memory" => mk(
+                ErrorKind::Limit,
+                format!(
+                    "the script's data passed {} MiB of memory",
+                    lim.memory_mib
+                ),
+            )
+            .hint("does a loop grow an array or a string without end? build smaller data, or describe the motion with a closure"),
+            "memory-request" => mk(
+                ErrorKind::Limit,
+                format!(
+                    "this call asks for more memory than is left of the script's {} MiB",
+                    lim.memory_mib
+                ),
+            )
+            .hint("ask for a smaller size; nothing was allocated"),
             _ => mk(ErrorKind::Stopped, "the script was stopped".into()),
         },
         EvalAltResult::ErrorTooManyOperations(_) => {

@@ -5,18 +5,23 @@
 //! - operations between two `play`/`wait` calls, and per closure sample
 //!   (counted in `on_progress`, which also watches the stop flag, so a stop
 //!   request aborts a running script at its next operation);
-//! - call depth, expression depth, string/array/map sizes, modules;
+//! - call depth, expression depth, modules;
+//! - the script's data: with a heap meter ([`super::memory`]), its growth
+//!   since the engine was built against [`ScriptConfig::max_memory`], checked
+//!   at every operation and before each call that allocates a size set by a
+//!   number; without one, Rhai's string/array/map sizes;
 //! - no `eval`, no file, process or network access (Rhai has none unless a
 //!   host registers it); imports only through the sandboxed resolver.
 
 use super::error::LimitFigures;
+use super::memory::{self, MemoryMeter};
 use super::producer::{Producer, ProducerConfig, SharedTable};
 use super::resolver::{SandboxResolver, Sources};
 use super::{motion_mod, play_mod, pose_mod};
 use crate::robot::RobotModel;
 use rhai::{Dynamic, Engine, AST};
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, OnceLock, Weak};
 
 /// Stack of every thread that evaluates a script (bytes): the run's and the
@@ -47,6 +52,12 @@ pub struct ScriptConfig {
     pub max_array_size: usize,
     /// Largest map (entries).
     pub max_map_size: usize,
+    /// The heap meter that bounds the script's data (default: the one
+    /// installed with [`memory::set_memory_meter`]); with one, the three sizes
+    /// above are not used.
+    pub memory_meter: Option<MemoryMeter>,
+    /// Bytes the script's data may grow by, read from the meter (typical 512 MiB).
+    pub max_memory: usize,
     /// Most modules imported.
     pub max_modules: usize,
     /// Sampling and joins.
@@ -87,6 +98,8 @@ impl Default for ScriptConfig {
             max_string_size: 100_000,
             max_array_size: 100_000,
             max_map_size: 1_000,
+            memory_meter: memory::memory_meter(),
+            max_memory: 512 << 20,
             max_modules: 64,
             producer: ProducerConfig::default(),
             jog: JogConfig::default(),
@@ -135,6 +148,7 @@ impl ScriptConfig {
             string: self.max_string_size,
             array: self.max_array_size,
             map: self.max_map_size,
+            memory_mib: self.max_memory >> 20,
         }
     }
 }
@@ -149,6 +163,9 @@ pub struct Guard {
     base: AtomicU64,
     max_between: u64,
     max_sample: u64,
+    meter: Option<MemoryMeter>,
+    mem_base: AtomicUsize,
+    max_memory: usize,
 }
 
 impl Guard {
@@ -160,7 +177,17 @@ impl Guard {
             base: AtomicU64::new(0),
             max_between: cfg.max_ops_between_plays,
             max_sample: cfg.max_ops_per_sample,
+            meter: cfg.memory_meter,
+            mem_base: AtomicUsize::new(cfg.memory_meter.map_or(0, |m| m())),
+            max_memory: cfg.max_memory,
         }
+    }
+
+    /// Bytes the script's data may still grow by (`None`: no meter).
+    pub fn memory_left(&self) -> Option<usize> {
+        let m = self.meter?;
+        let used = m().saturating_sub(self.mem_base.load(Ordering::Relaxed));
+        Some(self.max_memory.saturating_sub(used))
     }
 
     /// Start a new operation budget (at each play/wait and each evaluation).
@@ -182,6 +209,9 @@ impl Guard {
     fn progress(&self, ops: u64) -> Option<Dynamic> {
         if self.stop.load(Ordering::Relaxed) {
             return Some("stop".into());
+        }
+        if self.memory_left() == Some(0) {
+            return Some(memory::OVER_BUDGET.into());
         }
         if self.in_closure.load(Ordering::Relaxed) {
             return (ops > self.max_sample).then(|| "sample-ops".into());
@@ -230,13 +260,18 @@ pub fn build_engine(config: &ScriptConfig) -> (Arc<Engine>, Arc<Session>) {
         config: config.clone(),
     });
     let mut engine = Engine::new();
+    // With a meter the sizes are bounded by the memory budget: Rhai's own size
+    // limits would rescan a whole array after each call on it (a loop of
+    // pushes would cost the square of its length).
+    let metered = config.memory_meter.is_some();
+    let size = |n: usize| if metered { 0 } else { n };
     engine
         .set_max_operations(0)
         .set_max_call_levels(config.max_call_levels)
         .set_max_expr_depths(config.max_expr_depths.0, config.max_expr_depths.1)
-        .set_max_string_size(config.max_string_size)
-        .set_max_array_size(config.max_array_size)
-        .set_max_map_size(config.max_map_size)
+        .set_max_string_size(size(config.max_string_size))
+        .set_max_array_size(size(config.max_array_size))
+        .set_max_map_size(size(config.max_map_size))
         .set_max_modules(config.max_modules)
         .set_max_variables(10_000)
         .set_max_functions(10_000);
@@ -250,6 +285,9 @@ pub fn build_engine(config: &ScriptConfig) -> (Arc<Engine>, Arc<Session>) {
     pose_mod::register(&mut engine);
     motion_mod::register(&mut engine, &session);
     play_mod::register(&mut engine, &session);
+    if metered {
+        memory::register(&mut engine, &session);
+    }
     let engine = Arc::new(engine);
     let _ = session.engine.set(Arc::downgrade(&engine));
     (engine, session)

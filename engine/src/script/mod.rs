@@ -27,6 +27,7 @@ pub mod budget;
 pub mod check;
 pub mod error;
 pub mod host;
+pub mod memory;
 pub mod motion_mod;
 pub mod play_mod;
 pub mod pose_mod;
@@ -41,6 +42,7 @@ mod tests;
 
 pub use error::{ErrorKind, ScriptError};
 pub use host::{build_engine, JogConfig, ScriptConfig};
+pub use memory::{memory_meter, set_memory_meter, MemoryMeter};
 pub use producer::{
     CountSink, NameTable, ProducerConfig, SetpointSink, SharedTable, Stop, VecSink,
 };
