@@ -793,3 +793,84 @@ fn prompt_moves_too_fast_for_the_limits_are_refused_before_moving() {
     let sink: VecSink = p.detach().unwrap();
     assert!(sink.setpoints.len() > 300);
 }
+
+#[test]
+fn without_a_meter_rhai_size_limits_still_refuse_a_huge_array() {
+    let cfg = ScriptConfig {
+        memory_meter: None,
+        ..ScriptConfig::default()
+    };
+    let e = run_with("let a = [];\na.pad(1000000000, 0);\n", cfg.clone())
+        .1
+        .unwrap_err();
+    assert_eq!(e.kind, ErrorKind::Limit, "{e}");
+    assert!(
+        e.message
+            .contains("an array grew beyond the limit of 100000"),
+        "{e}"
+    );
+    let e = run_with("let a = [1];\nloop { a += a; }\n", cfg)
+        .1
+        .unwrap_err();
+    assert!(e.message.contains("an array grew beyond the limit"), "{e}");
+}
+
+#[test]
+fn with_a_meter_the_checked_pad_and_blob_take_precedence() {
+    // A heap that never grows: only the request itself counts.
+    let cfg = ScriptConfig {
+        memory_meter: Some(|| 0),
+        max_memory: 1 << 20,
+        ..ScriptConfig::default()
+    };
+    // Small requests behave as Rhai's own functions.
+    let ok = "let a = [1];\na.pad(3, 7);\nif a != [1, 7, 7] { throw `array ${a}`; }\n\
+              let s = \"ab\";\ns.pad(5, \"xy\");\nif s != \"abxyx\" { throw `string ${s}`; }\n\
+              s.pad(7, '!');\nif s != \"abxyx!!\" { throw `string ${s}`; }\n\
+              let b = blob(2, 0x142);\nb.pad(3, 1);\nif b.to_array() != [0x42, 0x42, 1] { throw `blob ${b}`; }\n\
+              if blob(4).len() != 4 { throw \"blob(n)\"; }\n\
+              a.pad(1, 0);\nif a.len() != 3 { throw \"pad shortened\"; }\n\
+              play(hold(0.01));\n";
+    let r = run_with(ok, cfg.clone()).1;
+    assert!(r.is_ok(), "{r:?}");
+    // 70 000 elements (~1.1 MB) pass no element limit but exceed the budget.
+    for call in [
+        "a.pad(70000, 0)",
+        "s.pad(2000000, 'x')",
+        "s.pad(2000000, \"xy\")",
+        "b.pad(2000000, 1)",
+        "blob(2000000)",
+        "blob(2000000, 1)",
+    ] {
+        let src = format!("let a = [];\nlet s = \"\";\nlet b = blob();\n{call};\n");
+        let e = run_with(&src, cfg.clone()).1.unwrap_err();
+        assert_eq!(e.kind, ErrorKind::Limit, "{call}: {e}");
+        assert_eq!(
+            e.headline(),
+            "limit reached: this call asks for more memory than is left of the script's 1 MiB",
+            "{call}"
+        );
+        assert_eq!(e.line, 4, "{call}: {e}");
+    }
+}
+
+#[test]
+fn with_a_meter_a_growing_heap_stops_the_script_at_its_budget() {
+    use std::sync::atomic::AtomicUsize;
+    // A heap that grows by 1 MiB at each reading, whatever the script does.
+    static HEAP: AtomicUsize = AtomicUsize::new(0);
+    let cfg = ScriptConfig {
+        memory_meter: Some(|| HEAP.fetch_add(1 << 20, Ordering::Relaxed)),
+        max_memory: 64 << 20,
+        ..ScriptConfig::default()
+    };
+    let e = run_with("let x = 0;\nloop { x += 1; }\n", cfg)
+        .1
+        .unwrap_err();
+    assert_eq!(e.kind, ErrorKind::Limit, "{e}");
+    assert_eq!(
+        e.headline(),
+        "limit reached: the script's data passed 64 MiB of memory"
+    );
+    assert_eq!(e.line, 2, "{e}");
+}
