@@ -241,9 +241,11 @@ fn outcome(s: &RunSummary) -> Result<(), Failure> {
         }
         _ if s.ok() && s.degraded() => Err(degraded()),
         _ if s.ok() => Ok(()),
-        // The link's own smooth stop: the script was stopped for it, the
-        // run is degraded (exit 3), not a script error.
-        StopReason::Requested if s.link_quality() == engine::backend::LinkQuality::Stop => {
+        // The link's own smooth stop: the script was stopped for it (which
+        // it may report first, as its error), the run is degraded (exit 3).
+        StopReason::Requested | StopReason::ScriptError
+            if s.link_quality() == engine::backend::LinkQuality::Stop =>
+        {
             Err(degraded())
         }
         StopReason::Interrupted | StopReason::EmergencyStop => Err(Failure::Interrupted),

@@ -305,7 +305,9 @@ impl fmt::Display for RunSummary {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let axes = ["x", "y", "z", "roll", "pitch", "yaw"];
         writeln!(f, "run summary ({} backend)", self.backend)?;
-        if self.link_quality() == LinkQuality::Stop && self.reason == StopReason::Requested {
+        if self.link_quality() == LinkQuality::Stop
+            && matches!(self.reason, StopReason::Requested | StopReason::ScriptError)
+        {
             writeln!(
                 f,
                 "  stopped:    the link to the robot was too bad to go on: smooth stop"
