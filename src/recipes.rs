@@ -3,8 +3,8 @@
 
 use crate::common::Failure;
 use clap::Args;
-use engine::script::host::ScriptConfig;
 use engine::script::recipes;
+use engine::script::ScriptConfig;
 
 /// List recipe modules and their recipes.
 #[derive(Args, Debug)]

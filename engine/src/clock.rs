@@ -317,8 +317,11 @@ mod tests {
     #[test]
     fn the_stall_probe_watches_what_it_spins() {
         let r = stall_probe(0.05, 5e-4);
-        // 50 periods of 0.5 ms spinning, less whatever the machine took.
-        assert!(r.watched > 0.010 && r.watched < 0.030, "{r:?}");
+        // 50 periods of 0.5 ms spinning: at most 25 ms watched (plus the
+        // last read's overrun), and some of it even when a loaded machine
+        // preempts the thread for most periods (a period whose spin starts
+        // late still reads the clock at least once).
+        assert!(r.watched > 0.0 && r.watched < 0.030, "{r:?}");
         assert!(r.gaps_1ms <= r.gaps_500us && r.gaps_500us <= r.gaps_100us);
     }
 

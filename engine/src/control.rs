@@ -958,7 +958,6 @@ impl Controller {
     ///
     /// # Real-time
     fn take(&mut self, stream: &mut SetpointConsumer, signals: &Signals, t: &mut TickState) {
-        let period = self.cfg.period;
         if matches!(self.mode, Mode::Start) {
             self.start(stream, signals, t);
         } else if let Mode::Approach(mv) = &mut self.mode {
@@ -1002,47 +1001,59 @@ impl Controller {
             None if signals.producer_done.load(Ordering::Relaxed) => {
                 self.begin_stop(StopReason::EndOfScript);
             }
-            None if self.idle => {
-                // Nothing to play: hold at rest; the operator may jog.
-                t.flags |= F_IDLE;
-                t.goal = None;
-                if self.jog_input.moving(self.tick) {
-                    self.follow = Follow::Jog(Drive::new(
-                        &self.model.limits,
-                        period,
-                        self.sent.state(period),
-                    ));
-                    self.step_jog(false, &signals.jog, t);
-                } else {
-                    self.start_idle_hold();
-                    self.step_hold();
-                }
-            }
-            None => {
-                t.flags |= F_UNDERRUN;
-                self.counters.underruns += 1;
-                self.underrun_ticks += 1;
-                self.lag_ticks += 1;
-                // Brake on the hold ramp from the commanded state; a stop for
-                // the underrun continues that ramp.
-                self.start_hold();
-                t.goal = None;
-                let held = self.underrun_ticks as f64 * period;
-                let lag = self.lag_ticks as f64 * period;
-                if self.cfg.open_ended {
-                    self.step_hold();
-                } else if held > self.model.limits.underrun_timeout {
-                    self.begin_stop(StopReason::Underrun {
-                        ms: (held * 1e3).round() as u32,
-                    });
-                } else if lag > self.model.limits.max_lag {
-                    self.begin_stop(StopReason::Behind {
-                        ms: (lag * 1e3).round() as u32,
-                    });
-                } else {
-                    self.step_hold();
-                }
-            }
+            None if self.idle => self.idle_tick(signals, t),
+            None => self.underrun_tick(t),
+        }
+    }
+
+    /// An idle engine's tick with nothing to play: hold at rest; the
+    /// operator may jog.
+    ///
+    /// # Real-time
+    fn idle_tick(&mut self, signals: &Signals, t: &mut TickState) {
+        t.flags |= F_IDLE;
+        t.goal = None;
+        if self.jog_input.moving(self.tick) {
+            let period = self.cfg.period;
+            self.follow = Follow::Jog(Drive::new(
+                &self.model.limits,
+                period,
+                self.sent.state(period),
+            ));
+            self.step_jog(false, &signals.jog, t);
+        } else {
+            self.start_idle_hold();
+            self.step_hold();
+        }
+    }
+
+    /// The stream ran dry: brake on the hold ramp from the commanded state
+    /// (a stop for the underrun continues that ramp), and stop when the
+    /// underrun or the total lag is beyond the description's limits.
+    ///
+    /// # Real-time
+    fn underrun_tick(&mut self, t: &mut TickState) {
+        let period = self.cfg.period;
+        t.flags |= F_UNDERRUN;
+        self.counters.underruns += 1;
+        self.underrun_ticks += 1;
+        self.lag_ticks += 1;
+        self.start_hold();
+        t.goal = None;
+        let held = self.underrun_ticks as f64 * period;
+        let lag = self.lag_ticks as f64 * period;
+        if self.cfg.open_ended {
+            self.step_hold();
+        } else if held > self.model.limits.underrun_timeout {
+            self.begin_stop(StopReason::Underrun {
+                ms: (held * 1e3).round() as u32,
+            });
+        } else if lag > self.model.limits.max_lag {
+            self.begin_stop(StopReason::Behind {
+                ms: (lag * 1e3).round() as u32,
+            });
+        } else {
+            self.step_hold();
         }
     }
 
@@ -1405,15 +1416,23 @@ impl Controller {
             compute: t.start.elapsed().as_secs_f64(),
         };
         self.worst_compute = self.worst_compute.max(rec.compute);
+        self.publish_status(&rec, stream, status);
+        rec
+    }
+
+    /// The tick's [`Status`] snapshot, for the prompt and the live view.
+    ///
+    /// # Real-time
+    fn publish_status(&self, rec: &TickRecord, stream: &SetpointConsumer, status: &StatusCell) {
         status.write(&Status {
             tick: self.tick,
             t: rec.t,
             phase: self.phase(),
             target: rec.target,
             setpoint: rec.setpoint,
-            estimate,
-            true_pose,
-            has_true,
+            estimate: rec.estimate,
+            true_pose: rec.true_pose,
+            has_true: rec.has_true,
             current: rec.current,
             q: rec.q,
             queued: crate::stream::queued(stream) as u64,
@@ -1423,8 +1442,7 @@ impl Controller {
             deadline_misses: self.counters.deadline_misses,
             worst_late: self.worst_late,
             worst_compute: self.worst_compute,
-            flags,
+            flags: rec.flags,
         });
-        rec
     }
 }

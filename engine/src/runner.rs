@@ -22,8 +22,9 @@ use crate::log::{
 };
 use crate::names::SharedTable;
 use crate::robot::{ControlMode, LinkLimits, RobotModel, JOINT_NAMES, NJ};
+use crate::script::producer::RingSink;
 use crate::status::StatusCell;
-use crate::stream::{pose_stream, Setpoint, SetpointProducer};
+use crate::stream::pose_stream;
 use crate::units::coords_from_si;
 use crate::verdict::{SegmentTally, Verdict};
 use crossbeam::channel::{unbounded, Receiver, Sender};
@@ -44,75 +45,6 @@ pub type Labels = SharedTable;
 pub fn intern_label(labels: &Labels, name: &str) -> u16 {
     let id = labels.lock().expect("label table").intern(name);
     id.min(u16::MAX as u32) as u16
-}
-
-/// The producer end of the pose stream, with backpressure.
-pub struct RingSink {
-    prod: SetpointProducer,
-    signals: Arc<Signals>,
-    fast: bool,
-    pushed: u64,
-}
-
-/// The run is stopping: the producer should return.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Stopped;
-
-impl RingSink {
-    /// A sink over a ring producer that gives up when `signals` say the run
-    /// is stopping; `fast` yields instead of sleeping while the ring is full.
-    pub fn new(prod: SetpointProducer, signals: Arc<Signals>, fast: bool) -> Self {
-        RingSink {
-            prod,
-            signals,
-            fast,
-            pushed: 0,
-        }
-    }
-
-    /// Push one setpoint, waiting while the ring is full. Returns `Err(Stopped)`
-    /// as soon as the run stops.
-    pub fn push(&mut self, sp: Setpoint) -> Result<(), Stopped> {
-        let mut sp = sp;
-        loop {
-            if self.stopping() {
-                return Err(Stopped);
-            }
-            match self.prod.try_push(sp) {
-                Ok(()) => {
-                    self.pushed += 1;
-                    return Ok(());
-                }
-                Err(back) => {
-                    sp = back;
-                    if self.fast {
-                        std::thread::yield_now();
-                    } else {
-                        std::thread::sleep(Duration::from_micros(200));
-                    }
-                }
-            }
-        }
-    }
-
-    /// Whether the run is stopping (the producer should return).
-    pub fn stopping(&self) -> bool {
-        let s = &self.signals;
-        s.control_done.load(Ordering::Relaxed)
-            || s.stop.load(Ordering::Relaxed)
-            || s.estop.load(Ordering::Relaxed)
-            || s.interrupts.load(Ordering::Relaxed) > 0
-    }
-
-    /// Setpoints pushed so far.
-    pub fn pushed(&self) -> u64 {
-        self.pushed
-    }
-
-    /// Free places in the ring.
-    pub fn vacant(&self) -> usize {
-        self.prod.vacant_len()
-    }
 }
 
 /// What the script thread gets.

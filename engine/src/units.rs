@@ -69,6 +69,21 @@ pub fn format_pose(p: &[f64; 6]) -> String {
     )
 }
 
+/// Difference of pose coordinates in display units (mm, deg) `a − b`, angles wrapped to (−180°, 180°].
+pub fn axis_error(axis: usize, a: f64, b: f64) -> f64 {
+    let d = a - b;
+    if axis >= 3 {
+        let w = d.rem_euclid(360.0);
+        if w > 180.0 {
+            w - 360.0
+        } else {
+            w
+        }
+    } else {
+        d
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

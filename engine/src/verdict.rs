@@ -44,102 +44,13 @@
 use crate::log::{
     F_APPROACH, F_HOLD, F_PARK, F_PAUSED, F_REJOIN, F_SAFE, F_SATURATED, F_STOPPING, F_UNDERRUN,
 };
-use serde::Deserialize;
+use crate::robot::{Threshold, TrackingLimits};
 use std::fmt;
 
 /// Flags of rows where the engine moves on its own (not tracking the
 /// script's target): these rows are not judged.
 pub const ENGINE_MOTION: u32 =
     F_APPROACH | F_STOPPING | F_PARK | F_HOLD | F_SAFE | F_PAUSED | F_UNDERRUN | F_REJOIN;
-
-/// A threshold as written in the robot description.
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RawThreshold {
-    /// RMSE over the motion's amplitude (fraction, e.g. 0.10).
-    pub relative_rmse: f64,
-    /// Share of the segment's time at the current limit (fraction, e.g. 0.01).
-    pub saturation: f64,
-}
-
-/// One level of the verdict: above either figure, a segment is worse than it.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Threshold {
-    /// RMSE over the motion's amplitude (fraction; 0.10 = 10 %).
-    pub relative_rmse: f64,
-    /// Share of tracked time with a motor current at its limit (fraction).
-    pub saturation: f64,
-}
-
-/// The verdict's thresholds, validated (`[limits]` of the robot description).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct TrackingLimits {
-    /// Above this, a segment is degraded (typically 10 % and 1 %).
-    pub warn: Threshold,
-    /// Above this, a segment has failed (typically 50 % and 10 %).
-    pub fail: Threshold,
-    /// Smallest amplitude a segment is judged against: translations (mm),
-    /// rotations (deg). The description gives it in m and rad.
-    pub min_amplitude: [f64; 2],
-}
-
-impl TrackingLimits {
-    /// Validate the three keys; an error is `(key, what to change)`.
-    pub fn from_raw(
-        warn: &RawThreshold,
-        fail: &RawThreshold,
-        min_amplitude_si: [f64; 2],
-    ) -> Result<TrackingLimits, (String, String)> {
-        let check = |key: &str, r: &RawThreshold| -> Result<Threshold, (String, String)> {
-            for (name, v) in [
-                ("relative_rmse", r.relative_rmse),
-                ("saturation", r.saturation),
-            ] {
-                if !(v.is_finite() && v > 0.0) {
-                    return Err((
-                        format!("limits.{key}.{name}"),
-                        format!("must be a positive fraction, got {v}"),
-                    ));
-                }
-            }
-            if r.saturation > 1.0 {
-                return Err((
-                    format!("limits.{key}.saturation"),
-                    format!(
-                        "is a share of the time (0 to 1), got {}: write 0.05 for 5 %",
-                        r.saturation
-                    ),
-                ));
-            }
-            Ok(Threshold {
-                relative_rmse: r.relative_rmse,
-                saturation: r.saturation,
-            })
-        };
-        let warn = check("tracking_warn", warn)?;
-        let fail = check("tracking_fail", fail)?;
-        if fail.relative_rmse < warn.relative_rmse || fail.saturation < warn.saturation {
-            return Err((
-                "limits.tracking_fail".to_string(),
-                "must not be below tracking_warn (a failed segment is worse than a degraded one)"
-                    .to_string(),
-            ));
-        }
-        for (i, v) in min_amplitude_si.iter().enumerate() {
-            if !(v.is_finite() && *v > 0.0) {
-                return Err((
-                    format!("limits.tracking_min_amplitude[{i}]"),
-                    format!("must be positive (m for translations, rad for rotations), got {v}"),
-                ));
-            }
-        }
-        Ok(TrackingLimits {
-            warn,
-            fail,
-            min_amplitude: [min_amplitude_si[0] * 1e3, min_amplitude_si[1].to_degrees()],
-        })
-    }
-}
 
 /// How a segment went.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
@@ -299,7 +210,7 @@ impl Acc {
             self.saturated += 1;
         }
         for a in 0..6 {
-            let e = crate::report::metrics::axis_error(a, estimate[a], target[a]);
+            let e = crate::units::axis_error(a, estimate[a], target[a]);
             self.sq[a] += e * e;
             self.lo[a] = self.lo[a].min(target[a]);
             self.hi[a] = self.hi[a].max(target[a]);
@@ -544,29 +455,5 @@ mod tests {
         assert_eq!(v.segments.len(), 1);
         assert_eq!(v.segments[0].name, "whole run");
         assert!(v.failed());
-    }
-
-    #[test]
-    fn thresholds_are_validated() {
-        let ok = RawThreshold {
-            relative_rmse: 0.1,
-            saturation: 0.01,
-        };
-        let bad = RawThreshold {
-            relative_rmse: 0.05,
-            saturation: 0.01,
-        };
-        let e = TrackingLimits::from_raw(&ok, &bad, [0.002, 0.02]).unwrap_err();
-        assert_eq!(e.0, "limits.tracking_fail");
-        let pct = RawThreshold {
-            relative_rmse: 0.1,
-            saturation: 5.0,
-        };
-        let e = TrackingLimits::from_raw(&ok, &pct, [0.002, 0.02]).unwrap_err();
-        assert!(e.1.contains("0.05 for 5 %"), "{e:?}");
-        let l = TrackingLimits::from_raw(&ok, &ok, [0.002, 1f64.to_radians()]).unwrap();
-        assert!(
-            (l.min_amplitude[0] - 2.0).abs() < 1e-12 && (l.min_amplitude[1] - 1.0).abs() < 1e-12
-        );
     }
 }

@@ -9,8 +9,8 @@
 //! wrench on the platform, which gravity compensation uses.
 
 use super::forward::leg_chain;
-use super::inverse::LegGeometry;
 use crate::pose::Pose;
+use crate::robot::LegGeometry;
 use crate::robot::{Joints, RobotModel};
 use nalgebra::{Matrix3, SMatrix, SVector};
 

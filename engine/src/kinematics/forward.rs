@@ -14,8 +14,8 @@
 //! [`forward_paper`] is the paper's method, kept for comparison: position
 //! from the crossing of the diagonals, orientation from two edges.
 
-use super::inverse::{rotate_sc, LegGeometry};
 use crate::pose::Pose;
+use crate::robot::geometry::{rotate_sc, LegGeometry};
 use crate::robot::{Joints, Leg, LegModel, RobotModel};
 use nalgebra::{
     Isometry3, Matrix3, Matrix4, Quaternion, Rotation3, SymmetricEigen, Translation3,

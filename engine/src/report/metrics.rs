@@ -12,6 +12,7 @@
 
 use crate::log::{FLAG_NAMES, F_SATURATED};
 use crate::robot::NJ;
+pub use crate::units::axis_error;
 
 /// Axis names of pose coordinates.
 pub const AXES: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
@@ -34,21 +35,6 @@ impl PoseErrors {
     /// Mean of the roll, pitch, yaw RMSE (deg).
     pub fn mean_rotation(&self) -> f64 {
         (self.rmse[3] + self.rmse[4] + self.rmse[5]) / 3.0
-    }
-}
-
-/// Difference of pose coordinates `a − b`, angles wrapped to (−180°, 180°].
-pub fn axis_error(axis: usize, a: f64, b: f64) -> f64 {
-    let d = a - b;
-    if axis >= 3 {
-        let w = d.rem_euclid(360.0);
-        if w > 180.0 {
-            w - 360.0
-        } else {
-            w
-        }
-    } else {
-        d
     }
 }
 

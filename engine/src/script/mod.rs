@@ -25,9 +25,11 @@
 
 pub mod budget;
 pub mod check;
+pub mod config;
 pub mod error;
 pub mod host;
 pub mod memory;
+pub mod memory_mod;
 pub mod motion_mod;
 pub mod play_mod;
 pub mod pose_mod;
@@ -35,15 +37,18 @@ pub mod producer;
 pub mod program;
 pub mod recipes;
 pub mod resolver;
+pub mod session;
 pub mod value;
 
 #[cfg(test)]
 mod tests;
 
+pub use config::{JogConfig, ScriptConfig};
 pub use error::{ErrorKind, ScriptError};
-pub use host::{build_engine, JogConfig, ScriptConfig};
+pub use host::build_engine;
 pub use memory::{memory_meter, set_memory_meter, MemoryMeter};
 pub use producer::{
     CountSink, NameTable, ProducerConfig, SetpointSink, SharedTable, Stop, VecSink,
 };
 pub use program::{Program, RunSummary};
+pub use session::{Guard, Session};

@@ -10,7 +10,7 @@
 //! `a.label(name)`, `a.duration`.
 
 use super::error::{from_eval, LimitFigures};
-use super::host::Session;
+use super::session::Session;
 use super::value::{
     axis_index, check_keys, err, finite, non_negative, opt_num, opt_str, point_of, pose_of,
     positive, HostResult, ScriptMotion, ScriptPose,

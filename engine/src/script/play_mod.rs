@@ -7,13 +7,13 @@
 //! duration) are the prompt's short moves as verbs: a minimum-jerk move
 //! from where the last motion ended — moving or not, the move blends out of
 //! its velocity and acceleration — to rest at the target. Without a duration
-//! it follows from the distance ([`JogConfig`](super::host::JogConfig)). With
+//! it follows from the distance ([`JogConfig`](super::JogConfig)). With
 //! a robot in the configuration (`ScriptConfig::reach`) a target out of
 //! reach is refused before anything moves.
 
 use super::error::{PlayFailure, StopSignal};
-use super::host::Session;
 use super::producer::{PlayError, Producer, Stop};
+use super::session::Session;
 use super::value::{
     axis_index, err, finite, non_negative, pose_of, positive, HostResult, ScriptMotion,
 };

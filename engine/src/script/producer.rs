@@ -5,18 +5,21 @@
 //! played motion is resolved against the state the previous one ended in
 //! (binding relative starts, inserting a minimum-jerk transition where they do
 //! not meet), then sampled at `k · dt` and pushed one setpoint at a time. A
-//! sink that blocks when its ring is full (backpressure, [`crate::runner::RingSink`]) makes
+//! sink that blocks when its ring is full (backpressure, [`RingSink`]) makes
 //! the script run ahead of the platform by exactly the ring's depth, so
 //! open-ended programs (`loop { play(...) }`) stream.
 //!
-//! Three sinks share this code: [`VecSink`] (tests, `check`), [`crate::runner::RingSink`]
+//! Three sinks share this code: [`VecSink`] (tests, `check`), [`RingSink`]
 //! (the real-time engine's ring) and any sink of the caller's.
 
+use crate::control::Signals;
 use crate::motion::{transition, Coords, JoinConfig, Kin, Motion, MotionError};
-use crate::stream::{Setpoint, SP_END, SP_SEGMENT_START, SP_STEP};
+use crate::stream::{Setpoint, SetpointProducer, SP_END, SP_SEGMENT_START, SP_STEP};
+use ringbuf::traits::{Observer, Producer as _};
 use std::any::Any;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
+use std::time::Duration;
 
 /// Why a sink refused a setpoint.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
@@ -402,28 +405,93 @@ pub fn discontinuity(
     None
 }
 
+/// The producer end of the pose stream, with backpressure.
+pub struct RingSink {
+    prod: SetpointProducer,
+    signals: Arc<Signals>,
+    fast: bool,
+    pushed: u64,
+}
+
+/// The run is stopping: the producer should return.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Stopped;
+
+impl RingSink {
+    /// A sink over a ring producer that gives up when `signals` say the run
+    /// is stopping; `fast` yields instead of sleeping while the ring is full.
+    pub fn new(prod: SetpointProducer, signals: Arc<Signals>, fast: bool) -> Self {
+        RingSink {
+            prod,
+            signals,
+            fast,
+            pushed: 0,
+        }
+    }
+
+    /// Push one setpoint, waiting while the ring is full. Returns `Err(Stopped)`
+    /// as soon as the run stops.
+    pub fn push(&mut self, sp: Setpoint) -> Result<(), Stopped> {
+        let mut sp = sp;
+        loop {
+            if self.stopping() {
+                return Err(Stopped);
+            }
+            match self.prod.try_push(sp) {
+                Ok(()) => {
+                    self.pushed += 1;
+                    return Ok(());
+                }
+                Err(back) => {
+                    sp = back;
+                    if self.fast {
+                        std::thread::yield_now();
+                    } else {
+                        std::thread::sleep(Duration::from_micros(200));
+                    }
+                }
+            }
+        }
+    }
+
+    /// Whether the run is stopping (the producer should return).
+    pub fn stopping(&self) -> bool {
+        let s = &self.signals;
+        s.control_done.load(Ordering::Relaxed)
+            || s.stop.load(Ordering::Relaxed)
+            || s.estop.load(Ordering::Relaxed)
+            || s.interrupts.load(Ordering::Relaxed) > 0
+    }
+
+    /// Setpoints pushed so far.
+    pub fn pushed(&self) -> u64 {
+        self.pushed
+    }
+
+    /// Free places in the ring.
+    pub fn vacant(&self) -> usize {
+        self.prod.vacant_len()
+    }
+}
+
 /// The run's ring sink over a new ring, the ring's consumer and the run's
 /// signals (for tests).
 #[cfg(test)]
 pub(crate) fn pose_stream_sink_for_tests(
     depth: usize,
 ) -> (
-    crate::runner::RingSink,
+    RingSink,
     crate::stream::SetpointConsumer,
     Arc<crate::control::Signals>,
 ) {
     let (p, c) = crate::stream::pose_stream(depth);
     let signals = Arc::new(crate::control::Signals::default());
-    (
-        crate::runner::RingSink::new(p, signals.clone(), false),
-        c,
-        signals,
-    )
+    (RingSink::new(p, signals.clone(), false), c, signals)
 }
 
 /// The run's ring sink (with its stop signals) takes setpoints from programs.
-impl SetpointSink for crate::runner::RingSink {
+impl SetpointSink for RingSink {
     fn push(&mut self, sp: Setpoint) -> Result<(), Stop> {
-        crate::runner::RingSink::push(self, sp).map_err(|_| Stop::Requested)
+        RingSink::push(self, sp).map_err(|_| Stop::Requested)
     }
 }

@@ -7,8 +7,10 @@
 //! scope and sink (for an interactive prompt).
 
 use super::error::{from_eval, ErrorKind, ScriptError};
-use super::host::{build_engine, ScriptConfig, Session};
+use super::host::build_engine;
 use super::producer::{Producer, SetpointSink, SharedTable};
+use super::session::Session;
+use super::ScriptConfig;
 use crate::motion::Kin;
 use rhai::{Dynamic, Engine, EvalAltResult, Scope, AST};
 use std::path::Path;

@@ -139,7 +139,7 @@ mod tests {
 
     #[test]
     fn stdlib_is_documented() {
-        let mods = list(&[crate::script::host::default_stdlib()]);
+        let mods = list(&[crate::script::config::default_stdlib()]);
         let names: Vec<&str> = mods.iter().map(|m| m.name.as_str()).collect();
         for n in ["paper", "shapes", "tuning"] {
             assert!(names.contains(&n), "{names:?}");

@@ -1,0 +1,838 @@
+//! Phase 2 of the description: every table of the file checked, one
+//! function per table, into a [`RobotModel`]; an error names the key and
+//! what to change ([`RobotError`]).
+
+use super::geometry::{self, LegGeometry};
+use super::raw::*;
+use super::*;
+use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
+use std::collections::BTreeMap;
+
+/// What is wrong with a robot description.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobotError {
+    /// Where the description came from (file path or "embedded").
+    pub source: String,
+    /// The offending key, dotted (`legs[2].haa_axis`), or empty for a parse error.
+    pub key: String,
+    /// What is wrong and what to change.
+    pub message: String,
+}
+
+impl fmt::Display for RobotError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.key.is_empty() {
+            write!(f, "robot description {}: {}", self.source, self.message)
+        } else {
+            write!(
+                f,
+                "robot description {}: key `{}`: {}",
+                self.source, self.key, self.message
+            )
+        }
+    }
+}
+
+impl std::error::Error for RobotError {}
+
+struct Checker<'a> {
+    source: &'a str,
+}
+
+impl Checker<'_> {
+    fn err(&self, key: impl Into<String>, message: impl Into<String>) -> RobotError {
+        RobotError {
+            source: self.source.to_string(),
+            key: key.into(),
+            message: message.into(),
+        }
+    }
+
+    fn finite(&self, key: &str, v: &[f64]) -> Result<(), RobotError> {
+        if v.iter().all(|x| x.is_finite()) {
+            Ok(())
+        } else {
+            Err(self.err(key, "must be a finite number"))
+        }
+    }
+
+    fn positive(&self, key: &str, v: f64) -> Result<f64, RobotError> {
+        self.finite(key, &[v])?;
+        if v > 0.0 {
+            Ok(v)
+        } else {
+            Err(self.err(key, format!("must be positive, got {v}")))
+        }
+    }
+
+    fn non_negative(&self, key: &str, v: f64) -> Result<f64, RobotError> {
+        self.finite(key, &[v])?;
+        if v >= 0.0 {
+            Ok(v)
+        } else {
+            Err(self.err(key, format!("must not be negative, got {v}")))
+        }
+    }
+
+    fn unit(&self, key: &str, v: [f64; 3]) -> Result<Unit<Vector3<f64>>, RobotError> {
+        self.finite(key, &v)?;
+        let v = Vector3::from(v);
+        let n = v.norm();
+        if (n - 1.0).abs() > 1e-9 {
+            return Err(self.err(
+                key,
+                format!("must be a unit vector, its norm is {n:.6}: divide it by its norm"),
+            ));
+        }
+        Ok(Unit::new_normalize(v))
+    }
+
+    fn leg_name(&self, key: &str, s: &str) -> Result<Leg, RobotError> {
+        Leg::parse(s)
+            .ok_or_else(|| self.err(key, format!("`{s}` is not a leg: use FL, FR, HL or HR")))
+    }
+
+    fn range(&self, key: &str, r: [f64; 2]) -> Result<[f64; 2], RobotError> {
+        self.finite(key, &r)?;
+        if r[0] < r[1] {
+            Ok(r)
+        } else {
+            Err(self.err(
+                key,
+                format!("lower limit {} must be below upper {}", r[0], r[1]),
+            ))
+        }
+    }
+
+    fn inertial(&self, key: &str, r: &RawLink) -> Result<Inertial, RobotError> {
+        self.positive(&format!("{key}.mass"), r.mass)?;
+        self.finite(&format!("{key}.com"), &r.com)?;
+        self.finite(&format!("{key}.inertia"), &r.inertia)?;
+        for (i, v) in r.inertia[..3].iter().enumerate() {
+            if *v <= 0.0 {
+                return Err(self.err(
+                    format!("{key}.inertia"),
+                    format!("principal moment {i} must be positive, got {v}"),
+                ));
+            }
+        }
+        let inertial = Inertial::from_raw(r);
+        let eig = inertial.inertia.symmetric_eigenvalues();
+        if eig.iter().any(|e| *e <= 0.0) {
+            return Err(self.err(
+                format!("{key}.inertia"),
+                "is not positive definite: check the products of inertia",
+            ));
+        }
+        Ok(inertial)
+    }
+}
+
+/// Physical consistency of every mass property of the description, beyond
+/// the per-key checks of [`RobotModel::validate`]: the platform's principal
+/// moments and every link's inertia tensor must be those of a real body —
+/// positive definite and obeying the triangle inequality (each principal
+/// moment at most the sum of the other two) — and masses non-negative
+/// (the platform's positive).
+fn check_mass_properties(raw: &RawRobot, c: &Checker<'_>) -> Result<(), RobotError> {
+    let triangle = |key: &str, m: [f64; 3]| -> Result<(), RobotError> {
+        for i in 0..3 {
+            let (a, b) = (m[(i + 1) % 3], m[(i + 2) % 3]);
+            if m[i] > (a + b) * (1.0 + 1e-9) {
+                return Err(c.err(
+                    key,
+                    format!(
+                        "principal moment {:.6e} kg·m² exceeds the sum {:.6e} of the other two, \
+                         which no rigid body has (triangle inequality): check the moments of inertia",
+                        m[i],
+                        a + b
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    };
+    let p = &raw.platform;
+    c.positive("platform.mass", p.mass)?;
+    for (i, v) in p.inertia.iter().enumerate() {
+        c.positive(&format!("platform.inertia[{i}]"), *v)?;
+    }
+    triangle("platform.inertia", p.inertia)?;
+    c.non_negative("payload.mass", raw.payload.mass)?;
+    for (name, l) in [
+        ("shoulder", &raw.links.shoulder),
+        ("upper_leg", &raw.links.upper_leg),
+        ("lower_leg", &raw.links.lower_leg),
+        ("foot", &raw.links.foot),
+    ] {
+        let key = format!("links.{name}.inertia");
+        c.non_negative(&format!("links.{name}.mass"), l.mass)?;
+        c.finite(&key, &l.inertia)?;
+        let tensor = Inertial::from_raw(l).inertia;
+        let eig = tensor.symmetric_eigenvalues();
+        if eig.iter().any(|e| *e <= 0.0) {
+            return Err(c.err(
+                key,
+                format!(
+                    "is not positive definite (principal moments {:.3e}, {:.3e}, {:.3e} kg·m²): \
+                     check the signs and sizes of the products of inertia",
+                    eig[0], eig[1], eig[2]
+                ),
+            ));
+        }
+        triangle(&key, [eig[0], eig[1], eig[2]])?;
+    }
+    Ok(())
+}
+impl RobotModel {
+    /// Phase 2: check every figure and precompute the geometry, one function
+    /// per table of the file; the first error is returned.
+    pub fn validate(raw: &RawRobot, source: &str) -> Result<RobotModel, RobotError> {
+        let c = Checker { source };
+        check_mass_properties(raw, &c)?;
+        let mount = mounting(&raw.mounting, &c)?;
+        c.finite("home.pose", &raw.home.pose)?;
+        let home = Pose::from_coords(raw.home.pose);
+        let balls = ball_joints(&raw.platform, &c)?;
+        let legs = legs(raw, &c, &mount, &home, &balls)?;
+        let (joint_min, joint_max, joint_speed_max) = joint_limits(&raw.joint_limits, &c)?;
+        let limits = limits(&raw.limits, &c)?;
+        let payload = payload(&raw.payload, &c)?;
+        if payload.mass > limits.payload_max {
+            return Err(c.err(
+                "payload.mass",
+                format!(
+                    "{} kg is beyond `limits.payload_max` {} kg: lighten the payload or raise the maximum",
+                    payload.mass, limits.payload_max
+                ),
+            ));
+        }
+        let (gains, gain_sets) = gains(&raw.gains, &c)?;
+        Ok(RobotModel {
+            name: raw.name.clone(),
+            mount,
+            home,
+            legs,
+            joint_min,
+            joint_max,
+            joint_speed_max,
+            platform: platform(&raw.platform, balls, &c)?,
+            payload,
+            max_pivot: ball_joint(&raw.ball_joint, &c)?,
+            links: links(&raw.links, &c)?,
+            actuator: actuator(&raw.actuator, &c)?,
+            gains,
+            gain_sets,
+            control: control(&raw.control, &c)?,
+            limits,
+            gravity: c.positive("gravity", raw.gravity)?,
+            link: link(&raw.link, &c)?,
+        })
+    }
+}
+
+/// `[mounting]`: the robot frame in W.
+fn mounting(m: &RawMounting, c: &Checker<'_>) -> Result<Isometry3<f64>, RobotError> {
+    let axis = c.unit("mounting.rotation_axis", m.rotation_axis)?;
+    c.finite("mounting.rotation_deg", &[m.rotation_deg])?;
+    c.finite("mounting.offset", &m.offset)?;
+    Ok(Isometry3::from_parts(
+        Translation3::from(Vector3::from(m.offset)),
+        UnitQuaternion::from_axis_angle(&axis, m.rotation_deg.to_radians()),
+    ))
+}
+
+/// `[platform.ball_joints]`: every corner's ball-joint centre in P, by corner.
+fn ball_joints(p: &RawPlatform, c: &Checker<'_>) -> Result<[Vector3<f64>; 4], RobotError> {
+    let mut balls = [Vector3::zeros(); 4];
+    let mut seen = [false; 4];
+    for (k, v) in &p.ball_joints {
+        let key = format!("platform.ball_joints.{k}");
+        let corner = c.leg_name(&key, k)?;
+        c.finite(&key, v)?;
+        balls[corner.index()] = Vector3::from(*v);
+        seen[corner.index()] = true;
+    }
+    if let Some(i) = seen.iter().position(|s| !s) {
+        return Err(c.err(
+            format!("platform.ball_joints.{}", Leg::ALL[i]),
+            "missing: give the ball-joint centre of every corner",
+        ));
+    }
+    Ok(balls)
+}
+
+/// `[[legs]]` with `[branch]` and `[reference_home]`: four distinct legs on
+/// four distinct corners, then each leg's derived geometry and its exact
+/// home solution.
+fn legs(
+    raw: &RawRobot,
+    c: &Checker<'_>,
+    mount: &Isometry3<f64>,
+    home: &Pose,
+    balls: &[Vector3<f64>; 4],
+) -> Result<[LegModel; 4], RobotError> {
+    if raw.legs.len() != 4 {
+        return Err(c.err(
+            "legs",
+            format!("needs exactly 4 [[legs]] tables, found {}", raw.legs.len()),
+        ));
+    }
+    let mut legs: [Option<LegModel>; 4] = [None, None, None, None];
+    let mut corner_taken = [false; 4];
+    for (i, l) in raw.legs.iter().enumerate() {
+        let m = leg(i, l, raw, c, mount, balls)?;
+        if legs[m.name.index()].is_some() {
+            return Err(c.err(
+                format!("legs[{i}].name"),
+                format!("leg {} is described twice", m.name),
+            ));
+        }
+        if corner_taken[m.corner.index()] {
+            return Err(c.err(
+                format!("legs[{i}].corner"),
+                format!("corner {} is already held by another leg", m.corner),
+            ));
+        }
+        corner_taken[m.corner.index()] = true;
+        let i = m.name.index();
+        legs[i] = Some(m);
+    }
+    // Every leg named once (checked above) and there are four: all present.
+    let mut legs = legs.map(|l| l.expect("four distinct legs"));
+    for leg in legs.iter_mut() {
+        leg.geometry = LegGeometry::of(leg);
+        let (q, bearing) = geometry::home_solution(mount, home, leg).map_err(|e| {
+            c.err(
+                "home.pose",
+                format!("the home pose is unreachable: leg {}: {e}", leg.name),
+            )
+        })?;
+        leg.home_joints = q;
+        leg.bearing_axis = bearing;
+    }
+    Ok(legs)
+}
+
+/// One `[[legs]]` table (index `i`), with its knee sign and reference home.
+fn leg(
+    i: usize,
+    l: &RawLeg,
+    raw: &RawRobot,
+    c: &Checker<'_>,
+    mount: &Isometry3<f64>,
+    balls: &[Vector3<f64>; 4],
+) -> Result<LegModel, RobotError> {
+    let key = |f: &str| format!("legs[{i}].{f}");
+    let name = c.leg_name(&key("name"), &l.name)?;
+    let corner = c.leg_name(&key("corner"), &l.corner)?;
+    for (f, v) in [
+        ("haa_position", l.haa_position),
+        ("hfe_offset", l.hfe_offset),
+        ("kfe_offset", l.kfe_offset),
+        ("foot_offset", l.foot_offset),
+    ] {
+        c.finite(&key(f), &v)?;
+    }
+    let haa_axis = c.unit(&key("haa_axis"), l.haa_axis)?;
+    let hfe_axis = c.unit(&key("hfe_axis"), l.hfe_axis)?;
+    let kfe_axis = c.unit(&key("kfe_axis"), l.kfe_axis)?;
+    if haa_axis.dot(&hfe_axis).abs() > 1e-9 {
+        return Err(c.err(
+            key("hfe_axis"),
+            "must be perpendicular to haa_axis (the closed-form IK needs it)",
+        ));
+    }
+    if (kfe_axis.dot(&hfe_axis) - 1.0).abs() > 1e-9 {
+        return Err(c.err(
+            key("kfe_axis"),
+            "must equal hfe_axis (the knee and hip flexion axes are parallel)",
+        ));
+    }
+    for (j, s) in l.mirror.iter().enumerate() {
+        if s.abs() != 1.0 {
+            return Err(c.err(key("mirror"), format!("entry {j} must be 1 or -1, got {s}")));
+        }
+    }
+    let knee_sign = *raw.branch.knee_sign.get(name.name()).ok_or_else(|| {
+        c.err(
+            format!("branch.knee_sign.{name}"),
+            "missing: give the knee sign (+1 or -1) of the home branch",
+        )
+    })?;
+    if knee_sign.abs() != 1.0 {
+        return Err(c.err(
+            format!("branch.knee_sign.{name}"),
+            format!("must be 1 or -1, got {knee_sign}"),
+        ));
+    }
+    let reference_home = *raw.reference_home.get(name.name()).ok_or_else(|| {
+        c.err(
+            format!("reference_home.{name}"),
+            "missing: give the reference home angles [HAA, HFE, KFE]",
+        )
+    })?;
+    c.finite(&format!("reference_home.{name}"), &reference_home)?;
+    let haa_position = Vector3::from(l.haa_position);
+    Ok(LegModel {
+        name,
+        corner,
+        haa_position,
+        haa_axis,
+        hfe_offset: Vector3::from(l.hfe_offset),
+        hfe_axis,
+        kfe_offset: Vector3::from(l.kfe_offset),
+        kfe_axis,
+        foot_offset: Vector3::from(l.foot_offset),
+        mirror: l.mirror,
+        ball_in_platform: balls[corner.index()],
+        knee_sign,
+        reference_home,
+        haa_world: (mount * nalgebra::Point3::from(haa_position)).coords,
+        home_joints: [0.0; 3],
+        bearing_axis: Vector3::z(),
+        geometry: LegGeometry::default(),
+    })
+}
+
+/// `[joint_limits]`: per-joint lower and upper limits (rad), the speed limit.
+fn joint_limits(jl: &RawJointLimits, c: &Checker<'_>) -> Result<(Joints, Joints, f64), RobotError> {
+    let haa = c.range("joint_limits.haa", jl.haa)?;
+    let hfe = c.range("joint_limits.hfe", jl.hfe)?;
+    let kfe = c.range("joint_limits.kfe", jl.kfe)?;
+    let speed = c.positive("joint_limits.speed", jl.speed)?;
+    let mut min = [0.0; NJ];
+    let mut max = [0.0; NJ];
+    for leg in 0..4 {
+        for (k, r) in [haa, hfe, kfe].iter().enumerate() {
+            min[3 * leg + k] = r[0];
+            max[3 * leg + k] = r[1];
+        }
+    }
+    Ok((min, max, speed))
+}
+
+/// `[platform]`: its mass properties, box and IMU.
+fn platform(
+    p: &RawPlatform,
+    ball_joints: [Vector3<f64>; 4],
+    c: &Checker<'_>,
+) -> Result<PlatformModel, RobotError> {
+    c.positive("platform.mass", p.mass)?;
+    c.finite("platform.com", &p.com)?;
+    for (i, v) in p.inertia.iter().enumerate() {
+        c.positive(&format!("platform.inertia[{i}]"), *v)?;
+    }
+    for (i, v) in p.bounding_box.iter().enumerate() {
+        c.positive(&format!("platform.bounding_box[{i}]"), *v)?;
+    }
+    c.finite("platform.imu_position", &p.imu_position)?;
+    Ok(PlatformModel {
+        mass: p.mass,
+        com: Vector3::from(p.com),
+        inertia: Vector3::from(p.inertia),
+        bounding_box: Vector3::from(p.bounding_box),
+        imu_position: Vector3::from(p.imu_position),
+        ball_joints,
+    })
+}
+
+/// `[payload]`: the block's mass, centre of mass and size.
+fn payload(pl: &RawPayload, c: &Checker<'_>) -> Result<PayloadModel, RobotError> {
+    c.non_negative("payload.mass", pl.mass)?;
+    c.finite("payload.com", &pl.com)?;
+    for (i, v) in pl.size.iter().enumerate() {
+        c.positive(&format!("payload.size[{i}]"), *v)?;
+    }
+    Ok(PayloadModel {
+        mass: pl.mass,
+        com: Vector3::from(pl.com),
+        size: Vector3::from(pl.size),
+    })
+}
+
+/// `[ball_joint]`: the largest pivot angle (rad).
+fn ball_joint(b: &RawBallJoint, c: &Checker<'_>) -> Result<f64, RobotError> {
+    let max_pivot_deg = c.positive("ball_joint.max_pivot_deg", b.max_pivot_deg)?;
+    if max_pivot_deg >= 90.0 {
+        return Err(c.err("ball_joint.max_pivot_deg", "must be below 90°"));
+    }
+    Ok(max_pivot_deg.to_radians())
+}
+
+/// `[links.*]`: the FL leg's link inertias.
+fn links(l: &RawLinks, c: &Checker<'_>) -> Result<LinkInertials, RobotError> {
+    Ok(LinkInertials {
+        shoulder: c.inertial("links.shoulder", &l.shoulder)?,
+        upper_leg: c.inertial("links.upper_leg", &l.upper_leg)?,
+        lower_leg: c.inertial("links.lower_leg", &l.lower_leg)?,
+        foot: c.inertial("links.foot", &l.foot)?,
+    })
+}
+
+/// `[actuator]`: the motors and their drivers.
+fn actuator(a: &RawActuator, c: &Checker<'_>) -> Result<Actuator, RobotError> {
+    Ok(Actuator {
+        kt: c.positive("actuator.kt", a.kt)?,
+        gear: c.positive("actuator.gear", a.gear)?,
+        current_limit: c.positive("actuator.current_limit", a.current_limit)?,
+        safety_damping: c.non_negative("actuator.safety_damping", a.safety_damping)?,
+        driver_rate_hz: c.positive("actuator.driver_rate_hz", a.driver_rate_hz)?,
+        encoder_counts_per_turn: c.positive(
+            "actuator.encoder_counts_per_turn",
+            a.encoder_counts_per_turn,
+        )?,
+    })
+}
+
+/// `[gains]`: every named set, and the default one.
+fn gains(g: &RawGains, c: &Checker<'_>) -> Result<(Gains, BTreeMap<String, Gains>), RobotError> {
+    let mut sets = BTreeMap::new();
+    for (name, s) in &g.sets {
+        let key = format!("gains.{name}");
+        let gains = Gains {
+            kp: c.non_negative(&format!("{key}.kp"), s.kp)?,
+            kd: c.non_negative(&format!("{key}.kd"), s.kd)?,
+            torque_limit: match s.torque_limit {
+                Some(t) => Some(c.positive(&format!("{key}.torque_limit"), t)?),
+                None => None,
+            },
+        };
+        sets.insert(name.clone(), gains);
+    }
+    let default = *sets.get(&g.default).ok_or_else(|| {
+        c.err(
+            "gains.default",
+            format!(
+                "names `{}`, which is no [gains.NAME] table (have: {})",
+                g.default,
+                sets.keys().cloned().collect::<Vec<_>>().join(", ")
+            ),
+        )
+    })?;
+    Ok((default, sets))
+}
+
+/// `[control]`: the controller's mode and the feed-forward's bound; every
+/// key has a default.
+fn control(r: &RawControl, c: &Checker<'_>) -> Result<ControlModel, RobotError> {
+    let defaults = ControlModel::default();
+    Ok(ControlModel {
+        mode: match &r.mode {
+            Some(m) => ControlMode::parse(m).map_err(|e| c.err("control.mode", e))?,
+            None => defaults.mode,
+        },
+        feedforward_share: match r.feedforward_share {
+            Some(s) => {
+                let s = c.positive("control.feedforward_share", s)?;
+                if s > 1.0 {
+                    return Err(c.err(
+                        "control.feedforward_share",
+                        format!("is a share of the current limit: give 0 < share ≤ 1, got {s}"),
+                    ));
+                }
+                s
+            }
+            None => defaults.feedforward_share,
+        },
+    })
+}
+
+/// `[limits]`: the pose-space limits, the verdict's thresholds, the dry
+/// run's current margin and the heaviest payload.
+fn limits(l: &RawLimits, c: &Checker<'_>) -> Result<PoseLimits, RobotError> {
+    for (k, v) in [
+        ("limits.workspace_min", l.workspace_min),
+        ("limits.workspace_max", l.workspace_max),
+    ] {
+        c.finite(k, &v)?;
+    }
+    for i in 0..6 {
+        if l.workspace_min[i] > 0.0 || l.workspace_max[i] < 0.0 {
+            return Err(c.err(
+                format!("limits.workspace_min[{i}]"),
+                "the workspace must contain the home pose (min ≤ 0 ≤ max)",
+            ));
+        }
+    }
+    for (k, v) in [
+        ("limits.velocity", l.velocity),
+        ("limits.acceleration", l.acceleration),
+        ("limits.stop_acceleration", l.stop_acceleration),
+        ("limits.stop_jerk", l.stop_jerk),
+        ("limits.jerk", l.jerk),
+        ("limits.park_speed", l.park_speed),
+        ("limits.jog_velocity", l.jog_velocity),
+        ("limits.jog_acceleration", l.jog_acceleration),
+        ("limits.jog_jerk", l.jog_jerk),
+    ] {
+        for (i, x) in v.iter().enumerate() {
+            c.positive(&format!("{k}[{i}]"), *x)?;
+        }
+    }
+    let current_margin = c.non_negative("limits.current_margin", l.current_margin)?;
+    if current_margin >= 1.0 {
+        return Err(c.err(
+            "limits.current_margin",
+            format!(
+                "is the share of the current limit kept free, from 0 to below 1 (0.1 keeps 10 %), got {current_margin}"
+            ),
+        ));
+    }
+    Ok(PoseLimits {
+        workspace_min: l.workspace_min,
+        workspace_max: l.workspace_max,
+        velocity: l.velocity,
+        acceleration: l.acceleration,
+        stop_acceleration: l.stop_acceleration,
+        stop_jerk: l.stop_jerk,
+        jerk: l.jerk,
+        park_speed: l.park_speed,
+        jog_velocity: l.jog_velocity,
+        jog_acceleration: l.jog_acceleration,
+        jog_jerk: l.jog_jerk,
+        jog_lease: c.positive("limits.jog_lease", l.jog_lease)?,
+        underrun_timeout: c.positive("limits.underrun_timeout", l.underrun_timeout)?,
+        max_lag: c.positive("limits.max_lag", l.max_lag)?,
+        tracking: tracking(l, c)?,
+        current_margin,
+        payload_max: c.positive("limits.payload_max", l.payload_max)?,
+    })
+}
+
+/// `[limits] tracking_warn`, `tracking_fail`, `tracking_min_amplitude`: the
+/// verdict's thresholds.
+fn tracking(l: &RawLimits, c: &Checker<'_>) -> Result<TrackingLimits, RobotError> {
+    let level = |key: &str, r: &RawThreshold| -> Result<Threshold, RobotError> {
+        for (name, v) in [
+            ("relative_rmse", r.relative_rmse),
+            ("saturation", r.saturation),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(c.err(
+                    format!("limits.{key}.{name}"),
+                    format!("must be a positive fraction, got {v}"),
+                ));
+            }
+        }
+        if r.saturation > 1.0 {
+            return Err(c.err(
+                format!("limits.{key}.saturation"),
+                format!(
+                    "is a share of the time (0 to 1), got {}: write 0.05 for 5 %",
+                    r.saturation
+                ),
+            ));
+        }
+        Ok(Threshold {
+            relative_rmse: r.relative_rmse,
+            saturation: r.saturation,
+        })
+    };
+    let warn = level("tracking_warn", &l.tracking_warn)?;
+    let fail = level("tracking_fail", &l.tracking_fail)?;
+    if fail.relative_rmse < warn.relative_rmse || fail.saturation < warn.saturation {
+        return Err(c.err(
+            "limits.tracking_fail",
+            "must not be below tracking_warn (a failed segment is worse than a degraded one)",
+        ));
+    }
+    let min = l.tracking_min_amplitude;
+    for (i, v) in min.iter().enumerate() {
+        if !(v.is_finite() && *v > 0.0) {
+            return Err(c.err(
+                format!("limits.tracking_min_amplitude[{i}]"),
+                format!("must be positive (m for translations, rad for rotations), got {v}"),
+            ));
+        }
+    }
+    Ok(TrackingLimits {
+        warn,
+        fail,
+        min_amplitude: [min[0] * 1e3, min[1].to_degrees()],
+    })
+}
+
+/// `[link]`: what a run tolerates of the wire to the hardware.
+fn link(k: &RawLinkLimits, c: &Checker<'_>) -> Result<LinkLimits, RobotError> {
+    let link = LinkLimits {
+        window: c.positive("link.window", k.window)?,
+        warn_loss: c.positive("link.warn_loss", k.warn_loss)?,
+        stop_loss: c.positive("link.stop_loss", k.stop_loss)?,
+        warn_latency_ticks: k.warn_latency_ticks,
+        sequence_window: k.sequence_window,
+    };
+    if !(link.warn_loss < link.stop_loss && link.stop_loss < 1.0) {
+        return Err(c.err(
+            "link.stop_loss",
+            "must lie between link.warn_loss and 1 (fractions of the packets lost)",
+        ));
+    }
+    if !(1..=0x4000).contains(&link.sequence_window) {
+        return Err(c.err(
+            "link.sequence_window",
+            "must be 1 to 16384 packets (the 16-bit indices wrap at 65536)",
+        ));
+    }
+    Ok(link)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn with(edit: impl Fn(&str) -> String) -> Result<RobotModel, RobotError> {
+        RobotModel::from_toml_str(&edit(DEFAULT_DESCRIPTION), "test.toml")
+    }
+
+    #[test]
+    fn default_is_valid_and_maps_corners_through_the_mounting() {
+        let m = RobotModel::default_model();
+        assert_eq!(m.leg(Leg::HL).corner, Leg::FL);
+        assert_eq!(m.leg(Leg::HR).corner, Leg::FR);
+        assert_eq!(m.leg(Leg::FL).corner, Leg::HL);
+        assert_eq!(m.leg(Leg::FR).corner, Leg::HR);
+        // The HAA of the leg holding a corner sits on that corner's side in W.
+        for l in &m.legs {
+            let b = l.ball_in_platform;
+            assert_eq!(l.haa_world.x.signum(), b.x.signum(), "{}", l.name);
+            assert_eq!(l.haa_world.y.signum(), b.y.signum(), "{}", l.name);
+            assert!((l.haa_world.z - 0.031).abs() < 1e-12);
+        }
+        assert!((m.home.position().z - 0.25).abs() < 1e-12);
+        assert_eq!(
+            m.joint_max[Joint {
+                leg: Leg::HR,
+                kind: JointKind::Kfe
+            }
+            .index()],
+            2.8
+        );
+    }
+
+    #[test]
+    fn current_margin_and_payload_max_are_validated() {
+        let m = RobotModel::default_model();
+        assert!(m.limits.current_margin > 0.0 && m.limits.current_margin < 1.0);
+        assert!(m.limits.payload_max > 1.2);
+        for (from, to, key) in [
+            (
+                "current_margin = 0.1",
+                "current_margin = 1.0",
+                "limits.current_margin",
+            ),
+            (
+                "current_margin = 0.1",
+                "current_margin = -0.1",
+                "limits.current_margin",
+            ),
+            (
+                "payload_max = 5.0",
+                "payload_max = 0.0",
+                "limits.payload_max",
+            ),
+            (
+                "mass = 0.0                          # kg",
+                "mass = 6.0",
+                "payload.mass",
+            ),
+        ] {
+            assert!(DEFAULT_DESCRIPTION.contains(from), "{from}");
+            let e = with(|t| t.replace(from, to)).unwrap_err();
+            assert_eq!(e.key, key, "{to}: {e}");
+        }
+    }
+
+    #[test]
+    fn mirrored_inertia_flips_products() {
+        let m = RobotModel::default_model();
+        let fr = m.leg_links(Leg::FR);
+        assert_eq!(fr.shoulder.com.y, -0.01);
+        assert_eq!(fr.shoulder.inertia[(0, 1)], -4.671e-5);
+        let hl = m.leg_links(Leg::HL);
+        assert_eq!(hl.shoulder.com.x, 0.0787);
+        assert_eq!(hl.upper_leg.inertia[(1, 2)], 4.671e-5);
+    }
+
+    #[test]
+    fn missing_key_is_named() {
+        let e = with(|s| s.replace("kt = 0.025", "")).unwrap_err();
+        assert!(e.message.contains("missing field `kt`"), "{e}");
+        assert!(e.to_string().starts_with("robot description test.toml"));
+    }
+
+    #[test]
+    fn negative_mass_is_named() {
+        let e = with(|s| s.replacen("mass = 0.585", "mass = -0.585", 1)).unwrap_err();
+        assert_eq!(e.key, "platform.mass");
+        assert!(e.message.contains("must be positive"), "{e}");
+    }
+
+    #[test]
+    fn non_unit_axis_is_named() {
+        let e = with(|s| {
+            s.replacen(
+                "haa_axis = [1.0, 0.0, 0.0]",
+                "haa_axis = [2.0, 0.0, 0.0]",
+                1,
+            )
+        })
+        .unwrap_err();
+        assert_eq!(e.key, "legs[0].haa_axis");
+        assert!(e.message.contains("unit vector"), "{e}");
+    }
+
+    #[test]
+    fn unknown_key_is_refused() {
+        let e = with(|s| s.replace("kt = 0.025", "kt = 0.025\nkt_typo = 1.0")).unwrap_err();
+        assert!(e.message.contains("kt_typo"), "{e}");
+    }
+
+    #[test]
+    fn duplicate_corner_is_refused() {
+        let e = with(|s| s.replacen("corner = \"HR\"", "corner = \"HL\"", 1)).unwrap_err();
+        assert_eq!(e.key, "legs[1].corner");
+    }
+
+    #[test]
+    fn bad_default_gains_are_named() {
+        let e = with(|s| s.replace("default = \"robot\"", "default = \"fast\"")).unwrap_err();
+        assert_eq!(e.key, "gains.default");
+        assert!(e.message.contains("paper_sim"), "{e}");
+    }
+
+    #[test]
+    fn payload_override() {
+        let m = RobotModel::default_model().with_payload(1.2);
+        assert!((m.carried_mass() - 1.785).abs() < 1e-12);
+        assert!(m.payload.inertia().x > 0.0);
+    }
+
+    #[test]
+    fn tracking_thresholds_are_validated() {
+        let set = |warn: &str, fail: &str| {
+            with(|s| {
+                s.replace(
+                    "tracking_warn = { relative_rmse = 0.10, saturation = 0.01 }",
+                    &format!("tracking_warn = {warn}"),
+                )
+                .replace(
+                    "tracking_fail = { relative_rmse = 0.50, saturation = 0.10 }",
+                    &format!("tracking_fail = {fail}"),
+                )
+            })
+        };
+        let ok = "{ relative_rmse = 0.1, saturation = 0.01 }";
+        let e = set(ok, "{ relative_rmse = 0.05, saturation = 0.01 }").unwrap_err();
+        assert_eq!(e.key, "limits.tracking_fail");
+        let e = set(ok, "{ relative_rmse = 0.1, saturation = 5.0 }").unwrap_err();
+        assert!(e.message.contains("0.05 for 5 %"), "{e:?}");
+        let l = set(ok, ok).unwrap().limits.tracking;
+        assert!((l.min_amplitude[0] - 2.0).abs() < 1e-12);
+        assert!(
+            (l.min_amplitude[1] - 1.0).abs() < 1e-4,
+            "{:?}",
+            l.min_amplitude
+        );
+    }
+}

@@ -1,0 +1,396 @@
+//! The engine's layout, checked from its source: no import cycle between
+//! its modules (at every level of the module tree), and no function on the
+//! real-time path (a doc comment with a `# Real-time` section) longer than
+//! [`HOT_FN_MAX_LINES`].
+//!
+//! The scan reads `engine/src`: a reference is `crate::a::b`, a `use
+//! crate::{a, b}` group or `super::x`; comments, `#[cfg(test)]` items and
+//! `tests.rs` files are left out (tests may reach anywhere).
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+/// The longest a real-time function may be (lines from `fn` to its brace).
+const HOT_FN_MAX_LINES: usize = 80;
+
+/// One source file: its module path (`["script", "producer"]`) and its text
+/// without comments and test-only items.
+struct Source {
+    module: Vec<String>,
+    file: PathBuf,
+    code: String,
+    raw: String,
+}
+
+fn sources() -> Vec<Source> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let mut out = Vec::new();
+    let mut stack = vec![root.clone()];
+    while let Some(dir) = stack.pop() {
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                stack.push(path);
+                continue;
+            }
+            if path.extension().and_then(|e| e.to_str()) != Some("rs") {
+                continue;
+            }
+            let rel = path.strip_prefix(&root).unwrap();
+            let mut module: Vec<String> = rel
+                .iter()
+                .map(|c| c.to_str().unwrap().trim_end_matches(".rs").to_string())
+                .collect();
+            match module.last().map(String::as_str) {
+                Some("tests") => continue,
+                Some("mod") | Some("lib") => {
+                    module.pop();
+                }
+                _ => {}
+            }
+            let raw = std::fs::read_to_string(&path).unwrap();
+            let code = strip_tests(&strip_comments(&raw));
+            out.push(Source {
+                module,
+                file: rel.to_path_buf(),
+                code,
+                raw,
+            });
+        }
+    }
+    out.sort_by(|a, b| a.module.cmp(&b.module));
+    out
+}
+
+/// Blank out `//` comments (line and doc) and string literals' contents, so
+/// that a path in a doc link or a message is not a reference.
+fn strip_comments(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for line in text.lines() {
+        let mut kept = String::new();
+        let mut chars = line.chars().peekable();
+        let mut in_str = false;
+        while let Some(c) = chars.next() {
+            if in_str {
+                if c == '\\' {
+                    chars.next();
+                } else if c == '"' {
+                    in_str = false;
+                    kept.push('"');
+                }
+                continue;
+            }
+            if c == '/' && chars.peek() == Some(&'/') {
+                break;
+            }
+            if c == '"' {
+                in_str = true;
+            }
+            kept.push(c);
+        }
+        out.push_str(&kept);
+        out.push('\n');
+    }
+    out
+}
+
+/// Remove every item marked `#[cfg(test)]` (up to its closing brace or `;`).
+fn strip_tests(code: &str) -> String {
+    let mut out = String::new();
+    let mut rest = code;
+    while let Some(i) = rest.find("#[cfg(test)]") {
+        out.push_str(&rest[..i]);
+        let after = &rest[i..];
+        let end = item_end(after);
+        // Keep the line count: the hot-path scan reports lines.
+        out.extend(after[..end].chars().filter(|c| *c == '\n'));
+        rest = &after[end..];
+    }
+    out.push_str(rest);
+    out
+}
+
+/// Byte length of the item starting at `s`: through its matching `}` or its `;`.
+fn item_end(s: &str) -> usize {
+    let (mut braces, mut other) = (0usize, 0usize);
+    for (i, c) in s.char_indices() {
+        match c {
+            '{' => braces += 1,
+            '}' => {
+                braces = braces.saturating_sub(1);
+                if braces == 0 {
+                    return i + 1;
+                }
+            }
+            '(' | '[' => other += 1,
+            ')' | ']' => other = other.saturating_sub(1),
+            ';' if braces == 0 && other == 0 => return i + 1,
+            _ => {}
+        }
+    }
+    s.len()
+}
+
+/// The module paths `code` refers to, absolute (`["kinematics", "inverse"]`).
+fn references(module: &[String], code: &str) -> BTreeSet<Vec<String>> {
+    let mut refs = BTreeSet::new();
+    let ident = |s: &str| -> String {
+        s.chars()
+            .take_while(|c| c.is_alphanumeric() || *c == '_')
+            .collect()
+    };
+    let path_from = |s: &str| -> Vec<String> {
+        let mut p = Vec::new();
+        let mut rest = s;
+        loop {
+            let id = ident(rest);
+            if id.is_empty() {
+                break;
+            }
+            rest = &rest[id.len()..];
+            p.push(id);
+            if let Some(r) = rest.strip_prefix("::") {
+                rest = r;
+            } else {
+                break;
+            }
+        }
+        p
+    };
+    for (i, _) in code.match_indices("crate::") {
+        let before = code[..i].chars().last();
+        if before.is_some_and(|c| c.is_alphanumeric() || c == '_') {
+            continue;
+        }
+        let rest = &code[i + "crate::".len()..];
+        if let Some(group) = rest.strip_prefix('{') {
+            let end = item_end(&format!("{{{group}")) - 1;
+            for part in group[..end.min(group.len())].split(',') {
+                let p = path_from(part.trim());
+                if !p.is_empty() {
+                    refs.insert(p);
+                }
+            }
+        } else {
+            let p = path_from(rest);
+            if !p.is_empty() {
+                refs.insert(p);
+            }
+        }
+    }
+    // `super::x` in module `a::b` (file `a/b.rs` or `a/b/mod.rs`) names `a::x`.
+    let base = module[..module.len().saturating_sub(1)].to_vec();
+    for (i, _) in code.match_indices("super::") {
+        let before = code[..i].chars().last();
+        if before.is_some_and(|c| c.is_alphanumeric() || c == '_' || c == ':') {
+            continue;
+        }
+        let rest = &code[i + "super::".len()..];
+        let mut p = base.clone();
+        if let Some(group) = rest.strip_prefix('{') {
+            for part in group.split('}').next().unwrap_or("").split(',') {
+                let q = path_from(part.trim());
+                if !q.is_empty() {
+                    let mut r = p.clone();
+                    r.extend(q);
+                    refs.insert(r);
+                }
+            }
+        } else {
+            p.extend(path_from(rest));
+            refs.insert(p);
+        }
+    }
+    refs
+}
+
+/// Strongly connected components with more than one member (Tarjan).
+fn cycles(graph: &BTreeMap<String, BTreeSet<String>>) -> Vec<Vec<String>> {
+    struct T<'a> {
+        g: &'a BTreeMap<String, BTreeSet<String>>,
+        index: BTreeMap<&'a str, usize>,
+        low: BTreeMap<&'a str, usize>,
+        stack: Vec<&'a str>,
+        on: BTreeSet<&'a str>,
+        next: usize,
+        out: Vec<Vec<String>>,
+    }
+    fn visit<'a>(t: &mut T<'a>, v: &'a str) {
+        t.index.insert(v, t.next);
+        t.low.insert(v, t.next);
+        t.next += 1;
+        t.stack.push(v);
+        t.on.insert(v);
+        if let Some(ws) = t.g.get(v) {
+            for w in ws {
+                let w = w.as_str();
+                if !t.index.contains_key(w) {
+                    visit(t, w);
+                    let lw = t.low[w];
+                    let lv = t.low[v];
+                    t.low.insert(v, lv.min(lw));
+                } else if t.on.contains(w) {
+                    let iw = t.index[w];
+                    let lv = t.low[v];
+                    t.low.insert(v, lv.min(iw));
+                }
+            }
+        }
+        if t.low[v] == t.index[v] {
+            let mut comp = Vec::new();
+            while let Some(w) = t.stack.pop() {
+                t.on.remove(w);
+                comp.push(w.to_string());
+                if w == v {
+                    break;
+                }
+            }
+            if comp.len() > 1 {
+                comp.sort();
+                t.out.push(comp);
+            }
+        }
+    }
+    let mut t = T {
+        g: graph,
+        index: BTreeMap::new(),
+        low: BTreeMap::new(),
+        stack: Vec::new(),
+        on: BTreeSet::new(),
+        next: 0,
+        out: Vec::new(),
+    };
+    for v in graph.keys() {
+        if !t.index.contains_key(v.as_str()) {
+            visit(&mut t, v);
+        }
+    }
+    t.out
+}
+
+/// The graph of the children of module `parent` (`[]` is the crate): an edge
+/// `a → b` when code in `parent::a` (or below it) refers to `parent::b`.
+fn graph_under(parent: &[String], srcs: &[Source]) -> BTreeMap<String, BTreeSet<String>> {
+    let mut g: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+    for s in srcs {
+        if s.module.len() <= parent.len() || s.module[..parent.len()] != *parent {
+            continue;
+        }
+        let from = s.module[parent.len()].clone();
+        g.entry(from.clone()).or_default();
+        for r in references(&s.module, &s.code) {
+            if r.len() > parent.len() && r[..parent.len()] == *parent {
+                let to = &r[parent.len()];
+                if *to != from
+                    && srcs.iter().any(|t| {
+                        t.module.get(parent.len()) == Some(to)
+                            && t.module[..parent.len()] == *parent
+                    })
+                {
+                    g.entry(from.clone()).or_default().insert(to.clone());
+                }
+            }
+        }
+    }
+    g
+}
+
+#[test]
+fn no_module_of_the_engine_is_in_an_import_cycle() {
+    let srcs = sources();
+    assert!(srcs.len() > 30, "the scan found the sources");
+    let parents: BTreeSet<Vec<String>> = srcs
+        .iter()
+        .flat_map(|s| (0..s.module.len()).map(|n| s.module[..n].to_vec()))
+        .collect();
+    let mut found = Vec::new();
+    for p in &parents {
+        let g = graph_under(p, &srcs);
+        for c in cycles(&g) {
+            let edges: Vec<String> = c
+                .iter()
+                .flat_map(|a| {
+                    g[a].iter()
+                        .filter(|b| c.contains(b))
+                        .map(move |b| format!("{a} → {b}"))
+                })
+                .collect();
+            found.push(format!(
+                "under `crate{}`: {} ({})",
+                p.iter().map(|m| format!("::{m}")).collect::<String>(),
+                c.join(", "),
+                edges.join(", ")
+            ));
+        }
+    }
+    assert!(found.is_empty(), "import cycles:\n{}", found.join("\n"));
+}
+
+#[test]
+fn the_scan_sees_a_cycle_when_there_is_one() {
+    let src = |module: &[&str], file: &str, code: &str| Source {
+        module: module.iter().map(|s| s.to_string()).collect(),
+        file: PathBuf::from(file),
+        code: strip_tests(&strip_comments(code)),
+        raw: code.to_string(),
+    };
+    let srcs = vec![
+        src(&["a"], "a.rs", "use crate::b::X;\n"),
+        src(&["b"], "b/mod.rs", "mod c;\n"),
+        src(&["b", "c"], "b/c.rs", "use crate::{pose, a::Y};\n"),
+        src(
+            &["d"],
+            "d.rs",
+            "/// [`crate::a`]\n#[cfg(test)]\nmod t { use crate::a; }\n",
+        ),
+        src(&["pose"], "pose.rs", "fn f() { let s = \"crate::d\"; }\n"),
+    ];
+    let g = graph_under(&[], &srcs);
+    assert_eq!(cycles(&g), vec![vec!["a".to_string(), "b".to_string()]]);
+    assert!(g["d"].is_empty(), "doc links and test items are no edges");
+    assert!(g["pose"].is_empty(), "strings are no edges");
+}
+
+#[test]
+fn real_time_functions_are_short() {
+    let mut long = Vec::new();
+    let mut seen = 0;
+    for s in sources() {
+        let lines: Vec<&str> = s.raw.lines().collect();
+        let code: Vec<&str> = s.code.lines().collect();
+        let mut doc_real_time = false;
+        for (i, line) in lines.iter().enumerate() {
+            let t = line.trim_start();
+            if t.starts_with("///") {
+                if t.contains("# Real-time") {
+                    doc_real_time = true;
+                }
+                continue;
+            }
+            if t.starts_with("#[") {
+                continue;
+            }
+            let is_fn = code.get(i).is_some_and(|c| {
+                let c = c.trim_start();
+                ["fn ", "pub fn ", "pub(crate) fn ", "pub(super) fn "]
+                    .iter()
+                    .any(|p| c.starts_with(p))
+            });
+            if doc_real_time && is_fn {
+                seen += 1;
+                let rest: String = code[i..].join("\n");
+                let len = rest[..item_end(&rest)].lines().count();
+                if len > HOT_FN_MAX_LINES {
+                    long.push(format!("{}:{}: {len} lines", s.file.display(), i + 1));
+                }
+            }
+            doc_real_time = false;
+        }
+    }
+    assert!(seen > 20, "the scan found the real-time functions ({seen})");
+    assert!(
+        long.is_empty(),
+        "real-time functions over {HOT_FN_MAX_LINES} lines (split them into named steps):\n{}",
+        long.join("\n")
+    );
+}
