@@ -18,7 +18,9 @@ use crate::common::{Failure, RobotArgs};
 use clap::{Args, Subcommand};
 use engine::backend::KinematicBackend;
 use engine::robot::ControlMode;
-use engine::runner::{self, Producer, ProducerContext, RunOptions, RunSummary, LATENESS_BOUNDS_US};
+use engine::runner::{
+    self, ProducerContext, RunOptions, RunSummary, ScriptBody, LATENESS_BOUNDS_US,
+};
 use engine::script::{Program, ScriptConfig};
 use std::time::Instant;
 
@@ -76,7 +78,7 @@ fn sine_script(seconds: f64) -> String {
     )
 }
 
-fn producer(seconds: f64) -> Result<Producer, Failure> {
+fn producer(seconds: f64) -> Result<ScriptBody, Failure> {
     let mut program =
         Program::compile("bench.rhai", &sine_script(seconds), ScriptConfig::default())
             .map_err(|e| Failure::Setup(e.to_string()))?;

@@ -31,7 +31,7 @@ pub struct CheckArgs {
     pub robot: RobotArgs,
 }
 
-const AXES: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
+use engine::pose::AXES;
 
 fn dump(path: &PathBuf, r: &CheckReport, labels: &[String]) -> Result<(), Failure> {
     let mut w = csv::Writer::from_path(path)

@@ -59,12 +59,6 @@ pub enum Failure {
     Terminated(i32),
 }
 
-impl From<anyhow::Error> for Failure {
-    fn from(e: anyhow::Error) -> Self {
-        Failure::Setup(format!("{e:#}"))
-    }
-}
-
 /// Print a failure and turn it into the process exit code.
 pub fn exit(result: Result<(), Failure>) -> ExitCode {
     match result {

@@ -5,7 +5,7 @@ use crate::backends::{self, BackendArgs};
 use crate::common::{ControlArgs, Failure, LoadArgs, RobotArgs};
 use clap::Args;
 use engine::control::{signal_name, StopReason};
-use engine::runner::{self, OperatorSignal, Producer, ProducerContext, RunOptions, RunSummary};
+use engine::runner::{self, OperatorSignal, ProducerContext, RunOptions, RunSummary, ScriptBody};
 use engine::script::budget::BudgetConfig;
 use engine::script::check::check_program;
 use engine::script::Program;
@@ -103,7 +103,7 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
         .unwrap_or_else(|| default_log(&args.script));
     runner::check_log(&log).map_err(Failure::Setup)?;
     opts.log_path = Some(log.clone());
-    let producer: Producer = Box::new(move |ctx: ProducerContext| {
+    let producer: ScriptBody = Box::new(move |ctx: ProducerContext| {
         let (_, result) = program.run(ctx.sink);
         result.map(|_| ()).map_err(|e| e.to_string())
     });

@@ -1051,10 +1051,7 @@ impl Motion {
 }
 
 fn crate_axis_name(i: usize) -> &'static str {
-    ["x", "y", "z", "roll", "pitch", "yaw"]
-        .get(i)
-        .copied()
-        .unwrap_or("?")
+    crate::pose::AXES.get(i).copied().unwrap_or("?")
 }
 
 /// After its end a part of a sum holds its end pose.

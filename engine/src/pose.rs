@@ -24,6 +24,10 @@
 use crate::units::{coords_from_si, coords_to_si};
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 
+/// The names of the pose coordinates, in order: translations `x, y, z`
+/// (scripts: mm), rotations `roll, pitch, yaw` (scripts: degrees).
+pub const AXES: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
+
 /// Pose coordinates `[x, y, z, roll, pitch, yaw]` (m and rad unless a name says otherwise).
 pub type Coords = [f64; 6];
 

@@ -2,7 +2,7 @@
 //!
 //! ```text
 //!  script thread ──Setpoint ring (SPSC, ≈20 ms)──▶ control thread (1 kHz) ──TickRecord ring──▶ logger thread ──▶ CSV
-//!   (Producer)         backpressure when full          the staged tick (control::Stage)     summary statistics
+//!  (ScriptBody)       backpressure when full          the staged tick (control::Stage)     summary statistics
 //!       ▲                                                   │  ▲               ▲
 //!       │                                 Signals (atomics; jog cell) ◀── CLI / REPL
 //!       └── the live engine's ControlMsg ◀── REPL ──reads── StatusCell ◀─────┘ (seqlock, never blocks)
@@ -56,7 +56,7 @@ pub struct ProducerContext {
 
 /// The script thread's body: produce setpoints until done. An `Err` is the
 /// script's error message (with its location); the run then stops smoothly.
-pub type Producer = Box<dyn FnOnce(ProducerContext) -> Result<(), String> + Send>;
+pub type ScriptBody = Box<dyn FnOnce(ProducerContext) -> Result<(), String> + Send>;
 
 /// How to run.
 #[derive(Clone, Debug)]
@@ -105,7 +105,7 @@ impl RunOptions {
 
 /// Loop timing statistics (µs).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Timing {
+pub struct LoopTiming {
     pub p50_us: f64,
     pub p99_us: f64,
     pub p999_us: f64,
@@ -178,7 +178,7 @@ pub struct RunSummary {
     pub peak_current: [f64; 4],
     /// The feed-forward's share of the current.
     pub feedforward: FeedForwardStats,
-    pub timing: Timing,
+    pub timing: LoopTiming,
     /// Records lost because the logger fell behind (0 in a normal run).
     pub dropped_records: u64,
     pub log_path: Option<PathBuf>,
@@ -235,7 +235,7 @@ pub fn link_verdict(l: &LinkStats, limits: &LinkLimits) -> String {
 
 impl fmt::Display for RunSummary {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let axes = ["x", "y", "z", "roll", "pitch", "yaw"];
+        let axes = crate::pose::AXES;
         writeln!(f, "run summary ({} backend)", self.backend)?;
         if self.link_quality() == LinkQuality::Stop
             && matches!(self.reason, StopReason::Requested | StopReason::ScriptError)
@@ -472,7 +472,7 @@ pub fn start(
     model: &RobotModel,
     mut backend: Box<dyn Backend>,
     opts: RunOptions,
-    producer: Producer,
+    producer: ScriptBody,
 ) -> Result<RunHandle, BackendError> {
     let period = opts.control.period;
     backend.connect(period)?;
@@ -735,7 +735,7 @@ struct LogOutcome {
     rmse_true: Option<[f64; 6]>,
     peak_current: [f64; 4],
     feedforward: FeedForwardStats,
-    timing: Timing,
+    timing: LoopTiming,
     verdict: Verdict,
     error: Option<String>,
 }
@@ -1072,7 +1072,7 @@ fn logger(
         rmse_true: any_true.then(|| rms(&sq_true)),
         peak_current: peak,
         feedforward: ff,
-        timing: Timing {
+        timing: LoopTiming {
             p50_us: us(&period_hist, 0.5),
             p99_us: us(&period_hist, 0.99),
             p999_us: us(&period_hist, 0.999),

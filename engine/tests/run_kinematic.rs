@@ -6,7 +6,7 @@ use engine::backend::KinematicBackend;
 use engine::control::StopReason;
 use engine::log::{Columns, F_HOLD, F_STOPPING};
 use engine::robot::RobotModel;
-use engine::runner::{start, Producer, ProducerContext, RunOptions, RunSummary};
+use engine::runner::{start, ProducerContext, RunOptions, RunSummary, ScriptBody};
 use engine::stream::{Setpoint, SP_END};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering;
@@ -19,7 +19,7 @@ fn tmp(name: &str) -> PathBuf {
 
 /// z sine of `amp` m at `f` Hz, smooth start (1 − cos), for `duration` s;
 /// `poison(t)` may replace the pose.
-fn producer(duration: f64, amp: f64, f: f64, poison: fn(f64) -> Option<[f64; 6]>) -> Producer {
+fn producer(duration: f64, amp: f64, f: f64, poison: fn(f64) -> Option<[f64; 6]>) -> ScriptBody {
     Box::new(move |mut ctx: ProducerContext| {
         let label = engine::runner::intern_label(&ctx.labels, "z-wave");
         let n = (duration * 1000.0).round() as usize;
@@ -46,7 +46,7 @@ fn producer(duration: f64, amp: f64, f: f64, poison: fn(f64) -> Option<[f64; 6]>
     })
 }
 
-fn run(p: Producer, fast: bool, log: &Path) -> RunSummary {
+fn run(p: ScriptBody, fast: bool, log: &Path) -> RunSummary {
     let model = RobotModel::default_model();
     let backend = Box::new(KinematicBackend::new(&model, model.home_joints()));
     let mut opts = RunOptions::new(&model);
@@ -141,7 +141,7 @@ fn same_run_twice_in_fast_mode_gives_identical_logs() {
 #[test]
 fn stalled_script_underruns_then_stops_smoothly() {
     let log = tmp("stall.csv");
-    let p: Producer = Box::new(|mut ctx: ProducerContext| {
+    let p: ScriptBody = Box::new(|mut ctx: ProducerContext| {
         let w = std::f64::consts::TAU * 2.0;
         for k in 0..500 {
             let t = k as f64 * 1e-3;

@@ -64,9 +64,6 @@ pub enum IkError {
     },
 }
 
-/// Names of the pose axes, `x` … `yaw`.
-pub const AXIS_NAMES: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
-
 impl fmt::Display for IkError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match *self {
@@ -111,7 +108,7 @@ impl fmt::Display for IkError {
                 min,
                 max,
             } => {
-                let name = AXIS_NAMES.get(axis).copied().unwrap_or("?");
+                let name = crate::pose::AXES.get(axis).copied().unwrap_or("?");
                 let (v, lo, hi, unit) = if axis < 3 {
                     (m_to_mm(value), m_to_mm(min), m_to_mm(max), " mm")
                 } else {

@@ -22,7 +22,7 @@ use crate::units::coords_to_si;
 use std::path::PathBuf;
 
 /// Axis names, in coordinate order.
-pub const AXES: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
+use crate::pose::AXES;
 
 /// The words that start a short command (for completion and help).
 pub const WORDS: [&str; 16] = [

@@ -52,7 +52,7 @@ use crate::runner::ProducerContext;
 use crate::script::budget::Budget;
 use crate::script::{Program, ScriptConfig};
 use crate::units::coords_from_si;
-use command::AXES;
+use crate::pose::AXES;
 use crossbeam::channel::Sender;
 pub use sink::LiveSink;
 use std::fmt;
@@ -375,9 +375,9 @@ pub fn producer(
     cfg: LiveConfig,
     program: Program,
     events: Sender<LiveEvent>,
-) -> (crate::runner::Producer, Sender<ControlMsg>) {
+) -> (crate::runner::ScriptBody, Sender<ControlMsg>) {
     let (tx, rx) = crossbeam::channel::unbounded();
-    let body: crate::runner::Producer = Box::new(move |ctx: ProducerContext| {
+    let body: crate::runner::ScriptBody = Box::new(move |ctx: ProducerContext| {
         let stop_flag = program.stop_flag();
         let mut sink = LiveSink::new(ctx.sink, rx, model);
         sink.period = cfg.period;

@@ -15,7 +15,7 @@ use crate::robot::NJ;
 pub use crate::units::axis_error;
 
 /// Axis names of pose coordinates.
-pub const AXES: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
+pub use crate::pose::AXES;
 /// Units of pose coordinates in the log and the tables.
 pub const AXIS_UNITS: [&str; 6] = ["mm", "mm", "mm", "deg", "deg", "deg"];
 

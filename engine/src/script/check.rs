@@ -22,7 +22,7 @@ use super::program::Program;
 use super::ScriptError;
 use crate::filter::{velocity_in_reach, AxisState};
 use crate::kinematics::{self, IkError, Limit, Margins};
-use crate::pose::{coord_rates_to_twist, Pose};
+use crate::pose::{coord_rates_to_twist, Pose, AXES};
 use crate::robot::{Joint, Joints, RobotModel};
 use crate::stream::Setpoint;
 
@@ -120,11 +120,9 @@ pub fn limit_name(l: Limit) -> String {
         Limit::Joint(j) => format!("joint {j} range"),
         Limit::Pivot(c) => format!("ball-joint pivot at corner {}", c.name()),
         Limit::Reach(leg) => format!("reach of leg {}", leg.name()),
-        Limit::Workspace(a) => format!("workspace along {}", kinematics::inverse::AXIS_NAMES[a]),
+        Limit::Workspace(a) => format!("workspace along {}", crate::pose::AXES[a]),
     }
 }
-
-const AXIS: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
 
 impl CheckSink {
     /// A sink checking against `model` (with its payload), budgeting the
@@ -193,7 +191,7 @@ impl CheckSink {
             } else {
                 ("deg", 180.0 / std::f64::consts::PI)
             };
-            let axis = AXIS[i];
+            let axis = AXES[i];
             let what = if v.abs() > lim.velocity[i] {
                 Some(format!(
                     "moves {axis} by {:.3} {unit} in one sample: that needs {:.0} {unit}/s, beyond its velocity limit {:.0} {unit}/s: a step or a move too short for its distance; give it more time",
@@ -306,7 +304,7 @@ impl SetpointSink for CheckSink {
             });
         }
         let lim = self.model.limits;
-        for (i, axis) in AXIS.iter().enumerate() {
+        for (i, axis) in AXES.iter().enumerate() {
             let (unit, k) = if i < 3 {
                 ("mm", 1e3)
             } else {

@@ -50,5 +50,5 @@ pub use memory::{memory_meter, set_memory_meter, MemoryMeter};
 pub use producer::{
     CountSink, NameTable, ProducerConfig, SetpointSink, SharedTable, Stop, VecSink,
 };
-pub use program::{Program, RunSummary};
+pub use program::{Produced, Program};
 pub use session::{Guard, Session};

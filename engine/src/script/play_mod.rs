@@ -18,6 +18,7 @@ use super::value::{
     axis_index, err, finite, non_negative, pose_of, positive, HostResult, ScriptMotion,
 };
 use crate::motion::{Coords, Motion, MotionError};
+use crate::pose::AXES;
 use crate::units::coords_to_si;
 use rhai::{
     Dynamic, Engine, EvalAltResult, FuncRegistration, ImmutableString, Module, NativeCallContext,
@@ -178,7 +179,6 @@ fn too_fast(
     dt: f64,
 ) -> Option<String> {
     let d = (d / dt).round().max(1.0) * dt;
-    const AXES: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
     let n = (d / dt).round() as usize;
     for i in 0..6 {
         let c = crate::motion::quintic_coefficients(

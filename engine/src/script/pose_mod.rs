@@ -47,7 +47,7 @@ fn finite_pose(p: ScriptPose) -> HostResult<ScriptPose> {
         None => Ok(p),
         Some(i) => super::value::err(format!(
             "pose arithmetic overflowed: {} became {}",
-            super::value::AXES[i],
+            crate::pose::AXES[i],
             p.0[i]
         )),
     }
@@ -179,10 +179,7 @@ pub fn module() -> Module {
             ))
         }
     );
-    for (i, name) in ["x", "y", "z", "roll", "pitch", "yaw"]
-        .into_iter()
-        .enumerate()
-    {
+    for (i, name) in crate::pose::AXES.into_iter().enumerate() {
         m_.set_getter_fn(name, move |p: &mut ScriptPose| {
             HostResult::Ok(p.mm_deg()[i] as FLOAT)
         });

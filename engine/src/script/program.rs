@@ -19,7 +19,7 @@ use std::sync::Arc;
 
 /// What a run produced.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct RunSummary {
+pub struct Produced {
     /// Setpoints pushed (the last one flagged `SP_END`).
     pub setpoints: u64,
     /// Program duration (s): time of the last setpoint.
@@ -200,7 +200,7 @@ impl Program {
     pub fn run<S: SetpointSink + 'static>(
         &mut self,
         sink: S,
-    ) -> (S, Result<RunSummary, ScriptError>) {
+    ) -> (S, Result<Produced, ScriptError>) {
         self.attach(sink);
         if let Ok(mut a) = self.session.ast.lock() {
             *a = Some(Arc::new(self.ast.clone()));
@@ -215,7 +215,7 @@ impl Program {
                 let mut g = self.session.producer.lock().ok();
                 match g.as_mut().and_then(|g| g.as_mut()) {
                     Some(p) => match p.finish(0) {
-                        Ok(()) => Ok(RunSummary {
+                        Ok(()) => Ok(Produced {
                             setpoints: p.count(),
                             duration: p.time() - 1.0 / self.session.config.producer.rate_hz,
                         }),

@@ -7,11 +7,11 @@ use crate::stream::{SP_END, SP_SEGMENT_START, SP_STEP};
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
-fn run(src: &str) -> (VecSink, Result<RunSummary, ScriptError>) {
+fn run(src: &str) -> (VecSink, Result<Produced, ScriptError>) {
     run_with(src, ScriptConfig::default())
 }
 
-fn run_with(src: &str, cfg: ScriptConfig) -> (VecSink, Result<RunSummary, ScriptError>) {
+fn run_with(src: &str, cfg: ScriptConfig) -> (VecSink, Result<Produced, ScriptError>) {
     match Program::compile("test.rhai", src, cfg) {
         Ok(mut p) => p.run(VecSink::default()),
         Err(e) => (VecSink::default(), Err(e)),

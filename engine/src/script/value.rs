@@ -227,7 +227,7 @@ pub fn pose_of(d: &Dynamic, what: &str) -> HostResult<ScriptPose> {
 }
 
 /// Axis names in coordinate order.
-pub const AXES: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
+use crate::pose::AXES;
 
 /// A pose from a map of axes (`#{ z: 10, yaw: 5 }`), missing axes 0.
 pub fn pose_of_map(m: &Map, what: &str) -> HostResult<ScriptPose> {
