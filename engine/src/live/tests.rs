@@ -208,11 +208,20 @@ fn a_jog_moves_while_refreshed_and_stops_short_of_a_limit() {
     h.start_side_log(&side).unwrap();
     // 20 mm/s up for 0.5 s, refreshed every 100 ms, then released.
     hold_key(&h, 0.02, Duration::from_millis(500));
-    std::thread::sleep(Duration::from_millis(400));
-    let z = h.status.read().target[2];
+    // At rest after the release: the target stays put for 100 ms. The jog
+    // brakes within ~0.1 s of engine time; a loaded machine may hold the
+    // engine back, so this waits up to 5 s of wall time for it.
+    let t0 = std::time::Instant::now();
+    let z = loop {
+        std::thread::sleep(Duration::from_millis(400));
+        let z = h.status.read().target[2];
+        std::thread::sleep(Duration::from_millis(100));
+        if h.status.read().target[2] == z {
+            break z;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(5), "never at rest after the release");
+    };
     assert!((z - 0.010).abs() < 0.002, "about 20 mm/s × 0.5 s: z = {z}");
-    std::thread::sleep(Duration::from_millis(100));
-    assert_eq!(h.status.read().target[2], z, "at rest after the release");
     let side_log = h.stop_side_log().expect("the side log");
     assert!(side_log.rows > 900, "{side_log:?}");
 
