@@ -168,6 +168,14 @@ impl RealtimeGrant {
 /// priority 80, pinned to the last core, all memory locked. Degrades
 /// gracefully: whatever is refused is reported, nothing fails.
 pub fn realtime_setup(want_fifo: bool) -> RealtimeGrant {
+    let mut grant = realtime_thread_setup(want_fifo);
+    grant.mlock = lock_memory();
+    grant
+}
+
+/// The calling thread's part of [`realtime_setup`]: SCHED_FIFO at priority
+/// 80 and the last core; memory is left as it is (`mlock` false).
+pub fn realtime_thread_setup(want_fifo: bool) -> RealtimeGrant {
     use thread_priority::{
         set_thread_priority_and_policy, thread_native_id, RealtimeThreadSchedulePolicy,
         ThreadPriority, ThreadPriorityValue, ThreadSchedulePolicy,
@@ -190,9 +198,37 @@ pub fn realtime_setup(want_fifo: bool) -> RealtimeGrant {
             }
         }
     }
-    use nix::sys::mman::{mlockall, MlockAllFlags};
-    grant.mlock = mlockall(MlockAllFlags::MCL_CURRENT | MlockAllFlags::MCL_FUTURE).is_ok();
     grant
+}
+
+/// Ask for SCHED_FIFO at `priority` on the calling thread (threads it
+/// spawns inherit it); `false` when refused. For a thread that mostly sleeps
+/// but must keep time, as a backend's blocking set-up does.
+pub fn fifo_thread(priority: u8) -> bool {
+    use thread_priority::{
+        set_thread_priority_and_policy, thread_native_id, RealtimeThreadSchedulePolicy,
+        ThreadPriority, ThreadPriorityValue, ThreadSchedulePolicy,
+    };
+    ThreadPriorityValue::try_from(priority).is_ok_and(|p| {
+        set_thread_priority_and_policy(
+            thread_native_id(),
+            ThreadPriority::Crossplatform(p),
+            ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
+        )
+        .is_ok()
+    })
+}
+
+/// Lock the whole process's memory, present and future (`mlockall`); `false`
+/// when refused. Slow: every mapped page is faulted in (35 to 50 ms for a
+/// run, mostly the script thread's stack, on a 2-core machine), and on a
+/// SCHED_FIFO thread that time is taken from its core whole — whatever else
+/// waits there (a thread keeping a board's 20 ms timeout from striking, say)
+/// does not run meanwhile. Call it from an ordinary thread, before anything
+/// depends on keeping time.
+pub fn lock_memory() -> bool {
+    use nix::sys::mman::{mlockall, MlockAllFlags};
+    mlockall(MlockAllFlags::MCL_CURRENT | MlockAllFlags::MCL_FUTURE).is_ok()
 }
 
 /// Keeps one core from going idle: a `SCHED_IDLE` thread pinned to it spins

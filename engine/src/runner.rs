@@ -14,7 +14,9 @@
 //! `mpscript run` waits on [`RunHandle::join`] for the [`RunSummary`].
 
 use crate::backend::{Backend, BackendError, LinkQuality, LinkStats};
-use crate::clock::{realtime_setup, Clock, KeepAwake, RealtimeGrant, VirtualClock, WallClock};
+use crate::clock::{
+    fifo_thread, lock_memory, realtime_thread_setup, Clock, KeepAwake, RealtimeGrant, VirtualClock, WallClock,
+};
 use crate::control::{ControlConfig, Controller, Counters, Signals, Stage, StageTimes, StopReason};
 use crate::log::{
     header_with_link, TickRecord, F_APPROACH, F_FF_BOUNDED, F_HOLD, F_PARK, F_PAUSED, F_SAFE,
@@ -535,6 +537,10 @@ pub fn check_log(path: &Path) -> Result<(), String> {
     })
 }
 
+/// SCHED_FIFO priority of the backend's blocking set-up: below the control
+/// thread's 80, above every ordinary thread.
+const SETUP_PRIORITY: u8 = 70;
+
 /// Connect and arm `backend`, then start the script, control and logger threads.
 pub fn start(
     model: &RobotModel,
@@ -543,8 +549,32 @@ pub fn start(
     producer: Producer,
 ) -> Result<RunHandle, BackendError> {
     let period = opts.control.period;
-    backend.connect(period)?;
-    backend.arm()?;
+    // Memory is locked here, on this ordinary thread, before the backend is
+    // armed: `mlockall` takes tens of ms, which on the SCHED_FIFO control
+    // thread (its first act once the backend is armed) were taken whole
+    // from its core — starving, on a 2-core machine, the Solo backend's hold
+    // thread into the master board's 20 ms timeout, or a fake board's
+    // process into the 50 ms link-loss detection.
+    let realtime = opts.realtime && !opts.fast;
+    let mlock = realtime && lock_memory();
+    // The blocking set-up keeps time too: a board's own timeout (the Solo's
+    // master board goes limp after 20 ms without a command) runs from the
+    // first command of the arming on, and an ordinary thread of a loaded
+    // 2-core machine can wait longer than that for its core. So connect and
+    // arm run on a thread of their own at SCHED_FIFO below the control
+    // thread's (when permitted); a thread the backend starts to hold the
+    // robot until the first tick inherits it.
+    std::thread::scope(|s| {
+        s.spawn(|| {
+            if realtime {
+                fifo_thread(SETUP_PRIORITY);
+            }
+            backend.connect(period)?;
+            backend.arm()
+        })
+        .join()
+        .unwrap_or_else(|_| Err(BackendError::new("the arming thread panicked")))
+    })?;
     let backend_name = backend.name();
     let signals = Arc::new(Signals::default());
     let status = Arc::new(StatusCell::default());
@@ -624,7 +654,10 @@ pub fn start(
             .name("mpscript-control".into())
             .spawn(move || {
                 let mut grant = if opts.realtime && !opts.fast {
-                    realtime_setup(true)
+                    RealtimeGrant {
+                        mlock,
+                        ..realtime_thread_setup(true)
+                    }
                 } else {
                     RealtimeGrant::default()
                 };
