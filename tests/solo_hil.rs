@@ -4,6 +4,7 @@
 //! in a network namespace of the test's own. Needs root and iproute2; says
 //! why it skipped otherwise.
 
+use solo::link::InterfaceLock;
 use solo::testnet::VethPair;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
@@ -210,8 +211,17 @@ fn veth(test: &str, tag: &str) -> Option<VethPair> {
     }
 }
 
+/// Margins: the fake board drops each frame with probability `--drop`, each
+/// direction independently, so a 1 s window (1000 packets each way) loses
+/// 10 % ± 3 % (10 % drop) or 50 % ± 5 % (50 % drop; three standard
+/// deviations) of its commands and of its sensor packets: far beyond
+/// `link.warn_loss` 1 % in both, and far on either side of `link.stop_loss`
+/// 20 %. The board's 20 ms timeout needs
+/// 21 ticks without a command: at 50 % drop once in 2 million ticks, in a
+/// run of about 5000 (arming included). The link's own 50 ms loss detection
+/// needs 50 sensor packets lost in a row: once in 10¹⁵. The stop comes once
+/// the first whole 1 s window is judged, well inside the 4 s script.
 #[test]
-#[ignore = "needs an otherwise idle machine (at load average 4 to 11 the fake board's answers over the veth pair come late enough to trip the 20 ms loss detection): `cargo test --workspace --test solo_hil -- --ignored` as root"]
 fn a_lossy_link_ends_degraded_with_exit_3_and_a_very_lossy_one_stops() {
     let _serial = one_at_a_time();
     let test = "a_lossy_link_ends_degraded_with_exit_3_and_a_very_lossy_one_stops";
@@ -251,7 +261,6 @@ fn a_lossy_link_ends_degraded_with_exit_3_and_a_very_lossy_one_stops() {
 }
 
 #[test]
-#[ignore = "needs an otherwise idle machine (at load average 4 to 11 the fake board's answers over the veth pair come late enough to trip the 20 ms loss detection): `cargo test --workspace --test solo_hil -- --ignored` as root"]
 fn a_second_run_on_the_same_interface_is_refused_and_the_first_completes() {
     let _serial = one_at_a_time();
     let test = "a_second_run_on_the_same_interface_is_refused_and_the_first_completes";
@@ -270,7 +279,27 @@ fn a_second_run_on_the_same_interface_is_refused_and_the_first_completes() {
     .stderr(Stdio::piped())
     .spawn()
     .unwrap();
-    std::thread::sleep(Duration::from_millis(2500));
+    // The second starts once the first holds the interface (it takes it
+    // before anything goes on the wire, and keeps it to its end): not after
+    // a fixed sleep, which a slow start of the first (its preflight, under
+    // load) could outlast.
+    let t0 = Instant::now();
+    let holder = loop {
+        match InterfaceLock::holder_in_netns(&net.pc_iface, &net.netns).unwrap() {
+            Some(h) => break h,
+            None => {
+                assert!(
+                    t0.elapsed() < Duration::from_secs(20),
+                    "the first run never took the interface"
+                );
+                std::thread::sleep(Duration::from_millis(10));
+            }
+        }
+    };
+    assert!(holder.contains("mpscript run"), "{holder}");
+    // Margin: the first run holds the interface for its arming and 4 s of
+    // script; the second reaches the lock after its preflight of 1 s of
+    // script, 0.02 to 0.07 s from its start at load average 8.
     let second = solo_run(
         &net,
         &script(dir.path(), 1.0),
@@ -297,8 +326,9 @@ fn a_second_run_on_the_same_interface_is_refused_and_the_first_completes() {
     assert!(summary.contains("link quality: good"), "{summary}");
 }
 
+/// No timing margin is involved: the refusal comes before anything is sent,
+/// and the next run arms like any other.
 #[test]
-#[ignore = "needs an otherwise idle machine (at load average 4 to 11 the fake board's answers over the veth pair come late enough to trip the 20 ms loss detection): `cargo test --workspace --test solo_hil -- --ignored` as root"]
 fn a_run_refused_for_its_offsets_leaves_the_board_for_the_next_run() {
     let _serial = one_at_a_time();
     let test = "a_run_refused_for_its_offsets_leaves_the_board_for_the_next_run";

@@ -15,7 +15,8 @@
 
 use crate::backend::{Backend, BackendError, LinkQuality, LinkStats};
 use crate::clock::{
-    fifo_thread, lock_memory, realtime_thread_setup, Clock, KeepAwake, RealtimeGrant, VirtualClock, WallClock,
+    fifo_thread, lock_memory, realtime_thread_setup, Clock, KeepAwake, RealtimeGrant, VirtualClock,
+    WallClock,
 };
 use crate::control::{ControlConfig, Controller, Counters, Signals, Stage, StageTimes, StopReason};
 use crate::log::{

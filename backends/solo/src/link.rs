@@ -464,6 +464,41 @@ impl InterfaceLock {
         })
     }
 
+    /// Who holds the claim on `iface` in this thread's network namespace
+    /// (`pid N: command line`), or `None` when it is free. Only looks: the
+    /// holder keeps its claim.
+    pub fn holder(iface: &str) -> Option<String> {
+        use std::os::linux::net::SocketAddrExt;
+        use std::os::unix::net::{SocketAddr, UnixStream};
+        let addr = SocketAddr::from_abstract_name(lock_name(iface).as_bytes()).ok()?;
+        UnixStream::connect_addr(&addr).ok().map(|s| peer_of(&s))
+    }
+
+    /// [`InterfaceLock::holder`] inside network namespace `netns` (tests over
+    /// veth pairs).
+    pub fn holder_in_netns(iface: &str, netns: &str) -> Result<Option<String>, LockError> {
+        let path = format!("/var/run/netns/{netns}");
+        let os = |message: String| LockError::Os {
+            iface: iface.into(),
+            message,
+        };
+        let ns = std::fs::File::open(&path).map_err(|e| os(e.to_string()))?;
+        std::thread::scope(|scope| {
+            scope
+                .spawn(|| {
+                    // SAFETY: `ns` is an open namespace file; setns(2) switches
+                    // the network namespace of this short-lived thread only.
+                    let rc = unsafe { libc::setns(ns.as_raw_fd(), libc::CLONE_NEWNET) };
+                    if rc < 0 {
+                        return Err(os(std::io::Error::from_raw_os_error(errno()).to_string()));
+                    }
+                    Ok(InterfaceLock::holder(iface))
+                })
+                .join()
+                .unwrap_or_else(|_| Err(os("the looking thread panicked".into())))
+        })
+    }
+
     /// The interface claimed.
     pub fn iface(&self) -> &str {
         &self.iface
@@ -498,9 +533,18 @@ mod tests {
             }
             other => panic!("unexpected {other:?}"),
         }
+        // Looking does not take it.
+        let holder = InterfaceLock::holder("mps-lock-test0").expect("held");
+        assert!(
+            holder.contains(&format!("pid {}", std::process::id())),
+            "{holder}"
+        );
+        assert!(InterfaceLock::acquire("mps-lock-test0").is_err());
         // Another interface is free; the first is free again once released.
+        assert_eq!(InterfaceLock::holder("mps-lock-test1"), None);
         let _b = InterfaceLock::acquire("mps-lock-test1").unwrap();
         drop(a);
+        assert_eq!(InterfaceLock::holder("mps-lock-test0"), None);
         InterfaceLock::acquire("mps-lock-test0").unwrap();
     }
 
