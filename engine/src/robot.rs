@@ -1374,7 +1374,7 @@ mod tests {
 
     #[test]
     fn bad_default_gains_are_named() {
-        let e = with(|s| s.replace("default = \"robot\"", "default = \"fast\"")).unwrap_err();
+        let e = with(|s| s.replace("default = \"stiff\"", "default = \"fast\"")).unwrap_err();
         assert_eq!(e.key, "gains.default");
         assert!(e.message.contains("paper_sim"), "{e}");
     }

@@ -86,7 +86,7 @@ fn worst_error(recs: &[TickRecord], from: f64) -> [f64; 6] {
 /// B1's x segment at 1.2 kg (`stdlib/paper.rhai`: ±20 mm, 2 Hz, 3 s, 0.5 s ramps).
 #[test]
 fn full_feed_forward_tracks_the_b1_x_sine_where_the_pd_swings() {
-    let model = RobotModel::default_model().with_payload(1.2);
+    let model = paper_robot().with_payload(1.2);
     let motion = Motion::sine(SineSpec {
         axis: 0,
         amplitude: 0.020,
@@ -141,7 +141,7 @@ fn full_feed_forward_tracks_the_b1_x_sine_where_the_pd_swings() {
 /// compensation holds the platform where it should be.
 #[test]
 fn gravity_compensation_removes_the_static_sag() {
-    let model = RobotModel::default_model().with_payload(1.2);
+    let model = paper_robot().with_payload(1.2);
     let motion = Motion::sine(SineSpec {
         axis: 2,
         amplitude: 0.0,

@@ -109,7 +109,7 @@ fn lowest_mode(k: &M6, d: &M6, m: &M6) -> Mode {
 
 #[test]
 fn free_decay_matches_the_lowest_linearised_mode() {
-    let model = RobotModel::default_model().with_payload(1.2);
+    let model = paper_robot().with_payload(1.2);
     let config = SimConfig {
         gravity: 0.0,
         quantize_encoders: false,
@@ -209,7 +209,7 @@ fn the_reports_resonance_of_a_sweep_matches_the_loaded_linearisation() {
     use engine::dynamics::Dynamics;
     use engine::kinematics::forward;
     use engine::report::frequency::{features, segment_responses, Transfer};
-    let model = RobotModel::default_model().with_payload(1.2);
+    let model = paper_robot().with_payload(1.2);
     let (kp, kd) = (model.gains.kp, model.gains.kd);
     let lin = Dynamics::new(&model).linearise(&[0.0; 6], kp, kd).unwrap();
     // The mode the x sweep excites: the one whose shape moves x most.

@@ -111,7 +111,7 @@ fn rel_err(a: &Joints, b: &Joints) -> f64 {
 
 #[test]
 fn static_hold_matches_jacobian_transpose_statics() {
-    let model = RobotModel::default_model().with_payload(1.2);
+    let model = paper_robot().with_payload(1.2);
     let mut sim = simulator(&model, SimConfig::default());
     let q0 = sim.start_joints();
     let kp = model.gains.kp;
@@ -188,7 +188,7 @@ fn b1_like(model: &RobotModel, per_axis: f64) -> impl Fn(f64) -> Pose + '_ {
 
 #[test]
 fn loop_closure_stays_below_a_tenth_of_a_millimetre_during_b1_motion() {
-    let model = RobotModel::default_model().with_payload(1.2);
+    let model = paper_robot().with_payload(1.2);
     let mut sim = simulator(&model, SimConfig::default());
     let poses = b1_like(&model, 0.5);
     let mut worst: f64 = 0.0;
@@ -205,7 +205,7 @@ fn loop_closure_stays_below_a_tenth_of_a_millimetre_during_b1_motion() {
 
 #[test]
 fn energy_is_conserved_with_motors_off_no_gravity_no_friction() {
-    let model = RobotModel::default_model().with_payload(0.3);
+    let model = paper_robot().with_payload(0.3);
     let config = SimConfig {
         gravity: 0.0,
         joint_faults: false,
@@ -250,7 +250,7 @@ fn energy_is_conserved_with_motors_off_no_gravity_no_friction() {
 
 #[test]
 fn limp_under_gravity_falls_without_exploding() {
-    let model = RobotModel::default_model().with_payload(1.2);
+    let model = paper_robot().with_payload(1.2);
     let config = SimConfig {
         joint_faults: false,
         ..SimConfig::default()
@@ -288,7 +288,7 @@ fn limp_under_gravity_falls_without_exploding() {
 
 #[test]
 fn joint_limits_latch_a_fault() {
-    let model = RobotModel::default_model().with_payload(1.2);
+    let model = paper_robot().with_payload(1.2);
     let mut sim = simulator(&model, SimConfig::default());
     let limp = JointCommand::zero(model.actuator.current_limit);
     let mut faulted = None;
@@ -311,7 +311,7 @@ fn joint_limits_latch_a_fault() {
 #[test]
 fn z_sine_moves_the_legs_mirror_symmetrically_and_the_imu_feels_it() {
     // A platform with its centre of mass on the axis (the real one is 1.6 mm off).
-    let mut model = RobotModel::default_model();
+    let mut model = paper_robot();
     model.platform.com.x = 0.0;
     model.platform.com.y = 0.0;
     let mut sim = simulator(
@@ -367,7 +367,7 @@ fn sim_start_kfe(model: &RobotModel) -> f64 {
 
 #[test]
 fn saturation_bounds_every_current_and_shows_in_the_state() {
-    let model = RobotModel::default_model().with_payload(1.2);
+    let model = paper_robot().with_payload(1.2);
     let mut sim = simulator(&model, SimConfig::default());
     let q0 = sim.start_joints();
     // A 0.4 rad step on every knee with stiff gains: far beyond the limit.
@@ -419,7 +419,7 @@ fn saturation_bounds_every_current_and_shows_in_the_state() {
 
 #[test]
 fn implicit_motors_match_the_drivers_explicit_law_at_10_khz() {
-    let model = RobotModel::default_model().with_payload(1.2);
+    let model = paper_robot().with_payload(1.2);
     let run = |mode: MotorMode| {
         let mut sim = simulator(
             &model,
@@ -469,7 +469,7 @@ fn gravity_torques(model: &RobotModel, q0: &Joints, g: f64) -> Joints {
 
 #[test]
 fn feed_forward_current_compensates_gravity() {
-    let model = RobotModel::default_model().with_payload(1.2);
+    let model = paper_robot().with_payload(1.2);
     let ktg = model.actuator.torque_per_amp();
     let (kp, kd) = (model.gains.kp, model.gains.kd);
     let drift = |kp: f64, kd: f64, ticks: usize| {

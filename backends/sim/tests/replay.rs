@@ -91,7 +91,7 @@ fn replay(model: &RobotModel, motion: &Motion, t0: f64, duration: f64, at: f64) 
 
 #[test]
 fn feed_forward_alone_replays_a_b1_segment_in_the_simulator() {
-    let model = RobotModel::default_model().with_payload(1.2);
+    let model = paper_robot().with_payload(1.2);
     let motion = b1_x();
     // The segment's start (the ramp from rest) and a full-amplitude half
     // second (from a zero crossing at full speed, 0.25 m/s).
@@ -125,7 +125,7 @@ fn feed_forward_alone_replays_a_b1_segment_in_the_simulator() {
 
 #[test]
 fn gravity_torques_alone_hold_the_simulated_platform_still() {
-    let model = RobotModel::default_model().with_payload(1.2);
+    let model = paper_robot().with_payload(1.2);
     let dynamics = Dynamics::new(&model);
     let mut sim = simulator(&model, config(&model));
     let tau = dynamics.gravity(&[0.0; 6]).unwrap().current;

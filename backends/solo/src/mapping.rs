@@ -456,8 +456,16 @@ mod tests {
         // 1 N·m at the joint needs 4.44 A.
         assert!((1.0 / (c.kt * c.gear) - 4.444).abs() < 1e-3);
         // kp_motor[A/rad] = Kp / 2.025: the paper's 3.5 A/rad is the robot gain set.
-        assert!((c.to_kp_wire(m.gains.kp) / (2.0 * PI) - 3.5).abs() < 1e-9);
-        assert!((c.to_kd_wire(m.gains.kd) / RAD_S_PER_KRPM - 0.0375).abs() < 1e-9);
+        let robot = m.gain_sets["robot"];
+        assert!((c.to_kp_wire(robot.kp) / (2.0 * PI) - 3.5).abs() < 1e-9);
+        assert!((c.to_kd_wire(robot.kd) / RAD_S_PER_KRPM - 0.0375).abs() < 1e-9);
+        // The default set fits the drivers' gain fields (kp Q11, kd Q10, u16).
+        let (kp_max, kd_max) = (
+            u16::MAX as f64 / (1u64 << crate::protocol::q::KP) as f64,
+            u16::MAX as f64 / (1u64 << crate::protocol::q::KD) as f64,
+        );
+        assert!(c.to_kp_wire(m.gains.kp) <= kp_max, "{:?}", m.gains);
+        assert!(c.to_kd_wire(m.gains.kd) <= kd_max, "{:?}", m.gains);
         // One joint radian is 9/2π motor turns; FL_HFE is reversed.
         assert!((c.to_turns(0, 1.0) - 9.0 / (2.0 * PI)).abs() < 1e-12);
         assert!((c.to_turns(1, 1.0) + 9.0 / (2.0 * PI)).abs() < 1e-12);

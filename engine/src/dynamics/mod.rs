@@ -59,6 +59,6 @@ pub use body::Body;
 pub use inverse::Torques;
 pub use lagrange::Energy;
 pub use model::Dynamics;
-pub use modes::{Linearisation, Mode};
+pub use modes::{DelayMargin, Linearisation, Mode};
 pub use motion::{JointMotion, PlatformMotion};
 pub use regressor::{smooth_sign, ConsistencyError, Regressor, Theta, N_THETA, THETA_NAMES};

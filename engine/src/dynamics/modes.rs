@@ -28,6 +28,18 @@
 //! function from one reference axis to one pose axis — what the report's
 //! frequency response estimates on the simulator or the machine.
 //!
+//! [`Linearisation::delay_margins`] asks how late the PD law may act before
+//! a mode goes unstable. In the mass-normalised undamped shapes `φ` of
+//! `(M, K)` a mode has the PD's spring `k = φᵀ Kr φ`, the load's part
+//! `g = φᵀ (K − Kr) φ = ω² − k` and the damping `d = φᵀ D φ` (the small
+//! coupling of the modes through `D` left out). With the PD acting `τ`
+//! late, `s² + g + (k + d s) e^{−sτ} = 0`: the loop gain
+//! `|k + jdω| / |ω² − g|` crosses 1 at
+//! `ω_c² = a + √(a² − g² + k²)`, `a = g + d²/2`, with the phase margin
+//! `φ_m = atan2(d ω_c, k)`, and the mode reaches the edge of stability at
+//! the delay `τ = φ_m / ω_c`. A test checks it against the delayed 6-DoF
+//! system integrated in time.
+//!
 //! ```
 //! use engine::dynamics::Dynamics;
 //! use engine::robot::RobotModel;
@@ -73,6 +85,23 @@ pub struct Linearisation {
     pub damping: M6,
     /// `Kr = Jpᵀ kp Jp`: the push of a reference displacement.
     pub reference_stiffness: M6,
+}
+
+/// How much delay of the PD law one mode tolerates
+/// ([`Linearisation::delay_margins`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DelayMargin {
+    /// The mode's undamped natural frequency (Hz).
+    pub frequency_hz: f64,
+    /// Where the PD loop's gain crosses 1 (Hz).
+    pub crossover_hz: f64,
+    /// The phase margin there (degrees).
+    pub phase_margin_deg: f64,
+    /// The delay of the PD law that brings the mode to the edge of
+    /// stability (s).
+    pub delay: f64,
+    /// Mass-normalised undamped mode shape (pose coordinates).
+    pub shape: [f64; 6],
 }
 
 /// One mode of vibration: a pole pair of the linear model.
@@ -249,6 +278,51 @@ impl Linearisation {
             if let Some(v) = shapes.as_ref().and_then(|s| s.get(i)) {
                 m.shape = v.1.into();
             }
+        }
+        out
+    }
+
+    /// Each mode's margin against a delay of the joints' PD law, lowest
+    /// mode first (see the module documentation). NaN if `M` is not
+    /// positive definite.
+    pub fn delay_margins(&self) -> [DelayMargin; 6] {
+        let mut out = [DelayMargin {
+            frequency_hz: f64::NAN,
+            crossover_hz: f64::NAN,
+            phase_margin_deg: f64::NAN,
+            delay: f64::NAN,
+            shape: [f64::NAN; 6],
+        }; 6];
+        let Some(ch) = self.mass.cholesky() else {
+            return out;
+        };
+        let Some(li) = ch.l().try_inverse() else {
+            return out;
+        };
+        let s = li * self.stiffness * li.transpose();
+        let e = ((s + s.transpose()) * 0.5).symmetric_eigen();
+        let mut order: Vec<usize> = (0..6).collect();
+        order.sort_by(|&a, &b| e.eigenvalues[a].total_cmp(&e.eigenvalues[b]));
+        for (m, &i) in out.iter_mut().zip(order.iter()) {
+            // φᵀ M φ = 1.
+            let phi = li.transpose() * e.eigenvectors.column(i);
+            let quad = |a: &M6| (phi.transpose() * a * phi)[0];
+            let (w2, k, d) = (
+                quad(&self.stiffness),
+                quad(&self.reference_stiffness),
+                quad(&self.damping),
+            );
+            let g = w2 - k;
+            let a = g + 0.5 * d * d;
+            let wc = (a + (a * a - g * g + k * k).sqrt()).sqrt();
+            let pm = (d * wc).atan2(k);
+            *m = DelayMargin {
+                frequency_hz: w2.max(0.0).sqrt() / TAU,
+                crossover_hz: wc / TAU,
+                phase_margin_deg: pm.to_degrees(),
+                delay: pm / wc,
+                shape: phi.into(),
+            };
         }
         out
     }

@@ -574,7 +574,7 @@ fn held_potential(d: &Dynamics, p: &Coords, qr: &Joints, kp: f64) -> f64 {
 #[test]
 fn the_loaded_linearisation_is_the_energys_minimum_and_hessian() {
     let m = model();
-    let (kp, kd) = (m.gains.kp, m.gains.kd);
+    let (kp, kd) = (m.gain_sets["robot"].kp, m.gain_sets["robot"].kd);
     let d = Dynamics::new(&m);
     let lin = d.linearise(&[0.0; 6], kp, kd).unwrap();
     let qr = inverse_unchecked(&m, &m.home).unwrap();
@@ -632,7 +632,7 @@ fn without_gravity_the_platform_follows_a_slow_reference_exactly() {
     let mut m = model();
     m.gravity = 0.0;
     let lin = Dynamics::new(&m)
-        .linearise(&[0.0; 6], m.gains.kp, m.gains.kd)
+        .linearise(&[0.0; 6], m.gain_sets["robot"].kp, m.gain_sets["robot"].kd)
         .unwrap();
     // No load: the stiffness is the elastic Jpᵀ kp Jp alone...
     let d = (lin.stiffness - lin.reference_stiffness).abs().max();
@@ -667,6 +667,79 @@ fn without_gravity_the_platform_follows_a_slow_reference_exactly() {
         assert!(
             (modal - mode.zeta).abs() < 0.1 * mode.zeta,
             "{modal} vs {mode:?}"
+        );
+    }
+}
+
+/// The loaded linear model with the PD law acting `delay` late,
+/// `M p̈ + (K − Kr) p + Kr p(t − τ) + D ṗ(t − τ) = 0`, integrated in time
+/// (symplectic Euler, `steps_per_delay` steps per delay) from the shape
+/// `p0` over `duration` s. Returns the ratio of the largest mass-norm
+/// amplitude over the last tenth of the run to that over the first tenth.
+fn delayed_growth(lin: &Linearisation, p0: &[f64; 6], delay: f64, dt: f64, duration: f64) -> f64 {
+    let minv = lin.mass.try_inverse().unwrap();
+    let load = lin.stiffness - lin.reference_stiffness;
+    let n = (delay / dt).round() as usize;
+    let steps = (duration / dt) as usize;
+    let mut p = SVector::<f64, 6>::from(*p0);
+    let mut v = SVector::<f64, 6>::zeros();
+    let mut hist = vec![(p, v); n.max(1)];
+    let (mut first, mut last) = (0.0f64, 0.0f64);
+    for step in 0..steps {
+        let slot = step % hist.len();
+        let (pd, vd) = hist[slot];
+        hist[slot] = (p, v);
+        let a = -minv * (load * p + lin.reference_stiffness * pd + lin.damping * vd);
+        v += a * dt;
+        p += v * dt;
+        let amp = (p.transpose() * lin.mass * p)[0].sqrt();
+        if step < steps / 10 {
+            first = first.max(amp);
+        } else if step >= steps - steps / 10 {
+            last = last.max(amp);
+        }
+    }
+    last / first
+}
+
+#[test]
+fn the_delay_margins_bound_the_delayed_systems_stability() {
+    let m = model();
+    let d = Dynamics::new(&m);
+    for name in ["robot", "stiff"] {
+        let g = m.gain_sets[name];
+        let (kp, kd) = (g.kp, g.kd);
+        let lin = d.linearise(&[0.0; 6], kp, kd).unwrap();
+        let margins = lin.delay_margins();
+        let modes = lin.modes();
+        for (dm, mode) in margins.iter().zip(modes.iter()) {
+            // The same modes as the poles' (to 5 %; an overdamped mode has
+            // no pole pair).
+            if mode.frequency_hz.is_finite() && mode.zeta < 0.5 {
+                assert!(
+                    (dm.frequency_hz - mode.frequency_hz).abs() < 0.05 * mode.frequency_hz,
+                    "{name}: {dm:?} against {mode:?}"
+                );
+            }
+            assert!(
+                dm.delay > 0.0 && dm.crossover_hz >= dm.frequency_hz,
+                "{dm:?}"
+            );
+        }
+        // The mode with the smallest margin: below it the delayed 6-DoF
+        // system decays, above it it grows.
+        let worst = margins
+            .iter()
+            .min_by(|a, b| a.delay.total_cmp(&b.delay))
+            .unwrap();
+        let p0 = worst.shape.map(|x| x * 1e-3);
+        let dt = worst.delay / 200.0;
+        let duration = 60.0 / worst.crossover_hz;
+        let below = delayed_growth(&lin, &p0, 0.7 * worst.delay, dt, duration);
+        let above = delayed_growth(&lin, &p0, 1.3 * worst.delay, dt, duration);
+        assert!(
+            below < 0.5 && above > 2.0,
+            "{name}: margin {worst:?}: growth {below} at 0.7 τ, {above} at 1.3 τ"
         );
     }
 }

@@ -12,7 +12,7 @@
 //! - [`imu_prediction`] gives what an IMU at a point of the platform should
 //!   read: specific force `Rᵀ (a + α × r + ω × (ω × r) − g)` and gyro `Rᵀ ω`.
 
-use nalgebra::{Matrix3, Rotation3, Vector3};
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 
 /// Central differences of `x` sampled every `h` seconds.
 pub fn velocity(x: &[f64], h: f64) -> Vec<f64> {
@@ -51,8 +51,13 @@ pub fn angular_velocity(r: &[Rotation3<f64>], h: f64) -> Vec<Vector3<f64>> {
     if n < 2 {
         return w;
     }
-    let rate =
-        |a: &Rotation3<f64>, b: &Rotation3<f64>, span: f64| (b * a.inverse()).scaled_axis() / span;
+    // The log map through the quaternion: `Rotation3::scaled_axis` takes
+    // the acos of (trace − 1)/2, which rounding pushes past 1 (NaN) for a
+    // relative rotation of a few nanoradians; the quaternion's angle is an
+    // atan2 and stays finite.
+    let rate = |a: &Rotation3<f64>, b: &Rotation3<f64>, span: f64| {
+        UnitQuaternion::from_rotation_matrix(&(b * a.inverse())).scaled_axis() / span
+    };
     for i in 1..n - 1 {
         w[i] = rate(&r[i - 1], &r[i + 1], 2.0 * h);
     }
@@ -171,6 +176,37 @@ pub fn imu_prediction(
 mod tests {
     use super::*;
     use std::f64::consts::PI;
+
+    #[test]
+    fn angular_velocity_of_nanoradian_steps_is_finite_and_right() {
+        // A platform settling at rest: relative rotations from 1e-4 down
+        // to 1e-12 rad between samples, about oblique axes.
+        let h = 0.001;
+        let axis = Vector3::new(0.3, -0.5, 0.8).normalize();
+        let mut angle = 0.0;
+        let mut r = Vec::new();
+        let mut rates = Vec::new();
+        for i in 0..400 {
+            let step = 1e-4 * 10f64.powf(-(i as f64) / 50.0);
+            rates.push(step / h);
+            angle += step;
+            r.push(
+                Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(axis), angle)
+                    * Rotation3::from_euler_angles(1e-3, -2e-3, 0.5),
+            );
+        }
+        let w = angular_velocity(&r, h);
+        for (i, wi) in w.iter().enumerate().skip(1).take(398) {
+            assert!(wi.iter().all(|x| x.is_finite()), "sample {i}: {wi}");
+            // Central difference of a geometric sequence: mean of two steps.
+            let want = 0.5 * (rates[i] + rates[i + 1]);
+            assert!(
+                (wi.norm() - want).abs() <= 1e-6 * want + 1e-9,
+                "sample {i}: |ω| {} vs {want}",
+                wi.norm()
+            );
+        }
+    }
 
     #[test]
     fn sine_derivatives_match_analytic() {

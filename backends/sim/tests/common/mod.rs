@@ -36,6 +36,14 @@ pub fn platform_jacobian(model: &RobotModel, pose: &Pose, q: &Joints) -> SMatrix
     jq
 }
 
+/// The embedded description with the paper's robot gains (`[gains.robot]`)
+/// as its gains: the machine these tests measure.
+pub fn paper_robot() -> RobotModel {
+    let mut m = RobotModel::default_model();
+    m.gains = m.gain_sets["robot"];
+    m
+}
+
 /// A connected, armed simulator.
 pub fn simulator(model: &RobotModel, config: SimConfig) -> SimBackend {
     let mut sim = SimBackend::new(model, config);
