@@ -21,10 +21,21 @@ use sim::SimConfig;
 /// Every tick of `motion` through a controller in `mode` on the simulator;
 /// the records of the ticks that tracked the stream.
 fn run(model: &RobotModel, motion: &Motion, mode: ControlMode) -> Vec<TickRecord> {
+    run_on(model, model, motion, mode)
+}
+
+/// [`run`] with the controller's model `model` and the simulator's `machine`
+/// (a model error the controller does not know).
+fn run_on(
+    model: &RobotModel,
+    machine: &RobotModel,
+    motion: &Motion,
+    mode: ControlMode,
+) -> Vec<TickRecord> {
     let mut sim = simulator(
-        model,
+        machine,
         SimConfig {
-            gravity: model.gravity,
+            gravity: machine.gravity,
             ..SimConfig::default()
         },
     );
@@ -81,6 +92,59 @@ fn worst_error(recs: &[TickRecord], from: f64) -> [f64; 6] {
         }
     }
     worst
+}
+
+/// RMS |true − previous target| per axis (m, rad) over the ticks that
+/// tracked the stream.
+fn rms_error(recs: &[TickRecord]) -> [f64; 6] {
+    let own = F_APPROACH | F_STOPPING | F_HOLD;
+    let (mut sum, mut n) = ([0.0f64; 6], 0usize);
+    for w in recs.windows(2) {
+        let (prev, r) = (&w[0], &w[1]);
+        if r.flags & own != 0 || prev.flags & own != 0 {
+            continue;
+        }
+        for i in 0..6 {
+            sum[i] += (r.true_pose[i] - prev.target[i]).powi(2);
+        }
+        n += 1;
+    }
+    sum.map(|s| (s / n.max(1) as f64).sqrt())
+}
+
+/// B1's x segment with 1.2 kg carried while the controller is told 0.9 kg:
+/// the inertial force the model misses excites the x–pitch mode. The
+/// description's default gains (`stiff`) keep x within the bar
+/// (3 mm RMS); the paper's robot set, on a mode at 2.2 Hz with ζ 0.09,
+/// lets it grow several times larger.
+#[test]
+fn stiff_gains_hold_the_b1_x_sine_under_a_payload_error() {
+    let motion = Motion::sine(SineSpec {
+        axis: 0,
+        amplitude: 0.020,
+        freq: 2.0,
+        duration: 1.5,
+        ramp: 0.5,
+        ..SineSpec::default()
+    });
+    let machine = RobotModel::default_model().with_payload(1.2);
+    let stiff = RobotModel::default_model().with_payload(0.9);
+    let robot = paper_robot().with_payload(0.9);
+    assert_eq!(stiff.gains, stiff.gain_sets["stiff"], "the default set");
+    let e_stiff = rms_error(&run_on(&stiff, &machine, &motion, ControlMode::Full));
+    let e_robot = rms_error(&run_on(&robot, &machine, &motion, ControlMode::Full));
+    println!(
+        "payload 0.9 kg given, 1.2 kg carried: x RMS {:.3} mm (stiff), {:.3} mm (robot)",
+        e_stiff[0] * 1e3,
+        e_robot[0] * 1e3
+    );
+    assert!(e_stiff[0] < 3e-3, "stiff: x {:.3} mm", e_stiff[0] * 1e3);
+    assert!(
+        e_robot[0] > 2.0 * e_stiff[0],
+        "robot {:.3} mm against stiff {:.3} mm",
+        e_robot[0] * 1e3,
+        e_stiff[0] * 1e3
+    );
 }
 
 /// B1's x segment at 1.2 kg (`stdlib/paper.rhai`: ±20 mm, 2 Hz, 3 s, 0.5 s ramps).
