@@ -119,7 +119,9 @@ fn table(model: &RobotModel, refs: &[JointCommand]) {
 }
 
 fn bench(c: &mut Criterion) {
-    let model = RobotModel::default_model().with_payload(1.2);
+    let mut model = RobotModel::default_model().with_payload(1.2);
+    // The paper's robot gains, as the numbers in docs/simulator.md.
+    model.gains = model.gain_sets["robot"];
     let refs = references(&model);
     table(&model, &refs);
     let mut group = c.benchmark_group("tick");

@@ -49,7 +49,9 @@ fn main() {
         config.substeps = Some(s);
         config.iterations = i;
     }
-    let model = RobotModel::default_model().with_payload(1.2);
+    let mut model = RobotModel::default_model().with_payload(1.2);
+    // The paper's robot gains, as the numbers in docs/simulator.md.
+    model.gains = model.gain_sets["robot"];
     let g = model.gains;
     let mut sim = SimBackend::new(&model, config);
     sim.connect(PERIOD).unwrap();
