@@ -52,13 +52,33 @@ pub fn angular_velocity(r: &[Rotation3<f64>], h: f64) -> Vec<Vector3<f64>> {
         return w;
     }
     let rate =
-        |a: &Rotation3<f64>, b: &Rotation3<f64>, span: f64| (b * a.inverse()).scaled_axis() / span;
+        |a: &Rotation3<f64>, b: &Rotation3<f64>, span: f64| log_map(&(b * a.inverse())) / span;
     for i in 1..n - 1 {
         w[i] = rate(&r[i - 1], &r[i + 1], 2.0 * h);
     }
     w[0] = rate(&r[0], &r[1], h);
     w[n - 1] = rate(&r[n - 2], &r[n - 1], h);
     w
+}
+
+/// The log map of a rotation: its axis scaled by its angle (rad).
+///
+/// The angle is `atan2(sin θ, cos θ)` from the skew part and the trace, so a
+/// rotation of a few µrad whose trace rounds above 3 (where `acos` of the
+/// trace alone gives NaN) still gives its small angle.
+pub fn log_map(r: &Rotation3<f64>) -> Vector3<f64> {
+    let m = r.matrix();
+    let skew = Vector3::new(
+        m[(2, 1)] - m[(1, 2)],
+        m[(0, 2)] - m[(2, 0)],
+        m[(1, 0)] - m[(0, 1)],
+    );
+    let sin = 0.5 * skew.norm();
+    let cos = 0.5 * (m.trace() - 1.0);
+    if sin <= f64::MIN_POSITIVE {
+        return Vector3::zeros();
+    }
+    skew * (sin.atan2(cos) / (2.0 * sin))
 }
 
 /// Central differences of a vector signal.
@@ -171,6 +191,35 @@ pub fn imu_prediction(
 mod tests {
     use super::*;
     use std::f64::consts::PI;
+
+    #[test]
+    fn the_log_map_of_tiny_rotations_is_their_rotation_vector() {
+        // Rotation steps of a yaw sine at 1 kHz: a few mrad to sub-µrad.
+        let mut above_one = 0;
+        for i in 0..20_000 {
+            let t = i as f64 * 1e-3;
+            let amp = 10f64.to_radians() * (2.0 * PI * 2.0 * t).sin();
+            let (a, b) = (
+                rotation(0.001, -0.002, amp),
+                rotation(0.001, -0.002, amp + 1e-7 * (i % 97) as f64),
+            );
+            let rel = b * a.inverse();
+            if 0.5 * (rel.matrix().trace() - 1.0) > 1.0 {
+                above_one += 1;
+            }
+            let w = log_map(&rel);
+            assert!(w.iter().all(|x| x.is_finite()), "step {i}: {w:?}");
+            let back = Rotation3::from_scaled_axis(w);
+            assert!(
+                (back.matrix() - rel.matrix()).abs().max() < 1e-15,
+                "step {i}"
+            );
+        }
+        // Rounding puts some traces above 3: `acos` of the trace alone gives NaN there.
+        assert!(above_one > 0);
+        let big = Vector3::new(0.3, -1.2, 0.7);
+        assert!((log_map(&Rotation3::from_scaled_axis(big)) - big).norm() < 1e-12);
+    }
 
     #[test]
     fn sine_derivatives_match_analytic() {

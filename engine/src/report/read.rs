@@ -306,7 +306,8 @@ impl RunLog {
 }
 
 /// Parse the data rows in `chunk`, whose first line is line `first_line` of
-/// the file.
+/// the file: the direct reader when the chunk has no quoted field and is
+/// UTF-8 text, else (and for the message of any error) the CSV reader.
 fn parse_rows(
     chunk: &[u8],
     cols: &Columns,
@@ -314,13 +315,19 @@ fn parse_rows(
     first_line: u64,
     source: &str,
 ) -> Result<RunLog, ReportError> {
-    let invalid = |message: String| ReportError::Invalid {
-        source_name: source.to_string(),
-        message,
-    };
-    // rows are about 1 kB: a capacity hint that avoids most regrowth
-    let capacity = chunk.len() / 700 + 1;
-    let mut log = RunLog {
+    if !chunk.contains(&b'"') {
+        if let Ok(text) = std::str::from_utf8(chunk) {
+            if let Some(log) = parse_rows_direct(text, cols, names.len(), source) {
+                return Ok(log);
+            }
+        }
+    }
+    parse_rows_csv(chunk, cols, names, first_line, source)
+}
+
+/// Empty column arrays for about `capacity` rows of a log with `cols`.
+fn empty_log(source: &str, cols: &Columns, capacity: usize) -> RunLog {
+    RunLog {
         source: source.to_string(),
         tick: Vec::with_capacity(capacity),
         t: Vec::with_capacity(capacity),
@@ -340,7 +347,175 @@ fn parse_rows(
         flags: Vec::with_capacity(capacity),
         period_error_us: Vec::with_capacity(capacity),
         compute_us: Vec::with_capacity(capacity),
+    }
+}
+
+/// Powers of ten exact in an `f64`.
+const POW10: [f64; 16] = [
+    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15,
+];
+
+/// A log field as a number, the same `f64` as `str::parse` of the trimmed
+/// field (an empty field is NaN); `None` if it is not a number.
+///
+/// A plain decimal of at most 15 digits (`-12.375`, `0`) is its integer
+/// digits over a power of ten: both exact in an `f64`, so the one division
+/// rounds correctly, as the full parser would (Clinger's fast path). Longer
+/// or exponent forms go to `str::parse`.
+fn field_number(s: &str) -> Option<f64> {
+    let b = s.as_bytes();
+    let (neg, digits) = match b.first() {
+        None => return Some(f64::NAN),
+        Some(b'-') => (true, &b[1..]),
+        Some(_) => (false, b),
     };
+    if !digits.is_empty() && digits.len() <= 16 {
+        let (mut m, mut n, mut frac, mut dot) = (0u64, 0usize, 0usize, false);
+        let mut plain = true;
+        for &c in digits {
+            match c {
+                b'0'..=b'9' => {
+                    m = m * 10 + (c - b'0') as u64;
+                    n += 1;
+                    frac += dot as usize;
+                }
+                b'.' if !dot => dot = true,
+                _ => {
+                    plain = false;
+                    break;
+                }
+            }
+        }
+        if plain && n > 0 && n <= 15 {
+            let v = m as f64 / POW10[frac];
+            return Some(if neg { -v } else { v });
+        }
+    }
+    match s.parse::<f64>() {
+        Ok(v) => Some(v),
+        Err(_) => {
+            let t = s.trim();
+            if t.is_empty() {
+                Some(f64::NAN)
+            } else {
+                t.parse::<f64>().ok()
+            }
+        }
+    }
+}
+
+/// A log field as a non-negative integer (trimmed), `None` if it is not one.
+fn field_integer(s: &str) -> Option<u64> {
+    let b = s.as_bytes();
+    if !b.is_empty() && b.len() <= 19 && b.iter().all(u8::is_ascii_digit) {
+        return Some(b.iter().fold(0u64, |m, c| m * 10 + (c - b'0') as u64));
+    }
+    s.trim().parse::<u64>().ok()
+}
+
+/// The data rows of `text` (no quoted fields) split at commas and parsed
+/// straight from the text: each row is cut once into its fields, only the
+/// columns the report reads are parsed, nothing is allocated per row.
+/// `None` at anything the CSV reader would treat otherwise or refuse (a
+/// wrong field count, a field that is not a number): the caller parses
+/// the chunk again with the CSV reader, which names the line.
+fn parse_rows_direct(text: &str, cols: &Columns, width: usize, source: &str) -> Option<RunLog> {
+    let mut log = empty_log(source, cols, text.len() / 700 + 1);
+    let mut ends: Vec<usize> = Vec::with_capacity(width + 1);
+    let mut last_label: (&str, u32) = ("", 0);
+    let mut label_ids: HashMap<&str, u32> = HashMap::new();
+    for line in text.split('\n') {
+        let line = line.strip_suffix('\r').unwrap_or(line);
+        if line.is_empty() {
+            continue; // a blank line, as the CSV reader skips it
+        }
+        ends.clear();
+        ends.push(0);
+        for (k, c) in line.bytes().enumerate() {
+            match c {
+                b',' => ends.push(k + 1),
+                b'\r' => return None, // a line break to the CSV reader
+                _ => {}
+            }
+        }
+        if ends.len() != width {
+            return None;
+        }
+        ends.push(line.len() + 1);
+        let field = |i: usize| &line[ends[i]..ends[i + 1] - 1];
+        let num = |i: usize| field_number(field(i));
+        log.tick.push(field_integer(field(cols.tick))?);
+        let t = num(cols.t)?;
+        if !t.is_finite() {
+            return None;
+        }
+        log.t.push(t);
+        let lab = field(cols.label);
+        let id = if lab.is_empty() {
+            0
+        } else if lab == last_label.0 {
+            last_label.1
+        } else if let Some(&id) = label_ids.get(lab) {
+            id
+        } else {
+            let id = log.label_names.len() as u32;
+            log.label_names.push(lab.to_string());
+            label_ids.insert(lab, id);
+            id
+        };
+        if !lab.is_empty() {
+            last_label = (lab, id);
+        }
+        log.label.push(id);
+        for a in 0..6 {
+            log.target[a].push(num(cols.target[a])?);
+            log.setpoint[a].push(num(cols.setpoint[a])?);
+            log.estimate[a].push(num(cols.estimate[a])?);
+        }
+        for j in 0..NJ {
+            log.q_ref[j].push(num(cols.q_ref[j])?);
+            log.q[j].push(num(cols.q[j])?);
+            log.v[j].push(num(cols.v[j])?);
+            log.current[j].push(num(cols.current[j])?);
+        }
+        if let (Some(c), Some(dst)) = (cols.i_ff, log.i_ff.as_mut()) {
+            for j in 0..NJ {
+                dst[j].push(num(c[j])?);
+            }
+        }
+        log.residual_mm.push(num(cols.residual)?);
+        if let (Some(c), Some(dst)) = (cols.true_pose, log.true_pose.as_mut()) {
+            for a in 0..6 {
+                dst[a].push(num(c[a])?);
+            }
+        }
+        if let (Some(c), Some(dst)) = (cols.imu, log.imu.as_mut()) {
+            for a in 0..6 {
+                dst[a].push(num(c[a])?);
+            }
+        }
+        log.flags.push(field_integer(field(cols.flags))? as u32);
+        log.period_error_us.push(num(cols.period_error)?);
+        log.compute_us.push(num(cols.compute)?);
+    }
+    Some(log)
+}
+
+/// Parse the data rows in `chunk` with the CSV reader (quoted fields), whose
+/// first line is line `first_line` of the file.
+fn parse_rows_csv(
+    chunk: &[u8],
+    cols: &Columns,
+    names: &[&str],
+    first_line: u64,
+    source: &str,
+) -> Result<RunLog, ReportError> {
+    let invalid = |message: String| ReportError::Invalid {
+        source_name: source.to_string(),
+        message,
+    };
+    // rows are about 1 kB: a capacity hint that avoids most regrowth
+    let mut log = empty_log(source, cols, chunk.len() / 700 + 1);
     let mut label_ids: HashMap<Vec<u8>, u32> = HashMap::new();
     let mut rec = csv::ByteRecord::new();
     let mut rdr = csv::ReaderBuilder::new()
@@ -468,6 +643,91 @@ mod tests {
             assert_eq!(log.label[10], 1);
             assert!((log.sample_period().unwrap() - 0.001).abs() < 1e-15);
         }
+    }
+
+    /// Every column of two logs, bit for bit (NaN equal to NaN).
+    fn same_columns(a: &RunLog, b: &RunLog) {
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let groups = |l: &RunLog| -> Vec<Vec<f64>> {
+            let mut g: Vec<Vec<f64>> = vec![l.t.clone(), l.residual_mm.clone()];
+            for set in [
+                &l.target[..],
+                &l.setpoint,
+                &l.estimate,
+                &l.q_ref,
+                &l.q,
+                &l.v,
+                &l.current,
+            ] {
+                g.extend(set.iter().cloned());
+            }
+            for set in [&l.i_ff, &None, &None].into_iter().flatten() {
+                g.extend(set.iter().cloned());
+            }
+            for set in [&l.true_pose, &l.imu].into_iter().flatten() {
+                g.extend(set.iter().cloned());
+            }
+            g.push(l.period_error_us.clone());
+            g.push(l.compute_us.clone());
+            g
+        };
+        let (ga, gb) = (groups(a), groups(b));
+        assert_eq!(ga.len(), gb.len());
+        for (k, (x, y)) in ga.iter().zip(&gb).enumerate() {
+            assert_eq!(bits(x), bits(y), "column group {k}");
+        }
+        assert_eq!(a.tick, b.tick);
+        assert_eq!(a.label, b.label);
+        assert_eq!(a.label_names, b.label_names);
+        assert_eq!(a.flags, b.flags);
+    }
+
+    #[test]
+    fn the_direct_reader_reads_what_the_csv_reader_reads() {
+        let n = 400;
+        let mut s = SyntheticLog::still(n, 0.001);
+        s.has_true = true;
+        s.has_imu = true;
+        for i in 0..n {
+            let x = i as f64;
+            s.labels[i] = ["", "x sine", "y-sine #2", "ü"][(i / 50) % 4].to_string();
+            // short decimals, 16–17 digits, exponents, negative zero, tiny and huge
+            s.target[0][i] = (x * 0.37).sin() * 20.0;
+            s.target[1][i] = -x * 0.125;
+            s.target[2][i] = if i % 7 == 0 { -0.0 } else { 1e-300 * x };
+            s.target[3][i] = 1.0 / (x + 3.0);
+            s.estimate[4][i] = if i % 11 == 0 {
+                f64::NAN
+            } else {
+                1e22 * x + 0.5
+            };
+            s.q[5][i] = 123456789012345.6 + x;
+            s.q[6][i] = 0.1 * x;
+            s.current[7][i] = f64::MAX / (x + 1.0);
+            s.true_pose[2][i] = 5e-324 * (i % 3) as f64;
+            s.imu[1][i] = -9.80665 + 1e-9 * x;
+            s.flags[i] = (i % 5) as u32 * 1024;
+        }
+        let csv = s.to_csv();
+        let header_end = csv.find('\n').unwrap();
+        let names: Vec<&str> = csv[..header_end].split(',').collect();
+        let cols = Columns::find(&names).unwrap();
+        let body = &csv[header_end + 1..];
+        let direct = parse_rows_direct(body, &cols, names.len(), "mem").expect("direct reader");
+        let reference = parse_rows_csv(body.as_bytes(), &cols, &names, 2, "mem").unwrap();
+        same_columns(&direct, &reference);
+        assert!(direct.estimate[4][0].is_nan() && direct.target[2][0].is_sign_negative());
+        // CRLF line ends and a blank line read the same; the CSV reader
+        // takes what the direct one refuses (a quoted label, a bad field).
+        let crlf = body.replace('\n', "\r\n").replacen("\r\n", "\r\n\r\n", 3);
+        let d = parse_rows_direct(&crlf, &cols, names.len(), "mem").expect("CRLF");
+        same_columns(&d, &reference);
+        let quoted = body.replacen(",x sine,", ",\"x, sine\",", 1);
+        assert!(parse_rows_direct(&quoted, &cols, names.len(), "mem").is_none());
+        let log = parse_rows(quoted.as_bytes(), &cols, &names, 2, "mem").unwrap();
+        assert!(log.label_names.iter().any(|l| l == "x, sine"));
+        let bad = body.replacen(",x sine,", ",x sine,1.2.3", 1);
+        assert!(parse_rows_direct(&bad, &cols, names.len(), "mem").is_none());
     }
 
     #[test]
