@@ -1,6 +1,6 @@
 //! `mpscript report LOG.csv`: tables and plots of a run log.
 
-use crate::common::{Failure, RobotArgs};
+use crate::common::{Failure, LoadArgs, RobotArgs};
 use clap::Args;
 use engine::report::{generate, Estimator, ReportOptions};
 use engine::robot::Leg;
@@ -28,6 +28,10 @@ pub struct ReportArgs {
     /// Low-pass cutoff frequency (Hz).
     #[arg(long, default_value_t = 50.0)]
     pub cutoff: f64,
+    /// Payload the run carried (kg), for the predicted currents of a run
+    /// that sent no `full` feed-forward; default: the robot description's.
+    #[arg(long, value_name = "KG", allow_negative_numbers = true)]
+    pub payload: Option<f64>,
     #[command(flatten)]
     pub robot: RobotArgs,
 }
@@ -42,7 +46,11 @@ fn parse_estimator(s: &str) -> Result<Estimator, String> {
 
 /// Run `mpscript report`.
 pub fn run(args: &ReportArgs) -> Result<(), Failure> {
-    let model = args.robot.load()?;
+    let load = LoadArgs {
+        payload: args.payload,
+        gains: None,
+    };
+    let model = load.model(args.robot.load()?)?;
     let opts = ReportOptions {
         out_dir: args.out.clone(),
         leg: args.leg,

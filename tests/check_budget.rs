@@ -369,5 +369,49 @@ fn predicted_peak_currents_match_a_simulator_run_with_the_full_feed_forward() {
                 );
             }
         }
+        // The report of the run shows the same: its predicted currents (the
+        // log's i_ff, a `full` run) beside the measured ones; and the law
+        // recomputed from the logged setpoint when the log had no i_ff.
+        let opts = engine::report::ReportOptions {
+            out_dir: Some(dir.path().join(format!("{name}-report"))),
+            ..Default::default()
+        };
+        let rep = engine::report::generate(&log, &opts, &model).unwrap();
+        let pc = &rep.metrics.predicted_currents;
+        assert!(
+            matches!(pc.source, engine::report::currents::PredictionSource::Logged { .. }),
+            "{name}: {:?}",
+            pc.source
+        );
+        let mut run_log = engine::report::read::RunLog::read(&log).unwrap();
+        run_log.i_ff = None;
+        let dt = run_log.sample_period().unwrap();
+        let (computed, _) = engine::report::currents::compare(&run_log, &model, dt);
+        assert!(matches!(
+            computed.source,
+            engine::report::currents::PredictionSource::Computed { .. }
+        ));
+        for (j, m) in measured.iter().enumerate() {
+            if *m > 1.0 {
+                for (what, p) in [
+                    ("logged i_ff", pc.predicted_peak[j]),
+                    ("recomputed", computed.predicted_peak[j]),
+                ] {
+                    eprintln!(
+                        "{name} {} report, {what}: predicted {p:.3} A, measured {m:.3} A",
+                        JOINT_NAMES[j]
+                    );
+                    assert!(
+                        (p - m).abs() / m < 0.10,
+                        "{name} {} report ({what}): predicted {p} A, measured {m} A",
+                        JOINT_NAMES[j]
+                    );
+                }
+                assert!((pc.measured_peak[j] - m).abs() < 1e-9);
+            }
+        }
+        let md = std::fs::read_to_string(&rep.markdown).unwrap();
+        assert!(md.contains("## Predicted and measured currents"), "{name}");
+        assert!(rep.out_dir.join("currents.png").exists());
     }
 }

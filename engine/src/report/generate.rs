@@ -13,6 +13,7 @@
 //!    ([`frequency`]) and the tracking verdict per segment ([`crate::verdict`]);
 //! 7. figures (PNG and SVG) and the two documents.
 
+use super::currents::{self, CurrentComparison};
 use super::derive::{self, Motion};
 use super::error::ReportError;
 use super::estimate::{estimate, Estimator};
@@ -86,6 +87,8 @@ pub struct ReportMetrics {
     pub currents: CurrentStats,
     /// The feed-forward currents' statistics, in logs that have them.
     pub feedforward: Option<CurrentStats>,
+    /// The currents the model predicts beside the measured ones, per joint.
+    pub predicted_currents: CurrentComparison,
     pub lag: Lag,
     pub timing: Timing,
     /// Rigid-fit residual (mm).
@@ -151,6 +154,8 @@ pub(crate) struct Analysis<'a> {
     pub bands: Vec<Band>,
     /// The estimator used (the logged estimate falls back to the fit when empty).
     pub estimator: Estimator,
+    /// Predicted current per joint and row (A), NaN where left out.
+    pub predicted_current: [Vec<f64>; NJ],
 }
 
 /// The default output folder for a log: `<stem>-report` beside it.
@@ -409,6 +414,7 @@ pub(crate) fn analyse<'a>(
         None => (None, None),
     };
     let circle = is_circle(log);
+    let (predicted_currents, predicted_current) = currents::compare(log, model, dt);
     let metrics = ReportMetrics {
         whole,
         segments,
@@ -426,6 +432,7 @@ pub(crate) fn analyse<'a>(
             .i_ff
             .as_ref()
             .map(|i_ff| metrics::current_stats(i_ff, &log.flags, model.actuator.current_limit, dt)),
+        predicted_currents,
         lag: metrics::lag(&log.target, &est, dt, opts.lag_window_s),
         timing: metrics::timing(dt, &log.period_error_us, &log.compute_us, &log.flags),
         residual_mm: Stats::of(&residual),
@@ -454,6 +461,7 @@ pub(crate) fn analyse<'a>(
         tracked,
         bands,
         estimator,
+        predicted_current,
     })
 }
 
@@ -675,6 +683,59 @@ fn figures(a: &Analysis) -> Vec<Figure> {
         rows: 3,
         cols: 2,
         size: (1400, 1050),
+        panels,
+    });
+
+    // 1b. predicted beside measured currents: one panel per leg
+    let pc = &a.metrics.predicted_currents;
+    let mut panels = Vec::new();
+    for leg in Leg::ALL {
+        let mut series = Vec::new();
+        let mut signals: Vec<&[f64]> = Vec::new();
+        for (k, jn) in names.iter().enumerate() {
+            let j = 3 * leg.index() + k;
+            series.push(Series::time(
+                &format!("{jn} measured"),
+                colors::AXES[k],
+                t,
+                &log.current[j],
+            ));
+            series.push(
+                Series::time(
+                    &format!("{jn} predicted"),
+                    colors::AXES[k],
+                    t,
+                    &a.predicted_current[j],
+                )
+                .dashed(),
+            );
+            signals.push(&log.current[j]);
+            signals.push(&a.predicted_current[j]);
+        }
+        let worst = (0..3)
+            .map(|k| 3 * leg.index() + k)
+            .max_by(|&x, &y| pc.difference_rms[x].total_cmp(&pc.difference_rms[y]))
+            .unwrap_or(3 * leg.index());
+        let mut p = a.time_panel(
+            &format!(
+                "Leg {}: most apart {} (RMS difference {:.2} A)",
+                leg.name(),
+                crate::robot::JOINT_NAMES[worst],
+                pc.difference_rms[worst]
+            ),
+            "current (A)",
+            series,
+        );
+        p.y_range = a.tracked_range(&signals);
+        panels.push(p);
+    }
+    out.push(Figure {
+        name: "currents".into(),
+        title: "Motor currents: measured (solid) and predicted by the model's feed-forward law (dashed)"
+            .into(),
+        rows: 2,
+        cols: 2,
+        size: (1400, 900),
         panels,
     });
 

@@ -6,7 +6,8 @@
 //! ([`estimate`]), low-pass filters it ([`filter::LowPass`], Butterworth,
 //! forward and backward), derives velocities, accelerations and body rates
 //! ([`derive`]), computes the tables ([`metrics`]), the frequency response
-//! of excited segments ([`frequency`]) and the tracking verdict
+//! of excited segments ([`frequency`]), the predicted beside the measured
+//! motor currents ([`currents`]) and the tracking verdict
 //! ([`crate::verdict`]), draws the figures ([`plot`]) and writes `report.md` and `report.html` ([`render`]).
 //! [`synth`] writes synthetic logs with known content for tests.
 //!
@@ -21,6 +22,7 @@
 // Numeric code over parallel per-axis and per-joint arrays reads best indexed.
 #![allow(clippy::needless_range_loop)]
 
+pub mod currents;
 pub mod derive;
 pub mod error;
 pub mod estimate;

@@ -355,42 +355,9 @@ const POW10: [f64; 16] = [
     1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15,
 ];
 
-/// A log field as a number, the same `f64` as `str::parse` of the trimmed
-/// field (an empty field is NaN); `None` if it is not a number.
-///
-/// A plain decimal of at most 15 digits (`-12.375`, `0`) is its integer
-/// digits over a power of ten: both exact in an `f64`, so the one division
-/// rounds correctly, as the full parser would (Clinger's fast path). Longer
-/// or exponent forms go to `str::parse`.
+/// A log field as a number, as the CSV reader takes it: `str::parse` of the
+/// trimmed field, an empty field NaN; `None` if it is not a number.
 fn field_number(s: &str) -> Option<f64> {
-    let b = s.as_bytes();
-    let (neg, digits) = match b.first() {
-        None => return Some(f64::NAN),
-        Some(b'-') => (true, &b[1..]),
-        Some(_) => (false, b),
-    };
-    if !digits.is_empty() && digits.len() <= 16 {
-        let (mut m, mut n, mut frac, mut dot) = (0u64, 0usize, 0usize, false);
-        let mut plain = true;
-        for &c in digits {
-            match c {
-                b'0'..=b'9' => {
-                    m = m * 10 + (c - b'0') as u64;
-                    n += 1;
-                    frac += dot as usize;
-                }
-                b'.' if !dot => dot = true,
-                _ => {
-                    plain = false;
-                    break;
-                }
-            }
-        }
-        if plain && n > 0 && n <= 15 {
-            let v = m as f64 / POW10[frac];
-            return Some(if neg { -v } else { v });
-        }
-    }
     match s.parse::<f64>() {
         Ok(v) => Some(v),
         Err(_) => {
@@ -404,6 +371,57 @@ fn field_number(s: &str) -> Option<f64> {
     }
 }
 
+/// The number field starting at byte `start` of `text`, and where it ends
+/// (the `,`, `\n` or `\r` after it, or the end), in one pass over its bytes.
+///
+/// A plain decimal of at most 15 digits (`-12.375`, `0`) is its integer
+/// digits over a power of ten: both exact in an `f64`, so the one division
+/// rounds correctly, the same `f64` as `str::parse` gives (Clinger's fast
+/// path). Anything else (more digits, an exponent, `NaN`, spaces) goes to
+/// [`field_number`].
+fn scan_number(text: &str, start: usize) -> Option<(f64, usize)> {
+    let b = text.as_bytes();
+    let mut i = start;
+    let neg = b.get(i) == Some(&b'-');
+    if neg {
+        i += 1;
+    }
+    let (mut m, mut n, mut frac, mut dot, mut plain) = (0u64, 0usize, 0usize, false, true);
+    while i < b.len() {
+        let c = b[i];
+        match c {
+            b'0'..=b'9' => {
+                if n < 19 {
+                    m = m * 10 + (c - b'0') as u64;
+                }
+                n += 1;
+                frac += dot as usize;
+            }
+            b'.' => {
+                plain &= !dot;
+                dot = true;
+            }
+            b',' | b'\n' | b'\r' => break,
+            _ => plain = false,
+        }
+        i += 1;
+    }
+    if plain && n > 0 && n <= 15 {
+        let v = m as f64 / POW10[frac];
+        return Some((if neg { -v } else { v }, i));
+    }
+    Some((field_number(&text[start..i])?, i))
+}
+
+/// Where the field starting at `start` ends: the next `,`, `\n` or `\r`.
+fn field_end(b: &[u8], start: usize) -> usize {
+    let mut i = start;
+    while i < b.len() && !matches!(b[i], b',' | b'\n' | b'\r') {
+        i += 1;
+    }
+    i
+}
+
 /// A log field as a non-negative integer (trimmed), `None` if it is not one.
 fn field_integer(s: &str) -> Option<u64> {
     let b = s.as_bytes();
@@ -413,91 +431,174 @@ fn field_integer(s: &str) -> Option<u64> {
     s.trim().parse::<u64>().ok()
 }
 
-/// The data rows of `text` (no quoted fields) split at commas and parsed
-/// straight from the text: each row is cut once into its fields, only the
-/// columns the report reads are parsed, nothing is allocated per row.
-/// `None` at anything the CSV reader would treat otherwise or refuse (a
-/// wrong field count, a field that is not a number): the caller parses
-/// the chunk again with the CSV reader, which names the line.
+/// What the direct reader does with a column.
+#[derive(Clone, Copy, PartialEq)]
+enum Slot {
+    Skip,
+    Tick,
+    Label,
+    Flags,
+    /// A number, into numeric column `k` ([`numeric_columns`] order).
+    Number(usize),
+}
+
+/// The log's numeric columns the report reads, in the order the direct
+/// reader fills them: time, target, setpoint, estimate, q_ref, q, v,
+/// current, i_ff, residual, true pose, IMU, period error, compute time.
+fn numeric_columns(cols: &Columns) -> Vec<usize> {
+    let mut c = vec![cols.t];
+    c.extend(cols.target);
+    c.extend(cols.setpoint);
+    c.extend(cols.estimate);
+    c.extend(cols.q_ref);
+    c.extend(cols.q);
+    c.extend(cols.v);
+    c.extend(cols.current);
+    c.extend(cols.i_ff.into_iter().flatten());
+    c.push(cols.residual);
+    c.extend(cols.true_pose.into_iter().flatten());
+    c.extend(cols.imu.into_iter().flatten());
+    c.push(cols.period_error);
+    c.push(cols.compute);
+    c
+}
+
+/// The data rows of `text` (no quoted fields) parsed straight from the
+/// text in one pass: each field is parsed where it is found, only the
+/// columns the report reads, nothing allocated per row. `None` at anything
+/// the CSV reader would treat otherwise or refuse (a wrong field count, a
+/// lone `\r`, a field that is not a number, a missing time): the caller
+/// parses the chunk again with the CSV reader, which names the line.
 fn parse_rows_direct(text: &str, cols: &Columns, width: usize, source: &str) -> Option<RunLog> {
-    let mut log = empty_log(source, cols, text.len() / 700 + 1);
-    let mut ends: Vec<usize> = Vec::with_capacity(width + 1);
+    let b = text.as_bytes();
+    let capacity = text.len() / 700 + 1;
+    let mut slots = vec![Slot::Skip; width];
+    let numeric = numeric_columns(cols);
+    for (k, &c) in numeric.iter().enumerate() {
+        *slots.get_mut(c)? = Slot::Number(k);
+    }
+    *slots.get_mut(cols.tick)? = Slot::Tick;
+    *slots.get_mut(cols.label)? = Slot::Label;
+    *slots.get_mut(cols.flags)? = Slot::Flags;
+    let mut data: Vec<Vec<f64>> = (0..numeric.len())
+        .map(|_| Vec::with_capacity(capacity))
+        .collect();
+    let mut log = empty_log(source, cols, 0);
+    log.tick.reserve(capacity);
+    log.label.reserve(capacity);
+    log.flags.reserve(capacity);
     let mut last_label: (&str, u32) = ("", 0);
     let mut label_ids: HashMap<&str, u32> = HashMap::new();
-    for line in text.split('\n') {
-        let line = line.strip_suffix('\r').unwrap_or(line);
-        if line.is_empty() {
-            continue; // a blank line, as the CSV reader skips it
+    let mut pos = 0;
+    while pos < b.len() {
+        // a blank line, as the CSV reader skips it
+        if b[pos] == b'\n' {
+            pos += 1;
+            continue;
         }
-        ends.clear();
-        ends.push(0);
-        for (k, c) in line.bytes().enumerate() {
-            match c {
-                b',' => ends.push(k + 1),
-                b'\r' => return None, // a line break to the CSV reader
-                _ => {}
+        if b[pos] == b'\r' && b.get(pos + 1) == Some(&b'\n') {
+            pos += 2;
+            continue;
+        }
+        for (k, slot) in slots.iter().enumerate() {
+            let start = pos;
+            match *slot {
+                Slot::Number(c) => {
+                    let (v, end) = scan_number(text, start)?;
+                    data[c].push(v);
+                    pos = end;
+                }
+                other => {
+                    pos = field_end(b, start);
+                    let f = &text[start..pos];
+                    match other {
+                        Slot::Tick => log.tick.push(field_integer(f)?),
+                        Slot::Flags => log.flags.push(field_integer(f)? as u32),
+                        Slot::Label => {
+                            let id = if f.is_empty() {
+                                0
+                            } else if f == last_label.0 {
+                                last_label.1
+                            } else if let Some(&id) = label_ids.get(f) {
+                                id
+                            } else {
+                                let id = log.label_names.len() as u32;
+                                log.label_names.push(f.to_string());
+                                label_ids.insert(f, id);
+                                id
+                            };
+                            if !f.is_empty() {
+                                last_label = (f, id);
+                            }
+                            log.label.push(id);
+                        }
+                        _ => {}
+                    }
+                }
+            }
+            // The field's end: a comma between fields, the line's end after the last.
+            let next = b.get(pos).copied();
+            if k + 1 < width {
+                if next != Some(b',') {
+                    return None;
+                }
+                pos += 1;
+            } else {
+                match next {
+                    None => {}
+                    Some(b'\n') => pos += 1,
+                    Some(b'\r') if b.get(pos + 1) == Some(&b'\n') => pos += 2,
+                    _ => return None,
+                }
             }
         }
-        if ends.len() != width {
-            return None;
-        }
-        ends.push(line.len() + 1);
-        let field = |i: usize| &line[ends[i]..ends[i + 1] - 1];
-        let num = |i: usize| field_number(field(i));
-        log.tick.push(field_integer(field(cols.tick))?);
-        let t = num(cols.t)?;
-        if !t.is_finite() {
-            return None;
-        }
-        log.t.push(t);
-        let lab = field(cols.label);
-        let id = if lab.is_empty() {
-            0
-        } else if lab == last_label.0 {
-            last_label.1
-        } else if let Some(&id) = label_ids.get(lab) {
-            id
-        } else {
-            let id = log.label_names.len() as u32;
-            log.label_names.push(lab.to_string());
-            label_ids.insert(lab, id);
-            id
-        };
-        if !lab.is_empty() {
-            last_label = (lab, id);
-        }
-        log.label.push(id);
-        for a in 0..6 {
-            log.target[a].push(num(cols.target[a])?);
-            log.setpoint[a].push(num(cols.setpoint[a])?);
-            log.estimate[a].push(num(cols.estimate[a])?);
-        }
-        for j in 0..NJ {
-            log.q_ref[j].push(num(cols.q_ref[j])?);
-            log.q[j].push(num(cols.q[j])?);
-            log.v[j].push(num(cols.v[j])?);
-            log.current[j].push(num(cols.current[j])?);
-        }
-        if let (Some(c), Some(dst)) = (cols.i_ff, log.i_ff.as_mut()) {
-            for j in 0..NJ {
-                dst[j].push(num(c[j])?);
-            }
-        }
-        log.residual_mm.push(num(cols.residual)?);
-        if let (Some(c), Some(dst)) = (cols.true_pose, log.true_pose.as_mut()) {
-            for a in 0..6 {
-                dst[a].push(num(c[a])?);
-            }
-        }
-        if let (Some(c), Some(dst)) = (cols.imu, log.imu.as_mut()) {
-            for a in 0..6 {
-                dst[a].push(num(c[a])?);
-            }
-        }
-        log.flags.push(field_integer(field(cols.flags))? as u32);
-        log.period_error_us.push(num(cols.period_error)?);
-        log.compute_us.push(num(cols.compute)?);
     }
+    // The time must be there on every row.
+    if data[0].iter().any(|t| !t.is_finite()) {
+        return None;
+    }
+    let mut it = data.into_iter();
+    let mut take = || it.next().unwrap_or_default();
+    log.t = take();
+    for a in 0..6 {
+        log.target[a] = take();
+    }
+    for a in 0..6 {
+        log.setpoint[a] = take();
+    }
+    for a in 0..6 {
+        log.estimate[a] = take();
+    }
+    for j in 0..NJ {
+        log.q_ref[j] = take();
+    }
+    for j in 0..NJ {
+        log.q[j] = take();
+    }
+    for j in 0..NJ {
+        log.v[j] = take();
+    }
+    for j in 0..NJ {
+        log.current[j] = take();
+    }
+    if let Some(d) = log.i_ff.as_mut() {
+        for j in 0..NJ {
+            d[j] = take();
+        }
+    }
+    log.residual_mm = take();
+    if let Some(d) = log.true_pose.as_mut() {
+        for a in 0..6 {
+            d[a] = take();
+        }
+    }
+    if let Some(d) = log.imu.as_mut() {
+        for a in 0..6 {
+            d[a] = take();
+        }
+    }
+    log.period_error_us = take();
+    log.compute_us = take();
     Some(log)
 }
 

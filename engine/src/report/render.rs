@@ -301,6 +301,49 @@ fn sections(a: &Analysis) -> Vec<Section> {
         tables: vec![t],
     });
 
+    // Predicted beside measured currents
+    let pc = &m.predicted_currents;
+    let mut t = Table::new(&[
+        "joint",
+        "peak predicted (A)",
+        "peak measured (A)",
+        "peak difference (A)",
+        "peak difference (%)",
+        "RMS predicted (A)",
+        "RMS measured (A)",
+        "RMS of the difference (A)",
+    ]);
+    let dpeak = pc.peak_difference();
+    for j in 0..JOINT_NAMES.len() {
+        t.row(vec![
+            JOINT_NAMES[j].into(),
+            f(pc.predicted_peak[j], 3),
+            f(pc.measured_peak[j], 3),
+            f(dpeak[j], 3),
+            f(100.0 * dpeak[j] / pc.measured_peak[j], 1),
+            f(pc.predicted_rms[j], 3),
+            f(pc.measured_rms[j], 3),
+            f(pc.difference_rms[j], 3),
+        ]);
+    }
+    let w = pc.worst();
+    out.push(Section {
+        title: "Predicted and measured currents".into(),
+        text: format!(
+            "{} Over {} rows (safe mode and faults left out). The prediction differs most on {}: \
+             RMS difference {} A, peak {} A predicted against {} A measured. A feed-forward \
+             that tracks well carries most of the current, so a large difference points at \
+             the model (payload, friction, rotor inertia) or at tracking errors the PD corrects.",
+            pc.source.describe(),
+            pc.rows,
+            JOINT_NAMES[w],
+            f(pc.difference_rms[w], 3),
+            f(pc.predicted_peak[w], 3),
+            f(pc.measured_peak[w], 3)
+        ),
+        tables: vec![t],
+    });
+
     // Motion
     let mut t = Table::new(&["quantity", "value"]);
     t.row(vec!["peak speed (m/s)".into(), f(m.peak_speed, 4)]);

@@ -30,6 +30,8 @@ pub struct SyntheticLog {
     pub q: [Vec<f64>; NJ],
     pub v: [Vec<f64>; NJ],
     pub current: [Vec<f64>; NJ],
+    /// Feed-forward currents sent (A), 0 unless set.
+    pub i_ff: [Vec<f64>; NJ],
     pub estimate: [Vec<f64>; 6],
     pub residual_mm: Vec<f64>,
     pub has_true: bool,
@@ -54,6 +56,7 @@ impl SyntheticLog {
             q: std::array::from_fn(|_| z()),
             v: std::array::from_fn(|_| z()),
             current: std::array::from_fn(|_| z()),
+            i_ff: std::array::from_fn(|_| z()),
             estimate: std::array::from_fn(|_| z()),
             residual_mm: z(),
             has_true: false,
@@ -102,8 +105,7 @@ impl SyntheticLog {
             self.q.iter().for_each(|c| put(c[i]));
             self.v.iter().for_each(|c| put(c[i]));
             self.current.iter().for_each(|c| put(c[i]));
-            // No feed-forward in a synthetic log.
-            (0..NJ).for_each(|_| put(0.0));
+            self.i_ff.iter().for_each(|c| put(c[i]));
             self.estimate.iter().for_each(|c| put(c[i]));
             put(self.residual_mm[i]);
             if self.has_true {
