@@ -351,8 +351,9 @@ fn empty_log(source: &str, cols: &Columns, capacity: usize) -> RunLog {
 }
 
 /// Powers of ten exact in an `f64`.
-const POW10: [f64; 16] = [
-    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15,
+const POW10: [f64; 23] = [
+    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16,
+    1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
 ];
 
 /// A log field as a number, as the CSV reader takes it: `str::parse` of the
@@ -374,11 +375,12 @@ fn field_number(s: &str) -> Option<f64> {
 /// The number field starting at byte `start` of `text`, and where it ends
 /// (the `,`, `\n` or `\r` after it, or the end), in one pass over its bytes.
 ///
-/// A plain decimal of at most 15 digits (`-12.375`, `0`) is its integer
-/// digits over a power of ten: both exact in an `f64`, so the one division
-/// rounds correctly, the same `f64` as `str::parse` gives (Clinger's fast
-/// path). Anything else (more digits, an exponent, `NaN`, spaces) goes to
-/// [`field_number`].
+/// A plain decimal whose digits make an integer below 2⁵³ with at most 22
+/// of them after the point (`-12.375`, `0`, most 16-digit fields) is that
+/// integer over a power of ten: both exact in an `f64`, so the one
+/// division rounds correctly, the same `f64` as `str::parse` gives
+/// (Clinger's fast path). Anything else (larger mantissas, an exponent,
+/// `NaN`, spaces) goes to [`field_number`].
 fn scan_number(text: &str, start: usize) -> Option<(f64, usize)> {
     let b = text.as_bytes();
     let mut i = start;
@@ -406,7 +408,7 @@ fn scan_number(text: &str, start: usize) -> Option<(f64, usize)> {
         }
         i += 1;
     }
-    if plain && n > 0 && n <= 15 {
+    if plain && n > 0 && n <= 19 && m < 1 << 53 && frac < POW10.len() {
         let v = m as f64 / POW10[frac];
         return Some((if neg { -v } else { v }, i));
     }
@@ -781,6 +783,48 @@ mod tests {
         assert_eq!(a.label, b.label);
         assert_eq!(a.label_names, b.label_names);
         assert_eq!(a.flags, b.flags);
+    }
+
+    #[test]
+    fn a_field_scanned_is_the_number_str_parse_gives() {
+        let fields = [
+            "0",
+            "-0",
+            "12.375",
+            "-0.5",
+            "9007199254740991",
+            "9007199254740992.5",
+            "0.9007199254740991",
+            "0.9007199254740993",
+            "0.0000000000000000000001",
+            "0.00000000000000000000001",
+            "1234567890123456789",
+            "12345678901234567890.5",
+            "-3.141592653589793",
+            "2.718281828459045",
+            "1e5",
+            "-2.5E-3",
+            "NaN",
+            "inf",
+            " 7.25",
+            "5.",
+            ".5",
+            "0.1",
+            "0.30000000000000004",
+        ];
+        for f in fields {
+            let text = format!("{f},");
+            let (v, end) = scan_number(&text, 0).unwrap();
+            let want: f64 = f.trim().parse().unwrap();
+            assert_eq!(end, f.len(), "{f}");
+            assert!(
+                v.to_bits() == want.to_bits() || (v.is_nan() && want.is_nan()),
+                "{f}: {v} vs {want}"
+            );
+        }
+        assert!(scan_number("", 0).unwrap().0.is_nan());
+        assert!(scan_number("1.2.3", 0).is_none());
+        assert!(scan_number("-", 0).is_none());
     }
 
     #[test]
