@@ -287,6 +287,7 @@ fn figures_are_pictures_and_the_page_renders() {
         .collect();
     for want in [
         "joints_FR.png",
+        "currents.png",
         "pose.png",
         "motion.png",
         "imu.png",
@@ -304,6 +305,7 @@ fn figures_are_pictures_and_the_page_renders() {
         let (w, h, buf, ct) = decode_png(p);
         let expect = match p.file_stem().unwrap().to_str().unwrap() {
             "path" => (1400, 700),
+            "currents" => (1400, 900),
             "error_histograms" | "worst_segment" => (1400, 800),
             "motion" => (1400, 1000),
             _ => (1400, 1050),
