@@ -306,7 +306,8 @@ impl RunLog {
 }
 
 /// Parse the data rows in `chunk`, whose first line is line `first_line` of
-/// the file.
+/// the file: the direct reader when the chunk has no quoted field and is
+/// UTF-8 text, else (and for the message of any error) the CSV reader.
 fn parse_rows(
     chunk: &[u8],
     cols: &Columns,
@@ -314,13 +315,19 @@ fn parse_rows(
     first_line: u64,
     source: &str,
 ) -> Result<RunLog, ReportError> {
-    let invalid = |message: String| ReportError::Invalid {
-        source_name: source.to_string(),
-        message,
-    };
-    // rows are about 1 kB: a capacity hint that avoids most regrowth
-    let capacity = chunk.len() / 700 + 1;
-    let mut log = RunLog {
+    if !chunk.contains(&b'"') {
+        if let Ok(text) = std::str::from_utf8(chunk) {
+            if let Some(log) = parse_rows_direct(text, cols, names.len(), source) {
+                return Ok(log);
+            }
+        }
+    }
+    parse_rows_csv(chunk, cols, names, first_line, source)
+}
+
+/// Empty column arrays for about `capacity` rows of a log with `cols`.
+fn empty_log(source: &str, cols: &Columns, capacity: usize) -> RunLog {
+    RunLog {
         source: source.to_string(),
         tick: Vec::with_capacity(capacity),
         t: Vec::with_capacity(capacity),
@@ -340,7 +347,278 @@ fn parse_rows(
         flags: Vec::with_capacity(capacity),
         period_error_us: Vec::with_capacity(capacity),
         compute_us: Vec::with_capacity(capacity),
+    }
+}
+
+/// Powers of ten exact in an `f64`.
+const POW10: [f64; 23] = [
+    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16,
+    1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
+];
+
+/// A log field as a number, as the CSV reader takes it: `str::parse` of the
+/// trimmed field, an empty field NaN; `None` if it is not a number.
+fn field_number(s: &str) -> Option<f64> {
+    match s.parse::<f64>() {
+        Ok(v) => Some(v),
+        Err(_) => {
+            let t = s.trim();
+            if t.is_empty() {
+                Some(f64::NAN)
+            } else {
+                t.parse::<f64>().ok()
+            }
+        }
+    }
+}
+
+/// The number field starting at byte `start` of `text`, and where it ends
+/// (the `,`, `\n` or `\r` after it, or the end), in one pass over its bytes.
+///
+/// A plain decimal whose digits make an integer below 2⁵³ with at most 22
+/// of them after the point (`-12.375`, `0`, most 16-digit fields) is that
+/// integer over a power of ten: both exact in an `f64`, so the one
+/// division rounds correctly, the same `f64` as `str::parse` gives
+/// (Clinger's fast path). Anything else (larger mantissas, an exponent,
+/// `NaN`, spaces) goes to [`field_number`].
+fn scan_number(text: &str, start: usize) -> Option<(f64, usize)> {
+    let b = text.as_bytes();
+    let mut i = start;
+    let neg = b.get(i) == Some(&b'-');
+    if neg {
+        i += 1;
+    }
+    let (mut m, mut n, mut frac, mut dot, mut plain) = (0u64, 0usize, 0usize, false, true);
+    while i < b.len() {
+        let c = b[i];
+        match c {
+            b'0'..=b'9' => {
+                if n < 19 {
+                    m = m * 10 + (c - b'0') as u64;
+                }
+                n += 1;
+                frac += dot as usize;
+            }
+            b'.' => {
+                plain &= !dot;
+                dot = true;
+            }
+            b',' | b'\n' | b'\r' => break,
+            _ => plain = false,
+        }
+        i += 1;
+    }
+    if plain && n > 0 && n <= 19 && m < 1 << 53 && frac < POW10.len() {
+        let v = m as f64 / POW10[frac];
+        return Some((if neg { -v } else { v }, i));
+    }
+    Some((field_number(&text[start..i])?, i))
+}
+
+/// Where the field starting at `start` ends: the next `,`, `\n` or `\r`.
+fn field_end(b: &[u8], start: usize) -> usize {
+    let mut i = start;
+    while i < b.len() && !matches!(b[i], b',' | b'\n' | b'\r') {
+        i += 1;
+    }
+    i
+}
+
+/// A log field as a non-negative integer (trimmed), `None` if it is not one.
+fn field_integer(s: &str) -> Option<u64> {
+    let b = s.as_bytes();
+    if !b.is_empty() && b.len() <= 19 && b.iter().all(u8::is_ascii_digit) {
+        return Some(b.iter().fold(0u64, |m, c| m * 10 + (c - b'0') as u64));
+    }
+    s.trim().parse::<u64>().ok()
+}
+
+/// What the direct reader does with a column.
+#[derive(Clone, Copy, PartialEq)]
+enum Slot {
+    Skip,
+    Tick,
+    Label,
+    Flags,
+    /// A number, into numeric column `k` ([`numeric_columns`] order).
+    Number(usize),
+}
+
+/// The log's numeric columns the report reads, in the order the direct
+/// reader fills them: time, target, setpoint, estimate, q_ref, q, v,
+/// current, i_ff, residual, true pose, IMU, period error, compute time.
+fn numeric_columns(cols: &Columns) -> Vec<usize> {
+    let mut c = vec![cols.t];
+    c.extend(cols.target);
+    c.extend(cols.setpoint);
+    c.extend(cols.estimate);
+    c.extend(cols.q_ref);
+    c.extend(cols.q);
+    c.extend(cols.v);
+    c.extend(cols.current);
+    c.extend(cols.i_ff.into_iter().flatten());
+    c.push(cols.residual);
+    c.extend(cols.true_pose.into_iter().flatten());
+    c.extend(cols.imu.into_iter().flatten());
+    c.push(cols.period_error);
+    c.push(cols.compute);
+    c
+}
+
+/// The data rows of `text` (no quoted fields) parsed straight from the
+/// text in one pass: each field is parsed where it is found, only the
+/// columns the report reads, nothing allocated per row. `None` at anything
+/// the CSV reader would treat otherwise or refuse (a wrong field count, a
+/// lone `\r`, a field that is not a number, a missing time): the caller
+/// parses the chunk again with the CSV reader, which names the line.
+fn parse_rows_direct(text: &str, cols: &Columns, width: usize, source: &str) -> Option<RunLog> {
+    let b = text.as_bytes();
+    let capacity = text.len() / 700 + 1;
+    let mut slots = vec![Slot::Skip; width];
+    let numeric = numeric_columns(cols);
+    for (k, &c) in numeric.iter().enumerate() {
+        *slots.get_mut(c)? = Slot::Number(k);
+    }
+    *slots.get_mut(cols.tick)? = Slot::Tick;
+    *slots.get_mut(cols.label)? = Slot::Label;
+    *slots.get_mut(cols.flags)? = Slot::Flags;
+    let mut data: Vec<Vec<f64>> = (0..numeric.len())
+        .map(|_| Vec::with_capacity(capacity))
+        .collect();
+    let mut log = empty_log(source, cols, 0);
+    log.tick.reserve(capacity);
+    log.label.reserve(capacity);
+    log.flags.reserve(capacity);
+    let mut last_label: (&str, u32) = ("", 0);
+    let mut label_ids: HashMap<&str, u32> = HashMap::new();
+    let mut pos = 0;
+    while pos < b.len() {
+        // a blank line, as the CSV reader skips it
+        if b[pos] == b'\n' {
+            pos += 1;
+            continue;
+        }
+        if b[pos] == b'\r' && b.get(pos + 1) == Some(&b'\n') {
+            pos += 2;
+            continue;
+        }
+        for (k, slot) in slots.iter().enumerate() {
+            let start = pos;
+            match *slot {
+                Slot::Number(c) => {
+                    let (v, end) = scan_number(text, start)?;
+                    data[c].push(v);
+                    pos = end;
+                }
+                other => {
+                    pos = field_end(b, start);
+                    let f = &text[start..pos];
+                    match other {
+                        Slot::Tick => log.tick.push(field_integer(f)?),
+                        Slot::Flags => log.flags.push(field_integer(f)? as u32),
+                        Slot::Label => {
+                            let id = if f.is_empty() {
+                                0
+                            } else if f == last_label.0 {
+                                last_label.1
+                            } else if let Some(&id) = label_ids.get(f) {
+                                id
+                            } else {
+                                let id = log.label_names.len() as u32;
+                                log.label_names.push(f.to_string());
+                                label_ids.insert(f, id);
+                                id
+                            };
+                            if !f.is_empty() {
+                                last_label = (f, id);
+                            }
+                            log.label.push(id);
+                        }
+                        _ => {}
+                    }
+                }
+            }
+            // The field's end: a comma between fields, the line's end after the last.
+            let next = b.get(pos).copied();
+            if k + 1 < width {
+                if next != Some(b',') {
+                    return None;
+                }
+                pos += 1;
+            } else {
+                match next {
+                    None => {}
+                    Some(b'\n') => pos += 1,
+                    Some(b'\r') if b.get(pos + 1) == Some(&b'\n') => pos += 2,
+                    _ => return None,
+                }
+            }
+        }
+    }
+    // The time must be there on every row.
+    if data[0].iter().any(|t| !t.is_finite()) {
+        return None;
+    }
+    let mut it = data.into_iter();
+    let mut take = || it.next().unwrap_or_default();
+    log.t = take();
+    for a in 0..6 {
+        log.target[a] = take();
+    }
+    for a in 0..6 {
+        log.setpoint[a] = take();
+    }
+    for a in 0..6 {
+        log.estimate[a] = take();
+    }
+    for j in 0..NJ {
+        log.q_ref[j] = take();
+    }
+    for j in 0..NJ {
+        log.q[j] = take();
+    }
+    for j in 0..NJ {
+        log.v[j] = take();
+    }
+    for j in 0..NJ {
+        log.current[j] = take();
+    }
+    if let Some(d) = log.i_ff.as_mut() {
+        for j in 0..NJ {
+            d[j] = take();
+        }
+    }
+    log.residual_mm = take();
+    if let Some(d) = log.true_pose.as_mut() {
+        for a in 0..6 {
+            d[a] = take();
+        }
+    }
+    if let Some(d) = log.imu.as_mut() {
+        for a in 0..6 {
+            d[a] = take();
+        }
+    }
+    log.period_error_us = take();
+    log.compute_us = take();
+    Some(log)
+}
+
+/// Parse the data rows in `chunk` with the CSV reader (quoted fields), whose
+/// first line is line `first_line` of the file.
+fn parse_rows_csv(
+    chunk: &[u8],
+    cols: &Columns,
+    names: &[&str],
+    first_line: u64,
+    source: &str,
+) -> Result<RunLog, ReportError> {
+    let invalid = |message: String| ReportError::Invalid {
+        source_name: source.to_string(),
+        message,
     };
+    // rows are about 1 kB: a capacity hint that avoids most regrowth
+    let mut log = empty_log(source, cols, chunk.len() / 700 + 1);
     let mut label_ids: HashMap<Vec<u8>, u32> = HashMap::new();
     let mut rec = csv::ByteRecord::new();
     let mut rdr = csv::ReaderBuilder::new()
@@ -468,6 +746,133 @@ mod tests {
             assert_eq!(log.label[10], 1);
             assert!((log.sample_period().unwrap() - 0.001).abs() < 1e-15);
         }
+    }
+
+    /// Every column of two logs, bit for bit (NaN equal to NaN).
+    fn same_columns(a: &RunLog, b: &RunLog) {
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let groups = |l: &RunLog| -> Vec<Vec<f64>> {
+            let mut g: Vec<Vec<f64>> = vec![l.t.clone(), l.residual_mm.clone()];
+            for set in [
+                &l.target[..],
+                &l.setpoint,
+                &l.estimate,
+                &l.q_ref,
+                &l.q,
+                &l.v,
+                &l.current,
+            ] {
+                g.extend(set.iter().cloned());
+            }
+            for set in [&l.i_ff, &None, &None].into_iter().flatten() {
+                g.extend(set.iter().cloned());
+            }
+            for set in [&l.true_pose, &l.imu].into_iter().flatten() {
+                g.extend(set.iter().cloned());
+            }
+            g.push(l.period_error_us.clone());
+            g.push(l.compute_us.clone());
+            g
+        };
+        let (ga, gb) = (groups(a), groups(b));
+        assert_eq!(ga.len(), gb.len());
+        for (k, (x, y)) in ga.iter().zip(&gb).enumerate() {
+            assert_eq!(bits(x), bits(y), "column group {k}");
+        }
+        assert_eq!(a.tick, b.tick);
+        assert_eq!(a.label, b.label);
+        assert_eq!(a.label_names, b.label_names);
+        assert_eq!(a.flags, b.flags);
+    }
+
+    #[test]
+    fn a_field_scanned_is_the_number_str_parse_gives() {
+        let fields = [
+            "0",
+            "-0",
+            "12.375",
+            "-0.5",
+            "9007199254740991",
+            "9007199254740992.5",
+            "0.9007199254740991",
+            "0.9007199254740993",
+            "0.0000000000000000000001",
+            "0.00000000000000000000001",
+            "1234567890123456789",
+            "12345678901234567890.5",
+            "-3.141592653589793",
+            "2.718281828459045",
+            "1e5",
+            "-2.5E-3",
+            "NaN",
+            "inf",
+            " 7.25",
+            "5.",
+            ".5",
+            "0.1",
+            "0.30000000000000004",
+        ];
+        for f in fields {
+            let text = format!("{f},");
+            let (v, end) = scan_number(&text, 0).unwrap();
+            let want: f64 = f.trim().parse().unwrap();
+            assert_eq!(end, f.len(), "{f}");
+            assert!(
+                v.to_bits() == want.to_bits() || (v.is_nan() && want.is_nan()),
+                "{f}: {v} vs {want}"
+            );
+        }
+        assert!(scan_number("", 0).unwrap().0.is_nan());
+        assert!(scan_number("1.2.3", 0).is_none());
+        assert!(scan_number("-", 0).is_none());
+    }
+
+    #[test]
+    fn the_direct_reader_reads_what_the_csv_reader_reads() {
+        let n = 400;
+        let mut s = SyntheticLog::still(n, 0.001);
+        s.has_true = true;
+        s.has_imu = true;
+        for i in 0..n {
+            let x = i as f64;
+            s.labels[i] = ["", "x sine", "y-sine #2", "ü"][(i / 50) % 4].to_string();
+            // short decimals, 16–17 digits, exponents, negative zero, tiny and huge
+            s.target[0][i] = (x * 0.37).sin() * 20.0;
+            s.target[1][i] = -x * 0.125;
+            s.target[2][i] = if i % 7 == 0 { -0.0 } else { 1e-300 * x };
+            s.target[3][i] = 1.0 / (x + 3.0);
+            s.estimate[4][i] = if i % 11 == 0 {
+                f64::NAN
+            } else {
+                1e22 * x + 0.5
+            };
+            s.q[5][i] = 123456789012345.6 + x;
+            s.q[6][i] = 0.1 * x;
+            s.current[7][i] = f64::MAX / (x + 1.0);
+            s.true_pose[2][i] = 5e-324 * (i % 3) as f64;
+            s.imu[1][i] = -9.80665 + 1e-9 * x;
+            s.flags[i] = (i % 5) as u32 * 1024;
+        }
+        let csv = s.to_csv();
+        let header_end = csv.find('\n').unwrap();
+        let names: Vec<&str> = csv[..header_end].split(',').collect();
+        let cols = Columns::find(&names).unwrap();
+        let body = &csv[header_end + 1..];
+        let direct = parse_rows_direct(body, &cols, names.len(), "mem").expect("direct reader");
+        let reference = parse_rows_csv(body.as_bytes(), &cols, &names, 2, "mem").unwrap();
+        same_columns(&direct, &reference);
+        assert!(direct.estimate[4][0].is_nan() && direct.target[2][0].is_sign_negative());
+        // CRLF line ends and a blank line read the same; the CSV reader
+        // takes what the direct one refuses (a quoted label, a bad field).
+        let crlf = body.replace('\n', "\r\n").replacen("\r\n", "\r\n\r\n", 3);
+        let d = parse_rows_direct(&crlf, &cols, names.len(), "mem").expect("CRLF");
+        same_columns(&d, &reference);
+        let quoted = body.replacen(",x sine,", ",\"x, sine\",", 1);
+        assert!(parse_rows_direct(&quoted, &cols, names.len(), "mem").is_none());
+        let log = parse_rows(quoted.as_bytes(), &cols, &names, 2, "mem").unwrap();
+        assert!(log.label_names.iter().any(|l| l == "x, sine"));
+        let bad = body.replacen(",x sine,", ",x sine,1.2.3", 1);
+        assert!(parse_rows_direct(&bad, &cols, names.len(), "mem").is_none());
     }
 
     #[test]
