@@ -22,6 +22,7 @@
 // Numeric code over parallel per-axis and per-joint arrays reads best indexed.
 #![allow(clippy::needless_range_loop)]
 
+pub mod analysis;
 pub mod currents;
 pub mod derive;
 pub mod error;
@@ -35,6 +36,7 @@ pub mod read;
 pub mod render;
 pub mod synth;
 
+pub use analysis::{ReportMetrics, ReportOptions, ReportSummary};
 pub use error::ReportError;
 pub use estimate::Estimator;
-pub use generate::{generate, ReportMetrics, ReportOptions, ReportSummary};
+pub use generate::generate;

@@ -2,9 +2,9 @@
 //! `report.html` (one self-contained page: the same tables, the PNGs inline
 //! as base64 data URIs, no scripts, no external resources).
 
+use super::analysis::Analysis;
 use super::error::ReportError;
 use super::frequency::{Bandwidth, MIN_COHERENCE};
-use super::generate::Analysis;
 use super::metrics::{PoseErrors, Stats, AXES};
 use crate::robot::{Leg, JOINT_NAMES};
 use crate::verdict::Verdict;
