@@ -13,9 +13,9 @@ use crossbeam::channel::{unbounded, Receiver};
 use engine::control::StopReason;
 use engine::kinematics;
 use engine::live::command::{self, Command, WORDS};
-use engine::pose::AXES;
 use engine::live::{self, ControlMsg, LiveConfig, LiveEvent};
 use engine::pose::Pose;
+use engine::pose::AXES;
 use engine::runner::{self, OperatorSignal, RunHandle, RunOptions};
 use engine::script::budget::BudgetConfig;
 use engine::script::check::{check_program, limit_name};
@@ -527,6 +527,7 @@ pub fn run(args: &ReplArgs) -> Result<(), Failure> {
     let cfg = LiveConfig {
         period: opts.control.period,
         budget: Some(budget),
+        ..LiveConfig::default()
     };
     let (ev_tx, ev_rx) = unbounded();
     let (producer, control) = live::producer(model.clone(), cfg, program, ev_tx);

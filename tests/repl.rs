@@ -289,6 +289,11 @@ fn run_refuses_a_script_that_needs_too_much_current_before_anything_moves() {
     r.line(&format!("run {}", file.display()));
     let screen = r.wait_for("the platform did not move", 1, 20.0);
     assert!(screen.contains("A available"), "{screen}");
+    // The same motion typed at the prompt: checked whole before any of it
+    // is sent.
+    r.line(r#"play(sine(#{ axis: "z", amplitude: 20, freq: 10, duration: 1 }))"#);
+    let screen = r.wait_for("the platform did not move for it", 1, 20.0);
+    assert!(screen.contains("beyond the"), "{screen}");
     let e = r.estimate();
     assert!(
         e.iter().all(|v| v.abs() < 1e-3),

@@ -47,12 +47,12 @@ mod tests;
 
 use crate::control::Signals;
 use crate::kinematics::why_unreachable;
+use crate::pose::AXES;
 use crate::robot::RobotModel;
 use crate::runner::ProducerContext;
 use crate::script::budget::Budget;
 use crate::script::{Program, ScriptConfig};
 use crate::units::coords_from_si;
-use crate::pose::AXES;
 use crossbeam::channel::Sender;
 pub use sink::LiveSink;
 use std::fmt;
@@ -96,6 +96,13 @@ pub struct LiveConfig {
     /// The controller's motor-current budget: a setpoint that needs more
     /// current than it allows is refused (see [`LiveSink`]).
     pub budget: Option<crate::script::budget::BudgetConfig>,
+    /// How much of a played motion (s, from its start) is checked against
+    /// the reach, the braking reach and the budget before any of it is
+    /// pushed: a motion that breaks one there is refused with the platform
+    /// where it was. Beyond it each pushed setpoint is still checked, and
+    /// the platform brakes short of a violation. Default
+    /// [`CHECK_AHEAD_SECONDS`](crate::script::producer::CHECK_AHEAD_SECONDS).
+    pub check_ahead: f64,
 }
 
 impl Default for LiveConfig {
@@ -103,6 +110,7 @@ impl Default for LiveConfig {
         LiveConfig {
             period: 1e-3,
             budget: None,
+            check_ahead: crate::script::producer::CHECK_AHEAD_SECONDS,
         }
     }
 }
@@ -382,6 +390,7 @@ pub fn producer(
         let mut sink = LiveSink::new(ctx.sink, rx, model);
         sink.period = cfg.period;
         sink.budget = cfg.budget.map(|b| Budget::new(&sink.model, b));
+        sink.check_ahead = cfg.check_ahead;
         let live = Live {
             program,
             sink: Some(sink),

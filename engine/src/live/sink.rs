@@ -10,7 +10,7 @@ use crate::pose::Pose;
 use crate::robot::Joint;
 use crate::robot::{PoseLimits, RobotModel};
 use crate::script::budget::Budget;
-use crate::script::producer::RingSink;
+use crate::script::producer::{RingSink, CHECK_AHEAD_SECONDS};
 use crate::script::{SetpointSink, Stop};
 use crate::stream::{Setpoint, SP_IDLE};
 use crate::units::format_pose;
@@ -43,6 +43,9 @@ pub struct LiveSink {
     idle: bool,
     /// The motor-current budget every setpoint of a motion must fit.
     pub(super) budget: Option<Budget>,
+    /// Seconds of a played motion checked before any of it is pushed
+    /// ([`LiveConfig::check_ahead`](super::LiveConfig::check_ahead)).
+    pub(super) check_ahead: f64,
 }
 
 impl LiveSink {
@@ -63,6 +66,7 @@ impl LiveSink {
             ended: false,
             idle: false,
             budget: None,
+            check_ahead: CHECK_AHEAD_SECONDS,
         }
     }
 
@@ -237,30 +241,51 @@ impl SetpointSink for LiveSink {
         if self.interrupted() {
             return Err(Stop::Requested);
         }
-        if let Some(why) = why_unreachable(&self.model, &sp.pose) {
-            return Err(Stop::Refused(format!(
-                "{why}; the platform stopped short of it"
-            )));
-        }
-        // A stop from this setpoint must end within reach too: then braking
-        // from the last pushed setpoint is always possible.
-        let rest = self.rest_of(&sp);
-        if let Some(why) = why_unreachable(&self.model, &rest) {
-            return Err(Stop::Refused(format!(
-                "the motion heads out of reach (braking from it would end at {}): {why}; the platform stopped short of it",
-                format_pose(&rest).trim()
-            )));
-        }
-        if let Some(why) = self.over_budget(&sp) {
+        if let Some(why) = self.refusal(&sp) {
             return Err(Stop::Refused(format!(
                 "{why}; the platform stopped short of it"
             )));
         }
         self.push_raw(sp)
     }
+
+    /// A played motion is checked (its first `check_ahead` seconds) before
+    /// any of it is pushed.
+    fn check_ahead_seconds(&self) -> f64 {
+        self.check_ahead
+    }
+
+    fn check_ahead(&mut self, sp: &Setpoint) -> Result<(), Stop> {
+        // A long check still hears a stop.
+        self.poll();
+        if self.interrupted() {
+            return Err(Stop::Requested);
+        }
+        match self.refusal(sp) {
+            Some(why) => Err(Stop::Refused(why)),
+            None => Ok(()),
+        }
+    }
 }
 
 impl LiveSink {
+    /// Why `sp` may not be pushed: out of reach, braking from it would end
+    /// out of reach (then braking from the last pushed setpoint is always
+    /// possible), or beyond the motor-current budget.
+    fn refusal(&mut self, sp: &Setpoint) -> Option<String> {
+        if let Some(why) = why_unreachable(&self.model, &sp.pose) {
+            return Some(why);
+        }
+        let rest = self.rest_of(sp);
+        if let Some(why) = why_unreachable(&self.model, &rest) {
+            return Some(format!(
+                "the motion heads out of reach (braking from it would end at {}): {why}",
+                format_pose(&rest).trim()
+            ));
+        }
+        self.over_budget(sp)
+    }
+
     /// Why `sp` does not fit the motor-current budget, if it does not.
     fn over_budget(&mut self, sp: &Setpoint) -> Option<String> {
         let b = self.budget.as_mut()?;

@@ -13,7 +13,6 @@ fn next(events: &Receiver<LiveEvent>) -> LiveEvent {
 
 #[test]
 fn jog_refusal_stop_and_quit_on_a_live_run() {
-    let model = RobotModel::default_model();
     let (h, events, stop_flag) = live_run(None);
 
     h.control
@@ -51,20 +50,24 @@ fn jog_refusal_stop_and_quit_on_a_live_run() {
     std::thread::sleep(Duration::from_millis(30));
     assert!((h.status.read().target[2] - 0.005).abs() < 1e-9);
 
-    // A motion that heads out of reach brakes short of the limit; the run goes on.
+    // A motion that heads out of reach is checked ahead: refused, nothing moves.
     h.control
         .send(ControlMsg::Eval(
             "play(move_to(pose(0, 0, 150, 0, 0, 0), 1))".into(),
         ))
         .unwrap();
     match next(&events) {
-        LiveEvent::Error(e) => assert!(e.contains("heads out of reach"), "{e}"),
+        LiveEvent::Error(e) => {
+            assert!(e.contains("heads out of reach"), "{e}");
+            assert!(
+                e.contains("s into the motion; the platform did not move"),
+                "{e}"
+            );
+        }
         e => panic!("not an error: {e}"),
     }
     std::thread::sleep(Duration::from_millis(100));
-    let s = h.status.read();
-    assert!(s.target[2] > 0.05, "it moved up first: {:?}", s.target);
-    assert!(why_unreachable(&model, &s.target).is_none());
+    assert!((h.status.read().target[2] - 0.005).abs() < 1e-9);
     assert!(!h.finished(), "a refused motion must not end the run");
 
     // A long sine, queued jobs behind it, then stop: the queue empties.
@@ -114,7 +117,29 @@ impl std::ops::Deref for Live {
 }
 
 fn live_run(log: Option<&std::path::Path>) -> (Live, Receiver<LiveEvent>, Arc<AtomicBool>) {
-    let model = RobotModel::default_model();
+    live_run_with(log, LiveConfig::default())
+}
+
+fn live_run_with(
+    log: Option<&std::path::Path>,
+    cfg: LiveConfig,
+) -> (Live, Receiver<LiveEvent>, Arc<AtomicBool>) {
+    live_run_on(&RobotModel::default_model(), log, cfg)
+}
+
+fn live_run_model(
+    model: &RobotModel,
+    cfg: LiveConfig,
+) -> (Live, Receiver<LiveEvent>, Arc<AtomicBool>) {
+    live_run_on(model, None, cfg)
+}
+
+fn live_run_on(
+    model: &RobotModel,
+    log: Option<&std::path::Path>,
+    cfg: LiveConfig,
+) -> (Live, Receiver<LiveEvent>, Arc<AtomicBool>) {
+    let model = model.clone();
     let mut opts = RunOptions::new(&model);
     opts.realtime = false;
     opts.control.open_ended = true;
@@ -123,7 +148,7 @@ fn live_run(log: Option<&std::path::Path>) -> (Live, Receiver<LiveEvent>, Arc<At
     let stop_flag = program.stop_flag();
     opts.labels = Some(program.labels());
     let (tx, events) = unbounded();
-    let (producer, control) = producer(model.clone(), LiveConfig::default(), program, tx);
+    let (producer, control) = producer(model.clone(), cfg, program, tx);
     let backend = Box::new(KinematicBackend::new(&model, model.home_joints()));
     let h = runner::start(&model, backend, opts, producer).unwrap();
     (Live { h, control }, events, stop_flag)
@@ -137,6 +162,16 @@ fn now_blends_out_of_a_moving_sine() {
     let sine = r#"play(sine(#{ axis: "x", amplitude: 5, freq: 1, duration: 30 }))"#;
     h.control.send(ControlMsg::Eval(sine.into())).unwrap();
     h.control.send(ControlMsg::Eval(sine.into())).unwrap();
+    // The sine starts once it is checked (0.12 s idle; up to 10 s allowed
+    // for a loaded machine), then plays 1.6 s.
+    let t0 = std::time::Instant::now();
+    while h.status.read().target[0].abs() <= 1e-4 {
+        assert!(
+            t0.elapsed() < Duration::from_secs(10),
+            "the sine never started"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
     std::thread::sleep(Duration::from_millis(1600));
     let before = h.status.read();
     assert!(
@@ -219,7 +254,10 @@ fn a_jog_moves_while_refreshed_and_stops_short_of_a_limit() {
         if h.status.read().target[2] == z {
             break z;
         }
-        assert!(t0.elapsed() < Duration::from_secs(5), "never at rest after the release");
+        assert!(
+            t0.elapsed() < Duration::from_secs(5),
+            "never at rest after the release"
+        );
     };
     assert!((z - 0.010).abs() < 0.002, "about 20 mm/s × 0.5 s: z = {z}");
     let side_log = h.stop_side_log().expect("the side log");
@@ -329,4 +367,79 @@ fn a_slow_line_at_the_prompt_neither_starves_the_platform_nor_ends_the_session()
         summary.counters.underruns, 0,
         "the idle hold is no underrun"
     );
+}
+
+#[test]
+fn beyond_the_checked_stretch_a_motion_brakes_short_of_the_limit() {
+    // Nothing checked ahead: each pushed setpoint is checked, and the
+    // platform brakes short of the pose out of reach.
+    let model = RobotModel::default_model();
+    let cfg = LiveConfig {
+        check_ahead: 0.0,
+        ..LiveConfig::default()
+    };
+    let (h, events, _) = live_run_with(None, cfg);
+    h.control
+        .send(ControlMsg::Eval(
+            "play(move_to(pose(0, 0, 150, 0, 0, 0), 1))".into(),
+        ))
+        .unwrap();
+    match next(&events) {
+        LiveEvent::Error(e) => {
+            assert!(e.contains("heads out of reach"), "{e}");
+            assert!(e.contains("stopped short of it"), "{e}");
+        }
+        e => panic!("not an error: {e}"),
+    }
+    std::thread::sleep(Duration::from_millis(100));
+    let s = h.status.read();
+    assert!(s.target[2] > 0.05, "it moved up first: {:?}", s.target);
+    assert!(why_unreachable(&model, &s.target).is_none());
+    assert!(!h.finished(), "a refused motion must not end the run");
+    h.control.send(ControlMsg::Quit).unwrap();
+}
+
+#[test]
+fn a_play_beyond_the_current_budget_is_refused_before_anything_moves() {
+    // 1.2 kg: a 10 Hz ±20 mm heave is within every kinematic limit and
+    // needs more current than the budget leaves (as `check` says).
+    let mut model = RobotModel::default_model();
+    model.payload.mass = 1.2;
+    let opts = RunOptions::new(&model);
+    let cfg = LiveConfig {
+        budget: Some(crate::script::budget::BudgetConfig::new(
+            &model,
+            &opts.control,
+        )),
+        ..LiveConfig::default()
+    };
+    let (h, events, _) = live_run_model(&model, cfg);
+    h.control
+        .send(ControlMsg::Eval(
+            r#"play(hold(0.3)); play(sine(#{ axis: "z", amplitude: 20, freq: 10, duration: 1 }))"#
+                .into(),
+        ))
+        .unwrap();
+    match next(&events) {
+        LiveEvent::Error(e) => {
+            assert!(e.contains("beyond the"), "{e}");
+            assert!(e.contains("the platform did not move for it"), "{e}");
+        }
+        e => panic!("not an error: {e}"),
+    }
+    std::thread::sleep(Duration::from_millis(50));
+    let s = h.status.read();
+    assert!(
+        s.target.iter().all(|v| v.abs() < 1e-12),
+        "it moved: {:?}",
+        s.target
+    );
+    // A lighter motion of the same kind plays.
+    h.control
+        .send(ControlMsg::Eval(
+            r#"play(sine(#{ axis: "z", amplitude: 2, freq: 1, duration: 0.2 }))"#.into(),
+        ))
+        .unwrap();
+    assert!(matches!(next(&events), LiveEvent::Done { .. }));
+    h.control.send(ControlMsg::Quit).unwrap();
 }

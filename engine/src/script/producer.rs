@@ -50,6 +50,21 @@ pub trait SetpointSink: Send {
         }
         Ok(())
     }
+
+    /// How much of a played motion (s, from its start) the sink checks
+    /// before any of it is pushed ([`check_ahead`](Self::check_ahead)).
+    /// Default 0: none.
+    fn check_ahead_seconds(&self) -> f64 {
+        0.0
+    }
+
+    /// Check one setpoint of a motion before any of the motion is pushed
+    /// (the live engine: a motion that would break a limit or the current
+    /// budget is refused while the platform has not moved for it). `Err`
+    /// ends the play with nothing of the motion sent. Default: accept.
+    fn check_ahead(&mut self, _sp: &Setpoint) -> Result<(), Stop> {
+        Ok(())
+    }
 }
 
 /// A sink that can be given back to its owner as its own type.
@@ -113,6 +128,14 @@ pub use crate::names::{NameTable, SharedTable};
 /// 10¹² rounds end with an error at once instead of running without end.
 /// A prompt session counts its motion the same way.
 pub const MAX_PROGRAM_DURATION: f64 = 86_400.0;
+
+/// How much of a played motion (s, from its start) the live engine checks
+/// before the first setpoint is pushed: 60 s. Each sample costs about 4 µs
+/// (IK, the braking reach, the current budget), so the check delays the
+/// motion's start by at most about 0.25 s on an idle machine (a 30 s sine:
+/// 0.12 s). Beyond it the checks of each pushed setpoint still stop the
+/// platform short of a violation.
+pub const CHECK_AHEAD_SECONDS: f64 = 60.0;
 
 /// How the producer samples.
 #[derive(Clone, Debug)]
@@ -252,6 +275,7 @@ impl Producer {
             to: Box::new(Kin::rest(target)),
             duration: d,
         };
+        self.check_ahead(&[&m], origin)?;
         self.sample(&m, origin)
     }
 
@@ -267,12 +291,76 @@ impl Producer {
         };
         self.within_duration(m.duration())?;
         let r = m.resolve(&self.last, &self.cfg.join)?;
-        if !r.starts_with_step() {
-            if let Some(tr) = transition(&self.last, &r.eval(0.0)?, &self.cfg.join) {
-                self.sample(&tr, origin)?;
-            }
+        let tr = match r.starts_with_step() {
+            true => None,
+            false => transition(&self.last, &r.eval(0.0)?, &self.cfg.join),
+        };
+        match &tr {
+            Some(tr) => self.check_ahead(&[tr, &r], origin)?,
+            None => self.check_ahead(&[&r], origin)?,
+        }
+        if let Some(tr) = &tr {
+            self.sample(tr, origin)?;
         }
         self.sample(&r, origin)
+    }
+
+    /// Show the sink the start of `parts` (played one after the other from
+    /// here) as far as it [checks ahead](SetpointSink::check_ahead_seconds);
+    /// a refusal names how far into the motion it falls.
+    fn check_ahead(&mut self, parts: &[&Motion], origin: u32) -> Result<(), PlayError> {
+        let limit = (self.sink.check_ahead_seconds() / self.dt).round().max(0.0) as u64;
+        let mut k = 0;
+        for m in parts {
+            let n = (m.duration() / self.dt).round().max(0.0) as u64;
+            let mut j = 0;
+            while j < n && k < limit {
+                if self.stop.load(Ordering::Relaxed) {
+                    return Err(Stop::Requested.into());
+                }
+                let t = j as f64 * self.dt;
+                let sp = self.setpoint(m, t, j == 0, self.k + k, origin)?;
+                if let Err(e) = self.sink.check_ahead(&sp) {
+                    return Err(match e {
+                        Stop::Refused(why) => Stop::Refused(format!(
+                            "{why}, {:.3} s into the motion; the platform did not move for it",
+                            k as f64 * self.dt
+                        )),
+                        other => other,
+                    }
+                    .into());
+                }
+                let held = held_after(m, t, j + 1, n, self.dt);
+                j += 1 + held;
+                k += 1 + held;
+            }
+        }
+        Ok(())
+    }
+
+    /// The setpoint of motion `m` at its time `t`, sample `k` of the program.
+    fn setpoint(
+        &self,
+        m: &Motion,
+        t: f64,
+        first: bool,
+        k: u64,
+        origin: u32,
+    ) -> Result<Setpoint, MotionError> {
+        let kin = m.eval(t)?;
+        let mut flags = if first { SP_SEGMENT_START } else { 0 };
+        if kin.step {
+            flags |= SP_STEP;
+        }
+        Ok(Setpoint {
+            t: k as f64 * self.dt,
+            pose: kin.p,
+            vel: kin.v,
+            acc: kin.a,
+            label: kin.label,
+            origin,
+            flags,
+        })
     }
 
     /// Refuse a motion of `d` s that would take the program past
@@ -307,35 +395,18 @@ impl Producer {
                 return Err(Stop::Requested.into());
             }
             let t = j as f64 * self.dt;
-            let kin = m.eval(t)?;
-            let mut flags = if j == 0 { SP_SEGMENT_START } else { 0 };
-            if kin.step {
-                flags |= SP_STEP;
-            }
-            let sp = Setpoint {
-                t: self.time(),
-                pose: kin.p,
-                vel: kin.v,
-                acc: kin.a,
-                label: kin.label,
-                origin,
-                flags,
-            };
+            let sp = self.setpoint(m, t, j == 0, self.k, origin)?;
             self.sink.push(sp)?;
             self.k += 1;
             j += 1;
             // A stretch at rest at this pose: the samples up to its end are
             // this one again, handed over at once.
-            if let Some(end) = m.rest_until(t) {
-                // Samples i ≥ j with i·dt < end (less a nanosecond).
-                let first_past = ((end - 1e-9) / self.dt).ceil().max(0.0);
-                let held = (first_past.min(n as f64) as u64).saturating_sub(j);
-                if held > 0 {
-                    let same = Setpoint { flags: 0, ..sp };
-                    self.sink.push_held(same, self.k, self.dt, held)?;
-                    self.k += held;
-                    j += held;
-                }
+            let held = held_after(m, t, j, n, self.dt);
+            if held > 0 {
+                let same = Setpoint { flags: 0, ..sp };
+                self.sink.push_held(same, self.k, self.dt, held)?;
+                self.k += held;
+                j += held;
             }
         }
         if n > 0 {
@@ -370,6 +441,18 @@ impl Producer {
         self.sink.push(sp)?;
         self.k += 1;
         Ok(())
+    }
+}
+
+/// How many samples from `j` on (of `n`, every `dt`) repeat the sample at
+/// `t`: `m` rests at its pose from `t` to some end (less a nanosecond).
+fn held_after(m: &Motion, t: f64, j: u64, n: u64, dt: f64) -> u64 {
+    match m.rest_until(t) {
+        Some(end) => {
+            let first_past = ((end - 1e-9) / dt).ceil().max(0.0);
+            (first_past.min(n as f64) as u64).saturating_sub(j)
+        }
+        None => 0,
     }
 }
 
