@@ -17,10 +17,9 @@
 use crate::common::{Failure, RobotArgs};
 use clap::{Args, Subcommand};
 use engine::backend::KinematicBackend;
+use engine::log::stats::LATENESS_BOUNDS_US;
 use engine::robot::ControlMode;
-use engine::runner::{
-    self, ProducerContext, RunOptions, RunSummary, ScriptBody, LATENESS_BOUNDS_US,
-};
+use engine::runner::{self, ProducerContext, RunOptions, RunSummary, ScriptBody};
 use engine::script::{Program, ScriptConfig};
 use std::time::Instant;
 

@@ -518,7 +518,7 @@ pub fn run(args: &ReplArgs) -> Result<(), Failure> {
     opts.ring_depth = args.ring.max(2);
     opts.control.park = args.park;
     let log = args.log.clone().unwrap_or_else(default_log);
-    runner::check_log(&log).map_err(Failure::Setup)?;
+    engine::log::check_log(&log).map_err(Failure::Setup)?;
     let opts_log = log.clone();
     opts.log_path = Some(log);
     // A session: an underrun holds and rejoins, never ends it.

@@ -101,7 +101,7 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
         .log
         .clone()
         .unwrap_or_else(|| default_log(&args.script));
-    runner::check_log(&log).map_err(Failure::Setup)?;
+    engine::log::check_log(&log).map_err(Failure::Setup)?;
     opts.log_path = Some(log.clone());
     let producer: ScriptBody = Box::new(move |ctx: ProducerContext| {
         let (_, result) = program.run(ctx.sink);

@@ -383,7 +383,7 @@ fn predicted_peak_currents_match_a_simulator_run_with_the_full_feed_forward() {
             "{name}: {:?}",
             pc.source
         );
-        let mut run_log = engine::report::read::RunLog::read(&log).unwrap();
+        let mut run_log = engine::log::read::RunLog::read(&log).unwrap();
         run_log.i_ff = None;
         let dt = run_log.sample_period().unwrap();
         let (computed, _) = engine::report::currents::compare(&run_log, &model, dt);

@@ -5,6 +5,7 @@
 //!
 //! Without tmux the tests print why and skip.
 
+use engine::log::read::RunLog;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -150,30 +151,18 @@ impl Drop for Repl {
     }
 }
 
-/// The log as columns by name.
-struct Log {
-    header: Vec<String>,
-    rows: Vec<Vec<String>>,
-}
+/// The log, read by the engine's reader.
+struct Log(RunLog);
 
 impl Log {
     fn read(path: &Path) -> Log {
-        let mut r = csv::Reader::from_path(path).expect("the log exists");
-        let header = r.headers().unwrap().iter().map(str::to_string).collect();
-        let rows = r
-            .records()
-            .map(|x| x.unwrap().iter().map(str::to_string).collect())
-            .collect();
-        Log { header, rows }
+        Log(RunLog::read(path).expect("the log exists and reads"))
     }
 
     fn col(&self, name: &str) -> Vec<f64> {
-        let i = self
-            .header
-            .iter()
-            .position(|h| h == name)
-            .unwrap_or_else(|| panic!("no column {name}"));
-        self.rows.iter().map(|r| r[i].parse().unwrap()).collect()
+        self.0
+            .column(name)
+            .unwrap_or_else(|| panic!("no column {name}"))
     }
 }
 
@@ -650,7 +639,14 @@ fn log_start_and_stop_write_a_second_log_and_jogs_are_functions() {
     r.exit();
     let whole = Log::read(&r.log());
     let side = Log::read(&part);
-    assert_eq!(side.header, whole.header);
+    let header = |p: &Path| {
+        std::fs::read_to_string(p)
+            .unwrap()
+            .lines()
+            .next()
+            .map(String::from)
+    };
+    assert_eq!(header(&part), header(&r.log()));
     let ticks = side.col("tick");
     assert!(
         ticks.windows(2).all(|w| w[1] == w[0] + 1.0),

@@ -2,6 +2,7 @@
 //! backend, each way a run fails (message, exit code, smooth stop, complete
 //! log), Ctrl-C, reproducibility, and the README's example script.
 
+use engine::log::read::RunLog;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -36,25 +37,18 @@ fn run_kinematic(script: &Path, flags: &[&str], log: Option<&Path>) -> Output {
     cmd.output().expect("mpscript runs")
 }
 
-struct Log {
-    header: Vec<String>,
-    rows: Vec<Vec<String>>,
-}
+/// The log, read by the engine's reader.
+struct Log(RunLog);
 
 impl Log {
     fn read(path: &Path) -> Log {
-        let mut r = csv::Reader::from_path(path).unwrap();
-        let header = r.headers().unwrap().iter().map(String::from).collect();
-        let rows = r
-            .records()
-            .map(|x| x.unwrap().iter().map(String::from).collect())
-            .collect();
-        Log { header, rows }
+        Log(RunLog::read(path).unwrap())
     }
 
     fn col(&self, name: &str) -> Vec<f64> {
-        let i = self.header.iter().position(|h| h == name).unwrap();
-        self.rows.iter().map(|r| r[i].parse().unwrap()).collect()
+        self.0
+            .column(name)
+            .unwrap_or_else(|| panic!("no column {name}"))
     }
 
     /// Every tick present and time increasing.
@@ -98,7 +92,7 @@ fn wave_on_the_kinematic_backend_gives_a_complete_log() {
     assert!(stdout.contains("0 dropped records"), "{stdout}");
     let l = Log::read(&log);
     l.assert_complete();
-    assert!(l.rows.len() >= 16_000, "{} rows", l.rows.len());
+    assert!(l.0.len() >= 16_000, "{} rows", l.0.len());
     // The estimate read at tick k answers the command of tick k − 1.
     let flags = l.col("flags");
     for axis in ["x_mm", "y_mm", "z_mm", "roll_deg", "pitch_deg", "yaw_deg"] {
@@ -110,8 +104,7 @@ fn wave_on_the_kinematic_backend_gives_a_complete_log() {
             }
         }
     }
-    let labels = l.header.iter().position(|h| h == "label").unwrap();
-    assert_eq!(l.rows[5000][labels], "wave");
+    assert_eq!(l.0.label_names[l.0.label[5000] as usize], "wave");
 }
 
 #[test]
@@ -179,12 +172,10 @@ fn out_of_reach_without_preflight_is_refused_live() {
     // Joint accelerations: the stop ramp (20 m/s²) needs ~110 rad/s²; holding
     // the joints at the first rejected pose (the fallback) was a halt from
     // 0.66 rad/s within a tick, 650 rad/s².
-    let acc = l
-        .header
+    let acc = engine::robot::JOINT_NAMES
         .iter()
-        .filter(|h| h.starts_with("qref_"))
-        .map(|h| {
-            let q = l.col(h);
+        .map(|n| {
+            let q = l.col(&format!("qref_{n}_rad"));
             (2..q.len())
                 .map(|i| (q[i] - 2.0 * q[i - 1] + q[i - 2]).abs() / 1e-6)
                 .fold(0.0, f64::max)

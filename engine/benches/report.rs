@@ -7,7 +7,7 @@
 //! `cargo bench -p mpscript-engine --bench report`
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use engine::report::read::RunLog;
+use engine::log::read::RunLog;
 use engine::report::synth::SyntheticLog;
 use engine::report::{generate, ReportOptions};
 use engine::robot::RobotModel;

@@ -19,23 +19,20 @@ use crate::clock::{
     WallClock,
 };
 use crate::control::{ControlConfig, Controller, Counters, Signals, Stage, StageTimes, StopReason};
-use crate::log::{
-    header_with_link, TickRecord, F_APPROACH, F_FF_BOUNDED, F_HOLD, F_PARK, F_PAUSED, F_SAFE,
-    F_STOPPING,
-};
+use crate::log::stats::{FeedForwardStats, LoopTiming, RunFigures, RunStats};
+use crate::log::writer::{CsvLog, SideWriter};
+use crate::log::{SideLog, TickRecord};
 use crate::names::SharedTable;
-use crate::robot::{ControlMode, LinkLimits, RobotModel, JOINT_NAMES, NJ};
+use crate::robot::{LinkLimits, RobotModel};
 use crate::script::producer::RingSink;
 use crate::status::StatusCell;
 use crate::stream::pose_stream;
 use crate::units::coords_from_si;
 use crate::verdict::{SegmentTally, Verdict};
 use crossbeam::channel::{unbounded, Receiver, Sender};
-use hdrhistogram::Histogram;
 use ringbuf::traits::{Consumer, Observer, Producer as _, Split};
 use ringbuf::HeapRb;
 use std::fmt;
-use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
@@ -103,62 +100,6 @@ impl RunOptions {
             labels: None,
             origins: None,
         }
-    }
-}
-
-/// Loop timing statistics (µs).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct LoopTiming {
-    pub p50_us: f64,
-    pub p99_us: f64,
-    pub p999_us: f64,
-    pub max_us: f64,
-    pub compute_p99_us: f64,
-    pub compute_max_us: f64,
-    /// Ticks whose start was late by less than each of [`LATENESS_BOUNDS_US`]
-    /// (the last bucket: the rest).
-    pub lateness_histogram: [u64; LATENESS_BOUNDS_US.len() + 1],
-}
-
-/// Upper bounds (µs) of the period-error histogram's buckets.
-pub const LATENESS_BOUNDS_US: [u64; 6] = [10, 50, 100, 250, 500, 1000];
-
-/// How much of the current the feed-forward was, over a run (every tick
-/// not at rest or in safe mode).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct FeedForwardStats {
-    /// The controller's mode.
-    pub mode: ControlMode,
-    /// Largest |i_ff| (A) and its joint (robot order).
-    pub peak: f64,
-    pub peak_joint: usize,
-    /// The current limit the peak is a share of (A).
-    pub i_max: f64,
-    /// RMS of i_ff over every joint and tick (A).
-    pub rms: f64,
-    /// `rms(i_ff) / rms(i)`: the share of the measured current that is feed-forward.
-    pub rms_share: f64,
-    /// Ticks whose feed-forward was bounded (`F_FF_BOUNDED`).
-    pub bounded_ticks: u64,
-}
-
-impl fmt::Display for FeedForwardStats {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        if self.mode == ControlMode::Pd {
-            return write!(f, "none (--control pd)");
-        }
-        write!(
-            f,
-            "{}: peak {:.2} A on {} ({:.1} % of the {:.1} A limit), RMS {:.2} A = {:.1} % of the RMS current; bounded on {} ticks",
-            self.mode,
-            self.peak,
-            JOINT_NAMES[self.peak_joint],
-            100.0 * self.peak / self.i_max.max(f64::MIN_POSITIVE),
-            self.i_max,
-            self.rms,
-            100.0 * self.rms_share,
-            self.bounded_ticks
-        )
     }
 }
 
@@ -403,18 +344,6 @@ impl Drop for SignalWatch {
     }
 }
 
-/// A second log over part of a run (a prompt's `log start FILE` … `log stop`):
-/// the same columns as the run's log, for the ticks in between.
-#[derive(Clone, Debug, PartialEq)]
-pub struct SideLog {
-    pub path: PathBuf,
-    /// Rows written.
-    pub rows: u64,
-    /// Run time of the first and the last row (s).
-    pub from_t: f64,
-    pub to_t: f64,
-}
-
 /// Requests to the logger thread.
 enum SideRequest {
     /// Open a side log at the next record; answers once it is open.
@@ -423,51 +352,12 @@ enum SideRequest {
     Stop(Sender<Option<SideLog>>),
 }
 
-/// The side log the logger thread writes beside the run's log.
-struct SideWriter {
-    csv: CsvLog,
-    log: SideLog,
-}
-
 struct ControlOutcome {
     reason: StopReason,
     counters: Counters,
     stages: StageTimes,
     dropped: u64,
     grant: RealtimeGrant,
-}
-
-/// Bytes [`check_log`] writes to prove the log's disk can take a run's
-/// start (about 40 ms of log).
-const LOG_PROBE: usize = 64 * 1024;
-
-/// Whether a log can be written at `path`, before anything is armed: its
-/// folder is made if missing, the file is created and 64 KiB are written and synced (then truncated), so
-/// a directory, an unwritable place or a full disk is refused with a
-/// message that says what to do. The run itself still watches every write.
-pub fn check_log(path: &Path) -> Result<(), String> {
-    use std::io::Write;
-    let hint = "choose another with --log";
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| {
-            format!(
-                "cannot create the log's folder {}: {e} ({hint})",
-                dir.display()
-            )
-        })?;
-    }
-    let mut file = std::fs::File::create(path)
-        .map_err(|e| format!("cannot create the log {}: {e} ({hint})", path.display()))?;
-    let written = file
-        .write_all(&[b'\n'; LOG_PROBE])
-        .and_then(|_| file.sync_data())
-        .and_then(|_| file.set_len(0));
-    written.map_err(|e| {
-        format!(
-            "cannot write the log {}: {e} (is the disk full? free some space or {hint})",
-            path.display()
-        )
-    })
 }
 
 /// SCHED_FIFO priority of the backend's blocking set-up: below the control
@@ -741,15 +631,15 @@ impl RunHandle {
             backend: self.backend_name,
             reason: ctl.reason,
             script_error: script.err(),
-            duration: log.duration,
+            duration: log.figures.duration,
             ticks: ctl.counters.ticks,
             counters: ctl.counters,
             stages: ctl.stages,
-            rmse_estimate: log.rmse_estimate,
-            rmse_true: log.rmse_true,
-            peak_current: log.peak_current,
-            feedforward: log.feedforward,
-            timing: log.timing,
+            rmse_estimate: log.figures.rmse_estimate,
+            rmse_true: log.figures.rmse_true,
+            peak_current: log.figures.peak_current,
+            feedforward: log.figures.feedforward,
+            timing: log.figures.timing,
             dropped_records: ctl.dropped,
             log_path: self.log_path,
             log_error: log.error,
@@ -763,119 +653,10 @@ impl RunHandle {
 }
 
 struct LogOutcome {
+    figures: RunFigures,
     link: Option<LinkStats>,
-    duration: f64,
-    rmse_estimate: [f64; 6],
-    rmse_true: Option<[f64; 6]>,
-    peak_current: [f64; 4],
-    feedforward: FeedForwardStats,
-    timing: LoopTiming,
     verdict: Verdict,
     error: Option<String>,
-}
-
-struct CsvLog {
-    writer: csv::Writer<std::io::BufWriter<std::fs::File>>,
-    field: String,
-    float: ryu::Buffer,
-}
-
-impl CsvLog {
-    fn open(path: &PathBuf, r: &TickRecord) -> Result<CsvLog, String> {
-        let file = std::fs::File::create(path)
-            .map_err(|e| format!("cannot create the log {}: {e}", path.display()))?;
-        let mut writer = csv::Writer::from_writer(std::io::BufWriter::with_capacity(1 << 20, file));
-        writer
-            .write_record(header_with_link(r.has_true, r.has_imu, r.has_link))
-            .map_err(|e| e.to_string())?;
-        Ok(CsvLog {
-            writer,
-            field: String::with_capacity(32),
-            float: ryu::Buffer::new(),
-        })
-    }
-
-    fn num(&mut self, v: f64) -> Result<(), String> {
-        // Shortest representation that reads back to the same f64.
-        let text = if v.is_finite() {
-            self.float.format_finite(v)
-        } else if v.is_nan() {
-            "NaN"
-        } else if v > 0.0 {
-            "inf"
-        } else {
-            "-inf"
-        };
-        self.writer
-            .write_field(text.as_bytes())
-            .map_err(|e| e.to_string())
-    }
-
-    fn row(
-        &mut self,
-        r: &TickRecord,
-        label: &str,
-        fast: bool,
-        has_link: bool,
-    ) -> Result<(), String> {
-        self.field.clear();
-        let _ = write!(self.field, "{}", r.tick);
-        let w = |e: csv::Error| e.to_string();
-        self.writer.write_field(self.field.as_bytes()).map_err(w)?;
-        self.num(r.t)?;
-        self.writer.write_field(label.as_bytes()).map_err(w)?;
-        for v in coords_from_si(r.target) {
-            self.num(v)?;
-        }
-        for v in coords_from_si(r.setpoint) {
-            self.num(v)?;
-        }
-        for group in [&r.q_ref, &r.q, &r.v, &r.current, &r.i_ff] {
-            for v in group.iter() {
-                self.num(*v)?;
-            }
-        }
-        for v in coords_from_si(r.estimate) {
-            self.num(v)?;
-        }
-        self.num(r.residual * 1e3)?;
-        if r.has_true {
-            for v in coords_from_si(r.true_pose) {
-                self.num(v)?;
-            }
-        }
-        if r.has_imu {
-            for v in r.imu {
-                self.num(v)?;
-            }
-        }
-        if has_link {
-            let l = &r.link;
-            for v in [
-                l.sent,
-                l.received,
-                l.commands_lost,
-                l.sensors_lost,
-                l.latency_ticks as u64,
-            ] {
-                self.field.clear();
-                let _ = write!(self.field, "{v}");
-                self.writer.write_field(self.field.as_bytes()).map_err(w)?;
-            }
-        }
-        self.field.clear();
-        let _ = write!(self.field, "{}", r.flags);
-        self.writer.write_field(self.field.as_bytes()).map_err(w)?;
-        // Timing is real only under the wall clock; virtual-clock logs stay reproducible.
-        let (pe, ct) = if fast {
-            (0.0, 0.0)
-        } else {
-            (r.period_error * 1e6, r.compute * 1e6)
-        };
-        self.num(pe)?;
-        self.num(ct)?;
-        self.writer.write_record(None::<&[u8]>).map_err(w)
-    }
 }
 
 // The logger thread's whole state comes in once, at spawn.
@@ -887,11 +668,10 @@ fn logger(
     signals: Arc<Signals>,
     fast: bool,
     side_requests: Receiver<SideRequest>,
-    mut ff: FeedForwardStats,
+    ff: FeedForwardStats,
     mut tally: SegmentTally,
     link_limits: LinkLimits,
 ) -> LogOutcome {
-    let (mut sq_ff, mut sq_i, mut n_ff) = (0.0, 0.0, 0u64);
     let mut quality = LinkQuality::Good;
     let mut csv: Option<CsvLog> = None;
     let mut side: Option<SideWriter> = None;
@@ -906,21 +686,9 @@ fn logger(
     };
     let mut error: Option<String> = None;
     let mut names: Vec<String> = Vec::new();
-    let mut sq_est = [0.0; 6];
-    let mut sq_true = [0.0; 6];
-    let mut n_track = 0u64;
     let mut has_link = false;
     let mut link: Option<LinkStats> = None;
-    let mut prev_target: Option<[f64; 6]> = None;
-    let mut any_true = false;
-    let mut peak = [0.0f64; 4];
-    let mut duration = 0.0;
-    // Up to 100 s in ns, so no stall falls off the top.
-    let mut period_hist =
-        Histogram::<u64>::new_with_bounds(1, 100_000_000_000, 3).expect("histogram");
-    let mut compute_hist =
-        Histogram::<u64>::new_with_bounds(1, 100_000_000_000, 3).expect("histogram");
-    let mut lateness = [0u64; LATENESS_BOUNDS_US.len() + 1];
+    let mut stats = RunStats::new(ff);
     loop {
         let done = signals.control_done.load(Ordering::Acquire);
         let mut got = false;
@@ -942,7 +710,6 @@ fn logger(
         }
         while let Some(r) = cons.try_pop() {
             got = true;
-            duration = r.t;
             if let Some((path, reply)) = side_pending.take() {
                 match CsvLog::open(&path, &r) {
                     Ok(c) => {
@@ -1001,26 +768,7 @@ fn logger(
                     w.log.to_t = r.t;
                 }
             }
-            // The state read at tick k answers the command of tick k − 1:
-            // errors compare it with the previous tick's target.
-            let moving_on_its_own = F_APPROACH | F_STOPPING | F_PARK | F_HOLD | F_SAFE | F_PAUSED;
-            if let Some(prev) = prev_target {
-                if r.flags & moving_on_its_own == 0 {
-                    n_track += 1;
-                    let e = coords_from_si(std::array::from_fn(|i| r.estimate[i] - prev[i]));
-                    for i in 0..6 {
-                        sq_est[i] += e[i] * e[i];
-                    }
-                    if r.has_true {
-                        any_true = true;
-                        let e = coords_from_si(std::array::from_fn(|i| r.true_pose[i] - prev[i]));
-                        for i in 0..6 {
-                            sq_true[i] += e[i] * e[i];
-                        }
-                    }
-                }
-            }
-            prev_target = Some(r.target);
+            stats.add(&r);
             let (target, estimate) = (coords_from_si(r.target), coords_from_si(r.estimate));
             tally.add(r.label as u32, label, r.t, &target, &estimate, r.flags);
             if r.has_link {
@@ -1044,33 +792,6 @@ fn logger(
                     );
                 }
             }
-            for j in 0..NJ {
-                peak[j / 3] = peak[j / 3].max(r.current[j].abs());
-            }
-            if r.flags & (F_HOLD | F_SAFE) == 0 {
-                n_ff += 1;
-                for j in 0..NJ {
-                    if r.i_ff[j].abs() > ff.peak {
-                        ff.peak = r.i_ff[j].abs();
-                        ff.peak_joint = j;
-                    }
-                    sq_ff += r.i_ff[j] * r.i_ff[j];
-                    sq_i += r.current[j] * r.current[j];
-                }
-            }
-            if r.flags & F_FF_BOUNDED != 0 {
-                ff.bounded_ticks += 1;
-            }
-            period_hist.saturating_record(((r.period_error * 1e9) as u64).max(1));
-            // Exact counts: the histogram's buckets are only 3 digits precise
-            // at their edges.
-            let late_us = r.period_error * 1e6;
-            let bucket = LATENESS_BOUNDS_US
-                .iter()
-                .position(|hi| late_us < *hi as f64)
-                .unwrap_or(LATENESS_BOUNDS_US.len());
-            lateness[bucket] += 1;
-            compute_hist.saturating_record(((r.compute * 1e9) as u64).max(1));
         }
         if done && !got && cons.is_empty() {
             break;
@@ -1085,36 +806,9 @@ fn logger(
         }
     }
     close_side(&mut side);
-    let rms = |sq: &[f64; 6]| -> [f64; 6] {
-        std::array::from_fn(|i| {
-            if n_track > 0 {
-                (sq[i] / n_track as f64).sqrt()
-            } else {
-                0.0
-            }
-        })
-    };
-    if sq_i > 0.0 {
-        ff.rms = (sq_ff / (n_ff.max(1) * NJ as u64) as f64).sqrt();
-        ff.rms_share = (sq_ff / sq_i).sqrt();
-    }
-    let us = |h: &Histogram<u64>, q: f64| h.value_at_quantile(q) as f64 / 1e3;
     LogOutcome {
+        figures: stats.finish(),
         link,
-        duration,
-        rmse_estimate: rms(&sq_est),
-        rmse_true: any_true.then(|| rms(&sq_true)),
-        peak_current: peak,
-        feedforward: ff,
-        timing: LoopTiming {
-            p50_us: us(&period_hist, 0.5),
-            p99_us: us(&period_hist, 0.99),
-            p999_us: us(&period_hist, 0.999),
-            max_us: period_hist.max() as f64 / 1e3,
-            compute_p99_us: us(&compute_hist, 0.99),
-            compute_max_us: compute_hist.max() as f64 / 1e3,
-            lateness_histogram: lateness,
-        },
         verdict: tally.finish(),
         error,
     }

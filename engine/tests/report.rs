@@ -4,6 +4,7 @@
 
 #![allow(clippy::needless_range_loop)] // parallel per-axis arrays
 
+use engine::log::read::LogError;
 use engine::pose::Pose;
 use engine::report::filter::LowPass;
 use engine::report::synth::SyntheticLog;
@@ -188,11 +189,11 @@ fn short_log_gets_a_clear_error() {
     assert!(
         matches!(
             e,
-            ReportError::TooShort {
+            ReportError::Log(LogError::TooShort {
                 rows: 8,
                 need: 10,
                 ..
-            }
+            })
         ),
         "{e}"
     );

@@ -4,7 +4,8 @@
 
 use engine::backend::KinematicBackend;
 use engine::control::StopReason;
-use engine::log::{Columns, F_HOLD, F_STOPPING};
+use engine::log::read::RunLog;
+use engine::log::{F_HOLD, F_STOPPING};
 use engine::robot::RobotModel;
 use engine::runner::{start, ProducerContext, RunOptions, RunSummary, ScriptBody};
 use engine::stream::{Setpoint, SP_END};
@@ -56,43 +57,28 @@ fn run(p: ScriptBody, fast: bool, log: &Path) -> RunSummary {
     start(&model, backend, opts, p).unwrap().join()
 }
 
-struct Log {
-    cols: Columns,
-    rows: Vec<Vec<String>>,
+/// The log, read by the engine's reader.
+fn read_log(path: &Path) -> RunLog {
+    RunLog::read(path).unwrap()
 }
 
-fn read_log(path: &Path) -> Log {
-    let mut r = csv::Reader::from_path(path).unwrap();
-    let header: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
-    let refs: Vec<&str> = header.iter().map(String::as_str).collect();
-    let cols = Columns::find(&refs).unwrap();
-    let rows = r
-        .records()
-        .map(|x| x.unwrap().iter().map(String::from).collect())
-        .collect();
-    Log { cols, rows }
+trait Checks {
+    fn assert_complete(&self);
+    fn max_jerk(&self, axis: usize) -> f64;
 }
 
-impl Log {
-    fn f(&self, row: usize, col: usize) -> f64 {
-        self.rows[row][col].parse().unwrap()
-    }
-
+impl Checks for RunLog {
     /// Every tick present, in order.
     fn assert_complete(&self) {
-        for (i, _) in self.rows.iter().enumerate() {
-            assert_eq!(self.f(i, self.cols.tick) as usize, i, "tick {i} missing");
+        for (i, &k) in self.tick.iter().enumerate() {
+            assert_eq!(k as usize, i, "tick {i} missing");
         }
-        for i in 1..self.rows.len() {
-            assert!(self.f(i, self.cols.t) > self.f(i - 1, self.cols.t));
-        }
+        assert!(self.t.windows(2).all(|w| w[1] > w[0]));
     }
 
     /// Largest jerk of the commanded setpoint (mm/s³ or deg/s³ per axis).
     fn max_jerk(&self, axis: usize) -> f64 {
-        let p: Vec<f64> = (0..self.rows.len())
-            .map(|i| self.f(i, self.cols.setpoint[axis]))
-            .collect();
+        let p = &self.setpoint[axis];
         let dt3 = 1e-9;
         (3..p.len())
             .map(|i| ((p[i] - 3.0 * p[i - 1] + 3.0 * p[i - 2] - p[i - 3]) / dt3).abs())
@@ -110,12 +96,12 @@ fn kinematic_run_tracks_exactly_and_logs_every_tick() {
     assert_eq!(s.counters.underruns, 0);
     let l = read_log(&log);
     l.assert_complete();
-    assert_eq!(l.rows.len() as u64, s.ticks);
+    assert_eq!(l.len() as u64, s.ticks);
     // The state read at tick k answers the command written at tick k − 1.
-    let tracking = |i: usize| l.f(i, l.cols.flags) as u32 & (F_STOPPING | F_HOLD) == 0;
-    for i in (1..l.rows.len()).filter(|i| tracking(*i)) {
+    let tracking = |i: usize| l.flags[i] & (F_STOPPING | F_HOLD) == 0;
+    for i in (1..l.len()).filter(|i| tracking(*i)) {
         for a in 0..6 {
-            let e = l.f(i, l.cols.estimate[a]) - l.f(i - 1, l.cols.target[a]);
+            let e = l.estimate[a][i] - l.target[a][i - 1];
             // mm and degrees: 1e-6 mm = 1e-9 m.
             assert!(
                 e.abs() < 1e-6,
@@ -123,7 +109,7 @@ fn kinematic_run_tracks_exactly_and_logs_every_tick() {
             );
         }
     }
-    assert_eq!(l.rows[100][l.cols.label], "z-wave");
+    assert_eq!(l.label_names[l.label[100] as usize], "z-wave");
     for r in s.rmse_estimate {
         assert!(r < 1e-6);
     }
@@ -195,8 +181,8 @@ fn interrupt_mid_run_ramps_to_rest_and_keeps_the_log() {
     assert_eq!(h.iter().sum::<u64>(), s.ticks, "{h:?}");
     let l = read_log(&log);
     l.assert_complete();
-    let stopping = (0..l.rows.len())
-        .filter(|i| l.f(*i, l.cols.flags) as u32 & F_STOPPING != 0)
+    let stopping = (0..l.len())
+        .filter(|i| l.flags[*i] & F_STOPPING != 0)
         .count();
     assert!(stopping > 0, "a stop ramp ran");
     // The ramp is jerk-limited (limits.stop_jerk = 2000 m/s³ = 2e6 mm/s³,
@@ -222,11 +208,11 @@ fn out_of_reach_pose_is_never_commanded() {
     }
     let l = read_log(&log);
     l.assert_complete();
-    for i in 0..l.rows.len() {
+    for i in 0..l.len() {
         assert!(
-            l.f(i, l.cols.setpoint[2]) < 30.0,
+            l.setpoint[2][i] < 30.0,
             "row {i} commanded z {}",
-            l.f(i, l.cols.setpoint[2])
+            l.setpoint[2][i]
         );
     }
 }
@@ -245,9 +231,9 @@ fn nan_from_the_script_stops_the_run() {
     }
     let l = read_log(&log);
     l.assert_complete();
-    for i in 0..l.rows.len() {
+    for i in 0..l.len() {
         for a in 0..6 {
-            assert!(l.f(i, l.cols.setpoint[a]).is_finite());
+            assert!(l.setpoint[a][i].is_finite());
         }
     }
 }
@@ -274,13 +260,13 @@ fn pause_brakes_to_rest_and_resume_goes_on() {
     assert_eq!(s.counters.underruns, 0);
     let l = read_log(&log);
     l.assert_complete();
-    let paused: Vec<usize> = (0..l.rows.len())
-        .filter(|i| l.f(*i, l.cols.flags) as u32 & engine::log::F_PAUSED != 0)
+    let paused: Vec<usize> = (0..l.len())
+        .filter(|i| l.flags[*i] & engine::log::F_PAUSED != 0)
         .collect();
     assert!(paused.len() > 300, "{} paused ticks", paused.len());
     // At rest by the end of the pause, reached with bounded jerk.
     let last = *paused.last().unwrap();
-    let z = |i: usize| l.f(i, l.cols.setpoint[2]);
+    let z = |i: usize| l.setpoint[2][i];
     assert!((z(last) - z(last - 1)).abs() < 1e-9, "at rest while paused");
     let jerk = (paused[0]..=last)
         .map(|i| ((z(i) - 3.0 * z(i - 1) + 3.0 * z(i - 2) - z(i - 3)) / 1e-9).abs())

@@ -205,7 +205,7 @@ fn now_blends_out_of_a_moving_sine() {
     h.h.join();
 
     // The hand-over is as smooth as the motions: no stop, no jump.
-    let l = crate::report::read::RunLog::read(&log).unwrap();
+    let l = crate::log::read::RunLog::read(&log).unwrap();
     let limits = &RobotModel::default_model().limits;
     for axis in [0, 2] {
         let j = max_jerk(&l.setpoint[axis], 1e-3) * 1e-3;
@@ -312,7 +312,7 @@ fn a_jog_moves_while_refreshed_and_stops_short_of_a_limit() {
     // The jogs' own profile within the jog's jerk, seams with the idle
     // holds included, and what was commanded too (the filter passes it
     // exactly). Log columns are mm.
-    let l = crate::report::read::RunLog::read(&log).unwrap();
+    let l = crate::log::read::RunLog::read(&log).unwrap();
     let lim = model.limits;
     let jog_or_idle = |k: usize| l.flags[k] & (crate::log::F_JOG | crate::log::F_IDLE) != 0;
     let mut jog_ticks = 0;
@@ -331,7 +331,7 @@ fn a_jog_moves_while_refreshed_and_stops_short_of_a_limit() {
         }
     }
     assert!(jog_ticks > 4000, "{jog_ticks}");
-    let s = crate::report::read::RunLog::read(&side).unwrap();
+    let s = crate::log::read::RunLog::read(&side).unwrap();
     assert_eq!(s.len() as u64, side_log.rows);
     assert!(
         s.tick.windows(2).all(|w| w[1] == w[0] + 1),

@@ -10,7 +10,7 @@ use super::filter::LowPass;
 use super::frequency::{self, AxisResponse};
 use super::metrics::{self, CurrentStats, Lag, PoseErrors, Segment, Stats, Timing};
 use super::plot::{colors, Band, Panel, Series};
-use super::read::RunLog;
+use crate::log::read::{LogError, RunLog};
 use crate::log::{F_APPROACH, F_PARK, F_STOPPING};
 use crate::robot::{Leg, RobotModel, NJ};
 use crate::verdict::{SegmentTally, Verdict, ENGINE_MOTION};
@@ -171,7 +171,7 @@ pub(crate) fn analyse<'a>(
     let dt = log.sample_period()?;
     let filter = LowPass::new(opts.order, opts.cutoff_hz, 1.0 / dt)?;
     if log.len() < filter.min_len() {
-        return Err(ReportError::TooShort {
+        return Err(ReportError::Log(LogError::TooShort {
             source_name: log.source.clone(),
             rows: log.len(),
             seconds: log.duration(),
@@ -186,7 +186,7 @@ pub(crate) fn analyse<'a>(
             } else {
                 String::new()
             },
-        });
+        }));
     }
     let super::estimate::PoseEstimate {
         pose: est,

@@ -28,11 +28,11 @@
 //! Per joint: peak |i| and RMS of both, the difference of the peaks and the
 //! RMS of the difference `i_predicted − i_measured` over the rows.
 
-use super::read::RunLog;
 use crate::control::{feedforward, ControlMode};
 use crate::dynamics::Dynamics;
 use crate::filter::AxisState;
 use crate::kinematics::{inverse, jacobian};
+use crate::log::read::RunLog;
 use crate::log::{F_FAULT, F_FF_BOUNDED, F_SAFE};
 use crate::pose::Pose;
 use crate::robot::{Joints, RobotModel, NJ};

@@ -7,8 +7,8 @@
 //! analysed with the rigid fit instead, and the report says so.
 
 use super::error::ReportError;
-use super::read::RunLog;
 use crate::kinematics::{forward, forward_paper};
+use crate::log::read::{LogError, RunLog};
 use crate::robot::{Joints, RobotModel, NJ};
 
 /// Which pose estimate the report uses.
@@ -105,7 +105,7 @@ fn recompute(
         for j in 0..NJ {
             q[j] = log.q[j][i];
             if !q[j].is_finite() {
-                return Err(ReportError::Invalid {
+                return Err(ReportError::Log(LogError::Invalid {
                     source_name: log.source.clone(),
                     message: format!(
                         "data row {} (t = {:.3} s): the measured joint angle `q_{}_rad` is \
@@ -114,7 +114,7 @@ fn recompute(
                         log.t[i],
                         crate::robot::JOINT_NAMES[j]
                     ),
-                });
+                }));
             }
         }
         let (p, r) = match which {

@@ -20,8 +20,8 @@ use super::error::ReportError;
 use super::frequency::{self, AxisResponse};
 use super::metrics;
 use super::plot::{colors, Figure, Marker, Panel, PanelKind, Rule, Series};
-use super::read::RunLog;
 use super::render;
+use crate::log::read::RunLog;
 use crate::robot::{Leg, RobotModel};
 use std::path::{Path, PathBuf};
 

@@ -2,7 +2,7 @@
 //! derivatives, error tables and plots — the paper's results section for any
 //! run.
 //!
-//! [`generate`] reads a log ([`read::RunLog`]), takes the pose estimate
+//! [`generate`] reads a log ([`crate::log::read::RunLog`]), takes the pose estimate
 //! ([`estimate`]), low-pass filters it ([`filter::LowPass`], Butterworth,
 //! forward and backward), derives velocities, accelerations and body rates
 //! ([`derive`]), computes the tables ([`metrics`]), the frequency response
@@ -32,7 +32,6 @@ pub mod frequency;
 pub mod generate;
 pub mod metrics;
 pub mod plot;
-pub mod read;
 pub mod render;
 pub mod synth;
 

@@ -7,12 +7,44 @@
 //! could not compute); the time column must be finite, increasing and evenly
 //! spaced (one row per tick), and its spacing gives the sample rate.
 
-use super::error::ReportError;
-use crate::log::Columns;
-use crate::robot::NJ;
+use super::{Columns, IMU_AXES, POSE_AXES};
+use crate::robot::{JOINT_NAMES, NJ};
 use std::collections::HashMap;
 use std::io::Read;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+/// Why a run log could not be read: what went wrong, where, and what to do.
+#[derive(Debug, thiserror::Error)]
+pub enum LogError {
+    /// The log file could not be opened or read.
+    #[error("cannot read the run log {path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// The content is not a valid run log.
+    #[error("{source_name}: {message}")]
+    Invalid {
+        /// The log file (or "<input>").
+        source_name: String,
+        /// What is wrong, with the line or column.
+        message: String,
+    },
+    /// The log is too short for what is asked of it.
+    #[error(
+        "{source_name}: the log has {rows} rows ({seconds:.3} s), but the report needs at least \
+         {need} rows: {why}; record a longer run{hint}"
+    )]
+    TooShort {
+        source_name: String,
+        rows: usize,
+        seconds: f64,
+        need: usize,
+        why: String,
+        hint: String,
+    },
+}
 
 /// A run log, column by column.
 #[derive(Clone, Debug)]
@@ -63,12 +95,12 @@ fn arrays<const N: usize>(cap: usize) -> [Vec<f64>; N] {
 
 /// The start of a run log: a header line within
 /// [`crate::files::MAX_LOG_LINE`] bytes and no NUL byte in it.
-fn check_first_line(head: &[u8], source: &str) -> Result<(), ReportError> {
+fn check_first_line(head: &[u8], source: &str) -> Result<(), LogError> {
     let line = match head.iter().position(|&b| b == b'\n') {
         Some(end) => &head[..end],
         None if head.len() < crate::files::MAX_LOG_LINE => head,
         None => {
-            return Err(ReportError::Invalid {
+            return Err(LogError::Invalid {
                 source_name: source.to_string(),
                 message: format!(
                     "line 1 is longer than {} KiB: this is not a run log written by `mpscript run`",
@@ -78,7 +110,7 @@ fn check_first_line(head: &[u8], source: &str) -> Result<(), ReportError> {
         }
     };
     if line.contains(&0) {
-        return Err(ReportError::Invalid {
+        return Err(LogError::Invalid {
             source_name: source.to_string(),
             message: "line 1 holds NUL bytes: this is a binary file, not a run log".into(),
         });
@@ -94,8 +126,8 @@ impl RunLog {
     /// with a run-log header — a device, a sparse or binary file — is
     /// refused before the rest is read. So is a log too large for the
     /// memory available ([`crate::files::log_fits`]).
-    pub fn read(path: &Path) -> Result<RunLog, ReportError> {
-        let io = |e| ReportError::Io {
+    pub fn read(path: &Path) -> Result<RunLog, LogError> {
+        let io = |e| LogError::Io {
             path: path.to_path_buf(),
             source: e,
         };
@@ -109,7 +141,7 @@ impl RunLog {
         check_first_line(&head, &source)?;
         let len = std::fs::metadata(path).map_err(io)?.len();
         crate::files::log_fits(len, crate::files::available_memory()).map_err(|message| {
-            ReportError::Invalid {
+            LogError::Invalid {
                 source_name: source.clone(),
                 message,
             }
@@ -119,11 +151,11 @@ impl RunLog {
     }
 
     /// Read a run log from any reader; `source` names it in messages.
-    pub fn from_reader<R: Read>(mut reader: R, source: &str) -> Result<RunLog, ReportError> {
+    pub fn from_reader<R: Read>(mut reader: R, source: &str) -> Result<RunLog, LogError> {
         let mut bytes = Vec::new();
         reader
             .read_to_end(&mut bytes)
-            .map_err(|e| ReportError::Invalid {
+            .map_err(|e| LogError::Invalid {
                 source_name: source.to_string(),
                 message: format!("cannot read: {e}"),
             })?;
@@ -132,8 +164,8 @@ impl RunLog {
 
     /// Parse a run log held in memory. A large log without quoted fields is
     /// parsed in two halves on two threads.
-    pub fn from_bytes(bytes: &[u8], source: &str) -> Result<RunLog, ReportError> {
-        let invalid = |message: String| ReportError::Invalid {
+    pub fn from_bytes(bytes: &[u8], source: &str) -> Result<RunLog, LogError> {
+        let invalid = |message: String| LogError::Invalid {
             source_name: source.to_string(),
             message,
         };
@@ -263,12 +295,60 @@ impl RunLog {
         }
     }
 
+    /// One column by its header name (the names of
+    /// [`super::header_with_link`]), as numbers — ticks and flags converted —
+    /// for a tool or a test that wants a column, not the whole log. `None`
+    /// for a name the log does not hold (the link group is not read).
+    pub fn column(&self, name: &str) -> Option<Vec<f64>> {
+        let whole = |v: &[u64]| v.iter().map(|&k| k as f64).collect();
+        match name {
+            "tick" => return Some(whole(&self.tick)),
+            "t_s" => return Some(self.t.clone()),
+            "flags" => return Some(self.flags.iter().map(|&f| f as f64).collect()),
+            "fit_residual_mm" => return Some(self.residual_mm.clone()),
+            "period_error_us" => return Some(self.period_error_us.clone()),
+            "compute_us" => return Some(self.compute_us.clone()),
+            _ => {}
+        }
+        let poses = [
+            ("target", Some(&self.target)),
+            ("setpoint", Some(&self.setpoint)),
+            ("est", Some(&self.estimate)),
+            ("true", self.true_pose.as_ref()),
+        ];
+        for (prefix, group) in poses {
+            let rest = name.strip_prefix(prefix).and_then(|r| r.strip_prefix('_'));
+            if let Some(i) = rest.and_then(|r| POSE_AXES.iter().position(|a| *a == r)) {
+                return group.map(|g| g[i].clone());
+            }
+        }
+        let joints = [
+            ("qref", "rad", Some(&self.q_ref)),
+            ("q", "rad", Some(&self.q)),
+            ("v", "rad_s", Some(&self.v)),
+            ("i", "A", Some(&self.current)),
+            ("iff", "A", self.i_ff.as_ref()),
+        ];
+        for (prefix, unit, group) in joints {
+            let rest = name
+                .strip_prefix(prefix)
+                .and_then(|r| r.strip_prefix('_'))
+                .and_then(|r| r.strip_suffix(unit))
+                .and_then(|r| r.strip_suffix('_'));
+            if let Some(j) = rest.and_then(|r| JOINT_NAMES.iter().position(|n| *n == r)) {
+                return group.map(|g| g[j].clone());
+            }
+        }
+        let imu = IMU_AXES.iter().position(|a| *a == name)?;
+        self.imu.as_ref().map(|g| g[imu].clone())
+    }
+
     /// The sample period (s), from the time column: the mean step, after
     /// checking that every step is within 1 % of it.
-    pub fn sample_period(&self) -> Result<f64, ReportError> {
+    pub fn sample_period(&self) -> Result<f64, LogError> {
         let n = self.len();
         if n < 2 {
-            return Err(ReportError::TooShort {
+            return Err(LogError::TooShort {
                 source_name: self.source.clone(),
                 rows: n,
                 seconds: 0.0,
@@ -279,7 +359,7 @@ impl RunLog {
         }
         let dt = (self.t[n - 1] - self.t[0]) / (n - 1) as f64;
         if dt.is_nan() || dt <= 0.0 {
-            return Err(ReportError::Invalid {
+            return Err(LogError::Invalid {
                 source_name: self.source.clone(),
                 message: "the time column `t_s` does not increase".to_string(),
             });
@@ -287,7 +367,7 @@ impl RunLog {
         for i in 1..n {
             let step = self.t[i] - self.t[i - 1];
             if (step - dt).abs() > 0.01 * dt {
-                return Err(ReportError::Invalid {
+                return Err(LogError::Invalid {
                     source_name: self.source.clone(),
                     message: format!(
                         "data row {} (t = {:.6} s): the time step is {:.6} ms but the log's \
@@ -314,7 +394,7 @@ fn parse_rows(
     names: &[&str],
     first_line: u64,
     source: &str,
-) -> Result<RunLog, ReportError> {
+) -> Result<RunLog, LogError> {
     if !chunk.contains(&b'"') {
         if let Ok(text) = std::str::from_utf8(chunk) {
             if let Some(log) = parse_rows_direct(text, cols, names.len(), source) {
@@ -612,8 +692,8 @@ fn parse_rows_csv(
     names: &[&str],
     first_line: u64,
     source: &str,
-) -> Result<RunLog, ReportError> {
-    let invalid = |message: String| ReportError::Invalid {
+) -> Result<RunLog, LogError> {
+    let invalid = |message: String| LogError::Invalid {
         source_name: source.to_string(),
         message,
     };
@@ -644,7 +724,7 @@ fn parse_rows_csv(
             )));
         }
         let field = |i: usize| -> &[u8] { rec.get(i).unwrap_or(b"") };
-        let num = |i: usize| -> Result<f64, ReportError> {
+        let num = |i: usize| -> Result<f64, LogError> {
             let raw = field(i);
             let s = std::str::from_utf8(raw).unwrap_or("").trim();
             if s.is_empty() {
@@ -658,7 +738,7 @@ fn parse_rows_csv(
                 ))
             })
         };
-        let int = |i: usize| -> Result<u64, ReportError> {
+        let int = |i: usize| -> Result<u64, LogError> {
             let s = std::str::from_utf8(field(i)).unwrap_or("").trim();
             s.parse::<u64>().map_err(|_| {
                 invalid(format!(
@@ -746,6 +826,55 @@ mod tests {
             assert_eq!(log.label[10], 1);
             assert!((log.sample_period().unwrap() - 0.001).abs() < 1e-15);
         }
+    }
+
+    #[test]
+    fn every_header_name_finds_its_own_column() {
+        let mut s = SyntheticLog::still(20, 0.001);
+        s.has_true = true;
+        s.has_imu = true;
+        // A distinct value in every column: column k holds k + row / 100.
+        let header = crate::log::header(true, true);
+        let value = |name: &str, row: usize| {
+            header.iter().position(|h| h == name).unwrap() as f64 + row as f64 / 100.0
+        };
+        let fill = |v: &mut Vec<f64>, name: String| {
+            *v = (0..20).map(|r| value(&name, r)).collect();
+        };
+        for (a, axis) in POSE_AXES.iter().enumerate() {
+            fill(&mut s.target[a], format!("target_{axis}"));
+            fill(&mut s.setpoint[a], format!("setpoint_{axis}"));
+            fill(&mut s.estimate[a], format!("est_{axis}"));
+            fill(&mut s.true_pose[a], format!("true_{axis}"));
+            fill(&mut s.imu[a], IMU_AXES[a].to_string());
+        }
+        for (j, n) in JOINT_NAMES.iter().enumerate() {
+            fill(&mut s.q_ref[j], format!("qref_{n}_rad"));
+            fill(&mut s.q[j], format!("q_{n}_rad"));
+            fill(&mut s.v[j], format!("v_{n}_rad_s"));
+            fill(&mut s.current[j], format!("i_{n}_A"));
+            fill(&mut s.i_ff[j], format!("iff_{n}_A"));
+        }
+        fill(&mut s.residual_mm, "fit_residual_mm".into());
+        fill(&mut s.period_error_us, "period_error_us".into());
+        fill(&mut s.compute_us, "compute_us".into());
+        let log = RunLog::from_reader(s.to_csv().as_bytes(), "mem").unwrap();
+        for name in &header {
+            match name.as_str() {
+                "label" => assert!(log.column(name).is_none()),
+                "tick" => assert_eq!(log.column(name).unwrap()[7], 7.0),
+                "t_s" => assert_eq!(log.column(name).unwrap()[7], s.t[7]),
+                "flags" => assert_eq!(log.column(name).unwrap()[7], 0.0),
+                _ => {
+                    let c = log
+                        .column(name)
+                        .unwrap_or_else(|| panic!("no column {name}"));
+                    assert_eq!(c[7], value(name, 7), "{name}");
+                }
+            }
+        }
+        assert!(log.column("q_XX_KFE_rad").is_none());
+        assert!(log.column("target_x").is_none());
     }
 
     /// Every column of two logs, bit for bit (NaN equal to NaN).

@@ -1,11 +1,19 @@
-//! Run records: the fixed-size [`TickRecord`] the control thread produces once
-//! per tick, and the CSV layout of a run log.
+//! The run log: the fixed-size [`TickRecord`] the control thread produces once
+//! per tick and its flags, the CSV layout ([`header_with_link`], [`Columns`]),
+//! the writer ([`writer`]: the log, its disk probe, side logs), the run's
+//! statistics ([`stats`]) and the reader ([`read`]).
 //!
 //! One row per tick, nothing skipped. Units are in the header names. Pose
 //! columns are relative to home in mm and degrees; joints in rad and rad/s,
 //! robot joint names; currents in A. Optional column groups (true pose, IMU)
 //! are present only when the backend provides them; a reader finds columns by
 //! name ([`Columns`]).
+
+pub mod read;
+pub mod stats;
+pub mod writer;
+
+pub use writer::{check_log, SideLog};
 
 use crate::backend::LinkStats;
 use crate::robot::{Joints, JOINT_NAMES, NJ};
