@@ -13,9 +13,9 @@ use crossbeam::channel::{unbounded, Receiver};
 use engine::control::StopReason;
 use engine::kinematics;
 use engine::live::command::{self, Command, WORDS};
-use engine::pose::AXES;
 use engine::live::{self, ControlMsg, LiveConfig, LiveEvent};
 use engine::pose::Pose;
+use engine::pose::AXES;
 use engine::runner::{self, OperatorSignal, RunHandle, RunOptions};
 use engine::script::budget::BudgetConfig;
 use engine::script::check::{check_program, limit_name};
@@ -51,6 +51,8 @@ pub struct ReplArgs {
     pub control: ControlArgs,
     #[command(flatten)]
     pub robot: RobotArgs,
+    #[command(flatten)]
+    pub view: crate::common::ViewArgs,
 }
 
 /// Completion of commands, axes and API functions; `{` blocks continue on
@@ -545,9 +547,11 @@ pub fn run(args: &ReplArgs) -> Result<(), Failure> {
         let _ = rl.load_history(h);
     }
 
+    let view = args.view.bind()?;
     let backend = backends::make(&args.backend, &model)?;
     let handle = runner::start(&model, backend, opts, producer)
         .map_err(|e| Failure::Setup(format!("cannot arm the backend: {e}")))?;
+    let _view = crate::common::serve_view(view, &model, &handle);
     let jog_active = Arc::new(AtomicBool::new(false));
     let (notes_tx, jog_notes) = unbounded();
     printer_thread(

@@ -2,7 +2,7 @@
 //! cleanly and print the summary.
 
 use crate::backends::{self, BackendArgs};
-use crate::common::{ControlArgs, Failure, LoadArgs, RobotArgs};
+use crate::common::{ControlArgs, Failure, LoadArgs, RobotArgs, ViewArgs};
 use clap::Args;
 use engine::control::{signal_name, StopReason};
 use engine::runner::{self, OperatorSignal, ProducerContext, RunOptions, RunSummary, ScriptBody};
@@ -45,6 +45,8 @@ pub struct RunArgs {
     pub control: ControlArgs,
     #[command(flatten)]
     pub robot: RobotArgs,
+    #[command(flatten)]
+    pub view: ViewArgs,
 }
 
 fn default_log(script: &Path) -> PathBuf {
@@ -108,9 +110,11 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
         result.map(|_| ()).map_err(|e| e.to_string())
     });
 
+    let view = args.view.bind()?;
     let backend = backends::make(&args.backend, &model)?;
     let handle = runner::start(&model, backend, opts, producer)
         .map_err(|e| Failure::Setup(format!("cannot arm the backend: {e}")))?;
+    let view = crate::common::serve_view(view, &model, &handle);
 
     // Ctrl-C: first a smooth stop, then an immediate safe stop; SIGTERM and
     // SIGHUP as a first Ctrl-C.
@@ -175,6 +179,7 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
     bar.finish_and_clear();
     let origins = handle.origins();
     let summary = handle.join();
+    drop(view);
     drop(watch);
 
     // 4. Summary.

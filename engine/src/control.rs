@@ -1443,6 +1443,7 @@ impl Controller {
             worst_late: self.worst_late,
             worst_compute: self.worst_compute,
             flags: rec.flags,
+            label: rec.label,
         });
     }
 }

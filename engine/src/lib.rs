@@ -22,7 +22,9 @@
 //!   setpoint sink, the messages it takes ([`live::ControlMsg`]) and the
 //!   prompt's short command language;
 //! - [`jog`]: the continuous jog the control thread generates from the
-//!   operator's velocity command.
+//!   operator's velocity command;
+//! - [`view`]: the live 3D page of a run (HTTP + WebSocket, read-only) and
+//!   the scene the report replays.
 //!
 //! ```
 //! use engine::robot::RobotModel;
@@ -55,3 +57,4 @@ pub mod status;
 pub mod stream;
 pub mod units;
 pub mod verdict;
+pub mod view;

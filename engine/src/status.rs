@@ -86,6 +86,8 @@ pub struct Status {
     pub worst_compute: f64,
     /// The last tick's record flags (`log::F_*`).
     pub flags: u32,
+    /// The setpoint's segment label id (0 = none; names in the run's label table).
+    pub label: u16,
 }
 
 const N_F64: usize = 1 + 6 * 4 + NJ * 2 + 2;
@@ -143,7 +145,7 @@ impl StatusCell {
             s.clamps,
             s.deadline_misses,
             s.flags as u64,
-            0,
+            s.label as u64,
         ];
         for (cell, v) in self.u.iter().zip(u) {
             cell.store(v, Ordering::Relaxed);
@@ -187,6 +189,7 @@ impl StatusCell {
                 clamps: u[5],
                 deadline_misses: u[6],
                 flags: u[7] as u32,
+                label: u[8] as u16,
             };
         }
     }
@@ -212,6 +215,7 @@ mod tests {
             underruns: 3,
             worst_late: 1e-5,
             flags: 0b101,
+            label: 3,
             ..Status::default()
         };
         cell.write(&s);

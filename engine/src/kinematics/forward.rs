@@ -77,6 +77,23 @@ pub fn feet(model: &RobotModel, q: &Joints) -> [Vector3<f64>; 4] {
     out
 }
 
+/// Each leg's joint centres in W, by ROBOT leg index: HAA, HFE, KFE and the
+/// ball-joint centre, from joints (what a drawing of the legs needs).
+///
+/// # Real-time
+/// No allocation.
+pub fn leg_points(model: &RobotModel, q: &Joints) -> [[Vector3<f64>; 4]; 4] {
+    let mut out = [[Vector3::zeros(); 4]; 4];
+    for (i, leg) in model.legs.iter().enumerate() {
+        let g = leg.geometry;
+        let c = leg_chain(leg, &g, &q[3 * i..3 * i + 3]);
+        for (k, p) in [leg.haa_position, c.hfe, c.kfe, c.foot].iter().enumerate() {
+            out[i][k] = model.mount.transform_point(&(*p).into()).coords;
+        }
+    }
+    out
+}
+
 /// Rigid-fit forward kinematics (Horn's quaternion method).
 ///
 /// Joint angles with a NaN or infinity give a NaN pose and an infinite

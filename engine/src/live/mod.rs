@@ -47,12 +47,12 @@ mod tests;
 
 use crate::control::Signals;
 use crate::kinematics::why_unreachable;
+use crate::pose::AXES;
 use crate::robot::RobotModel;
 use crate::runner::ProducerContext;
 use crate::script::budget::Budget;
 use crate::script::{Program, ScriptConfig};
 use crate::units::coords_from_si;
-use crate::pose::AXES;
 use crossbeam::channel::Sender;
 pub use sink::LiveSink;
 use std::fmt;

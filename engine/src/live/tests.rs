@@ -219,7 +219,10 @@ fn a_jog_moves_while_refreshed_and_stops_short_of_a_limit() {
         if h.status.read().target[2] == z {
             break z;
         }
-        assert!(t0.elapsed() < Duration::from_secs(5), "never at rest after the release");
+        assert!(
+            t0.elapsed() < Duration::from_secs(5),
+            "never at rest after the release"
+        );
     };
     assert!((z - 0.010).abs() < 0.002, "about 20 mm/s × 0.5 s: z = {z}");
     let side_log = h.stop_side_log().expect("the side log");

@@ -427,6 +427,9 @@ pub struct RobotModel {
     pub joint_max: Joints,
     /// rad/s
     pub joint_speed_max: f64,
+    /// The trunk's extent in the robot frame, centred on its origin (m);
+    /// drawn by the 3D view, typically 0.42 × 0.20 × 0.06.
+    pub body_size: Vector3<f64>,
     pub platform: PlatformModel,
     pub payload: PayloadModel,
     /// Largest ball-joint pivot angle (rad).

@@ -16,6 +16,7 @@ pub struct RawRobot {
     pub branch: RawBranch,
     pub reference_home: BTreeMap<String, [f64; 3]>,
     pub joint_limits: RawJointLimits,
+    pub body: RawBody,
     pub platform: RawPlatform,
     pub ball_joint: RawBallJoint,
     pub payload: RawPayload,
@@ -90,6 +91,13 @@ pub struct RawJointLimits {
     pub hfe: [f64; 2],
     pub kfe: [f64; 2],
     pub speed: f64,
+}
+
+/// `[body]`: the robot's trunk, as drawn.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawBody {
+    pub size: [f64; 3],
 }
 
 #[derive(Debug, Deserialize)]

@@ -216,6 +216,7 @@ impl RobotModel {
             joint_min,
             joint_max,
             joint_speed_max,
+            body_size: body_size(&raw.body.size, &c)?,
             platform: platform(&raw.platform, balls, &c)?,
             payload,
             max_pivot: ball_joint(&raw.ball_joint, &c)?,
@@ -229,6 +230,14 @@ impl RobotModel {
             link: link(&raw.link, &c)?,
         })
     }
+}
+
+/// `[body]`: the trunk's extent, robot frame (m).
+fn body_size(size: &[f64; 3], c: &Checker<'_>) -> Result<Vector3<f64>, RobotError> {
+    for (i, v) in size.iter().enumerate() {
+        c.positive(&format!("body.size[{i}]"), *v)?;
+    }
+    Ok(Vector3::from(*size))
 }
 
 /// `[mounting]`: the robot frame in W.
