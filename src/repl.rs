@@ -529,6 +529,7 @@ pub fn run(args: &ReplArgs) -> Result<(), Failure> {
     let cfg = LiveConfig {
         period: opts.control.period,
         budget: Some(budget),
+        ..LiveConfig::default()
     };
     let (ev_tx, ev_rx) = unbounded();
     let (producer, control) = live::producer(model.clone(), cfg, program, ev_tx);
