@@ -8,7 +8,8 @@
 //! ([`derive`]), computes the tables ([`metrics`]), the frequency response
 //! of excited segments ([`frequency`]), the predicted beside the measured
 //! motor currents ([`currents`]) and the tracking verdict
-//! ([`crate::verdict`]), draws the figures ([`plot`]) and writes `report.md` and `report.html` ([`render`]).
+//! ([`crate::verdict`]), draws the figures ([`plot`]) and writes `report.md` and `report.html` ([`render`]) with
+//! its 3D replay ([`replay`]).
 //! [`synth`] writes synthetic logs with known content for tests.
 //!
 //! ```no_run
@@ -34,6 +35,7 @@ pub mod metrics;
 pub mod plot;
 pub mod read;
 pub mod render;
+pub mod replay;
 pub mod synth;
 
 pub use analysis::{ReportMetrics, ReportOptions, ReportSummary};

@@ -657,6 +657,7 @@ pub(crate) fn write(
             html.push_str(&t.to_html());
         }
     }
+    html.push_str(&super::replay::section(a));
     html.push_str("<h2>Figures</h2>\n");
     for (title, png) in images {
         let bytes = std::fs::read(png).map_err(|e| ReportError::write(png, e))?;

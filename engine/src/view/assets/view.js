@@ -157,7 +157,23 @@ export function createView(el, scene) {
     renderer.render(world, camera);
   }
   renderer.setAnimationLoop(render);
-  return { update, resetCamera, renderer };
+
+  // The platform's box on the page (CSS px: left, top, right, bottom), for tests.
+  const corner = new THREE.Vector3();
+  function platformRegion() {
+    const r = renderer.domElement.getBoundingClientRect();
+    const s = scene.platform.size;
+    let box = [Infinity, Infinity, -Infinity, -Infinity];
+    plat.updateMatrixWorld();
+    for (let k = 0; k < 8; k++) {
+      corner.set((k & 1 ? 0.5 : -0.5) * s[0] * MM, (k & 2 ? 0.5 : -0.5) * s[1] * MM, (k & 4 ? 0.5 : -0.5) * s[2] * MM);
+      corner.applyMatrix4(plat.matrixWorld).project(camera);
+      const x = r.left + (corner.x + 1) / 2 * r.width, y = r.top + (1 - corner.y) / 2 * r.height;
+      box = [Math.min(box[0], x), Math.min(box[1], y), Math.max(box[2], x), Math.max(box[3], y)];
+    }
+    return box;
+  }
+  return { update, resetCamera, renderer, platformRegion };
 }
 
 // The page's stylesheet (the live page and the report both add it).

@@ -1,0 +1,117 @@
+//! The report's 3D replay: the log decimated to [`REPLAY_HZ`] as the live
+//! view's own frames ([`crate::view::Frame`]), and the self-contained HTML
+//! section that plays them (three.js and the scene code inlined as `data:`
+//! modules, the frames as one JSON block): play/pause, speed, a time slider
+//! in the plots' time (s since the start of the log).
+
+use super::analysis::Analysis;
+use crate::units::coords_to_si;
+use crate::view::assets::inline_import_map;
+use crate::view::scene::{json_string, scene, state_of_flags, Frame};
+use std::fmt::Write as _;
+
+/// Frames per second of the replay.
+pub const REPLAY_HZ: f64 = 50.0;
+
+/// The frames of the replay, one JSON object each (docs/view.md), at
+/// [`REPLAY_HZ`] or the log's own rate when slower.
+pub(crate) fn frames(a: &Analysis) -> Vec<String> {
+    let log = a.log;
+    let n = log.len();
+    let step = ((1.0 / REPLAY_HZ / a.dt).round() as usize).max(1);
+    let mut out = Vec::with_capacity(n / step + 1);
+    let six = |cols: &[Vec<f64>; 6], i: usize| coords_to_si(std::array::from_fn(|k| cols[k][i]));
+    for i in (0..n).step_by(step) {
+        let label = log.label[i] as usize;
+        let f = Frame {
+            t: log.t[i],
+            tick: log.tick[i],
+            state: state_of_flags(log.flags[i]),
+            segment: log.label_names.get(label).cloned().unwrap_or_default(),
+            q: std::array::from_fn(|j| log.q[j][i]),
+            current: std::array::from_fn(|j| log.current[j][i]),
+            estimate: six(&a.estimate, i),
+            target: six(&log.target, i),
+        };
+        out.push(f.json(a.model, None));
+    }
+    out
+}
+
+/// The report's "Replay" section (HTML).
+pub(crate) fn section(a: &Analysis) -> String {
+    let frames = frames(a);
+    let mut h =
+        String::with_capacity(frames.iter().map(|f| f.len() + 1).sum::<usize>() + 1_200_000);
+    h.push_str(
+        "<h2>Replay</h2>\n<p>The run in 3D, from the log at 50 frames per second: \
+         the legs from the measured joints through the robot's forward kinematics, \
+         the platform as estimated (blue, payload orange) and the target (translucent green). \
+         Drag to orbit, scroll to zoom. Time is the plots' time axis.</p>\n\
+         <div class=\"mp-player\"><button id=\"mp-play\">play</button> \
+         <label>speed <select id=\"mp-speed\"><option>0.25</option><option>0.5</option>\
+         <option selected>1</option><option>2</option><option>4</option></select></label> \
+         <input id=\"mp-time\" type=\"range\" min=\"0\" value=\"0\" step=\"1\" style=\"width:60%\"> \
+         <span id=\"mp-clock\">0.000 s</span></div>\n\
+         <div id=\"mp-replay\" style=\"height:540px;border:1px solid #ddd\"></div>\n\
+         <script type=\"application/json\" id=\"mp-frames\">{\"hz\":",
+    );
+    let _ = write!(h, "{},\"source\":", REPLAY_HZ);
+    json_string(&mut h, &a.log.source);
+    h.push_str(",\"scene\":");
+    h.push_str(&scene(a.model));
+    h.push_str(",\"frames\":[");
+    for (i, f) in frames.iter().enumerate() {
+        if i > 0 {
+            h.push_str(",\n");
+        }
+        h.push_str(f);
+    }
+    h.push_str("]}</script>\n");
+    h.push_str(&inline_import_map());
+    h.push_str(PLAYER);
+    h
+}
+
+/// The player: the scene of the live page, stepped by a clock of its own.
+const PLAYER: &str = r#"
+<script type="module">
+import { createView, css } from 'mpscript/view.js';
+const data = JSON.parse(document.getElementById('mp-frames').textContent);
+const style = document.createElement('style');
+style.textContent = css;
+document.head.appendChild(style);
+const view = createView(document.getElementById('mp-replay'), data.scene);
+const frames = data.frames, n = frames.length;
+const slider = document.getElementById('mp-time'), clock = document.getElementById('mp-clock');
+const play = document.getElementById('mp-play'), speed = document.getElementById('mp-speed');
+slider.max = String(Math.max(n - 1, 0));
+let index = 0, playing = false, last = 0, acc = 0;
+function show(i) {
+  index = Math.max(0, Math.min(n - 1, i));
+  if (n === 0) return;
+  view.update(frames[index]);
+  slider.value = String(index);
+  clock.textContent = frames[index].t.toFixed(3) + ' s';
+}
+function tick(now) {
+  if (!playing) return;
+  acc += (now - last) / 1000 * Number(speed.value) * data.hz;
+  last = now;
+  const step = Math.floor(acc);
+  acc -= step;
+  if (step > 0) show(index + step);
+  if (index >= n - 1) { playing = false; play.textContent = 'play'; return; }
+  requestAnimationFrame(tick);
+}
+function start() {
+  if (index >= n - 1) show(0);
+  playing = true; play.textContent = 'pause'; last = performance.now(); acc = 0;
+  requestAnimationFrame(tick);
+}
+play.addEventListener('click', () => { if (playing) { playing = false; play.textContent = 'play'; } else start(); });
+slider.addEventListener('input', () => show(Number(slider.value)));
+show(0);
+window.mpReplay = { view, frames: n, show, start, index: () => index };
+</script>
+"#;
