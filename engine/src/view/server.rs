@@ -13,7 +13,7 @@
 //!    write that takes over 1 s drops the page) and reads what the page sends:
 //!    a close or a ping is honoured, anything else closes the connection.
 //!
-//! A page whose queue (8 frames) is full has stalled: it is dropped. At
+//! A page whose queue (50 frames, 1 s) is full has stalled: it is dropped. At
 //! most [`MAX_PAGES`] pages watch at once; more are answered 503.
 
 use super::scene::{scene, Frame};
@@ -36,8 +36,9 @@ pub const MAX_PAGES: usize = 16;
 const MAX_REQUESTS: usize = 32;
 /// Snapshot period: 50 Hz.
 pub const PERIOD: Duration = Duration::from_millis(20);
-/// Frames queued per page before it counts as stalled.
-const QUEUE: usize = 8;
+/// Frames queued per page before it counts as stalled: 1 s at 50 Hz (a
+/// browser busy drawing in software may not read for a few hundred ms).
+const QUEUE: usize = 50;
 
 use super::assets::{ORBIT_JS, PAGE, THREE_JS, THREE_LICENSE, VIEW_JS};
 
@@ -224,7 +225,8 @@ fn answer(mut stream: TcpStream, shared: &Shared) {
         shared.requests.fetch_sub(1, Ordering::SeqCst);
     };
     let _ = stream.set_read_timeout(Some(Duration::from_secs(2)));
-    let _ = stream.set_write_timeout(Some(Duration::from_secs(1)));
+    // Assets are up to 0.7 MB: a slow reader gets 10 s (its own thread).
+    let _ = stream.set_write_timeout(Some(Duration::from_secs(10)));
     let head = match read_head(&mut stream) {
         Some(h) => h,
         None => {
@@ -337,6 +339,7 @@ fn respond(stream: &mut TcpStream, status: &str, ty: &str, body: &[u8]) {
 /// closes, breaks the protocol or stalls.
 fn stream_page(mut stream: TcpStream, rx: Receiver<Arc<[u8]>>, shared: &Shared) {
     let _ = stream.set_read_timeout(Some(Duration::from_millis(1)));
+    let _ = stream.set_write_timeout(Some(Duration::from_secs(1)));
     let _ = stream.set_nodelay(true);
     let mut inbox: Vec<u8> = Vec::new();
     let mut chunk = [0u8; 512];
@@ -347,7 +350,12 @@ fn stream_page(mut stream: TcpStream, rx: Receiver<Arc<[u8]>>, shared: &Shared) 
         }
         match rx.recv_timeout(Duration::from_millis(10)) {
             Ok(frame) => {
-                if stream.write_all(&frame).is_err() {
+                // Everything queued goes now: a backlog would be latency.
+                let mut out = frame.to_vec();
+                while let Ok(more) = rx.try_recv() {
+                    out.extend_from_slice(&more);
+                }
+                if stream.write_all(&out).is_err() {
                     return;
                 }
             }

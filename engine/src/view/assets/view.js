@@ -152,7 +152,9 @@ export function createView(el, scene) {
     });
   }
 
+  let renders = 0;
   function render() {
+    renders++;
     controls.update();
     renderer.render(world, camera);
   }
@@ -173,7 +175,7 @@ export function createView(el, scene) {
     }
     return box;
   }
-  return { update, resetCamera, renderer, platformRegion };
+  return { update, resetCamera, renderer, platformRegion, renders: () => renders };
 }
 
 // The page's stylesheet (the live page and the report both add it).
