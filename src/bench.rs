@@ -50,6 +50,9 @@ pub enum BenchWhat {
         /// Let the control core idle between ticks (no SCHED_IDLE spinner on it).
         #[arg(long)]
         no_keep_awake: bool,
+        /// Serve the live view meanwhile (what a watching page costs the loop).
+        #[command(flatten)]
+        view: crate::common::ViewArgs,
     },
     /// The machine's own stalls: a SCHED_FIFO thread on the control core
     /// spins and records every gap it sees (the floor of the loop's lateness).
@@ -98,6 +101,7 @@ fn run_once(
     spin: Option<f64>,
     keep_awake: bool,
     log: Option<std::path::PathBuf>,
+    view: Option<engine::view::ViewServer>,
 ) -> Result<(RunSummary, f64), Failure> {
     let mut opts = RunOptions::new(model);
     opts.keep_awake = keep_awake;
@@ -115,7 +119,15 @@ fn run_once(
     let t0 = Instant::now();
     let h = runner::start(model, backend, opts, producer(seconds)?)
         .map_err(|e| Failure::Setup(e.to_string()))?;
+    let view = crate::common::serve_view(view, model, &h);
     let s = h.join();
+    if let Some(v) = view {
+        println!(
+            "  view: {} page(s) watching at the end, {} dropped",
+            v.pages(),
+            v.dropped()
+        );
+    }
     if !fast {
         println!("  spin before each deadline: {:.3} ms", spin_s * 1e3);
     }
@@ -130,6 +142,7 @@ pub fn run(args: &BenchArgs) -> Result<(), Failure> {
             no_realtime,
             spin,
             no_keep_awake,
+            ref view,
         } => {
             println!("bench loop: {seconds} s of 1 kHz control on the kinematic backend");
             let (s, wall) = run_once(
@@ -141,6 +154,7 @@ pub fn run(args: &BenchArgs) -> Result<(), Failure> {
                 spin,
                 !no_keep_awake,
                 None,
+                view.bind()?,
             )?;
             println!("  {}", s.grant.describe());
             let t = &s.timing;
@@ -218,8 +232,17 @@ pub fn run(args: &BenchArgs) -> Result<(), Failure> {
             let mut ticks = 0;
             for _ in 0..3 {
                 for (mode, best) in modes.iter().zip(best.iter_mut()) {
-                    let (s, wall) =
-                        run_once(&model, Some(*mode), seconds, true, false, None, false, None)?;
+                    let (s, wall) = run_once(
+                        &model,
+                        Some(*mode),
+                        seconds,
+                        true,
+                        false,
+                        None,
+                        false,
+                        None,
+                        None,
+                    )?;
                     *best = best.max(s.ticks as f64 / wall);
                     ticks = s.ticks;
                 }
@@ -250,6 +273,7 @@ pub fn run(args: &BenchArgs) -> Result<(), Failure> {
                 None,
                 false,
                 Some(log.clone()),
+                None,
             )?;
             let _ = std::fs::remove_file(&log);
             println!(
