@@ -11,6 +11,10 @@ use std::process::{Child, Command, Stdio};
 use std::sync::mpsc::{channel, Receiver};
 use std::time::{Duration, Instant};
 
+/// The stream test's timing and the browser's software rendering (both
+/// cores busy) are not measured against each other: they take turns.
+static TURNS: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_mpscript"))
 }
@@ -216,6 +220,7 @@ fn http(addr: &str, request: &str) -> String {
 /// a page that talks, garbage and a write request; the run ends as planned.
 #[test]
 fn the_stream_feeds_pages_and_the_run_goes_on_unharmed() {
+    let _turn = TURNS.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     let run = start_run(dir.path(), 10);
     let addr = run.addr.clone();
@@ -587,6 +592,7 @@ fn chromium_draws_the_live_view_and_the_report_replay() {
     {
         return;
     }
+    let _turn = TURNS.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     let run = start_run(dir.path(), 14);
     let mut b = Browser::open(&format!("http://{}/", run.addr));
