@@ -51,6 +51,8 @@ pub struct ReplArgs {
     pub control: ControlArgs,
     #[command(flatten)]
     pub robot: RobotArgs,
+    #[command(flatten)]
+    pub view: crate::common::ViewArgs,
 }
 
 /// Completion of commands, axes and API functions; `{` blocks continue on
@@ -546,9 +548,11 @@ pub fn run(args: &ReplArgs) -> Result<(), Failure> {
         let _ = rl.load_history(h);
     }
 
+    let view = args.view.bind()?;
     let backend = backends::make(&args.backend, &model)?;
     let handle = runner::start(&model, backend, opts, producer)
         .map_err(|e| Failure::Setup(format!("cannot arm the backend: {e}")))?;
+    let _view = crate::common::serve_view(view, &model, &handle);
     let jog_active = Arc::new(AtomicBool::new(false));
     let (notes_tx, jog_notes) = unbounded();
     printer_thread(
