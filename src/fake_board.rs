@@ -103,15 +103,14 @@ pub fn run(args: &FakeBoardArgs) -> Result<(), Failure> {
         &mut |b| {
             let s = b.stats();
             eprintln!(
-                "{:?}: session {:#06x}, {} commands ({} lost, {} late), {} sensor packets, {} ignored, {} ms lost to suspension",
+                "{:?}: session {:#06x}, {} commands ({} lost, {} late), {} sensor packets, {} ignored",
                 b.state(),
                 b.session(),
                 s.commands,
                 b.packet_loss(),
                 s.late,
                 s.sensors,
-                s.ignored,
-                s.lost_ms
+                s.ignored
             );
         },
     )

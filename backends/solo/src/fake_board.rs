@@ -227,9 +227,6 @@ pub struct BoardStats {
     pub errors: u64,
     /// Ticks in which at least one motor was enabled.
     pub enabled_ticks: u64,
-    /// Milliseconds the board's process was suspended beyond
-    /// [`MAX_CATCH_UP_US`], in which no tick ran (`run` only).
-    pub lost_ms: u64,
 }
 
 #[derive(Clone, Copy, Debug, Default)]
@@ -816,10 +813,6 @@ impl FakeBoard {
     }
 }
 
-/// The longest late wake-up of [`run`] made good by running the owed ticks
-/// at once (µs); beyond it the timer restarts and the gap is lost time.
-pub const MAX_CATCH_UP_US: u64 = 250_000;
-
 /// Run `board` on a real link until `stop` is set: every ms, hand it the
 /// frames that arrived and send what it answers.
 pub fn run<T: Transport, C: Clock>(
@@ -845,33 +838,17 @@ pub fn run_with<T: Transport, C: Clock>(
     let mut next = clock.now_us() + 1000;
     let mut err: Option<LinkError> = None;
     while !stop.load(Ordering::Relaxed) {
-        let now = clock.now_us();
-        // The real board's timer is hardware: it never loses a tick, so the
-        // plant's time is the wall clock's. When this process wakes late,
-        // the ticks it owes are run at once, each taking at most one of the
-        // frames that queued meanwhile (they arrived about one per ms), so
-        // that a motor sees each command for its own millisecond.
-        let catching_up = now >= next + 1000;
-        if catching_up {
-            if let Some(n) = transport.recv(&mut buf)? {
-                board.receive(&buf[..n]);
-            }
-        } else {
-            while let Some(n) = transport.recv(&mut buf)? {
-                board.receive(&buf[..n]);
-            }
+        while let Some(n) = transport.recv(&mut buf)? {
+            board.receive(&buf[..n]);
         }
+        let now = clock.now_us();
         if now < next {
             clock.sleep_us((next - now).min(200));
             continue;
         }
-        if now > next + MAX_CATCH_UP_US {
-            // Suspended for longer (a stopped process, a debugger): the
-            // timer restarts from now; the gap counts as lost time.
-            board.stats.lost_ms += (now - next) / 1000;
-            next = now;
-        }
-        next += 1000;
+        // A late wake-up does not make the board tick twice: its timer
+        // simply fires late, as the real one does under load.
+        next = (next + 1000).max(now + 500);
         board.tick(&mut |f: &[u8]| {
             if let Err(e) = transport.send(f) {
                 err = Some(e);
@@ -893,70 +870,6 @@ pub fn run_with<T: Transport, C: Clock>(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// A link on which nothing arrives.
-    struct Silent;
-
-    impl Transport for Silent {
-        fn send(&mut self, _frame: &[u8]) -> Result<(), LinkError> {
-            Ok(())
-        }
-        fn recv(&mut self, _buf: &mut [u8; MAX_FRAME]) -> Result<Option<usize>, LinkError> {
-            Ok(None)
-        }
-        fn mac(&self) -> [u8; 6] {
-            [0x02, 0, 0, 0, 0, 0x02]
-        }
-    }
-
-    /// Virtual time in which sleeping advances the clock, with the process
-    /// "suspended" (time jumping) at given moments; it stops the run at `end`.
-    struct Jumpy {
-        now: std::cell::Cell<u64>,
-        jumps: Vec<(u64, u64)>,
-        end: u64,
-        stop: &'static AtomicBool,
-    }
-
-    impl Clock for Jumpy {
-        fn now_us(&self) -> u64 {
-            self.now.get()
-        }
-        fn sleep_us(&mut self, us: u64) {
-            let mut t = self.now.get() + us.max(1);
-            if let Some(k) = self.jumps.iter().position(|&(at, _)| t >= at) {
-                t += self.jumps.remove(k).1;
-            }
-            self.now.set(t);
-            if t >= self.end {
-                self.stop.store(true, Ordering::Relaxed);
-            }
-        }
-    }
-
-    #[test]
-    fn a_late_wake_up_runs_the_owed_ticks_and_a_long_suspension_is_counted() {
-        let stop: &'static AtomicBool = Box::leak(Box::new(AtomicBool::new(false)));
-        let mut clock = Jumpy {
-            now: std::cell::Cell::new(0),
-            // 30 ms late at 20 ms (made good), 400 ms suspended at 100 ms (lost).
-            jumps: vec![(20_000, 30_000), (100_000, 400_000)],
-            end: 1_000_000,
-            stop,
-        };
-        let mut b = board(0);
-        run(&mut b, &mut Silent, &mut clock, stop).unwrap();
-        let lost = b.stats().lost_ms;
-        assert!((395..=400).contains(&lost), "lost {lost} ms");
-        // One tick per ms of the second, but for the lost stretch: the
-        // 30 ms late wake-up cost no tick.
-        let expect = 1000 - lost;
-        assert!(
-            b.tick_count.abs_diff(expect) <= 2,
-            "{} ticks, {expect} expected",
-            b.tick_count
-        );
-    }
 
     fn board(alignment_ms: u32) -> FakeBoard {
         let m = RobotModel::default_model();
