@@ -34,8 +34,11 @@ pub struct BackendArgs {
 }
 
 /// Model errors the simulator can carry that the controller does not know
-/// (`--backend sim` only): for measuring how the model-based control copes.
+/// (`--backend sim` only): for measuring how the model-based control copes,
+/// and for checking `mpscript identify` against parameters it is not told.
 /// The controller reads none of these; its model stays the description's.
+/// Without them the simulator takes the description's `[sim]` table; each
+/// given option overrides its key for every joint.
 #[derive(clap::Args, Debug, Clone, Default)]
 pub struct SimTestArgs {
     /// The payload the simulator carries (kg); default: the run's `--payload`.
@@ -47,6 +50,9 @@ pub struct SimTestArgs {
     /// Viscous friction on every simulated joint (N·m·s/rad).
     #[arg(long, value_name = "NMS")]
     pub sim_viscous: Option<f64>,
+    /// Coulomb (dry) friction on every simulated joint (N·m).
+    #[arg(long, value_name = "NM")]
+    pub sim_coulomb: Option<f64>,
     /// Reflected rotor inertia on every simulated joint (kg·m²).
     #[arg(long, value_name = "KGM2")]
     pub sim_armature: Option<f64>,
@@ -56,7 +62,7 @@ impl SimTestArgs {
     /// The simulator's own model and configuration for a run of `model`.
     fn apply(&self, model: &RobotModel) -> Result<(RobotModel, sim::SimConfig), Failure> {
         let mut m = model.clone();
-        let mut cfg = sim::SimConfig::default();
+        let mut cfg = sim::SimConfig::from_model(model);
         let check = |name: &str, v: f64| {
             if v.is_finite() && v >= 0.0 {
                 Ok(v)
@@ -78,6 +84,9 @@ impl SimTestArgs {
         if let Some(b) = self.sim_viscous {
             cfg.viscous = [check("sim-viscous", b)?; 3];
         }
+        if let Some(c) = self.sim_coulomb {
+            cfg.coulomb = [check("sim-coulomb", c)?; 3];
+        }
         if let Some(j) = self.sim_armature {
             cfg.armature = [check("sim-armature", j)?; 3];
         }
@@ -88,6 +97,7 @@ impl SimTestArgs {
         self.sim_payload.is_some()
             || self.sim_com_offset.is_some()
             || self.sim_viscous.is_some()
+            || self.sim_coulomb.is_some()
             || self.sim_armature.is_some()
     }
 }
@@ -96,7 +106,7 @@ impl SimTestArgs {
 pub fn make(args: &BackendArgs, model: &RobotModel) -> Result<Box<dyn Backend>, Failure> {
     if args.sim.any() && args.backend != BackendKind::Sim {
         return Err(Failure::Setup(
-            "--sim-payload, --sim-com-offset, --sim-viscous and --sim-armature are options of --backend sim".into(),
+            "--sim-payload, --sim-com-offset, --sim-viscous, --sim-coulomb and --sim-armature are options of --backend sim".into(),
         ));
     }
     Ok(match args.backend {

@@ -134,7 +134,7 @@ impl SimPlant {
         let config = sim::SimConfig {
             motor_mode: sim::MotorMode::Explicit,
             substeps: Some(10),
-            ..sim::SimConfig::default()
+            ..sim::SimConfig::from_model(model)
         };
         let start = sim::SimBackend::new(model, config).start_joints();
         let world = sim::World::new(model, &config, 1e-3, &start)

@@ -13,6 +13,8 @@
 //!   and the `kinematic` test backend;
 //! - [`stream`]: the lock-free pose stream between script and control threads;
 //! - [`report`]: post-processing of run logs: estimation, filters, metrics, plots;
+//! - [`identify`]: the payload, joint friction and armature fitted from a
+//!   run log ([`identify::identify`], `mpscript identify`);
 //! - [`verdict`]: good / degraded / failed per labelled segment of a run;
 //! - [`motion`]: motion values (time → pose, velocity, acceleration) and
 //!   their combinators, knowing nothing of Rhai;
@@ -40,6 +42,7 @@ pub mod control;
 pub mod dynamics;
 pub mod files;
 pub mod filter;
+pub mod identify;
 pub mod jog;
 pub mod kinematics;
 pub mod live;

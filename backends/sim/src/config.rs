@@ -34,7 +34,8 @@ pub struct SimConfig {
     /// Motor integration scheme. Default [`MotorMode::Implicit`].
     pub motor_mode: MotorMode,
     /// Reflected rotor inertia per joint kind `[HAA, HFE, KFE]` (kg·m², joint
-    /// side). Not published for the Solo-12: default 0.
+    /// side). Not published for the Solo-12: default 0; the description's
+    /// `[sim] armature` with [`SimConfig::from_model`].
     pub armature: [f64; 3],
     /// Viscous joint friction per joint kind (N·m·s/rad). Default 0.
     pub viscous: [f64; 3],
@@ -51,6 +52,22 @@ pub struct SimConfig {
 }
 
 impl SimConfig {
+    /// The default configuration with the joint friction and armature of the
+    /// description's `[sim]` table ([`engine::robot::JointDynamics`]).
+    pub fn from_model(model: &engine::robot::RobotModel) -> SimConfig {
+        SimConfig::default().with_joints(&model.joints)
+    }
+
+    /// This configuration with the joint friction and armature of `j`.
+    pub fn with_joints(self, j: &engine::robot::JointDynamics) -> SimConfig {
+        SimConfig {
+            armature: j.armature,
+            viscous: j.viscous,
+            coulomb: j.coulomb,
+            ..self
+        }
+    }
+
     /// Twice as fast as the default: 5 substeps (a 5 kHz implicit PD+
     /// law), 2 iterations. Measured: ≈ 15× real time, worst ball-joint gap
     /// 2 µm in B1-like motion, platform motion within 0.3 mm (≈ 1 %) of the

@@ -310,6 +310,22 @@ impl Dynamics {
         qdd: &Joints,
         coulomb_eps: f64,
     ) -> Regressor {
+        self.regressor_and_jacobian_from_joints(q, qd, qdd, coulomb_eps)
+            .0
+    }
+
+    /// [`Dynamics::regressor_from_joints`], and the Jacobian `Jq` at the
+    /// pose of `q` it was built with (to project the measured torques).
+    ///
+    /// # Real-time
+    /// No allocation.
+    pub fn regressor_and_jacobian_from_joints(
+        &self,
+        q: &Joints,
+        qd: &Joints,
+        qdd: &Joints,
+        coulomb_eps: f64,
+    ) -> (Regressor, SMatrix<f64, 12, 6>) {
         let est = forward(&self.model, q);
         let pose = est.pose;
         let jq = jacobian(&self.model, &pose, q);
@@ -336,6 +352,6 @@ impl Dynamics {
         let td = lsq(rhs);
         pm.acc = Vector3::new(td[0], td[1], td[2]);
         pm.omega_dot = Vector3::new(td[3], td[4], td[5]);
-        self.regressor_at(&pm, q, qd, qdd, &jq, coulomb_eps)
+        (self.regressor_at(&pm, q, qd, qdd, &jq, coulomb_eps), jq)
     }
 }

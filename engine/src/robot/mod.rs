@@ -444,6 +444,33 @@ pub struct RobotModel {
     pub gravity: f64,
     /// Link-quality thresholds of a backend on a wire.
     pub link: LinkLimits,
+    /// `[sim]`: the joints' friction and armature (0 unless given, e.g. by
+    /// `mpscript identify`): the simulator's, and the `full` feed-forward's.
+    pub joints: JointDynamics,
+}
+
+/// `[sim]`: joint friction and reflected rotor inertia per joint kind
+/// `[HAA, HFE, KFE]`, at the joint side. Not published for the Solo-12: all
+/// 0 in the embedded description; `mpscript identify` measures them.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct JointDynamics {
+    /// Viscous friction `τ = b q̇` (N·m·s/rad), typically 0.05.
+    pub viscous: [f64; 3],
+    /// Coulomb (dry) friction `τ = c sign(q̇)` (N·m), typically 0.02.
+    pub coulomb: [f64; 3],
+    /// Armature `τ = I_a q̈` (kg·m²), typically 5e-4.
+    pub armature: [f64; 3],
+}
+
+impl JointDynamics {
+    /// Whether any term is non-zero.
+    pub fn any(&self) -> bool {
+        self.viscous
+            .iter()
+            .chain(&self.coulomb)
+            .chain(&self.armature)
+            .any(|x| *x != 0.0)
+    }
 }
 
 /// `[link]`: what a run tolerates of the wire to the hardware (master board).

@@ -27,6 +27,36 @@ pub struct RawRobot {
     pub control: RawControl,
     pub limits: RawLimits,
     pub link: RawLinkLimits,
+    /// `[sim]`: optional, every key defaults to 0.
+    #[serde(default)]
+    pub sim: RawSim,
+}
+
+/// `[sim]` as written: joint friction and armature, per joint kind.
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct RawSim {
+    pub viscous: Option<RawPerKind>,
+    pub coulomb: Option<RawPerKind>,
+    pub armature: Option<RawPerKind>,
+}
+
+/// One value for every joint, or `[HAA, HFE, KFE]`.
+#[derive(Debug, Deserialize, Clone, Copy)]
+#[serde(untagged)]
+pub enum RawPerKind {
+    All(f64),
+    Kinds([f64; 3]),
+}
+
+impl RawPerKind {
+    /// Per joint kind `[HAA, HFE, KFE]`.
+    pub fn kinds(self) -> [f64; 3] {
+        match self {
+            RawPerKind::All(v) => [v; 3],
+            RawPerKind::Kinds(k) => k,
+        }
+    }
 }
 
 /// `[link]`: what a run tolerates of the wire to the hardware.

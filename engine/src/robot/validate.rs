@@ -227,6 +227,7 @@ impl RobotModel {
             limits,
             gravity: c.positive("gravity", raw.gravity)?,
             link: link(&raw.link, &c)?,
+            joints: joint_dynamics(&raw.sim, &c)?,
         })
     }
 }
@@ -538,6 +539,32 @@ fn control(r: &RawControl, c: &Checker<'_>) -> Result<ControlModel, RobotError> 
     })
 }
 
+/// `[sim]`: joint friction and armature per joint kind; a missing key is 0,
+/// a negative value refused.
+fn joint_dynamics(r: &RawSim, c: &Checker<'_>) -> Result<JointDynamics, RobotError> {
+    let kinds = |key: &str, v: Option<RawPerKind>| -> Result<[f64; 3], RobotError> {
+        let v = v.map(RawPerKind::kinds).unwrap_or([0.0; 3]);
+        for (k, x) in v.iter().enumerate() {
+            let name = format!("sim.{key}[{k}]");
+            c.finite(&name, &[*x])?;
+            if *x < 0.0 {
+                return Err(c.err(
+                    &name,
+                    format!(
+                        "{x} is negative: a friction or a rotor inertia cannot be; give a value ≥ 0 (or leave the key out for 0)"
+                    ),
+                ));
+            }
+        }
+        Ok(v)
+    };
+    Ok(JointDynamics {
+        viscous: kinds("viscous", r.viscous)?,
+        coulomb: kinds("coulomb", r.coulomb)?,
+        armature: kinds("armature", r.armature)?,
+    })
+}
+
 /// `[limits]`: the pose-space limits, the verdict's thresholds, the dry
 /// run's current margin and the heaviest payload.
 fn limits(l: &RawLimits, c: &Checker<'_>) -> Result<PoseLimits, RobotError> {
@@ -741,6 +768,38 @@ mod tests {
             let e = with(|t| t.replace(from, to)).unwrap_err();
             assert_eq!(e.key, key, "{to}: {e}");
         }
+    }
+
+    #[test]
+    fn sim_table_is_optional_per_kind_and_not_negative() {
+        let m = RobotModel::default_model();
+        assert!(!m.joints.any());
+        let table = "viscous = [0.0, 0.0, 0.0]    # N·m·s/rad, τ = b q̇";
+        assert!(DEFAULT_DESCRIPTION.contains(table));
+        let m = with(|t| t.replace(table, "viscous = [0.01, 0.02, 0.03]")).unwrap();
+        assert_eq!(m.joints.viscous, [0.01, 0.02, 0.03]);
+        let m = with(|t| t.replace(table, "viscous = 0.05")).unwrap();
+        assert_eq!(m.joints.viscous, [0.05; 3]);
+        // The whole table may be left out.
+        let start = DEFAULT_DESCRIPTION.find("[sim]").unwrap();
+        let end = start + DEFAULT_DESCRIPTION[start..].find("# ----").unwrap();
+        let m = with(|t| t.replace(&DEFAULT_DESCRIPTION[start..end], "")).unwrap();
+        assert_eq!(m.joints, JointDynamics::default());
+        for (to, key) in [
+            ("viscous = [0.0, -0.01, 0.0]", "sim.viscous[1]"),
+            ("coulomb = -0.02", "sim.coulomb[0]"),
+            ("armature = [0.0, 0.0, nan]", "sim.armature[2]"),
+        ] {
+            let from = &to[..to.find('=').unwrap()];
+            let line = DEFAULT_DESCRIPTION[start..end]
+                .lines()
+                .find(|l| l.starts_with(from))
+                .unwrap();
+            let e = with(|t| t.replace(line, to)).unwrap_err();
+            assert_eq!(e.key, key, "{to}: {e}");
+        }
+        let e = with(|t| t.replace(table, "damping = 0.1")).unwrap_err();
+        assert!(e.message.contains("damping"), "{e}");
     }
 
     #[test]
