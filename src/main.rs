@@ -19,6 +19,7 @@ mod check;
 mod common;
 mod fake_board;
 mod fk;
+mod identify;
 mod ik;
 mod keyjog;
 mod recipes;
@@ -61,6 +62,8 @@ enum Command {
     Calibrate(calibrate::CalibrateArgs),
     /// Run a fake ODRI master board on a network interface (rehearsals, tests).
     FakeBoard(fake_board::FakeBoardArgs),
+    /// Fit the payload, joint friction and armature from a run log.
+    Identify(identify::IdentifyArgs),
 }
 
 fn main() -> ExitCode {
@@ -77,6 +80,7 @@ fn main() -> ExitCode {
         Command::Repl(a) => repl::run(a),
         Command::Calibrate(a) => calibrate::run(a),
         Command::FakeBoard(a) => fake_board::run(a),
+        Command::Identify(a) => identify::run(a),
     };
     common::exit(result)
 }

@@ -81,6 +81,12 @@
 //! such a tick); a singular Jacobian (which the IK refuses before) gives no
 //! feed-forward at all. `gravity` and `full` give the same current at rest.
 //!
+//! When the description has a `[sim]` table (joint friction and armature,
+//! e.g. written by `mpscript identify`), `full` adds each joint's
+//! `b q̇ + c · tanh(q̇ / ε) + I_a q̈` of the commanded motion
+//! ([`Dynamics::joint_terms`]; the smooth sign with [`FF_COULOMB_EPS`]
+//! fades the Coulomb term to 0 at rest and through reversals).
+//!
 //! # Real-time
 //! Nothing reachable from [`Controller::tick`] allocates, locks, formats or
 //! blocks; a test with a counting global allocator runs 10 000 ticks and
@@ -387,7 +393,9 @@ impl ControlConfig {
 /// (pose, rates, accelerations relative to home) at its IK joints `q` and
 /// Jacobian `jq`, by `mode` — none for `pd`, the gravity torques of the pose
 /// for `gravity`, the inverse dynamics of the motion with its rates taken
-/// back half a control `period` for `full`. The dry run
+/// back half a control `period` for `full`, plus, for `full` when the
+/// description has a `[sim]` table, its joint friction and armature
+/// ([`Dynamics::joint_terms`], smooth sign [`FF_COULOMB_EPS`]). The dry run
 /// (`script::check`) budgets the motor current with this same function.
 ///
 /// # Real-time
@@ -410,8 +418,23 @@ pub fn feedforward(
         }
     };
     let pm = dynamics.platform_motion(&m.p, &v, &a);
-    Some(dynamics.torques_at(&pm, q, jq))
+    let rigid = dynamics.torques_at(&pm, q, jq);
+    if mode != ControlMode::Full || !dynamics.model().joints.any() {
+        return Some(rigid);
+    }
+    let extra = dynamics.joint_terms(&pm, q, jq, FF_COULOMB_EPS);
+    Some(dynamics.plus_joint_torques(rigid, &extra))
 }
+
+/// Velocity scale of the `full` feed-forward's smooth sign for the
+/// description's Coulomb friction, `c · tanh(q̇ / ε)` (rad/s): 0.1, the
+/// scale `mpscript identify` fits with (0.76 c at 0.1 rad/s, 0.96 c at
+/// 0.2 rad/s). Below about ε the compensation fades to 0, so a joint at rest
+/// or reversing gets no step of current (a plain sign would chatter at every
+/// reversal with the velocity noise). Of 0.005, 0.02, 0.05 and 0.1 it is the
+/// one with which the fit on the simulator splits its dry and viscous
+/// friction closest to the truth (docs/identify.md).
+pub const FF_COULOMB_EPS: f64 = 0.1;
 
 /// The platform and payload a controller cannot hold ([`ControlConfig::check_hold`]).
 #[derive(Clone, Copy, Debug, PartialEq)]

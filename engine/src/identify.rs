@@ -58,7 +58,8 @@ pub struct IdentifyOptions {
     pub cutoff_hz: f64,
     /// Every `decimate`-th filtered row is fitted (4: 250 Hz at 1 kHz).
     pub decimate: usize,
-    /// Velocity scale of the Coulomb term's smooth sign `tanh(q̇ / ε)` (rad/s): 0.02.
+    /// Velocity scale of the Coulomb term's smooth sign `tanh(q̇ / ε)`
+    /// (rad/s): the feed-forward's, [`crate::control::FF_COULOMB_EPS`].
     pub coulomb_eps: f64,
     /// Shortest usable log (s): 5.
     pub min_seconds: f64,
@@ -83,7 +84,7 @@ impl Default for IdentifyOptions {
             order: 2,
             cutoff_hz: 10.0,
             decimate: 4,
-            coulomb_eps: 0.02,
+            coulomb_eps: crate::control::FF_COULOMB_EPS,
             min_seconds: 5.0,
             max_condition: 1e4,
             pd_gains: None,
@@ -104,7 +105,7 @@ pub enum IdentifyError {
         what: &'static str,
         column: &'static str,
     },
-    #[error("{source_name}: every motor current in the log is 0: it was recorded on a backend that measures none (`--backend kinematic`); record the run on the simulator or the robot")]
+    #[error("{source_name}: the log has no measured motor current (every one is 0 or the commanded feed-forward's echo): it was recorded on a backend that measures none (`--backend kinematic`); record the run on the simulator or the robot")]
     NoCurrents { source_name: String },
     #[error("{source_name}: row {row}: {column} is not finite ({value}): identification needs every joint angle, velocity and current")]
     NonFinite {
@@ -346,7 +347,18 @@ struct Signals {
 
 fn check_log(log: &RunLog) -> Result<(), IdentifyError> {
     let src = || log.source.clone();
-    if log.current.iter().all(|c| c.iter().all(|x| *x == 0.0)) {
+    // No measurement: all 0, or the commanded feed-forward echoed back, at
+    // once or a tick late (what the kinematic backend reports).
+    let echoed = log.i_ff.as_ref().is_some_and(|ff| {
+        (0..2).any(|lag| {
+            ff.iter().zip(&log.current).all(|(f, c)| {
+                f.iter()
+                    .zip(c.iter().skip(lag))
+                    .all(|(a, b)| (a - b).abs() < 1e-6)
+            })
+        })
+    });
+    if echoed || log.current.iter().all(|c| c.iter().all(|x| *x == 0.0)) {
         return Err(IdentifyError::NoCurrents { source_name: src() });
     }
     let groups: [(&str, &[Vec<f64>; NJ]); 3] = [("q", &log.q), ("v", &log.v), ("i", &log.current)];

@@ -262,6 +262,61 @@ impl Dynamics {
         tau
     }
 
+    /// The drive train's own torques of the joint motion of `pm` (at its IK
+    /// joints `q`, Jacobian `jq`): the description's `[sim]` viscous and
+    /// Coulomb friction and armature, per joint kind,
+    /// `b q̇ + c · tanh(q̇ / eps) + I_a q̈` (N·m). The Coulomb term's smooth
+    /// sign reaches ±0.76 c at `|q̇| = eps` and is 0 at rest, so a platform
+    /// holding still is not pushed; `eps` is in rad/s. All zero (and not
+    /// computed) when the description has no `[sim]` terms.
+    ///
+    /// # Real-time
+    /// No allocation.
+    pub fn joint_terms(
+        &self,
+        pm: &PlatformMotion,
+        q: &Joints,
+        jq: &SMatrix<f64, 12, 6>,
+        eps: f64,
+    ) -> Joints {
+        let j = &self.model.joints;
+        let mut tau = [0.0; NJ];
+        if !j.any() {
+            return tau;
+        }
+        for i in 0..4 {
+            let (_, qd, qdd) = self.leg_motion(i, pm, q, jq);
+            for k in 0..3 {
+                tau[3 * i + k] = j.viscous[k] * qd[k]
+                    + j.coulomb[k] * super::regressor::smooth_sign(qd[k], eps)
+                    + j.armature[k] * qdd[k];
+            }
+        }
+        tau
+    }
+
+    /// `t` with `extra` joint torques added (and its currents, peak and
+    /// saturation recomputed); the wrench and ball forces stay the rigid
+    /// chain's.
+    ///
+    /// # Real-time
+    /// No allocation.
+    pub fn plus_joint_torques(&self, t: Torques, extra: &Joints) -> Torques {
+        let mut tau = t.tau;
+        for (a, b) in tau.iter_mut().zip(extra) {
+            *a += b;
+        }
+        let current = self.currents(&tau);
+        let peak_current = current.iter().fold(0.0f64, |m, i| m.max(i.abs()));
+        Torques {
+            tau,
+            current,
+            peak_current,
+            saturated: peak_current.is_nan() || peak_current > self.current_limit,
+            ..t
+        }
+    }
+
     /// The torques of a motion given as pose coordinates relative to home,
     /// rates and accelerations (what `Setpoint` and the safety filter's
     /// `AxisState` hold): IK, Jacobian, [`Dynamics::torques_at`].
