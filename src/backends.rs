@@ -47,6 +47,11 @@ pub struct SimTestArgs {
     /// Shift of the simulated payload's centre of mass along the platform's x (mm).
     #[arg(long, value_name = "MM")]
     pub sim_com_offset: Option<f64>,
+    /// The simulated payload's centre of mass in P, `X,Y,Z` (mm), instead of
+    /// the description's (then shifted by `--sim-com-offset`, if given): to
+    /// keep the simulator's payload when the controller's description changes.
+    #[arg(long, value_name = "X,Y,Z", value_parser = parse_mm3)]
+    pub sim_com: Option<[f64; 3]>,
     /// Viscous friction on every simulated joint (N·m·s/rad).
     #[arg(long, value_name = "NMS")]
     pub sim_viscous: Option<f64>,
@@ -73,6 +78,11 @@ impl SimTestArgs {
         if let Some(kg) = self.sim_payload {
             m = m.with_payload(check("sim-payload", kg)?);
         }
+        if let Some(c) = self.sim_com {
+            m.payload.com.x = c[0] * 1e-3;
+            m.payload.com.y = c[1] * 1e-3;
+            m.payload.com.z = c[2] * 1e-3;
+        }
         if let Some(mm) = self.sim_com_offset {
             if !mm.is_finite() {
                 return Err(Failure::Setup(format!(
@@ -96,6 +106,7 @@ impl SimTestArgs {
     fn any(&self) -> bool {
         self.sim_payload.is_some()
             || self.sim_com_offset.is_some()
+            || self.sim_com.is_some()
             || self.sim_viscous.is_some()
             || self.sim_coulomb.is_some()
             || self.sim_armature.is_some()
@@ -106,7 +117,7 @@ impl SimTestArgs {
 pub fn make(args: &BackendArgs, model: &RobotModel) -> Result<Box<dyn Backend>, Failure> {
     if args.sim.any() && args.backend != BackendKind::Sim {
         return Err(Failure::Setup(
-            "--sim-payload, --sim-com-offset, --sim-viscous, --sim-coulomb and --sim-armature are options of --backend sim".into(),
+            "--sim-payload, --sim-com, --sim-com-offset, --sim-viscous, --sim-coulomb and --sim-armature are options of --backend sim".into(),
         ));
     }
     Ok(match args.backend {
@@ -135,4 +146,19 @@ pub fn make(args: &BackendArgs, model: &RobotModel) -> Result<Box<dyn Backend>, 
             )
         }
     })
+}
+
+/// `X,Y,Z` in mm: three finite numbers.
+fn parse_mm3(s: &str) -> Result<[f64; 3], String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("`{s}`: give three numbers in mm, e.g. 15,0,30"))?;
+    match v.as_slice() {
+        [x, y, z] if v.iter().all(|a| a.is_finite()) => Ok([*x, *y, *z]),
+        _ => Err(format!(
+            "`{s}`: give three finite numbers in mm, e.g. 15,0,30"
+        )),
+    }
 }

@@ -13,6 +13,8 @@
 //!   the same run (alternating, the best of three rounds each, and their
 //!   ratio: the machine is shared and noisy), then with the CSV log.
 //!   `--control MODE` measures that one mode only.
+//! - `mpscript bench identify LOG.csv`: `mpscript identify`'s read and fit
+//!   of a log, the best of three each.
 
 use crate::common::{Failure, RobotArgs};
 use clap::{Args, Subcommand};
@@ -69,6 +71,16 @@ pub enum BenchWhat {
         #[arg(long, value_name = "MODE")]
         control: Option<String>,
     },
+    /// `mpscript identify`'s time on a log: reading it, and the fit, the
+    /// best of `rounds` each.
+    Identify {
+        /// The run log (CSV).
+        #[arg(value_name = "LOG.csv")]
+        log: std::path::PathBuf,
+        /// Rounds (the best is reported: the machine is shared).
+        #[arg(long, default_value_t = 3)]
+        rounds: usize,
+    },
 }
 
 fn sine_script(seconds: f64) -> String {
@@ -122,9 +134,43 @@ fn run_once(
     Ok((s, t0.elapsed().as_secs_f64()))
 }
 
+/// `mpscript bench identify LOG.csv`: the best of `rounds` reads and fits.
+fn bench_identify(
+    model: &engine::robot::RobotModel,
+    log: &std::path::Path,
+    rounds: usize,
+) -> Result<(), Failure> {
+    let (mut read_s, mut fit_s) = (f64::INFINITY, f64::INFINITY);
+    let mut rows = 0;
+    let mut samples = 0;
+    let opts = engine::identify::IdentifyOptions {
+        pd_gains: Some((model.gains.kp, model.gains.kd)),
+        ..Default::default()
+    };
+    for _ in 0..rounds.max(1) {
+        let t0 = Instant::now();
+        let l =
+            engine::report::read::RunLog::read(log).map_err(|e| Failure::Setup(e.to_string()))?;
+        read_s = read_s.min(t0.elapsed().as_secs_f64());
+        rows = l.len();
+        let t1 = Instant::now();
+        let fit = engine::identify::identify(&l, model, &opts, &|_, _| {})
+            .map_err(|e| Failure::Setup(e.to_string()))?;
+        fit_s = fit_s.min(t1.elapsed().as_secs_f64());
+        samples = fit.samples;
+    }
+    println!(
+        "bench identify: {} ({rows} rows, {samples} samples fitted), best of {rounds}: read {read_s:.3} s, fit {fit_s:.3} s, total {:.3} s",
+        log.display(),
+        read_s + fit_s
+    );
+    Ok(())
+}
+
 pub fn run(args: &BenchArgs) -> Result<(), Failure> {
     let model = args.robot.load()?;
     match args.what {
+        BenchWhat::Identify { ref log, rounds } => bench_identify(&model, log, rounds)?,
         BenchWhat::Loop {
             seconds,
             no_realtime,

@@ -743,3 +743,50 @@ fn the_delay_margins_bound_the_delayed_systems_stability() {
         );
     }
 }
+
+#[test]
+fn joint_terms_are_the_descriptions_friction_and_armature_and_zero_at_rest() {
+    let mut m = RobotModel::default_model();
+    let d0 = Dynamics::new(&m);
+    let (p, v, a) = (
+        [0.004, -0.003, 0.006, 0.05, -0.04, 0.03],
+        [0.05, 0.04, -0.03, 0.4, 0.3, -0.2],
+        [1.0, -0.8, 0.5, 6.0, -5.0, 4.0],
+    );
+    let pm = d0.platform_motion(&p, &v, &a);
+    let pose = pm.pose;
+    let q = inverse_unchecked(&m, &pose).unwrap();
+    let jq = jacobian(&m, &pose, &q);
+    // No [sim] terms: nothing added.
+    assert_eq!(d0.joint_terms(&pm, &q, &jq, 0.1), [0.0; NJ]);
+    m.joints.viscous = [0.05, 0.04, 0.03];
+    m.joints.coulomb = [0.02, 0.025, 0.015];
+    m.joints.armature = [5e-4, 4e-4, 3e-4];
+    let d = Dynamics::new(&m);
+    let jm = d.joint_motion_at(&pm, &q, &jq);
+    let mut theta = Theta::of(&d);
+    theta.viscous = m.joints.viscous;
+    theta.coulomb = m.joints.coulomb;
+    theta.armature = m.joints.armature;
+    let want = friction_torques(&theta, &jm, 0.1);
+    let got = d.joint_terms(&pm, &q, &jq, 0.1);
+    for j in 0..NJ {
+        assert!(
+            (got[j] - want[j]).abs() < 1e-12,
+            "joint {j}: {} vs {}",
+            got[j],
+            want[j]
+        );
+    }
+    assert!(got.iter().any(|t| t.abs() > 1e-3), "{got:?}");
+    // At rest the smooth sign is 0: the feed-forward does not push.
+    let rest = d.platform_motion(&p, &[0.0; 6], &[0.0; 6]);
+    assert_eq!(d.joint_terms(&rest, &q, &jq, 0.1), [0.0; NJ]);
+    // Added to the rigid torques, and the currents follow.
+    let rigid = d.torques_at(&pm, &q, &jq);
+    let all = d.plus_joint_torques(rigid, &got);
+    for j in 0..NJ {
+        assert!((all.tau[j] - rigid.tau[j] - got[j]).abs() < 1e-12);
+        assert!((all.current[j] - all.tau[j] / m.actuator.torque_per_amp()).abs() < 1e-12);
+    }
+}
