@@ -46,7 +46,8 @@ fn excite(seconds) {
     hold(home(), 2).then(multisine(seconds)).then(hold(home(), 1))
 }
 
-/// Self-test: a short excitation (checked by the test suite).
+/// Self-test: a short excitation, then the multi-sine alone (checked by
+/// the test suite).
 fn demo() {
-    excite(8)
+    excite(6).then(multisine(6))
 }
