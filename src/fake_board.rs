@@ -117,6 +117,13 @@ pub fn run(args: &FakeBoardArgs) -> Result<(), Failure> {
     .map_err(|e| Failure::Setup(format!("fake board on {}: {e}", args.iface)))
 }
 
+/// Physics steps (and runs of the drivers' PD+ law) per 1 ms board tick
+/// with the simulator as the plant: 5 kHz, half the real drivers' 10 kHz,
+/// so that the board keeps real time on a 2-core host (at 10 kHz one tick
+/// cost about as much as its millisecond, and the plant fell behind the
+/// wall clock by 16 %).
+const SIM_STEPS_PER_TICK: u32 = 5;
+
 /// The simulator's closed chain as the fake board's motors: explicit joint
 /// torques `kt · gear · current`, one physics step per driver period. Until
 /// the drivers first apply a current, the platform rests on its stand at
@@ -133,7 +140,7 @@ impl SimPlant {
     fn new(model: &RobotModel) -> Result<SimPlant, Failure> {
         let config = sim::SimConfig {
             motor_mode: sim::MotorMode::Explicit,
-            substeps: Some(10),
+            substeps: Some(SIM_STEPS_PER_TICK as usize),
             ..sim::SimConfig::from_model(model)
         };
         let start = sim::SimBackend::new(model, config).start_joints();
@@ -157,7 +164,7 @@ impl Plant for SimPlant {
     }
 
     fn steps_per_tick(&self) -> u32 {
-        10
+        SIM_STEPS_PER_TICK
     }
 
     fn step(&mut self, current: &Joints, _dt: f64) {

@@ -93,10 +93,10 @@ fn a_run_over_raw_ethernet_tracks_like_the_simulator() {
         .arg(&net.pc_iface)
         .arg("--offsets")
         .arg(&offsets)
-        // The link's transparency is measured with the drivers' PD alone:
-        // with the feed-forward the wire's 1 ms round trip shows (z 0.10 mm
-        // over the fake board vs 0.009 mm on the plain simulator).
-        .args(["--control", "pd"])
+        // With the model-based feed-forward, as a user runs it: the wire's
+        // round trip shows in the smallest errors (z 0.022 mm over the fake
+        // board vs 0.009 mm on the plain simulator, at load 2).
+        .args(["--control", "full"])
         .arg("--log")
         .arg(&log)
         .output()
@@ -113,7 +113,7 @@ fn a_run_over_raw_ethernet_tracks_like_the_simulator() {
     let plain = Command::new(BIN)
         .arg("run")
         .arg(&script)
-        .args(["--fast", "--control", "pd", "--log"])
+        .args(["--fast", "--control", "full", "--log"])
         .arg(dir.path().join("sim.csv"))
         .output()
         .unwrap();
