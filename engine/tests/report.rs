@@ -343,6 +343,10 @@ fn figures_are_pictures_and_the_page_renders() {
             "--headless",
             "--no-sandbox",
             "--disable-gpu",
+            // WebGL for the replay's 3D scene, in software: without these
+            // headless Chromium sometimes gives no WebGL context at all.
+            "--use-angle=swiftshader",
+            "--enable-unsafe-swiftshader",
             "--disable-background-networking",
             "--disable-component-update",
             "--disable-sync",
