@@ -498,7 +498,10 @@ fn printer_thread(
             }
             match printer.as_mut() {
                 Some(p) => {
-                    if p.print(text.clone()).is_err() {
+                    // The line's own end: between two prompts (the terminal
+                    // out of raw mode) the printer writes the text as it is,
+                    // and the next prompt would draw over an unended line.
+                    if p.print(format!("{text}\n")).is_err() {
                         println!("{text}");
                     }
                 }
