@@ -98,7 +98,7 @@ fn producer(seconds: f64) -> Result<ScriptBody, Failure> {
             .map_err(|e| Failure::Setup(e.to_string()))?;
     Ok(Box::new(move |ctx: ProducerContext| {
         let (_, r) = program.run(ctx.sink);
-        r.map(|_| ()).map_err(|e| e.to_string())
+        r.map(|_| ()).map_err(Into::into)
     }))
 }
 

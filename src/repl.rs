@@ -523,7 +523,7 @@ pub fn run(args: &ReplArgs) -> Result<(), Failure> {
     opts.ring_depth = args.ring.max(2);
     opts.control.park = args.park;
     let log = args.log.clone().unwrap_or_else(default_log);
-    engine::log::check_log(&log).map_err(Failure::Setup)?;
+    engine::log::check_log(&log).map_err(|e| Failure::Setup(e.to_string()))?;
     let opts_log = log.clone();
     opts.log_path = Some(log);
     // A session: an underrun holds and rejoins, never ends it.
@@ -595,7 +595,7 @@ pub fn run(args: &ReplArgs) -> Result<(), Failure> {
                     }
                 }
             })
-            .map_err(Failure::Setup)?
+            .map_err(|e| Failure::Setup(format!("cannot watch the process signals: {e}")))?
     };
 
     println!(

@@ -103,11 +103,11 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
         .log
         .clone()
         .unwrap_or_else(|| default_log(&args.script));
-    engine::log::check_log(&log).map_err(Failure::Setup)?;
+    engine::log::check_log(&log).map_err(|e| Failure::Setup(e.to_string()))?;
     opts.log_path = Some(log.clone());
     let producer: ScriptBody = Box::new(move |ctx: ProducerContext| {
         let (_, result) = program.run(ctx.sink);
-        result.map(|_| ()).map_err(|e| e.to_string())
+        result.map(|_| ()).map_err(Into::into)
     });
 
     let view = args.view.bind()?;
@@ -137,7 +137,7 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
                     }
                 }
             })
-            .map_err(Failure::Setup)?
+            .map_err(|e| Failure::Setup(format!("cannot watch the process signals: {e}")))?
     };
 
     // 3. Progress while it runs.

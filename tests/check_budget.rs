@@ -7,6 +7,7 @@
 //! before any sampling; `--dump` carries the currents; the currents it
 //! predicts are the ones a simulator run with `--control full` measures.
 
+use engine::log::read::RunLog;
 use engine::robot::{RobotModel, JOINT_NAMES};
 use engine::script::budget::BudgetConfig;
 use engine::script::check::check_program;
@@ -278,26 +279,8 @@ fn dump_carries_the_current_each_joint_needs() {
 
 /// The largest |value| of each `i_<JOINT>_A` column of a run's log (A).
 fn measured_peaks(log: &Path) -> [f64; 12] {
-    let mut r = csv::Reader::from_path(log).unwrap();
-    let header: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
-    let cols: Vec<usize> = JOINT_NAMES
-        .iter()
-        .map(|n| {
-            header
-                .iter()
-                .position(|h| *h == format!("i_{n}_A"))
-                .unwrap()
-        })
-        .collect();
-    let mut peak = [0.0f64; 12];
-    for row in r.records() {
-        let row = row.unwrap();
-        for (j, c) in cols.iter().enumerate() {
-            let v: f64 = row[*c].parse().unwrap();
-            peak[j] = peak[j].max(v.abs());
-        }
-    }
-    peak
+    let run = RunLog::read(log).expect("the run log");
+    std::array::from_fn(|j| run.current[j].iter().fold(0.0f64, |m, v| m.max(v.abs())))
 }
 
 /// The simulator with the full feed-forward draws the currents the dry run

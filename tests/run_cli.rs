@@ -243,7 +243,31 @@ fn a_script_that_falls_behind_underruns_then_stops() {
     );
 }
 
-/// A signal 1.5 s into `scripts/wave.rhai` on the kinematic backend: the
+/// Wait until process `pid` has a thread whose name starts with `name`
+/// (`/proc/PID/task/*/comm`, 15 characters at most).
+fn wait_for_thread(pid: u32, name: &str, timeout_s: f64) {
+    let t0 = std::time::Instant::now();
+    loop {
+        let found = std::fs::read_dir(format!("/proc/{pid}/task"))
+            .into_iter()
+            .flatten()
+            .flatten()
+            .any(|t| {
+                std::fs::read_to_string(t.path().join("comm"))
+                    .is_ok_and(|c| c.trim_end().starts_with(name))
+            });
+        if found {
+            return;
+        }
+        assert!(
+            t0.elapsed().as_secs_f64() < timeout_s,
+            "no thread `{name}` in process {pid} after {timeout_s} s"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
+
+/// A signal about 1 s into `scripts/wave.rhai` on the kinematic backend: the
 /// run stops smoothly (the stop ramp's flag in the log, the jerk bounded),
 /// prints its summary and leaves a complete log.
 fn signal_mid_run(sig: nix::sys::signal::Signal, code: i32, said: &str) {
@@ -262,7 +286,10 @@ fn signal_mid_run(sig: nix::sys::signal::Signal, code: i32, said: &str) {
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(1500));
+    // Mid-run: 1 s after the signal watch is up (the run armed), however
+    // long a loaded machine takes to get there.
+    wait_for_thread(child.id(), "mpscript-signal", 60.0);
+    std::thread::sleep(std::time::Duration::from_millis(1000));
     let pid = nix::unistd::Pid::from_raw(child.id() as i32);
     nix::sys::signal::kill(pid, sig).unwrap();
     let out = child.wait_with_output().unwrap();

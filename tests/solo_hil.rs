@@ -4,6 +4,7 @@
 //! in a network namespace of the test's own. Needs root and iproute2; says
 //! why it skipped otherwise.
 
+use engine::log::read::RunLog;
 use solo::link::InterfaceLock;
 use solo::testnet::VethPair;
 use std::path::Path;
@@ -129,19 +130,11 @@ fn a_run_over_raw_ethernet_tracks_like_the_simulator() {
         );
     }
     // Every tick in the log, with the link's counters.
-    let mut r = csv::Reader::from_path(&log).unwrap();
-    let header: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
-    let sent = header
-        .iter()
-        .position(|h| h == "link_sent")
-        .expect("link columns");
-    let rows: Vec<csv::StringRecord> = r.records().map(|x| x.unwrap()).collect();
-    assert!(rows.len() > 16_000, "{} rows", rows.len());
-    let count = |row: &csv::StringRecord| row[sent].parse::<u64>().unwrap();
-    assert!(
-        count(rows.last().unwrap()) > count(&rows[0]),
-        "commands counted"
-    );
+    let run = RunLog::read(&log).expect("the run log");
+    let link = run.link.as_ref().expect("link columns");
+    assert!(run.len() > 16_000, "{} rows", run.len());
+    let sent = &link[0];
+    assert!(sent[sent.len() - 1] > sent[0], "commands counted");
 }
 
 /// A fake board (built-in joint model, at home, indexes known) on `net`'s

@@ -26,9 +26,28 @@ pub fn available_memory() -> Option<u64> {
     Some(kib * 1024)
 }
 
+/// A log too large for the memory there is, and what reading it would take.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error(
+    "the log is {:.1} GB: reading it takes about {:.1} GB of memory and {:.1} GB is \
+     available; report a part of it (its header line and a range of rows, e.g. \
+     `(head -n 1 LOG; sed -n '2000000,2600000p' LOG) > part.csv`) or free some memory",
+    *len as f64 / 1e9,
+    need / 1e9,
+    *available as f64 / 1e9
+)]
+pub struct LogTooLarge {
+    /// The log's size (bytes).
+    pub len: u64,
+    /// Memory reading it takes (bytes).
+    pub need: f64,
+    /// Memory available (bytes).
+    pub available: u64,
+}
+
 /// Whether a log of `len` bytes can be read with `available` bytes of
-/// memory; if not, a message saying what it would take.
-pub fn log_fits(len: u64, available: Option<u64>) -> Result<(), String> {
+/// memory; if not, what it would take.
+pub fn log_fits(len: u64, available: Option<u64>) -> Result<(), LogTooLarge> {
     let Some(available) = available else {
         return Ok(());
     };
@@ -36,15 +55,11 @@ pub fn log_fits(len: u64, available: Option<u64>) -> Result<(), String> {
     if need <= available as f64 {
         return Ok(());
     }
-    let gb = |b: f64| b / 1e9;
-    Err(format!(
-        "the log is {:.1} GB: reading it takes about {:.1} GB of memory and {:.1} GB is \
-         available; report a part of it (its header line and a range of rows, e.g. \
-         `(head -n 1 LOG; sed -n '2000000,2600000p' LOG) > part.csv`) or free some memory",
-        gb(len as f64),
-        gb(need),
-        gb(available as f64)
-    ))
+    Err(LogTooLarge {
+        len,
+        need,
+        available,
+    })
 }
 
 /// Read a text file of at most `max` bytes; a longer one (or an endless
@@ -79,7 +94,9 @@ mod tests {
     fn a_log_larger_than_the_memory_is_refused_with_what_it_takes() {
         assert!(log_fits(1 << 30, Some(4 << 30)).is_ok());
         assert!(log_fits(1 << 40, None).is_ok());
-        let e = log_fits(4_000_000_000, Some(8_000_000_000)).unwrap_err();
+        let e = log_fits(4_000_000_000, Some(8_000_000_000))
+            .unwrap_err()
+            .to_string();
         assert!(
             e.contains("4.0 GB") && e.contains("10.0 GB") && e.contains("8.0 GB is available"),
             "{e}"

@@ -20,7 +20,7 @@ use crate::clock::{
 };
 use crate::control::{ControlConfig, Controller, Counters, Signals, Stage, StageTimes, StopReason};
 use crate::log::stats::{FeedForwardStats, LoopTiming, RunFigures, RunStats};
-use crate::log::writer::{CsvLog, SideWriter};
+use crate::log::writer::{CsvLog, SideLogError, SideWriter};
 use crate::log::{SideLog, TickRecord};
 use crate::names::SharedTable;
 use crate::robot::{LinkLimits, RobotModel};
@@ -55,8 +55,12 @@ pub struct ProducerContext {
 }
 
 /// The script thread's body: produce setpoints until done. An `Err` is the
-/// script's error message (with its location); the run then stops smoothly.
-pub type ScriptBody = Box<dyn FnOnce(ProducerContext) -> Result<(), String> + Send>;
+/// script's error (with its location); the run then stops smoothly.
+pub type ScriptBody = Box<dyn FnOnce(ProducerContext) -> Result<(), ProducerError> + Send>;
+
+/// Why a producer ended before its motion did (a script's own error): the
+/// run stops smoothly and its summary shows the message.
+pub type ProducerError = Box<dyn std::error::Error + Send + Sync>;
 
 /// How to run.
 #[derive(Clone, Debug)]
@@ -317,7 +321,7 @@ pub struct RunHandle {
     log_path: Option<PathBuf>,
     origins: Option<SharedTable>,
     control_thread: std::thread::JoinHandle<ControlOutcome>,
-    script_thread: std::thread::JoinHandle<Result<(), String>>,
+    script_thread: std::thread::JoinHandle<Result<(), ProducerError>>,
     logger_thread: std::thread::JoinHandle<LogOutcome>,
     side_logs: Sender<SideRequest>,
     link_limits: LinkLimits,
@@ -347,7 +351,7 @@ impl Drop for SignalWatch {
 /// Requests to the logger thread.
 enum SideRequest {
     /// Open a side log at the next record; answers once it is open.
-    Start(PathBuf, Sender<Result<(), String>>),
+    Start(PathBuf, Sender<Result<(), SideLogError>>),
     /// Close the side log; answers with what it holds.
     Stop(Sender<Option<SideLog>>),
 }
@@ -568,13 +572,13 @@ impl RunHandle {
     /// Whether the control loop has finished.
     /// Start writing a second log to `path` from the next tick on (closing
     /// one already open); waits until the file is open.
-    pub fn start_side_log(&self, path: &Path) -> Result<(), String> {
+    pub fn start_side_log(&self, path: &Path) -> Result<(), SideLogError> {
         let (tx, rx) = crossbeam::channel::bounded(1);
         self.side_logs
             .send(SideRequest::Start(path.to_path_buf(), tx))
-            .map_err(|_| "the logger has stopped".to_string())?;
+            .map_err(|_| SideLogError::LoggerStopped)?;
         rx.recv_timeout(Duration::from_secs(5))
-            .map_err(|_| "the logger did not answer (is the run over?)".to_string())?
+            .map_err(|_| SideLogError::NoAnswer)?
     }
 
     /// Close the second log; `None` when none was open.
@@ -597,10 +601,9 @@ impl RunHandle {
     pub fn watch_signals(
         &self,
         mut on: impl FnMut(OperatorSignal, &Signals) + Send + 'static,
-    ) -> Result<SignalWatch, String> {
+    ) -> std::io::Result<SignalWatch> {
         use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
-        let mut sigs = signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP])
-            .map_err(|e| format!("cannot install the signal handlers: {e}"))?;
+        let mut sigs = signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP])?;
         let handle = sigs.handle();
         let signals = self.signals.clone();
         std::thread::Builder::new()
@@ -614,8 +617,7 @@ impl RunHandle {
                     };
                     on(s, &signals);
                 }
-            })
-            .map_err(|e| format!("cannot start the signal thread: {e}"))?;
+            })?;
         Ok(SignalWatch { handle })
     }
 
@@ -630,7 +632,7 @@ impl RunHandle {
         RunSummary {
             backend: self.backend_name,
             reason: ctl.reason,
-            script_error: script.err(),
+            script_error: script.err().map(|e| e.to_string()),
             duration: log.figures.duration,
             ticks: ctl.counters.ticks,
             counters: ctl.counters,
@@ -675,7 +677,7 @@ fn logger(
     let mut quality = LinkQuality::Good;
     let mut csv: Option<CsvLog> = None;
     let mut side: Option<SideWriter> = None;
-    let mut side_pending: Option<(PathBuf, Sender<Result<(), String>>)> = None;
+    let mut side_pending: Option<(PathBuf, Sender<Result<(), SideLogError>>)> = None;
     let close_side = |side: &mut Option<SideWriter>| -> Option<SideLog> {
         let mut w = side.take()?;
         // A failed flush leaves fewer rows than counted: say so in the answer.
@@ -697,12 +699,12 @@ fn logger(
                 SideRequest::Start(path, reply) => {
                     close_side(&mut side);
                     if let Some((_, old)) = side_pending.replace((path, reply)) {
-                        let _ = old.send(Err("replaced by a newer `log start`".into()));
+                        let _ = old.send(Err(SideLogError::Replaced));
                     }
                 }
                 SideRequest::Stop(reply) => {
                     if let Some((_, old)) = side_pending.take() {
-                        let _ = old.send(Err("stopped before the first row".into()));
+                        let _ = old.send(Err(SideLogError::NoRow));
                     }
                     let _ = reply.send(close_side(&mut side));
                 }
@@ -725,7 +727,7 @@ fn logger(
                         let _ = reply.send(Ok(()));
                     }
                     Err(e) => {
-                        let _ = reply.send(Err(e));
+                        let _ = reply.send(Err(e.into()));
                     }
                 }
             }
@@ -738,7 +740,7 @@ fn logger(
                             eprintln!("\nerror: {e}; stopping smoothly");
                             signals.log_failed.store(true, Ordering::SeqCst);
                             signals.stop.store(true, Ordering::SeqCst);
-                            error = Some(e);
+                            error = Some(e.to_string());
                         }
                     }
                 }

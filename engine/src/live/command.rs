@@ -82,28 +82,54 @@ pub enum Command {
     Exit,
 }
 
-fn number(word: &str, what: &str) -> Result<f64, String> {
+/// A prompt line that is a short command used wrongly; the message says how
+/// to use it.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum CommandError {
+    /// The command's usage line: the words do not fit it.
+    #[error("{0}")]
+    Usage(&'static str),
+    #[error("{what}: `{word}` is not a number")]
+    NotANumber { what: &'static str, word: String },
+    #[error("`over` needs a duration in seconds ({0})")]
+    NoDuration(&'static str),
+    #[error("over {0}: the duration must be > 0 s")]
+    NonPositiveDuration(String),
+    #[error("unexpected `{word}` ({usage})")]
+    Unexpected { word: String, usage: &'static str },
+    #[error("jog: unknown axis `{0}`: use one of x, y, z (mm), roll, pitch, yaw (deg)")]
+    UnknownAxis(String),
+    #[error("goto needs six numbers ({0})")]
+    GotoArity(&'static str),
+    #[error("speed {0}: give a factor in (0, 1000%]")]
+    SpeedRange(String),
+    #[error("`{0}` takes no arguments")]
+    NoArguments(String),
+}
+
+fn number(word: &str, what: &'static str) -> Result<f64, CommandError> {
     let w = word.trim_start_matches('+');
     match w.parse::<f64>() {
         Ok(v) if v.is_finite() => Ok(v),
-        _ => Err(format!("{what}: `{word}` is not a number")),
+        _ => Err(CommandError::NotANumber {
+            what,
+            word: word.to_string(),
+        }),
     }
 }
 
 /// `[over SECONDS] [now]` at the end of a move.
-fn tail(words: &[&str], usage: &str) -> Result<(Option<f64>, bool), String> {
+fn tail(words: &[&str], usage: &'static str) -> Result<(Option<f64>, bool), CommandError> {
     let mut duration = None;
     let mut now = false;
     let mut i = 0;
     while i < words.len() {
         match words[i] {
             "over" => {
-                let w = words
-                    .get(i + 1)
-                    .ok_or_else(|| format!("`over` needs a duration in seconds ({usage})"))?;
+                let w = words.get(i + 1).ok_or(CommandError::NoDuration(usage))?;
                 let d = number(w, "over")?;
                 if d <= 0.0 {
-                    return Err(format!("over {w}: the duration must be > 0 s"));
+                    return Err(CommandError::NonPositiveDuration(w.to_string()));
                 }
                 duration = Some(d);
                 i += 2;
@@ -112,13 +138,18 @@ fn tail(words: &[&str], usage: &str) -> Result<(Option<f64>, bool), String> {
                 now = true;
                 i += 1;
             }
-            w => return Err(format!("unexpected `{w}` ({usage})")),
+            w => {
+                return Err(CommandError::Unexpected {
+                    word: w.to_string(),
+                    usage,
+                })
+            }
         }
     }
     Ok((duration, now))
 }
 
-fn jog(words: &[&str]) -> Result<Command, String> {
+fn jog(words: &[&str]) -> Result<Command, CommandError> {
     const USAGE: &str =
         "usage: jog AXIS AMOUNT [over SECONDS] [now], e.g. jog z +5 (mm) or jog roll -2 (deg)";
     if words.is_empty() {
@@ -126,22 +157,23 @@ fn jog(words: &[&str]) -> Result<Command, String> {
     }
     if words[0] == "speed" {
         const SPEED: &str = "usage: jog speed MM_PER_S [DEG_PER_S], e.g. jog speed 10 5";
-        let lin = number(words.get(1).ok_or(SPEED)?, "jog speed")?;
+        let lin = number(words.get(1).ok_or(CommandError::Usage(SPEED))?, "jog speed")?;
         let ang = match words.get(2) {
             Some(w) => number(w, "jog speed")?,
             None => lin / 2.0,
         };
         if words.len() > 3 || !(lin > 0.0 && ang > 0.0) {
-            return Err(SPEED.into());
+            return Err(CommandError::Usage(SPEED));
         }
         return Ok(Command::JogSpeed(lin * 1e-3, ang.to_radians()));
     }
     let (Some(axis), Some(amount)) = (words.first(), words.get(1)) else {
-        return Err(USAGE.into());
+        return Err(CommandError::Usage(USAGE));
     };
-    let i = AXES.iter().position(|a| a == axis).ok_or_else(|| {
-        format!("jog: unknown axis `{axis}`: use one of x, y, z (mm), roll, pitch, yaw (deg)")
-    })?;
+    let i = AXES
+        .iter()
+        .position(|a| a == axis)
+        .ok_or_else(|| CommandError::UnknownAxis(axis.to_string()))?;
     let mut c = [0.0; 6];
     c[i] = number(amount, "jog")?;
     let (duration, now) = tail(&words[2..], USAGE)?;
@@ -152,11 +184,11 @@ fn jog(words: &[&str]) -> Result<Command, String> {
     })
 }
 
-fn goto(words: &[&str]) -> Result<Command, String> {
+fn goto(words: &[&str]) -> Result<Command, CommandError> {
     const USAGE: &str =
         "usage: goto X Y Z ROLL PITCH YAW [over SECONDS] [now] (mm, deg, relative to home)";
     if words.len() < 6 {
-        return Err(format!("goto needs six numbers ({USAGE})"));
+        return Err(CommandError::GotoArity(USAGE));
     }
     let mut c = [0.0; 6];
     for (i, w) in words[..6].iter().enumerate() {
@@ -170,35 +202,35 @@ fn goto(words: &[&str]) -> Result<Command, String> {
     })
 }
 
-fn speed(words: &[&str]) -> Result<Command, String> {
+fn speed(words: &[&str]) -> Result<Command, CommandError> {
     const USAGE: &str = "usage: speed PERCENT%, e.g. speed 50% (or speed 0.5)";
     let [w] = words else {
-        return Err(USAGE.into());
+        return Err(CommandError::Usage(USAGE));
     };
     let k = match w.strip_suffix('%') {
         Some(p) => number(p, "speed")? / 100.0,
         None => number(w, "speed")?,
     };
     if !(k > 0.0 && k <= 10.0) {
-        return Err(format!("speed {w}: give a factor in (0, 1000%]"));
+        return Err(CommandError::SpeedRange(w.to_string()));
     }
     Ok(Command::Speed(k))
 }
 
 /// Parse one prompt line. A line whose first word is not a short command is
 /// Rhai source, returned whole.
-pub fn parse(line: &str) -> Result<Command, String> {
+pub fn parse(line: &str) -> Result<Command, CommandError> {
     let trimmed = line.trim();
     let words: Vec<&str> = trimmed.split_whitespace().collect();
     let Some(first) = words.first() else {
         return Ok(Command::Empty);
     };
     let rest = &words[1..];
-    let alone = |c: Command| -> Result<Command, String> {
+    let alone = |c: Command| -> Result<Command, CommandError> {
         if rest.is_empty() {
             Ok(c)
         } else {
-            Err(format!("`{first}` takes no arguments"))
+            Err(CommandError::NoArguments(first.to_string()))
         }
     };
     match *first {
@@ -229,22 +261,22 @@ pub fn parse(line: &str) -> Result<Command, String> {
                 path: PathBuf::from(file),
                 now: true,
             }),
-            _ => Err("usage: run FILE.rhai [now]".into()),
+            _ => Err(CommandError::Usage("usage: run FILE.rhai [now]")),
         },
         "log" => match rest {
             ["start", file] => Ok(Command::LogStart(PathBuf::from(file))),
             ["stop"] => Ok(Command::LogStop),
-            _ => Err("usage: log start FILE.csv | log stop".into()),
+            _ => Err(CommandError::Usage("usage: log start FILE.csv | log stop")),
         },
         "help" => match rest {
             [] => Ok(Command::Help(None)),
             [topic] => Ok(Command::Help(Some(topic.to_string()))),
-            _ => Err("usage: help [TOPIC]".into()),
+            _ => Err(CommandError::Usage("usage: help [TOPIC]")),
         },
         "timing" => match rest {
             ["on"] => Ok(Command::Timing(true)),
             ["off"] => Ok(Command::Timing(false)),
-            _ => Err("usage: timing on|off".into()),
+            _ => Err(CommandError::Usage("usage: timing on|off")),
         },
         _ => Ok(Command::Script(trimmed.to_string())),
     }
@@ -379,17 +411,39 @@ mod tests {
 
     #[test]
     fn bad_commands_say_what_to_type() {
-        assert!(parse("jog q 5").unwrap_err().contains("unknown axis `q`"));
-        assert!(parse("jog z five").unwrap_err().contains("not a number"));
-        assert!(parse("jog z").unwrap_err().contains("usage: jog"));
-        assert!(parse("jog speed").unwrap_err().contains("usage: jog speed"));
+        assert!(parse("jog q 5")
+            .unwrap_err()
+            .to_string()
+            .contains("unknown axis `q`"));
+        assert!(parse("jog z five")
+            .unwrap_err()
+            .to_string()
+            .contains("not a number"));
+        assert!(parse("jog z")
+            .unwrap_err()
+            .to_string()
+            .contains("usage: jog"));
+        assert!(parse("jog speed")
+            .unwrap_err()
+            .to_string()
+            .contains("usage: jog speed"));
         assert!(parse("jog speed -1")
             .unwrap_err()
+            .to_string()
             .contains("usage: jog speed"));
-        assert!(parse("log").unwrap_err().contains("usage: log"));
-        assert!(parse("log start").unwrap_err().contains("usage: log"));
-        assert!(parse("goto 1 2 3").unwrap_err().contains("six numbers"));
-        assert!(parse("jog z 5 over -1").unwrap_err().contains("> 0 s"));
+        assert!(parse("log").unwrap_err().to_string().contains("usage: log"));
+        assert!(parse("log start")
+            .unwrap_err()
+            .to_string()
+            .contains("usage: log"));
+        assert!(parse("goto 1 2 3")
+            .unwrap_err()
+            .to_string()
+            .contains("six numbers"));
+        assert!(parse("jog z 5 over -1")
+            .unwrap_err()
+            .to_string()
+            .contains("> 0 s"));
         assert!(parse("speed 0%").is_err());
         assert!(parse("stop now please").is_err());
     }

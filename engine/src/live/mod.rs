@@ -301,7 +301,7 @@ impl Live {
         }
     }
 
-    fn run(mut self) -> Result<(), String> {
+    fn run(mut self) {
         // At rest at home until the first motion (the control thread
         // approaches it first if the platform is elsewhere).
         self.sink().mark_idle();
@@ -314,11 +314,11 @@ impl Live {
             }
             if s.ended {
                 self.send(LiveEvent::Ended);
-                return Ok(());
+                return;
             }
             if s.quit {
                 s.brake();
-                return Ok(());
+                return;
             }
             if s.replace {
                 s.replace = false;
@@ -401,7 +401,8 @@ pub fn producer(
             jog_ended: 0,
             cut: false,
         };
-        live.run()
+        live.run();
+        Ok(())
     });
     (body, tx)
 }

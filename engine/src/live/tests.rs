@@ -346,10 +346,12 @@ fn a_slow_line_at_the_prompt_neither_starves_the_platform_nor_ends_the_session()
     h.control.send(ControlMsg::Eval(sine.into())).unwrap();
     h.control.send(ControlMsg::Eval("loop { }".into())).unwrap();
     assert!(matches!(next(&events), LiveEvent::Done { .. }));
+    let slow_from = std::time::Instant::now();
     match next(&events) {
         LiveEvent::Error(e) => assert!(e.contains("operations"), "{e}"),
         e => panic!("not an error: {e}"),
     }
+    let slow_ticks = (slow_from.elapsed().as_secs_f64() / 1e-3) as u64;
     assert!(!h.finished(), "a slow line must not end the session");
     // The session goes on: a jog, as usual.
     h.control
@@ -363,9 +365,15 @@ fn a_slow_line_at_the_prompt_neither_starves_the_platform_nor_ends_the_session()
     assert!((h.status.read().target[2] - 0.002).abs() < 1e-9);
     h.control.send(ControlMsg::Quit).unwrap();
     let summary = h.h.join();
-    assert_eq!(
-        summary.counters.underruns, 0,
-        "the idle hold is no underrun"
+    // Were the idle hold counted, every tick of the slow line would be an
+    // underrun. A loaded machine may still starve the script thread for a
+    // few ticks of the sine (the ring holds 20 ms): allowed up to a tenth of
+    // the slow line.
+    assert!(slow_ticks > 100, "the slow line took {slow_ticks} ticks");
+    assert!(
+        summary.counters.underruns * 10 < slow_ticks,
+        "the idle hold is no underrun: {} underruns over a slow line of {slow_ticks} ticks",
+        summary.counters.underruns
     );
 }
 

@@ -13,7 +13,7 @@ pub mod read;
 pub mod stats;
 pub mod writer;
 
-pub use writer::{check_log, SideLog};
+pub use writer::{check_log, LogWriteError, SideLog, SideLogError};
 
 use crate::backend::LinkStats;
 use crate::robot::{Joints, JOINT_NAMES, NJ};
@@ -211,23 +211,28 @@ pub struct Columns {
     pub compute: usize,
 }
 
+/// A column every run log has is missing from a header.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("the log has no column `{0}`")]
+pub struct MissingColumn(pub String);
+
 impl Columns {
     /// Find every column in `header`; the error names the first one missing.
-    pub fn find(header: &[&str]) -> Result<Columns, String> {
-        let idx = |name: &str| -> Result<usize, String> {
+    pub fn find(header: &[&str]) -> Result<Columns, MissingColumn> {
+        let idx = |name: &str| -> Result<usize, MissingColumn> {
             header
                 .iter()
                 .position(|h| *h == name)
-                .ok_or_else(|| format!("the log has no column `{name}`"))
+                .ok_or_else(|| MissingColumn(name.to_string()))
         };
-        let pose = |prefix: &str| -> Result<[usize; 6], String> {
+        let pose = |prefix: &str| -> Result<[usize; 6], MissingColumn> {
             let mut out = [0; 6];
             for (i, a) in POSE_AXES.iter().enumerate() {
                 out[i] = idx(&format!("{prefix}_{a}"))?;
             }
             Ok(out)
         };
-        let joints = |prefix: &str, unit: &str| -> Result<[usize; NJ], String> {
+        let joints = |prefix: &str, unit: &str| -> Result<[usize; NJ], MissingColumn> {
             let mut out = [0; NJ];
             for (i, n) in JOINT_NAMES.iter().enumerate() {
                 out[i] = idx(&format!("{prefix}_{n}_{unit}"))?;

@@ -7,7 +7,7 @@
 //! could not compute); the time column must be finite, increasing and evenly
 //! spaced (one row per tick), and its spacing gives the sample rate.
 
-use super::{Columns, IMU_AXES, POSE_AXES};
+use super::{Columns, IMU_AXES, LINK_COLUMNS, POSE_AXES};
 use crate::robot::{JOINT_NAMES, NJ};
 use std::collections::HashMap;
 use std::io::Read;
@@ -81,6 +81,10 @@ pub struct RunLog {
     pub true_pose: Option<[Vec<f64>; 6]>,
     /// IMU specific force (m/s²) and gyro (rad/s), platform frame.
     pub imu: Option<[Vec<f64>; 6]>,
+    /// The link's counters (`link_sent`, `link_received`,
+    /// `link_commands_lost`, `link_sensors_lost`, `link_latency_ticks`), in
+    /// logs of a backend that talks over a wire.
+    pub link: Option<[Vec<f64>; 5]>,
     /// `F_*` flag bits.
     pub flags: Vec<u32>,
     /// Tick start lateness (µs).
@@ -140,10 +144,10 @@ impl RunLog {
             .map_err(io)?;
         check_first_line(&head, &source)?;
         let len = std::fs::metadata(path).map_err(io)?.len();
-        crate::files::log_fits(len, crate::files::available_memory()).map_err(|message| {
+        crate::files::log_fits(len, crate::files::available_memory()).map_err(|e| {
             LogError::Invalid {
                 source_name: source.clone(),
-                message,
+                message: e.to_string(),
             }
         })?;
         let bytes = std::fs::read(path).map_err(io)?;
@@ -272,6 +276,9 @@ impl RunLog {
         if let (Some(d), Some(s)) = (self.imu.as_mut(), other.imu) {
             ext(d, s.into());
         }
+        if let (Some(d), Some(s)) = (self.link.as_mut(), other.link) {
+            ext(d, s.into());
+        }
         self.flags.extend(other.flags);
         self.period_error_us.extend(other.period_error_us);
         self.compute_us.extend(other.compute_us);
@@ -339,8 +346,11 @@ impl RunLog {
                 return group.map(|g| g[j].clone());
             }
         }
-        let imu = IMU_AXES.iter().position(|a| *a == name)?;
-        self.imu.as_ref().map(|g| g[imu].clone())
+        if let Some(i) = IMU_AXES.iter().position(|a| *a == name) {
+            return self.imu.as_ref().map(|g| g[i].clone());
+        }
+        let i = LINK_COLUMNS.iter().position(|c| *c == name)?;
+        self.link.as_ref().map(|g| g[i].clone())
     }
 
     /// The sample period (s), from the time column: the mean step, after
@@ -424,6 +434,7 @@ fn empty_log(source: &str, cols: &Columns, capacity: usize) -> RunLog {
         residual_mm: Vec::with_capacity(capacity),
         true_pose: cols.true_pose.map(|_| arrays(capacity)),
         imu: cols.imu.map(|_| arrays(capacity)),
+        link: cols.link.map(|_| arrays(capacity)),
         flags: Vec::with_capacity(capacity),
         period_error_us: Vec::with_capacity(capacity),
         compute_us: Vec::with_capacity(capacity),
@@ -526,7 +537,7 @@ enum Slot {
 
 /// The log's numeric columns the report reads, in the order the direct
 /// reader fills them: time, target, setpoint, estimate, q_ref, q, v,
-/// current, i_ff, residual, true pose, IMU, period error, compute time.
+/// current, i_ff, residual, true pose, IMU, link counters, period error, compute time.
 fn numeric_columns(cols: &Columns) -> Vec<usize> {
     let mut c = vec![cols.t];
     c.extend(cols.target);
@@ -540,6 +551,7 @@ fn numeric_columns(cols: &Columns) -> Vec<usize> {
     c.push(cols.residual);
     c.extend(cols.true_pose.into_iter().flatten());
     c.extend(cols.imu.into_iter().flatten());
+    c.extend(cols.link.into_iter().flatten());
     c.push(cols.period_error);
     c.push(cols.compute);
     c
@@ -679,6 +691,11 @@ fn parse_rows_direct(text: &str, cols: &Columns, width: usize, source: &str) -> 
             d[a] = take();
         }
     }
+    if let Some(d) = log.link.as_mut() {
+        for c in 0..5 {
+            d[c] = take();
+        }
+    }
     log.period_error_us = take();
     log.compute_us = take();
     Some(log)
@@ -791,6 +808,11 @@ fn parse_rows_csv(
         if let (Some(c), Some(dst)) = (cols.imu, log.imu.as_mut()) {
             for a in 0..6 {
                 dst[a].push(num(c[a])?);
+            }
+        }
+        if let (Some(c), Some(dst)) = (cols.link, log.link.as_mut()) {
+            for k in 0..5 {
+                dst[k].push(num(c[k])?);
             }
         }
         log.flags.push(int(cols.flags)? as u32);

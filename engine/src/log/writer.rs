@@ -10,6 +10,38 @@ use crate::units::coords_from_si;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
+/// Why a run log cannot be written.
+#[derive(Debug, thiserror::Error)]
+pub enum LogWriteError {
+    /// The log's folder is missing and cannot be made.
+    #[error("cannot create the log's folder {}: {source} ({HINT})", dir.display())]
+    Folder {
+        dir: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file cannot be created (a directory, no permission, …).
+    #[error("cannot create the log {}: {source} ({HINT})", path.display())]
+    Create {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file was created but cannot take data (a full disk).
+    #[error("cannot write the log {}: {source} (is the disk full? free some space or {HINT})", path.display())]
+    Write {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// A row (or the header) could not be written.
+    #[error("{0}")]
+    Row(#[from] csv::Error),
+}
+
+/// What to do about a log that cannot be written.
+const HINT: &str = "choose another with --log";
+
 /// Bytes [`check_log`] writes to prove the log's disk can take a run's
 /// start (about 40 ms of log).
 const LOG_PROBE: usize = 64 * 1024;
@@ -18,28 +50,29 @@ const LOG_PROBE: usize = 64 * 1024;
 /// folder is made if missing, the file is created and 64 KiB are written and synced (then truncated), so
 /// a directory, an unwritable place or a full disk is refused with a
 /// message that says what to do. The run itself still watches every write.
-pub fn check_log(path: &Path) -> Result<(), String> {
+pub fn check_log(path: &Path) -> Result<(), LogWriteError> {
     use std::io::Write;
-    let hint = "choose another with --log";
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| {
-            format!(
-                "cannot create the log's folder {}: {e} ({hint})",
-                dir.display()
-            )
+        std::fs::create_dir_all(dir).map_err(|source| LogWriteError::Folder {
+            dir: dir.to_path_buf(),
+            source,
         })?;
     }
-    let mut file = std::fs::File::create(path)
-        .map_err(|e| format!("cannot create the log {}: {e} ({hint})", path.display()))?;
+    let mut file = create(path)?;
     let written = file
         .write_all(&[b'\n'; LOG_PROBE])
         .and_then(|_| file.sync_data())
         .and_then(|_| file.set_len(0));
-    written.map_err(|e| {
-        format!(
-            "cannot write the log {}: {e} (is the disk full? free some space or {hint})",
-            path.display()
-        )
+    written.map_err(|source| LogWriteError::Write {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+fn create(path: &Path) -> Result<std::fs::File, LogWriteError> {
+    std::fs::File::create(path).map_err(|source| LogWriteError::Create {
+        path: path.to_path_buf(),
+        source,
     })
 }
 
@@ -53,6 +86,21 @@ pub struct SideLog {
     /// Run time of the first and the last row (s).
     pub from_t: f64,
     pub to_t: f64,
+}
+
+/// Why a side log did not start.
+#[derive(Debug, thiserror::Error)]
+pub enum SideLogError {
+    #[error(transparent)]
+    File(#[from] LogWriteError),
+    #[error("the logger has stopped")]
+    LoggerStopped,
+    #[error("the logger did not answer (is the run over?)")]
+    NoAnswer,
+    #[error("replaced by a newer `log start`")]
+    Replaced,
+    #[error("stopped before the first row")]
+    NoRow,
 }
 
 /// The side log the logger thread writes beside the run's log.
@@ -70,13 +118,10 @@ pub(crate) struct CsvLog {
 }
 
 impl CsvLog {
-    pub(crate) fn open(path: &Path, r: &TickRecord) -> Result<CsvLog, String> {
-        let file = std::fs::File::create(path)
-            .map_err(|e| format!("cannot create the log {}: {e}", path.display()))?;
+    pub(crate) fn open(path: &Path, r: &TickRecord) -> Result<CsvLog, LogWriteError> {
+        let file = create(path)?;
         let mut writer = csv::Writer::from_writer(std::io::BufWriter::with_capacity(1 << 20, file));
-        writer
-            .write_record(header_with_link(r.has_true, r.has_imu, r.has_link))
-            .map_err(|e| e.to_string())?;
+        writer.write_record(header_with_link(r.has_true, r.has_imu, r.has_link))?;
         Ok(CsvLog {
             writer,
             field: String::with_capacity(32),
@@ -84,7 +129,7 @@ impl CsvLog {
         })
     }
 
-    fn num(&mut self, v: f64) -> Result<(), String> {
+    fn num(&mut self, v: f64) -> Result<(), csv::Error> {
         // Shortest representation that reads back to the same f64.
         let text = if v.is_finite() {
             self.float.format_finite(v)
@@ -95,9 +140,7 @@ impl CsvLog {
         } else {
             "-inf"
         };
-        self.writer
-            .write_field(text.as_bytes())
-            .map_err(|e| e.to_string())
+        self.writer.write_field(text.as_bytes())
     }
 
     pub(crate) fn row(
@@ -106,13 +149,12 @@ impl CsvLog {
         label: &str,
         fast: bool,
         has_link: bool,
-    ) -> Result<(), String> {
+    ) -> Result<(), csv::Error> {
         self.field.clear();
         let _ = write!(self.field, "{}", r.tick);
-        let w = |e: csv::Error| e.to_string();
-        self.writer.write_field(self.field.as_bytes()).map_err(w)?;
+        self.writer.write_field(self.field.as_bytes())?;
         self.num(r.t)?;
-        self.writer.write_field(label.as_bytes()).map_err(w)?;
+        self.writer.write_field(label.as_bytes())?;
         for v in coords_from_si(r.target) {
             self.num(v)?;
         }
@@ -149,12 +191,12 @@ impl CsvLog {
             ] {
                 self.field.clear();
                 let _ = write!(self.field, "{v}");
-                self.writer.write_field(self.field.as_bytes()).map_err(w)?;
+                self.writer.write_field(self.field.as_bytes())?;
             }
         }
         self.field.clear();
         let _ = write!(self.field, "{}", r.flags);
-        self.writer.write_field(self.field.as_bytes()).map_err(w)?;
+        self.writer.write_field(self.field.as_bytes())?;
         // Timing is real only under the wall clock; virtual-clock logs stay reproducible.
         let (pe, ct) = if fast {
             (0.0, 0.0)
@@ -163,6 +205,6 @@ impl CsvLog {
         };
         self.num(pe)?;
         self.num(ct)?;
-        self.writer.write_record(None::<&[u8]>).map_err(w)
+        self.writer.write_record(None::<&[u8]>)
     }
 }

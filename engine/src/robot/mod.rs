@@ -338,13 +338,18 @@ impl ControlMode {
     }
 
     /// The mode named `name`; the error lists the names there are.
-    pub fn parse(name: &str) -> Result<ControlMode, String> {
+    pub fn parse(name: &str) -> Result<ControlMode, UnknownControlMode> {
         ControlMode::ALL
             .into_iter()
             .find(|m| m.name() == name)
-            .ok_or_else(|| format!("`{name}` is no control mode: give pd, gravity or full"))
+            .ok_or_else(|| UnknownControlMode(name.to_string()))
     }
 }
+
+/// A control mode's name that is none of [`ControlMode::ALL`].
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("`{0}` is no control mode: give pd, gravity or full")]
+pub struct UnknownControlMode(pub String);
 
 impl fmt::Display for ControlMode {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {

@@ -529,7 +529,7 @@ fn control(r: &RawControl, c: &Checker<'_>) -> Result<ControlModel, RobotError> 
     let defaults = ControlModel::default();
     Ok(ControlModel {
         mode: match &r.mode {
-            Some(m) => ControlMode::parse(m).map_err(|e| c.err("control.mode", e))?,
+            Some(m) => ControlMode::parse(m).map_err(|e| c.err("control.mode", e.to_string()))?,
             None => defaults.mode,
         },
         feedforward_share: match r.feedforward_share {
