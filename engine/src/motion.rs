@@ -763,18 +763,10 @@ impl Motion {
                 k
             }
             Motion::Custom { duration, f, memo } => custom_eval(*duration, f, memo, t)?,
-            Motion::Seq(parts) => {
-                let mut start = 0.0;
-                let last = parts.len().saturating_sub(1);
-                for (i, m) in parts.iter().enumerate() {
-                    let d = m.duration();
-                    if t < start + d || i == last {
-                        return m.eval_in((t - start).clamp(0.0, d));
-                    }
-                    start += d;
-                }
-                Kin::default()
-            }
+            Motion::Seq(parts) => match part_at(parts, t) {
+                Some((m, start, d)) => return m.eval_in((t - start).clamp(0.0, d)),
+                None => Kin::default(),
+            },
             Motion::Chain(last) => {
                 // The part that holds t: the earliest link whose chain
                 // before it ends at or before t.
@@ -916,17 +908,9 @@ impl Motion {
             Motion::Label(m, ..) | Motion::Scale(m, _) => m.rest_until(t),
             Motion::Speed(m, k) => m.rest_until(t * k).map(|e| e / k),
             Motion::Seq(parts) => {
-                let mut start = 0.0;
-                let last = parts.len().saturating_sub(1);
-                for (i, m) in parts.iter().enumerate() {
-                    let d = m.duration();
-                    if t < start + d || i == last {
-                        let end = m.rest_until(t - start)?;
-                        return Some(start + end.min(d));
-                    }
-                    start += d;
-                }
-                None
+                let (m, start, d) = part_at(parts, t)?;
+                let end = m.rest_until(t - start)?;
+                Some(start + end.min(d))
             }
             _ => None,
         }
@@ -1166,6 +1150,21 @@ fn waypoints_eval(from: Coords, points: &[(Coords, f64)], t: f64) -> Kin {
         k.a[j] = a;
     }
     k
+}
+
+/// The part of a sequence that holds time `t` (the last one past the end),
+/// with its start and duration; `None` for an empty sequence.
+fn part_at(parts: &[Motion], t: f64) -> Option<(&Motion, f64, f64)> {
+    let mut start = 0.0;
+    let last = parts.len().checked_sub(1)?;
+    for (i, m) in parts.iter().enumerate() {
+        let d = m.duration();
+        if t < start + d || i == last {
+            return Some((m, start, d));
+        }
+        start += d;
+    }
+    None
 }
 
 fn custom_eval(

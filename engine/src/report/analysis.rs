@@ -3,7 +3,7 @@
 //! ([`ReportOptions`]) and the numbers ([`ReportMetrics`]) it yields.
 
 use super::currents::{self, CurrentComparison};
-use super::derive::{self, Motion};
+use super::derive::{self, PoseRates};
 use super::error::ReportError;
 use super::estimate::{estimate, Estimator};
 use super::filter::LowPass;
@@ -126,7 +126,7 @@ pub(crate) struct Analysis<'a> {
     pub dt: f64,
     pub filter: LowPass,
     pub estimate: [Vec<f64>; 6],
-    pub motion: Motion,
+    pub motion: PoseRates,
     /// IMU predicted from the estimate: specific force, gyro.
     pub imu_predicted: Option<ImuTraces>,
     pub metrics: ReportMetrics,

@@ -104,7 +104,7 @@ pub fn rotation(roll: f64, pitch: f64, yaw: f64) -> Rotation3<f64> {
 /// Velocities and accelerations of a sampled pose, SI units, in the frame
 /// the pose is expressed in (home frame) unless a field says otherwise.
 #[derive(Clone, Debug, Default)]
-pub struct Motion {
+pub struct PoseRates {
     /// Linear velocity of P's origin (m/s), `[x, y, z]`.
     pub velocity: [Vec<f64>; 3],
     /// Linear acceleration of P's origin (m/s²).
@@ -121,9 +121,9 @@ pub struct Motion {
     pub rotations: Vec<Rotation3<f64>>,
 }
 
-/// Derive [`Motion`] from a pose in log units (`[x, y, z]` mm, `[roll, pitch,
+/// Derive [`PoseRates`] from a pose in log units (`[x, y, z]` mm, `[roll, pitch,
 /// yaw]` deg), sampled every `h` s.
-pub fn motion(pose_mm_deg: &[Vec<f64>; 6], h: f64) -> Motion {
+pub fn motion(pose_mm_deg: &[Vec<f64>; 6], h: f64) -> PoseRates {
     let n = pose_mm_deg[0].len();
     let pos: Vec<Vec<f64>> = (0..3)
         .map(|a| pose_mm_deg[a].iter().map(|v| v * 1e-3).collect())
@@ -147,7 +147,7 @@ pub fn motion(pose_mm_deg: &[Vec<f64>; 6], h: f64) -> Motion {
             .collect();
         std::array::from_fn(|k| b.iter().map(|v| v[k]).collect())
     };
-    Motion {
+    PoseRates {
         velocity: std::array::from_fn(|a| velocity(&pos[a], h)),
         acceleration: std::array::from_fn(|a| acceleration(&pos[a], h)),
         omega_body: body(&omega),
@@ -159,11 +159,11 @@ pub fn motion(pose_mm_deg: &[Vec<f64>; 6], h: f64) -> Motion {
 }
 
 /// What an IMU at `r_p` (m, in the platform frame) should read, given the
-/// platform's [`Motion`] and gravity `g` (m/s², in the frame of the pose, e.g.
+/// platform's [`PoseRates`] and gravity `g` (m/s², in the frame of the pose, e.g.
 /// `[0, 0, −9.81]`): `(specific force, gyro)` in the platform frame, each
 /// `[x, y, z]` per sample.
 pub fn imu_prediction(
-    m: &Motion,
+    m: &PoseRates,
     r_p: &Vector3<f64>,
     g: &Vector3<f64>,
 ) -> ([Vec<f64>; 3], [Vec<f64>; 3]) {

@@ -12,7 +12,7 @@
 //! reach is refused before anything moves.
 
 use super::error::{PlayFailure, StopSignal};
-use super::producer::{PlayError, Producer, Stop};
+use super::producer::{PlayError, Sampler, Stop};
 use super::session::Session;
 use super::value::{
     axis_index, err, finite, non_negative, pose_of, positive, HostResult, ScriptMotion,
@@ -58,7 +58,7 @@ fn play_motion(
 fn sampler<'a>(
     session: &'a Session,
     verb: &str,
-) -> HostResult<std::sync::MutexGuard<'a, Option<Producer>>> {
+) -> HostResult<std::sync::MutexGuard<'a, Option<Sampler>>> {
     if session.guard.in_closure() {
         return err(format!(
             "{verb}() cannot be called inside a motion closure: a closure only computes the pose at its time t; call {verb}() at the top level or in a function, outside motion(...)"
@@ -79,7 +79,7 @@ fn with_producer(
     ctx: &NativeCallContext,
     session: &Session,
     verb: &str,
-    f: impl FnOnce(&mut Producer, u32) -> Result<(), PlayError>,
+    f: impl FnOnce(&mut Sampler, u32) -> Result<(), PlayError>,
 ) -> HostResult<()> {
     let origin = origin_of(ctx, session);
     let id = session

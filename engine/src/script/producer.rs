@@ -186,7 +186,7 @@ pub enum PlayError {
 }
 
 /// Samples motions into a sink, keeping time and the state the last one ended in.
-pub struct Producer {
+pub struct Sampler {
     pub(crate) sink: Box<dyn AnySink>,
     cfg: ProducerConfig,
     dt: f64,
@@ -198,12 +198,12 @@ pub struct Producer {
     last_origin: u32,
 }
 
-impl Producer {
+impl Sampler {
     pub(crate) fn new(sink: Box<dyn AnySink>, cfg: ProducerConfig, stop: Arc<AtomicBool>) -> Self {
         let dt = 1.0 / cfg.rate_hz;
         let mut cfg = cfg;
         cfg.join.dt = dt;
-        Producer {
+        Sampler {
             sink,
             cfg,
             dt,

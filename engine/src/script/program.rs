@@ -8,7 +8,7 @@
 
 use super::error::{from_eval, ErrorKind, ScriptError};
 use super::host::build_engine;
-use super::producer::{Producer, SetpointSink, SharedTable};
+use super::producer::{Sampler, SetpointSink, SharedTable};
 use super::session::Session;
 use super::ScriptConfig;
 use crate::motion::Kin;
@@ -151,7 +151,7 @@ impl Program {
 
     /// Attach a sink for [`Program::eval_line`] (replacing any).
     pub fn attach<S: SetpointSink + 'static>(&mut self, sink: S) {
-        let p = Producer::new(
+        let p = Sampler::new(
             Box::new(sink),
             self.session.config.producer.clone(),
             self.session.guard.stop.clone(),

@@ -4,7 +4,7 @@
 
 use super::config::ScriptConfig;
 use super::memory::{self, MemoryMeter};
-use super::producer::{Producer, SharedTable};
+use super::producer::{Sampler, SharedTable};
 use super::resolver::Sources;
 use rhai::{Dynamic, Engine, AST};
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
@@ -86,7 +86,7 @@ pub struct Session {
     /// Limits and the stop flag.
     pub guard: Guard,
     /// The sampler while a program runs.
-    pub(crate) producer: Mutex<Option<Producer>>,
+    pub(crate) producer: Mutex<Option<Sampler>>,
     /// Label table (id → name).
     pub labels: SharedTable,
     /// Script locations of `play` calls (id → `file:line:col`).
