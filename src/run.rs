@@ -27,6 +27,10 @@ pub struct RunArgs {
     /// Log file (CSV); default `logs/<script>-<unix time>.csv`.
     #[arg(long, value_name = "FILE")]
     pub log: Option<PathBuf>,
+    /// Write no log (≈ 1.5 MB/s of run; without it the run cannot be
+    /// reported, replayed or identified afterwards).
+    #[arg(long, conflicts_with_all = ["log", "report"])]
+    pub no_log: bool,
     #[command(flatten)]
     pub load: LoadArgs,
     /// Skip the dry run (for open-ended scripts); limits still apply live.
@@ -99,12 +103,16 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
     opts.control.park = args.park;
     // Without the preflight nothing has checked the stream: brake ahead of limits.
     opts.control.brake_ahead = args.no_preflight;
-    let log = args
-        .log
-        .clone()
-        .unwrap_or_else(|| default_log(&args.script));
-    engine::log::check_log(&log).map_err(|e| Failure::Setup(e.to_string()))?;
-    opts.log_path = Some(log.clone());
+    opts.log_path = if args.no_log {
+        None
+    } else {
+        let log = args
+            .log
+            .clone()
+            .unwrap_or_else(|| default_log(&args.script));
+        engine::log::check_log(&log).map_err(|e| Failure::Setup(e.to_string()))?;
+        Some(log)
+    };
     let producer: ScriptBody = Box::new(move |ctx: ProducerContext| {
         let (_, result) = program.run(ctx.sink);
         result.map(|_| ()).map_err(Into::into)
@@ -155,7 +163,7 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
         let imax = s.current.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         bar.set_position((s.t * 1000.0) as u64);
         bar.set_message(format!(
-            "t {:7.3} s  {}  x {:6.1} y {:6.1} z {:6.1} mm  r {:5.1} p {:5.1} y {:5.1}°  |I|max {:4.1} A  underruns {}",
+            "t {:7.3} s  {}  x {:6.1} y {:6.1} z {:6.1} mm  roll {:5.1} pitch {:5.1} yaw {:5.1}°  |I|max {:4.1} A  underruns {}",
             s.t,
             s.phase.name(),
             c[0],

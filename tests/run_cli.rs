@@ -105,6 +105,35 @@ fn wave_on_the_kinematic_backend_gives_a_complete_log() {
         }
     }
     assert_eq!(l.0.label_names[l.0.label[5000] as usize], "wave");
+    // The summary says how large the log is.
+    let size = std::fs::metadata(&log).unwrap().len() as f64 / 1e6;
+    let line = format!("  log:        {} ({size:.1} MB)", log.display());
+    assert!(stdout.contains(&line), "no `{line}` in {stdout}");
+}
+
+#[test]
+fn no_log_writes_no_file_and_says_so() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = write(dir.path(), "hold.rhai", "play(hold(0.5));\n");
+    let out = bin()
+        .current_dir(dir.path())
+        .arg("run")
+        .arg(&script)
+        .args(["--backend", "kinematic", "--fast", "--no-log"])
+        .output()
+        .unwrap();
+    let stdout = text(&out.stdout);
+    assert!(out.status.success(), "{stdout}{}", text(&out.stderr));
+    assert!(stdout.contains("  log:        none\n"), "{stdout}");
+    assert!(!dir.path().join("logs").exists(), "a log folder was made");
+    // A report needs a log: the two do not go together.
+    let out = run_kinematic(&script, &["--fast", "--no-log", "--report"], None);
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("--report"),
+        "{}",
+        text(&out.stderr)
+    );
 }
 
 #[test]

@@ -300,7 +300,15 @@ impl fmt::Display for RunSummary {
         }
         match (&self.log_path, &self.log_error) {
             (_, Some(e)) => writeln!(f, "  log:        FAILED: {e}")?,
-            (Some(p), None) => writeln!(f, "  log:        {}", p.display())?,
+            (Some(p), None) => match std::fs::metadata(p) {
+                Ok(m) => writeln!(
+                    f,
+                    "  log:        {} ({:.1} MB)",
+                    p.display(),
+                    m.len() as f64 / 1e6
+                )?,
+                Err(_) => writeln!(f, "  log:        {}", p.display())?,
+            },
             (None, None) => writeln!(f, "  log:        none")?,
         }
         for (k, s) in self.verdict.segments.iter().enumerate() {
