@@ -48,7 +48,8 @@ pub fn ring_depth(s: &str) -> Result<usize, String> {
 pub enum Failure {
     /// The script or the run found a violation (exit 1); the message was printed.
     Violation(String),
-    /// Usage or setup error (exit 2).
+    /// Usage or setup error, or an error in the script wherever it is found
+    /// (exit 2); an empty message was printed already.
     Setup(String),
     /// The run completed but its result is degraded (exit 3): the tracking
     /// verdict failed, or the link's quality was degraded.
@@ -70,7 +71,9 @@ pub fn exit(result: Result<(), Failure>) -> ExitCode {
             ExitCode::from(1)
         }
         Err(Failure::Setup(m)) => {
-            eprintln!("error: {m}");
+            if !m.is_empty() {
+                eprintln!("error: {m}");
+            }
             ExitCode::from(2)
         }
         Err(Failure::Degraded(m)) => {

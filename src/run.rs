@@ -70,7 +70,8 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
     let mut opts = RunOptions::new(&model);
     args.load.apply_gains(&model, &mut opts.control)?;
     args.control.apply(&model, &mut opts.control)?;
-    let script_err = |e: engine::script::ScriptError| Failure::Violation(e.to_string());
+    // A script that cannot run is a script error (exit 2), as for `check`.
+    let script_err = |e: engine::script::ScriptError| Failure::Setup(e.to_string());
 
     // 1. Preflight: the whole script through IK, every limit and the
     //    motor-current budget.
@@ -265,6 +266,7 @@ fn outcome(s: &RunSummary) -> Result<(), Failure> {
         StopReason::Terminated { signal } => Err(Failure::Terminated(signal)),
         StopReason::Fault(_) => Err(Failure::Setup(s.reason.to_string())),
         // The summary above already shows the script's error with its location.
+        StopReason::ScriptError => Err(Failure::Setup(String::new())),
         _ if s.script_error.is_some() => Err(Failure::Violation(String::new())),
         _ => Err(Failure::Violation(s.reason.to_string())),
     }

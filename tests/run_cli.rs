@@ -111,6 +111,60 @@ fn wave_on_the_kinematic_backend_gives_a_complete_log() {
     assert!(stdout.contains(&line), "no `{line}` in {stdout}");
 }
 
+/// One rule for every subcommand: 2 for usage, setup and script errors
+/// (wherever found), 1 for a valid script's motion beyond a limit.
+#[test]
+fn exit_codes_follow_one_rule_in_every_subcommand() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let syntax = write(d, "syntax.rhai", "play(hold(1)\n");
+    let types = write(d, "types.rhai", "play(1 + \"a\");\n");
+    let reach = write(d, "reach.rhai", "play(move_to(pose(#{ z: 500 }), 2));\n");
+    let missing = d.join("missing.rhai");
+    let folder = d.join("folder.rhai");
+    std::fs::create_dir(&folder).unwrap();
+    let log = d.join("log.csv");
+    let p = |p: &Path| p.to_str().unwrap().to_string();
+    let kin = [
+        "--backend",
+        "kinematic",
+        "--fast",
+        "--log",
+        log.to_str().unwrap(),
+    ];
+    let mut cases: Vec<(Vec<String>, i32)> = Vec::new();
+    for script in [&syntax, &types, &missing, &folder] {
+        let mut run = vec!["run".to_string(), p(script)];
+        run.extend(kin.iter().map(|s| s.to_string()));
+        cases.push((run, 2));
+        cases.push((vec!["check".into(), p(script)], 2));
+    }
+    let mut run = vec!["run".to_string(), p(&reach)];
+    run.extend(kin.iter().map(|s| s.to_string()));
+    cases.push((run, 1));
+    cases.push((vec!["check".into(), p(&reach)], 1));
+    for sub in ["report", "identify", "fk", "ik"] {
+        cases.push((vec![sub.into(), p(&d.join("missing.csv"))], 2));
+        cases.push((vec![sub.into(), p(&folder)], 2));
+    }
+    cases.push((vec!["run".into(), "--no-such-flag".into()], 2));
+    for (args, code) in cases {
+        let out = bin().args(&args).output().unwrap();
+        assert_eq!(
+            out.status.code(),
+            Some(code),
+            "mpscript {}: {}",
+            args.join(" "),
+            text(&out.stderr)
+        );
+        assert!(
+            text(&out.stderr).contains("error"),
+            "mpscript {}: no error message",
+            args.join(" ")
+        );
+    }
+}
+
 #[test]
 fn no_log_writes_no_file_and_says_so() {
     let dir = tempfile::tempdir().unwrap();
@@ -157,7 +211,8 @@ fn runtime_error_at_two_seconds_stops_smoothly() {
     );
     let log = dir.path().join("fails.csv");
     let out = run_kinematic(&script, &["--no-preflight"], Some(&log));
-    assert_eq!(out.status.code(), Some(1), "{}", text(&out.stdout));
+    // A script error, found mid-run: exit 2 as everywhere else.
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out.stdout));
     let stdout = text(&out.stdout);
     assert!(stdout.contains("stopped:    script error"), "{stdout}");
     assert!(stdout.contains("sensor table ran out"), "{stdout}");
@@ -232,7 +287,7 @@ fn nan_from_a_closure_stops_the_run() {
     );
     let log = dir.path().join("nan.csv");
     let out = run_kinematic(&script, &["--fast", "--no-preflight"], Some(&log));
-    assert_eq!(out.status.code(), Some(1), "{}", text(&out.stdout));
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out.stdout));
     let all = text(&out.stdout) + text(&out.stderr).as_str();
     assert!(all.contains("NaN") || all.contains("not a finite"), "{all}");
     let l = Log::read(&log);
@@ -272,6 +327,8 @@ fn a_script_that_falls_behind_underruns_then_stops() {
     );
 }
 
+static SIGNAL_RUNS: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 /// Wait until process `pid` has a thread whose name starts with `name`
 /// (`/proc/PID/task/*/comm`, 15 characters at most).
 fn wait_for_thread(pid: u32, name: &str, timeout_s: f64) {
@@ -300,6 +357,10 @@ fn wait_for_thread(pid: u32, name: &str, timeout_s: f64) {
 /// run stops smoothly (the stop ramp's flag in the log, the jerk bounded),
 /// prints its summary and leaves a complete log.
 fn signal_mid_run(sig: nix::sys::signal::Signal, code: i32, said: &str) {
+    // One at a time (each arms a SCHED_FIFO control thread on the last
+    // core), and a 0.5 s ring: a loaded machine that starves the script
+    // thread must not end the run as fallen behind before the signal.
+    let _serial = SIGNAL_RUNS.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     let log = dir.path().join("signal.csv");
     let child = bin()
@@ -308,6 +369,8 @@ fn signal_mid_run(sig: nix::sys::signal::Signal, code: i32, said: &str) {
             "scripts/wave.rhai",
             "--backend",
             "kinematic",
+            "--ring",
+            "500",
             "--log",
             log.to_str().unwrap(),
         ])
@@ -322,7 +385,13 @@ fn signal_mid_run(sig: nix::sys::signal::Signal, code: i32, said: &str) {
     let pid = nix::unistd::Pid::from_raw(child.id() as i32);
     nix::sys::signal::kill(pid, sig).unwrap();
     let out = child.wait_with_output().unwrap();
-    assert_eq!(out.status.code(), Some(code), "{}", text(&out.stderr));
+    assert_eq!(
+        out.status.code(),
+        Some(code),
+        "{}{}",
+        text(&out.stdout),
+        text(&out.stderr)
+    );
     assert!(text(&out.stdout).contains(said), "{}", text(&out.stdout));
     assert!(
         text(&out.stdout).contains("run summary"),
@@ -636,14 +705,14 @@ fn hostile_scripts_are_refused_before_arming_or_stopped_smoothly() {
         let log = dir.path().join(format!("{name}.pre.csv"));
         let out = run_kinematic_within(&script, &[], &log, 120);
         let all = text(&out.stdout) + text(&out.stderr).as_str();
-        assert_eq!(out.status.code(), Some(1), "{name}: {all}");
+        assert_eq!(out.status.code(), Some(2), "{name}: {all}");
         assert!(all.contains(says), "{name}: {all}");
         assert!(!log.exists(), "{name}: armed although refused");
         // Without it: the live run stops smoothly, with a complete log.
         let log = dir.path().join(format!("{name}.live.csv"));
         let out = run_kinematic_within(&script, &["--no-preflight"], &log, 120);
         let all = text(&out.stdout) + text(&out.stderr).as_str();
-        assert_eq!(out.status.code(), Some(1), "{name}: {all}");
+        assert_eq!(out.status.code(), Some(2), "{name}: {all}");
         assert!(all.contains(says), "{name}: {all}");
         if !log.exists() {
             // Imports are resolved when the script compiles: refused before arming.
