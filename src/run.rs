@@ -77,7 +77,10 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
     //    motor-current budget.
     let mut expected = None;
     if !args.no_preflight {
-        let mut dry = Program::from_file(&args.script).map_err(script_err)?;
+        // Quiet: the run prints what the script prints, once.
+        let mut quiet = engine::script::ScriptConfig::for_script_file(&args.script);
+        quiet.quiet = true;
+        let mut dry = Program::from_file_with(&args.script, quiet).map_err(script_err)?;
         let budget = BudgetConfig::new(&model, &opts.control);
         let report = check_program(&mut dry, &model, Some(budget), false).map_err(script_err)?;
         if let Some(v) = &report.violation {

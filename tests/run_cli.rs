@@ -166,6 +166,24 @@ fn exit_codes_follow_one_rule_in_every_subcommand() {
 }
 
 #[test]
+fn what_a_script_prints_is_printed_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = write(
+        dir.path(),
+        "says.rhai",
+        "print(\"hello from the script\");\nplay(hold(0.2));\n",
+    );
+    // The dry run says nothing of its own; the run prints it.
+    let out = run_kinematic(&script, &["--fast", "--no-log"], None);
+    let all = text(&out.stdout) + text(&out.stderr).as_str();
+    assert!(out.status.success(), "{all}");
+    assert_eq!(all.matches("hello from the script").count(), 1, "{all}");
+    // `check` prints it, as the run would.
+    let out = run(&["check", script.to_str().unwrap()]);
+    assert!(text(&out.stdout).contains("hello from the script"));
+}
+
+#[test]
 fn no_log_writes_no_file_and_says_so() {
     let dir = tempfile::tempdir().unwrap();
     let script = write(dir.path(), "hold.rhai", "play(hold(0.5));\n");

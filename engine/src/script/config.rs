@@ -43,6 +43,9 @@ pub struct ScriptConfig {
     /// A robot to check the targets of `jog`, `go_to` and `go_home` against before
     /// anything moves (`None`: only the run's own checks apply).
     pub reach: Option<Arc<RobotModel>>,
+    /// `print` and `debug` say nothing: a dry run before the real one, which
+    /// prints them (once).
+    pub quiet: bool,
 }
 
 /// How `jog`, `go_to` and `go_home` choose a duration when none is given.
@@ -80,6 +83,7 @@ impl Default for ScriptConfig {
             producer: ProducerConfig::default(),
             jog: JogConfig::default(),
             reach: None,
+            quiet: false,
         }
     }
 }
@@ -114,6 +118,18 @@ impl ScriptConfig {
             search_path,
             ..ScriptConfig::default()
         }
+    }
+
+    /// [`ScriptConfig::for_script_dir`] of the folder `script` is in.
+    pub fn for_script_file(script: &std::path::Path) -> Self {
+        let dir = script.parent().map(|p| {
+            if p.as_os_str().is_empty() {
+                std::path::Path::new(".")
+            } else {
+                p
+            }
+        });
+        Self::for_script_dir(dir.map(std::path::Path::to_path_buf))
     }
 
     pub(crate) fn figures(&self) -> LimitFigures {

@@ -58,6 +58,10 @@ pub fn build_engine(config: &ScriptConfig) -> (Arc<Engine>, Arc<Session>) {
         .set_max_variables(10_000)
         .set_max_functions(10_000);
     engine.disable_symbol("eval");
+    if config.quiet {
+        engine.on_print(|_| {});
+        engine.on_debug(|_, _, _| {});
+    }
     let s = session.clone();
     engine.on_progress(move |ops| s.guard.progress(ops));
     engine.set_module_resolver(SandboxResolver::new(

@@ -42,15 +42,7 @@ impl Program {
     /// Read and compile a script file; imports are searched in its folder,
     /// `stdlib/` and `MPSCRIPT_PATH`.
     pub fn from_file(path: &Path) -> Result<Program, ScriptError> {
-        let dir = path.parent().map(|p| {
-            if p.as_os_str().is_empty() {
-                Path::new(".")
-            } else {
-                p
-            }
-        });
-        let cfg = ScriptConfig::for_script_dir(dir.map(Path::to_path_buf));
-        Self::from_file_with(path, cfg)
+        Self::from_file_with(path, ScriptConfig::for_script_file(path))
     }
 
     /// Read and compile a script file with a given configuration.
