@@ -97,11 +97,28 @@ pub fn run(args: &CheckArgs) -> Result<(), Failure> {
         );
         return Err(Failure::Violation(v.message.clone()));
     }
+    if report.duration <= 0.0 {
+        println!(
+            "{}: ok, but it plays no motion: nothing would move (a recipe library is checked \
+             through a script that imports it and plays its recipes)",
+            args.script.display()
+        );
+        return Ok(());
+    }
     print_report(&args.script, &report);
     if let Some(b) = &report.budget {
         print_budget(b, &report, model.payload.mass);
     }
     Ok(())
+}
+
+/// ` (where)`, or nothing when `where` is empty.
+fn in_parens(place: &str) -> String {
+    if place.is_empty() {
+        String::new()
+    } else {
+        format!(" ({place})")
+    }
 }
 
 /// The motor-current budget: per joint the peak and RMS current the motion
@@ -135,13 +152,13 @@ fn print_budget(b: &BudgetReport, r: &CheckReport, payload: f64) {
     }
     let (j, w) = b.worst();
     println!(
-        "  headroom        {:.2} A of the {:.2} A limit ({:.0} %) at t = {:.3} s on {} ({}); the budget allows {:.2} A ([limits] current_margin {:.0} %)",
+        "  headroom        {:.2} A of the {:.2} A limit ({:.0} %) at t = {:.3} s on {}{}; the budget allows {:.2} A ([limits] current_margin {:.0} %)",
         b.headroom(),
         c.i_max,
         b.headroom() / c.i_max * 100.0,
         w.t,
         JOINT_NAMES[j],
-        name((w.label, w.origin)),
+        in_parens(&name((w.label, w.origin))),
         c.available(),
         c.margin * 100.0
     );
@@ -216,10 +233,11 @@ fn print_report(script: &std::path::Path, r: &CheckReport) {
             .cloned()
             .unwrap_or_default();
         println!(
-            "  smallest margin {:.1}% of home's: {v:.2} {unit} to the {} at t = {:.3} s ({origin})",
+            "  smallest margin {:.1}% of home's: {v:.2} {unit} to the {} at t = {:.3} s{}",
             s.fraction * 100.0,
             limit_name(s.limit),
-            s.t
+            s.t,
+            in_parens(&origin)
         );
     }
 }

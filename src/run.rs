@@ -90,6 +90,13 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
                 args.script.display()
             )));
         }
+        if report.duration <= 0.0 {
+            println!(
+                "{} plays no motion: nothing to run, the platform was not armed",
+                args.script.display()
+            );
+            return Ok(());
+        }
         eprintln!(
             "preflight: {:.3} s of motion within every limit and the current budget",
             report.duration

@@ -184,6 +184,26 @@ fn what_a_script_prints_is_printed_once() {
 }
 
 #[test]
+fn a_script_that_plays_nothing_says_so_and_arms_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = write(dir.path(), "none.rhai", "let a = 1;\n");
+    let log = dir.path().join("none.csv");
+    let out = run_kinematic(&script, &["--fast"], Some(&log));
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stdout).contains("plays no motion: nothing to run, the platform was not armed"),
+        "{}",
+        text(&out.stdout)
+    );
+    assert!(!log.exists(), "armed for nothing");
+    let out = run(&["check", script.to_str().unwrap()]);
+    let stdout = text(&out.stdout);
+    assert!(out.status.success());
+    assert!(stdout.contains("ok, but it plays no motion"), "{stdout}");
+    assert!(!stdout.contains("()"), "an empty location: {stdout}");
+}
+
+#[test]
 fn no_log_writes_no_file_and_says_so() {
     let dir = tempfile::tempdir().unwrap();
     let script = write(dir.path(), "hold.rhai", "play(hold(0.5));\n");
