@@ -64,6 +64,15 @@ pub enum IkError {
     },
 }
 
+/// Decimals (from `least`, at most 6) at which `value` and the `limit` it
+/// passed print differently, so that a message never reads "30.0°, beyond
+/// its 30.0° maximum".
+fn distinct_digits(value: f64, limit: f64, least: usize) -> usize {
+    (least..=6)
+        .find(|&d| format!("{value:.d$}") != format!("{limit:.d$}"))
+        .unwrap_or(6)
+}
+
 impl fmt::Display for IkError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match *self {
@@ -87,21 +96,25 @@ impl fmt::Display for IkError {
                 max,
             } => {
                 let limit = if value > max { max } else { min };
+                let r = distinct_digits(value, limit, 2);
+                let d = distinct_digits(rad_to_deg(value), rad_to_deg(limit), 1);
                 write!(
                     f,
-                    "needs {joint} {value:.2} rad ({:.1}°), beyond its limit {limit:.2} rad \
-                     ({:.1}°): reduce the amplitude",
+                    "needs {joint} {value:.r$} rad ({:.d$}°), beyond its limit {limit:.r$} rad \
+                     ({:.d$}°): reduce the amplitude",
                     rad_to_deg(value),
                     rad_to_deg(limit)
                 )
             }
-            IkError::Pivot { corner, angle, max } => write!(
-                f,
-                "the ball joint at platform corner {corner} would pivot {:.1}°, beyond its \
-                 {:.1}° maximum: reduce the tilt or the sideways offset",
-                rad_to_deg(angle),
-                rad_to_deg(max)
-            ),
+            IkError::Pivot { corner, angle, max } => {
+                let (a, m) = (rad_to_deg(angle), rad_to_deg(max));
+                let d = distinct_digits(a, m, 1);
+                write!(
+                    f,
+                    "the ball joint at platform corner {corner} would pivot {a:.d$}°, beyond its \
+                     {m:.d$}° maximum: reduce the tilt or the sideways offset",
+                )
+            }
             IkError::Workspace {
                 axis,
                 value,
@@ -336,5 +349,29 @@ mod tests {
             assert!(err.rotation.angle() < 1e-9, "{off:?}");
             assert!(est.residual < 1e-9);
         }
+    }
+
+    #[test]
+    fn a_value_just_past_its_limit_reads_past_it() {
+        let e = IkError::Pivot {
+            corner: Leg::FL,
+            angle: 30.04f64.to_radians(),
+            max: 30f64.to_radians(),
+        };
+        assert!(
+            e.to_string()
+                .contains("pivot 30.04°, beyond its 30.00° maximum"),
+            "{e}"
+        );
+        let e = IkError::Pivot {
+            corner: Leg::FL,
+            angle: 41.0f64.to_radians(),
+            max: 30f64.to_radians(),
+        };
+        assert!(
+            e.to_string()
+                .contains("pivot 41.0°, beyond its 30.0° maximum"),
+            "{e}"
+        );
     }
 }
