@@ -66,6 +66,11 @@ fn dump(path: &PathBuf, r: &CheckReport, labels: &[String]) -> Result<(), Failur
 }
 
 pub fn run(args: &CheckArgs) -> Result<(), Failure> {
+    if args.load.auto() {
+        return Err(Failure::Setup(
+            "--payload auto: the tare estimates the payload at the start of a run (`mpscript run`); `check` needs a mass: give --payload KG".into(),
+        ));
+    }
     let model = args.load.model(args.robot.load()?)?;
     let mut cfg = ControlConfig::from_model(&model);
     args.load.apply_gains(&model, &mut cfg)?;

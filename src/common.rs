@@ -89,19 +89,45 @@ pub fn exit(result: Result<(), Failure>) -> ExitCode {
 #[derive(Args, Debug, Clone)]
 pub struct LoadArgs {
     /// Payload mass on the platform (kg); default: the robot description's
-    /// `[payload] mass`, at most its `[limits] payload_max`.
-    #[arg(long, value_name = "KG", allow_negative_numbers = true)]
-    pub payload: Option<f64>,
+    /// `[payload] mass`, at most its `[limits] payload_max`. `run` also
+    /// takes `auto`: the tare's estimate from the gravity currents of the
+    /// home hold at the start (the description's mass until then).
+    #[arg(long, value_name = "KG|auto", allow_negative_numbers = true, value_parser = payload_arg)]
+    pub payload: Option<PayloadArg>,
     /// Gain set of the robot description (`[gains.NAME]`).
     #[arg(long, value_name = "NAME")]
     pub gains: Option<String>,
 }
 
+/// `--payload`: a mass, or `auto`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PayloadArg {
+    /// kg
+    Kg(f64),
+    /// The tare's estimate at the start of the run.
+    Auto,
+}
+
+fn payload_arg(s: &str) -> Result<PayloadArg, String> {
+    if s == "auto" {
+        return Ok(PayloadArg::Auto);
+    }
+    s.parse::<f64>().map(PayloadArg::Kg).map_err(|_| {
+        format!("`{s}` is no mass: give kg (e.g. 1.2), or `auto` for the tare's estimate at the start of a run")
+    })
+}
+
 impl LoadArgs {
+    /// `--payload auto`.
+    pub fn auto(&self) -> bool {
+        self.payload == Some(PayloadArg::Auto)
+    }
+
     /// `model` with the payload of `--payload`: a finite mass from 0 to the
-    /// description's `payload_max`.
+    /// description's `payload_max` (`auto`: the description's, until the
+    /// tare).
     pub fn model(&self, model: RobotModel) -> Result<RobotModel, Failure> {
-        let Some(kg) = self.payload else {
+        let Some(PayloadArg::Kg(kg)) = self.payload else {
             return Ok(model);
         };
         let max = model.limits.payload_max;

@@ -44,7 +44,7 @@ pub struct IdentifyArgs {
 /// Run `mpscript identify`.
 pub fn run(args: &IdentifyArgs) -> Result<(), Failure> {
     let load = LoadArgs {
-        payload: args.payload,
+        payload: args.payload.map(crate::common::PayloadArg::Kg),
         gains: args.gains.clone(),
     };
     let model = load.model(args.robot.load()?)?;

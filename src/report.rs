@@ -47,7 +47,7 @@ fn parse_estimator(s: &str) -> Result<Estimator, String> {
 /// Run `mpscript report`.
 pub fn run(args: &ReportArgs) -> Result<(), Failure> {
     let load = LoadArgs {
-        payload: args.payload,
+        payload: args.payload.map(crate::common::PayloadArg::Kg),
         gains: None,
     };
     let model = load.model(args.robot.load()?)?;

@@ -9,6 +9,7 @@ use engine::runner::{self, OperatorSignal, ProducerContext, RunOptions, RunSumma
 use engine::script::budget::BudgetConfig;
 use engine::script::check::check_program;
 use engine::script::Program;
+use engine::tare::TareState;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering;
@@ -66,6 +67,7 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
     let mut opts = RunOptions::new(&model);
     args.load.apply_gains(&model, &mut opts.control)?;
     args.control.apply(&model, &mut opts.control)?;
+    opts.control.payload_auto = args.load.auto();
     let script_err = |e: engine::script::ScriptError| Failure::Violation(e.to_string());
 
     // 1. Preflight: the whole script through IK, every limit and the
@@ -149,7 +151,11 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
         ProgressStyle::with_template("{bar:30} {msg}")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
+    let mut tare_said = false;
     while !handle.finished() {
+        if !tare_said {
+            tare_said = say_tare(&bar, handle.signals.tare.get(), args.load.auto());
+        }
         let s = handle.status.read();
         let c = engine::units::coords_from_si(s.setpoint);
         let imax = s.current.iter().fold(0.0f64, |m, v| m.max(v.abs()));
@@ -176,9 +182,17 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
         std::thread::sleep(Duration::from_millis(50));
     }
     stop_flag.store(true, Ordering::SeqCst);
+    if !tare_said {
+        say_tare(&bar, handle.signals.tare.get(), args.load.auto());
+    }
     bar.finish_and_clear();
     let origins = handle.origins();
     let summary = handle.join();
+    // With `--payload auto` the report takes the tare's payload too.
+    let model = match summary.tare {
+        TareState::Done(e) if args.load.auto() => model.with_payload(e.mass),
+        _ => model,
+    };
     drop(view);
     drop(watch);
 
@@ -191,6 +205,26 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
         report(&summary, &model)?;
     }
     outcome(&summary)
+}
+
+/// The tare's word to the operator once it is measured: the warning when
+/// the payload differs from the one told; with `auto`, what the
+/// feed-forward now uses. Returns whether there was anything to say yet.
+fn say_tare(bar: &ProgressBar, tare: TareState, auto: bool) -> bool {
+    let line = match tare {
+        TareState::Waiting => return false,
+        TareState::Done(e) if auto => format!(
+            "tare: the payload weighs {:.3} kg (gravity currents at home, t = {:.2}–{:.2} s); the feed-forward uses it from now on (--payload auto)",
+            e.mass, e.from, e.to
+        ),
+        TareState::Done(e) if e.mismatch() => e.warning(),
+        TareState::Missed { .. } if auto => format!(
+            "warning: --payload auto: the tare is {tare}; the feed-forward keeps the description's payload"
+        ),
+        _ => return true,
+    };
+    bar.suspend(|| eprintln!("{line}"));
+    true
 }
 
 fn origin_of(s: &RunSummary, origins: &Option<engine::names::SharedTable>) -> Option<String> {

@@ -196,3 +196,167 @@ fn identify_refuses_a_log_without_currents_or_joints_or_too_short() {
     std::fs::write(&short_log, short).unwrap();
     refused(&short_log, &["at least 5.0 s", "longer run"]);
 }
+
+/// `mpscript run SCRIPT --fast --log LOG ARGS…` on the simulator: its output.
+fn run_sim(script: &Path, log: &Path, args: &[&str]) -> Output {
+    bin()
+        .arg("run")
+        .arg(script)
+        .arg("--fast")
+        .arg("--log")
+        .arg(log)
+        .args(args)
+        .output()
+        .expect("mpscript runs")
+}
+
+/// The tare's mass and window from the summary's `tare:` line
+/// ("payload 1.000 kg from the gravity currents at home (t = 0.50–1.00 s, …").
+fn tare_of(stdout: &str) -> (f64, f64) {
+    let line = stdout
+        .lines()
+        .find(|l| l.trim_start().starts_with("tare:"))
+        .unwrap_or_else(|| panic!("no tare line in\n{stdout}"));
+    let mass = line
+        .split("payload ")
+        .nth(1)
+        .and_then(|s| s.split(" kg").next())
+        .unwrap_or_else(|| panic!("no estimate in {line}"))
+        .parse::<f64>()
+        .unwrap();
+    let to = line
+        .split('–')
+        .nth(1)
+        .and_then(|s| s.split(" s").next())
+        .unwrap()
+        .parse::<f64>()
+        .unwrap();
+    (mass, to)
+}
+
+/// The tare of the home hold (issue 16, item 4): on the simulator carrying
+/// 1.0 kg, a run told 0.3 kg is warned before the motion starts, with an
+/// estimate within 5 % (measured: 1.000 kg); `--payload auto` runs the
+/// feed-forward with the estimate (its currents then those of a run told
+/// 1.0 kg, to 1 %); with dry friction in the joints, known to the
+/// description, still within 5 % (measured: 1.000 kg). ≈ 6 s.
+#[test]
+fn the_tare_warns_before_the_motion_and_auto_uses_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = dir.path().join("hold-then-z.rhai");
+    std::fs::write(
+        &script,
+        "play(hold(home(), 1.5).then(sine(#{ axis: \"z\", amplitude: 5, freq: 1, duration: 1 })));\n",
+    )
+    .unwrap();
+    let sim = ["--sim-payload", "1.0"];
+    let told = dir.path().join("told.csv");
+    let out = run_sim(&script, &told, &[&sim[..], &["--payload", "0.3"]].concat());
+    let (stdout, stderr) = (text(&out.stdout), text(&out.stderr));
+    assert!(
+        stderr.contains("warning: the tare at home") && stderr.contains("not the 0.300 kg"),
+        "{stderr}"
+    );
+    let (mass, to) = tare_of(&stdout);
+    assert!((mass - 1.0).abs() <= 0.05, "tare {mass} kg of 1.0 kg");
+    // Before the motion: the window ended while the target was still home.
+    let log = engine::log::read::RunLog::read(&told).unwrap();
+    let first_move = (0..log.len())
+        .find(|&k| (0..6).any(|a| log.target[a][k].abs() > 1e-9))
+        .map(|k| log.t[k])
+        .expect("the motion");
+    assert!(
+        to < first_move,
+        "tare until {to} s, motion from {first_move} s"
+    );
+
+    // `auto`: the estimate in the feed-forward from the end of the tare on.
+    let auto = dir.path().join("auto.csv");
+    let out = run_sim(&script, &auto, &[&sim[..], &["--payload", "auto"]].concat());
+    let (stdout, stderr) = (text(&out.stdout), text(&out.stderr));
+    assert!(
+        stderr.contains("the feed-forward uses it") && !stderr.contains("warning"),
+        "{stderr}"
+    );
+    let (auto_mass, _) = tare_of(&stdout);
+    assert!((auto_mass - 1.0).abs() <= 0.05, "{auto_mass}");
+    let exact = dir.path().join("exact.csv");
+    run_sim(&script, &exact, &[&sim[..], &["--payload", "1.0"]].concat());
+    let (a, e) = (
+        engine::log::read::RunLog::read(&auto).unwrap(),
+        engine::log::read::RunLog::read(&exact).unwrap(),
+    );
+    let (fa, fe) = (a.i_ff.unwrap(), e.i_ff.unwrap());
+    let k_hold = a.t.iter().position(|t| *t >= 1.2).unwrap();
+    let k_move = a.t.iter().position(|t| *t >= 2.0).unwrap();
+    let peak = fe.iter().map(|c| c[k_move].abs()).fold(0.0, f64::max);
+    for k in [k_hold, k_move] {
+        for j in 0..12 {
+            assert!(
+                (fa[j][k] - fe[j][k]).abs() <= 0.01 * peak,
+                "joint {j} at {} s: i_ff {} A with auto, {} A told 1.0 kg",
+                a.t[k],
+                fa[j][k],
+                fe[j][k]
+            );
+        }
+    }
+    // Dry friction: a joint that slid into its rest is held partly by its
+    // friction (without it in the description: 0.886 kg); with the
+    // description's Coulomb friction (`[sim] coulomb`, e.g. identified)
+    // the tare takes it out (measured: 1.000 kg).
+    let toml = std::fs::read_to_string(root().join("engine/robot/solo12-platform.toml"))
+        .unwrap()
+        .replacen(
+            "coulomb = [0.0, 0.0, 0.0]",
+            "coulomb = [0.02, 0.02, 0.02]",
+            1,
+        );
+    let robot = dir.path().join("coulomb.toml");
+    std::fs::write(&robot, toml).unwrap();
+    let dry = dir.path().join("dry.csv");
+    let robot_arg = robot.to_str().unwrap();
+    let out = run_sim(
+        &script,
+        &dry,
+        &[&sim[..], &["--payload", "0.3", "--robot", robot_arg]].concat(),
+    );
+    let (dry_mass, _) = tare_of(&text(&out.stdout));
+    assert!((dry_mass - 1.0).abs() <= 0.05, "with friction: {dry_mass}");
+
+    // Before the tare, the description's payload (none): a lighter feed-forward.
+    let k0 = a.t.iter().position(|t| *t >= 0.2).unwrap();
+    let sum = |f: &[Vec<f64>; 12]| f.iter().map(|c| c[k0].abs()).sum::<f64>();
+    assert!(sum(&fa) < sum(&fe) - 0.1, "{} vs {}", sum(&fa), sum(&fe));
+}
+
+/// A motion that leaves home at once gives the tare no hold: said in the
+/// summary, and with `auto` a warning that the description's payload stays;
+/// `check` refuses `auto` (exit 2).
+#[test]
+fn no_hold_no_tare() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = dir.path().join("z-now.rhai");
+    std::fs::write(
+        &script,
+        "play(sine(#{ axis: \"z\", amplitude: 5, freq: 1, duration: 1 }));\n",
+    )
+    .unwrap();
+    let log = dir.path().join("now.csv");
+    let out = run_sim(&script, &log, &["--payload", "auto"]);
+    let (stdout, stderr) = (text(&out.stdout), text(&out.stderr));
+    assert!(stdout.contains("tare:       not measured"), "{stdout}");
+    assert!(
+        stderr.contains("--payload auto: the tare is not measured")
+            && stderr.contains("keeps the description's payload"),
+        "{stderr}"
+    );
+    let out = bin()
+        .arg("check")
+        .arg(&script)
+        .args(["--payload", "auto"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
+    assert!(text(&out.stderr).contains("`check` needs a mass"));
+}

@@ -26,6 +26,10 @@
 //! 7. **write** — the joint command (position, velocity, feed-forward
 //!    current, gains, current limit);
 //! 8. **estimate** — the pose from the measured joints (rigid-fit FK);
+//!    during the home hold at the start, the tare ([`crate::tare`]): the
+//!    payload's mass from the gravity currents, published in
+//!    [`Signals::tare`] (and, with [`ControlConfig::payload_auto`], taken
+//!    into the feed-forward's mass model) before the motion starts;
 //! 9. **record** — a fixed-size [`TickRecord`] and the [`Status`] snapshot.
 //!
 //! Each stage is one method of [`Controller`], billed to its [`Stage`].
@@ -103,6 +107,7 @@ pub use crate::robot::ControlMode;
 use crate::robot::{Joints, RobotModel, NJ};
 use crate::status::{Phase, Status, StatusCell};
 use crate::stream::{take, Setpoint, SetpointConsumer, SP_END, SP_IDLE};
+use crate::tare::{Tare, TareCell, TareSettings, TareState};
 use nalgebra::{SMatrix, SVector};
 use std::fmt;
 use std::sync::atomic::{AtomicBool, AtomicI32, AtomicU32, Ordering};
@@ -273,6 +278,8 @@ pub struct Signals {
     /// The operator's continuous-jog velocity ([`crate::jog`]): followed
     /// while the producer is idle.
     pub jog: DriveCell,
+    /// The tare of the home hold, once measured (or missed).
+    pub tare: TareCell,
 }
 
 /// Settings of the control loop.
@@ -310,6 +317,11 @@ pub struct ControlConfig {
     /// Largest share of `i_max` the feed-forward alone may take per joint
     /// (`control.feedforward_share`, typically 0.75).
     pub feedforward_share: f64,
+    /// The tare at the start (`[control] tare_*`).
+    pub tare: TareSettings,
+    /// `--payload auto`: the feed-forward's payload mass becomes the
+    /// tare's estimate as soon as it is measured.
+    pub payload_auto: bool,
 }
 
 impl Signals {
@@ -349,6 +361,13 @@ impl ControlConfig {
             open_ended: false,
             mode: model.control.mode,
             feedforward_share: model.control.feedforward_share,
+            tare: TareSettings {
+                settle: model.control.tare_settle,
+                window: model.control.tare_window,
+                tolerance: model.control.tare_tolerance[0],
+                tolerance_kg: model.control.tare_tolerance[1],
+            },
+            payload_auto: false,
         }
     }
 
@@ -602,6 +621,8 @@ pub struct Controller {
     target_acc: [f64; 6],
     /// The mass model of the feed-forward (with the run's payload).
     dynamics: Dynamics,
+    /// The tare of the home hold at the start.
+    tare: Tare,
     /// The commanded motion of this tick: pose, rates, accelerations.
     motion: AxisState,
     /// The Jacobian `Jq` at the commanded pose (from the IK stage).
@@ -649,6 +670,7 @@ impl Controller {
             target_vel: [0.0; 6],
             target_acc: [0.0; 6],
             dynamics: Dynamics::new(model),
+            tare: Tare::new(cfg.tare, model.payload.mass),
             motion: AxisState::default(),
             jq: SMatrix::zeros(),
             follow: Follow::Stream,
@@ -916,6 +938,7 @@ impl Controller {
         self.write(backend, &mut t);
         t.lap(Stage::Write, &mut self.stages);
         let estimate = self.estimate();
+        self.tare(signals, &t);
         t.lap(Stage::Estimate, &mut self.stages);
         let rec = self.record(backend, stream, status, estimate, late, &mut t);
         t.lap(Stage::Record, &mut self.stages);
@@ -1375,6 +1398,36 @@ impl Controller {
     /// # Real-time
     fn estimate(&self) -> Estimate {
         forward(&self.model, &self.state.q)
+    }
+
+    /// Stage 8, at the start: the tare, while the target holds home still
+    /// (tracking, no fault, no safe mode); its result goes to `signals`
+    /// and, with `payload_auto`, into the feed-forward's payload.
+    ///
+    /// # Real-time
+    /// No allocation (see [`Tare::observe`]).
+    fn tare(&mut self, signals: &Signals, t: &TickState) {
+        if !matches!(self.tare.state(), TareState::Waiting) {
+            return;
+        }
+        let still = self.target.iter().all(|x| x.abs() < 1e-9)
+            && self.target_vel.iter().all(|x| x.abs() < 1e-9)
+            && t.flags & (F_FAULT | F_SAFE) == 0;
+        let at_home = match self.mode {
+            // Not started yet: nothing commanded but home.
+            Mode::Start => true,
+            // The approach to a first pose at home is the encoders'
+            // quantum of a move.
+            Mode::Track | Mode::Approach(_) => still,
+            _ => false,
+        };
+        let (q, i) = (self.state.q, self.state.current);
+        if let Some(state) = self.tare.observe(&self.dynamics, t.now, at_home, &q, &i) {
+            if let (TareState::Done(e), true) = (state, self.cfg.payload_auto) {
+                self.dynamics.set_payload_mass(e.mass);
+            }
+            signals.tare.publish(state);
+        }
     }
 
     /// Stage 9: the tick's [`TickRecord`] and [`Status`] snapshot.

@@ -15,6 +15,8 @@
 //! - [`report`]: post-processing of run logs: estimation, filters, metrics, plots;
 //! - [`identify`]: the payload, joint friction and armature fitted from a
 //!   run log ([`identify::identify`], `mpscript identify`);
+//! - [`tare`]: the payload's mass from the gravity currents of the home
+//!   hold at the start of a run;
 //! - [`verdict`]: good / degraded / failed per labelled segment of a run;
 //! - [`motion`]: motion values (time → pose, velocity, acceleration) and
 //!   their combinators, knowing nothing of Rhai;
@@ -58,6 +60,7 @@ pub mod runner;
 pub mod script;
 pub mod status;
 pub mod stream;
+pub mod tare;
 pub mod units;
 pub mod verdict;
 pub mod view;

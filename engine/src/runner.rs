@@ -127,6 +127,8 @@ pub struct RunSummary {
     pub dropped_records: u64,
     pub log_path: Option<PathBuf>,
     pub log_error: Option<String>,
+    /// The tare of the home hold at the start ([`crate::tare`]).
+    pub tare: crate::tare::TareState,
     /// Link statistics at the end, for a backend on a wire.
     pub link: Option<LinkStats>,
     /// Good / degraded / failed per labelled segment.
@@ -217,6 +219,7 @@ impl fmt::Display for RunSummary {
             self.peak_current[0], self.peak_current[1], self.peak_current[2], self.peak_current[3]
         )?;
         writeln!(f, "  feed-forward: {}", self.feedforward)?;
+        writeln!(f, "  tare:       {}", self.tare)?;
         let t = &self.timing;
         if self.wall_clock {
             writeln!(
@@ -643,6 +646,7 @@ impl RunHandle {
             dropped_records: ctl.dropped,
             log_path: self.log_path,
             log_error: log.error,
+            tare: self.signals.tare.get(),
             link: log.link,
             verdict: log.verdict,
             link_limits: self.link_limits,

@@ -25,7 +25,8 @@ fn ten_thousand_ticks_allocate_nothing() {
     let n = 10_000;
     let (mut prod, mut cons) = pose_stream(n + 10);
     for k in 0..n {
-        let t = k as f64 * 1e-3;
+        // The first 1.2 s hold home: the tare (settle, average, estimate).
+        let t = (k as f64 * 1e-3 - 1.2).max(0.0);
         let w = std::f64::consts::TAU * 2.0;
         let mut sp = Setpoint {
             t,
@@ -65,9 +66,11 @@ fn ten_thousand_ticks_allocate_nothing() {
     let status = StatusCell::default();
     // Brake-ahead on: every tick also runs the stop ramp to rest and its IK.
     // The full feed-forward: one inverse dynamics per tick.
+    // `--payload auto`: the tare's estimate into the feed-forward's model.
     let cfg = ControlConfig {
         brake_ahead: true,
         mode: ControlMode::Full,
+        payload_auto: true,
         ..ControlConfig::from_model(&model)
     };
     let mut ctl = Controller::new(&model, cfg);
@@ -78,7 +81,7 @@ fn ten_thousand_ticks_allocate_nothing() {
     let (ticks, alloc) = testkit::count_allocations(|| {
         let mut ticks = 0;
         while ticks < n {
-            // A pause at t ≈ 3.1 s, in motion: the hold ramp, then the rejoin.
+            // A pause at t ≈ 3.1 s (1.9 s into the motion), in motion: the hold ramp, then the rejoin.
             signals
                 .paused
                 .store((3000..3100).contains(&ticks), Ordering::Relaxed);
@@ -103,5 +106,10 @@ fn ten_thousand_ticks_allocate_nothing() {
     assert!(ctl.done(), "the stop ramp and the hold ran too");
     assert_ne!(flags & F_PAUSED, 0, "the hold ramp ran");
     assert_ne!(flags & F_REJOIN, 0, "the rejoin ran");
+    assert!(
+        matches!(signals.tare.get(), engine::tare::TareState::Done(_)),
+        "the tare ran: {:?}",
+        signals.tare.get()
+    );
     assert_eq!(alloc.count, 0, "allocations on the 1 kHz path");
 }

@@ -116,6 +116,23 @@ impl Dynamics {
         &self.payload
     }
 
+    /// The payload block with mass `kg` instead (its centre of mass and
+    /// size kept; its inertia scales with the mass): the tare's estimate
+    /// taken into the feed-forward (`--payload auto`).
+    ///
+    /// # Real-time
+    /// No allocation.
+    pub fn set_payload_mass(&mut self, kg: f64) {
+        let pl = &mut self.model.payload;
+        pl.mass = kg.max(0.0);
+        self.payload = if pl.mass > 0.0 {
+            Body::principal(pl.mass, pl.com, pl.inertia())
+        } else {
+            Body::zero()
+        };
+        self.carried = self.platform.combined(&self.payload);
+    }
+
     /// Motor currents for joint torques: `τ / (kt · gear)` (A).
     ///
     /// # Real-time

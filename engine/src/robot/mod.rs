@@ -361,6 +361,13 @@ pub struct ControlModel {
     /// take on any joint (0 < share ≤ 1; default 0.75): the rest is headroom
     /// for the feedback. B1 at 1.2 kg needs about 0.12, B3 at 0.3 kg about 0.2.
     pub feedforward_share: f64,
+    /// The tare at the start of a run (`crate::tare`): settle this long at
+    /// home (s, default 0.5), then average this long (s, default 0.5; 0 =
+    /// no tare), and warn beyond the larger of a share of the told payload
+    /// and a mass (default `[0.15, 0.1]`: 15 %, 0.1 kg).
+    pub tare_settle: f64,
+    pub tare_window: f64,
+    pub tare_tolerance: [f64; 2],
 }
 
 impl Default for ControlModel {
@@ -368,6 +375,9 @@ impl Default for ControlModel {
         ControlModel {
             mode: ControlMode::Full,
             feedforward_share: 0.75,
+            tare_settle: 0.5,
+            tare_window: 0.5,
+            tare_tolerance: [0.15, 0.1],
         }
     }
 }

@@ -77,6 +77,9 @@ pub struct RawLinkLimits {
 pub struct RawControl {
     pub mode: Option<String>,
     pub feedforward_share: Option<f64>,
+    pub tare_settle: Option<f64>,
+    pub tare_window: Option<f64>,
+    pub tare_tolerance: Option<[f64; 2]>,
 }
 
 #[derive(Debug, Deserialize)]

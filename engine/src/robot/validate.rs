@@ -545,6 +545,21 @@ fn control(r: &RawControl, c: &Checker<'_>) -> Result<ControlModel, RobotError> 
             }
             None => defaults.feedforward_share,
         },
+        tare_settle: match r.tare_settle {
+            Some(s) => c.non_negative("control.tare_settle", s)?,
+            None => defaults.tare_settle,
+        },
+        tare_window: match r.tare_window {
+            Some(s) => c.non_negative("control.tare_window", s)?,
+            None => defaults.tare_window,
+        },
+        tare_tolerance: match r.tare_tolerance {
+            Some([a, b]) => [
+                c.non_negative("control.tare_tolerance[0]", a)?,
+                c.non_negative("control.tare_tolerance[1]", b)?,
+            ],
+            None => defaults.tare_tolerance,
+        },
     })
 }
 
