@@ -40,7 +40,7 @@
 //! [`IdentifyError::Unidentifiable`], naming the parameters and the motion
 //! that would excite them.
 
-use crate::dynamics::{Dynamics, Theta, N_THETA, THETA_NAMES};
+use crate::dynamics::{body, Dynamics, Theta, N_THETA, THETA_NAMES};
 use crate::log::read::LogError;
 use crate::log::read::RunLog;
 use crate::log::{F_FAULT, F_SAFE};
@@ -311,15 +311,8 @@ impl System {
 fn block_inertia(m: f64, c: &Vector3<f64>, size: &Vector3<f64>) -> [f64; 6] {
     let (a, b, h) = (size.x, size.y, size.z);
     let own = Vector3::new(b * b + h * h, a * a + h * h, a * a + b * b) * (m / 12.0);
-    let i = nalgebra::Matrix3::from_diagonal(&own) + crate::dynamics::body::parallel_axis(c) * m;
-    [
-        i[(0, 0)],
-        i[(1, 1)],
-        i[(2, 2)],
-        i[(0, 1)],
-        i[(0, 2)],
-        i[(1, 2)],
-    ]
+    let i = nalgebra::Matrix3::from_diagonal(&own) + body::parallel_axis(c) * m;
+    body::inertia_entries(&i)
 }
 
 fn with_block(theta: &Vec19, size: &Vector3<f64>) -> Vec19 {
@@ -688,7 +681,7 @@ impl Fit {
         let t = &self.theta;
         let f = |a: [f64; 3]| format!("[{:.6e}, {:.6e}, {:.6e}]", a[0], a[1], a[2]);
         let c = self.payload_com().unwrap_or_else(Vector3::zeros);
-        let i = t.payload_inertia;
+        let [ixx, iyy, izz, ixy, ixz, iyz] = body::inertia_entries(&t.payload_inertia);
         let z = self.payload_size;
         format!(
             "# Identified by `mpscript identify` from {source}: {} samples over {:.1} s,\n\
@@ -724,12 +717,12 @@ impl Fit {
             } else {
                 "fitted"
             },
-            i[(0, 0)],
-            i[(1, 1)],
-            i[(2, 2)],
-            i[(0, 1)],
-            i[(0, 2)],
-            i[(1, 2)],
+            ixx,
+            iyy,
+            izz,
+            ixy,
+            ixz,
+            iyz,
         )
     }
 }

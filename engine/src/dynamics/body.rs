@@ -21,6 +21,28 @@ pub(crate) fn parallel_axis(d: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::identity() * d.norm_squared() - d * d.transpose()
 }
 
+/// The six independent entries of a symmetric inertia (kg·m²), in the
+/// order `[Ixx, Iyy, Izz, Ixy, Ixz, Iyz]` (the identification regressor's,
+/// `θ[4..10]`).
+#[inline]
+pub(crate) fn inertia_entries(i: &Matrix3<f64>) -> [f64; 6] {
+    [
+        i[(0, 0)],
+        i[(1, 1)],
+        i[(2, 2)],
+        i[(0, 1)],
+        i[(0, 2)],
+        i[(1, 2)],
+    ]
+}
+
+/// The symmetric inertia of its six entries in [`inertia_entries`]' order.
+#[inline]
+pub(crate) fn inertia_from_entries(e: &[f64; 6]) -> Matrix3<f64> {
+    let [xx, yy, zz, xy, xz, yz] = *e;
+    Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz)
+}
+
 impl Body {
     /// No mass.
     pub fn zero() -> Body {

@@ -32,6 +32,7 @@
 //! inertia about its centre of mass positive semi-definite and obeying the
 //! triangle inequality).
 
+use super::body::{inertia_entries, inertia_from_entries};
 use super::model::Dynamics;
 use super::motion::PlatformMotion;
 use crate::kinematics::{forward, jacobian};
@@ -117,21 +118,12 @@ impl Theta {
 
     /// As a vector in [`THETA_NAMES`] order.
     pub fn to_vector(&self) -> SVector<f64, N_THETA> {
-        let (h, i) = (self.payload_first_moment, self.payload_inertia);
+        let h = self.payload_first_moment;
         let mut t = SVector::<f64, N_THETA>::zeros();
-        let head = [
-            self.payload_mass,
-            h.x,
-            h.y,
-            h.z,
-            i[(0, 0)],
-            i[(1, 1)],
-            i[(2, 2)],
-            i[(0, 1)],
-            i[(0, 2)],
-            i[(1, 2)],
-        ];
-        t.fixed_rows_mut::<10>(0).copy_from_slice(&head);
+        t.fixed_rows_mut::<4>(0)
+            .copy_from_slice(&[self.payload_mass, h.x, h.y, h.z]);
+        t.fixed_rows_mut::<6>(4)
+            .copy_from_slice(&inertia_entries(&self.payload_inertia));
         t.fixed_rows_mut::<3>(10).copy_from_slice(&self.viscous);
         t.fixed_rows_mut::<3>(13).copy_from_slice(&self.coulomb);
         t.fixed_rows_mut::<3>(16).copy_from_slice(&self.armature);
@@ -140,11 +132,10 @@ impl Theta {
 
     /// From a vector in [`THETA_NAMES`] order.
     pub fn from_vector(t: &SVector<f64, N_THETA>) -> Theta {
-        let i = Matrix3::new(t[4], t[7], t[8], t[7], t[5], t[9], t[8], t[9], t[6]);
         Theta {
             payload_mass: t[0],
             payload_first_moment: Vector3::new(t[1], t[2], t[3]),
-            payload_inertia: i,
+            payload_inertia: inertia_from_entries(&[t[4], t[5], t[6], t[7], t[8], t[9]]),
             viscous: [t[10], t[11], t[12]],
             coulomb: [t[13], t[14], t[15]],
             armature: [t[16], t[17], t[18]],

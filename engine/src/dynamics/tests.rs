@@ -790,3 +790,21 @@ fn joint_terms_are_the_descriptions_friction_and_armature_and_zero_at_rest() {
         assert!((all.current[j] - all.tau[j] / m.actuator.torque_per_amp()).abs() < 1e-12);
     }
 }
+
+#[test]
+fn inertia_entries_round_trip_in_the_regressor_order() {
+    use super::body::{inertia_entries, inertia_from_entries};
+    let i = nalgebra::Matrix3::new(1.0, 0.4, 0.5, 0.4, 2.0, 0.6, 0.5, 0.6, 3.0);
+    let e = inertia_entries(&i);
+    assert_eq!(e, [1.0, 2.0, 3.0, 0.4, 0.5, 0.6]);
+    assert_eq!(inertia_from_entries(&e), i);
+    // Theta's vector carries them at θ[4..10], in the names' order.
+    let mut t = Theta::of(&Dynamics::new(
+        &RobotModel::default_model().with_payload(1.0),
+    ));
+    t.payload_inertia = i;
+    let v = t.to_vector();
+    assert_eq!(&v.as_slice()[4..10], &e);
+    assert_eq!(super::THETA_NAMES[7], "payload.ixy");
+    assert_eq!(Theta::from_vector(&v), t);
+}
