@@ -34,6 +34,10 @@ pub struct IdentifyArgs {
     /// (rad/s).
     #[arg(long, value_name = "RAD_S", default_value_t = engine::control::FF_COULOMB_EPS)]
     pub coulomb_eps: f64,
+    /// Leave out the samples where a joint moves slower than this (rad/s):
+    /// the sticking of dry friction around reversals.
+    #[arg(long, value_name = "RAD_S", default_value_t = IdentifyOptions::default().reversal_speed)]
+    pub reversal_speed: f64,
     /// Low-pass cutoff of the joints and currents (Hz).
     #[arg(long, default_value_t = 10.0)]
     pub cutoff: f64,
@@ -59,6 +63,7 @@ pub fn run(args: &IdentifyArgs) -> Result<(), Failure> {
         cutoff_hz: args.cutoff,
         pd_gains: Some((cfg.kp, cfg.kd)),
         coulomb_eps: args.coulomb_eps,
+        reversal_speed: args.reversal_speed,
         ..IdentifyOptions::default()
     };
     // A bar only once the fit has taken a second.

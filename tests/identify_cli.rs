@@ -130,14 +130,14 @@ fn identify_recovers_the_hidden_simulator() {
     for (k, v) in numbers(&toml, "sim", "viscous").into_iter().enumerate() {
         within(&format!("viscous[{k}]"), v, 0.05, 0.10);
     }
-    // Measured (docs/identify.md): the simulator's dry friction is soft near
-    // rest and its armature adds to the fit's on HAA and HFE; the bounds
-    // are the measured errors with a margin, wider than the 10 %.
+    // The 10 % (measured, docs/identify.md: Coulomb −0.6 / −2.3 /
+    // −9.2 %, armature −0.7 / +3.0 / −2.1 %, with the samples around
+    // reversals left out; with them the armature was +26 to +29 %).
     for (k, c) in numbers(&toml, "sim", "coulomb").into_iter().enumerate() {
-        within(&format!("coulomb[{k}]"), c, 0.02, 0.20);
+        within(&format!("coulomb[{k}]"), c, 0.02, 0.10);
     }
     for (k, a) in numbers(&toml, "sim", "armature").into_iter().enumerate() {
-        within(&format!("armature[{k}]"), a, 5e-4, 0.40);
+        within(&format!("armature[{k}]"), a, 5e-4, 0.10);
     }
 }
 

@@ -11,7 +11,8 @@
 //!    the filter's edge transients (0.25 s at each end) and the rows in safe
 //!    mode or at a fault;
 //! 2. keeps every `decimate`-th row (4: 250 Hz, well above the 10 Hz band)
-//!    and builds each one's regressor from the joints
+//!    where every joint moves at least [`IdentifyOptions::reversal_speed`]
+//!    (clear of the sticking of dry friction at reversals), and builds each one's regressor from the joints
 //!    ([`Dynamics::regressor_and_jacobian_from_joints`]: pose by forward
 //!    kinematics, twist through `Jq`), with the measured torques
 //!    `τ = kt · gear · i` projected to `Jqᵀ τ − y0 = Y θ`;
@@ -76,6 +77,14 @@ pub struct IdentifyOptions {
     /// 0.5) and T = 1 ms, half of it is a viscous 0.005 N·m·s/rad and an
     /// armature 2.5e-4 kg·m² the fit would otherwise miss.
     pub pd_gains: Option<(f64, f64)>,
+    /// Samples where any joint's filtered speed is below this (rad/s, 0.2)
+    /// are left out: around a reversal a joint with dry friction sticks, and
+    /// its friction is then no function of its velocity — it turns with
+    /// the drive, ahead of the velocity, like the acceleration, and the fit
+    /// read it as armature (+30 % on HAA and HFE with it, within 3 % without;
+    /// see `docs/identify.md`). The log's span still counts for
+    /// [`IdentifyOptions::min_seconds`].
+    pub reversal_speed: f64,
 }
 
 impl Default for IdentifyOptions {
@@ -88,6 +97,7 @@ impl Default for IdentifyOptions {
             min_seconds: 5.0,
             max_condition: 1e4,
             pd_gains: None,
+            reversal_speed: 0.2,
         }
     }
 }
@@ -448,6 +458,10 @@ pub fn identify(
     }
     let tpa = model.actuator.torque_per_amp();
     let signals = filtered(log, dt, tpa, opts)?;
+    let rows: Vec<usize> = rows
+        .into_iter()
+        .filter(|&k| (0..NJ).all(|j| signals.qd[j][k].abs() >= opts.reversal_speed))
+        .collect();
     let dynamics = Dynamics::new(model);
     let done = std::sync::atomic::AtomicUsize::new(0);
     let part = |chunk: &[usize]| {
