@@ -11,7 +11,8 @@
 //!    the filter's edge transients (0.25 s at each end) and the rows in safe
 //!    mode or at a fault;
 //! 2. keeps every `decimate`-th row (4: 250 Hz, well above the 10 Hz band)
-//!    and builds each one's regressor from the joints
+//!    where every joint moves at least [`IdentifyOptions::reversal_speed`]
+//!    (clear of the sticking of dry friction at reversals), and builds each one's regressor from the joints
 //!    ([`Dynamics::regressor_and_jacobian_from_joints`]: pose by forward
 //!    kinematics, twist through `Jq`), with the measured torques
 //!    `τ = kt · gear · i` projected to `Jqᵀ τ − y0 = Y θ`;
@@ -40,7 +41,7 @@
 //! [`IdentifyError::Unidentifiable`], naming the parameters and the motion
 //! that would excite them.
 
-use crate::dynamics::{Dynamics, Theta, N_THETA, THETA_NAMES};
+use crate::dynamics::{body, Dynamics, Theta, N_THETA, THETA_NAMES};
 use crate::log::read::LogError;
 use crate::log::read::RunLog;
 use crate::log::{F_FAULT, F_SAFE};
@@ -76,6 +77,14 @@ pub struct IdentifyOptions {
     /// 0.5) and T = 1 ms, half of it is a viscous 0.005 N·m·s/rad and an
     /// armature 2.5e-4 kg·m² the fit would otherwise miss.
     pub pd_gains: Option<(f64, f64)>,
+    /// Samples where any joint's filtered speed is below this (rad/s, 0.2)
+    /// are left out: around a reversal a joint with dry friction sticks, and
+    /// its friction is then no function of its velocity — it turns with
+    /// the drive, ahead of the velocity, like the acceleration, and the fit
+    /// read it as armature (+30 % on HAA and HFE with it, within 3 % without;
+    /// see `docs/identify.md`). The log's span still counts for
+    /// [`IdentifyOptions::min_seconds`].
+    pub reversal_speed: f64,
 }
 
 impl Default for IdentifyOptions {
@@ -88,6 +97,7 @@ impl Default for IdentifyOptions {
             min_seconds: 5.0,
             max_condition: 1e4,
             pd_gains: None,
+            reversal_speed: 0.2,
         }
     }
 }
@@ -311,15 +321,8 @@ impl System {
 fn block_inertia(m: f64, c: &Vector3<f64>, size: &Vector3<f64>) -> [f64; 6] {
     let (a, b, h) = (size.x, size.y, size.z);
     let own = Vector3::new(b * b + h * h, a * a + h * h, a * a + b * b) * (m / 12.0);
-    let i = nalgebra::Matrix3::from_diagonal(&own) + crate::dynamics::body::parallel_axis(c) * m;
-    [
-        i[(0, 0)],
-        i[(1, 1)],
-        i[(2, 2)],
-        i[(0, 1)],
-        i[(0, 2)],
-        i[(1, 2)],
-    ]
+    let i = nalgebra::Matrix3::from_diagonal(&own) + body::parallel_axis(c) * m;
+    body::inertia_entries(&i)
 }
 
 fn with_block(theta: &Vec19, size: &Vector3<f64>) -> Vec19 {
@@ -455,6 +458,10 @@ pub fn identify(
     }
     let tpa = model.actuator.torque_per_amp();
     let signals = filtered(log, dt, tpa, opts)?;
+    let rows: Vec<usize> = rows
+        .into_iter()
+        .filter(|&k| (0..NJ).all(|j| signals.qd[j][k].abs() >= opts.reversal_speed))
+        .collect();
     let dynamics = Dynamics::new(model);
     let done = std::sync::atomic::AtomicUsize::new(0);
     let part = |chunk: &[usize]| {
@@ -688,7 +695,7 @@ impl Fit {
         let t = &self.theta;
         let f = |a: [f64; 3]| format!("[{:.6e}, {:.6e}, {:.6e}]", a[0], a[1], a[2]);
         let c = self.payload_com().unwrap_or_else(Vector3::zeros);
-        let i = t.payload_inertia;
+        let [ixx, iyy, izz, ixy, ixz, iyz] = body::inertia_entries(&t.payload_inertia);
         let z = self.payload_size;
         format!(
             "# Identified by `mpscript identify` from {source}: {} samples over {:.1} s,\n\
@@ -724,12 +731,12 @@ impl Fit {
             } else {
                 "fitted"
             },
-            i[(0, 0)],
-            i[(1, 1)],
-            i[(2, 2)],
-            i[(0, 1)],
-            i[(0, 2)],
-            i[(1, 2)],
+            ixx,
+            iyy,
+            izz,
+            ixy,
+            ixz,
+            iyz,
         )
     }
 }
