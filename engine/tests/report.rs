@@ -222,7 +222,9 @@ fn short_log_gets_a_clear_error() {
 }
 
 fn decode_png(path: &Path) -> (u32, u32, Vec<u8>, png::ColorType) {
-    let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+    let mut dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+    // the figures are palette images: read them as RGB
+    dec.set_transformations(png::Transformations::EXPAND);
     let mut reader = dec.read_info().unwrap();
     let mut buf = vec![0; reader.output_buffer_size()];
     let info = reader.next_frame(&mut buf).unwrap();
@@ -612,4 +614,101 @@ fn num_complex_gain(f: f64, wn: f64, zeta: f64) -> f64 {
     let (nr, ni) = (wn * wn, 2.0 * zeta * wn * w);
     let (dr, di) = (wn * wn - w * w, 2.0 * zeta * wn * w);
     ((nr * nr + ni * ni) / (dr * dr + di * di)).sqrt()
+}
+
+/// A B1-sized log (32.5 s at 1 kHz): six 3 s sines one after another, as
+/// the paper's B1, with noise on the estimate, the IMU and the currents
+/// (noise makes figures harder to compress than the simulator's smooth
+/// curves).
+fn b1_sized(model: &RobotModel) -> SyntheticLog {
+    let n = 32_500;
+    let mut s = SyntheticLog::still(n, DT);
+    s.has_true = true;
+    s.has_imu = true;
+    let w = 2.0 * PI * 2.0;
+    let mut seed = 0x2545_f491_4f6c_dd1du64;
+    let mut noise = move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    };
+    let names = [
+        "x-sine",
+        "y-sine",
+        "z-sine",
+        "roll-sine",
+        "pitch-sine",
+        "yaw-sine",
+    ];
+    for i in 0..n {
+        let t = s.t[i];
+        let k = ((t - 2.5) / 5.0).floor();
+        let in_seg = (0.0..6.0).contains(&k) && t - 2.5 - 5.0 * k < 3.0;
+        if in_seg {
+            let k = k as usize;
+            s.labels[i] = names[k].into();
+            let amp = if k < 3 { 20.0 } else { 10.0 };
+            s.target[k][i] = amp * (w * (t - 2.5 - 5.0 * k as f64)).sin();
+        }
+        let c: [f64; 6] = std::array::from_fn(|a| s.target[a][i]);
+        let q = engine::kinematics::inverse(model, &Pose::from_relative_mm_deg(&model.home, c))
+            .unwrap();
+        for a in 0..6 {
+            s.estimate[a][i] = c[a] + 0.05 * noise();
+            s.true_pose[a][i] = c[a] + 0.02 * noise();
+        }
+        s.imu[2][i] = 9.81 + 0.05 * noise();
+        for j in 0..12 {
+            s.q[j][i] = q[j];
+            s.q_ref[j][i] = q[j];
+            s.current[j][i] = 2.0 * (w * t + j as f64).sin() + 0.3 * noise();
+            s.i_ff[j][i] = 2.0 * (w * t + j as f64).sin();
+        }
+    }
+    s
+}
+
+#[test]
+fn a_b1_sized_report_with_its_replay_stays_under_3_mb() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = RobotModel::default_model();
+    let log = dir.path().join("b1.csv");
+    b1_sized(&model).write(&log).unwrap();
+    let r = generate(&log, &ReportOptions::default(), &model).unwrap();
+    let html = std::fs::read_to_string(&r.html).unwrap();
+    let figures: usize = html
+        .split("data:image/png;base64,")
+        .skip(1)
+        .map(|s| s.find('"').unwrap())
+        .sum();
+    let frames = html
+        .split("id=\"mp-frames\">")
+        .nth(1)
+        .map(|s| s.find('<').unwrap())
+        .expect("the replay's frames are in the page");
+    let mb = |b: usize| b as f64 / 1e6;
+    eprintln!(
+        "B1-sized report.html: {:.2} MB (figures {:.2} MB, replay frames {:.2} MB, the rest {:.2} MB)",
+        mb(html.len()),
+        mb(figures),
+        mb(frames),
+        mb(html.len() - figures - frames)
+    );
+    assert!(
+        html.len() <= 3_000_000,
+        "report.html is {:.2} MB, over 3 MB",
+        mb(html.len())
+    );
+    // each figure a palette PNG: 8 bits a pixel
+    for p in r.images.iter().filter(|p| p.extension().unwrap() == "png") {
+        let dec = png::Decoder::new(std::fs::File::open(p).unwrap());
+        let reader = dec.read_info().unwrap();
+        assert_eq!(
+            reader.info().color_type,
+            png::ColorType::Indexed,
+            "{}",
+            p.display()
+        );
+    }
 }

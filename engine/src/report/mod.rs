@@ -32,6 +32,7 @@ pub mod filter;
 pub mod frequency;
 pub mod generate;
 pub mod metrics;
+pub mod palette;
 pub mod plot;
 pub mod render;
 pub mod replay;

@@ -4,7 +4,8 @@
 //! plots, x–y plots, frequency plots on a log axis) or histograms, with a
 //! caption, axis labels with units and a legend in a strip of its own above
 //! the plot (never over the data). [`Figure::render`] writes `NAME.png` and
-//! `NAME.svg`.
+//! `NAME.svg`; the PNG is a palette image
+//! ([`super::palette`]).
 //!
 //! - Colours are the Okabe–Ito palette ([`colors`]), which stays distinct for
 //!   the common colour-vision deficiencies; line styles tell the roles apart
@@ -416,9 +417,15 @@ impl Figure {
         let png = dir.join(format!("{}.png", self.name));
         let svg = dir.join(format!("{}.svg", self.name));
         {
-            let root = BitMapBackend::new(&png, self.size).into_drawing_area();
-            self.draw(&root)?;
-            root.present().map_err(err)?;
+            // drawn into memory, written as a palette PNG (super::palette)
+            let (w, h) = self.size;
+            let mut rgb = vec![0u8; w as usize * h as usize * 3];
+            {
+                let root = BitMapBackend::with_buffer(&mut rgb, self.size).into_drawing_area();
+                self.draw(&root)?;
+                root.present().map_err(err)?;
+            }
+            super::palette::write_indexed(&png, w, h, &rgb).map_err(err)?;
         }
         {
             let root = SVGBackend::new(&svg, self.size).into_drawing_area();

@@ -1,12 +1,13 @@
 //! The report's 3D replay: the log decimated to [`REPLAY_HZ`] as the live
 //! view's own frames ([`crate::view::Frame`]), and the self-contained HTML
 //! section that plays them (three.js and the scene code inlined as `data:`
-//! modules, the frames as one JSON block): play/pause, speed, a time slider
+//! modules, the frames as one JSON document, deflated and base64-encoded
+//! like the scripts, unpacked by the page): play/pause, speed, a time slider
 //! in the plots' time (s since the start of the log).
 
 use super::analysis::Analysis;
 use crate::units::coords_to_si;
-use crate::view::assets::inline_import_map;
+use crate::view::assets::{deflated_base64, inline_modules};
 use crate::view::scene::{json_string, scene, state_of_flags, Frame};
 use std::fmt::Write as _;
 
@@ -38,12 +39,29 @@ pub(crate) fn frames(a: &Analysis) -> Vec<String> {
     out
 }
 
+/// The replay's data, one JSON document: `hz`, `source`, the `scene` and
+/// the `frames`.
+fn document(a: &Analysis) -> String {
+    let frames = frames(a);
+    let mut d = String::with_capacity(frames.iter().map(|f| f.len() + 1).sum::<usize>() + 2000);
+    let _ = write!(d, "{{\"hz\":{},\"source\":", REPLAY_HZ);
+    json_string(&mut d, &a.log.source);
+    d.push_str(",\"scene\":");
+    d.push_str(&scene(a.model));
+    d.push_str(",\"frames\":[");
+    for (i, f) in frames.iter().enumerate() {
+        if i > 0 {
+            d.push_str(",\n");
+        }
+        d.push_str(f);
+    }
+    d.push_str("]}");
+    d
+}
+
 /// The report's "Replay" section (HTML).
 pub(crate) fn section(a: &Analysis) -> String {
-    let frames = frames(a);
-    let mut h =
-        String::with_capacity(frames.iter().map(|f| f.len() + 1).sum::<usize>() + 1_200_000);
-    h.push_str(
+    let mut h = String::from(
         "<h2>Replay</h2>\n<p>The run in 3D, from the log at 50 frames per second: \
          the legs from the measured joints through the robot's forward kinematics, \
          the platform as estimated (blue, payload orange) and the target (translucent green). \
@@ -54,30 +72,22 @@ pub(crate) fn section(a: &Analysis) -> String {
          <input id=\"mp-time\" type=\"range\" min=\"0\" value=\"0\" step=\"1\" style=\"width:60%\"> \
          <span id=\"mp-clock\">0.000 s</span></div>\n\
          <div id=\"mp-replay\" style=\"height:540px;border:1px solid #ddd\"></div>\n\
-         <script type=\"application/json\" id=\"mp-frames\">{\"hz\":",
+         <script type=\"text/plain\" id=\"mp-frames\">",
     );
-    let _ = write!(h, "{},\"source\":", REPLAY_HZ);
-    json_string(&mut h, &a.log.source);
-    h.push_str(",\"scene\":");
-    h.push_str(&scene(a.model));
-    h.push_str(",\"frames\":[");
-    for (i, f) in frames.iter().enumerate() {
-        if i > 0 {
-            h.push_str(",\n");
-        }
-        h.push_str(f);
-    }
-    h.push_str("]}</script>\n");
-    h.push_str(&inline_import_map());
+    h.push_str(&deflated_base64(document(a).as_bytes()));
+    h.push_str("</script>\n");
+    h.push_str(&inline_modules());
     h.push_str(PLAYER);
     h
 }
 
 /// The player: the scene of the live page, stepped by a clock of its own.
 const PLAYER: &str = r#"
-<script type="module">
-import { createView, css } from 'mpscript/view.js';
-const data = JSON.parse(document.getElementById('mp-frames').textContent);
+<script>
+(async () => {
+await mpModules;
+const { createView, css } = await import('mpscript/view.js');
+const data = JSON.parse(await mpUnpack(document.getElementById('mp-frames').textContent));
 const style = document.createElement('style');
 style.textContent = css;
 document.head.appendChild(style);
@@ -113,5 +123,9 @@ play.addEventListener('click', () => { if (playing) { playing = false; play.text
 slider.addEventListener('input', () => show(Number(slider.value)));
 show(0);
 window.mpReplay = { view, frames: n, show, start, index: () => index };
+})().catch((e) => {
+  document.getElementById('mp-replay').textContent = 'The replay could not start: ' + e;
+  throw e;
+});
 </script>
 "#;
