@@ -623,9 +623,21 @@ fn chromium_draws_the_live_view_and_the_report_replay() {
     let c = b.screenshot();
     save(&a, "view-live.png");
     check_drawn_and_moving("live page", &region, &a, &c);
-    drop(b);
     let (code, rest) = run.finish();
     assert_eq!(code, 0, "{rest}");
+    // The run has ended: no frame comes, the page draws nothing more
+    // (from 300 ms after the stream closed: its last frames are drawn).
+    b.wait_for(
+        "document.getElementById('conn').textContent.includes('ended') ? '1' : ''",
+        "the page sees the stream close",
+    );
+    std::thread::sleep(Duration::from_millis(300));
+    let idle = b.numbers("String(mpLive.view().renders())")[0];
+    std::thread::sleep(Duration::from_secs(1));
+    let still = b.numbers("String(mpLive.view().renders())")[0];
+    eprintln!("live page: {} renders in 1 s without frames", still - idle);
+    assert_eq!(still, idle, "the live page drew without a new frame");
+    drop(b);
 
     // The report's replay of the same log.
     let out = bin()
@@ -672,4 +684,73 @@ fn chromium_draws_the_live_view_and_the_report_replay() {
     let rate = i / t0.elapsed().as_secs_f64();
     eprintln!("report replay: plays {rate:.1} log frames/s at speed 1");
     assert!(rate >= 30.0, "{rate:.1} frames/s");
+
+    // Paused, the replay draws nothing; a drag of the camera draws.
+    b.eval("(() => { mpReplay.pause(); return ''; })()");
+    std::thread::sleep(Duration::from_millis(200));
+    let paused = b.numbers("String(mpReplay.view.renders())")[0];
+    std::thread::sleep(Duration::from_secs(1));
+    let idle = b.numbers("String(mpReplay.view.renders())")[0];
+    eprintln!("report replay: {} renders in 1 s paused", idle - paused);
+    assert_eq!(idle, paused, "the paused replay drew");
+    let r = b.numbers(
+        "(() => { const c = mpReplay.view.renderer.domElement; c.scrollIntoView(); \
+         const r = c.getBoundingClientRect(); return [r.left + r.width / 2, r.top + r.height / 2].join(','); })()",
+    );
+    let mouse = |b: &mut Browser, kind: &str, x: f64, y: f64, buttons: u32| {
+        b.call(
+            "Input.dispatchMouseEvent",
+            &format!(
+                "{{\"type\":\"{kind}\",\"x\":{x},\"y\":{y},\"button\":\"left\",\"buttons\":{buttons},\"clickCount\":1}}"
+            ),
+        );
+    };
+    mouse(&mut b, "mousePressed", r[0], r[1], 1);
+    for k in 1..=5 {
+        mouse(&mut b, "mouseMoved", r[0] + 12.0 * k as f64, r[1], 1);
+    }
+    mouse(&mut b, "mouseReleased", r[0] + 60.0, r[1], 0);
+    std::thread::sleep(Duration::from_millis(300));
+    let dragged = b.numbers("String(mpReplay.view.renders())")[0];
+    eprintln!(
+        "report replay: {} renders for a drag of 5 moves",
+        dragged - idle
+    );
+    assert!(dragged > idle, "a drag of the camera did not draw");
+
+    // A click on a figure's time axis seeks the replay there; the figure's
+    // mark moves to the click. The click lands on a whole CSS pixel, so the
+    // time may be off by a pixel's worth of time and half a frame.
+    let at = b.numbers(
+        "(() => { const img = document.querySelector('img[data-time-axes]'); \
+         img.scrollIntoView(); const s = JSON.parse(img.dataset.timeAxes); const a = s.axes[0]; \
+         const r = img.getBoundingClientRect(), k = img.clientWidth / s.size[0]; \
+         const x = Math.round(r.left + img.clientLeft + (a[0] + 0.4 * (a[1] - a[0])) * k); \
+         const y = Math.round(r.top + img.clientTop + (a[2] + a[3]) / 2 * k); \
+         const t = a[4] + ((x - r.left - img.clientLeft) / k - a[0]) / (a[1] - a[0]) * (a[5] - a[4]); \
+         return [x, y, t, (a[5] - a[4]) / ((a[1] - a[0]) * k)].join(','); })()",
+    );
+    let (x, y, t, per_px) = (at[0], at[1], at[2], at[3]);
+    mouse(&mut b, "mousePressed", x, y, 1);
+    mouse(&mut b, "mouseReleased", x, y, 0);
+    let got = b.numbers(
+        "(() => { const m = document.querySelector('.mp-mark'); \
+         return [mpReplay.time(), m.getBoundingClientRect().left, m.style.display === 'none' ? 0 : 1].join(','); })()",
+    );
+    eprintln!(
+        "report replay: a click at x = {x} px on a figure ({:.3} s/px) asks t = {t:.3} s, \
+         the replay shows {:.3} s, the mark at x = {:.1} px",
+        per_px, got[0], got[1]
+    );
+    assert!(
+        (got[0] - t).abs() <= per_px + 0.5 / 50.0 + 1e-6,
+        "the click asked {t:.3} s, the replay shows {:.3} s",
+        got[0]
+    );
+    assert_eq!(got[2], 1.0, "the mark is hidden");
+    assert!(
+        (got[1] - x).abs() <= 2.0,
+        "the mark at {} px, the click at {x} px",
+        got[1]
+    );
 }

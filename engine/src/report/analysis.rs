@@ -443,7 +443,7 @@ fn time_bands(log: &RunLog, segments: &[metrics::Segment]) -> Vec<Band> {
 impl Analysis<'_> {
     /// A time panel with the run's segments shaded and named.
     pub(super) fn time_panel(&self, title: &str, y_label: &str, series: Vec<Series>) -> Panel {
-        let mut p = Panel::lines(title, "time (s)", y_label, series);
+        let mut p = Panel::lines(title, super::plot::TIME_LABEL, y_label, series);
         p.bands = self.bands.clone();
         p
     }

@@ -19,7 +19,7 @@
 use super::error::ReportError;
 use super::frequency::{self, AxisResponse};
 use super::metrics;
-use super::plot::{colors, Figure, Marker, Panel, PanelKind, Rule, Series};
+use super::plot::{colors, Drawn, Figure, Marker, Panel, PanelKind, Rule, Series};
 use super::render;
 use crate::log::read::RunLog;
 use crate::robot::{Leg, RobotModel};
@@ -64,7 +64,7 @@ pub fn generate_from_log(
     std::fs::create_dir_all(out_dir).map_err(|e| ReportError::write(out_dir, e))?;
     let figures = figures(&a);
     // Figures are independent: draw them on two threads.
-    let render_all = |figs: &[Figure]| -> Vec<Result<(PathBuf, PathBuf), ReportError>> {
+    let render_all = |figs: &[Figure]| -> Vec<Result<Drawn, ReportError>> {
         figs.iter()
             .map(|f| {
                 f.render(out_dir)
@@ -89,12 +89,12 @@ pub fn generate_from_log(
     let mut images = Vec::new();
     let mut drawn = Vec::new();
     for f in &figures {
-        let (png, svg) = results
+        let d = results
             .next()
             .unwrap_or_else(|| Err(ReportError::write(out_dir, "a figure was not drawn")))?;
-        images.push(png.clone());
-        images.push(svg);
-        drawn.push((f.title.clone(), png));
+        images.push(d.png.clone());
+        images.push(d.svg.clone());
+        drawn.push((f.title.clone(), d));
     }
     let (markdown, html) = render::write(&a, &drawn, out_dir)?;
     Ok(ReportSummary {
@@ -538,7 +538,7 @@ fn worst_segment_figure(a: &Analysis) -> Option<Figure> {
     let (series, note) = pose_series(a, k, j0..j1);
     let mut p = Panel::lines(
         &format!("{} in “{}”", metrics::AXES[k], v.name),
-        "time (s)",
+        super::plot::TIME_LABEL,
         &format!("{} ({u})", metrics::AXES[k]),
         series,
     );
@@ -548,7 +548,7 @@ fn worst_segment_figure(a: &Analysis) -> Option<Figure> {
         .collect();
     let mut e = Panel::lines(
         &format!("error, RMSE {:.3} {u} over the segment", v.rmse[k]),
-        "time (s)",
+        super::plot::TIME_LABEL,
         &format!("estimate − target ({u})"),
         vec![Series::time(
             "estimate − target",

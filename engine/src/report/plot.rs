@@ -38,6 +38,8 @@ use std::sync::Once;
 pub static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 /// Font family name the figures use.
 pub const FAMILY: &str = "sans-serif";
+/// The x label of a time axis (s since the log's start, the replay's time).
+pub const TIME_LABEL: &str = "time (s)";
 /// Most points drawn per time series.
 pub const MAX_POINTS: usize = 2400;
 
@@ -224,6 +226,34 @@ pub struct Panel {
     pub y_range: Option<(f64, f64)>,
     /// One line of text in the legend strip after the entries (e.g. "estimate = true to 0.01 mm").
     pub note: Option<String>,
+    /// The x axis is the log's time: the page maps a click on it to a
+    /// time of the replay ([`TimeAxis`]). Set by [`Panel::lines`] when the
+    /// x label is [`TIME_LABEL`].
+    pub time_axis: bool,
+}
+
+/// Where a panel's time axis is in a figure's PNG: a click at pixel `x`
+/// inside `[left, right] × [top, bottom]` is the time
+/// `t0 + (x − left) / (right − left) · (t1 − t0)`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TimeAxis {
+    /// Pixels of the plotting area in the PNG.
+    pub left: i32,
+    pub right: i32,
+    pub top: i32,
+    pub bottom: i32,
+    /// The times at `left` and `right` (s).
+    pub t0: f64,
+    pub t1: f64,
+}
+
+/// What [`Figure::render`] wrote.
+#[derive(Clone, Debug)]
+pub struct Drawn {
+    pub png: PathBuf,
+    pub svg: PathBuf,
+    /// The time axes of its panels, in PNG pixels.
+    pub time_axes: Vec<TimeAxis>,
 }
 
 impl Panel {
@@ -242,6 +272,7 @@ impl Panel {
             x_range: None,
             y_range: None,
             note: None,
+            time_axis: x_label == TIME_LABEL,
         }
     }
 }
@@ -411,38 +442,48 @@ fn tick(v: f64) -> String {
 }
 
 impl Figure {
-    /// Draw to `dir/name.png` and `dir/name.svg`; returns both paths.
-    pub fn render(&self, dir: &Path) -> Result<(PathBuf, PathBuf), String> {
+    /// Draw to `dir/name.png` and `dir/name.svg`; returns both paths and
+    /// where the time axes are in the PNG.
+    pub fn render(&self, dir: &Path) -> Result<Drawn, String> {
         register_font();
         let png = dir.join(format!("{}.png", self.name));
         let svg = dir.join(format!("{}.svg", self.name));
+        let mut time_axes = Vec::new();
         {
             // drawn into memory, written as a palette PNG (super::palette)
             let (w, h) = self.size;
             let mut rgb = vec![0u8; w as usize * h as usize * 3];
             {
                 let root = BitMapBackend::with_buffer(&mut rgb, self.size).into_drawing_area();
-                self.draw(&root)?;
+                self.draw(&root, &mut time_axes)?;
                 root.present().map_err(err)?;
             }
             super::palette::write_indexed(&png, w, h, &rgb).map_err(err)?;
         }
         {
             let root = SVGBackend::new(&svg, self.size).into_drawing_area();
-            self.draw(&root)?;
+            self.draw(&root, &mut Vec::new())?;
             root.present().map_err(err)?;
         }
-        Ok((png, svg))
+        Ok(Drawn {
+            png,
+            svg,
+            time_axes,
+        })
     }
 
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+        axes: &mut Vec<TimeAxis>,
+    ) -> Result<(), String> {
         root.fill(&WHITE).map_err(err)?;
         let body = root
             .titled(&self.title, (FAMILY, 24).into_font().color(&BLACK))
             .map_err(err)?;
         let areas = body.split_evenly((self.rows, self.cols));
         for (area, panel) in areas.iter().zip(&self.panels) {
-            draw_panel(area, panel)?;
+            draw_panel(area, panel, axes)?;
         }
         Ok(())
     }
@@ -454,7 +495,11 @@ const LEGEND_H: u32 = 20;
 /// Left label area (px): the legend starts where the plot does.
 const Y_LABEL_W: u32 = 70;
 
-fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> Result<(), String> {
+fn draw_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    p: &Panel,
+    axes: &mut Vec<TimeAxis>,
+) -> Result<(), String> {
     let (w, _) = area.dim_in_pixel();
     let (caption, rest) = area.split_vertically(CAPTION_H);
     caption
@@ -531,6 +576,20 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> R
                     .y_label_area_size(Y_LABEL_W)
                     .build_cartesian_2d(x0..x1, y0..y1)
                     .map_err(err)?;
+                if p.time_axis {
+                    let (a, b) = (
+                        chart.backend_coord(&(x0, y1)),
+                        chart.backend_coord(&(x1, y0)),
+                    );
+                    axes.push(TimeAxis {
+                        left: a.0,
+                        right: b.0,
+                        top: a.1,
+                        bottom: b.1,
+                        t0: x0,
+                        t1: x1,
+                    });
+                }
                 draw_lines(chart, p, (x0, x1), (y0, y1))
             }
         }
@@ -799,6 +858,68 @@ mod tests {
         }
         // wholly outside: nothing
         assert!(clip_polyline(&[(0.0, 5.0), (4.0, 6.0)], (0.0, 4.0), (-1.0, 1.0)).is_empty());
+    }
+
+    fn small_figure() -> Figure {
+        let t = [0.0, 1.0, 2.0];
+        Figure {
+            name: "small".into(),
+            title: "small".into(),
+            rows: 1,
+            cols: 2,
+            size: (600, 300),
+            panels: vec![
+                Panel::lines(
+                    "y(t)",
+                    TIME_LABEL,
+                    "y",
+                    vec![
+                        Series::time("y", colors::BLUE, &t, &[0.0, 1.0, 0.5]),
+                        // a vertical line at t = 1.5 s
+                        Series::xy("", colors::VERMILLION, &[1.5, 1.5], &[0.2, 0.8]).width(1),
+                    ],
+                ),
+                Panel::lines(
+                    "y(x)",
+                    "x (mm)",
+                    "y",
+                    vec![Series::xy("y", colors::BLUE, &t, &t)],
+                ),
+            ],
+        }
+    }
+
+    #[test]
+    fn the_time_axis_is_found_in_the_png() {
+        let dir = tempfile::tempdir().unwrap();
+        let d = small_figure().render(dir.path()).unwrap();
+        // the time panel only, in the left half, its range the data's padded by 5 %
+        assert_eq!(d.time_axes.len(), 1, "{:?}", d.time_axes);
+        let a = d.time_axes[0];
+        assert!(a.left > 60 && a.left < a.right && a.right < 300, "{a:?}");
+        assert!(a.top > 30 && a.top < a.bottom && a.bottom < 300, "{a:?}");
+        assert!(
+            (a.t0 + 0.1).abs() < 1e-12 && (a.t1 - 2.1).abs() < 1e-12,
+            "{a:?}"
+        );
+        // the line at t = 1.5 s is where the axis says 1.5 s is
+        let mut dec = png::Decoder::new(std::fs::File::open(&d.png).unwrap());
+        dec.set_transformations(png::Transformations::EXPAND);
+        let mut reader = dec.read_info().unwrap();
+        let mut px = vec![0; reader.output_buffer_size()];
+        reader.next_frame(&mut px).unwrap();
+        let vermillion = |x: usize, y: usize| px[(y * 600 + x) * 3..][..3] == [213, 94, 0];
+        let cols: Vec<usize> = (0..300)
+            .filter(|&x| (0..300).any(|y| vermillion(x, y)))
+            .collect();
+        let want = a.left as f64 + (1.5 - a.t0) / (a.t1 - a.t0) * (a.right - a.left) as f64;
+        assert!(!cols.is_empty());
+        for c in &cols {
+            assert!(
+                (*c as f64 - want).abs() <= 1.0,
+                "line at x = {c}, the axis says {want:.1}"
+            );
+        }
     }
 
     #[test]

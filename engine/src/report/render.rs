@@ -6,6 +6,7 @@ use super::analysis::Analysis;
 use super::error::ReportError;
 use super::frequency::{Bandwidth, MIN_COHERENCE};
 use super::metrics::{PoseErrors, Stats, AXES};
+use super::plot::Drawn;
 use crate::robot::{Leg, JOINT_NAMES};
 use crate::verdict::Verdict;
 use base64::Engine as _;
@@ -127,6 +128,38 @@ const POSE_HEADER: [&str; 10] = [
     "yaw (deg)",
     "mean (deg)",
 ];
+
+/// Width and height of a PNG, from its header.
+fn figure_size(png: &[u8]) -> (u32, u32) {
+    let be = |i: usize| {
+        png.get(i..i + 4)
+            .map_or(0, |b| u32::from_be_bytes([b[0], b[1], b[2], b[3]]))
+    };
+    (be(16), be(20))
+}
+
+/// ` data-time-axes="…"`: the figure's PNG size and its time axes
+/// (`[left, right, top, bottom, t0, t1]` in PNG pixels and s) for the
+/// replay's player, which maps a click to a time and draws the replay's
+/// time over the figure; "" when the figure has no time axis.
+fn time_axes_attribute(d: &Drawn, (w, h): (u32, u32)) -> String {
+    if d.time_axes.is_empty() || w == 0 || h == 0 {
+        return String::new();
+    }
+    let mut s = format!(" data-time-axes=\"{{&quot;size&quot;:[{w},{h}],&quot;axes&quot;:[");
+    for (i, a) in d.time_axes.iter().enumerate() {
+        if i > 0 {
+            s.push(',');
+        }
+        let _ = write!(
+            s,
+            "[{},{},{},{},{:.6},{:.6}]",
+            a.left, a.right, a.top, a.bottom, a.t0, a.t1
+        );
+    }
+    s.push_str("]}\"");
+    s
+}
 
 /// A section of the report: a heading, a paragraph and tables.
 struct Section {
@@ -587,10 +620,10 @@ fn verdict_lines(v: &Verdict) -> Vec<(&'static str, String)> {
 }
 
 /// Write `report.md` and `report.html` into `dir`; `images` are the
-/// figures' titles and PNG paths (in `dir`).
+/// figures' titles and what was drawn (PNG and SVG in `dir`, time axes).
 pub(crate) fn write(
     a: &Analysis,
-    images: &[(String, PathBuf)],
+    images: &[(String, Drawn)],
     dir: &Path,
 ) -> Result<(PathBuf, PathBuf), ReportError> {
     let secs = sections(a);
@@ -609,8 +642,8 @@ pub(crate) fn write(
         }
     }
     md.push_str("## Figures\n\n");
-    for (title, png) in images {
-        let file = png.file_name().unwrap_or_default().to_string_lossy();
+    for (title, d) in images {
+        let file = d.png.file_name().unwrap_or_default().to_string_lossy();
         let svg = file.replace(".png", ".svg");
         let _ = writeln!(md, "### {title}\n\n![{title}]({file})\n\n([SVG]({svg}))\n");
     }
@@ -632,7 +665,10 @@ pub(crate) fn write(
          th,td{border:1px solid #ccc;padding:0.25em 0.7em;text-align:right}\n\
          th:first-child,td:first-child{text-align:left}\n\
          thead{background:#f0f3f7}\n\
-         img{max-width:100%;border:1px solid #ddd}\n\
+         img{max-width:100%;border:1px solid #ddd;display:block}\n\
+         .mp-figure{position:relative;display:inline-block;max-width:100%}\n\
+         .mp-figure img[data-time-axes]{cursor:crosshair}\n\
+         .mp-mark{position:absolute;width:0;border-left:1px solid #d55e00;pointer-events:none}\n\
          dt{font-weight:bold;float:left;width:7em}dd{margin-left:8em}\n\
          ul.verdict li.good b{color:#009e73}ul.verdict li.degraded b{color:#e69f00}ul.verdict li.failed b{color:#d55e00}\n\
          </style>\n</head>\n<body>\n<h1>Run report</h1>\n<dl>\n",
@@ -659,13 +695,14 @@ pub(crate) fn write(
     }
     html.push_str(&super::replay::section(a));
     html.push_str("<h2>Figures</h2>\n");
-    for (title, png) in images {
-        let bytes = std::fs::read(png).map_err(|e| ReportError::write(png, e))?;
+    for (title, d) in images {
+        let bytes = std::fs::read(&d.png).map_err(|e| ReportError::write(&d.png, e))?;
         let b64 = base64::engine::general_purpose::STANDARD.encode(&bytes);
         let _ = writeln!(
             html,
-            "<h3>{t}</h3>\n<img alt=\"{t}\" src=\"data:image/png;base64,{b64}\">",
-            t = html_escape(title)
+            "<h3>{t}</h3>\n<div class=\"mp-figure\"><img alt=\"{t}\"{axes} src=\"data:image/png;base64,{b64}\"></div>",
+            t = html_escape(title),
+            axes = time_axes_attribute(d, figure_size(&bytes))
         );
     }
     let _ = writeln!(

@@ -81,7 +81,9 @@ pub(crate) fn section(a: &Analysis) -> String {
     h
 }
 
-/// The player: the scene of the live page, stepped by a clock of its own.
+/// The player: the scene of the live page, stepped by a clock of its own,
+/// the slider, and the figures' time axes as a second slider (a click on
+/// one seeks; a line marks the replay's time on each).
 const PLAYER: &str = r#"
 <script>
 (async () => {
@@ -97,12 +99,51 @@ const slider = document.getElementById('mp-time'), clock = document.getElementBy
 const play = document.getElementById('mp-play'), speed = document.getElementById('mp-speed');
 slider.max = String(Math.max(n - 1, 0));
 let index = 0, playing = false, last = 0, acc = 0;
+// The figures below: a click on a time axis seeks the replay to that
+// time; a line over every time axis marks the replay's time.
+if (document.readyState === 'loading') {
+  await new Promise((r) => document.addEventListener('DOMContentLoaded', r));
+}
+function seek(t) {
+  let lo = 0, hi = n - 1;
+  while (lo < hi) { const mid = (lo + hi) >> 1; if (frames[mid].t < t) lo = mid + 1; else hi = mid; }
+  if (lo > 0 && t - frames[lo - 1].t < frames[lo].t - t) lo--;
+  show(lo);
+}
+const marks = [];
+for (const img of document.querySelectorAll('img[data-time-axes]')) {
+  const spec = JSON.parse(img.dataset.timeAxes);
+  const [w, h] = spec.size;
+  for (const [l, r, top, bottom, t0, t1] of spec.axes) {
+    const el = document.createElement('div');
+    el.className = 'mp-mark';
+    // in the image's box, inside its 1 px border
+    const at = (share) => `calc(1px + (100% - 2px) * ${share})`;
+    el.style.top = at(top / h);
+    el.style.height = `calc((100% - 2px) * ${(bottom - top) / h})`;
+    img.parentElement.appendChild(el);
+    marks.push({ el, left: (t) => at((l + (t - t0) / (t1 - t0) * (r - l)) / w), t0, t1 });
+  }
+  img.addEventListener('click', (e) => {
+    const x = e.offsetX * w / img.clientWidth, y = e.offsetY * h / img.clientHeight;
+    const a = spec.axes.find(([l, r, top, bottom]) => x >= l && x <= r && y >= top && y <= bottom);
+    if (a) seek(a[4] + (x - a[0]) / (a[1] - a[0]) * (a[5] - a[4]));
+  });
+}
+function mark(t) {
+  for (const m of marks) {
+    const inside = t >= m.t0 && t <= m.t1;
+    m.el.style.display = inside ? '' : 'none';
+    if (inside) m.el.style.left = m.left(t);
+  }
+}
 function show(i) {
   index = Math.max(0, Math.min(n - 1, i));
   if (n === 0) return;
   view.update(frames[index]);
   slider.value = String(index);
   clock.textContent = frames[index].t.toFixed(3) + ' s';
+  mark(frames[index].t);
 }
 function tick(now) {
   if (!playing) return;
@@ -119,10 +160,11 @@ function start() {
   playing = true; play.textContent = 'pause'; last = performance.now(); acc = 0;
   requestAnimationFrame(tick);
 }
-play.addEventListener('click', () => { if (playing) { playing = false; play.textContent = 'play'; } else start(); });
+function pause() { playing = false; play.textContent = 'play'; }
+play.addEventListener('click', () => { if (playing) pause(); else start(); });
 slider.addEventListener('input', () => show(Number(slider.value)));
 show(0);
-window.mpReplay = { view, frames: n, show, start, index: () => index };
+window.mpReplay = { view, frames: n, show, start, pause, seek, index: () => index, time: () => frames[index].t };
 })().catch((e) => {
   document.getElementById('mp-replay').textContent = 'The replay could not start: ' + e;
   throw e;

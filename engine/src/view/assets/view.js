@@ -1,5 +1,7 @@
 // The platform's 3D scene, shared by the live page and the report's replay.
 // createView(element, scene) builds it; view.update(frame) shows one frame.
+// It draws on change only: a new frame, the camera moving, a resize (one
+// animation frame each); an idle page draws nothing.
 // Messages are described in docs/view.md. Lengths arrive in mm, W is z up.
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/OrbitControls.js';
@@ -48,12 +50,24 @@ export function createView(el, scene) {
   const camera = new THREE.PerspectiveCamera(40, 1, 0.01, 20);
   camera.up.set(0, 0, 1);
   const controls = new OrbitControls(camera, renderer.domElement);
+  // One draw in the next animation frame, however many changes come first.
+  let renders = 0, pending = false;
+  function render() {
+    pending = false;
+    renders++;
+    renderer.render(world, camera);
+  }
+  function redraw() {
+    if (!pending) { pending = true; requestAnimationFrame(render); }
+  }
+  controls.addEventListener('change', redraw);
   const home = scene.home;
   const look = new THREE.Vector3(0, 0, home[2] * MM * 0.6);
   const resetCamera = () => {
     camera.position.set(0.75, -0.95, 0.55);
     controls.target.copy(look);
     controls.update();
+    redraw();
   };
   resetCamera();
   world.add(new THREE.HemisphereLight(0xffffff, 0x8090a0, 2.0));
@@ -121,6 +135,7 @@ export function createView(el, scene) {
     renderer.setSize(w, h, false);
     camera.aspect = w / h;
     camera.updateProjectionMatrix();
+    redraw();
   }
   window.addEventListener('resize', resize);
   resize();
@@ -150,15 +165,9 @@ export function createView(el, scene) {
       fill.style.background = share > 0.9 ? '#d03030' : share > 0.7 ? '#e0a020' : '#2f7fd0';
       fills[j].val.textContent = c == null ? '–' : v.toFixed(1);
     });
+    redraw();
   }
 
-  let renders = 0;
-  function render() {
-    renders++;
-    controls.update();
-    renderer.render(world, camera);
-  }
-  renderer.setAnimationLoop(render);
 
   // The platform's box on the page (CSS px: left, top, right, bottom), for tests.
   const corner = new THREE.Vector3();
