@@ -1,6 +1,7 @@
 //! The one error type of the report: what went wrong, where, and what to do.
 
 use super::filter::FilterError;
+use super::plot::PlotError;
 use crate::log::read::LogError;
 use std::path::PathBuf;
 
@@ -16,6 +17,11 @@ pub enum ReportError {
     /// An option is out of range.
     #[error("{0}")]
     Option(String),
+    /// A figure could not be drawn or written.
+    #[error(
+        "cannot draw the figure {path}: {error}; check that the folder is writable and has space"
+    )]
+    Figure { path: PathBuf, error: PlotError },
     /// The output could not be written.
     #[error("cannot write {path}: {message}")]
     Write { path: PathBuf, message: String },

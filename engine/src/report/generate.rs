@@ -67,8 +67,10 @@ pub fn generate_from_log(
     let render_all = |figs: &[Figure]| -> Vec<Result<Drawn, ReportError>> {
         figs.iter()
             .map(|f| {
-                f.render(out_dir)
-                    .map_err(|e| ReportError::write(&out_dir.join(&f.name), e))
+                f.render(out_dir).map_err(|error| ReportError::Figure {
+                    path: out_dir.join(&f.name),
+                    error,
+                })
             })
             .collect()
     };

@@ -394,8 +394,20 @@ pub fn clip_polyline(points: &[(f64, f64)], x: (f64, f64), y: (f64, f64)) -> Vec
     runs
 }
 
-fn err<E: std::fmt::Display>(e: E) -> String {
-    e.to_string()
+/// Why a figure could not be drawn or written.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    /// plotters refused a drawing operation, or could not write the SVG
+    /// (its error as text: the type depends on the drawing backend).
+    #[error("drawing failed: {0}")]
+    Draw(String),
+    /// The PNG could not be written.
+    #[error("{0}")]
+    Png(#[from] super::palette::PngError),
+}
+
+fn err<E: std::fmt::Display>(e: E) -> PlotError {
+    PlotError::Draw(e.to_string())
 }
 
 /// Range of the finite values, padded by 5 % (a flat signal gets ±0.5).
@@ -444,7 +456,7 @@ fn tick(v: f64) -> String {
 impl Figure {
     /// Draw to `dir/name.png` and `dir/name.svg`; returns both paths and
     /// where the time axes are in the PNG.
-    pub fn render(&self, dir: &Path) -> Result<Drawn, String> {
+    pub fn render(&self, dir: &Path) -> Result<Drawn, PlotError> {
         register_font();
         let png = dir.join(format!("{}.png", self.name));
         let svg = dir.join(format!("{}.svg", self.name));
@@ -458,7 +470,7 @@ impl Figure {
                 self.draw(&root, &mut time_axes)?;
                 root.present().map_err(err)?;
             }
-            super::palette::write_indexed(&png, w, h, &rgb).map_err(err)?;
+            super::palette::write_indexed(&png, w, h, &rgb)?;
         }
         {
             let root = SVGBackend::new(&svg, self.size).into_drawing_area();
@@ -476,7 +488,7 @@ impl Figure {
         &self,
         root: &DrawingArea<DB, Shift>,
         axes: &mut Vec<TimeAxis>,
-    ) -> Result<(), String> {
+    ) -> Result<(), PlotError> {
         root.fill(&WHITE).map_err(err)?;
         let body = root
             .titled(&self.title, (FAMILY, 24).into_font().color(&BLACK))
@@ -499,7 +511,7 @@ fn draw_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     p: &Panel,
     axes: &mut Vec<TimeAxis>,
-) -> Result<(), String> {
+) -> Result<(), PlotError> {
     let (w, _) = area.dim_in_pixel();
     let (caption, rest) = area.split_vertically(CAPTION_H);
     caption
@@ -600,7 +612,7 @@ fn draw_legend<DB: DrawingBackend>(
     strip: &DrawingArea<DB, Shift>,
     p: &Panel,
     entries: &[&Series],
-) -> Result<(), String> {
+) -> Result<(), PlotError> {
     let font = (FAMILY, 13)
         .into_font()
         .color(&BLACK)
@@ -642,7 +654,7 @@ fn draw_lines<DB, X>(
     p: &Panel,
     xr: (f64, f64),
     yr: (f64, f64),
-) -> Result<(), String>
+) -> Result<(), PlotError>
 where
     DB: DrawingBackend,
     X: Ranged<ValueType = f64> + ValueFormatter<f64>,
@@ -770,7 +782,7 @@ fn draw_histogram<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     p: &Panel,
     bins: usize,
-) -> Result<(), String> {
+) -> Result<(), PlotError> {
     let bins = bins.max(1);
     let (lo, hi) = padded_range(p.series.iter().flat_map(|s| s.points.iter().map(|q| q.1)));
     let width = (hi - lo) / bins as f64;
@@ -920,6 +932,14 @@ mod tests {
                 "line at x = {c}, the axis says {want:.1}"
             );
         }
+    }
+
+    #[test]
+    fn a_figure_that_cannot_be_written_is_a_typed_error() {
+        let e = small_figure()
+            .render(Path::new("/nonexistent/folder"))
+            .unwrap_err();
+        assert!(matches!(e, PlotError::Png(_)), "{e:?}");
     }
 
     #[test]
