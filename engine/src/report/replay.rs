@@ -1,9 +1,10 @@
 //! The report's 3D replay: the log decimated to [`REPLAY_HZ`] as the live
 //! view's own frames ([`crate::view::Frame`]), and the self-contained HTML
-//! section that plays them (three.js and the scene code inlined as `data:`
-//! modules, the frames as one JSON document, deflated and base64-encoded
-//! like the scripts, unpacked by the page): play/pause, speed, a time slider
-//! in the plots' time (s since the start of the log).
+//! section that plays them (three.js, the scene code and the frames — one
+//! JSON document — deflated and base64-encoded, unpacked by the page, the
+//! scripts as `blob:` modules behind an import map): play/pause, speed, a
+//! time slider in the plots' time (s since the start of the log), and the
+//! figures' time axes as a second one (a click seeks, a line marks the time).
 
 use super::analysis::Analysis;
 use crate::units::coords_to_si;
