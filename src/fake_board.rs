@@ -85,23 +85,13 @@ pub fn run(args: &FakeBoardArgs) -> Result<(), Failure> {
     }
     board.faults().drop_fraction = args.drop;
     board.faults().old_firmware = args.old_firmware;
-    // A master board is a microcontroller of its own, never late for its
-    // millisecond; on a shared host its stand-in asks for real-time
-    // scheduling so that the host's load does not show as lost packets (below
-    // the run's control thread, which is pinned to a core of its own).
-    let fifo = engine::clock::fifo_thread(FAKE_BOARD_PRIORITY);
     eprintln!(
-        "fake master board on {} (protocol 4, socket priority {}, {}); Ctrl-C to stop",
+        "fake master board on {} (protocol 4, socket priority {}); Ctrl-C to stop",
         args.iface,
         if socket.has_priority() {
             "7"
         } else {
             "default"
-        },
-        if fifo {
-            "SCHED_FIFO"
-        } else {
-            "ordinary scheduling: run as root for SCHED_FIFO"
         }
     );
     let stop = AtomicBool::new(false);
@@ -126,10 +116,6 @@ pub fn run(args: &FakeBoardArgs) -> Result<(), Failure> {
     )
     .map_err(|e| Failure::Setup(format!("fake board on {}: {e}", args.iface)))
 }
-
-/// SCHED_FIFO priority of the fake board's loop: below the run's control
-/// thread (80), above everything else.
-const FAKE_BOARD_PRIORITY: u8 = 70;
 
 /// Physics steps (and runs of the drivers' PD+ law) per 1 ms board tick
 /// with the simulator as the plant: 5 kHz, half the real drivers' 10 kHz,
