@@ -1,7 +1,8 @@
 //! The engine's layout, checked from its source: no import cycle between
 //! its modules (at every level of the module tree), and no function on the
 //! real-time path (a doc comment with a `# Real-time` section) longer than
-//! [`HOT_FN_MAX_LINES`].
+//! [`HOT_FN_MAX_LINES`], and no engine function returns its error as a bare
+//! `String`.
 //!
 //! The scan reads `engine/src`: a reference is `crate::a::b`, a `use
 //! crate::{a, b}` group or `super::x`; comments, `#[cfg(test)]` items and
@@ -392,5 +393,40 @@ fn real_time_functions_are_short() {
         long.is_empty(),
         "real-time functions over {HOT_FN_MAX_LINES} lines (split them into named steps):\n{}",
         long.join("\n")
+    );
+}
+
+/// Lines of `code` whose result type carries its error as a bare `String`.
+fn string_errors(code: &str) -> Vec<usize> {
+    code.lines()
+        .enumerate()
+        .filter(|(_, l)| {
+            let l: String = l.chars().filter(|c| !c.is_whitespace()).collect();
+            l.find("Result<")
+                .is_some_and(|i| l[i..].contains(",String>"))
+        })
+        .map(|(i, _)| i + 1)
+        .collect()
+}
+
+#[test]
+fn the_engine_returns_typed_errors() {
+    // The scan sees one when there is one.
+    assert_eq!(
+        string_errors("fn ok() -> Result<(), Error> {}\nfn f() -> Result<u8, String> {}\n"),
+        vec![2]
+    );
+    let found: Vec<String> = sources()
+        .iter()
+        .flat_map(|s| {
+            string_errors(&s.code)
+                .into_iter()
+                .map(move |n| format!("{}:{n}", s.file.display()))
+        })
+        .collect();
+    assert!(
+        found.is_empty(),
+        "`Result<_, String>` in the engine (give the module a typed error, thiserror):\n{}",
+        found.join("\n")
     );
 }
