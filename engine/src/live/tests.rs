@@ -341,17 +341,17 @@ fn a_jog_moves_while_refreshed_and_stops_short_of_a_limit() {
 
 #[test]
 fn a_slow_line_at_the_prompt_neither_starves_the_platform_nor_ends_the_session() {
-    let (h, events, _stop) = live_run(None);
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("slow.csv");
+    let (h, events, _stop) = live_run(Some(&log));
     let sine = r#"play(sine(#{ axis: "z", amplitude: 5, freq: 2, duration: 1 }))"#;
     h.control.send(ControlMsg::Eval(sine.into())).unwrap();
     h.control.send(ControlMsg::Eval("loop { }".into())).unwrap();
     assert!(matches!(next(&events), LiveEvent::Done { .. }));
-    let slow_from = std::time::Instant::now();
     match next(&events) {
         LiveEvent::Error(e) => assert!(e.contains("operations"), "{e}"),
         e => panic!("not an error: {e}"),
     }
-    let slow_ticks = (slow_from.elapsed().as_secs_f64() / 1e-3) as u64;
     assert!(!h.finished(), "a slow line must not end the session");
     // The session goes on: a jog, as usual.
     h.control
@@ -364,16 +364,32 @@ fn a_slow_line_at_the_prompt_neither_starves_the_platform_nor_ends_the_session()
     std::thread::sleep(Duration::from_millis(50));
     assert!((h.status.read().target[2] - 0.002).abs() < 1e-9);
     h.control.send(ControlMsg::Quit).unwrap();
-    let summary = h.h.join();
-    // Were the idle hold counted, every tick of the slow line would be an
-    // underrun. A loaded machine may still starve the script thread for a
-    // few ticks of the sine (the ring holds 20 ms): allowed up to a tenth of
-    // the slow line.
-    assert!(slow_ticks > 100, "the slow line took {slow_ticks} ticks");
+    h.h.join();
+    // Between the sine's last sample and the jog the script computes (the
+    // slow line: tens of ms after the ring's 20 ms ran out) and the
+    // platform holds: every one of those ticks is an idle hold, none an
+    // underrun. (A loaded machine may starve the script thread during the
+    // sine itself: those underruns are the sine's, before this stretch.)
+    let l = crate::log::read::RunLog::read(&log).unwrap();
+    let idle = |f: &u32| f & crate::log::F_IDLE != 0;
+    // The jog rises to 2 mm: its first half is the last stretch below 1 mm,
+    // and the tick before it the last of the hold.
+    let half = l.target[2].iter().rposition(|z| *z < 1.0).expect("the jog");
+    let jog_start = l.flags[..=half].iter().rposition(idle).expect("a hold") + 1;
     assert!(
-        summary.counters.underruns * 10 < slow_ticks,
-        "the idle hold is no underrun: {} underruns over a slow line of {slow_ticks} ticks",
-        summary.counters.underruns
+        half + 1 - jog_start <= 60,
+        "the jog's first half took {} ticks: were the hold's ticks idle?",
+        half + 1 - jog_start
+    );
+    let hold = l.flags[..jog_start]
+        .iter()
+        .rev()
+        .take_while(|f| idle(f))
+        .count();
+    assert!(
+        hold >= 5,
+        "{hold} idle ticks before the jog (flags {:?})",
+        &l.flags[jog_start.saturating_sub(40)..jog_start]
     );
 }
 
