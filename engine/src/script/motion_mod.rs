@@ -155,11 +155,20 @@ fn direction(v: Option<String>, key: &str) -> HostResult<f64> {
     }
 }
 
-/// `circle(#{ radius, angle, freq, rounds, translate, rotate, ramp })`.
+/// The wobble's tilt when `circle` is given a direction but no angle (deg).
+const WOBBLE_DEG: f64 = 15.0;
+
+/// `circle(#{ radius, angle, freq, rounds, translate, rotate, ramp })`: a
+/// circular translation, with a wobble only when `angle` or `rotate` asks.
 pub fn circle(p: &Map) -> HostResult<Motion> {
     check_keys(p, &CIRCLE_KEYS, "circle")?;
     let radius = opt_num(p, "radius", "circle")?.unwrap_or(30.0) * 1e-3;
-    let angle = opt_num(p, "angle", "circle")?.unwrap_or(15.0).to_radians();
+    // No wobble unless asked: by its angle, or by a direction (15° then).
+    let rotate_given = opt_str(p, "rotate", "circle")?;
+    let wobble_asked = matches!(rotate_given.as_deref(), Some("cw" | "ccw"));
+    let angle = opt_num(p, "angle", "circle")?
+        .unwrap_or(if wobble_asked { WOBBLE_DEG } else { 0.0 })
+        .to_radians();
     let freq = match p.get("freq") {
         Some(v) => positive(v, "circle: freq")?,
         None => 1.0,
@@ -178,7 +187,7 @@ pub fn circle(p: &Map) -> HostResult<Motion> {
         freq,
         rounds,
         translate: direction(opt_str(p, "translate", "circle")?, "translate")?,
-        rotate: direction(opt_str(p, "rotate", "circle")?, "rotate")?,
+        rotate: direction(rotate_given, "rotate")?,
         ramp,
     }))
 }
@@ -297,7 +306,7 @@ pub fn module(session: &Arc<Session>) -> Module {
         m_,
         "circle",
         ["params: Map", "Motion"],
-        "Circular translation and wobble: #{ radius: 30 (mm), angle: 15 (deg), freq: 1 (Hz), rounds: 10, translate: \"cw\", rotate: \"cw\", ramp: 1 (s) }.",
+        "Circular translation, and a wobble when asked: #{ radius: 30 (mm), angle: 0 (deg; 15 when rotate is given), freq: 1 (Hz), rounds: 10, translate: \"cw\", rotate: \"cw\" (the wobble's direction), ramp: 1 (s) }.",
         |p: Map| wrap(circle(&p)?)
     );
     reg!(

@@ -281,6 +281,28 @@ fn sampled_sine_is_the_closed_form() {
 }
 
 #[test]
+fn a_circle_wobbles_only_when_asked() {
+    let peak_tilt_deg = |src: &str| {
+        let (sink, r) = run(src);
+        r.unwrap();
+        let tilt = |p: &[f64; 6]| p[3].abs().max(p[4].abs());
+        sink.setpoints
+            .iter()
+            .map(|s| tilt(&s.pose))
+            .fold(0.0, f64::max)
+            .to_degrees()
+    };
+    let plain = peak_tilt_deg("play(circle(#{ rounds: 2 }));");
+    assert_eq!(plain, 0.0, "no wobble unless asked");
+    let by_direction = peak_tilt_deg("play(circle(#{ rounds: 2, rotate: \"ccw\" }));");
+    assert!((by_direction - 15.0).abs() < 0.01, "{by_direction}°");
+    let by_angle = peak_tilt_deg("play(circle(#{ rounds: 2, angle: 10 }));");
+    assert!((by_angle - 10.0).abs() < 0.01, "{by_angle}°");
+    let off = peak_tilt_deg("play(circle(#{ rounds: 2, angle: 10, rotate: \"off\" }));");
+    assert_eq!(off, 0.0);
+}
+
+#[test]
 fn lines_share_scope_functions_and_sink() {
     let mut p = Program::interactive("<repl>", ScriptConfig::default());
     p.attach(VecSink::default());
