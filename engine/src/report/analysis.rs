@@ -188,6 +188,29 @@ pub(crate) fn analyse<'a>(
             },
         }));
     }
+    // The predicted currents (an inverse dynamics per row) on a second
+    // thread, beside the estimate, the filters and the spectra.
+    std::thread::scope(|sc| {
+        let currents = sc.spawn(|| currents::compare(log, model, dt));
+        let joined = move || {
+            currents
+                .join()
+                .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+        };
+        analyse_rows(log, opts, model, dt, filter, joined)
+    })
+}
+
+/// [`analyse`] of a log long enough for its filter; `currents` gives the
+/// predicted currents.
+fn analyse_rows<'a>(
+    log: &'a RunLog,
+    opts: &'a ReportOptions,
+    model: &'a RobotModel,
+    dt: f64,
+    filter: LowPass,
+    currents: impl FnOnce() -> (CurrentComparison, [Vec<f64>; NJ]),
+) -> Result<Analysis<'a>, ReportError> {
     let super::estimate::PoseEstimate {
         pose: est,
         residual_mm: residual,
@@ -319,7 +342,7 @@ pub(crate) fn analyse<'a>(
         None => (None, None),
     };
     let circle = is_circle(log);
-    let (predicted_currents, predicted_current) = currents::compare(log, model, dt);
+    let (predicted_currents, predicted_current) = currents();
     let metrics = ReportMetrics {
         whole,
         segments,

@@ -45,12 +45,17 @@ pub fn generate(
     opts: &ReportOptions,
     model: &RobotModel,
 ) -> Result<ReportSummary, ReportError> {
-    let log = RunLog::read(log_path)?;
-    let out_dir = opts
-        .out_dir
-        .clone()
-        .unwrap_or_else(|| default_out_dir(log_path));
-    generate_from_log(&log, opts, model, &out_dir)
+    std::thread::scope(|sc| {
+        // The replay's scripts are the same in every report: packed on a
+        // second thread while the log is read.
+        sc.spawn(crate::view::assets::inline_modules);
+        let log = RunLog::read(log_path)?;
+        let out_dir = opts
+            .out_dir
+            .clone()
+            .unwrap_or_else(|| default_out_dir(log_path));
+        generate_from_log(&log, opts, model, &out_dir)
+    })
 }
 
 /// Make the report of a log already read, into `out_dir`.
@@ -60,34 +65,54 @@ pub fn generate_from_log(
     model: &RobotModel,
     out_dir: &Path,
 ) -> Result<ReportSummary, ReportError> {
+    std::thread::scope(|sc| {
+        // (Already packing, or packed, when `generate` read the log.)
+        sc.spawn(crate::view::assets::inline_modules);
+        write_report(log, opts, model, out_dir)
+    })
+}
+
+/// [`generate_from_log`], the replay's scripts packing meanwhile.
+fn write_report(
+    log: &RunLog,
+    opts: &ReportOptions,
+    model: &RobotModel,
+    out_dir: &Path,
+) -> Result<ReportSummary, ReportError> {
     let a = analyse(log, opts, model)?;
     std::fs::create_dir_all(out_dir).map_err(|e| ReportError::write(out_dir, e))?;
     let figures = figures(&a);
-    // Figures are independent: draw them on two threads.
-    let render_all = |figs: &[Figure]| -> Vec<Result<Drawn, ReportError>> {
-        figs.iter()
-            .map(|f| {
-                f.render(out_dir).map_err(|error| ReportError::Figure {
-                    path: out_dir.join(&f.name),
-                    error,
-                })
-            })
-            .collect()
+    // Figures are independent and of uneven cost: two threads take the
+    // next one not yet drawn until none is left.
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let render_some = || -> Vec<(usize, Result<Drawn, ReportError>)> {
+        let mut done = Vec::new();
+        loop {
+            let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            let Some(f) = figures.get(i) else {
+                return done;
+            };
+            let r = f.render(out_dir).map_err(|error| ReportError::Figure {
+                path: out_dir.join(&f.name),
+                error,
+            });
+            done.push((i, r));
+        }
     };
-    let (first, second) = figures.split_at(figures.len() / 2);
-    let mut results = std::thread::scope(|sc| {
-        let h = sc.spawn(|| render_all(second));
-        let mut r = render_all(first);
+    let mut drawn_in_any_order = std::thread::scope(|sc| {
+        let h = sc.spawn(render_some);
+        let mut r = render_some();
         match h.join() {
             Ok(rest) => r.extend(rest),
-            Err(_) => r.push(Err(ReportError::write(
-                out_dir,
-                "a drawing thread panicked",
-            ))),
+            Err(_) => r.push((
+                0,
+                Err(ReportError::write(out_dir, "a drawing thread panicked")),
+            )),
         }
         r
-    })
-    .into_iter();
+    });
+    drawn_in_any_order.sort_by_key(|(i, r)| (*i, r.is_ok()));
+    let mut results = drawn_in_any_order.into_iter().map(|(_, r)| r);
     let mut images = Vec::new();
     let mut drawn = Vec::new();
     for f in &figures {

@@ -7,7 +7,7 @@
 //! the drawing has no more) and gives every other colour its nearest
 //! palette entry (squared RGB distance), so a line, a shade or a letter
 //! keeps its own colour and only rare edge pixels move to a neighbour;
-//! [`write_indexed`] writes the PNG (best compression, no row filter —
+//! [`write_indexed`] writes the PNG (zlib's default level, no row filter —
 //! filters do not help palette images). The figures of a 32 s run are
 //! about 4× smaller than as RGB (docs/view.md, *Measured*).
 
@@ -42,9 +42,23 @@ pub struct Palette {
 impl Palette {
     /// The palette of an RGB image (`rgb.len()` a multiple of 3).
     pub fn of(rgb: &[u8]) -> Palette {
+        // A figure is mostly long runs of one colour (the white around the
+        // data, a shade, a line): count runs, one hash lookup per run.
         let mut count: HashMap<[u8; 3], usize> = HashMap::new();
+        let mut run: Option<([u8; 3], usize)> = None;
         for p in rgb.chunks_exact(3) {
-            *count.entry([p[0], p[1], p[2]]).or_default() += 1;
+            let c = [p[0], p[1], p[2]];
+            match &mut run {
+                Some((rc, n)) if *rc == c => *n += 1,
+                _ => {
+                    if let Some((rc, n)) = run.replace((c, 1)) {
+                        *count.entry(rc).or_default() += n;
+                    }
+                }
+            }
+        }
+        if let Some((rc, n)) = run {
+            *count.entry(rc).or_default() += n;
         }
         let mut by_count: Vec<([u8; 3], usize)> = count.into_iter().collect();
         // most frequent first; ties by colour, so the file is reproducible
@@ -66,11 +80,16 @@ impl Palette {
                 .unwrap_or(0) as u8
         };
         let mut approximated = 0;
+        let mut last: Option<([u8; 3], u8)> = None;
         let indices = rgb
             .chunks_exact(3)
             .map(|p| {
                 let c = [p[0], p[1], p[2]];
-                let i = *index.entry(c).or_insert_with(|| nearest(c));
+                let i = match last {
+                    Some((lc, li)) if lc == c => li,
+                    _ => *index.entry(c).or_insert_with(|| nearest(c)),
+                };
+                last = Some((c, i));
                 if colours[i as usize] != c {
                     approximated += 1;
                 }
@@ -100,7 +119,7 @@ pub fn write_indexed(path: &Path, w: u32, h: u32, rgb: &[u8]) -> Result<Palette,
     enc.set_color(png::ColorType::Indexed);
     enc.set_depth(png::BitDepth::Eight);
     enc.set_palette(pal.colours.iter().flatten().copied().collect::<Vec<u8>>());
-    enc.set_compression(png::Compression::Best);
+    enc.set_compression(png::Compression::Default);
     enc.set_filter(png::FilterType::NoFilter);
     let mut writer = enc.write_header()?;
     writer.write_image_data(&pal.indices)?;

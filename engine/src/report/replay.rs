@@ -77,7 +77,7 @@ pub(crate) fn section(a: &Analysis) -> String {
     );
     h.push_str(&deflated_base64(document(a).as_bytes()));
     h.push_str("</script>\n");
-    h.push_str(&inline_modules());
+    h.push_str(inline_modules());
     h.push_str(PLAYER);
     h
 }

@@ -42,9 +42,15 @@ pub const UNPACK: &str = "<script>\n\
 /// `window.mpModules` is a promise that resolves once the map is in, after
 /// which a script may `import('mpscript/view.js')`. Only classic scripts
 /// run before it: an import map must come before the first module.
-pub fn inline_modules() -> String {
-    static THREE: std::sync::OnceLock<String> = std::sync::OnceLock::new();
-    let three = THREE.get_or_init(|| deflated_base64(THREE_JS));
+///
+/// Packed once per process (≈ 0.1 s of deflate): a report calls it on a
+/// second thread while it reads the log, and finds it ready.
+pub fn inline_modules() -> &'static str {
+    static PACKED: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    PACKED.get_or_init(pack_modules)
+}
+
+fn pack_modules() -> String {
     format!(
         "{UNPACK}<script>\nwindow.mpModules = (async () => {{\n\
          const url = async (b64) => URL.createObjectURL(new Blob([await mpUnpack(b64)], {{ type: 'text/javascript' }}));\n\
@@ -56,7 +62,7 @@ pub fn inline_modules() -> String {
          map.textContent = JSON.stringify({{ imports }});\n\
          document.head.appendChild(map);\n\
          }})();\n</script>\n",
-        three,
+        deflated_base64(THREE_JS),
         deflated_base64(ORBIT_JS),
         deflated_base64(VIEW_JS)
     )
