@@ -298,6 +298,10 @@ pub enum Motion {
     About(Arc<Motion>, [f64; 3]),
     /// A label carried into the setpoints.
     Label(Arc<Motion>, u16, Arc<str>),
+    /// Offsets from where the motion before it ends: played, it starts at
+    /// that pose and moves by the inner motion's coordinates (added
+    /// coordinate by coordinate, as `+` does). Unresolved, from home.
+    Relative(Arc<Motion>),
 }
 
 /// One part of a [`Motion::Chain`] and the chain before it.
@@ -546,6 +550,15 @@ fn scale6(a: &Coords, k: f64) -> Coords {
 }
 
 impl Motion {
+    /// A constant offset: added to a motion (`Sum`), it shifts every pose
+    /// by `p`.
+    pub fn offset(p: Coords) -> Motion {
+        Motion::Hold {
+            pose: Some(p),
+            duration: 0.0,
+        }
+    }
+
     /// A sine, pivoted about `spec.pivot` when that is not the origin.
     pub fn sine(spec: SineSpec) -> Motion {
         let pivot = spec.pivot;
@@ -615,6 +628,7 @@ impl Motion {
             Motion::Scale(a, _)
             | Motion::Reverse(a)
             | Motion::About(a, _)
+            | Motion::Relative(a)
             | Motion::Label(a, ..) => a.duration(),
             Motion::Repeat(a, n) => a.duration() * f64::from(*n),
             Motion::Speed(a, k) => a.duration() / k,
@@ -645,6 +659,7 @@ impl Motion {
             Motion::Blend(..) => "blend".into(),
             Motion::About(..) => "about".into(),
             Motion::Label(_, _, n) => format!("label(\"{n}\")"),
+            Motion::Relative(_) => "relative".into(),
         };
         format!("{name}, {d:.3} s")
     }
@@ -890,6 +905,7 @@ impl Motion {
                     ..k
                 }
             }
+            Motion::Relative(m) => m.eval_in(t)?,
         })
     }
 
@@ -905,7 +921,7 @@ impl Motion {
                 duration,
             } => (t < *duration).then_some(*duration),
             Motion::Step { hold, .. } => (t >= STEP_WINDOW && t < *hold).then_some(*hold),
-            Motion::Label(m, ..) | Motion::Scale(m, _) => m.rest_until(t),
+            Motion::Label(m, ..) | Motion::Scale(m, _) | Motion::Relative(m) => m.rest_until(t),
             Motion::Speed(m, k) => m.rest_until(t * k).map(|e| e / k),
             Motion::Seq(parts) => {
                 let (m, start, d) = part_at(parts, t)?;
@@ -927,6 +943,7 @@ impl Motion {
             | Motion::Speed(m, _)
             | Motion::About(m, _)
             | Motion::Label(m, ..)
+            | Motion::Relative(m)
             | Motion::Blend(m, ..) => m.starts_with_step(),
             Motion::Sum(a, b) => a.starts_with_step() || b.starts_with_step(),
             _ => false,
@@ -1028,6 +1045,18 @@ impl Motion {
             Motion::About(m, c) => Motion::About(Arc::new(m.resolve_in(start, cfg, budget)?), *c),
             Motion::Label(m, id, n) => {
                 Motion::Label(Arc::new(m.resolve_in(start, cfg, budget)?), *id, n.clone())
+            }
+            Motion::Relative(m) => {
+                // The inner motion starts at offset zero, moving as the
+                // platform moves; the start pose is added for good.
+                let from_here = Kin {
+                    p: [0.0; 6],
+                    ..*start
+                };
+                Motion::Sum(
+                    Arc::new(m.resolve_in(&from_here, cfg, budget)?),
+                    Arc::new(Motion::offset(start.p)),
+                )
             }
             other => other.clone(),
         })

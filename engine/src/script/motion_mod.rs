@@ -384,6 +384,46 @@ pub fn module(session: &Arc<Session>) -> Module {
     );
     reg!(
         m_,
+        "relative",
+        ["m: Motion", "Motion"],
+        "m played from where the motion before it ends: its poses are offsets to that end pose.",
+        |a: ScriptMotion| {
+            let d = [a.1];
+            ScriptMotion::node(Motion::Relative(a.0), &d)
+        }
+    );
+    reg!(
+        m_,
+        "then_rel",
+        ["a: Motion", "b: Motion", "Motion"],
+        "a, then b as offsets from where a ends: a.then(relative(b)).",
+        |a: ScriptMotion, b: ScriptMotion| {
+            let d = [a.part_depth(), b.1 + 1];
+            ScriptMotion::node(a.0.then(&Motion::Relative(b.0)), &d)
+        }
+    );
+    reg!(
+        m_,
+        "+",
+        ["m: Motion", "p: Pose", "Motion"],
+        "The motion shifted by the pose (an offset, added coordinate by coordinate).",
+        |a: ScriptMotion, p: ScriptPose| {
+            let d = [a.1];
+            ScriptMotion::node(Motion::Sum(a.0, Arc::new(Motion::offset(p.0))), &d)
+        }
+    );
+    reg!(
+        m_,
+        "+",
+        ["p: Pose", "m: Motion", "Motion"],
+        "The motion shifted by the pose (an offset, added coordinate by coordinate).",
+        |p: ScriptPose, a: ScriptMotion| {
+            let d = [a.1];
+            ScriptMotion::node(Motion::Sum(a.0, Arc::new(Motion::offset(p.0))), &d)
+        }
+    );
+    reg!(
+        m_,
         "+",
         ["a: Motion", "b: Motion", "Motion"],
         "Superposition of offsets (the shorter holds its end).",

@@ -281,6 +281,51 @@ fn sampled_sine_is_the_closed_form() {
 }
 
 #[test]
+fn relative_motions_start_where_the_one_before_ends() {
+    let z_mm = |src: &str, t: f64| {
+        let (sink, r) = run(src);
+        r.unwrap();
+        let sp = sink
+            .setpoints
+            .iter()
+            .find(|s| s.t >= t - 1e-9)
+            .expect("a sample at t");
+        (sp.pose[2] * 1e3, sp.pose[3].to_degrees())
+    };
+    let up = "let up = move_to(pose(#{ z: 15 }), 0.5);";
+    let tilt =
+        r#"let tilt = sine(#{ axis: "roll", amplitude: 5, freq: 1, duration: 2, ramp: 0 });"#;
+    // Absolute: the sine's z is 0, so the platform goes back down.
+    let (z, _) = z_mm(&format!("{up}{tilt}play(up.then(tilt));"), 2.0);
+    assert!(z.abs() < 1e-9, "absolute: z {z} mm");
+    // Relative: the sine is played about z 15 mm.
+    for src in [
+        format!("{up}{tilt}play(up.then_rel(tilt));"),
+        format!("{up}{tilt}play(up.then(relative(tilt)));"),
+        format!("{up}{tilt}play(up); play(relative(tilt));"),
+    ] {
+        let (z, _) = z_mm(&src, 2.0);
+        assert!((z - 15.0).abs() < 1e-9, "{src}: z {z} mm");
+        // the roll sine itself is played as written: ±5°
+        let (sink, _) = run(&src);
+        let peak = sink
+            .setpoints
+            .iter()
+            .map(|s| s.pose[3].to_degrees().abs())
+            .fold(0.0, f64::max);
+        assert!((peak - 5.0).abs() < 1e-3, "{src}: roll ±{peak}°");
+    }
+    // motion + pose: an offset, either way round
+    for src in [
+        format!("{tilt}play(tilt + pose(#{{ z: 10 }}));"),
+        format!("{tilt}play(pose(#{{ z: 10 }}) + tilt);"),
+    ] {
+        let (z, _) = z_mm(&src, 1.0);
+        assert!((z - 10.0).abs() < 1e-9, "{src}: z {z} mm");
+    }
+}
+
+#[test]
 fn a_circle_wobbles_only_when_asked() {
     let peak_tilt_deg = |src: &str| {
         let (sink, r) = run(src);
