@@ -250,12 +250,14 @@ pub enum Motion {
         duration: f64,
     },
     /// Through waypoints, each reached after its segment time, with smooth
-    /// blends (quintic Hermite segments, Catmull-Rom knot velocities).
+    /// blends (quintic Hermite segments; the knot velocities by `shape`).
     Waypoints {
         /// Start pose (`None`: where the motion starts).
         from: Option<Coords>,
         /// Waypoints and the time to reach each from the previous (s).
         points: Arc<Vec<(Coords, f64)>>,
+        /// How the velocity at an inner waypoint is chosen.
+        shape: WaypointShape,
     },
     /// Quintic from one full state to another (a smooth join).
     Quintic {
@@ -759,9 +761,11 @@ impl Motion {
                 }
                 k
             }
-            Motion::Waypoints { from, points } => {
-                waypoints_eval(from.unwrap_or_default(), points, t)
-            }
+            Motion::Waypoints {
+                from,
+                points,
+                shape,
+            } => waypoints_eval(from.unwrap_or_default(), points, *shape, t),
             Motion::Quintic { from, to, duration } => {
                 let mut k = Kin::default();
                 for i in 0..6 {
@@ -987,9 +991,14 @@ impl Motion {
                 target: *target,
                 duration: *duration,
             },
-            Motion::Waypoints { from: None, points } => Motion::Waypoints {
+            Motion::Waypoints {
+                from: None,
+                points,
+                shape,
+            } => Motion::Waypoints {
                 from: Some(start.p),
                 points: points.clone(),
+                shape: *shape,
             },
             Motion::Seq(parts) => Motion::Seq(Arc::new(resolve_seq(
                 parts.iter().cloned(),
@@ -1141,7 +1150,28 @@ fn resolve_seq(
     Ok(out)
 }
 
-fn waypoints_eval(from: Coords, points: &[(Coords, f64)], t: f64) -> Kin {
+/// How `waypoints` chooses the velocity at an inner waypoint, per coordinate.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum WaypointShape {
+    /// Shape-preserving: zero where the coordinate turns round at the
+    /// waypoint (or is flat on one side), else the Catmull-Rom slope bounded
+    /// to twice the smaller neighbouring secant. A quintic Hermite segment
+    /// with zero knot accelerations and both end slopes within [0, 2] ×
+    /// its secant is monotone, so no coordinate leaves the range of the two
+    /// waypoints it runs between: no overshoot.
+    #[default]
+    Monotone,
+    /// Catmull-Rom: `(P[i+1] − P[i−1]) / (t[i+1] − t[i−1])`, smoother
+    /// through turns, but it overshoots where a coordinate turns round or
+    /// stops.
+    CatmullRom,
+}
+
+/// The most a monotone knot slope may be, in units of the smaller
+/// neighbouring secant (see [`WaypointShape::Monotone`]).
+const MONOTONE_SLOPE_BOUND: f64 = 2.0;
+
+fn waypoints_eval(from: Coords, points: &[(Coords, f64)], shape: WaypointShape, t: f64) -> Kin {
     // Knots: the start, then each waypoint; knot times are cumulative.
     let n = points.len();
     if n == 0 {
@@ -1157,9 +1187,24 @@ fn waypoints_eval(from: Coords, points: &[(Coords, f64)], t: f64) -> Kin {
         if i == 0 || i == n {
             [0.0; 6]
         } else {
-            let (a, b) = (knot(i - 1), knot(i + 1));
+            let (a, p, b) = (knot(i - 1), knot(i), knot(i + 1));
             let dt = times[i + 1] - times[i - 1];
-            std::array::from_fn(|j| (b[j] - a[j]) / dt)
+            let (h0, h1) = (times[i] - times[i - 1], times[i + 1] - times[i]);
+            std::array::from_fn(|j| {
+                let catmull_rom = (b[j] - a[j]) / dt;
+                match shape {
+                    WaypointShape::CatmullRom => catmull_rom,
+                    WaypointShape::Monotone => {
+                        let (d0, d1) = ((p[j] - a[j]) / h0, (b[j] - p[j]) / h1);
+                        if d0 * d1 <= 0.0 {
+                            0.0
+                        } else {
+                            let bound = MONOTONE_SLOPE_BOUND * d0.abs().min(d1.abs());
+                            catmull_rom.clamp(-bound, bound)
+                        }
+                    }
+                }
+            })
         }
     };
     let mut seg = n - 1;
@@ -1464,6 +1509,70 @@ mod tests {
     }
 
     #[test]
+    fn monotone_waypoints_never_leave_the_range_of_their_neighbours() {
+        // Random paths (a small LCG, reproducible), uneven segment times.
+        let mut seed = 12345u64;
+        let mut rnd = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut overshoot_cr = 0.0f64;
+        for _ in 0..50 {
+            let pts: Vec<(Coords, f64)> = (0..6)
+                .map(|_| {
+                    // a coordinate may repeat (flat) or turn round
+                    let c: Coords = std::array::from_fn(|_| {
+                        let r = rnd();
+                        if r < 0.2 {
+                            0.0
+                        } else {
+                            0.02 * (r - 0.5)
+                        }
+                    });
+                    (c, 0.2 + rnd())
+                })
+                .collect();
+            let shaped = |shape| Motion::Waypoints {
+                from: Some([0.0; 6]),
+                points: Arc::new(pts.clone()),
+                shape,
+            };
+            let (mono, cr) = (
+                shaped(WaypointShape::Monotone),
+                shaped(WaypointShape::CatmullRom),
+            );
+            let mut start = 0.0;
+            let mut from: Coords = [0.0; 6];
+            for (to, d) in &pts {
+                for k in 0..=200 {
+                    let t = start + d * k as f64 / 200.0;
+                    let (pm, pc) = (mono.eval(t).unwrap().p, cr.eval(t).unwrap().p);
+                    for j in 0..6 {
+                        let (lo, hi) = (from[j].min(to[j]), from[j].max(to[j]));
+                        assert!(
+                            pm[j] >= lo - 1e-12 && pm[j] <= hi + 1e-12,
+                            "coordinate {j} at t = {t}: {} outside [{lo}, {hi}]",
+                            pm[j]
+                        );
+                        overshoot_cr = overshoot_cr.max(lo - pc[j]).max(pc[j] - hi);
+                    }
+                }
+                start += d;
+                from = *to;
+            }
+            assert_derivatives(&mono, &[0.1, start * 0.3, start * 0.7], 1e-6);
+        }
+        // The same paths through Catmull-Rom slopes do overshoot: the test
+        // sees an overshoot when there is one.
+        assert!(
+            overshoot_cr > 1e-4,
+            "Catmull-Rom overshoot {overshoot_cr} m"
+        );
+    }
+
+    #[test]
     fn step_hold_and_waypoints() {
         let target = [0.0, 0.0, 0.01, 0.0, 0.0, 0.0];
         let st = Motion::Step { target, hold: 1.0 };
@@ -1483,6 +1592,7 @@ mod tests {
         let w = Motion::Waypoints {
             from: None,
             points: Arc::new(vec![(a, 1.0), (b, 2.0)]),
+            shape: WaypointShape::CatmullRom,
         };
         assert!((w.duration() - 3.0).abs() < TOL);
         assert!(w.eval(0.0).unwrap().p.iter().all(|x| x.abs() < TOL));

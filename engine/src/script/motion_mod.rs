@@ -15,7 +15,9 @@ use super::value::{
     axis_index, check_keys, err, finite, non_negative, opt_num, opt_str, point_of, pose_of,
     positive, HostResult, ScriptMotion, ScriptPose,
 };
-use crate::motion::{ChirpSpec, CircleSpec, CustomFn, Motion, MotionError, SineSpec};
+use crate::motion::{
+    ChirpSpec, CircleSpec, CustomFn, Motion, MotionError, SineSpec, WaypointShape,
+};
 use rhai::{Array, Dynamic, Engine, EvalAltResult, FnPtr, FuncRegistration, Map, Module, INT};
 use std::sync::Arc;
 
@@ -192,7 +194,7 @@ pub fn circle(p: &Map) -> HostResult<Motion> {
     }))
 }
 
-fn waypoints(list: &Array) -> HostResult<Motion> {
+fn waypoints(list: &Array, shape: WaypointShape) -> HostResult<Motion> {
     if list.is_empty() {
         return err("waypoints: the list is empty; give [[pose, seconds], ...]");
     }
@@ -213,7 +215,20 @@ fn waypoints(list: &Array) -> HostResult<Motion> {
     HostResult::Ok(Motion::Waypoints {
         from: None,
         points: Arc::new(pts),
+        shape,
     })
+}
+
+/// The options of `waypoints(points, #{ shape })`.
+fn waypoint_shape(p: &Map) -> HostResult<WaypointShape> {
+    check_keys(p, &["shape"], "waypoints")?;
+    match opt_str(p, "shape", "waypoints")?.as_deref() {
+        None | Some("monotone") => Ok(WaypointShape::Monotone),
+        Some("catmull-rom") => Ok(WaypointShape::CatmullRom),
+        Some(o) => err(format!(
+            "waypoints: shape must be \"monotone\" (no overshoot, the default) or \"catmull-rom\", not \"{o}\""
+        )),
+    }
 }
 
 /// Turn a rhai error raised inside a closure into a motion error.
@@ -341,8 +356,15 @@ pub fn module(session: &Arc<Session>) -> Module {
         m_,
         "waypoints",
         ["points: Array", "Motion"],
-        "Through [[pose, seconds], ...] from where the platform is, with smooth blends; seconds is each segment's time.",
-        |a: Array| wrap(waypoints(&a)?)
+        "Through [[pose, seconds], ...] from where the platform is, with smooth blends that never overshoot a waypoint; seconds is each segment's time.",
+        |a: Array| wrap(waypoints(&a, WaypointShape::Monotone)?)
+    );
+    reg!(
+        m_,
+        "waypoints",
+        ["points: Array", "options: Map", "Motion"],
+        "waypoints with #{ shape: \"monotone\" (the default: no overshoot) or \"catmull-rom\" (smoother through turns, overshoots) }.",
+        |a: Array, o: Map| wrap(waypoints(&a, waypoint_shape(&o)?)?)
     );
     reg!(
         m_,

@@ -326,6 +326,29 @@ fn relative_motions_start_where_the_one_before_ends() {
 }
 
 #[test]
+fn waypoints_do_not_overshoot_unless_told_to() {
+    let path = "[[pose(#{ yaw: 3 }), 1], [pose(#{ yaw: 0.5 }), 0.4], [pose(#{ yaw: 0 }), 1], [pose(#{ yaw: 2 }), 1]]";
+    let lowest_yaw_deg = |src: String| {
+        let (sink, r) = run(&src);
+        r.unwrap();
+        sink.setpoints
+            .iter()
+            .map(|s| s.pose[5].to_degrees())
+            .fold(f64::INFINITY, f64::min)
+    };
+    let default = lowest_yaw_deg(format!("play(waypoints({path}));"));
+    assert!(default >= -1e-9, "the default dips to {default}°");
+    let told = lowest_yaw_deg(format!(
+        "play(waypoints({path}, #{{ shape: \"catmull-rom\" }}));"
+    ));
+    assert!(told < -0.01, "Catmull-Rom did not overshoot: {told}°");
+    let e = run_err(&format!(
+        "play(waypoints({path}, #{{ shape: \"spline\" }}));"
+    ));
+    assert!(e.message.contains("\"monotone\""), "{}", e.message);
+}
+
+#[test]
 fn a_circle_wobbles_only_when_asked() {
     let peak_tilt_deg = |src: &str| {
         let (sink, r) = run(src);
