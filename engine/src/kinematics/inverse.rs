@@ -52,8 +52,14 @@ pub enum IkError {
         min: f64,
         max: f64,
     },
-    /// A ball joint pivots beyond its maximum (rad); `corner` in platform naming.
-    Pivot { corner: Leg, angle: f64, max: f64 },
+    /// A ball joint pivots beyond its maximum (rad); `corner` in platform
+    /// naming; `moved`, what the pose has away from home (for the hint).
+    Pivot {
+        corner: Leg,
+        angle: f64,
+        max: f64,
+        moved: Moved,
+    },
     /// A pose coordinate relative to home (m or rad; axis 0..6 = x, y, z,
     /// roll, pitch, yaw) outside `model.limits.workspace_min/max`.
     Workspace {
@@ -62,6 +68,53 @@ pub enum IkError {
         min: f64,
         max: f64,
     },
+}
+
+/// What a pose has away from home, by kind of motion: the hint of a
+/// pivot-limit message names only what the pose does.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Moved {
+    /// Roll or pitch.
+    pub tilt: bool,
+    /// x or y.
+    pub sideways: bool,
+    /// z.
+    pub height: bool,
+    /// Yaw.
+    pub yaw: bool,
+}
+
+impl Moved {
+    /// Of a pose relative to home (m, rad); below 1 µm or 1 µrad is home.
+    pub fn of(rel: &[f64; 6]) -> Moved {
+        let off = |i: usize| rel[i].abs() > 1e-6;
+        Moved {
+            tilt: off(3) || off(4),
+            sideways: off(0) || off(1),
+            height: off(2),
+            yaw: off(5),
+        }
+    }
+
+    /// "reduce the tilt or the height": what to make smaller.
+    fn hint(&self) -> String {
+        let names = [
+            (self.tilt, "the tilt"),
+            (self.sideways, "the sideways offset"),
+            (self.height, "the height change (z)"),
+            (self.yaw, "the yaw"),
+        ];
+        let named: Vec<&str> = names
+            .iter()
+            .filter(|(on, _)| *on)
+            .map(|(_, n)| *n)
+            .collect();
+        if named.is_empty() {
+            "reduce the tilt or the sideways offset".to_string()
+        } else {
+            format!("reduce {}", named.join(" or "))
+        }
+    }
 }
 
 /// Decimals (from `least`, at most 6) at which `value` and the `limit` it
@@ -106,13 +159,19 @@ impl fmt::Display for IkError {
                     rad_to_deg(limit)
                 )
             }
-            IkError::Pivot { corner, angle, max } => {
+            IkError::Pivot {
+                corner,
+                angle,
+                max,
+                moved,
+            } => {
                 let (a, m) = (rad_to_deg(angle), rad_to_deg(max));
                 let d = distinct_digits(a, m, 1);
                 write!(
                     f,
                     "the ball joint at platform corner {corner} would pivot {a:.d$}°, beyond its \
-                     {m:.d$}° maximum: reduce the tilt or the sideways offset",
+                     {m:.d$}° maximum: {}",
+                    moved.hint()
                 )
             }
             IkError::Workspace {
@@ -280,6 +339,7 @@ pub(crate) fn solve(model: &RobotModel, pose: &Pose, checks: Checks) -> Result<S
                     corner: leg.corner,
                     angle: s.pivot_cos.clamp(-1.0, 1.0).acos(),
                     max: model.max_pivot,
+                    moved: Moved::of(&pose.relative(&model.home)),
                 });
             }
         }
@@ -357,6 +417,7 @@ mod tests {
             corner: Leg::FL,
             angle: 30.04f64.to_radians(),
             max: 30f64.to_radians(),
+            moved: Moved::default(),
         };
         assert!(
             e.to_string()
@@ -367,6 +428,7 @@ mod tests {
             corner: Leg::FL,
             angle: 41.0f64.to_radians(),
             max: 30f64.to_radians(),
+            moved: Moved::default(),
         };
         assert!(
             e.to_string()

@@ -394,6 +394,12 @@ mod tests {
             _ => panic!("{e:?}"),
         }
         assert!(e.to_string().contains("beyond its 30.0° maximum"), "{e}");
+        // the hint names what the pose does: here only a sideways offset
+        assert!(
+            e.to_string()
+                .ends_with("maximum: reduce the sideways offset"),
+            "{e}"
+        );
         assert!(inverse_unchecked(&m, &rel(&m, [0.1, 0.0, 0.0, 0.0, 0.0, 0.0])).is_ok());
     }
 

@@ -487,7 +487,7 @@ mod tests {
         assert!(v.t > 1.0 && v.t < 3.2, "{}", v.t);
         assert_eq!(
             v.message,
-            "pose at t = 1.929 s (check.rhai:2:1) is out of reach: the ball joint at platform corner HL would pivot 30.1°, beyond its 30.0° maximum: reduce the tilt or the sideways offset"
+            "pose at t = 1.929 s (check.rhai:2:1) is out of reach: the ball joint at platform corner HL would pivot 30.1°, beyond its 30.0° maximum: reduce the height change (z)"
         );
     }
 }
