@@ -13,6 +13,9 @@ pub struct RecipesArgs {
     pub module: Option<String>,
 }
 
+/// The name of a module's self-test (played by the test suite).
+const SELF_TEST: &str = "demo";
+
 pub fn run(args: &RecipesArgs) -> Result<(), Failure> {
     let cfg = ScriptConfig::for_script_dir(Some(".".into()));
     let mods = recipes::list(&cfg.search_path);
@@ -29,7 +32,10 @@ pub fn run(args: &RecipesArgs) -> Result<(), Failure> {
             .collect();
         return Err(Failure::Setup(match &args.module {
             Some(n) => format!(
-                "no recipe module \"{n}\" (modules: {}); searched {}",
+                "no recipe module \"{n}\"{} (modules: {}); searched {}",
+                engine::script::value::closest(n, have.iter().copied())
+                    .map(|c| format!(": did you mean \"{c}\"?"))
+                    .unwrap_or_default(),
                 have.join(", "),
                 path.join(", ")
             ),
@@ -42,8 +48,13 @@ pub fn run(args: &RecipesArgs) -> Result<(), Failure> {
             println!("  {}", m.doc);
         }
         println!("  import \"{}\" as {};", m.name, m.name);
-        for r in &m.recipes {
+        // `demo()` is each module's self-test, not a recipe: named last.
+        for r in m.recipes.iter().filter(|r| r.name != SELF_TEST) {
             println!("  {}::{}({})", m.name, r.name, r.params.join(", "));
+            println!("      {}", r.doc);
+        }
+        if let Some(r) = m.recipes.iter().find(|r| r.name == SELF_TEST) {
+            println!("  self-test: {}::{SELF_TEST}()", m.name);
             println!("      {}", r.doc);
         }
         println!();

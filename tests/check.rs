@@ -152,8 +152,17 @@ fn recipes_lists_stdlib() {
         text.contains("B1: the 6-DoF sine sequence") && !text.contains("shapes::"),
         "{text}"
     );
+    assert!(
+        !text.lines().any(|l| l.trim() == "paper::demo()")
+            && text.contains("self-test: paper::demo()"),
+        "demo() is the self-test, not a recipe:\n{text}"
+    );
     let out = mpscript(&["recipes", "nope"]);
     assert_eq!(out.status.code(), Some(2));
+    let out = mpscript(&["recipes", "shape"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("did you mean \"shapes\"?"), "{err}");
 }
 
 #[test]
