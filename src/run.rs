@@ -193,9 +193,7 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
             s.underruns
         ));
         // A stopping run must not leave the script busy in a long computation.
-        if signals.stop.load(Ordering::Relaxed)
-            || s.phase as u8 >= engine::status::Phase::Stopping as u8
-        {
+        if signals.stop.load(Ordering::Relaxed) || s.phase.is_ending() {
             stop_flag.store(true, Ordering::SeqCst);
         }
         std::thread::sleep(Duration::from_millis(50));

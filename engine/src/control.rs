@@ -210,11 +210,11 @@ impl fmt::Display for StopReason {
             StopReason::ScriptError => write!(f, "script error"),
             StopReason::Underrun { ms } => write!(
                 f,
-                "the script fell behind: no setpoint for {ms} ms (make the script's closures cheaper, or raise limits.underrun_timeout)"
+                "the script fell behind: no setpoint for {ms} ms (it computed longer than the pose stream holds — in a closure, or between two plays: make that work cheaper or do it before the first play, buffer ahead with a deeper --ring, or raise limits.underrun_timeout)"
             ),
             StopReason::Behind { ms } => write!(
                 f,
-                "the script fell behind: the motion ran {ms} ms late in all (its closures are too slow for 1 kHz: simplify them or precompute tables)"
+                "the script fell behind: the motion ran {ms} ms late in all (it computes its setpoints slower than 1 kHz: simplify the closures or the work between plays, or precompute tables)"
             ),
             StopReason::Unreachable { error, t, .. } => {
                 write!(f, "pose at t = {t:.3} s is unreachable: {error}")
@@ -1503,7 +1503,10 @@ impl Controller {
         status.write(&Status {
             tick: self.tick,
             t: rec.t,
-            phase: self.phase(),
+            phase: match self.phase() {
+                Phase::Track if rec.flags & F_PAUSED != 0 => Phase::Paused,
+                p => p,
+            },
             target: rec.target,
             setpoint: rec.setpoint,
             estimate: rec.estimate,

@@ -30,6 +30,9 @@ pub enum Phase {
     Safe = 6,
     /// Finished.
     Done = 7,
+    /// Following the pose stream, paused by the operator (at rest, the
+    /// stream waiting).
+    Paused = 8,
 }
 
 impl Phase {
@@ -42,14 +45,24 @@ impl Phase {
             5 => Phase::Hold,
             6 => Phase::Safe,
             7 => Phase::Done,
+            8 => Phase::Paused,
             _ => Phase::Idle,
         }
+    }
+
+    /// Whether the run is stopping or has stopped (the script is no
+    /// longer followed).
+    pub fn is_ending(self) -> bool {
+        matches!(
+            self,
+            Phase::Stopping | Phase::Park | Phase::Hold | Phase::Safe | Phase::Done
+        )
     }
 
     /// Lower-case name.
     pub fn name(self) -> &'static str {
         [
-            "idle", "approach", "track", "stopping", "park", "hold", "safe", "done",
+            "idle", "approach", "track", "stopping", "park", "hold", "safe", "done", "paused",
         ][self as usize]
     }
 }

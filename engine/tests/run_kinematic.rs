@@ -254,7 +254,12 @@ fn pause_brakes_to_rest_and_resume_goes_on() {
     std::thread::sleep(std::time::Duration::from_millis(400));
     let held = h.status.read();
     assert_eq!(held.underruns, 0, "a pause is no underrun");
+    assert_eq!(held.phase.name(), "paused", "the status says so");
     h.signals.paused.store(false, Ordering::SeqCst);
+    // 0.9 s of motion is left: 50 ms later it is still playing (an 18×
+    // margin for a loaded machine's sleep).
+    std::thread::sleep(std::time::Duration::from_millis(50));
+    assert_eq!(h.status.read().phase.name(), "track", "resumed");
     let s = h.join();
     assert_eq!(s.reason, StopReason::EndOfScript, "{s}");
     assert_eq!(s.counters.underruns, 0);

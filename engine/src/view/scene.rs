@@ -176,6 +176,8 @@ pub fn state_of_flags(flags: u32) -> &'static str {
         "approach"
     } else if flags & F_IDLE != 0 {
         "idle"
+    } else if flags & F_PAUSED != 0 {
+        "paused"
     } else {
         "track"
     }
