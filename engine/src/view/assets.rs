@@ -43,7 +43,7 @@ pub const UNPACK: &str = "<script>\n\
 /// which a script may `import('mpscript/view.js')`. Only classic scripts
 /// run before it: an import map must come before the first module.
 ///
-/// Packed once per process (≈ 0.1 s of deflate): a report calls it on a
+/// Packed once per process (≈ 40 ms of deflate): a report calls it on a
 /// second thread while it reads the log, and finds it ready.
 pub fn inline_modules() -> &'static str {
     static PACKED: std::sync::OnceLock<String> = std::sync::OnceLock::new();
