@@ -67,25 +67,7 @@ fn a_run_over_raw_ethernet_tracks_like_the_simulator() {
     let dir = tempfile::tempdir().unwrap();
     let script = std::path::PathBuf::from("scripts/wave.rhai");
     let offsets = dir.path().join("offsets.toml");
-    let _board = Board(
-        Command::new("ip")
-            .args(["netns", "exec", &net.netns, BIN, "fake-board", "--iface"])
-            .arg(&net.board_iface)
-            .args(["--sim", "--at-home", "--indexes-known", "--write-offsets"])
-            .arg(&offsets)
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap(),
-    );
-    let t0 = Instant::now();
-    while !Path::new(&offsets).exists() {
-        assert!(
-            t0.elapsed() < Duration::from_secs(10),
-            "the fake board did not start"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let _board = spawn_board(&net, &offsets, &["--sim", "--at-home", "--indexes-known"]);
     let log = dir.path().join("solo.csv");
     let out = Command::new("ip")
         .args(["netns", "exec", &net.netns, BIN, "run"])
@@ -141,14 +123,23 @@ fn a_run_over_raw_ethernet_tracks_like_the_simulator() {
 /// board end with `extra` options; returns it and the offsets file it wrote.
 fn board(net: &VethPair, dir: &Path, extra: &[&str]) -> (Board, std::path::PathBuf) {
     let offsets = dir.join("offsets.toml");
+    let mut args = vec!["--at-home", "--indexes-known", "--alignment-ms", "100"];
+    args.extend_from_slice(extra);
+    let b = spawn_board(net, &offsets, &args);
+    std::thread::sleep(Duration::from_millis(100));
+    (b, offsets)
+}
+
+/// `mpscript fake-board ARGS` on `net`'s board end, once it has written its
+/// offsets to `offsets` (it is then listening).
+fn spawn_board(net: &VethPair, offsets: &Path, args: &[&str]) -> Board {
     let b = Board(
         Command::new("ip")
             .args(["netns", "exec", &net.netns, BIN, "fake-board", "--iface"])
             .arg(&net.board_iface)
-            .args(["--at-home", "--indexes-known", "--alignment-ms", "100"])
-            .args(extra)
+            .args(args)
             .arg("--write-offsets")
-            .arg(&offsets)
+            .arg(offsets)
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
@@ -162,8 +153,7 @@ fn board(net: &VethPair, dir: &Path, extra: &[&str]) -> (Board, std::path::PathB
         );
         std::thread::sleep(Duration::from_millis(20));
     }
-    std::thread::sleep(Duration::from_millis(100));
-    (b, offsets)
+    b
 }
 
 /// `mpscript run SCRIPT --backend solo` on `net`'s client end, with the
@@ -427,27 +417,18 @@ fn identification_over_raw_ethernet_matches_the_simulator() {
     let robot = dir.path().join("hidden.toml");
     std::fs::write(&robot, &hidden).unwrap();
     let offsets = dir.path().join("offsets.toml");
-    let _board = Board(
-        Command::new("ip")
-            .args(["netns", "exec", &net.netns, BIN, "fake-board", "--iface"])
-            .arg(&net.board_iface)
-            .args(["--sim", "--at-home", "--indexes-known", "--robot"])
-            .arg(&robot)
-            .arg("--write-offsets")
-            .arg(&offsets)
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap(),
+    let robot_arg = robot.to_str().expect("a UTF-8 path");
+    let _board = spawn_board(
+        &net,
+        &offsets,
+        &[
+            "--sim",
+            "--at-home",
+            "--indexes-known",
+            "--robot",
+            robot_arg,
+        ],
     );
-    let t0 = Instant::now();
-    while !offsets.exists() {
-        assert!(
-            t0.elapsed() < Duration::from_secs(10),
-            "the fake board did not start"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
     let log = dir.path().join("solo.csv");
     // A board starved of its core on a loaded 2-core machine (load 9
     // measured) loses the link ("no sensor data for 50 ms"): that is the

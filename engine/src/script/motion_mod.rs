@@ -231,6 +231,12 @@ fn waypoint_shape(p: &Map) -> HostResult<WaypointShape> {
     }
 }
 
+/// `motion + pose`: the motion shifted by the pose.
+fn shifted(a: ScriptMotion, p: ScriptPose) -> HostResult<ScriptMotion> {
+    let d = [a.1];
+    ScriptMotion::node(Motion::Sum(a.0, Arc::new(Motion::offset(p.0))), &d)
+}
+
 /// Turn a rhai error raised inside a closure into a motion error.
 fn closure_error(e: &EvalAltResult, t: f64, file: &str) -> MotionError {
     let inner = e.unwrap_inner();
@@ -429,20 +435,14 @@ pub fn module(session: &Arc<Session>) -> Module {
         "+",
         ["m: Motion", "p: Pose", "Motion"],
         "The motion shifted by the pose (an offset, added coordinate by coordinate).",
-        |a: ScriptMotion, p: ScriptPose| {
-            let d = [a.1];
-            ScriptMotion::node(Motion::Sum(a.0, Arc::new(Motion::offset(p.0))), &d)
-        }
+        shifted
     );
     reg!(
         m_,
         "+",
         ["p: Pose", "m: Motion", "Motion"],
         "The motion shifted by the pose (an offset, added coordinate by coordinate).",
-        |p: ScriptPose, a: ScriptMotion| {
-            let d = [a.1];
-            ScriptMotion::node(Motion::Sum(a.0, Arc::new(Motion::offset(p.0))), &d)
-        }
+        |p: ScriptPose, a: ScriptMotion| shifted(a, p)
     );
     reg!(
         m_,
