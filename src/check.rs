@@ -82,8 +82,9 @@ pub fn run(args: &CheckArgs) -> Result<(), Failure> {
         ))
     })?;
     let budget = BudgetConfig::new(&model, &cfg);
+    let script = engine::script::ScriptConfig::for_script_file(&args.script).for_robot(&model);
     let mut program =
-        Program::from_file(&args.script).map_err(|e| Failure::Setup(e.to_string()))?;
+        Program::from_file_with(&args.script, script).map_err(|e| Failure::Setup(e.to_string()))?;
     let report = check_program(&mut program, &model, Some(budget), args.dump.is_some())
         .map_err(|e| Failure::Setup(e.to_string()))?;
     if let Some(path) = &args.dump {
@@ -132,7 +133,7 @@ fn print_budget(b: &BudgetReport, r: &CheckReport, payload: f64) {
     let c = b.config;
     let name = |ids: (u16, u32)| {
         let label = r.labels.get(ids.0 as usize).cloned().unwrap_or_default();
-        let origin = r.origins.get(ids.1 as usize).cloned().unwrap_or_default();
+        let origin = origin_name(r, ids.1);
         if label.is_empty() {
             origin
         } else {
@@ -181,6 +182,11 @@ fn print_budget(b: &BudgetReport, r: &CheckReport, payload: f64) {
             b.ff_bounded
         );
     }
+}
+
+/// The `file:line:col` of a setpoint's origin id.
+fn origin_name(r: &CheckReport, id: u32) -> String {
+    r.origins.get(id as usize).cloned().unwrap_or_default()
 }
 
 fn print_report(script: &std::path::Path, r: &CheckReport) {
@@ -232,11 +238,7 @@ fn print_report(script: &std::path::Path, r: &CheckReport) {
         } else {
             s.margin.to_degrees()
         };
-        let origin = r
-            .origins
-            .get(s.origin as usize)
-            .cloned()
-            .unwrap_or_default();
+        let origin = origin_name(r, s.origin);
         println!(
             "  smallest margin {:.1}% of home's: {v:.2} {unit} to the {} at t = {:.3} s{}",
             s.fraction * 100.0,
@@ -244,5 +246,22 @@ fn print_report(script: &std::path::Path, r: &CheckReport) {
             s.t,
             in_parens(&origin)
         );
+    }
+    if let Some(c) = r.longest_compute {
+        let origin = origin_name(r, c.origin);
+        println!(
+            "  script compute  longest {:.1} ms between two setpoints, before t = {:.3} s{} (`run` buffers {:.0} ms ahead)",
+            c.seconds * 1e3,
+            c.t,
+            in_parens(&origin),
+            crate::common::RUN_RING as f64
+        );
+        if c.seconds * 1e3 > crate::common::RUN_RING as f64 * 0.5 {
+            println!(
+                "  warning: the script computed for {:.0} ms without a setpoint; a real-time run streams only what it buffered ahead ({:.0} ms): compute before the first play, or give --ring more",
+                c.seconds * 1e3,
+                crate::common::RUN_RING as f64
+            );
+        }
     }
 }

@@ -26,8 +26,14 @@ impl RobotArgs {
 }
 
 /// Deepest pose stream `--ring` takes (setpoints): 10 s of motion queued
-/// ahead of the platform at 1 kHz (the default, 20, is 20 ms).
+/// ahead of the platform at 1 kHz.
 pub const MAX_RING: usize = 10_000;
+
+/// `run`'s pose stream (setpoints): the whole script is known, so its
+/// thread runs up to 2 s ahead of the platform and a stretch of heavy
+/// computation between two plays does not starve the 1 kHz loop. (The
+/// prompt's is 20: what it queues is what a `stop` lets finish.)
+pub const RUN_RING: usize = 2000;
 
 /// `--ring N`: a pose stream depth from 1 to [`MAX_RING`] setpoints.
 pub fn ring_depth(s: &str) -> Result<usize, String> {
@@ -38,7 +44,7 @@ pub fn ring_depth(s: &str) -> Result<usize, String> {
         Ok(n)
     } else {
         Err(format!(
-            "{n} setpoints: the pose stream holds 1 to {MAX_RING} (each is 1 ms of motion; 20 is the default)"
+            "{n} setpoints: the pose stream holds 1 to {MAX_RING} (each is 1 ms of motion; `run`'s default is {RUN_RING}, the prompt's 20)"
         ))
     }
 }

@@ -51,7 +51,10 @@ pub fn run(args: &FkArgs) -> Result<(), Failure> {
         io::stdout().lock(),
         |e| eprintln!("stdin line {}: {}", e.line, e.message),
     )
-    .map_err(|e| Failure::Setup(format!("fk: {e}")))?;
+    .or_else(|e| match e.is_closed_pipe() {
+        true => Ok(Default::default()),
+        false => Err(Failure::Setup(format!("fk: {e}"))),
+    })?;
     if summary.malformed > 0 {
         return Err(Failure::Violation(format!(
             "fk: {} malformed line(s) skipped",

@@ -4,7 +4,7 @@
 
 use crate::common::{Failure, LoadArgs, RobotArgs};
 use clap::Args;
-use engine::identify::{identify, IdentifyOptions};
+use engine::identify::{identify, DriverLaw, IdentifyOptions};
 use engine::log::read::RunLog;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
@@ -38,6 +38,13 @@ pub struct IdentifyArgs {
     /// the sticking of dry friction around reversals.
     #[arg(long, value_name = "RAD_S", default_value_t = IdentifyOptions::default().reversal_speed)]
     pub reversal_speed: f64,
+    /// The rate of the drivers' PD law (Hz), which runs in steps, each
+    /// holding its current: the logged currents are corrected to their
+    /// control period's mean accordingly. Default: for a log that came over
+    /// a wire (a board's), the description's `actuator.driver_rate_hz`;
+    /// for the simulator's, a continuous law.
+    #[arg(long, value_name = "HZ")]
+    pub driver_rate: Option<f64>,
     /// Low-pass cutoff of the joints and currents (Hz).
     #[arg(long, default_value_t = 10.0)]
     pub cutoff: f64,
@@ -59,9 +66,23 @@ pub fn run(args: &IdentifyArgs) -> Result<(), Failure> {
             "{e}; identification needs the joint angles, velocities and motor currents of a run logged by `mpscript run`; nothing written"
         ))
     })?;
+    let rate = match args.driver_rate {
+        Some(hz) if hz.is_finite() && hz > 0.0 => Some(hz),
+        Some(hz) => {
+            return Err(Failure::Setup(format!(
+                "--driver-rate {hz}: give the drivers' rate in Hz (> 0)"
+            )))
+        }
+        None => log.link.is_some().then_some(model.actuator.driver_rate_hz),
+    };
+    let driver_law = match (rate, log.sample_period()) {
+        (Some(hz), Ok(dt)) => DriverLaw::Steps(hz * dt),
+        _ => DriverLaw::Continuous,
+    };
     let opts = IdentifyOptions {
         cutoff_hz: args.cutoff,
         pd_gains: Some((cfg.kp, cfg.kd)),
+        driver_law,
         coulomb_eps: args.coulomb_eps,
         reversal_speed: args.reversal_speed,
         ..IdentifyOptions::default()

@@ -34,7 +34,10 @@ pub fn run(args: &IkArgs) -> Result<(), Failure> {
         io::stdout().lock(),
         |e| eprintln!("stdin line {}: {}", e.line, e.message),
     )
-    .map_err(|e| Failure::Setup(format!("ik: {e}")))?;
+    .or_else(|e| match e.is_closed_pipe() {
+        true => Ok(Default::default()),
+        false => Err(Failure::Setup(format!("ik: {e}"))),
+    })?;
     if summary.malformed > 0 {
         return Err(Failure::Violation(format!(
             "ik: {} malformed line(s) skipped",

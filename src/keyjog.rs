@@ -9,17 +9,23 @@
 //! lease). The control thread reaches each velocity and comes to rest on a
 //! jerk-limited profile, and brakes short of any limit.
 //!
+//! With a step chosen (`1`, `2`, `3`: 0.1, 1 or 10 mm, and 0.05°, 0.5° or
+//! 5° for rotations; `0` back to continuous), a key press moves one step
+//! instead (a jog queued on the live engine, as `jog z +1` would be): a tap
+//! is one step, a held key steps at the terminal's repeat rate.
+//!
 //! A key counts as held until its release: terminals that speak the kitty
 //! keyboard protocol report releases, others only repeat a held key, so
 //! there a key is released when no repeat came for [`REPEAT_GAP`] (after the
 //! first press, [`FIRST_GAP`]: the terminal's auto-repeat delay).
 
-use crossbeam::channel::Receiver;
+use crossbeam::channel::{Receiver, Sender};
 use crossterm::event::{
     self, Event, KeyCode, KeyEvent, KeyEventKind, KeyModifiers, KeyboardEnhancementFlags,
     PopKeyboardEnhancementFlags, PushKeyboardEnhancementFlags,
 };
 use crossterm::{execute, terminal};
+use engine::live::{ControlMsg, Pace};
 use engine::runner::RunHandle;
 use engine::units::format_pose;
 use std::io::Write;
@@ -32,8 +38,10 @@ pub const FIRST_GAP: Duration = Duration::from_millis(650);
 pub const REPEAT_GAP: Duration = Duration::from_millis(150);
 /// Drive refresh while moving (the engine's lease is longer).
 pub const REFRESH: Duration = Duration::from_millis(100);
-/// Slowest and fastest linear jog speed (m/s) for `+` / `-`.
-const SPEED_RANGE: (f64, f64) = (0.000_5, 0.1);
+/// Slowest and fastest linear jog speed (m/s) for `+` / `-` (and `jog speed`).
+pub const SPEED_RANGE: (f64, f64) = (0.000_5, 0.1);
+/// The steps of `1`, `2`, `3` (m; rotations take half the figure in degrees).
+pub const STEPS: [f64; 3] = [0.000_1, 0.001, 0.01];
 
 /// What a key does in the jog mode.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -42,6 +50,8 @@ pub enum KeyAction {
     Move(usize, f64),
     /// Multiply the speed by this factor.
     Speed(f64),
+    /// Move by steps of this size (m), or continuously (`None`).
+    Step(Option<f64>),
     Halt,
     Leave,
     None,
@@ -83,6 +93,10 @@ pub fn key_axis(k: &KeyEvent) -> KeyAction {
             'k' => Move(4, -1.0),
             'u' => Move(5, 1.0),
             'o' => Move(5, -1.0),
+            '0' => KeyAction::Step(None),
+            '1' => KeyAction::Step(Some(STEPS[0])),
+            '2' => KeyAction::Step(Some(STEPS[1])),
+            '3' => KeyAction::Step(Some(STEPS[2])),
             '+' | '=' => KeyAction::Speed(2.0),
             '-' | '_' => KeyAction::Speed(0.5),
             ' ' => KeyAction::Halt,
@@ -140,6 +154,27 @@ impl Held {
     }
 }
 
+/// The move of one step of `step` m along `axis` in direction `dir`:
+/// rotations by half the figure in degrees (1 mm, 0.5°).
+pub fn step_delta(axis: usize, dir: f64, step: f64) -> [f64; 6] {
+    let mut d = [0.0; 6];
+    d[axis] = dir
+        * if axis < 3 {
+            step
+        } else {
+            (step * 1e3 / 2.0).to_radians()
+        };
+    d
+}
+
+/// A step in the prompt's units.
+pub fn step_text(step: Option<f64>) -> String {
+    match step {
+        Some(s) => format!("steps of {} mm, {} deg", s * 1e3, s * 1e3 / 2.0),
+        None => "continuous".into(),
+    }
+}
+
 /// A jog speed (m/s, rad/s) in the prompt's units.
 pub fn speed_text(speed: (f64, f64)) -> String {
     format!(
@@ -153,6 +188,7 @@ pub fn speed_text(speed: (f64, f64)) -> String {
 /// `notes` are engine messages to print above the status line.
 pub fn run(
     handle: &RunHandle,
+    control: &Sender<ControlMsg>,
     speed: &mut (f64, f64),
     notes: &Receiver<String>,
 ) -> std::io::Result<()> {
@@ -168,7 +204,7 @@ pub fn run(
             )
         )?;
     }
-    let r = keys(handle, speed, notes, releases, &mut out);
+    let r = keys(handle, control, speed, notes, releases, &mut out);
     handle.signals.jog.command([0.0; 6]);
     if releases {
         let _ = execute!(out, PopKeyboardEnhancementFlags);
@@ -180,6 +216,7 @@ pub fn run(
 
 fn keys(
     handle: &RunHandle,
+    control: &Sender<ControlMsg>,
     speed: &mut (f64, f64),
     notes: &Receiver<String>,
     releases: bool,
@@ -187,10 +224,11 @@ fn keys(
 ) -> std::io::Result<()> {
     write!(
         out,
-        "continuous jog at {}: arrows x/y, PageUp/PageDown z, Shift for rotations, + / - speed, Space stops, Esc leaves\r\n",
+        "continuous jog at {}: arrows x/y, PageUp/PageDown z, Shift for rotations, + / - speed, 1 / 2 / 3 steps of 0.1 / 1 / 10 mm, 0 continuous, Space stops, Esc leaves\r\n",
         speed_text(*speed)
     )?;
     let mut held = Held::default();
+    let mut step: Option<f64> = None;
     let mut sent = [0.0; 6];
     let mut sent_at = Instant::now();
     let mut drawn = Instant::now() - Duration::from_secs(1);
@@ -203,11 +241,23 @@ fn keys(
             if let Event::Key(k) = event::read()? {
                 let now = Instant::now();
                 match key_axis(&k) {
-                    KeyAction::Move(i, d) => match k.kind {
-                        KeyEventKind::Release => held.release(i, d),
-                        _ => held.press(i, d, now, releases),
+                    KeyAction::Move(i, d) => match (k.kind, step) {
+                        (KeyEventKind::Release, None) => held.release(i, d),
+                        (_, None) => held.press(i, d, now, releases),
+                        (KeyEventKind::Release, Some(_)) => {}
+                        (_, Some(s)) => {
+                            let _ = control.send(ControlMsg::Jog {
+                                delta: step_delta(i, d, s),
+                                pace: Pace::Auto,
+                            });
+                        }
                     },
                     _ if k.kind == KeyEventKind::Release => {}
+                    KeyAction::Step(s) => {
+                        step = s;
+                        held.clear();
+                        write!(out, "\r\x1b[Kjog in {}\r\n", step_text(step))?;
+                    }
                     KeyAction::Speed(k) => {
                         *speed = scaled(*speed, k);
                         write!(out, "\r\x1b[Kjog speed {}\r\n", speed_text(*speed))?;
@@ -311,6 +361,23 @@ mod tests {
         assert_eq!(h.velocity(t1, speed)[0], 0.02);
         h.press(4, -1.0, t1, true);
         assert_eq!(h.velocity(t1, speed)[4], -0.1);
+    }
+
+    #[test]
+    fn number_keys_choose_the_step() {
+        let none = KeyModifiers::NONE;
+        assert_eq!(
+            key_axis(&key(KeyCode::Char('2'), none)),
+            KeyAction::Step(Some(0.001))
+        );
+        assert_eq!(
+            key_axis(&key(KeyCode::Char('0'), none)),
+            KeyAction::Step(None)
+        );
+        assert_eq!(step_delta(2, 1.0, 0.001), [0.0, 0.0, 0.001, 0.0, 0.0, 0.0]);
+        let roll = step_delta(3, -1.0, 0.01);
+        assert!((roll[3] + 5f64.to_radians()).abs() < 1e-15);
+        assert_eq!(step_text(Some(0.0001)), "steps of 0.1 mm, 0.05 deg");
     }
 
     #[test]

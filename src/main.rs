@@ -66,9 +66,38 @@ enum Command {
     Identify(identify::IdentifyArgs),
 }
 
+/// A listing piped into `head` ends the way a Unix tool's does: quietly, by
+/// SIGPIPE, not with a panic about printing to stdout. Only for the
+/// subcommands that move nothing: `run`, `repl` and the servers keep a
+/// closed pipe an error, so it never kills a moving run.
+fn quiet_on_closed_pipe() {
+    let default = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let text = info
+            .payload()
+            .downcast_ref::<String>()
+            .map(String::as_str)
+            .unwrap_or_default();
+        if text.starts_with("failed printing to stdout") && text.contains("Broken pipe") {
+            let _ = signal_hook::low_level::emulate_default_handler(signal_hook::consts::SIGPIPE);
+        }
+        default(info);
+    }));
+}
+
 fn main() -> ExitCode {
     engine::script::set_memory_meter(|| ALLOC.allocated());
     let cli = Cli::parse();
+    if matches!(
+        cli.command,
+        Command::Check(_)
+            | Command::Recipes(_)
+            | Command::Report(_)
+            | Command::Ik(_)
+            | Command::Fk(_)
+    ) {
+        quiet_on_closed_pipe();
+    }
     let result: Result<(), common::Failure> = match &cli.command {
         Command::Run(a) => run::run(a),
         Command::Check(a) => check::run(a),

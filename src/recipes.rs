@@ -1,5 +1,6 @@
 //! `mpscript recipes [MODULE]`: the recipe modules on the search path
-//! (script folder, `stdlib/`, `MPSCRIPT_PATH`) and their documented recipes.
+//! (script folder, the stdlib — built in, or `MPSCRIPT_STDLIB` —,
+//! `MPSCRIPT_PATH`) and their documented recipes.
 
 use crate::common::Failure;
 use clap::Args;
@@ -43,7 +44,11 @@ pub fn run(args: &RecipesArgs) -> Result<(), Failure> {
         }));
     }
     for m in shown {
-        println!("{}  ({})", m.name, m.path.display());
+        let place = match m.path.parent() {
+            Some(dir) if engine::script::stdlib::is_builtin(dir) => "built in".to_string(),
+            _ => m.path.display().to_string(),
+        };
+        println!("{}  ({place})", m.name);
         if !m.doc.is_empty() {
             println!("  {}", m.doc);
         }

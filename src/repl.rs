@@ -243,6 +243,9 @@ struct Prompt {
     /// dry-runs the file through it before anything moves.
     budget: BudgetConfig,
     signatures: Vec<String>,
+    /// The API's documented functions and the recipe modules: `help NAME`.
+    docs: Vec<engine::script::host::ApiDoc>,
+    recipes: Vec<recipes::RecipeModule>,
     /// Continuous jog speed (m/s, rad/s).
     jog_speed: (f64, f64),
     /// While the continuous jog runs, engine messages go to `jog_notes`.
@@ -279,7 +282,12 @@ impl Prompt {
         self.stop();
         self.handle.signals.paused.store(false, Ordering::SeqCst);
         self.jog_active.store(true, Ordering::SeqCst);
-        let r = crate::keyjog::run(&self.handle, &mut self.jog_speed, &self.jog_notes);
+        let r = crate::keyjog::run(
+            &self.handle,
+            &self.control,
+            &mut self.jog_speed,
+            &self.jog_notes,
+        );
         self.jog_active.store(false, Ordering::SeqCst);
         match r {
             Ok(()) => println!("left the continuous jog"),
@@ -293,9 +301,9 @@ impl Prompt {
     /// script error is left to the live engine, which says it in its own
     /// words (the file may use what the session defined).
     fn preflight(&self, path: &std::path::Path, src: &str) -> bool {
-        let dir = path.parent().map(|d| d.to_path_buf());
         let name = path.display().to_string();
-        let Ok(mut p) = Program::compile(&name, src, ScriptConfig::for_script_dir(dir)) else {
+        let cfg = ScriptConfig::for_script_dir(Some(script_dir(path))).for_robot(&self.model);
+        let Ok(mut p) = Program::compile(&name, src, cfg) else {
             return true;
         };
         match check_program(&mut p, &self.model, Some(self.budget), false) {
@@ -311,6 +319,67 @@ impl Prompt {
             },
             Err(_) => true,
         }
+    }
+
+    /// `help NAME` beyond the commands: a function of the API (every
+    /// overload with its doc), a recipe module or one of its recipes.
+    fn help_on(&self, name: &str) -> String {
+        let recipe_line = |m: &recipes::RecipeModule, r: &recipes::Recipe| {
+            format!(
+                "{}::{}({})\n    {}",
+                m.name,
+                r.name,
+                r.params.join(", "),
+                r.doc
+            )
+        };
+        if let Some((module, recipe)) = name.split_once("::") {
+            if let Some(m) = self.recipes.iter().find(|m| m.name == module) {
+                if let Some(r) = m.recipes.iter().find(|r| r.name == recipe) {
+                    return format!(
+                        "{}\n(import \"{}\" as {};)",
+                        recipe_line(m, r),
+                        m.name,
+                        m.name
+                    );
+                }
+            }
+        }
+        if let Some(m) = self.recipes.iter().find(|m| m.name == name) {
+            let mut out = format!(
+                "{}: {}\nimport \"{}\" as {};",
+                m.name, m.doc, m.name, m.name
+            );
+            for r in &m.recipes {
+                out.push('\n');
+                out.push_str(&recipe_line(m, r));
+            }
+            return out;
+        }
+        let found: Vec<String> = self
+            .docs
+            .iter()
+            .filter(|d| d.name == name)
+            .map(|d| format!("{}\n    {}", d.signature, d.doc))
+            .collect();
+        if !found.is_empty() {
+            return found.join("\n");
+        }
+        let known = command::WORDS
+            .iter()
+            .map(|w| w.to_string())
+            .chain(self.docs.iter().map(|d| d.name.clone()))
+            .chain(self.recipes.iter().map(|m| m.name.clone()))
+            .chain(self.recipes.iter().flat_map(|m| {
+                m.recipes
+                    .iter()
+                    .map(move |r| format!("{}::{}", m.name, r.name))
+            }))
+            .collect::<Vec<_>>();
+        let hint = engine::script::value::closest(name, known.iter().map(String::as_str))
+            .map(|c| format!(": did you mean `help {c}`?"))
+            .unwrap_or_else(|| ": try help, help script, help functions".into());
+        format!("no help on `{name}`{hint}")
     }
 
     fn sent(&self) {
@@ -348,18 +417,10 @@ impl Prompt {
         }
         let pose = Pose::from_relative(&self.model.home, s.setpoint);
         match kinematics::check(&self.model, &pose) {
-            Ok(m) => {
-                let (v, unit) = match m.smallest {
-                    kinematics::Limit::Joint(_) | kinematics::Limit::Pivot(_) => {
-                        (m.margin.to_degrees(), "deg")
-                    }
-                    kinematics::Limit::Workspace(a) if a >= 3 => (m.margin.to_degrees(), "deg"),
-                    _ => (m.margin * 1e3, "mm"),
-                };
-                println!(
-                    "closest limit: {} ({v:.2} {unit} left)",
-                    limit_name(m.smallest)
-                );
+            Ok(_) => {
+                let (line, closest) = room_lines(&self.model, &s.setpoint);
+                println!("{line}");
+                println!("{closest}");
             }
             Err(e) => println!("closest limit: the setpoint is out of reach: {e}"),
         }
@@ -390,31 +451,24 @@ impl Prompt {
                 self.sent();
                 self.send(ControlMsg::Eval(src));
             }
-            Command::Jog {
-                delta,
-                duration,
-                now,
-            } => self.motion(
-                ControlMsg::Jog {
-                    delta,
-                    duration: duration.unwrap_or(0.0),
-                },
-                now,
-            ),
-            Command::Goto {
-                target,
-                duration,
-                now,
-            } => self.motion(
-                ControlMsg::Goto {
-                    target,
-                    duration: duration.unwrap_or(0.0),
-                },
-                now,
-            ),
+            Command::Jog { delta, pace, now } => self.motion(ControlMsg::Jog { delta, pace }, now),
+            Command::Goto { target, pace, now } => {
+                self.motion(ControlMsg::Goto { target, pace }, now)
+            }
             Command::JogMode => self.jog_mode(),
             Command::JogSpeed(lin, ang) => {
-                self.jog_speed = (lin, ang);
+                // The range `+` / `-` allow: the angular figure keeps its ratio.
+                let (lo, hi) = crate::keyjog::SPEED_RANGE;
+                let k = lin.clamp(lo, hi) / lin;
+                self.jog_speed = (lin * k, ang * k);
+                if k != 1.0 {
+                    println!(
+                        "jog speed: {:.1} mm/s is outside the jog's {:.1}–{:.0} mm/s",
+                        lin * 1e3,
+                        lo * 1e3,
+                        hi * 1e3
+                    );
+                }
                 println!(
                     "continuous jog at {}",
                     crate::keyjog::speed_text(self.jog_speed)
@@ -446,12 +500,16 @@ impl Prompt {
             Command::Estop => {
                 self.handle.signals.estop.store(true, Ordering::SeqCst);
                 self.stop_flag.store(true, Ordering::SeqCst);
-                println!("emergency stop: safe mode (damping); the session ends");
+                println!("emergency stop: safe mode (damping); this engine ends");
                 return false;
             }
             Command::Speed(k) => {
                 self.send(ControlMsg::Speed(k));
-                println!("speed {:.0}% for the following motions", k * 100.0);
+                println!(
+                    "speed {:.0}%: the motion playing now ramps to it over {} s, the following ones start at it",
+                    k * 100.0,
+                    engine::script::feed::FEED_RAMP_SECONDS
+                );
             }
             Command::Pose => self.pose(),
             Command::Status => self.status(),
@@ -461,7 +519,8 @@ impl Prompt {
                     Ok(src) => self.motion(
                         ControlMsg::Replace {
                             source: src,
-                            name: format!("run {}", path.display()),
+                            name: path.display().to_string(),
+                            dir: Some(script_dir(&path)),
                         },
                         now,
                     ),
@@ -473,11 +532,65 @@ impl Prompt {
                     println!("  {s}");
                 }
             }
-            Command::Help(t) => println!("{}", command::help(t.as_deref())),
+            Command::Help(t) => match command::help(t.as_deref()) {
+                Some(h) => println!("{h}"),
+                None => println!("{}", self.help_on(t.as_deref().unwrap_or_default())),
+            },
             Command::Timing(on) => self.timing = on,
             Command::Exit => return false,
         }
         true
+    }
+}
+
+/// `status`'s room to move: how far each axis can go each way from `at`
+/// (one axis at a time) before a limit binds, and the closest limit: the
+/// end with the least of the travel it has from home.
+fn room_lines(model: &engine::robot::RobotModel, at: &[f64; 6]) -> (String, String) {
+    let room = kinematics::room(model, at);
+    let home = kinematics::room(model, &[0.0; 6]);
+    let value = |axis: usize, v: f64| if axis < 3 { v * 1e3 } else { v.to_degrees() };
+    let unit = |axis: usize| if axis < 3 { "mm" } else { "deg" };
+    let mut line = String::from("room to move (one axis at a time):");
+    let mut closest = (f64::INFINITY, 0, 0);
+    for axis in 0..6 {
+        let [lo, hi] = room.travel[axis];
+        line.push_str(&format!(
+            " {} -{:.1}/+{:.1} {}",
+            engine::pose::AXES[axis],
+            value(axis, lo),
+            value(axis, hi),
+            unit(axis)
+        ));
+        for k in 0..2 {
+            let fraction = room.travel[axis][k] / home.travel[axis][k].max(1e-12);
+            if fraction < closest.0 - 1e-9 {
+                closest = (fraction, axis, k);
+            }
+        }
+    }
+    let (_, axis, k) = closest;
+    let binds = room.binds[axis][k]
+        .as_ref()
+        .and_then(kinematics::limit_of)
+        .map(|l| format!(", then the {}", limit_name(l)))
+        .unwrap_or_default();
+    let sign = if k == 0 { '-' } else { '+' };
+    let closest = format!(
+        "closest limit: {} {sign}{:.2} {} away{binds}",
+        engine::pose::AXES[axis],
+        value(axis, room.travel[axis][k]),
+        unit(axis)
+    );
+    (line, closest)
+}
+
+/// The folder a script file is in (`.` for a bare file name): its imports
+/// are searched there first.
+fn script_dir(path: &std::path::Path) -> std::path::PathBuf {
+    match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => ".".into(),
     }
 }
 
@@ -511,21 +624,138 @@ fn printer_thread(
     });
 }
 
+/// How a session's prompt ended.
+enum Ending {
+    /// `exit`, Ctrl-D, a failed terminal: the user is done.
+    Left,
+    /// The engine stopped by itself (an estop, a fault): the prompt may re-arm.
+    EngineStopped,
+}
+
+/// The log of the `n`-th arming of a session (the first keeps the name).
+fn numbered_log(log: &std::path::Path, n: u32) -> PathBuf {
+    if n <= 1 {
+        return log.to_path_buf();
+    }
+    let stem = log
+        .file_stem()
+        .map(|s| s.to_string_lossy())
+        .unwrap_or_default();
+    let name = match log.extension() {
+        Some(e) => format!("{stem}-{n}.{}", e.to_string_lossy()),
+        None => format!("{stem}-{n}"),
+    };
+    log.with_file_name(name)
+}
+
 pub fn run(args: &ReplArgs) -> Result<(), Failure> {
     let model = args.robot.load()?;
+    let log = args.log.clone().unwrap_or_else(default_log);
+    // What `help` and completion know: the same for every arming.
+    let program = live::interactive_program(None, Some(&model));
+    let (names, signatures) = api_names(&program);
+    let search = ScriptConfig::for_script_dir(std::env::current_dir().ok()).search_path;
+    let api = Api {
+        signatures,
+        docs: engine::script::host::api_docs(program.engine()),
+        recipes: recipes::list(&search),
+    };
+    let mut rl: Editor<ReplHelper, DefaultHistory> = Editor::with_config(
+        Config::builder()
+            .auto_add_history(false)
+            .completion_type(CompletionType::List)
+            .build(),
+    )
+    .map_err(|e| Failure::Setup(format!("cannot open the terminal: {e}")))?;
+    rl.set_helper(Some(ReplHelper::new(names, api.recipes.clone())));
+    let history = history_path();
+    if let Some(h) = &history {
+        let _ = rl.load_history(h);
+    }
+    let mut arming = 1;
+    let result = loop {
+        let (summary, ending) =
+            match session(args, &model, &api, &numbered_log(&log, arming), &mut rl) {
+                Ok(r) => r,
+                Err(e) => break Err(e),
+            };
+        println!("{summary}");
+        if let Some(e) = &summary.log_error {
+            break Err(Failure::Setup(format!("the log is incomplete: {e}")));
+        }
+        if matches!(ending, Ending::EngineStopped) && rearm(&mut rl) {
+            arming += 1;
+            continue;
+        }
+        // Exit codes as `mpscript run`: an estop is 130, a fault 2, a limit
+        // the engine had to enforce 1.
+        break match summary.reason {
+            StopReason::EndOfScript | StopReason::Requested | StopReason::Interrupted => Ok(()),
+            StopReason::EmergencyStop => Err(Failure::Interrupted),
+            StopReason::Terminated { signal } => Err(Failure::Terminated(signal)),
+            StopReason::Fault(_) => Err(Failure::Setup(summary.reason.to_string())),
+            _ => Err(Failure::Violation(summary.reason.to_string())),
+        };
+    };
+    if let Some(h) = &history {
+        if let Some(dir) = h.parent() {
+            let _ = std::fs::create_dir_all(dir);
+        }
+        if let Err(e) = rl.save_history(h) {
+            eprintln!("warning: cannot save the history to {}: {e}", h.display());
+        }
+    }
+    result
+}
+
+/// After the engine stopped (an estop, a fault): `arm` starts a new engine
+/// in the same prompt (`true`), `exit` or Ctrl-D leaves.
+fn rearm(rl: &mut Editor<ReplHelper, DefaultHistory>) -> bool {
+    println!("the engine is stopped: `arm` starts it again (the platform is approached from where it rests), `exit` or Ctrl-D leaves");
+    loop {
+        match rl.readline("stopped> ") {
+            Ok(line) => match line.trim() {
+                "arm" => return true,
+                "exit" | "quit" => return false,
+                "" => {}
+                other => println!(
+                    "the engine is stopped: `{other}` needs it; type `arm` first (or `exit`)"
+                ),
+            },
+            Err(ReadlineError::Interrupted) => {}
+            Err(_) => return false,
+        }
+    }
+}
+
+/// The script API and the recipe modules, as `help` and completion show them.
+struct Api {
+    signatures: Vec<String>,
+    docs: Vec<engine::script::host::ApiDoc>,
+    recipes: Vec<RecipeModule>,
+}
+
+/// One arming of the prompt: a live engine on a fresh backend, logging to
+/// `log`, until the user leaves or the engine stops.
+fn session(
+    args: &ReplArgs,
+    model: &engine::robot::RobotModel,
+    api: &Api,
+    log: &std::path::Path,
+    rl: &mut Editor<ReplHelper, DefaultHistory>,
+) -> Result<(runner::RunSummary, Ending), Failure> {
+    let model = model.clone();
     let mut opts = RunOptions::new(&model);
     args.control.apply(&model, &mut opts.control)?;
     let program = live::interactive_program(std::env::current_dir().ok(), Some(&model));
-    let (names, signatures) = api_names(&program);
     let stop_flag = program.stop_flag();
     opts.labels = Some(program.labels());
     opts.origins = Some(program.origins());
     opts.ring_depth = args.ring.max(2);
     opts.control.park = args.park;
-    let log = args.log.clone().unwrap_or_else(default_log);
-    engine::log::check_log(&log).map_err(|e| Failure::Setup(e.to_string()))?;
-    let opts_log = log.clone();
-    opts.log_path = Some(log);
+    engine::log::check_log(log).map_err(|e| Failure::Setup(e.to_string()))?;
+    let opts_log = log.to_path_buf();
+    opts.log_path = Some(log.to_path_buf());
     // A session: an underrun holds and rejoins, never ends it.
     opts.control.open_ended = true;
     let budget = BudgetConfig::new(&model, &opts.control);
@@ -536,20 +766,6 @@ pub fn run(args: &ReplArgs) -> Result<(), Failure> {
     };
     let (ev_tx, ev_rx) = unbounded();
     let (producer, control) = live::producer(model.clone(), cfg, program, ev_tx);
-
-    let mut rl: Editor<ReplHelper, DefaultHistory> = Editor::with_config(
-        Config::builder()
-            .auto_add_history(false)
-            .completion_type(CompletionType::List)
-            .build(),
-    )
-    .map_err(|e| Failure::Setup(format!("cannot open the terminal: {e}")))?;
-    let search = ScriptConfig::for_script_dir(std::env::current_dir().ok()).search_path;
-    rl.set_helper(Some(ReplHelper::new(names, recipes::list(&search))));
-    let history = history_path();
-    if let Some(h) = &history {
-        let _ = rl.load_history(h);
-    }
 
     let view = args.view.bind()?;
     let backend = backends::make(&args.backend, &model)?;
@@ -609,15 +825,17 @@ pub fn run(args: &ReplArgs) -> Result<(), Failure> {
         timing: false,
         model,
         budget,
-        signatures,
+        signatures: api.signatures.clone(),
+        docs: api.docs.clone(),
+        recipes: api.recipes.clone(),
         jog_speed: engine::script::JogConfig::default().speed,
         jog_active,
         jog_notes,
     };
-    loop {
+    let ending = loop {
         if prompt.handle.finished() {
             println!("the engine has stopped");
-            break;
+            break Ending::EngineStopped;
         }
         match rl.readline("mp> ") {
             Ok(line) => {
@@ -628,28 +846,24 @@ pub fn run(args: &ReplArgs) -> Result<(), Failure> {
                     h.learn(&line);
                 }
                 if !prompt.line(&line) {
-                    break;
+                    break if prompt.handle.signals.estop.load(Ordering::SeqCst) {
+                        Ending::EngineStopped
+                    } else {
+                        Ending::Left
+                    };
                 }
             }
             Err(ReadlineError::Interrupted) => {
                 println!("stop (Ctrl-C): braking smoothly; Ctrl-D or `exit` leaves");
                 prompt.stop();
             }
-            Err(ReadlineError::Eof) => break,
+            Err(ReadlineError::Eof) => break Ending::Left,
             Err(e) => {
                 eprintln!("error: the terminal failed: {e}");
-                break;
+                break Ending::Left;
             }
         }
-    }
-    if let Some(h) = &history {
-        if let Some(dir) = h.parent() {
-            let _ = std::fs::create_dir_all(dir);
-        }
-        if let Err(e) = rl.save_history(h) {
-            eprintln!("warning: cannot save the history to {}: {e}", h.display());
-        }
-    }
+    };
     prompt.stop_flag.store(true, Ordering::SeqCst);
     prompt.send(ControlMsg::Quit);
     while !prompt.handle.finished() {
@@ -657,19 +871,7 @@ pub fn run(args: &ReplArgs) -> Result<(), Failure> {
     }
     let summary = prompt.handle.join();
     drop(watch);
-    println!("{summary}");
-    if let Some(e) = &summary.log_error {
-        return Err(Failure::Setup(format!("the log is incomplete: {e}")));
-    }
-    // Exit codes as `mpscript run`: an estop is 130, a fault 2, a limit the
-    // engine had to enforce 1.
-    match summary.reason {
-        StopReason::EndOfScript | StopReason::Requested | StopReason::Interrupted => Ok(()),
-        StopReason::EmergencyStop => Err(Failure::Interrupted),
-        StopReason::Terminated { signal } => Err(Failure::Terminated(signal)),
-        StopReason::Fault(_) => Err(Failure::Setup(summary.reason.to_string())),
-        _ => Err(Failure::Violation(summary.reason.to_string())),
-    }
+    Ok((summary, ending))
 }
 
 #[cfg(test)]
@@ -682,6 +884,17 @@ mod tests {
         let (start, c) = h.complete(line, line.len(), &ctx).unwrap();
         assert!(start <= line.len());
         c
+    }
+
+    #[test]
+    fn a_rearmed_engine_logs_beside_the_first() {
+        let log = std::path::Path::new("logs/repl-1.csv");
+        assert_eq!(numbered_log(log, 1), log);
+        assert_eq!(numbered_log(log, 3), PathBuf::from("logs/repl-1-3.csv"));
+        assert_eq!(
+            numbered_log(std::path::Path::new("a"), 2),
+            PathBuf::from("a-2")
+        );
     }
 
     #[test]

@@ -43,8 +43,8 @@ pub struct RunArgs {
     /// Write the report of the run next to the log.
     #[arg(long)]
     pub report: bool,
-    /// Pose stream depth in setpoints (≈ ms of script-to-motion latency).
-    #[arg(long, default_value_t = 20, value_name = "N", value_parser = crate::common::ring_depth)]
+    /// Pose stream depth in setpoints (ms of motion the script runs ahead).
+    #[arg(long, default_value_t = crate::common::RUN_RING, value_name = "N", value_parser = crate::common::ring_depth)]
     pub ring: usize,
     #[command(flatten)]
     pub control: ControlArgs,
@@ -80,7 +80,8 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
     let mut expected = None;
     if !args.no_preflight {
         // Quiet: the run prints what the script prints, once.
-        let mut quiet = engine::script::ScriptConfig::for_script_file(&args.script);
+        let mut quiet =
+            engine::script::ScriptConfig::for_script_file(&args.script).for_robot(&model);
         quiet.quiet = true;
         let mut dry = Program::from_file_with(&args.script, quiet).map_err(script_err)?;
         let budget = BudgetConfig::new(&model, &opts.control);
@@ -107,7 +108,8 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
     }
 
     // 2. The program for the real run, and its tables for the log.
-    let mut program = Program::from_file(&args.script).map_err(script_err)?;
+    let cfg = engine::script::ScriptConfig::for_script_file(&args.script).for_robot(&model);
+    let mut program = Program::from_file_with(&args.script, cfg).map_err(script_err)?;
     let stop_flag = program.stop_flag();
     opts.labels = Some(program.labels());
     opts.origins = Some(program.origins());

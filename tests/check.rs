@@ -198,3 +198,184 @@ fn every_join_of_the_examples_is_continuous() {
         }
     }
 }
+
+/// The recipe library is built into the binary: a copy of it, run from a
+/// folder far from the source tree, still imports `paper` and lists the
+/// modules; a folder named by `MPSCRIPT_STDLIB` takes the built-in
+/// library's place.
+#[test]
+fn a_copied_binary_has_the_stdlib_and_mpscript_stdlib_overrides_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let bin = dir.path().join("mpscript");
+    std::fs::copy(env!("CARGO_BIN_EXE_mpscript"), &bin).unwrap();
+    let work = dir.path().join("work");
+    std::fs::create_dir(&work).unwrap();
+    std::fs::write(
+        work.join("b1.rhai"),
+        "import \"paper\" as paper;\nplay(paper::b1());\n",
+    )
+    .unwrap();
+    let run = |args: &[&str], stdlib: Option<&Path>| {
+        let mut c = Command::new(&bin);
+        c.args(args).current_dir(&work).env_remove("MPSCRIPT_PATH");
+        match stdlib {
+            Some(s) => c.env("MPSCRIPT_STDLIB", s),
+            None => c.env_remove("MPSCRIPT_STDLIB"),
+        };
+        c.output().expect("run the copied mpscript")
+    };
+    let out = run(&["check", "b1.rhai"], None);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success() && text.contains("ok, within every limit"),
+        "{text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = run(&["recipes"], None);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("paper::b1()") && text.contains("(built in)"),
+        "{text}"
+    );
+
+    // A folder in the stdlib's place: its own `paper` wins, the built-in
+    // modules are not searched.
+    let own = dir.path().join("own-stdlib");
+    std::fs::create_dir(&own).unwrap();
+    std::fs::write(
+        own.join("paper.rhai"),
+        "//! A lab's own paper module.\n\n/// A short hold.\nfn b1() { hold(0.5) }\n",
+    )
+    .unwrap();
+    let out = run(&["check", "b1.rhai"], Some(&own));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success() && text.contains("duration        0.500 s"),
+        "{text}"
+    );
+    let out = run(&["recipes"], Some(&own));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("A lab's own paper module") && !text.contains("shapes::"),
+        "{text}"
+    );
+}
+
+/// `mpscript recipes | head -1` ends quietly when `head` closes the pipe
+/// (by SIGPIPE, as a Unix tool does), without a panic on stderr.
+#[test]
+fn a_listing_into_a_closed_pipe_ends_quietly() {
+    use std::os::unix::process::ExitStatusExt;
+    use std::process::Stdio;
+    for args in [&["recipes"][..], &["check", "scripts/wave.rhai"][..]] {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_mpscript"))
+            .args(args)
+            .current_dir(root())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("run mpscript");
+        drop(child.stdout.take());
+        let out = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+        assert!(
+            out.status.success() || out.status.signal() == Some(libc_sigpipe()),
+            "{args:?}: {:?} {err}",
+            out.status
+        );
+    }
+}
+
+fn libc_sigpipe() -> i32 {
+    nix::sys::signal::Signal::SIGPIPE as i32
+}
+
+/// `trajectory("file.csv")` replays a table from the script's folder:
+/// `check --dump` of wave.rhai played back through `trajectory` gives the
+/// same poses; the paper's absolute layout with a rate reads too; a file
+/// outside the script's folder, a missing one and a bad table are script
+/// errors (exit 2) that name the file.
+#[test]
+fn trajectory_replays_a_table_from_the_scripts_folder() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = |name: &str| dir.path().join(name);
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    let out = mpscript(&["check", "scripts/wave.rhai", "--dump", &s(&d("wave.csv"))]);
+    assert!(out.status.success());
+    std::fs::write(d("replay.rhai"), "play(trajectory(\"wave.csv\"));\n").unwrap();
+    let out = mpscript(&[
+        "check",
+        &s(&d("replay.rhai")),
+        "--dump",
+        &s(&d("again.csv")),
+    ]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("duration        16.000 s"), "{text}");
+    let read = |p: &Path| -> Vec<Vec<f64>> {
+        let mut r = csv::Reader::from_path(p).unwrap();
+        r.records()
+            .map(|rec| {
+                let rec = rec.unwrap();
+                (0..7).map(|i| rec[i].parse().unwrap()).collect()
+            })
+            .collect()
+    };
+    let (a, b) = (read(&d("wave.csv")), read(&d("again.csv")));
+    assert_eq!(a.len(), b.len());
+    let worst = a
+        .iter()
+        .zip(&b)
+        .flat_map(|(x, y)| (1..7).map(move |i| (x[i] - y[i]).abs()))
+        .fold(0.0f64, f64::max);
+    assert!(worst < 1e-5, "replayed poses differ by {worst} mm/deg");
+
+    // The paper's layout: absolute, SI, no time column; a 5 mm
+    // minimum-jerk rise. Its first row twice: it starts at rest exactly, so
+    // no join is inserted before it.
+    let home = engine::robot::RobotModel::default_model().home.coords();
+    let mut paper = String::from("tx,ty,tz,rx,ry,rz\n");
+    for k in std::iter::once(0).chain(0..=100) {
+        let u = k as f64 / 100.0;
+        let z = home[2] + 0.005 * u * u * u * (10.0 - 15.0 * u + 6.0 * u * u);
+        paper.push_str(&format!(
+            "{},{},{z},{},{},{}\n",
+            home[0], home[1], home[3], home[4], home[5]
+        ));
+    }
+    std::fs::write(d("paper.csv"), paper).unwrap();
+    std::fs::write(
+        d("paper.rhai"),
+        "play(trajectory(\"paper.csv\", #{ rate: 50 }));\n",
+    )
+    .unwrap();
+    let out = mpscript(&["check", &s(&d("paper.rhai"))]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("duration        2.020 s"), "{text}");
+    assert!(text.contains("z          0.000 ..     5.000 mm"), "{text}");
+
+    for (src, want) in [
+        ("play(trajectory(\"../wave.csv\"));", "refused"),
+        ("play(trajectory(\"nope.csv\"));", "\"nope.csv\" not found"),
+        ("play(trajectory(\"paper.csv\"));", "no time column"),
+    ] {
+        std::fs::write(d("bad.rhai"), format!("{src}\n")).unwrap();
+        let out = mpscript(&["check", &s(&d("bad.rhai"))]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{src}: {err}");
+        assert!(
+            err.contains(want) && err.contains("bad.rhai:1:"),
+            "{src}: {err}"
+        );
+    }
+}

@@ -80,6 +80,7 @@ fn numbers(toml: &str, table: &str, key: &str) -> Vec<f64> {
 fn identify_recovers_the_hidden_simulator() {
     let dir = tempfile::tempdir().unwrap();
     let log = dir.path().join("excite.csv");
+    // The hidden joints and payload mass (its centre of mass given apart).
     let hidden = [
         "--sim-viscous",
         "0.05",
@@ -89,10 +90,8 @@ fn identify_recovers_the_hidden_simulator() {
         "5e-4",
         "--sim-payload",
         "1.0",
-        "--sim-com-offset",
-        "15",
     ];
-    let mut args = vec!["--payload", "0"];
+    let mut args = vec!["--payload", "0", "--sim-com-offset", "15"];
     args.extend(hidden);
     record(&root().join("scripts/identify.rhai"), &log, &args);
     let out_path = dir.path().join("model.toml");
@@ -131,13 +130,89 @@ fn identify_recovers_the_hidden_simulator() {
         within(&format!("viscous[{k}]"), v, 0.05, 0.10);
     }
     // The issue's 10 % (measured, docs/identify.md: Coulomb −0.6 / −2.3 /
-    // −9.2 %, armature −0.7 / +3.0 / −2.1 %, with the samples around
+    // −9.2 %, armature +0.7 / +3.8 / −1.8 %, with the samples around
     // reversals left out; with them the armature was +26 to +29 %).
     for (k, c) in numbers(&toml, "sim", "coulomb").into_iter().enumerate() {
         within(&format!("coulomb[{k}]"), c, 0.02, 0.10);
     }
     for (k, a) in numbers(&toml, "sim", "armature").into_iter().enumerate() {
         within(&format!("armature[{k}]"), a, 5e-4, 0.10);
+    }
+
+    // Closing the loop: B1 on the same hidden simulator, its controller
+    // given the identified `[sim]` and `[payload]`, tracks each axis's sine
+    // within the issue's 1 mm / 0.3° over its own segment, against the true
+    // pose (measured: 0.12–0.16 mm, 0.056–0.060°; told the mass only, a
+    // frictionless centred model: 0.99–1.63 mm, 0.45–0.56°).
+    let desc = std::fs::read_to_string(root().join("engine/robot/solo12-platform.toml")).unwrap();
+    let list = |v: &[f64]| {
+        let items: Vec<String> = v.iter().map(|x| format!("{x:e}")).collect();
+        format!("[{}]", items.join(", "))
+    };
+    let mut robot = desc.clone();
+    let mut swap = |from: &str, to: String| {
+        assert!(robot.contains(from), "no `{from}` in the description");
+        robot = robot.replacen(from, &to, 1);
+    };
+    let mass = numbers(&toml, "payload", "mass")[0];
+    swap("mass = 0.0 ", format!("mass = {mass:e} "));
+    swap("com = [0.0, 0.0, 0.030]", format!("com = {}", list(&com)));
+    for key in ["viscous", "coulomb", "armature"] {
+        let v = numbers(&toml, "sim", key);
+        swap(
+            &format!("{key} = [0.0, 0.0, 0.0]"),
+            format!("{key} = {}", list(&v)),
+        );
+    }
+    let robot_path = dir.path().join("identified-robot.toml");
+    std::fs::write(&robot_path, &robot).unwrap();
+    let b1 = dir.path().join("b1.csv");
+    record(
+        &root().join("scripts/paper_sine.rhai"),
+        &b1,
+        &[
+            "--control",
+            "full",
+            "--robot",
+            robot_path.to_str().unwrap(),
+            // The payload's centre of mass where it was: the controller's
+            // description now puts it there too.
+            "--sim-com",
+            "15,0,30",
+        ]
+        .iter()
+        .chain(&hidden)
+        .copied()
+        .collect::<Vec<_>>(),
+    );
+    let log = engine::log::read::RunLog::read(&b1).unwrap();
+    let truth = log.true_pose.as_ref().expect("the simulator's true pose");
+    let segments = [
+        "x-sine",
+        "y-sine",
+        "z-sine",
+        "roll-sine",
+        "pitch-sine",
+        "yaw-sine",
+    ];
+    for (axis, name) in segments.iter().enumerate() {
+        let id = log
+            .label_names
+            .iter()
+            .position(|l| l == name)
+            .unwrap_or_else(|| panic!("no segment {name} in B1's log")) as u32;
+        let rows: Vec<usize> = (0..log.t.len()).filter(|&k| log.label[k] == id).collect();
+        let sq: f64 = rows
+            .iter()
+            .map(|&k| (truth[axis][k] - log.target[axis][k]).powi(2))
+            .sum();
+        let rmse = (sq / rows.len() as f64).sqrt();
+        let bound = if axis < 3 { 1.0 } else { 0.3 };
+        eprintln!("B1 {name}: RMSE {rmse:.3} (mm or °) with the identified model");
+        assert!(
+            rmse <= bound,
+            "B1 {name}: RMSE {rmse:.3} with the identified model, beyond {bound}"
+        );
     }
 }
 
@@ -210,30 +285,6 @@ fn run_sim(script: &Path, log: &Path, args: &[&str]) -> Output {
         .expect("mpscript runs")
 }
 
-/// The tare's mass and window from the summary's `tare:` line
-/// ("payload 1.000 kg from the gravity currents at home (t = 0.50–1.00 s, …").
-fn tare_of(stdout: &str) -> (f64, f64) {
-    let line = stdout
-        .lines()
-        .find(|l| l.trim_start().starts_with("tare:"))
-        .unwrap_or_else(|| panic!("no tare line in\n{stdout}"));
-    let mass = line
-        .split("payload ")
-        .nth(1)
-        .and_then(|s| s.split(" kg").next())
-        .unwrap_or_else(|| panic!("no estimate in {line}"))
-        .parse::<f64>()
-        .unwrap();
-    let to = line
-        .split('–')
-        .nth(1)
-        .and_then(|s| s.split(" s").next())
-        .unwrap()
-        .parse::<f64>()
-        .unwrap();
-    (mass, to)
-}
-
 /// The tare of the home hold (issue 16, item 4): on the simulator carrying
 /// 1.0 kg, a run told 0.3 kg is warned before the motion starts, with an
 /// estimate within 5 % (measured: 1.000 kg); `--payload auto` runs the
@@ -257,7 +308,7 @@ fn the_tare_warns_before_the_motion_and_auto_uses_it() {
         stderr.contains("warning: the tare at home") && stderr.contains("not the 0.300 kg"),
         "{stderr}"
     );
-    let (mass, to) = tare_of(&stdout);
+    let (mass, to) = testkit::tare_of(&stdout);
     assert!((mass - 1.0).abs() <= 0.05, "tare {mass} kg of 1.0 kg");
     // Before the motion: the window ended while the target was still home.
     let log = engine::log::read::RunLog::read(&told).unwrap();
@@ -278,7 +329,7 @@ fn the_tare_warns_before_the_motion_and_auto_uses_it() {
         stderr.contains("the feed-forward uses it") && !stderr.contains("warning"),
         "{stderr}"
     );
-    let (auto_mass, _) = tare_of(&stdout);
+    let (auto_mass, _) = testkit::tare_of(&stdout);
     assert!((auto_mass - 1.0).abs() <= 0.05, "{auto_mass}");
     let exact = dir.path().join("exact.csv");
     run_sim(&script, &exact, &[&sim[..], &["--payload", "1.0"]].concat());
@@ -321,7 +372,7 @@ fn the_tare_warns_before_the_motion_and_auto_uses_it() {
         &dry,
         &[&sim[..], &["--payload", "0.3", "--robot", robot_arg]].concat(),
     );
-    let (dry_mass, _) = tare_of(&text(&out.stdout));
+    let (dry_mass, _) = testkit::tare_of(&text(&out.stdout));
     assert!((dry_mass - 1.0).abs() <= 0.05, "with friction: {dry_mass}");
 
     // Before the tare, the description's payload (none): a lighter feed-forward.

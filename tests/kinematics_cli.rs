@@ -11,13 +11,14 @@ fn run(args: &[&str], stdin: &str) -> Output {
         .stderr(Stdio::piped())
         .spawn()
         .expect("the mpscript binary runs");
-    child
-        .stdin
-        .take()
-        .unwrap()
-        .write_all(stdin.as_bytes())
-        .unwrap();
-    child.wait_with_output().unwrap()
+    // Written from a thread: a table larger than the pipe's buffer would
+    // otherwise block on a child that waits to write its own output.
+    let mut input = child.stdin.take().unwrap();
+    let stdin = stdin.to_string();
+    let writer = std::thread::spawn(move || input.write_all(stdin.as_bytes()));
+    let out = child.wait_with_output().unwrap();
+    writer.join().unwrap().unwrap();
+    out
 }
 
 fn text(b: &[u8]) -> String {
@@ -204,4 +205,69 @@ fn missing_header_column_is_a_usage_error() {
         "{}",
         text(&out.stderr)
     );
+}
+
+/// `check --dump` output goes through `ik` with its `t_s` column, and `fk`
+/// reads a run log's measured joints (`q_*_rad`, `t_s`) as they are: the
+/// poses it gives are the log's own estimates.
+#[test]
+fn the_time_column_passes_through_and_fk_reads_a_run_log() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let script = root.join("scripts/wave.rhai");
+    let dump = dir.path().join("dump.csv");
+    let out = run(
+        &[
+            "check",
+            script.to_str().unwrap(),
+            "--dump",
+            dump.to_str().unwrap(),
+        ],
+        "",
+    );
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let poses = std::fs::read_to_string(&dump).unwrap();
+    let out = run(&["ik"], &poses);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let joints = rows(&text(&out.stdout));
+    assert_eq!(joints[0][0], "t_s");
+    let dumped = rows(&poses);
+    assert_eq!(joints.len(), dumped.len());
+    assert_eq!(joints[5000][0], dumped[5000][0]);
+
+    let log = dir.path().join("run.csv");
+    let out = run(
+        &[
+            "run",
+            script.to_str().unwrap(),
+            "--backend",
+            "kinematic",
+            "--fast",
+            "--log",
+            log.to_str().unwrap(),
+        ],
+        "",
+    );
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let log_text = std::fs::read_to_string(&log).unwrap();
+    let out = run(&["fk"], &log_text);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let poses = rows(&text(&out.stdout));
+    let logged = rows(&log_text);
+    assert_eq!(poses[0][0], "t_s");
+    assert_eq!(poses.len(), logged.len());
+    let col = |r: &[Vec<String>], name: &str| r[0].iter().position(|h| h == name).unwrap();
+    let (pz, lz) = (col(&poses, "z_mm"), col(&logged, "est_z_mm"));
+    let (pt, lt) = (col(&poses, "t_s"), col(&logged, "t_s"));
+    for k in [1000, 5000, 9000] {
+        assert_eq!(poses[k][pt], logged[k][lt]);
+        let (a, b): (f64, f64) = (
+            poses[k][pz].parse().unwrap(),
+            logged[k][lz].parse().unwrap(),
+        );
+        assert!(
+            (a - b).abs() < 2e-3,
+            "row {k}: fk {a} mm, the log's estimate {b} mm"
+        );
+    }
 }

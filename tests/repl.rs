@@ -455,7 +455,7 @@ fn latency() {
 }
 
 #[test]
-fn estop_ends_the_session_in_safe_mode() {
+fn estop_ends_the_engine_in_safe_mode_and_arm_starts_another() {
     let Some(r) = Repl::start("estop") else {
         return;
     };
@@ -463,8 +463,7 @@ fn estop_ends_the_session_in_safe_mode() {
     std::thread::sleep(Duration::from_millis(800));
     r.tmux(&["send-keys", "-t", "0", "-l", "estop"]);
     r.tmux(&["send-keys", "-t", "0", "Enter"]);
-    let s = r.wait_for("EXITED", 1, 20.0);
-    assert!(s.contains("EXITED 130"), "{s}");
+    let s = r.wait_for("`arm` starts it again", 1, 20.0);
     assert!(s.contains("stopped:    emergency stop"), "{s}");
     let log = Log::read(&r.log());
     let flags = log.col("flags");
@@ -476,6 +475,39 @@ fn estop_ends_the_session_in_safe_mode() {
     assert!(
         flags[flags.len() - 1] as u32 & safe != 0,
         "did not end in safe mode"
+    );
+    // Without the engine a command is refused; `arm` starts a new one on
+    // a fresh backend, logging to the session log's name with `-2`.
+    r.tmux(&["send-keys", "-t", "0", "-l", "jog z +2"]);
+    r.key("Enter");
+    r.wait_for("type `arm` first", 1, 10.0);
+    // (The screen is the whole scrollback: counts include the first engine's.)
+    let prompts = r.screen().matches("mp> ").count();
+    r.tmux(&["send-keys", "-t", "0", "-l", "arm"]);
+    r.key("Enter");
+    r.wait_for("`help` for commands", 2, 20.0);
+    r.wait_for("mp> ", prompts + 1, 20.0);
+    r.line("jog z +2");
+    r.wait_for("done: jog z +2", 1, 10.0);
+    std::thread::sleep(Duration::from_millis(100));
+    let e = r.estimate();
+    assert!(
+        (e[2] - 2.0).abs() < 0.1,
+        "z = {} mm after the re-armed jog",
+        e[2]
+    );
+    // Ctrl-D at the stopped prompt after a second estop: exit 130.
+    r.tmux(&["send-keys", "-t", "0", "-l", "estop"]);
+    r.tmux(&["send-keys", "-t", "0", "Enter"]);
+    r.wait_for("`arm` starts it again", 2, 20.0);
+    let s = r.exit();
+    assert!(s.contains("EXITED 130"), "{s}");
+    let second = r.log().with_file_name("log-2.csv");
+    let log = Log::read(&second);
+    let z = log.col("target_z_mm");
+    assert!(
+        z.iter().any(|v| (v - 2.0).abs() < 1e-6),
+        "the second log has the jog"
     );
 }
 
@@ -557,6 +589,48 @@ fn continuous_jog_moves_while_a_key_is_held_and_stops_on_release() {
         flags.iter().any(|f| *f as u32 & engine::log::F_JOG != 0),
         "the control thread made the jog"
     );
+}
+
+/// In the continuous jog, `2` chooses steps of 1 mm (0.5° for
+/// rotations): one tap of PageUp moves z by exactly 1 mm, one of
+/// Shift+Right rolls 0.5°; `0` goes back to the continuous jog and
+/// `jog speed 500` is held to the fastest the keys allow.
+#[test]
+fn a_tap_in_step_mode_moves_one_step() {
+    let Some(r) = Repl::start("keystep") else {
+        return;
+    };
+    r.line("jog speed 500");
+    r.wait_for("continuous jog at 100.0 mm/s", 1, 10.0);
+    r.line("jog speed 20 10");
+    r.tmux(&["send-keys", "-t", "0", "-l", "jog"]);
+    r.key("Enter");
+    r.wait_for("continuous jog at 20.0 mm/s", 2, 10.0);
+    r.key("2");
+    r.wait_for("jog in steps of 1 mm, 0.5 deg", 1, 10.0);
+    r.key("PageUp");
+    std::thread::sleep(Duration::from_millis(1200));
+    r.key("S-Right");
+    std::thread::sleep(Duration::from_millis(1200));
+    r.key("0");
+    r.wait_for("jog in continuous", 1, 10.0);
+    r.key("Escape");
+    r.wait_for("left the continuous jog", 1, 10.0);
+    let e = r.estimate();
+    assert!(
+        (e[2] - 1.0).abs() < 1e-3,
+        "z = {} mm after one 1 mm step",
+        e[2]
+    );
+    assert!(
+        (e[3] - 0.5).abs() < 1e-3,
+        "roll = {} deg after one 0.5° step",
+        e[3]
+    );
+    for i in [0, 1, 4, 5] {
+        assert!(e[i].abs() < 1e-3, "axis {i} moved: {e:?}");
+    }
+    r.exit();
 }
 
 #[test]
@@ -660,4 +734,37 @@ fn log_start_and_stop_write_a_second_log_and_jogs_are_functions() {
     let wz = whole.col("target_z_mm");
     assert_eq!(&wz[first..first + z.len()], &z[..]);
     assert!(wz[wz.len() - 1].abs() < 1e-9, "home at the end");
+}
+
+/// `speed 200%` typed while a 4 s goto plays: the goto itself speeds up
+/// (a feed override, ramped over 0.5 s) and ends at its target, smoothly.
+/// Done after 2.125 s + half the time it had played when the speed changed
+/// (4 s unchanged); typed 1 s in, the bounds allow it to land from 0.85 s
+/// to 2.5 s in.
+#[test]
+fn speed_acts_on_the_motion_playing_now() {
+    let Some(r) = Repl::start("feed") else { return };
+    r.line("timing on");
+    let s = r.line("goto z 10 over 4");
+    let tick = last_sent_tick(&s);
+    std::thread::sleep(Duration::from_millis(1000));
+    let s = r.line("speed 200%");
+    assert!(s.contains("the motion playing now ramps to it"), "{s}");
+    let s = r.wait_for("done: goto", 1, 10.0);
+    let line = s.lines().find(|l| l.starts_with("done: goto")).unwrap();
+    let seconds: f64 = line
+        .trim_start_matches("done: goto (")
+        .trim_end_matches(" s)")
+        .parse()
+        .unwrap_or_else(|_| panic!("no duration in `{line}`"));
+    assert!(
+        (2.55..3.375).contains(&seconds),
+        "the 4 s goto took {seconds} s"
+    );
+    let e = r.estimate();
+    assert!((e[2] - 10.0).abs() < 1e-3, "z = {} mm", e[2]);
+    r.exit();
+    let log = Log::read(&r.log());
+    let (_, d2, d3) = motion_end_and_smoothness(&log, tick as usize);
+    assert_smooth(d2, d3);
 }

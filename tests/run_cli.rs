@@ -60,6 +60,14 @@ impl Log {
         assert!(t.windows(2).all(|w| w[1] > w[0]));
     }
 
+    /// Ticks flagged as underruns.
+    fn underruns(&self) -> usize {
+        self.col("flags")
+            .iter()
+            .filter(|f| **f as u32 & engine::log::F_UNDERRUN != 0)
+            .count()
+    }
+
     /// Largest jerk of the commanded setpoint along `axis` (mm/s³).
     fn max_jerk(&self, axis: &str) -> f64 {
         self.max_jerk_where(axis, u32::MAX)
@@ -333,6 +341,69 @@ fn nan_from_a_closure_stops_the_run() {
     assert!(l.col("setpoint_z_mm").iter().all(|v| v.is_finite()));
 }
 
+/// `run` buffers ahead (`--ring`, 2000 setpoints by default): a script
+/// that computes for about 100 ms between two plays streams on in real
+/// time without an underrun, and `check` names that stretch. The margin: a
+/// stretch up to the 2 s buffer would do, so a loaded machine that makes
+/// the loop 10 times slower still passes.
+#[test]
+fn a_script_that_computes_between_two_plays_runs_from_its_buffer() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = write(
+        dir.path(),
+        "pause.rhai",
+        "play(sine(#{ axis: \"z\", amplitude: 5, freq: 1, duration: 2 }));\nlet s = 0.0;\nfor i in 0..400000 { s += i * 0.5; }\nplay(sine(#{ axis: \"z\", amplitude: 5, freq: 1, duration: 1 }));\n",
+    );
+    let out = bin().arg("check").arg(&script).output().unwrap();
+    let stdout = text(&out.stdout);
+    let line = stdout
+        .lines()
+        .find(|l| l.contains("script compute"))
+        .unwrap_or_else(|| panic!("no compute line in:\n{stdout}"));
+    let ms: f64 = line
+        .split("longest ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("{line}"));
+    assert!(ms > 20.0 && line.contains("pause.rhai:4:1"), "{line}");
+    let log = dir.path().join("pause.csv");
+    let out = run_kinematic(&script, &[], Some(&log));
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stdout));
+    let l = Log::read(&log);
+    l.assert_complete();
+    let underruns = l.underruns();
+    assert_eq!(underruns, 0, "a {ms:.0} ms stretch ran the stream dry");
+}
+
+/// A script error ends a real-time run where the script failed: what it
+/// produced before the error (buffered ahead) is played first, then the
+/// smooth stop.
+#[test]
+fn a_script_error_stops_where_the_script_failed() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = write(
+        dir.path(),
+        "late_error.rhai",
+        "play(move_to(pose(#{ z: 8 }), 1.0).then(hold(0.5)));\nplay(no_such_motion(1));\n",
+    );
+    let log = dir.path().join("late_error.csv");
+    let out = run_kinematic(&script, &["--no-preflight"], Some(&log));
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out.stdout));
+    assert!(
+        text(&out.stderr).contains("no_such_motion")
+            || text(&out.stdout).contains("no_such_motion")
+    );
+    let l = Log::read(&log);
+    l.assert_complete();
+    let z = l.col("target_z_mm");
+    let top = z.iter().cloned().fold(f64::MIN, f64::max);
+    assert!(
+        (top - 8.0).abs() < 1e-6,
+        "the move to z 8 mm was cut at {top} mm"
+    );
+}
+
 #[test]
 fn a_script_that_falls_behind_underruns_then_stops() {
     let dir = tempfile::tempdir().unwrap();
@@ -350,11 +421,7 @@ fn a_script_that_falls_behind_underruns_then_stops() {
     assert!(stdout.contains("the script fell behind"), "{stdout}");
     let l = Log::read(&log);
     l.assert_complete();
-    let underruns = l
-        .col("flags")
-        .iter()
-        .filter(|f| **f as u32 & engine::log::F_UNDERRUN != 0)
-        .count();
+    let underruns = l.underruns();
     assert!(underruns >= 50, "{underruns} underrun ticks");
     // The stop itself is jerk-limited (limits.stop_jerk = 2e6 mm/s³).
     let stop = engine::log::F_STOPPING | engine::log::F_HOLD;
@@ -592,9 +659,14 @@ fn the_readme_script_passes_check() {
     let readme = std::fs::read_to_string("README.md").unwrap();
     let start = readme.find("```rhai\n").expect("a rhai block") + 8;
     let end = start + readme[start..].find("```").unwrap();
-    let dir = tempfile::tempdir().unwrap();
-    let script = write(dir.path(), "readme.rhai", &readme[start..end]);
-    let out = run(&["check", script.to_str().unwrap()]);
+    // The README's script is scripts/tour.rhai, beside the table it plays.
+    let tour = std::fs::read_to_string("scripts/tour.rhai").unwrap();
+    assert_eq!(
+        &readme[start..end],
+        tour,
+        "the README's script and scripts/tour.rhai differ"
+    );
+    let out = run(&["check", "scripts/tour.rhai"]);
     assert!(
         out.status.success(),
         "{}{}",

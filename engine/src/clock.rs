@@ -28,6 +28,13 @@ pub trait Clock: Send {
 
     /// Whether ticks are paced by real time.
     fn is_wall(&self) -> bool;
+
+    /// While `on`, wait for the deadline asleep, without the final spin: the
+    /// next tick may start late by the kernel's wake-up (an idle prompt's
+    /// loop uses no CPU between its ticks). Default: ignored.
+    ///
+    /// # Real-time
+    fn relax(&mut self, _on: bool) {}
 }
 
 fn now_ns() -> i64 {
@@ -39,6 +46,7 @@ fn now_ns() -> i64 {
 pub struct WallClock {
     period_ns: i64,
     spin_ns: i64,
+    relaxed: bool,
     start_ns: i64,
     next_ns: i64,
 }
@@ -49,6 +57,7 @@ impl WallClock {
         WallClock {
             period_ns: (period * 1e9).round() as i64,
             spin_ns: (spin * 1e9).round() as i64,
+            relaxed: false,
             start_ns: 0,
             next_ns: 0,
         }
@@ -63,7 +72,11 @@ impl Clock for WallClock {
 
     fn wait_next(&mut self) -> f64 {
         let deadline = self.next_ns;
-        let wake = deadline - self.spin_ns;
+        let wake = if self.relaxed {
+            deadline
+        } else {
+            deadline - self.spin_ns
+        };
         if now_ns() < wake {
             let ts = TimeSpec::new(wake / 1_000_000_000, wake % 1_000_000_000);
             // EINTR only shortens the sleep; the spin below finishes the wait.
@@ -95,6 +108,10 @@ impl Clock for WallClock {
 
     fn is_wall(&self) -> bool {
         true
+    }
+
+    fn relax(&mut self, on: bool) {
+        self.relaxed = on;
     }
 }
 
@@ -239,6 +256,7 @@ pub fn lock_memory() -> bool {
 /// spinner at once; the cost is the core shown 100 % busy.
 pub struct KeepAwake {
     stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    paused: std::sync::Arc<std::sync::atomic::AtomicBool>,
     thread: Option<std::thread::JoinHandle<()>>,
 }
 
@@ -253,8 +271,9 @@ impl KeepAwake {
         };
         let core = core_affinity::CoreId { id: core };
         let stop = std::sync::Arc::new(AtomicBool::new(false));
+        let paused = std::sync::Arc::new(AtomicBool::new(false));
         let (tx, rx) = std::sync::mpsc::channel();
-        let flag = stop.clone();
+        let (flag, resting) = (stop.clone(), paused.clone());
         let thread = std::thread::Builder::new()
             .name("mpscript-awake".into())
             .spawn(move || {
@@ -268,7 +287,11 @@ impl KeepAwake {
                 let _ = tx.send(ok);
                 if ok {
                     while !flag.load(Ordering::Relaxed) {
-                        std::hint::spin_loop();
+                        if resting.load(Ordering::Relaxed) {
+                            std::thread::sleep(std::time::Duration::from_millis(1));
+                        } else {
+                            std::hint::spin_loop();
+                        }
                     }
                 }
             })
@@ -276,12 +299,23 @@ impl KeepAwake {
         if rx.recv().unwrap_or(false) {
             Some(KeepAwake {
                 stop,
+                paused,
                 thread: Some(thread),
             })
         } else {
             let _ = thread.join();
             None
         }
+    }
+}
+
+impl KeepAwake {
+    /// Sleep instead of spinning while `on` (the platform rests at an idle
+    /// prompt: nothing needs the core awake).
+    ///
+    /// # Real-time
+    pub fn pause(&self, on: bool) {
+        self.paused.store(on, std::sync::atomic::Ordering::Relaxed);
     }
 }
 

@@ -280,6 +280,19 @@ pub struct Signals {
     pub jog: DriveCell,
     /// The tare of the home hold, once measured (or missed).
     pub tare: TareCell,
+    /// Ticks the control loop has run: the engine's time is this × the period.
+    pub ticks: std::sync::atomic::AtomicU64,
+}
+
+/// Why a run ends when the stream is drained and the producer is done: the
+/// script's end, or its error (the setpoints it made before the error
+/// were played first).
+fn end_reason(signals: &Signals) -> StopReason {
+    if signals.script_error.load(Ordering::Relaxed) {
+        StopReason::ScriptError
+    } else {
+        StopReason::EndOfScript
+    }
 }
 
 /// Settings of the control loop.
@@ -632,6 +645,11 @@ pub struct Controller {
     /// The last setpoint taken said the producer is idle (`SP_IDLE`): an
     /// empty stream is no underrun, and a jog may start.
     idle: bool,
+    /// The last tick held the platform at rest with nothing to play (an
+    /// idle prompt): the loop may sleep instead of spinning to the next
+    /// deadline ([`Controller::resting`]), and that tick's lateness is not
+    /// a deadline miss.
+    resting: bool,
     /// The operator's jog command as this loop has read it.
     jog_input: JogInput,
     /// A jog was in progress at the last tick (told to the prompt's side).
@@ -675,6 +693,7 @@ impl Controller {
             jq: SMatrix::zeros(),
             follow: Follow::Stream,
             idle: false,
+            resting: false,
             jog_input: JogInput::new(&model.limits, cfg.period),
             jogging: false,
             sent: PoseHistory::default(),
@@ -957,11 +976,16 @@ impl Controller {
     ///
     /// # Real-time
     fn signals(&mut self, signals: &Signals, late: f64, t: &mut TickState) {
-        if late > self.cfg.period {
-            t.flags |= F_DEADLINE_MISS;
-            self.counters.deadline_misses += 1;
+        signals.ticks.store(self.tick, Ordering::Relaxed);
+        // A tick woken from rest was not paced by the spin: its lateness is
+        // the kernel's wake-up, harmless while the platform holds still.
+        if !std::mem::take(&mut self.resting) {
+            if late > self.cfg.period {
+                t.flags |= F_DEADLINE_MISS;
+                self.counters.deadline_misses += 1;
+            }
+            self.worst_late = self.worst_late.max(late);
         }
-        self.worst_late = self.worst_late.max(late);
         let interrupts = signals.interrupts.load(Ordering::Relaxed);
         let estop = signals.estop.load(Ordering::Relaxed);
         if estop || (interrupts >= 2 && !matches!(self.mode, Mode::Done)) {
@@ -1045,7 +1069,7 @@ impl Controller {
         match self.pending.take().or_else(|| take(stream)) {
             Some(sp) => self.follow_setpoint(sp, t),
             None if signals.producer_done.load(Ordering::Relaxed) => {
-                self.begin_stop(StopReason::EndOfScript);
+                self.begin_stop(end_reason(signals));
             }
             None if self.idle => self.idle_tick(signals, t),
             None => self.underrun_tick(t),
@@ -1070,7 +1094,15 @@ impl Controller {
         } else {
             self.start_idle_hold();
             self.step_hold();
+            self.resting = true;
         }
+    }
+
+    /// Whether the last tick held the platform at rest with nothing to play
+    /// and no jog: the next tick may wake late without harm (the wall clock
+    /// sleeps instead of spinning, [`crate::clock::Clock::relax`]).
+    pub fn resting(&self) -> bool {
+        self.resting
     }
 
     /// The stream ran dry: brake on the hold ramp from the commanded state
@@ -1139,7 +1171,7 @@ impl Controller {
                 }
             }
             None if signals.producer_done.load(Ordering::Relaxed) => {
-                self.begin_stop(StopReason::EndOfScript);
+                self.begin_stop(end_reason(signals));
             }
             None => {}
         }

@@ -73,10 +73,14 @@ pub struct IdentifyOptions {
     /// logged current is the drivers' at the end of its control period; over
     /// the period (its reference fixed) the PD's current falls by
     /// `(kp q̇ + kd q̈) T / (kt·gear)`, so the period's mean, which moves the
-    /// joints, is the logged one plus half that. At the stiff gains (10,
-    /// 0.5) and T = 1 ms, half of it is a viscous 0.005 N·m·s/rad and an
-    /// armature 2.5e-4 kg·m² the fit would otherwise miss.
+    /// joints, is the logged one plus a share of that: half for a law that
+    /// runs continuously ([`DriverLaw::Continuous`]), less for one that runs
+    /// in steps ([`DriverLaw::Steps`]). At the stiff gains (10, 0.5) and
+    /// T = 1 ms, half of it is a viscous 0.005 N·m·s/rad and an armature
+    /// 2.5e-4 kg·m² the fit would otherwise miss.
     pub pd_gains: Option<(f64, f64)>,
+    /// How the drivers' law ran within a control period.
+    pub driver_law: DriverLaw,
     /// Samples where any joint's filtered speed is below this (rad/s, 0.2)
     /// are left out: around a reversal a joint with dry friction sticks, and
     /// its friction is then no function of its velocity — it turns with
@@ -97,7 +101,34 @@ impl Default for IdentifyOptions {
             min_seconds: 5.0,
             max_condition: 1e4,
             pd_gains: None,
+            driver_law: DriverLaw::Continuous,
             reversal_speed: 0.2,
+        }
+    }
+}
+
+/// How the drivers' PD law runs within one control period.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum DriverLaw {
+    /// Continuously: the simulator's drivers, implicit joint motors of its
+    /// solver.
+    Continuous,
+    /// In `n` steps per period, each computed at the start of its step and
+    /// held through it, the last one's current logged: a board's drivers
+    /// (the description's `actuator.driver_rate_hz` × the period).
+    Steps(f64),
+}
+
+impl DriverLaw {
+    /// The period's mean current less the logged one, as a share of the
+    /// PD's fall over the period: ½ continuously; in `n` steps of falling
+    /// currents `i₁ … iₙ`, `mean − iₙ = (n − 1) / 2n` of the fall (0.45 at
+    /// 10 steps, 0.4 at 5, none at 1).
+    pub fn mean_share(self) -> f64 {
+        match self {
+            DriverLaw::Continuous => 0.5,
+            DriverLaw::Steps(n) if n >= 1.0 => (n - 1.0) / (2.0 * n),
+            DriverLaw::Steps(_) => 0.0,
         }
     }
 }
@@ -171,6 +202,10 @@ pub struct Fit {
     pub seconds: f64,
     /// The payload block's size the inertia and the fragment use (m).
     pub payload_size: Vector3<f64>,
+    /// How fast the joints' own time ran against the log's clock
+    /// ([`time_rate`]): its mean, lowest and highest over the log (its
+    /// first and last 0.25 s left out).
+    pub time_rate: (f64, f64, f64),
 }
 
 /// Motion that excites each parameter ([`THETA_NAMES`] order).
@@ -346,6 +381,42 @@ struct Signals {
     qd: [Vec<f64>; NJ],
     qdd: [Vec<f64>; NJ],
     i: [Vec<f64>; NJ],
+    /// [`Fit::time_rate`].
+    rate: (f64, f64, f64),
+}
+
+/// How fast the time of the joints' samples ran against the log's clock,
+/// per sample: `dτ/dt`, from the measured velocities against the
+/// derivative of the measured positions, the ratio of their products
+/// smoothed by the fit's own low-pass `lp`, over every joint. A
+/// board whose clock lost ticks under load (its plant ran 0.8 % slower than
+/// the log's clock on average in a rehearsal over raw Ethernet, in bursts)
+/// makes every acceleration differentiated in the log's time that much too
+/// small there, and the fit read the missing inertia as armature. 1 where
+/// nothing moves (below 0.05 rad/s RMS over the joints).
+fn time_rate(
+    q: &[Vec<f64>; NJ],
+    qd: &[Vec<f64>; NJ],
+    dt: f64,
+    lp: &LowPass,
+) -> Result<Vec<f64>, FilterError> {
+    let n = q[0].len();
+    let (mut num, mut den) = (vec![0.0; n], vec![0.0; n]);
+    for j in 0..NJ {
+        let dq = crate::report::derive::velocity(&q[j], dt);
+        for k in 0..n {
+            num[k] += dq[k] * qd[j][k];
+            den[k] += qd[j][k] * qd[j][k];
+        }
+    }
+    let (num, den) = (lp.apply_named(&num, "q·v")?, lp.apply_named(&den, "v²")?);
+    let still = 0.05 * 0.05 * NJ as f64;
+    Ok((0..n)
+        .map(|k| match den[k] > still {
+            true => (num[k] / den[k]).clamp(0.5, 2.0),
+            false => 1.0,
+        })
+        .collect())
 }
 
 fn check_log(log: &RunLog) -> Result<(), IdentifyError> {
@@ -397,17 +468,38 @@ fn filtered(
     };
     let q = run(&log.q, "q")?;
     let qd = run(&log.v, "v")?;
-    let qdd = qd.clone().map(|v| crate::report::derive::velocity(&v, dt));
+    // Accelerations in the joints' own time: the log's derivative over the
+    // rate at which that time ran.
+    let rate = time_rate(&q, &qd, dt, &lp).map_err(fe)?;
+    let mut qdd = qd.clone().map(|v| crate::report::derive::velocity(&v, dt));
+    for x in qdd.iter_mut() {
+        for (a, r) in x.iter_mut().zip(&rate) {
+            *a /= r;
+        }
+    }
+    let edge = rate.len().min((0.25 / dt).ceil() as usize);
+    let inner = &rate[edge..rate.len() - edge];
+    let stats = (
+        inner.iter().sum::<f64>() / inner.len().max(1) as f64,
+        inner.iter().copied().fold(f64::INFINITY, f64::min),
+        inner.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+    );
     let mut i = run(&log.current, "i")?;
     if let Some((kp, kd)) = opts.pd_gains {
-        let half = 0.5 * dt / tpa;
+        let half = opts.driver_law.mean_share() * dt / tpa;
         for j in 0..NJ {
             for (k, x) in i[j].iter_mut().enumerate() {
                 *x += (kp * qd[j][k] + kd * qdd[j][k]) * half;
             }
         }
     }
-    Ok(Signals { q, qd, qdd, i })
+    Ok(Signals {
+        q,
+        qd,
+        qdd,
+        i,
+        rate: stats,
+    })
 }
 
 /// One sample's contribution to the normal equations.
@@ -488,7 +580,7 @@ pub fn identify(
         sys
     });
     progress(rows.len(), rows.len());
-    solve(&sys, model, opts, src, seconds)
+    solve(&sys, model, opts, src, seconds, signals.rate)
 }
 
 fn solve(
@@ -497,6 +589,7 @@ fn solve(
     opts: &IdentifyOptions,
     src: String,
     seconds: f64,
+    time_rate: (f64, f64, f64),
 ) -> Result<Fit, IdentifyError> {
     let size = model.payload.size;
     let mut before = Theta::of(&Dynamics::new(model));
@@ -562,6 +655,7 @@ fn solve(
         samples: sys.samples,
         seconds,
         payload_size: size,
+        time_rate,
     })
 }
 
@@ -681,6 +775,14 @@ impl Fit {
             "residual current RMS per joint: {:.4} A with the description's model, {:.4} A identified",
             self.rms_before, self.rms_after
         );
+        let (mean, lo, hi) = self.time_rate;
+        let _ = writeln!(
+            s,
+            "time base: the joints' own time ran at {:.2} % of the log's clock ({:.2} to {:.2} % locally; positions against velocities), accelerations taken in it",
+            mean * 100.0,
+            lo * 100.0,
+            hi * 100.0
+        );
         let _ = writeln!(
             s,
             "condition number (scaled columns): {:.1}; {} samples over {:.1} s",
@@ -738,5 +840,51 @@ impl Fit {
             ixz,
             iyz,
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Joints sampled on a board clock that runs at 97 % of the log's, then
+    /// 80 % for half a second (a burst of lost ticks): the rate read from
+    /// positions against velocities is the board's, there and elsewhere; on
+    /// a true clock it is 1.
+    #[test]
+    fn the_time_rate_is_read_from_positions_against_velocities() {
+        let dt = 1e-3;
+        let n = 6000;
+        let board = |k: usize| match k {
+            3000..=3500 => 0.80,
+            _ => 0.97,
+        };
+        let mut tau = vec![0.0; n];
+        for k in 1..n {
+            tau[k] = tau[k - 1] + board(k) * dt;
+        }
+        let lp = LowPass::new(2, 10.0, 1.0 / dt).unwrap();
+        let signal = |tau: &[f64], f: &dyn Fn(f64) -> f64| -> [Vec<f64>; NJ] {
+            std::array::from_fn(|j| tau.iter().map(|&t| f(t + 0.3 * j as f64)).collect())
+        };
+        let w = 2.0 * std::f64::consts::PI * 1.3;
+        let q = signal(&tau, &|t| 0.2 * (w * t).sin());
+        let v = signal(&tau, &|t| 0.2 * w * (w * t).cos());
+        let r = time_rate(&q, &v, dt, &lp).unwrap();
+        assert!((r[1500] - 0.97).abs() < 2e-3, "{}", r[1500]);
+        assert!((r[3250] - 0.80).abs() < 2e-2, "{}", r[3250]);
+        assert!((r[5000] - 0.97).abs() < 2e-3, "{}", r[5000]);
+
+        // A true clock: 1, within the central difference's 1e-4.
+        let tau: Vec<f64> = (0..n).map(|k| k as f64 * dt).collect();
+        let q = signal(&tau, &|t| 0.2 * (w * t).sin());
+        let v = signal(&tau, &|t| 0.2 * w * (w * t).cos());
+        let r = time_rate(&q, &v, dt, &lp).unwrap();
+        assert!(r[300..n - 300].iter().all(|x| (x - 1.0).abs() < 1e-4));
+        // Nothing moving: as logged.
+        let still: [Vec<f64>; NJ] = std::array::from_fn(|_| vec![0.1; n]);
+        let zero: [Vec<f64>; NJ] = std::array::from_fn(|_| vec![0.0; n]);
+        let r = time_rate(&still, &zero, dt, &lp).unwrap();
+        assert!(r.iter().all(|&x| x == 1.0));
     }
 }

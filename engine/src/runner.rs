@@ -439,9 +439,11 @@ pub fn start(
             .stack_size(crate::script::host::SCRIPT_STACK)
             .spawn(move || {
                 let r = producer(ctx);
+                // A script error ends the run where the script failed: the
+                // setpoints before it (buffered ahead) are played, then the
+                // control loop stops smoothly (`ScriptError`).
                 if r.is_err() {
                     signals.script_error.store(true, Ordering::SeqCst);
-                    signals.stop.store(true, Ordering::SeqCst);
                 }
                 signals.producer_done.store(true, Ordering::SeqCst);
                 r
@@ -500,7 +502,7 @@ pub fn start(
                     RealtimeGrant::default()
                 };
                 // Dropped with this thread, at the end of the loop.
-                let _awake = if opts.keep_awake && opts.realtime && !opts.fast {
+                let awake = if opts.keep_awake && opts.realtime && !opts.fast {
                     let k = grant.core.and_then(KeepAwake::start);
                     grant.awake = k.is_some();
                     k
@@ -531,6 +533,11 @@ pub fn start(
                         }
                     }
                     let rec = ctl.tick(backend.as_mut(), &mut sp_cons, &signals, &status, late);
+                    // An idle prompt's platform at rest: sleep between ticks.
+                    clock.relax(ctl.resting());
+                    if let Some(k) = &awake {
+                        k.pause(ctl.resting());
+                    }
                     if opts.fast {
                         // Virtual time waits for the logger: nothing is dropped.
                         let mut rec = rec;

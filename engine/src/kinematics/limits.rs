@@ -146,47 +146,91 @@ pub fn reachable_offset(model: &RobotModel, off: [f64; 6]) -> Result<Joints, IkE
 /// box of the description is not applied: this is what it is compared with).
 /// Searched in steps of 0.5 mm / 0.25°, then bisected to 1e-9.
 pub fn workspace_probe(model: &RobotModel) -> [(f64, f64); 6] {
-    let mut out = [(0.0, 0.0); 6];
-    for (axis, range) in out.iter_mut().enumerate() {
-        let (step, limit) = if axis < 3 {
-            (0.5e-3, 1.0)
-        } else {
-            (0.25f64.to_radians(), std::f64::consts::PI)
-        };
-        let mut ends = [0.0; 2];
-        for (k, dir) in [-1.0, 1.0].into_iter().enumerate() {
-            let ok = |s: f64| {
+    std::array::from_fn(|axis| {
+        let [lo, hi] = [-1.0, 1.0].map(|dir| {
+            dir * travel(axis, |s| {
                 let mut off = [0.0; 6];
                 off[axis] = dir * s;
                 reachable_offset(model, off).is_ok()
-            };
-            let mut good = 0.0;
-            let mut bad = None;
-            let mut s = step;
-            while s <= limit {
-                if ok(s) {
-                    good = s;
+            })
+        });
+        (lo, hi)
+    })
+}
+
+/// How far `ok` holds from 0 along `axis`: steps of 0.5 mm / 0.25° up to
+/// 1 m / π, then bisection to 1e-9 (m or rad).
+fn travel(axis: usize, ok: impl Fn(f64) -> bool) -> f64 {
+    let (step, limit) = if axis < 3 {
+        (0.5e-3, 1.0)
+    } else {
+        (0.25f64.to_radians(), std::f64::consts::PI)
+    };
+    let mut good = 0.0;
+    let mut s = step;
+    while s <= limit {
+        if !ok(s) {
+            let mut bad = s;
+            while bad - good > 1e-9 {
+                let mid = 0.5 * (good + bad);
+                if ok(mid) {
+                    good = mid;
                 } else {
-                    bad = Some(s);
-                    break;
-                }
-                s += step;
-            }
-            if let Some(mut bad) = bad {
-                while bad - good > 1e-9 {
-                    let mid = 0.5 * (good + bad);
-                    if ok(mid) {
-                        good = mid;
-                    } else {
-                        bad = mid;
-                    }
+                    bad = mid;
                 }
             }
-            ends[k] = dir * good;
+            return good;
         }
-        *range = (ends[0], ends[1]);
+        good = s;
+        s += step;
     }
-    out
+    good
+}
+
+/// The limit an error is the violation of (`None` for a non-finite pose).
+pub fn limit_of(e: &IkError) -> Option<Limit> {
+    match *e {
+        IkError::NotFinite => None,
+        IkError::OutOfReach { leg, .. }
+        | IkError::TooClose { leg, .. }
+        | IkError::Singular { leg } => Some(Limit::Reach(leg)),
+        IkError::JointLimit { joint, .. } => Some(Limit::Joint(joint)),
+        IkError::Pivot { corner, .. } => Some(Limit::Pivot(corner)),
+        IkError::Workspace { axis, .. } => Some(Limit::Workspace(axis)),
+    }
+}
+
+/// Room to move from a pose, one axis at a time.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Room {
+    /// Travel (m or rad, ≥ 0) along each axis, towards − and towards +.
+    pub travel: [[f64; 2]; 6],
+    /// The limit that binds at each end (`None`: none within 1 m / π).
+    pub binds: [[Option<IkError>; 2]; 6],
+}
+
+/// How far the pose with offset `from` (relative to home, m and rad) can
+/// move along each axis alone, each way, before any limit binds (the
+/// workspace box included): what an operator can still jog. Off the
+/// real-time path (a few thousand IK solutions).
+pub fn room(model: &RobotModel, from: &[f64; 6]) -> Room {
+    let at = |axis: usize, d: f64| {
+        let mut off = *from;
+        off[axis] += d;
+        check(model, &Pose::from_relative(&model.home, off))
+    };
+    let mut room = Room {
+        travel: [[0.0; 2]; 6],
+        binds: Default::default(),
+    };
+    for axis in 0..6 {
+        for (k, dir) in [-1.0, 1.0].into_iter().enumerate() {
+            let d = travel(axis, |s| at(axis, dir * s).is_ok());
+            room.travel[axis][k] = d;
+            room.binds[axis][k] = at(axis, dir * (d + 1e-6)).err();
+        }
+    }
+    room
 }
 
 /// Why the probe stopped at `end` (relative, m or rad) along `axis`: the
@@ -451,5 +495,34 @@ mod tests {
                 r[axis]
             );
         }
+    }
+
+    /// The room from home is the probe's range clipped to the workspace
+    /// box; 15 mm up, the room down grows by 15 mm and the room up shrinks
+    /// (the same limit, reached from nearer); each end names a limit that
+    /// is really violated just beyond it.
+    #[test]
+    fn room_to_move_is_the_travel_to_the_first_limit() {
+        let m = model();
+        let probe = workspace_probe(&m);
+        let home = room(&m, &[0.0; 6]);
+        for axis in 0..6 {
+            let (lo, hi) = probe[axis];
+            let want = [
+                (-lo).min(-m.limits.workspace_min[axis]),
+                hi.min(m.limits.workspace_max[axis]),
+            ];
+            for k in 0..2 {
+                assert!((home.travel[axis][k] - want[k]).abs() < 1e-6, "{axis} {k}");
+                assert!(home.binds[axis][k].is_some(), "{axis} {k}");
+            }
+        }
+        let up = room(&m, &[0.0, 0.0, 0.015, 0.0, 0.0, 0.0]);
+        assert!((up.travel[2][0] - (home.travel[2][0] + 0.015)).abs() < 1e-6);
+        assert!((up.travel[2][1] - (home.travel[2][1] - 0.015)).abs() < 1e-6);
+        assert_eq!(
+            up.binds[2][1].as_ref().and_then(limit_of),
+            home.binds[2][1].as_ref().and_then(limit_of)
+        );
     }
 }

@@ -36,4 +36,4 @@ pub use crate::robot::{Joint, Joints, Leg};
 pub use differential::{jacobian, joint_velocities, twist_from_joint_velocities};
 pub use forward::{feet, forward, forward_paper, leg_points, Estimate};
 pub use inverse::{check_workspace, inverse, inverse_unchecked, IkError};
-pub use limits::{check, why_unreachable, workspace_probe, Limit, Margins};
+pub use limits::{check, limit_of, room, why_unreachable, workspace_probe, Limit, Margins, Room};

@@ -1,15 +1,17 @@
 //! CSV tables of poses and joint angles: what `mpscript ik` and
 //! `mpscript fk` read and write.
 //!
-//! Pose tables have a header naming the columns; an optional `t` column
-//! passes through to the output as the first column.
+//! Tables have a header naming the columns; an optional time column (`t`,
+//! or `t_s` as `check --dump` and the run log write it) passes through to
+//! the output as the first column, under its own name.
 //! - `PoseFormat::RelativeMmDeg`: `x_mm,y_mm,z_mm,roll_deg,pitch_deg,yaw_deg`,
 //!   relative to home;
 //! - `PoseFormat::AbsoluteSi`: the paper's `tx,ty,tz,rx,ry,rz` (m, rad, absolute).
 //!
 //! Joint tables have the robot's joint names (`FL_HAA,…,HR_KFE`, rad, the
 //! robot's convention) and a `status` column: `ok` or why the pose is
-//! unreachable (its joint fields then empty). Pose tables written by
+//! unreachable (its joint fields then empty). [`fk_table`] also reads a run
+//! log as it is: its measured joints `q_FL_HAA_rad,…` and its `t_s`. Pose tables written by
 //! [`fk_table`] add `residual_mm` (the rigid fit's RMS residual) and `status`.
 //!
 //! A malformed line (wrong field count, a field that is no finite number) is
@@ -132,31 +134,70 @@ pub enum TableError {
     Csv(#[from] csv::Error),
 }
 
+impl TableError {
+    /// The output's reader went away (`mpscript ik | head`): not a failure
+    /// of the table, the end of the output.
+    pub fn is_closed_pipe(&self) -> bool {
+        let broken = |e: &io::Error| e.kind() == io::ErrorKind::BrokenPipe;
+        match self {
+            TableError::Io(e) => broken(e),
+            TableError::Csv(e) => matches!(e.kind(), csv::ErrorKind::Io(e) if broken(e)),
+            TableError::Header { .. } => false,
+        }
+    }
+}
+
 struct Input<R: io::Read> {
     reader: csv::Reader<R>,
     t: Option<usize>,
+    /// The time column's name.
+    t_name: &'static str,
     cols: Vec<usize>,
     status: Option<usize>,
     width: usize,
 }
 
 impl<R: io::Read> Input<R> {
-    fn open(input: R, wanted: &[&str]) -> Result<Self, TableError> {
+    /// Open a table with the columns of one of `layouts` (the first that
+    /// the header has whole).
+    fn open(input: R, layouts: &[Vec<String>]) -> Result<Self, TableError> {
         let mut reader = csv::ReaderBuilder::new()
             .flexible(true)
             .trim(csv::Trim::All)
             .from_reader(input);
         let header = reader.headers()?.clone();
         let find = |name: &str| header.iter().position(|h| h == name);
-        let mut cols = Vec::with_capacity(wanted.len());
-        for name in wanted {
-            cols.push(find(name).ok_or_else(|| TableError::Header {
-                column: name.to_string(),
-                expected: format!("[t,]{}", wanted.join(",")),
-            })?);
-        }
+        let cols = layouts.iter().find_map(|names| {
+            names
+                .iter()
+                .map(|n| find(n))
+                .collect::<Option<Vec<usize>>>()
+        });
+        let Some(cols) = cols else {
+            let first = &layouts[0];
+            let missing = first
+                .iter()
+                .find(|n| find(n).is_none())
+                .cloned()
+                .unwrap_or_default();
+            let expected = layouts
+                .iter()
+                .map(|l| format!("[t,]{}", l.join(",")))
+                .collect::<Vec<_>>()
+                .join(" or ");
+            return Err(TableError::Header {
+                column: missing,
+                expected,
+            });
+        };
+        let (t, t_name) = match (find("t"), find("t_s")) {
+            (Some(c), _) => (Some(c), "t"),
+            (None, Some(c)) => (Some(c), "t_s"),
+            (None, None) => (None, "t"),
+        };
         Ok(Input {
-            t: find("t"),
+            t,
+            t_name,
             status: find("status"),
             cols,
             width: header.len(),
@@ -223,11 +264,11 @@ pub fn ik_table<R: io::Read, W: io::Write>(
     mut report: impl FnMut(&RowError),
 ) -> Result<TableSummary, TableError> {
     let names = format.columns();
-    let mut input = Input::open(input, &names)?;
+    let mut input = Input::open(input, &[names.map(String::from).to_vec()])?;
     let mut out = csv::Writer::from_writer(output);
     let mut header: Vec<&str> = Vec::new();
     if input.t.is_some() {
-        header.push("t");
+        header.push(input.t_name);
     }
     header.extend(JOINT_NAMES);
     header.push("status");
@@ -279,11 +320,15 @@ pub fn fk_table<R: io::Read, W: io::Write>(
     output: W,
     mut report: impl FnMut(&RowError),
 ) -> Result<TableSummary, TableError> {
-    let mut input = Input::open(input, &JOINT_NAMES)?;
+    let layouts = [
+        JOINT_NAMES.map(String::from).to_vec(),
+        JOINT_NAMES.map(|n| format!("q_{n}_rad")).to_vec(),
+    ];
+    let mut input = Input::open(input, &layouts)?;
     let mut out = csv::Writer::from_writer(output);
     let mut header: Vec<&str> = Vec::new();
     if input.t.is_some() {
-        header.push("t");
+        header.push(input.t_name);
     }
     header.extend(format.columns());
     header.push("residual_mm");

@@ -7,11 +7,20 @@
 //!
 //! ```
 //! use engine::live::command::{parse, Command};
+//! use engine::live::command::Pace;
 //! match parse("jog z +5 over 0.5").unwrap() {
-//!     Command::Jog { delta, duration, now } => {
+//!     Command::Jog { delta, pace, now } => {
 //!         assert!((delta[2] - 0.005).abs() < 1e-12);
-//!         assert_eq!(duration, Some(0.5));
+//!         assert_eq!(pace, Pace::Over(0.5));
 //!         assert!(!now);
+//!     }
+//!     _ => unreachable!(),
+//! }
+//! // The axes a goto names move; the others keep their value.
+//! match parse("goto z 10 at 5").unwrap() {
+//!     Command::Goto { target, pace, .. } => {
+//!         assert_eq!(target, [None, None, Some(0.01), None, None, None]);
+//!         assert!(matches!(pace, Pace::At { .. }));
 //!     }
 //!     _ => unreachable!(),
 //! }
@@ -30,6 +39,19 @@ pub const WORDS: [&str; 16] = [
     "log", "help", "timing", "exit", "quit",
 ];
 
+/// How long a jog or goto takes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Pace {
+    /// From the distance at the jog speed (no `over`, no `at`).
+    Auto,
+    /// `over SECONDS`.
+    Over(f64),
+    /// `at MM/S [DEG/S]`: at most this linear (m/s) and angular (rad/s)
+    /// speed, the move's peak (a minimum-jerk move peaks at 1.875 times its
+    /// mean speed).
+    At { linear: f64, angular: f64 },
+}
+
 /// One line of the prompt.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Command {
@@ -37,21 +59,22 @@ pub enum Command {
     Empty,
     /// Rhai source to evaluate against the live engine.
     Script(String),
-    /// A relative move (m, rad) over `duration` s (`None`: from the distance);
-    /// `now` replaces the running motion instead of queueing after it.
+    /// A relative move (m, rad) at `pace`; `now` replaces the running
+    /// motion instead of queueing after it.
     Jog {
         delta: [f64; 6],
-        duration: Option<f64>,
+        pace: Pace,
         now: bool,
     },
     /// The continuous jog mode (keys move the platform while held).
     JogMode,
     /// Speed of the continuous jog: linear (m/s) and angular (rad/s).
     JogSpeed(f64, f64),
-    /// A move to a pose relative to home (m, rad).
+    /// A move to a pose relative to home (m, rad); an axis that is `None`
+    /// keeps the value it has when the move starts.
     Goto {
-        target: [f64; 6],
-        duration: Option<f64>,
+        target: [Option<f64>; 6],
+        pace: Pace,
         now: bool,
     },
     /// Smooth stop: end the motion, empty the queue.
@@ -99,8 +122,14 @@ pub enum CommandError {
     Unexpected { word: String, usage: &'static str },
     #[error("jog: unknown axis `{0}`: use one of x, y, z (mm), roll, pitch, yaw (deg)")]
     UnknownAxis(String),
-    #[error("goto needs six numbers ({0})")]
+    #[error("goto needs six numbers or AXIS VALUE pairs ({0})")]
     GotoArity(&'static str),
+    #[error("`at` needs a speed in mm/s (and optionally deg/s) > 0 ({0})")]
+    NoSpeed(&'static str),
+    #[error("give `over SECONDS` or `at SPEED`, not both ({0})")]
+    OverAndAt(&'static str),
+    #[error("goto: {0} is given twice")]
+    AxisTwice(String),
     #[error("speed {0}: give a factor in (0, 1000%]")]
     SpeedRange(String),
     #[error("`{0}` takes no arguments")]
@@ -118,20 +147,38 @@ fn number(word: &str, what: &'static str) -> Result<f64, CommandError> {
     }
 }
 
-/// `[over SECONDS] [now]` at the end of a move.
-fn tail(words: &[&str], usage: &'static str) -> Result<(Option<f64>, bool), CommandError> {
-    let mut duration = None;
+/// `[over SECONDS | at MM/S [DEG/S]] [now]` at the end of a move.
+fn tail(words: &[&str], usage: &'static str) -> Result<(Pace, bool), CommandError> {
+    let mut pace = Pace::Auto;
     let mut now = false;
     let mut i = 0;
+    let positive = |w: Option<&&str>| w.and_then(|w| number(w, "at").ok()).filter(|v| *v > 0.0);
     while i < words.len() {
         match words[i] {
+            "over" | "at" if pace != Pace::Auto => return Err(CommandError::OverAndAt(usage)),
             "over" => {
                 let w = words.get(i + 1).ok_or(CommandError::NoDuration(usage))?;
                 let d = number(w, "over")?;
                 if d <= 0.0 {
                     return Err(CommandError::NonPositiveDuration(w.to_string()));
                 }
-                duration = Some(d);
+                pace = Pace::Over(d);
+                i += 2;
+            }
+            "at" => {
+                let linear = positive(words.get(i + 1)).ok_or(CommandError::NoSpeed(usage))?;
+                // An angular figure after it, else half the linear one (as `jog speed`).
+                let angular = match positive(words.get(i + 2)) {
+                    Some(a) => {
+                        i += 1;
+                        a
+                    }
+                    None => linear / 2.0,
+                };
+                pace = Pace::At {
+                    linear: linear * 1e-3,
+                    angular: angular.to_radians(),
+                };
                 i += 2;
             }
             "now" => {
@@ -146,12 +193,12 @@ fn tail(words: &[&str], usage: &'static str) -> Result<(Option<f64>, bool), Comm
             }
         }
     }
-    Ok((duration, now))
+    Ok((pace, now))
 }
 
 fn jog(words: &[&str]) -> Result<Command, CommandError> {
     const USAGE: &str =
-        "usage: jog AXIS AMOUNT [over SECONDS] [now], e.g. jog z +5 (mm) or jog roll -2 (deg)";
+        "usage: jog AXIS AMOUNT [over SECONDS | at MM/S [DEG/S]] [now], e.g. jog z +5 (mm) or jog roll -2 (deg)";
     if words.is_empty() {
         return Ok(Command::JogMode);
     }
@@ -176,28 +223,51 @@ fn jog(words: &[&str]) -> Result<Command, CommandError> {
         .ok_or_else(|| CommandError::UnknownAxis(axis.to_string()))?;
     let mut c = [0.0; 6];
     c[i] = number(amount, "jog")?;
-    let (duration, now) = tail(&words[2..], USAGE)?;
+    let (pace, now) = tail(&words[2..], USAGE)?;
     Ok(Command::Jog {
         delta: coords_to_si(c),
-        duration,
+        pace,
         now,
     })
 }
 
 fn goto(words: &[&str]) -> Result<Command, CommandError> {
-    const USAGE: &str =
-        "usage: goto X Y Z ROLL PITCH YAW [over SECONDS] [now] (mm, deg, relative to home)";
-    if words.len() < 6 {
-        return Err(CommandError::GotoArity(USAGE));
-    }
-    let mut c = [0.0; 6];
-    for (i, w) in words[..6].iter().enumerate() {
-        c[i] = number(w, "goto")?;
-    }
-    let (duration, now) = tail(&words[6..], USAGE)?;
+    const USAGE: &str = "usage: goto X Y Z ROLL PITCH YAW | goto AXIS VALUE [AXIS VALUE …], then [over SECONDS | at MM/S [DEG/S]] [now] (mm, deg, relative to home)";
+    let mut c = [None; 6];
+    let rest = match words.first() {
+        // `goto z 10 roll 2`: the axes named move, the others stay.
+        Some(w) if AXES.contains(w) => {
+            let mut i = 0;
+            while let Some(k) = words.get(i).and_then(|w| AXES.iter().position(|a| a == w)) {
+                let v = words.get(i + 1).ok_or(CommandError::GotoArity(USAGE))?;
+                if c[k].is_some() {
+                    return Err(CommandError::AxisTwice(AXES[k].to_string()));
+                }
+                c[k] = Some(number(v, "goto")?);
+                i += 2;
+            }
+            &words[i..]
+        }
+        _ => {
+            if words.len() < 6 || words[..6].iter().any(|w| number(w, "goto").is_err()) {
+                if let Some(w) = words.iter().take(6).find(|w| number(w, "goto").is_err()) {
+                    if !["over", "at", "now"].contains(w) {
+                        return Err(number(w, "goto").unwrap_err());
+                    }
+                }
+                return Err(CommandError::GotoArity(USAGE));
+            }
+            for (i, w) in words[..6].iter().enumerate() {
+                c[i] = Some(number(w, "goto")?);
+            }
+            &words[6..]
+        }
+    };
+    let (pace, now) = tail(rest, USAGE)?;
+    let si = |i: usize, v: f64| if i < 3 { v * 1e-3 } else { v.to_radians() };
     Ok(Command::Goto {
-        target: coords_to_si(c),
-        duration,
+        target: std::array::from_fn(|i| c[i].map(|v| si(i, v))),
+        pace,
         now,
     })
 }
@@ -237,10 +307,10 @@ pub fn parse(line: &str) -> Result<Command, CommandError> {
         "jog" => jog(rest),
         "goto" => goto(rest),
         "home" => {
-            let (duration, now) = tail(rest, "usage: home [over SECONDS] [now]")?;
+            let (pace, now) = tail(rest, "usage: home [over SECONDS | at MM/S [DEG/S]] [now]")?;
             Ok(Command::Goto {
-                target: [0.0; 6],
-                duration,
+                target: [Some(0.0); 6],
+                pace,
                 now,
             })
         }
@@ -282,35 +352,58 @@ pub fn parse(line: &str) -> Result<Command, CommandError> {
     }
 }
 
-/// Help text: the command list, or one topic.
-pub fn help(topic: Option<&str>) -> String {
+/// Help on one short command (every word of [`WORDS`]).
+fn verb_help(verb: &str) -> Option<&'static str> {
+    Some(match verb {
+        "stop" => "stop: a smooth stop on the stop ramp; the queue is emptied, the engine waits at the prompt. Ctrl-C does the same.",
+        "estop" => "estop: the immediate safe stop (the drivers' damping, no ramp); the engine ends, its log complete up to it; at the `stopped>` prompt `arm` starts a new engine (a new log, name-2.csv), `exit` leaves.",
+        "pause" | "resume" => "pause: brake to rest and hold, keeping the running motion and the queue (status says `phase paused`); resume: go on where the motion was.",
+        "speed" => "speed PERCENT% (or a factor, speed 0.5): the motion playing now and every following one, jogs and Rhai plays alike, at that speed (10 % … 1000 %): a feed override. The motion playing now ramps to it over 0.5 s (its time warped, smooth in velocity and acceleration); a move given `over S` takes S / factor. Speeding up is checked as any motion is: a setpoint out of reach, braking out of reach or beyond the current budget stops the platform short of it, and no axis goes beyond its velocity limit.",
+        "pose" => "pose: the target (what the script asked), the setpoint (after the safety filter), the estimate (from the joint angles) and, on the simulator, the true pose; mm and degrees relative to home.",
+        "status" => "status: phase, time and tick, queued jobs, the currents per joint, the room to move along each axis each way from the setpoint and the closest limit, the loop's worst lateness and compute, the underrun and clamp counters.",
+        "run" => "run FILE.rhai [now]: the dry run of the file from home (every limit and the current budget; refused, nothing moves), then its statements in the live engine after what is queued (`now`: in place of the running motion); its imports are searched in its folder first, its errors name it.",
+        "log" => "log start FILE / log stop: also write the ticks from now on to FILE (the run log's columns); log stop says how many rows and over which times. The session's own log goes on.",
+        "timing" => "timing on|off: print the engine tick and time at which each motion command was sent.",
+        "exit" | "quit" => "exit (or quit, or Ctrl-D): leave the prompt; the platform comes to rest, the log is flushed and the run summary printed.",
+        "help" => "help [TOPIC]: the command list; help jog, help goto, … one command; help script the language; help functions the API; help NAME one function or recipe module.",
+        _ => return None,
+    })
+}
+
+/// Help text: the command list, or one topic (`None`: no such topic here;
+/// the prompt then looks for a function or recipe of that name).
+pub fn help(topic: Option<&str>) -> Option<String> {
     let all = "\
 commands (lengths in mm, angles in degrees, relative to home):
-  jog AXIS AMOUNT [over S] [now]   relative move, e.g. jog z +5, jog roll -2 over 1
+  jog AXIS AMOUNT [over S | at V] [now]   relative move, e.g. jog z +5, jog roll -2 over 1
   jog                              continuous jog: keys move while held (help jog); Esc leaves
   jog speed MM/S [DEG/S]           speed of the continuous jog, e.g. jog speed 10 5
-  goto X Y Z ROLL PITCH YAW [over S] [now]   move to a pose
-  home [over S] [now]              move back to home
+  goto X Y Z ROLL PITCH YAW [over S | at V] [now]   move to a pose
+  goto AXIS VALUE … [over S | at V] [now]   move the axes named, e.g. goto z 10 at 5
+  home [over S | at V] [now]       move back to home
   stop                             smooth stop; empties the queue (also Ctrl-C)
-  estop                            immediate safe stop (damping); ends the session
+  estop                            immediate safe stop (damping); ends the engine: `arm` starts another
   pause / resume                   brake to rest and hold, keeping the queue / go on
-  speed PERCENT%                   speed of every following motion, e.g. speed 50%
+  speed PERCENT%                   feed override, the motion playing now included, e.g. speed 50%
   pose                             target, setpoint, estimate (and true pose on the simulator)
   status                           phase, currents per joint, limit margin, loop timing, counters
   run FILE.rhai [now]              play a script file
   log start FILE / log stop        also log the ticks from now on to FILE (CSV, same columns)
   timing on|off                    print the engine time each motion command was sent at
-  help [TOPIC]                     this text; topics: jog, script, functions
+  help [TOPIC]                     this text; help VERB (help goto), help script, help functions,
+                                   help NAME (a function: help sine; a recipe: help paper::b1)
   exit                             leave (also Ctrl-D); the log is flushed
 Anything else is Rhai, evaluated against the live engine: variables and
 functions persist, e.g. play(sine(#{ axis: \"z\", amplitude: 10, freq: 1, duration: 5 }));
 Motions queue after the one playing, unless the command says `now`.";
-    match topic {
+    Some(match topic {
         None => all.into(),
         Some("jog") | Some("goto") | Some("home") => "\
-jog AXIS AMOUNT [over S] [now]: AXIS is x, y, z (mm) or roll, pitch, yaw (deg);
-  without `over` the duration follows from the distance (20 mm/s, 10 deg/s, at least 0.3 s).
-goto X Y Z ROLL PITCH YAW [over S] [now] and home [over S] [now]: absolute moves.
+jog AXIS AMOUNT [over S | at V] [now]: AXIS is x, y, z (mm) or roll, pitch, yaw (deg);
+  without `over` or `at` the duration follows from the distance (20 mm/s, 10 deg/s, at least 0.3 s);
+  `at MM/S [DEG/S]` caps the move's peak speed (deg/s: half the mm/s figure unless given).
+goto X Y Z ROLL PITCH YAW [over S | at V] [now] and home [...]: absolute moves;
+goto AXIS VALUE [AXIS VALUE …] moves only the axes named (goto z 10; goto x 5 yaw 3 at 10).
 `now` replaces the running motion, blending out of its velocity, and empties the queue.
 A target out of reach is refused before anything moves.
 In scripts: jog(\"z\", 5), jog(\"roll\", -2, 0.5), go_to(pose(0, 0, 10, 0, 0, 0)), go_home().
@@ -318,21 +411,34 @@ jog (alone): the continuous jog. While a key is held the platform moves:
   Up/Down  x +/- (forward)   Left/Right  y +/- (left)   PageUp/PageDown  z +/-
   with Shift: pitch +/- (Up/Down), roll -/+ (Left/Right), yaw +/- (PageUp/PageDown);
   the same on letters: w/s x, a/d y, r/f z, i/k pitch, j/l roll, u/o yaw;
-  + / - double or halve the speed, Space stops, Esc (or q) leaves.
+  + / - double or halve the speed (0.5 to 100 mm/s), Space stops, Esc (or q) leaves;
+  1 / 2 / 3: steps of 0.1 / 1 / 10 mm (0.05 / 0.5 / 5 deg): a tap moves one step; 0: continuous.
 Releasing the key brings the platform smoothly to rest."
             .into(),
         Some("script") => "\
 Any Rhai statement of the script API: play(m), wait(s), pose(...), sine(#{...}),
 move_to(pose, s), import \"module\" as m; … Every play blends smoothly from where
-the platform is. `help functions` lists the API."
+the platform is. `help functions` lists the API; `help NAME` explains one function
+(help sine) or recipe module (help paper, help paper::b1)."
             .into(),
-        Some(t) => format!("no help on `{t}`: try help, help jog, help script, help functions"),
-    }
+        Some(t) => verb_help(t)?.into(),
+    })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `help VERB` answers for every word that starts a command.
+    #[test]
+    fn every_command_word_has_its_help() {
+        for w in WORDS {
+            let h = help(Some(w)).unwrap_or_else(|| panic!("no help on {w}"));
+            let name = if w == "home" { "goto" } else { w };
+            assert!(h.contains(name), "{w}: {h}");
+        }
+        assert!(help(Some("sine")).is_none(), "left to the API's own docs");
+    }
 
     #[test]
     fn pause_and_resume_stand_alone() {
@@ -343,17 +449,33 @@ mod tests {
 
     #[test]
     fn jogs_in_mm_and_degrees() {
-        let Command::Jog {
-            delta,
-            duration,
-            now,
-        } = parse("jog roll -2 over 0.5 now").unwrap()
-        else {
+        let Command::Jog { delta, pace, now } = parse("jog roll -2 over 0.5 now").unwrap() else {
             panic!("not a jog");
         };
         assert!((delta[3] + 2f64.to_radians()).abs() < 1e-15);
         assert_eq!(delta.iter().filter(|v| **v != 0.0).count(), 1);
-        assert_eq!(duration, Some(0.5));
+        assert_eq!(pace, Pace::Over(0.5));
+        assert!(now);
+        let Command::Jog { pace, .. } = parse("jog z 5 at 10").unwrap() else {
+            panic!("not a jog");
+        };
+        assert_eq!(
+            pace,
+            Pace::At {
+                linear: 0.010,
+                angular: 5f64.to_radians()
+            }
+        );
+        let Command::Jog { pace, now, .. } = parse("jog yaw 5 at 10 4 now").unwrap() else {
+            panic!("not a jog");
+        };
+        assert_eq!(
+            pace,
+            Pace::At {
+                linear: 0.010,
+                angular: 4f64.to_radians()
+            }
+        );
         assert!(now);
         let Command::Jog { delta, .. } = parse("  jog x 5 ").unwrap() else {
             panic!("not a jog");
@@ -395,14 +517,23 @@ mod tests {
         let Command::Goto { target, .. } = parse("goto 0 0 10 0 0 5").unwrap() else {
             panic!("not a goto");
         };
-        assert_eq!(target[2], 0.01);
-        assert!((target[5] - 5f64.to_radians()).abs() < 1e-15);
+        assert_eq!(target[2], Some(0.01));
+        assert!((target[5].unwrap() - 5f64.to_radians()).abs() < 1e-15);
         assert_eq!(
             parse("home").unwrap(),
             Command::Goto {
-                target: [0.0; 6],
-                duration: None,
+                target: [Some(0.0); 6],
+                pace: Pace::Auto,
                 now: false
+            }
+        );
+        // MDI style: the axes named, the others unchanged.
+        assert_eq!(
+            parse("goto z 10 yaw -3 over 2 now").unwrap(),
+            Command::Goto {
+                target: [None, None, Some(0.01), None, None, Some(-3f64.to_radians())],
+                pace: Pace::Over(2.0),
+                now: true
             }
         );
         assert_eq!(parse("speed 50%").unwrap(), Command::Speed(0.5));
@@ -440,6 +571,30 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("six numbers"));
+        assert!(parse("goto 1 2 x 0 0 0")
+            .unwrap_err()
+            .to_string()
+            .contains("`x` is not a number"));
+        assert!(parse("goto z")
+            .unwrap_err()
+            .to_string()
+            .contains("AXIS VALUE"));
+        assert!(parse("goto z 1 z 2")
+            .unwrap_err()
+            .to_string()
+            .contains("z is given twice"));
+        assert!(parse("goto z 1 over 1 at 5")
+            .unwrap_err()
+            .to_string()
+            .contains("not both"));
+        assert!(parse("jog z 1 at 0")
+            .unwrap_err()
+            .to_string()
+            .contains("`at` needs a speed"));
+        assert!(parse("goto z 1 q 2")
+            .unwrap_err()
+            .to_string()
+            .contains("unexpected `q`"));
         assert!(parse("jog z 5 over -1")
             .unwrap_err()
             .to_string()

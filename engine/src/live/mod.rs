@@ -53,6 +53,7 @@ use crate::runner::ProducerContext;
 use crate::script::budget::Budget;
 use crate::script::{Program, ScriptConfig};
 use crate::units::coords_from_si;
+pub use command::Pace;
 use crossbeam::channel::Sender;
 pub use sink::LiveSink;
 use std::fmt;
@@ -69,16 +70,25 @@ pub enum ControlMsg {
     Pause,
     /// Resume after a pause.
     Resume,
-    /// Play a script's source, `name` naming it in messages: after what is
-    /// queued, or in place of the running motion inside a [`ControlMsg::Now`].
-    Replace { source: String, name: String },
+    /// Play a script file's source, `name` naming it in messages and error
+    /// locations, its imports searched in `dir` (its folder) first: after
+    /// what is queued, or in place of the running motion inside a
+    /// [`ControlMsg::Now`].
+    Replace {
+        source: String,
+        name: String,
+        dir: Option<std::path::PathBuf>,
+    },
     /// Evaluate one line of script against the live engine.
     Eval(String),
-    /// Jog: a relative move `[x, y, z, roll, pitch, yaw]` (m, rad) over `duration` s.
-    Jog { delta: [f64; 6], duration: f64 },
+    /// Jog: a relative move `[x, y, z, roll, pitch, yaw]` (m, rad) at `pace`.
+    Jog { delta: [f64; 6], pace: Pace },
     /// A minimum-jerk move to `target` `[x, y, z, roll, pitch, yaw]` relative
-    /// to home (m, rad) over `duration` s (≤ 0: a duration from the distance).
-    Goto { target: [f64; 6], duration: f64 },
+    /// to home (m, rad) at `pace`; an axis that is `None` keeps its value.
+    Goto {
+        target: [Option<f64>; 6],
+        pace: Pace,
+    },
     /// Scale the speed of every following motion.
     Speed(f64),
     /// Replace the running motion by this one, blending out of its state
@@ -184,6 +194,12 @@ impl Live {
 
     /// Evaluate Rhai source; `what` names it in the `done` message.
     fn eval(&mut self, src: &str, what: &str) {
+        self.eval_in(src, what, None);
+    }
+
+    /// [`Live::eval`]; with `file` (name, folder) the source is that file's:
+    /// located in it, its imports searched in its folder first.
+    fn eval_in(&mut self, src: &str, what: &str, file: Option<(&str, Option<&std::path::Path>)>) {
         let Some(sink) = self.sink.take() else {
             return;
         };
@@ -191,7 +207,10 @@ impl Live {
         self.program.attach(sink);
         self.program.set_state(last);
         self.program.set_speed(speed);
-        let r = self.program.eval_line(src);
+        let r = match file {
+            Some((name, dir)) => self.program.eval_file(src, name, dir),
+            None => self.program.eval_line(src),
+        };
         let end = self.program.state();
         self.sink = self.program.detach::<LiveSink>();
         if self.sink.is_none() {
@@ -235,14 +254,38 @@ impl Live {
 
     /// A jog or goto: the script verbs `jog`, `go_to`, `go_home` (which check
     /// the target before anything moves, and blend out of a moving state).
-    fn goto(&mut self, target: [f64; 6], duration: f64, what: &str) {
+    fn goto(&mut self, target: [f64; 6], pace: Pace, what: &str) {
         // Said here in the command's own words (the verb would quote the
         // generated line).
+        let refuse =
+            |why: String| LiveEvent::Error(format!("{what}: {why}; the platform did not move"));
         if let Some(why) = why_unreachable(&self.sink().model, &target) {
-            self.send(LiveEvent::Error(format!(
-                "{what}: {why}; the platform did not move"
-            )));
+            self.send(refuse(why));
             return;
+        }
+        let min_duration = self.program.config().jog.min_duration;
+        let s = self.sink();
+        let duration = match pace {
+            Pace::Auto => 0.0,
+            Pace::Over(d) => d,
+            Pace::At { linear, angular } => {
+                // The peak speed of a minimum-jerk move is 1.875 times its mean.
+                let d: [f64; 6] = std::array::from_fn(|i| target[i] - s.last.p[i]);
+                let lin = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() / linear;
+                let ang = d[3..].iter().fold(0.0f64, |m, v| m.max(v.abs())) / angular;
+                (1.875 * lin.max(ang)).max(min_duration)
+            }
+        };
+        if duration > 0.0 {
+            let limits = &s.model.limits;
+            let played = duration / s.speed;
+            let why = crate::script::play_mod::too_fast(
+                limits, &s.last, &target, played, s.period, s.speed,
+            );
+            if let Some(why) = why {
+                self.send(refuse(why));
+                return;
+            }
         }
         let c = coords_from_si(target);
         let over = if duration > 0.0 {
@@ -260,8 +303,12 @@ impl Live {
     fn job(&mut self, msg: ControlMsg) {
         match msg {
             ControlMsg::Eval(src) => self.eval(&src, "input"),
-            ControlMsg::Replace { source, name } => self.eval(&source, &name),
-            ControlMsg::Jog { delta, duration } => {
+            ControlMsg::Replace { source, name, dir } => self.eval_in(
+                &source,
+                &format!("run {name}"),
+                Some((&name, dir.as_deref())),
+            ),
+            ControlMsg::Jog { delta, pace } => {
                 let from = self.sink().last.p;
                 let target = std::array::from_fn(|i| from[i] + delta[i]);
                 let what = match delta.iter().position(|v| *v != 0.0) {
@@ -271,9 +318,13 @@ impl Live {
                     }
                     _ => "jog".into(),
                 };
-                self.goto(target, duration, &what);
+                self.goto(target, pace, &what);
             }
-            ControlMsg::Goto { target, duration } => self.goto(target, duration, "goto"),
+            ControlMsg::Goto { target, pace } => {
+                let from = self.sink().last.p;
+                let target = std::array::from_fn(|i| target[i].unwrap_or(from[i]));
+                self.goto(target, pace, "goto");
+            }
             // The prompt pauses the control loop itself (`Signals::paused`):
             // a paused loop stops draining the ring this thread writes to.
             ControlMsg::Pause | ControlMsg::Resume => {}
@@ -391,6 +442,7 @@ pub fn producer(
         sink.period = cfg.period;
         sink.budget = cfg.budget.map(|b| Budget::new(&sink.model, b));
         sink.check_ahead = cfg.check_ahead;
+        sink.signals = Some(ctx.signals.clone());
         let live = Live {
             program,
             sink: Some(sink),
@@ -413,5 +465,6 @@ pub fn producer(
 pub fn interactive_program(dir: Option<std::path::PathBuf>, model: Option<&RobotModel>) -> Program {
     let mut cfg = ScriptConfig::for_script_dir(dir);
     cfg.reach = model.map(|m| Arc::new(m.clone()));
+    cfg.home = model.map(|m| m.home);
     Program::interactive("<input>", cfg)
 }

@@ -46,6 +46,8 @@ pub struct LiveSink {
     /// Seconds of a played motion checked before any of it is pushed
     /// ([`LiveConfig::check_ahead`](super::LiveConfig::check_ahead)).
     pub(super) check_ahead: f64,
+    /// The run's signals: the engine's tick count (`time()`).
+    pub(super) signals: Option<std::sync::Arc<crate::control::Signals>>,
 }
 
 impl LiveSink {
@@ -67,6 +69,7 @@ impl LiveSink {
             idle: false,
             budget: None,
             check_ahead: CHECK_AHEAD_SECONDS,
+            signals: None,
         }
     }
 
@@ -251,8 +254,18 @@ impl SetpointSink for LiveSink {
 
     /// A played motion is checked (its first `check_ahead` seconds) before
     /// any of it is pushed.
+    fn engine_time(&self) -> Option<f64> {
+        let s = self.signals.as_ref()?;
+        Some(s.ticks.load(std::sync::atomic::Ordering::Relaxed) as f64 * self.period)
+    }
+
     fn check_ahead_seconds(&self) -> f64 {
         self.check_ahead
+    }
+
+    /// The operator's `speed`: it acts on the motion playing now as well.
+    fn feed(&self) -> Option<f64> {
+        Some(self.speed)
     }
 
     fn check_ahead(&mut self, sp: &Setpoint) -> Result<(), Stop> {

@@ -18,7 +18,7 @@ fn jog_refusal_stop_and_quit_on_a_live_run() {
     h.control
         .send(ControlMsg::Jog {
             delta: [0.0, 0.0, 0.005, 0.0, 0.0, 0.0],
-            duration: 0.2,
+            pace: Pace::Over(0.2),
         })
         .unwrap();
     assert_eq!(
@@ -35,8 +35,8 @@ fn jog_refusal_stop_and_quit_on_a_live_run() {
     // Out of reach: refused, nothing moves.
     h.control
         .send(ControlMsg::Goto {
-            target: [0.0, 0.0, 0.5, 0.0, 0.0, 0.0],
-            duration: 1.0,
+            target: [None, None, Some(0.5), None, None, None],
+            pace: Pace::Over(1.0),
         })
         .unwrap();
     match next(&events) {
@@ -182,8 +182,15 @@ fn now_blends_out_of_a_moving_sine() {
     stop_flag.store(true, Ordering::SeqCst);
     h.control
         .send(ControlMsg::Now(Box::new(ControlMsg::Goto {
-            target: [0.0, 0.0, 0.01, 0.0, 0.0, 0.0],
-            duration: 0.0,
+            target: [
+                Some(0.0),
+                Some(0.0),
+                Some(0.01),
+                Some(0.0),
+                Some(0.0),
+                Some(0.0),
+            ],
+            pace: Pace::Auto,
         })))
         .unwrap();
     assert_eq!(next(&events), LiveEvent::Replaced { dropped: 1 });
@@ -276,7 +283,7 @@ fn a_jog_moves_while_refreshed_and_stops_short_of_a_limit() {
     h.control
         .send(ControlMsg::Jog {
             delta: [0.0, 0.0, 0.001, 0.0, 0.0, 0.0],
-            duration: 0.1,
+            pace: Pace::Over(0.1),
         })
         .unwrap();
     assert!(matches!(next(&events), LiveEvent::Done { .. }));
@@ -357,7 +364,7 @@ fn a_slow_line_at_the_prompt_neither_starves_the_platform_nor_ends_the_session()
     h.control
         .send(ControlMsg::Jog {
             delta: [0.0, 0.0, 0.002, 0.0, 0.0, 0.0],
-            duration: 0.1,
+            pace: Pace::Over(0.1),
         })
         .unwrap();
     assert!(matches!(next(&events), LiveEvent::Done { .. }));
@@ -466,4 +473,195 @@ fn a_play_beyond_the_current_budget_is_refused_before_anything_moves() {
         .unwrap();
     assert!(matches!(next(&events), LiveEvent::Done { .. }));
     h.control.send(ControlMsg::Quit).unwrap();
+}
+
+/// A file played into the live engine (the prompt's `run FILE`) imports
+/// from its own folder, not the prompt's, and its errors name the file and
+/// its line; the session's own imports stay as they were.
+#[test]
+fn a_file_imports_from_its_folder_and_its_errors_name_it() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("mine.rhai"),
+        "fn nudge() { move_to(pose(#{ z: 2 }), 0.1) }\n",
+    )
+    .unwrap();
+    let good = dir.path().join("good.rhai");
+    std::fs::write(&good, "import \"mine\" as mine;\nplay(mine::nudge());\n").unwrap();
+    let bad = dir.path().join("bad.rhai");
+    std::fs::write(&bad, "play(hold(0.05));\nplay(no_such_motion(1));\n").unwrap();
+    let (h, events, _) = live_run(None);
+    let file = |p: &std::path::Path| ControlMsg::Replace {
+        source: std::fs::read_to_string(p).unwrap(),
+        name: p.display().to_string(),
+        dir: Some(dir.path().to_path_buf()),
+    };
+    h.control.send(file(&good)).unwrap();
+    match next(&events) {
+        LiveEvent::Done { what, seconds } => {
+            assert_eq!(what, format!("run {}", good.display()));
+            assert!((seconds - 0.1).abs() < 1e-9, "{seconds}");
+        }
+        e => panic!("not done: {e}"),
+    }
+    h.control.send(file(&bad)).unwrap();
+    match next(&events) {
+        LiveEvent::Error(e) => {
+            let at = format!("{}:2:", bad.display());
+            assert!(e.contains(&at) && e.contains("no_such_motion"), "{e}");
+            assert!(!e.contains("<input>"), "{e}");
+        }
+        e => panic!("not an error: {e}"),
+    }
+    // The file's folder was searched for that file only.
+    h.control
+        .send(ControlMsg::Eval("import \"mine\" as m2;".into()))
+        .unwrap();
+    match next(&events) {
+        LiveEvent::Error(e) => assert!(e.contains("module \"mine\" not found"), "{e}"),
+        e => panic!("not an error: {e}"),
+    }
+    h.control.send(ControlMsg::Quit).unwrap();
+}
+
+/// `goto z 4 at 10`: only z moves, at a peak speed of 10 mm/s (a
+/// minimum-jerk move of 4 mm over 1.875 × 4 / 10 = 0.75 s); a goto too fast
+/// for the velocity limit is refused in the command's words, the speed
+/// factor's durations given as the user wrote them.
+#[test]
+fn a_partial_goto_keeps_the_other_axes_and_at_sets_its_speed() {
+    let (h, events, _) = live_run(None);
+    let mm = |v: f64| Some(v * 1e-3);
+    h.control
+        .send(ControlMsg::Jog {
+            delta: [0.003, 0.0, 0.0, 0.0, 0.0, 0.0],
+            pace: Pace::Over(0.3),
+        })
+        .unwrap();
+    assert!(matches!(next(&events), LiveEvent::Done { .. }));
+    h.control
+        .send(ControlMsg::Goto {
+            target: [None, None, mm(4.0), None, None, None],
+            pace: Pace::At {
+                linear: 0.010,
+                angular: 5f64.to_radians(),
+            },
+        })
+        .unwrap();
+    match next(&events) {
+        LiveEvent::Done { what, seconds } => {
+            assert_eq!(what, "goto");
+            assert!((seconds - 0.75).abs() < 1e-9, "{seconds}");
+        }
+        e => panic!("not done: {e}"),
+    }
+    std::thread::sleep(Duration::from_millis(60));
+    let t = h.status.read().target;
+    assert!(
+        (t[0] - 0.003).abs() < 1e-9 && (t[2] - 0.004).abs() < 1e-9,
+        "{t:?}"
+    );
+
+    let fast = || ControlMsg::Goto {
+        target: [None, None, mm(50.0), None, None, None],
+        pace: Pace::Over(0.02),
+    };
+    h.control.send(fast()).unwrap();
+    match next(&events) {
+        LiveEvent::Error(e) => {
+            assert!(e.starts_with("goto: over 0.020 s it needs z at"), "{e}");
+            assert!(e.contains("beyond its velocity limit 1500 mm/s"), "{e}");
+            assert!(!e.contains("go_to(") && !e.contains("<input>"), "{e}");
+        }
+        e => panic!("not an error: {e}"),
+    }
+    h.control.send(ControlMsg::Speed(3.0)).unwrap();
+    h.control.send(fast()).unwrap();
+    match next(&events) {
+        LiveEvent::Error(e) => {
+            assert!(e.contains("over 0.020 s (at speed 300 %: 0.007 s)"), "{e}");
+            assert!(e.contains("velocity limit"), "{e}");
+        }
+        e => panic!("not an error: {e}"),
+    }
+    std::thread::sleep(Duration::from_millis(30));
+    assert!((h.status.read().target[2] - 0.004).abs() < 1e-9);
+    h.control.send(ControlMsg::Quit).unwrap();
+}
+
+/// `time()` at the prompt answers the engine's time (its ticks), not the
+/// time of what the session has played.
+#[test]
+fn time_at_the_prompt_is_the_engines_time() {
+    let (h, events, _) = live_run(None);
+    std::thread::sleep(Duration::from_millis(300));
+    h.control.send(ControlMsg::Eval("time()".into())).unwrap();
+    let engine_t = h.status.read().t;
+    match next(&events) {
+        LiveEvent::Value(v) => {
+            let t: f64 = v.parse().unwrap_or_else(|_| panic!("not a number: {v}"));
+            // Nothing was played: the program's own time would be 0.
+            assert!(
+                t > 0.2 && (t - engine_t).abs() < 0.2,
+                "time() {t}, engine {engine_t}"
+            );
+        }
+        e => panic!("not a value: {e}"),
+    }
+    h.control.send(ControlMsg::Quit).unwrap();
+}
+
+/// `speed 200%` while a 6 s move plays: the move itself speeds up (a feed
+/// override), smoothly, and ends at its target. Done after 3.125 s + half
+/// the time t it had played when the speed changed (t at the old speed, the
+/// ramp's 0.5 s covering 0.75 s of the move, the rest at twice the speed);
+/// the change is sent 1 s in, and the bounds allow it to land from 0.85 s
+/// to 2.5 s in on a loaded machine (unchanged, the move takes 6 s).
+#[test]
+fn speed_acts_on_the_motion_playing_now() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("feed.csv");
+    let (h, events, _) = live_run(Some(log.as_path()));
+    let mv = "play(move_to(pose(0, 0, 20, 0, 0, 0), 6))";
+    h.control.send(ControlMsg::Eval(mv.into())).unwrap();
+    let t0 = std::time::Instant::now();
+    while h.status.read().target[2] <= 1e-6 {
+        assert!(
+            t0.elapsed() < Duration::from_secs(10),
+            "the move never started"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    std::thread::sleep(Duration::from_millis(1000));
+    h.control.send(ControlMsg::Speed(2.0)).unwrap();
+    match next(&events) {
+        LiveEvent::Done { seconds, .. } => {
+            assert!(
+                (3.55..4.375).contains(&seconds),
+                "the move took {seconds} s"
+            );
+        }
+        e => panic!("not done: {e}"),
+    }
+    std::thread::sleep(Duration::from_millis(60));
+    assert!((h.status.read().target[2] - 0.020).abs() < 1e-9);
+    h.control.send(ControlMsg::Quit).unwrap();
+    h.h.join();
+
+    // Smooth: the move's own jerk at twice the speed is 8 × 60·D/T³ =
+    // 0.044 m/s³, the ramp adds at most ≈ 0.3 m/s³ (v·d²r/dt², 3·a·r·dr/dt);
+    // doubling the velocity in one tick would be a jerk of ≈ 5000 m/s³.
+    // The log is in mm.
+    let l = crate::log::read::RunLog::read(&log).unwrap();
+    let j = max_jerk(&l.setpoint[2], 1e-3) * 1e-3;
+    assert!(j < 1.0, "jerk {j} m/s³");
+    let v = l.setpoint[2]
+        .windows(2)
+        .map(|w| (w[1] - w[0]) / 1e-3 * 1e-3)
+        .fold(0.0, f64::max);
+    // The peak of a minimum-jerk move, 1.875 × 20 mm / 6 s, doubled.
+    assert!(
+        (v / (2.0 * 1.875 * 0.020 / 6.0) - 1.0).abs() < 0.01,
+        "peak {v} m/s"
+    );
 }

@@ -52,6 +52,17 @@ pub struct MarginAt {
     pub origin: u32,
 }
 
+/// The longest the script computed between two setpoints (wall time).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ComputeStretch {
+    /// Wall-clock seconds between the setpoint before and the one after.
+    pub seconds: f64,
+    /// Program time of the setpoint it ended with (s).
+    pub t: f64,
+    /// Origin id of that setpoint.
+    pub origin: u32,
+}
+
 /// What a dry run found.
 #[derive(Clone, Debug, Default)]
 pub struct CheckReport {
@@ -81,6 +92,10 @@ pub struct CheckReport {
     pub budget: Option<BudgetReport>,
     /// The current each joint needs at every kept setpoint (A; with `samples`).
     pub currents: Vec<Joints>,
+    /// The longest stretch the script computed without producing a
+    /// setpoint, after its first (a real-time run streams meanwhile from
+    /// what it buffered ahead; `run`'s buffer is its `--ring`).
+    pub longest_compute: Option<ComputeStretch>,
 }
 
 /// Checks every setpoint against the robot's limits.
@@ -95,6 +110,8 @@ pub struct CheckSink {
     last_current: Joints,
     /// The last three sampled poses, newest first (start: at rest at home).
     history: [[f64; 6]; 3],
+    /// When the last setpoint was taken (the script's compute stretches).
+    last_taken: Option<std::time::Instant>,
     /// Sample period (s).
     dt: f64,
     /// The report so far.
@@ -144,6 +161,7 @@ impl CheckSink {
             budget: budget.map(|c| Budget::new(model, c)),
             last_current: [0.0; 12],
             history: [[0.0; 6]; 3],
+            last_taken: None,
             dt: 1.0 / super::producer::ProducerConfig::default().rate_hz,
             report: CheckReport {
                 range: [(f64::INFINITY, f64::NEG_INFINITY); 6],
@@ -268,6 +286,29 @@ impl SetpointSink for CheckSink {
     }
 
     fn push(&mut self, sp: Setpoint) -> Result<(), Stop> {
+        if let Some(then) = self.last_taken {
+            let seconds = then.elapsed().as_secs_f64();
+            if self
+                .report
+                .longest_compute
+                .is_none_or(|c| seconds > c.seconds)
+            {
+                self.report.longest_compute = Some(ComputeStretch {
+                    seconds,
+                    t: sp.t,
+                    origin: sp.origin,
+                });
+            }
+        }
+        let r = self.check_setpoint(sp);
+        self.last_taken = Some(std::time::Instant::now());
+        r
+    }
+}
+
+impl CheckSink {
+    /// [`SetpointSink::push`]'s checks of one setpoint.
+    fn check_setpoint(&mut self, sp: Setpoint) -> Result<(), Stop> {
         let r = &mut self.report;
         r.setpoints += 1;
         r.duration = sp.t;

@@ -11,7 +11,8 @@ use std::sync::Arc;
 /// Everything that configures a script host.
 #[derive(Clone, Debug)]
 pub struct ScriptConfig {
-    /// Folders searched by `import`, in order: the script's folder, `stdlib/`,
+    /// Folders searched by `import`, in order: the script's folder, the
+    /// stdlib ([`stdlib_root`]: the built-in modules, or `MPSCRIPT_STDLIB`),
     /// then `MPSCRIPT_PATH`.
     pub search_path: Vec<PathBuf>,
     /// Operations allowed between two `play`/`wait` calls (typical 5 000 000).
@@ -43,6 +44,10 @@ pub struct ScriptConfig {
     /// A robot to check the targets of `jog`, `go_to` and `go_home` against before
     /// anything moves (`None`: only the run's own checks apply).
     pub reach: Option<Arc<RobotModel>>,
+    /// The robot's home pose: absolute poses a script reads (a trajectory
+    /// file in the paper's absolute layout) are taken relative to it
+    /// (`None`: the embedded description's).
+    pub home: Option<crate::pose::Pose>,
     /// `print` and `debug` say nothing: a dry run before the real one, which
     /// prints them (once).
     pub quiet: bool,
@@ -69,7 +74,7 @@ impl Default for JogConfig {
 impl Default for ScriptConfig {
     fn default() -> Self {
         ScriptConfig {
-            search_path: vec![default_stdlib()],
+            search_path: vec![stdlib_root()],
             max_ops_between_plays: 5_000_000,
             max_ops_per_sample: 100_000,
             max_call_levels: 64,
@@ -83,17 +88,20 @@ impl Default for ScriptConfig {
             producer: ProducerConfig::default(),
             jog: JogConfig::default(),
             reach: None,
+            home: None,
             quiet: false,
         }
     }
 }
 
-/// The `stdlib/` folder: `MPSCRIPT_STDLIB` if set, else the one shipped
-/// beside the engine's sources.
-pub fn default_stdlib() -> PathBuf {
+/// The stdlib's place in the search path: the folder `MPSCRIPT_STDLIB`
+/// names if it is set, else the modules built into the binary
+/// ([`super::stdlib::BUILTIN`]).
+pub fn stdlib_root() -> PathBuf {
     std::env::var_os("MPSCRIPT_STDLIB")
+        .filter(|p| !p.is_empty())
         .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../stdlib")))
+        .unwrap_or_else(|| PathBuf::from(super::stdlib::BUILTIN))
 }
 
 /// The folders of `MPSCRIPT_PATH`.
@@ -108,16 +116,23 @@ pub fn env_path() -> Vec<PathBuf> {
 }
 
 impl ScriptConfig {
-    /// The search path for a script in `script_dir`: that folder, `stdlib/`,
-    /// then `MPSCRIPT_PATH`.
+    /// The search path for a script in `script_dir`: that folder, the
+    /// stdlib ([`stdlib_root`]), then `MPSCRIPT_PATH`.
     pub fn for_script_dir(script_dir: Option<PathBuf>) -> Self {
         let mut search_path: Vec<PathBuf> = script_dir.into_iter().collect();
-        search_path.push(default_stdlib());
+        search_path.push(stdlib_root());
         search_path.extend(env_path());
         ScriptConfig {
             search_path,
             ..ScriptConfig::default()
         }
+    }
+
+    /// For scripts that drive `model`: absolute poses read are relative to
+    /// its home.
+    pub fn for_robot(mut self, model: &RobotModel) -> Self {
+        self.home = Some(model.home);
+        self
     }
 
     /// [`ScriptConfig::for_script_dir`] of the folder `script` is in.

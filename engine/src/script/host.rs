@@ -39,6 +39,7 @@ pub fn build_engine(config: &ScriptConfig) -> (Arc<Engine>, Arc<Session>) {
         engine: OnceLock::new(),
         ast: Mutex::new(None),
         main_file: Mutex::new(String::new()),
+        file_dir: Arc::default(),
         config: config.clone(),
     });
     let mut engine = Engine::new();
@@ -64,10 +65,10 @@ pub fn build_engine(config: &ScriptConfig) -> (Arc<Engine>, Arc<Session>) {
     }
     let s = session.clone();
     engine.on_progress(move |ops| s.guard.progress(ops));
-    engine.set_module_resolver(SandboxResolver::new(
-        config.search_path.clone(),
-        session.sources.clone(),
-    ));
+    engine.set_module_resolver(
+        SandboxResolver::new(config.search_path.clone(), session.sources.clone())
+            .with_file_dir(session.file_dir.clone()),
+    );
     pose_mod::register(&mut engine);
     motion_mod::register(&mut engine, &session);
     play_mod::register(&mut engine, &session);
@@ -77,4 +78,49 @@ pub fn build_engine(config: &ScriptConfig) -> (Arc<Engine>, Arc<Session>) {
     let engine = Arc::new(engine);
     let _ = session.engine.set(Arc::downgrade(&engine));
     (engine, session)
+}
+
+/// One function of the script API with its documentation.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ApiDoc {
+    /// Its name.
+    pub name: String,
+    /// Its signature (`sine(params: Map) -> Motion`).
+    pub signature: String,
+    /// Its doc comment, without the slashes.
+    pub doc: String,
+}
+
+/// The documented functions of the script API registered on `engine` (what
+/// a prompt's `help NAME` shows), from Rhai's own metadata.
+pub fn api_docs(engine: &Engine) -> Vec<ApiDoc> {
+    let Ok(json) = engine.gen_fn_metadata_to_json(false) else {
+        return Vec::new();
+    };
+    let Ok(v) = serde_json::from_str::<serde_json::Value>(&json) else {
+        return Vec::new();
+    };
+    let text = |f: &serde_json::Value, key: &str| f[key].as_str().unwrap_or_default().to_string();
+    let mut out: Vec<ApiDoc> = v["functions"]
+        .as_array()
+        .map(|fs| {
+            fs.iter()
+                .filter_map(|f| {
+                    let doc: Vec<String> = f["docComments"]
+                        .as_array()?
+                        .iter()
+                        .filter_map(|c| c.as_str())
+                        .map(|c| c.trim_start_matches('/').trim().to_string())
+                        .collect();
+                    Some(ApiDoc {
+                        name: text(f, "name"),
+                        signature: text(f, "signature"),
+                        doc: doc.join(" "),
+                    })
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    out.sort_by(|a, b| a.name.cmp(&b.name).then(a.signature.cmp(&b.signature)));
+    out
 }

@@ -2,8 +2,9 @@
 //!
 //! - [`host`]: [`build_engine`] — the sandboxed engine, its limits and the
 //!   API modules ([`pose_mod`], [`motion_mod`], [`play_mod`]);
-//! - [`resolver`]: imports from the script folder, `stdlib/` and `MPSCRIPT_PATH` only;
-//! - [`producer`]: sampling played motions into setpoints for a [`SetpointSink`];
+//! - [`resolver`]: imports from the script folder, the stdlib ([`stdlib`]: built in) and `MPSCRIPT_PATH` only;
+//! - [`producer`]: sampling played motions into setpoints for a [`SetpointSink`]
+//!   ([`feed`]: a speed factor changed while a motion plays);
 //! - [`program`]: [`Program`] — compile, run into a sink, evaluate lines;
 //! - [`error`]: [`ScriptError`] with `file:line:col`, caret and hint.
 //!
@@ -27,6 +28,7 @@ pub mod budget;
 pub mod check;
 pub mod config;
 pub mod error;
+pub mod feed;
 pub mod host;
 pub mod memory;
 pub mod memory_mod;
@@ -38,6 +40,7 @@ pub mod program;
 pub mod recipes;
 pub mod resolver;
 pub mod session;
+pub mod stdlib;
 pub mod value;
 
 #[cfg(test)]

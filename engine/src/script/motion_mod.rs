@@ -18,7 +18,10 @@ use super::value::{
 use crate::motion::{
     ChirpSpec, CircleSpec, CustomFn, Motion, MotionError, SineSpec, WaypointShape,
 };
-use rhai::{Array, Dynamic, Engine, EvalAltResult, FnPtr, FuncRegistration, Map, Module, INT};
+use rhai::{
+    Array, Dynamic, Engine, EvalAltResult, FnPtr, FuncRegistration, ImmutableString, Map, Module,
+    INT,
+};
 use std::sync::Arc;
 
 macro_rules! reg {
@@ -231,6 +234,36 @@ fn waypoint_shape(p: &Map) -> HostResult<WaypointShape> {
     }
 }
 
+/// `trajectory(name, #{ rate })`: a CSV table found beside the script (or
+/// in the module search path; see [`crate::motion::track`] for its columns).
+fn trajectory(session: &Session, name: &str, opts: Option<&Map>) -> HostResult<Motion> {
+    let rate = match opts {
+        Some(o) => {
+            check_keys(o, &["rate"], "trajectory")?;
+            match o.get("rate") {
+                Some(r) => Some(positive(r, "trajectory: rate")?),
+                None => None,
+            }
+        }
+        None => None,
+    };
+    let roots = super::resolver::search_roots(&session.file_dir, &session.config.search_path);
+    let path = super::resolver::locate_data(&roots, name)
+        .map_err(|e| format!("trajectory: {e}"))
+        .or_else(err)?;
+    let text = crate::files::read_text(&path, crate::motion::track::MAX_BYTES)
+        .map_err(|e| format!("trajectory: cannot read {name}: {e}"))
+        .or_else(err)?;
+    let home = session
+        .config
+        .home
+        .unwrap_or_else(|| crate::robot::RobotModel::default_model().home);
+    let track = crate::motion::track::Track::parse(&text, &home, rate)
+        .map_err(|e| format!("trajectory: {name}: {e}"))
+        .or_else(err)?;
+    Ok(Motion::Track(Arc::new(track)))
+}
+
 /// `motion + pose`: the motion shifted by the pose.
 fn shifted(a: ScriptMotion, p: ScriptPose) -> HostResult<ScriptMotion> {
     let d = [a.1];
@@ -391,6 +424,22 @@ pub fn module(session: &Arc<Session>) -> Module {
             pose: Some(pose_of(&p, "hold: pose")?.0),
             duration: non_negative(&d, "hold: duration")?,
         })
+    );
+    let s = session.clone();
+    reg!(
+        m_,
+        "trajectory",
+        ["file: &str", "Motion"],
+        "Timed poses from a CSV file beside the script: columns t (s) and any of x_mm, y_mm, z_mm, roll_deg, pitch_deg, yaw_deg (relative to home), or the paper's tx, ty, tz, rx, ry, rz (m, rad, absolute); smooth between the rows.",
+        move |f: ImmutableString| wrap(trajectory(&s, &f, None)?)
+    );
+    let s = session.clone();
+    reg!(
+        m_,
+        "trajectory",
+        ["file: &str", "options: Map", "Motion"],
+        "trajectory with #{ rate: rows per second } for a file without a time column.",
+        move |f: ImmutableString, o: Map| wrap(trajectory(&s, &f, Some(&o))?)
     );
     let s = session.clone();
     reg!(

@@ -157,7 +157,7 @@ fn move_here(
         };
         if let Some(model) = &session.config.reach {
             let dt = 1.0 / session.config.producer.rate_hz;
-            if let Some(why) = too_fast(&model.limits, &last, &to, d, dt) {
+            if let Some(why) = too_fast(&model.limits, &last, &to, d, dt, p.speed()) {
                 return Err(
                     Stop::Refused(format!("{what}: {why}; the platform did not move")).into(),
                 );
@@ -170,14 +170,18 @@ fn move_here(
 /// Whether the minimum-jerk move from `from` to rest at `to` over `d` s
 /// (rounded to whole samples, as it is played) needs more velocity,
 /// acceleration or jerk than `limits` allow on some axis: the first excess in
-/// words, with the shortest duration that would do.
-fn too_fast(
+/// words, with the shortest duration that would do. `speed` is the speed
+/// factor the duration was divided by: the words give the durations as
+/// the user wrote them.
+pub(crate) fn too_fast(
     limits: &crate::robot::PoseLimits,
     from: &crate::motion::Kin,
     to: &Coords,
     d: f64,
     dt: f64,
+    speed: f64,
 ) -> Option<String> {
+    let given = d * speed;
     let d = (d / dt).round().max(1.0) * dt;
     let n = (d / dt).round() as usize;
     for i in 0..6 {
@@ -238,9 +242,18 @@ fn too_fast(
                 .max((5.7735 * h / limits.acceleration[i]).sqrt())
                 .max((60.0 * h / limits.jerk[i]).cbrt());
             let shortest = ((t_min * 1.05 / dt) - 1e-6).ceil().max(10.0) * dt;
+            let over = if (speed - 1.0).abs() > 1e-9 {
+                format!(
+                    "over {given:.3} s (at speed {:.0} %: {d:.3} s)",
+                    speed * 100.0
+                )
+            } else {
+                format!("over {d:.3} s")
+            };
             return Some(format!(
-                "over {d:.3} s it needs {} at {what}: give it at least {shortest:.3} s",
-                AXES[i]
+                "{over} it needs {} at {what}: give it at least {:.3} s",
+                AXES[i],
+                shortest * speed
             ));
         }
     }
@@ -352,11 +365,14 @@ pub fn module(session: &Arc<Session>) -> Module {
     FuncRegistration::new("time")
         .with_params_info(["float"])
         .with_comments([
-            "/// Program time (s) at the end of what was played so far (not the wall clock).",
+            "/// Program time (s) at the end of what was played so far (not the wall clock); at the prompt, the engine's time (s since the session started).",
         ])
         .set_into_module(&mut m, move || -> HostResult<f64> {
             let g = sampler(&s, "time")?;
-            HostResult::Ok(g.as_ref().map_or(0.0, |p| p.time()))
+            HostResult::Ok(
+                g.as_ref()
+                    .map_or(0.0, |p| p.engine_time().unwrap_or_else(|| p.time())),
+            )
         });
     register_moves(&mut m, session);
     m

@@ -12,6 +12,7 @@
 //! Three sinks share this code: [`VecSink`] (tests, `check`), [`RingSink`]
 //! (the real-time engine's ring) and any sink of the caller's.
 
+use super::feed::Feed;
 use crate::control::Signals;
 use crate::motion::{transition, Coords, JoinConfig, Kin, Motion, MotionError};
 use crate::stream::{Setpoint, SetpointProducer, SP_END, SP_SEGMENT_START, SP_STEP};
@@ -51,6 +52,13 @@ pub trait SetpointSink: Send {
         Ok(())
     }
 
+    /// The time of the engine the sink feeds (s since its start), when it
+    /// knows it (a live engine: what `time()` answers at the prompt).
+    /// Default `None`: the program's own time is the answer.
+    fn engine_time(&self) -> Option<f64> {
+        None
+    }
+
     /// How much of a played motion (s, from its start) the sink checks
     /// before any of it is pushed ([`check_ahead`](Self::check_ahead)).
     /// Default 0: none.
@@ -64,6 +72,13 @@ pub trait SetpointSink: Send {
     /// ends the play with nothing of the motion sent. Default: accept.
     fn check_ahead(&mut self, _sp: &Setpoint) -> Result<(), Stop> {
         Ok(())
+    }
+
+    /// The speed factor asked for now, applied to the motion playing (a
+    /// prompt's `speed 50%`: a [feed override](super::feed), ramped in).
+    /// Default `None`: a motion plays at the factor it started with.
+    fn feed(&self) -> Option<f64> {
+        None
     }
 }
 
@@ -194,8 +209,35 @@ pub struct Sampler {
     last: Kin,
     stop: Arc<AtomicBool>,
     speed: f64,
+    /// The factor the motion plays at now; differs from `speed` while a
+    /// sink's [feed](SetpointSink::feed) overrides it.
+    feed: Feed,
     /// Origin of the last sampled motion (the end setpoint carries it).
     last_origin: u32,
+}
+
+/// The time warp of the feed override at one sample: the rate `r` at which
+/// motion time runs and its derivative (1/s).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Warp {
+    r: f64,
+    dr: f64,
+}
+
+impl Warp {
+    const NONE: Warp = Warp { r: 1.0, dr: 0.0 };
+
+    /// The state `kin` of a motion, as played at this rate.
+    fn apply(self, kin: Kin) -> Kin {
+        if self == Warp::NONE {
+            return kin;
+        }
+        Kin {
+            v: kin.v.map(|v| v * self.r),
+            a: std::array::from_fn(|i| kin.a[i] * self.r * self.r + kin.v[i] * self.dr),
+            ..kin
+        }
+    }
 }
 
 impl Sampler {
@@ -211,6 +253,7 @@ impl Sampler {
             last: Kin::default(),
             stop,
             speed: 1.0,
+            feed: Feed::steady(1.0),
             last_origin: 0,
         }
     }
@@ -220,14 +263,26 @@ impl Sampler {
         self.k as f64 * self.dt
     }
 
+    /// The engine's time, when the sink knows it ([`SetpointSink::engine_time`]).
+    pub fn engine_time(&self) -> Option<f64> {
+        self.sink.engine_time()
+    }
+
     /// Setpoints produced so far.
     pub fn count(&self) -> u64 {
         self.k
     }
 
-    /// The state the last motion ended in.
+    /// The state the last motion ended in, in the terms of the motions
+    /// played (what the next one joins).
     pub fn last(&self) -> Kin {
         self.last
+    }
+
+    /// The state the last motion ended in, as played: its velocity and
+    /// acceleration at the feed it ended at.
+    pub fn played(&self) -> Kin {
+        self.warp().apply(self.last)
     }
 
     /// Continue from `state` (e.g. the platform's present pose in a REPL).
@@ -236,10 +291,29 @@ impl Sampler {
     }
 
     /// Play every following motion `k` times as fast (`k` > 0; 1 = as written).
+    /// The motion playing now, if any, is over: the feed settles at `k`.
     pub fn set_speed(&mut self, k: f64) {
         if k.is_finite() && k > 0.0 {
             self.speed = k;
+            self.feed = Feed::steady(k);
         }
+    }
+
+    /// The warp of the present sample: the feed against the factor the
+    /// motions are played with.
+    fn warp(&self) -> Warp {
+        Warp {
+            r: self.feed.f / self.speed,
+            dr: self.feed.df / self.speed,
+        }
+    }
+
+    /// Follow the sink's feed, if it has one: the warp of the next sample.
+    fn follow_feed(&mut self) -> Warp {
+        if let Some(k) = self.sink.feed() {
+            self.feed.aim(k);
+        }
+        self.warp()
     }
 
     /// The speed factor of following motions (1 = as written).
@@ -310,16 +384,30 @@ impl Sampler {
     /// a refusal names how far into the motion it falls.
     fn check_ahead(&mut self, parts: &[&Motion], origin: u32) -> Result<(), PlayError> {
         let limit = (self.sink.check_ahead_seconds() / self.dt).round().max(0.0) as u64;
+        // Checked at the feed of now, held there.
+        let warp = Warp {
+            dr: 0.0,
+            ..self.follow_feed()
+        };
         let mut k = 0;
         for m in parts {
             let n = (m.duration() / self.dt).round().max(0.0) as u64;
+            let end = n as f64 * self.dt;
             let mut j = 0;
-            while j < n && k < limit {
+            let mut t = 0.0;
+            while k < limit {
                 if self.stop.load(Ordering::Relaxed) {
                     return Err(Stop::Requested.into());
                 }
-                let t = j as f64 * self.dt;
-                let sp = self.setpoint(m, t, j == 0, self.k + k, origin)?;
+                if warp == Warp::NONE {
+                    if j >= n {
+                        break;
+                    }
+                    t = j as f64 * self.dt;
+                } else if t >= end - WARP_END_TOLERANCE {
+                    break;
+                }
+                let sp = self.setpoint(m, t, j == 0, self.k + k, origin, warp)?;
                 if let Err(e) = self.sink.check_ahead(&sp) {
                     return Err(match e {
                         Stop::Refused(why) => Stop::Refused(format!(
@@ -330,15 +418,22 @@ impl Sampler {
                     }
                     .into());
                 }
-                let held = held_after(m, t, j + 1, n, self.dt);
-                j += 1 + held;
-                k += 1 + held;
+                if warp == Warp::NONE {
+                    let held = held_after(m, t, j + 1, n, self.dt);
+                    j += 1 + held;
+                    k += 1 + held;
+                } else {
+                    t += warp.r * self.dt;
+                    j += 1;
+                    k += 1;
+                }
             }
         }
         Ok(())
     }
 
-    /// The setpoint of motion `m` at its time `t`, sample `k` of the program.
+    /// The setpoint of motion `m` at its time `t`, sample `k` of the
+    /// program, played at `warp`.
     fn setpoint(
         &self,
         m: &Motion,
@@ -346,8 +441,9 @@ impl Sampler {
         first: bool,
         k: u64,
         origin: u32,
+        warp: Warp,
     ) -> Result<Setpoint, MotionError> {
-        let kin = m.eval(t)?;
+        let kin = warp.apply(m.eval(t)?);
         let mut flags = if first { SP_SEGMENT_START } else { 0 };
         if kin.step {
             flags |= SP_STEP;
@@ -387,21 +483,46 @@ impl Sampler {
         .into())
     }
 
+    /// Sample `m` from its start into the sink: at `j · dt` while the feed
+    /// is the factor it was played with; once the feed differs, at a motion
+    /// time advancing by the warp's rate (the trapezoid of its rate between
+    /// two samples), until that time reaches the motion's end.
     fn sample(&mut self, m: &Motion, origin: u32) -> Result<(), PlayError> {
         let n = (m.duration() / self.dt).round().max(0.0) as u64;
-        let mut j = 0;
-        while j < n {
+        let end = n as f64 * self.dt;
+        let (mut j, mut t, mut warped) = (0, 0.0, false);
+        loop {
             if self.stop.load(Ordering::Relaxed) {
                 return Err(Stop::Requested.into());
             }
-            let t = j as f64 * self.dt;
-            let sp = self.setpoint(m, t, j == 0, self.k, origin)?;
+            let warp = self.follow_feed();
+            if !warped {
+                t = j as f64 * self.dt;
+            }
+            warped |= !self.feed.settled_at(self.speed);
+            if !warped {
+                if j >= n {
+                    break;
+                }
+            } else if t >= end - WARP_END_TOLERANCE {
+                break;
+            }
+            let sp = self.setpoint(m, t, j == 0, self.k, origin, warp)?;
             self.sink.push(sp)?;
             self.k += 1;
             j += 1;
+            if warped {
+                self.feed.step(self.dt);
+                t += 0.5 * (warp.r + self.warp().r) * self.dt;
+                continue;
+            }
             // A stretch at rest at this pose: the samples up to its end are
-            // this one again, handed over at once.
-            let held = held_after(m, t, j, n, self.dt);
+            // this one again, handed over at once (not while a feed may
+            // change: it would not be heard before the stretch ends).
+            let held = match self.sink.feed() {
+                None => held_after(m, t, j, n, self.dt),
+                Some(_) => 0,
+            };
             if held > 0 {
                 let same = Setpoint { flags: 0, ..sp };
                 self.sink.push_held(same, self.k, self.dt, held)?;
@@ -429,12 +550,13 @@ impl Sampler {
         } else {
             origin
         };
+        let end = self.played();
         let sp = Setpoint {
             t: self.time(),
-            pose: self.last.p,
-            vel: self.last.v,
-            acc: self.last.a,
-            label: self.last.label,
+            pose: end.p,
+            vel: end.v,
+            acc: end.a,
+            label: end.label,
             origin,
             flags: SP_END,
         };
@@ -443,6 +565,10 @@ impl Sampler {
         Ok(())
     }
 }
+
+/// How close (s) a warped motion's time may come to its end before the
+/// sample there is left to the next motion (which starts at that pose).
+const WARP_END_TOLERANCE: f64 = 1e-9;
 
 /// How many samples from `j` on (of `n`, every `dt`) repeat the sample at
 /// `t`: `m` rests at its pose from `t` to some end (less a nanosecond).

@@ -92,6 +92,11 @@ impl Program {
         }
     }
 
+    /// The configuration it was built with.
+    pub fn config(&self) -> &ScriptConfig {
+        &self.session.config
+    }
+
     /// The script's name.
     pub fn file(&self) -> &str {
         &self.file
@@ -168,14 +173,15 @@ impl Program {
         }
     }
 
-    /// The state the last played motion ended in (while a sink is attached).
+    /// The state the last played motion ended in, as played (while a sink
+    /// is attached).
     pub fn state(&self) -> Option<Kin> {
         self.session
             .producer
             .lock()
             .ok()?
             .as_ref()
-            .map(|p| p.last())
+            .map(|p| p.played())
     }
 
     /// Play every following motion `k` times as fast (a REPL's `speed`).
@@ -235,7 +241,37 @@ impl Program {
     /// Evaluate more source against the same scope, functions and sink
     /// (variables, functions and imports persist from line to line).
     pub fn eval_line(&mut self, src: &str) -> Result<Dynamic, ScriptError> {
-        let name = "<input>";
+        self.eval_source(src, "<input>", true)
+    }
+
+    /// Evaluate a script file's source against the same scope, functions
+    /// and sink (a prompt's `run FILE`): its errors are located in `name`,
+    /// and its imports are searched in `dir` (its folder) before the search
+    /// path. Its variables and functions persist, its imports do not.
+    pub fn eval_file(
+        &mut self,
+        src: &str,
+        name: &str,
+        dir: Option<&Path>,
+    ) -> Result<Dynamic, ScriptError> {
+        let file_dir = self.session.file_dir.clone();
+        let set = move |d: Option<std::path::PathBuf>| {
+            if let Ok(mut f) = file_dir.lock() {
+                *f = d;
+            }
+        };
+        set(dir.map(Path::to_path_buf));
+        let r = self.eval_source(src, name, false);
+        set(None);
+        r
+    }
+
+    fn eval_source(
+        &mut self,
+        src: &str,
+        name: &str,
+        keep_imports: bool,
+    ) -> Result<Dynamic, ScriptError> {
         if let Ok(mut s) = self.session.sources.lock() {
             s.insert(name.to_string(), src.to_string());
         }
@@ -270,6 +306,9 @@ impl Program {
             .eval_ast_with_scope::<Dynamic>(&mut self.scope, &merged);
         self.lib = merged.clone_functions_only();
         let r = r.map_err(|e| fix(self.error(&e, Some(&merged))))?;
+        if !keep_imports {
+            return Ok(r);
+        }
         for stmt in src.split(';') {
             let s = stmt.trim();
             if s.starts_with("import ") && !s.contains('\n') {

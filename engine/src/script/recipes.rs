@@ -86,6 +86,15 @@ pub fn parse(name: &str, path: &Path, text: &str) -> RecipeModule {
 pub fn list(search_path: &[PathBuf]) -> Vec<RecipeModule> {
     let mut out: Vec<RecipeModule> = Vec::new();
     for dir in search_path {
+        if super::stdlib::is_builtin(dir) {
+            for (name, text) in super::stdlib::MODULES {
+                let m = parse(name, &dir.join(format!("{name}.rhai")), text);
+                if !m.recipes.is_empty() && !out.iter().any(|o| o.name == m.name) {
+                    out.push(m);
+                }
+            }
+            continue;
+        }
         let Ok(entries) = std::fs::read_dir(dir) else {
             continue;
         };
@@ -139,7 +148,7 @@ mod tests {
 
     #[test]
     fn stdlib_is_documented() {
-        let mods = list(&[crate::script::config::default_stdlib()]);
+        let mods = list(&[crate::script::config::stdlib_root()]);
         let names: Vec<&str> = mods.iter().map(|m| m.name.as_str()).collect();
         for n in ["paper", "shapes", "tuning"] {
             assert!(names.contains(&n), "{names:?}");

@@ -5,7 +5,7 @@
 use super::config::ScriptConfig;
 use super::memory::{self, MemoryMeter};
 use super::producer::{Sampler, SharedTable};
-use super::resolver::Sources;
+use super::resolver::{FileDir, Sources};
 use rhai::{Dynamic, Engine, AST};
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, OnceLock, Weak};
@@ -99,6 +99,9 @@ pub struct Session {
     pub(crate) ast: Mutex<Option<Arc<AST>>>,
     /// Name of the main script (for locations).
     pub main_file: Mutex<String>,
+    /// The folder of a file evaluated into a running program (a prompt's
+    /// `run FILE`): searched before the search path while it is evaluated.
+    pub file_dir: FileDir,
     /// The configuration.
     pub config: ScriptConfig,
 }

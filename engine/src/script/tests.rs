@@ -3,7 +3,7 @@
 
 use super::producer::{discontinuity, pose_stream_sink_for_tests};
 use super::*;
-use crate::stream::{SP_END, SP_SEGMENT_START, SP_STEP};
+use crate::stream::{Setpoint, SP_END, SP_SEGMENT_START, SP_STEP};
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
@@ -963,4 +963,95 @@ fn with_a_meter_a_growing_heap_stops_the_script_at_its_budget() {
         "limit reached: the script's data passed 64 MiB of memory"
     );
     assert_eq!(e.line, 2, "{e}");
+}
+
+/// A sink whose feed (the operator's `speed`) changes to `to` once `at`
+/// setpoints were pushed.
+#[derive(Default)]
+struct FeedSink {
+    setpoints: Vec<Setpoint>,
+    at: usize,
+    to: f64,
+}
+
+impl SetpointSink for FeedSink {
+    fn push(&mut self, sp: Setpoint) -> Result<(), Stop> {
+        self.setpoints.push(sp);
+        Ok(())
+    }
+
+    fn feed(&self) -> Option<f64> {
+        Some(if self.setpoints.len() < self.at {
+            1.0
+        } else {
+            self.to
+        })
+    }
+}
+
+fn run_feed(src: &str, at: usize, to: f64) -> Vec<Setpoint> {
+    let mut p = Program::compile("feed.rhai", src, ScriptConfig::default()).unwrap();
+    let (sink, r) = p.run(FeedSink {
+        at,
+        to,
+        ..FeedSink::default()
+    });
+    r.unwrap();
+    sink.setpoints
+}
+
+/// `speed 200%` 1 s into a 4 s move: the move speeds up over the ramp and
+/// ends sooner by what the warp predicts, continuous in position, velocity
+/// and acceleration (the chain rule's `v·dr/dt` term included: without it
+/// a sample's velocity is off the trapezoid of its accelerations by 2e-6
+/// m/s, ten times the tolerance, within 10 ms of the change), at its target,
+/// its peak speed doubled.
+#[test]
+fn a_feed_change_warps_the_motion_playing() {
+    use crate::script::feed::FEED_RAMP_SECONDS;
+    let src = "play(move_to(pose(0, 0, 40, 0, 0, 0), 4));";
+    let (plain, _) = run(src);
+    let plain = plain.setpoints;
+    assert_eq!(plain.len(), 4001);
+    // A feed that stays at 1 changes nothing, to the bit.
+    assert_eq!(run_feed(src, usize::MAX, 2.0), plain);
+
+    let sps = run_feed(src, 1000, 2.0);
+    // 1 s as written, the ramp (its mean factor 1.5), the rest at twice.
+    let rest = 4.0 - 1.0 - 1.5 * FEED_RAMP_SECONDS;
+    let expect = 1000.0 + FEED_RAMP_SECONDS * 1e3 + rest / 2.0 * 1e3 + 1.0;
+    assert!(
+        (sps.len() as f64 - expect).abs() <= 2.0,
+        "{} setpoints, expected {expect}",
+        sps.len()
+    );
+    assert_eq!(sps[..1000], plain[..1000]);
+    assert_eq!(discontinuity(&sps, 1e-3, 1e-8, 2e-7), None);
+    let end = sps.last().unwrap();
+    assert_eq!(end.flags, SP_END);
+    assert!((end.pose[2] - 0.040).abs() < 1e-12 && end.vel[2] == 0.0);
+    let peak = |s: &[Setpoint]| s.iter().map(|sp| sp.vel[2]).fold(0.0, f64::max);
+    let ratio = peak(&sps) / peak(&plain);
+    assert!((ratio - 2.0).abs() < 1e-3, "peak speed ×{ratio}");
+}
+
+/// `speed 50%` from the start of a move and a hold: both take twice as
+/// long, and the hold is still at rest.
+#[test]
+fn a_slower_feed_stretches_moves_and_holds_alike() {
+    use crate::script::feed::FEED_RAMP_SECONDS;
+    let src = "play(move_to(pose(0, 0, 10, 0, 0, 0), 1)); play(hold(1));";
+    let sps = run_feed(src, 0, 0.5);
+    // The ramp covers 0.75 × its duration of motion time; the rest at half.
+    let expect = FEED_RAMP_SECONDS * 1e3 + (2.0 - 0.75 * FEED_RAMP_SECONDS) * 2e3 + 1.0;
+    assert!(
+        (sps.len() as f64 - expect).abs() <= 2.0,
+        "{} setpoints, expected {expect}",
+        sps.len()
+    );
+    assert_eq!(discontinuity(&sps, 1e-3, 1e-8, 2e-7), None);
+    let tail = &sps[sps.len() - 1900..];
+    assert!(tail
+        .iter()
+        .all(|sp| (sp.pose[2] - 0.010).abs() < 1e-12 && sp.vel[2] == 0.0));
 }

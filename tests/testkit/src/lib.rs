@@ -159,3 +159,27 @@ pub fn count_allocations<R>(f: impl FnOnce() -> R) -> (R, Allocations) {
     let seen = measure(&mut || out = Some((f.take().expect("called once"))()));
     (out.expect("ran"), seen)
 }
+
+/// The tare's mass and window from the summary's `tare:` line
+/// ("payload 1.000 kg from the gravity currents at home (t = 0.50–1.00 s, …").
+pub fn tare_of(stdout: &str) -> (f64, f64) {
+    let line = stdout
+        .lines()
+        .find(|l| l.trim_start().starts_with("tare:"))
+        .unwrap_or_else(|| panic!("no tare line in\n{stdout}"));
+    let mass = line
+        .split("payload ")
+        .nth(1)
+        .and_then(|s| s.split(" kg").next())
+        .unwrap_or_else(|| panic!("no estimate in {line}"))
+        .parse::<f64>()
+        .unwrap();
+    let to = line
+        .split('–')
+        .nth(1)
+        .and_then(|s| s.split(" s").next())
+        .unwrap()
+        .parse::<f64>()
+        .unwrap();
+    (mass, to)
+}

@@ -35,6 +35,8 @@
 //! assert!((k.p[2] - 0.02).abs() < 1e-12);
 //! ```
 
+pub mod track;
+
 use crate::pose::euler_rate_matrix;
 use nalgebra::{Matrix3, Rotation3, Vector3};
 use std::f64::consts::PI;
@@ -259,6 +261,10 @@ pub enum Motion {
         /// How the velocity at an inner waypoint is chosen.
         shape: WaypointShape,
     },
+    /// Timed poses read from a table (`trajectory("file.csv")`), smoothly
+    /// interpolated between its rows; absolute (relative to home), as a
+    /// `move_to` target is.
+    Track(Arc<track::Track>),
     /// Quintic from one full state to another (a smooth join).
     Quintic {
         /// Start state.
@@ -503,7 +509,12 @@ pub(crate) fn quintic_coefficients(
 }
 
 /// Quintic from `(p0, v0, a0)` to `(p1, v1, a1)` over `T`, evaluated at `t`.
-fn quintic(from: (f64, f64, f64), to: (f64, f64, f64), big_t: f64, t: f64) -> (f64, f64, f64) {
+pub(crate) fn quintic(
+    from: (f64, f64, f64),
+    to: (f64, f64, f64),
+    big_t: f64,
+    t: f64,
+) -> (f64, f64, f64) {
     let [c0, c1, c2, c3, c4, c5] = quintic_coefficients(from, to, big_t);
     let t = t.clamp(0.0, big_t);
     let p = c0 + t * (c1 + t * (c2 + t * (c3 + t * (c4 + t * c5))));
@@ -624,6 +635,7 @@ impl Motion {
             Motion::Chirp(c) => c.duration,
             Motion::Step { hold, .. } => *hold,
             Motion::Waypoints { points, .. } => points.iter().map(|p| p.1).sum(),
+            Motion::Track(t) => t.duration(),
             Motion::Seq(parts) => parts.iter().map(|m| m.duration()).sum(),
             Motion::Chain(l) => l.end,
             Motion::Sum(a, b) => a.duration().max(b.duration()),
@@ -649,6 +661,7 @@ impl Motion {
             Motion::Step { .. } => "step".into(),
             Motion::MoveTo { .. } => "move_to".into(),
             Motion::Waypoints { points, .. } => format!("waypoints({} points)", points.len()),
+            Motion::Track(t) => format!("trajectory({} rows)", t.len()),
             Motion::Quintic { .. } => "join".into(),
             Motion::Custom { .. } => "motion(closure)".into(),
             Motion::Seq(p) => format!("sequence of {}", p.len()),
@@ -766,6 +779,7 @@ impl Motion {
                 points,
                 shape,
             } => waypoints_eval(from.unwrap_or_default(), points, *shape, t),
+            Motion::Track(track) => track.eval(t),
             Motion::Quintic { from, to, duration } => {
                 let mut k = Kin::default();
                 for i in 0..6 {
