@@ -23,6 +23,10 @@ pub struct CheckArgs {
     /// each joint needs in A) to this CSV file.
     #[arg(long, value_name = "FILE")]
     pub dump: Option<PathBuf>,
+    /// The pose stream depth the run will use (`run --ring N`): a stretch
+    /// of script computation longer than half of it is warned about.
+    #[arg(long, default_value_t = crate::common::RUN_RING, value_name = "N", value_parser = crate::common::ring_depth)]
+    pub ring: usize,
     #[command(flatten)]
     pub load: LoadArgs,
     #[command(flatten)]
@@ -111,7 +115,7 @@ pub fn run(args: &CheckArgs) -> Result<(), Failure> {
         );
         return Ok(());
     }
-    print_report(&args.script, &report);
+    print_report(&args.script, &report, args.ring);
     if let Some(b) = &report.budget {
         print_budget(b, &report, model.payload.mass);
     }
@@ -189,7 +193,7 @@ fn origin_name(r: &CheckReport, id: u32) -> String {
     r.origins.get(id as usize).cloned().unwrap_or_default()
 }
 
-fn print_report(script: &std::path::Path, r: &CheckReport) {
+fn print_report(script: &std::path::Path, r: &CheckReport, ring: usize) {
     println!("{}: ok, within every limit", script.display());
     println!(
         "  duration        {:.3} s ({} setpoints at 1 kHz)",
@@ -254,13 +258,13 @@ fn print_report(script: &std::path::Path, r: &CheckReport) {
             c.seconds * 1e3,
             c.t,
             in_parens(&origin),
-            crate::common::RUN_RING as f64
+            ring as f64
         );
-        if c.seconds * 1e3 > crate::common::RUN_RING as f64 * 0.5 {
+        if c.seconds * 1e3 > ring as f64 * 0.5 {
             println!(
                 "  warning: the script computed for {:.0} ms without a setpoint; a real-time run streams only what it buffered ahead ({:.0} ms): compute before the first play, or give --ring more",
                 c.seconds * 1e3,
-                crate::common::RUN_RING as f64
+                ring as f64
             );
         }
     }

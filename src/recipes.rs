@@ -5,6 +5,7 @@
 use crate::common::Failure;
 use clap::Args;
 use engine::script::recipes;
+use engine::script::recipes::SELF_TEST;
 use engine::script::ScriptConfig;
 
 /// List recipe modules and their recipes.
@@ -13,9 +14,6 @@ pub struct RecipesArgs {
     /// Show only this module (e.g. `paper`).
     pub module: Option<String>,
 }
-
-/// The name of a module's self-test (played by the test suite).
-const SELF_TEST: &str = "demo";
 
 pub fn run(args: &RecipesArgs) -> Result<(), Failure> {
     let cfg = ScriptConfig::for_script_dir(Some(".".into()));
@@ -57,6 +55,9 @@ pub fn run(args: &RecipesArgs) -> Result<(), Failure> {
         for r in m.recipes.iter().filter(|r| r.name != SELF_TEST) {
             println!("  {}::{}({})", m.name, r.name, r.params.join(", "));
             println!("      {}", r.doc);
+            if let Some(e) = &r.example {
+                println!("      e.g. {}::{e}", m.name);
+            }
         }
         if let Some(r) = m.recipes.iter().find(|r| r.name == SELF_TEST) {
             println!("  self-test: {}::{SELF_TEST}()", m.name);

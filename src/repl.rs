@@ -325,8 +325,12 @@ impl Prompt {
     /// overload with its doc), a recipe module or one of its recipes.
     fn help_on(&self, name: &str) -> String {
         let recipe_line = |m: &recipes::RecipeModule, r: &recipes::Recipe| {
+            let example = match &r.example {
+                Some(e) => format!("\n    e.g. {}::{e}", m.name),
+                None => String::new(),
+            };
             format!(
-                "{}::{}({})\n    {}",
+                "{}::{}({})\n    {}{example}",
                 m.name,
                 r.name,
                 r.params.join(", "),

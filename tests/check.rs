@@ -143,6 +143,9 @@ fn recipes_lists_stdlib() {
         "paper::b1()",
         "shapes::figure_eight(width, period, rounds)",
         "tuning::sweep(",
+        // An example call from each module's self-test.
+        "e.g. shapes::figure_eight(40, 2, 2)",
+        "e.g. paper::b3_axis(\"y\")",
     ] {
         assert!(text.contains(s), "{s} missing from:\n{text}");
     }
@@ -334,6 +337,34 @@ fn trajectory_replays_a_table_from_the_scripts_folder() {
         .flat_map(|(x, y)| (1..7).map(move |i| (x[i] - y[i]).abs()))
         .fold(0.0f64, f64::max);
     assert!(worst < 1e-5, "replayed poses differ by {worst} mm/deg");
+    // `run` plays it like any motion: the log's targets are the table's.
+    let log = d("replay-run.csv");
+    let out = mpscript(&[
+        "run",
+        &s(&d("replay.rhai")),
+        "--backend",
+        "kinematic",
+        "--fast",
+        "--log",
+        &s(&log),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let run = engine::log::read::RunLog::read(&log).expect("the run's log");
+    let z = run.column("target_z_mm").expect("target_z_mm");
+    let (lo, hi) = a
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(l, h), r| (l.min(r[3]), h.max(r[3])));
+    let (rlo, rhi) = z
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(l, h), v| (l.min(*v), h.max(*v)));
+    assert!(
+        (rlo - lo).abs() < 1e-3 && (rhi - hi).abs() < 1e-3,
+        "run's z {rlo}..{rhi} mm, the table's {lo}..{hi} mm"
+    );
 
     // The paper's layout: absolute, SI, no time column; a 5 mm
     // minimum-jerk rise. Its first row twice: it starts at rest exactly, so

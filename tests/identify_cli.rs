@@ -374,6 +374,36 @@ fn the_tare_warns_before_the_motion_and_auto_uses_it() {
     );
     let (dry_mass, _) = testkit::tare_of(&text(&out.stdout));
     assert!((dry_mass - 1.0).abs() <= 0.05, "with friction: {dry_mass}");
+    // The machine's dry friction not told: the hold's dither averages it
+    // out (at rest: 0.886 kg; measured dithered: 1.001 kg).
+    let untold = dir.path().join("untold.csv");
+    let out = run_sim(
+        &script,
+        &untold,
+        &[&sim[..], &["--payload", "0.3", "--sim-coulomb", "0.02"]].concat(),
+    );
+    let (untold_mass, _) = testkit::tare_of(&text(&out.stdout));
+    assert!(
+        (untold_mass - 1.0).abs() <= 0.05,
+        "friction not told: {untold_mass}"
+    );
+    // The dither: flagged through the window, 1.5 mm along z, gone before the motion.
+    let log = engine::log::read::RunLog::read(&untold).unwrap();
+    let flagged: Vec<f64> = (0..log.len())
+        .filter(|&k| log.flags[k] & engine::log::F_TARE_DITHER != 0)
+        .map(|k| log.t[k])
+        .collect();
+    let (first, last) = (flagged[0], flagged[flagged.len() - 1]);
+    assert!(
+        first <= 0.26 && (1.24..1.26).contains(&last),
+        "dithered {first}–{last} s"
+    );
+    let z = log.column("setpoint_z_mm").expect("setpoint_z_mm");
+    let peak = (0..log.len())
+        .filter(|&k| log.t[k] < 1.5)
+        .map(|k| z[k].abs())
+        .fold(0.0, f64::max);
+    assert!((peak - 1.5).abs() < 0.05, "dither peak {peak} mm");
 
     // Before the tare, the description's payload (none): a lighter feed-forward.
     let k0 = a.t.iter().position(|t| *t >= 0.2).unwrap();

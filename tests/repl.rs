@@ -768,3 +768,116 @@ fn speed_acts_on_the_motion_playing_now() {
     let (_, d2, d3) = motion_end_and_smoothness(&log, tick as usize);
     assert_smooth(d2, d3);
 }
+
+/// An operator's habits at the prompt, through the terminal: `run FILE`
+/// refuses a file out of reach before anything moves, names a file's own
+/// errors, imports from the file's folder; a partial `goto` keeps the other
+/// axes and `at` sets its speed; `time()` is the engine's; `help` explains a
+/// verb and a recipe (with an example call); `status` says paused.
+#[test]
+fn run_goto_help_time_and_status_as_an_operator_types_them() {
+    let Some(r) = Repl::start("operator") else {
+        return;
+    };
+    let dir = r.path().join("work");
+    std::fs::create_dir(&dir).unwrap();
+    let put = |name: &str, src: &str| {
+        let p = dir.join(name);
+        std::fs::write(&p, src).unwrap();
+        p.display().to_string()
+    };
+    put(
+        "mine.rhai",
+        "fn nudge() { move_to(pose(#{ z: 2 }), 0.1) }\n",
+    );
+    let reach = put(
+        "reach.rhai",
+        "play(move_to(pose(#{ x: 60, roll: 20 }), 1));\n",
+    );
+    let bad = put("bad.rhai", "play(hold(0.05));\nplay(no_such_motion(1));\n");
+    let good = put(
+        "good.rhai",
+        "import \"mine\" as mine;\nplay(mine::nudge());\n",
+    );
+
+    let s = r.line(&format!("run {reach}"));
+    let s = if s.contains("the platform did not move") {
+        s
+    } else {
+        r.wait_for("the platform did not move", 1, 20.0)
+    };
+    assert!(s.contains(&format!("run {reach}: refused")), "{s}");
+    r.line(&format!("run {bad}"));
+    let s = r.wait_for(&format!("{bad}:2:"), 1, 20.0);
+    assert!(
+        s.contains("no_such_motion") && !s.contains("<input>"),
+        "{s}"
+    );
+    r.line(&format!("run {good}"));
+    r.wait_for(&format!("done: run {good}"), 1, 20.0);
+
+    r.line("goto z 10");
+    r.wait_for("done: goto", 1, 20.0);
+    r.line("goto x 5 at 20");
+    let s = r.wait_for("done: goto", 2, 20.0);
+    let last = s.lines().rfind(|l| l.starts_with("done: goto")).unwrap();
+    // A minimum-jerk move peaks at 1.875 times its mean speed: 5 mm at a
+    // peak of 20 mm/s takes 0.469 s.
+    assert!(last.contains("(0.469 s)"), "{last}");
+    let e = r.estimate();
+    let want = [5.0, 0.0, 10.0, 0.0, 0.0, 0.0];
+    for i in 0..6 {
+        assert!(
+            (e[i] - want[i]).abs() < 1e-3,
+            "estimate {e:?}, want {want:?}"
+        );
+    }
+
+    let s = r.line("time()");
+    let t: f64 = s
+        .lines()
+        .rev()
+        .filter_map(|l| l.trim().parse().ok())
+        .next()
+        .unwrap_or_else(|| panic!("no time in:\n{s}"));
+    let status = r.line("status");
+    let engine_t: f64 = status
+        .lines()
+        .rev()
+        .find_map(|l| {
+            l.strip_prefix("phase ")
+                .and_then(|l| l.split("  t ").nth(1))
+        })
+        .and_then(|l| l.split(' ').next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("no engine time in:\n{status}"));
+    assert!(
+        t > 1.0 && t <= engine_t,
+        "time() {t} s, then the engine at {engine_t} s"
+    );
+
+    let s = r.line("help goto");
+    assert!(
+        s.contains("goto AXIS VALUE") && s.contains("at MM/S"),
+        "{s}"
+    );
+    let s = r.line("help shapes::helix");
+    assert!(
+        s.contains("shapes::helix(radius, height, freq, turns)")
+            && s.contains("e.g. shapes::helix(15, 10, 0.5, 3)"),
+        "{s}"
+    );
+
+    r.line("goto z 0 over 4");
+    std::thread::sleep(Duration::from_millis(300));
+    r.line("pause");
+    std::thread::sleep(Duration::from_millis(500));
+    let s = r.line("status");
+    assert!(
+        s.lines().rev().any(|l| l.starts_with("phase paused")),
+        "{s}"
+    );
+    r.line("resume");
+    r.wait_for("done: goto", 3, 20.0);
+    r.exit();
+}

@@ -367,6 +367,20 @@ fn a_script_that_computes_between_two_plays_runs_from_its_buffer() {
         .and_then(|v| v.parse().ok())
         .unwrap_or_else(|| panic!("{line}"));
     assert!(ms > 20.0 && line.contains("pause.rhai:4:1"), "{line}");
+    assert!(!stdout.contains("warning: the script computed"), "{stdout}");
+    // Judged against a ring of about the stretch (twice what it warns
+    // beyond: a second measurement may come out up to 2× faster), warned.
+    let ring = (ms as usize).max(2).to_string();
+    let out = bin()
+        .args(["check", "--ring", &ring])
+        .arg(&script)
+        .output()
+        .unwrap();
+    let warned = text(&out.stdout);
+    assert!(
+        warned.contains("warning: the script computed for") && warned.contains("give --ring more"),
+        "--ring {ring}:\n{warned}"
+    );
     let log = dir.path().join("pause.csv");
     let out = run_kinematic(&script, &[], Some(&log));
     assert_eq!(out.status.code(), Some(0), "{}", text(&out.stdout));

@@ -409,12 +409,9 @@ fn hidden_robot(dir: &Path) -> PathBuf {
     robot
 }
 
-/// Where [`run_on_hidden_board`]'s arguments name the hidden description.
-const ROBOT: &str = "{robot}";
-
 /// `mpscript run SCRIPT --backend solo ARGS… --log LOG` over `net` against
 /// `fake-board --sim` carrying the hidden machine ([`hidden_robot`], written
-/// to `dir`; [`ROBOT`] in ARGS is its path). A board starved of its core on
+/// to `dir`; the run is not told it). A board starved of its core on
 /// a loaded 2-core machine (load 9 measured) loses the link ("no sensor data
 /// for 50 ms"): that is the machine, not the run; up to three attempts.
 fn run_on_hidden_board(
@@ -438,15 +435,11 @@ fn run_on_hidden_board(
             robot_arg,
         ],
     );
-    let args: Vec<&str> = args
-        .iter()
-        .map(|a| if *a == ROBOT { robot_arg } else { a })
-        .collect();
     let mut attempt = 0;
     loop {
         attempt += 1;
         let out = solo_command(net, script, &offsets, log)
-            .args(&args)
+            .args(args)
             .output()
             .unwrap();
         if attempt == 3 || !text(&out.stdout).contains("link lost") {
@@ -457,13 +450,13 @@ fn run_on_hidden_board(
     }
 }
 
-/// The tare over raw Ethernet (issue 16, item 4): a run told no payload,
-/// against `fake-board --sim` carrying the hidden 1.0 kg (and the joints'
-/// dry friction, told), weighs it at home and warns before the motion
-/// starts. Its weight is asserted only within 25 %, not the issue's 5 %:
-/// the joints' stiction at the hold makes it 0.974–1.113 kg from run to run
-/// (six runs; a seventh above 1.15 kg) (docs/identify.md, *Fake-board
-/// rehearsal*). ≈ 10 s.
+/// The tare over raw Ethernet (issue 16, item 4): a run told no payload
+/// and no friction (the embedded description), against `fake-board --sim`
+/// carrying the hidden 1.0 kg and the joints' dry friction, weighs it at
+/// home within 5 % and warns before the motion starts. The hold's dither
+/// makes the friction average out (without it, 0.974–1.113 kg from run to
+/// run with the friction told: docs/identify.md, *Fake-board rehearsal*).
+/// ≈ 10 s.
 #[test]
 fn the_tare_over_raw_ethernet_weighs_the_boards_payload() {
     let test = "the_tare_over_raw_ethernet_weighs_the_boards_payload";
@@ -483,7 +476,7 @@ fn the_tare_over_raw_ethernet_weighs_the_boards_payload() {
         &net,
         dir.path(),
         &script,
-        &["--control", "full", "--robot", ROBOT, "--payload", "0"],
+        &["--control", "full", "--payload", "0"],
         &log,
     );
     let (stdout, stderr) = (text(&out.stdout), text(&out.stderr));
@@ -494,7 +487,7 @@ fn the_tare_over_raw_ethernet_weighs_the_boards_payload() {
     let (mass, _) = testkit::tare_of(&stdout);
     eprintln!("tare {mass} kg");
     assert!(
-        (mass - 1.0).abs() <= 0.25,
+        (mass - 1.0).abs() <= 0.05,
         "tare {mass} kg of the board's 1.0 kg"
     );
     assert!(

@@ -27,7 +27,10 @@
 //!    current, gains, current limit);
 //! 8. **estimate** — the pose from the measured joints (rigid-fit FK);
 //!    during the home hold at the start, the tare ([`crate::tare`]): the
-//!    payload's mass from the gravity currents, published in
+//!    payload's mass from the gravity currents (averaged while the target
+//!    dithers about home so the joints' dry friction averages out: the
+//!    dither is added to the script's target at stage 2, and to the start's
+//!    approach, flagged `F_TARE_DITHER`), published in
 //!    [`Signals::tare`] (and, with [`ControlConfig::payload_auto`], taken
 //!    into the feed-forward's mass model) before the motion starts;
 //! 9. **record** — a fixed-size [`TickRecord`] and the [`Status`] snapshot.
@@ -106,7 +109,7 @@ use crate::pose::{coord_rates_to_twist, Pose};
 pub use crate::robot::ControlMode;
 use crate::robot::{Joints, RobotModel, NJ};
 use crate::status::{Phase, Status, StatusCell};
-use crate::stream::{take, Setpoint, SetpointConsumer, SP_END, SP_IDLE};
+use crate::stream::{at_home_still, holds_home, take, Setpoint, SetpointConsumer, SP_END, SP_IDLE};
 use crate::tare::{Tare, TareCell, TareSettings, TareState};
 use nalgebra::{SMatrix, SVector};
 use std::fmt;
@@ -379,6 +382,8 @@ impl ControlConfig {
                 window: model.control.tare_window,
                 tolerance: model.control.tare_tolerance[0],
                 tolerance_kg: model.control.tare_tolerance[1],
+                dither: model.control.tare_dither,
+                dither_hz: model.control.tare_dither_hz,
             },
             payload_auto: false,
         }
@@ -727,6 +732,15 @@ impl Controller {
         matches!(self.mode, Mode::Start | Mode::Track)
     }
 
+    /// How many setpoints the next tick looks ahead in the stream, when it
+    /// decides whether the tare dithers ([`Tare::dither_lookahead`]): under
+    /// the virtual clock the loop waits for them (or the script's end), so
+    /// the decision does not depend on the two threads' race.
+    pub fn wants_lookahead(&self) -> Option<usize> {
+        let t = self.tick as f64 * self.cfg.period;
+        self.tare.dither_lookahead(t, self.cfg.period)
+    }
+
     /// The duration (s) of the rejoin blend in progress, if one is.
     pub fn rejoin_duration(&self) -> Option<f64> {
         match self.follow {
@@ -1028,11 +1042,28 @@ impl Controller {
     ///
     /// # Real-time
     fn take(&mut self, stream: &mut SetpointConsumer, signals: &Signals, t: &mut TickState) {
+        if let Some(n) = self.tare.dither_lookahead(t.now, self.cfg.period) {
+            // The setpoint held back for the approach comes first.
+            let pending_home = self.pending.as_ref().is_none_or(at_home_still);
+            let ahead = n.saturating_sub(usize::from(self.pending.is_some()));
+            let tracking = matches!(self.mode, Mode::Approach(_) | Mode::Track);
+            self.tare
+                .decide_dither(tracking && pending_home && holds_home(stream, ahead));
+        }
         if matches!(self.mode, Mode::Start) {
             self.start(stream, signals, t);
         } else if let Mode::Approach(mv) = &mut self.mode {
             t.flags |= F_APPROACH;
-            let (st, complete) = mv.step();
+            let (mut st, complete) = mv.step();
+            // The approach to home at the start is the tare's hold too.
+            if let Some(d) = self.tare.dither(t.now) {
+                t.flags |= F_TARE_DITHER;
+                for i in 0..6 {
+                    st.p[i] += d.p[i];
+                    st.v[i] += d.v[i];
+                    st.a[i] += d.a[i];
+                }
+            }
             self.filter.reset(st);
             if complete {
                 self.mode = Mode::Track;
@@ -1231,6 +1262,14 @@ impl Controller {
                     }
                 }
                 None => self.follow = Follow::Stream,
+            }
+        }
+        if let Some(d) = self.tare.dither(t.now) {
+            t.flags |= F_TARE_DITHER;
+            for i in 0..6 {
+                p[i] += d.p[i];
+                v[i] += d.v[i];
+                a[i] += d.a[i];
             }
         }
         t.goal = Some((p, v, a));

@@ -532,6 +532,18 @@ pub fn start(
                             std::thread::yield_now();
                         }
                     }
+                    if let (true, Some(n)) = (opts.fast, ctl.wants_lookahead()) {
+                        // The tare's look down the stream sees what a real-time
+                        // run's script, running ahead, has produced by then.
+                        let t0 = Instant::now();
+                        let n = n.min(sp_cons.capacity().get());
+                        while sp_cons.occupied_len() < n
+                            && !signals.producer_done.load(Ordering::Acquire)
+                            && t0.elapsed() < watchdog
+                        {
+                            std::thread::yield_now();
+                        }
+                    }
                     let rec = ctl.tick(backend.as_mut(), &mut sp_cons, &signals, &status, late);
                     // An idle prompt's platform at rest: sleep between ticks.
                     clock.relax(ctl.resting());

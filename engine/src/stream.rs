@@ -62,6 +62,26 @@ pub fn take(cons: &mut SetpointConsumer) -> Option<Setpoint> {
     cons.try_pop()
 }
 
+/// Whether `sp` holds home, still (pose and rates within 1e-9).
+pub fn at_home_still(sp: &Setpoint) -> bool {
+    sp.pose.iter().chain(&sp.vel).all(|x| x.abs() < 1e-9)
+}
+
+/// Whether the next `n` setpoints are queued and each holds home, still.
+///
+/// # Real-time
+/// Reads at most `n` queued setpoints; takes none.
+pub fn holds_home(cons: &SetpointConsumer, n: usize) -> bool {
+    let mut seen = 0;
+    for sp in cons.iter().take(n) {
+        if !at_home_still(sp) {
+            return false;
+        }
+        seen += 1;
+    }
+    seen == n
+}
+
 /// Number of setpoints waiting.
 pub fn queued(cons: &SetpointConsumer) -> usize {
     cons.occupied_len()

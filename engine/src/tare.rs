@@ -8,7 +8,11 @@
 //!    simulator it starts unloaded at home and sags under the payload's
 //!    weight, on the robot the arming's hold has just handed over;
 //! 2. averages the measured joint angles and motor currents over the next
-//!    [`TareSettings::window`] (0.5 s);
+//!    [`TareSettings::window`] (0.5 s), while the platform **dithers**: a
+//!    small sine about home ([`TareSettings::dither_at`]; 1.5 mm along z at
+//!    4 Hz by default, faded in over the settling's last 0.25 s and out
+//!    over the 0.25 s after the window), so that every joint slides both
+//!    ways and its dry friction averages out of the currents;
 //! 3. fits the payload mass by a one-parameter least squares: at rest the
 //!    motors hold the legs, the bare platform (the known part `y0` of the
 //!    identification regressor, [`Dynamics::regressor_and_jacobian_from_joints`])
@@ -18,10 +22,16 @@
 //!    the legs fight each other with drop out), so
 //!    `m = y_cᵀ W (Jqᵀ τ − y0) / y_cᵀ W y_c`.
 //!
-//! It needs no motion, no velocity and no acceleration, so neither friction
-//! in motion nor the armature enters it; a joint's static friction can hold
-//! part of the weight, which is the estimate's main error on a machine with
-//! dry friction (measured in `docs/identify.md`).
+//! Over whole periods of the dither the inertial and viscous torques
+//! average to zero, and so does the dry friction's: the motion is half-wave
+//! antisymmetric, and so is the friction torque it meets once each joint
+//! slides (a joint held still by its stiction carries an unknown share of
+//! the weight, up to its Coulomb torque — 11 % of the payload's weight on
+//! the simulator with 0.02 N·m). Without the dither (`[control]
+//! tare_dither` all 0) the tare subtracts the description's Coulomb
+//! friction along each joint's settling motion instead ([`payload_mass`]).
+//! The dither's ticks are flagged `F_TARE_DITHER` and, like the engine's
+//! other own motions, left out of the tracking errors.
 //!
 //! The result ([`TareEstimate`]) is published once through a [`TareCell`]
 //! (atomics: the control thread never waits); `mpscript run` warns when it
@@ -51,7 +61,7 @@
 //! ```
 
 use crate::dynamics::Dynamics;
-use crate::robot::{Joints, NJ};
+use crate::robot::{ControlModel, Joints, NJ};
 use nalgebra::{SMatrix, SVector};
 use std::fmt;
 use std::sync::atomic::{AtomicU64, AtomicU8, Ordering};
@@ -68,16 +78,50 @@ pub struct TareSettings {
     pub tolerance: f64,
     /// ... and the absolute one (kg, 0.1): the larger of the two applies.
     pub tolerance_kg: f64,
+    /// The dither's amplitude per axis `[x, y, z, roll, pitch, yaw]` (m,
+    /// rad); all 0 turns it off ([`TareSettings::dither_at`]).
+    pub dither: [f64; 6],
+    /// The dither's frequency (Hz): a whole number of periods in the window.
+    pub dither_hz: f64,
 }
 
 impl Default for TareSettings {
+    /// The description's defaults ([`ControlModel`]'s).
     fn default() -> Self {
+        let c = ControlModel::default();
         TareSettings {
-            settle: 0.5,
-            window: 0.5,
-            tolerance: 0.15,
-            tolerance_kg: 0.1,
+            settle: c.tare_settle,
+            window: c.tare_window,
+            tolerance: c.tare_tolerance[0],
+            tolerance_kg: c.tare_tolerance[1],
+            dither: c.tare_dither,
+            dither_hz: c.tare_dither_hz,
         }
+    }
+}
+
+/// A small periodic motion added to the home hold ([`TareSettings::dither_at`]):
+/// pose offset, rates and accelerations relative to the target (m, rad).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Dither {
+    pub p: [f64; 6],
+    pub v: [f64; 6],
+    pub a: [f64; 6],
+}
+
+/// Quintic smoothstep on [0, 1] and its first two derivatives in `u`.
+fn smoothstep(u: f64) -> (f64, f64, f64) {
+    if u <= 0.0 {
+        (0.0, 0.0, 0.0)
+    } else if u >= 1.0 {
+        (1.0, 0.0, 0.0)
+    } else {
+        let (u2, u3) = (u * u, u * u * u);
+        (
+            u3 * (10.0 - 15.0 * u + 6.0 * u2),
+            30.0 * u2 * (1.0 - u) * (1.0 - u),
+            60.0 * u * (1.0 - u) * (1.0 - 2.0 * u),
+        )
     }
 }
 
@@ -85,6 +129,62 @@ impl TareSettings {
     /// The hold at home the tare needs at the start of a run (s).
     pub fn hold(&self) -> f64 {
         self.settle + self.window
+    }
+
+    /// Whether the home hold is dithered.
+    pub fn dithers(&self) -> bool {
+        self.window > 0.0 && self.dither_hz > 0.0 && self.dither.iter().any(|a| *a != 0.0)
+    }
+
+    /// The dither's fade in and out (s): half the settling time, at most 0.25 s.
+    pub fn dither_ramp(&self) -> f64 {
+        (0.5 * self.settle).min(0.25)
+    }
+
+    /// The dither at `t` (s since the start of the run) for a hold whose
+    /// averaging ends (or was cut short) at `end`: `A · e(t) · sin(2π f (t −
+    /// settle))`, `e` fading in over the ramp before the window, 1 through
+    /// it, fading out over the ramp after `end` (each fade a quintic
+    /// smoothstep, so the offset starts and ends with no step in position,
+    /// rate or acceleration). `None` outside.
+    ///
+    /// Why: a joint at rest is held partly by its dry friction, by an
+    /// amount that depends on where it came to rest. Moved back and forth
+    /// through a whole number of periods, each joint slides both ways; the
+    /// motion is half-wave antisymmetric (`d(t + T/2) = −d(t)`), so is the
+    /// friction torque it meets, and its mean over the window is zero; so
+    /// are the inertial and viscous torques'. What is left in the mean
+    /// current is the gravity the tare weighs (the configuration's change
+    /// enters to second order in the amplitude).
+    ///
+    /// # Real-time
+    /// A few floating-point operations.
+    pub fn dither_at(&self, t: f64, end: f64) -> Option<Dither> {
+        if !self.dithers() {
+            return None;
+        }
+        let ramp = self.dither_ramp();
+        let start = self.settle - ramp;
+        if t < start || t > end + ramp || end < start {
+            return None;
+        }
+        let (ei, di, ddi) = smoothstep((t - start) / ramp);
+        let (eo, dob, ddo) = smoothstep((t - end) / ramp);
+        let (eo, dob, ddo) = (1.0 - eo, -dob, -ddo);
+        let k = 1.0 / ramp;
+        let e = ei * eo;
+        let de = k * (di * eo + ei * dob);
+        let dde = k * k * (ddi * eo + 2.0 * di * dob + ei * ddo);
+        let w = std::f64::consts::TAU * self.dither_hz;
+        let (s, c) = (w * (t - self.settle)).sin_cos();
+        let mut d = Dither::default();
+        for i in 0..6 {
+            let amp = self.dither[i];
+            d.p[i] = amp * e * s;
+            d.v[i] = amp * (de * s + e * w * c);
+            d.a[i] = amp * (dde * s + 2.0 * de * w * c - e * w * w * s);
+        }
+        Some(d)
     }
 }
 
@@ -175,6 +275,11 @@ pub struct Tare {
     from: f64,
     /// The joints at the first tick: where the settling started from.
     q0: Option<Joints>,
+    /// Ticks of the window the dither ran through ([`Tare::dither`]).
+    dithered: u32,
+    /// Whether the dither runs: decided once, when it is due to start
+    /// ([`Tare::dither_lookahead`]).
+    dither_on: Option<bool>,
     state: TareState,
 }
 
@@ -189,6 +294,8 @@ impl Tare {
             n: 0,
             from: 0.0,
             q0: None,
+            dithered: 0,
+            dither_on: None,
             state: if settings.window > 0.0 {
                 TareState::Waiting
             } else {
@@ -200,6 +307,56 @@ impl Tare {
     /// Where it is.
     pub fn state(&self) -> TareState {
         self.state
+    }
+
+    /// The dither to add to the target at `t` (s since the start of the
+    /// run; [`TareSettings::dither_at`]): from the ramp before the window
+    /// until the ramp after it, or after the moment the target left home.
+    /// The control loop calls it on the ticks it follows the script's
+    /// target; a window it ran through entirely is averaged without the
+    /// dry-friction correction of [`payload_mass`].
+    ///
+    /// # Real-time
+    pub fn dither(&mut self, t: f64) -> Option<Dither> {
+        if self.dither_on != Some(true) {
+            return None;
+        }
+        let end = match self.state {
+            TareState::Waiting => self.settings.hold(),
+            TareState::Done(e) => e.to,
+            TareState::Missed { at } => at,
+            TareState::Off => return None,
+        };
+        let d = self.settings.dither_at(t, end)?;
+        if self.state == TareState::Waiting && t >= self.settings.settle {
+            self.dithered += 1;
+        }
+        Some(d)
+    }
+
+    /// When the dither is due to start at `t` and not yet decided: how many
+    /// setpoints, one per `period`, must be seen holding home still from
+    /// now for it to end before the target may leave (its fade-out
+    /// included). The control loop looks that far down the pose stream and
+    /// says what it saw ([`Tare::decide_dither`]): a motion that leaves home
+    /// earlier, or is not known that far ahead (the prompt's short ring),
+    /// is never dithered into.
+    pub fn dither_lookahead(&self, t: f64, period: f64) -> Option<usize> {
+        let s = &self.settings;
+        if self.dither_on.is_some()
+            || self.state != TareState::Waiting
+            || !s.dithers()
+            || t < s.settle - s.dither_ramp()
+        {
+            return None;
+        }
+        Some(((s.hold() + s.dither_ramp() - t) / period).ceil().max(0.0) as usize + 1)
+    }
+
+    /// Whether the target holds home long enough for the dither (see
+    /// [`Tare::dither_lookahead`]).
+    pub fn decide_dither(&mut self, holds_home: bool) {
+        self.dither_on = Some(holds_home);
     }
 
     /// One tick at time `t` (s since the start of the run): `at_home` says
@@ -245,7 +402,12 @@ impl Tare {
         let n = self.n as f64;
         let (qm, im) = (self.q.map(|x| x / n), self.i.map(|x| x / n));
         let q0 = self.q0.unwrap_or(qm);
-        let settled: Joints = std::array::from_fn(|j| qm[j] - q0[j]);
+        // Dithered, each joint slid both ways: its dry friction averages out.
+        let settled: Joints = if self.dithered >= self.n {
+            [0.0; NJ]
+        } else {
+            std::array::from_fn(|j| qm[j] - q0[j])
+        };
         self.state = TareState::Done(TareEstimate {
             mass: payload_mass(dynamics, &qm, &im, &settled).max(0.0),
             told: self.told,
@@ -419,6 +581,127 @@ mod tests {
         cell.publish(TareState::Done(e));
         assert_eq!(cell.get(), TareState::Done(e));
         assert!(e.warning().contains("1.000 kg") && e.warning().contains("0.300 kg"));
+    }
+
+    #[test]
+    fn the_dither_is_smooth_and_its_rates_are_its_derivatives() {
+        let s = TareSettings::default();
+        let (ramp, end) = (s.dither_ramp(), s.hold());
+        assert_eq!(s.dither_at(s.settle - ramp - 1e-6, end), None);
+        assert_eq!(s.dither_at(end + ramp + 1e-6, end), None);
+        let h = 1e-6;
+        let mut peak = 0.0f64;
+        // Through the fades and the window, and a hold cut short at 0.62 s.
+        for end in [end, 0.62] {
+            for k in 0..=1400 {
+                let t = s.settle - ramp + k as f64 * 1e-3;
+                let at = |t: f64| s.dither_at(t, end).unwrap_or_default();
+                let (d, m, p) = (at(t), at(t - h), at(t + h));
+                let v = (p.p[2] - m.p[2]) / (2.0 * h);
+                let a = (p.p[2] - 2.0 * d.p[2] + m.p[2]) / (h * h);
+                assert!((v - d.v[2]).abs() < 1e-6, "t {t}: v {v} vs {}", d.v[2]);
+                assert!(
+                    (a - d.a[2]).abs() < 2e-3 * (1.0 + d.a[2].abs()),
+                    "t {t}: a {a} vs {}",
+                    d.a[2]
+                );
+                assert_eq!(d.p[0], 0.0);
+                peak = peak.max(d.p[2].abs());
+            }
+        }
+        assert!((peak - s.dither[2]).abs() < 1e-6, "{peak}");
+        // Starts and ends at rest: no step in position, rate or acceleration.
+        for t in [s.settle - ramp, end + ramp] {
+            let d = s.dither_at(t, end).unwrap();
+            assert!(
+                d.p[2].abs() < 1e-12 && d.v[2].abs() < 1e-12 && d.a[2].abs() < 1e-9,
+                "{d:?}"
+            );
+        }
+        // Over the window, half-wave antisymmetric: its mean is zero.
+        let n = (s.window / 1e-3).round() as usize;
+        let mean: f64 = (0..n)
+            .map(|k| s.dither_at(s.settle + k as f64 * 1e-3, end).unwrap().p[2])
+            .sum::<f64>()
+            / n as f64;
+        assert!(mean.abs() < 1e-12, "{mean}");
+        for k in 0..n / 2 {
+            let t = s.settle + k as f64 * 1e-3;
+            let half = 0.5 / s.dither_hz;
+            let (a, b) = (
+                s.dither_at(t, end).unwrap(),
+                s.dither_at(t + half, end).unwrap(),
+            );
+            assert!((a.p[2] + b.p[2]).abs() < 1e-12);
+        }
+        let off = TareSettings {
+            dither: [0.0; 6],
+            ..s
+        };
+        assert_eq!(off.dither_at(0.7, end), None);
+    }
+
+    /// One joint: a PD to the dithered reference, dry friction that sticks
+    /// below `c`, a constant gravity torque. The mean drive torque over the
+    /// window is the gravity torque, wherever the joint came to rest; at rest
+    /// without the dither it is off by up to the friction.
+    #[test]
+    fn a_dither_averages_dry_friction_out_of_a_joint_s_holding_torque() {
+        let (kp, kd, inertia, c, g) = (10.0, 0.5, 2e-3, 0.02, 0.3);
+        let s = TareSettings::default();
+        let amp = 0.006; // rad of the joint for the platform's dither
+        let dt = 1e-5;
+        let hold = |dither: bool, q0: f64| {
+            let (mut q, mut v, mut sum, mut n) = (q0, 0.0f64, 0.0, 0usize);
+            let steps = (s.hold() / dt).round() as usize;
+            for k in 0..steps {
+                let t = k as f64 * dt;
+                let r = if dither {
+                    s.dither_at(t, s.hold())
+                        .map(|d| d.p[2] / s.dither[2] * amp)
+                        .unwrap_or(0.0)
+                } else {
+                    0.0
+                };
+                // The rest the joint would take without friction is g / kp
+                // below the reference.
+                let drive = kp * (r - q) - kd * v;
+                let free = drive - g;
+                let friction = if v.abs() > 1e-9 {
+                    -c * v.signum()
+                } else if free.abs() <= c {
+                    -free
+                } else {
+                    -c * free.signum()
+                };
+                let acc = (free + friction) / inertia;
+                let v_next = v + acc * dt;
+                // Dry friction stops the joint rather than reverse it.
+                v = if v != 0.0 && v_next.signum() != v.signum() {
+                    0.0
+                } else {
+                    v_next
+                };
+                q += v * dt;
+                if t >= s.settle {
+                    sum += drive;
+                    n += 1;
+                }
+            }
+            sum / n as f64
+        };
+        let band = c / kp;
+        for q0 in [-g / kp - 0.9 * band, -g / kp, -g / kp + 0.9 * band] {
+            let still = hold(false, q0);
+            let dithered = hold(true, q0);
+            assert!(
+                (dithered - g).abs() < 0.02 * c,
+                "from {q0}: {dithered} vs gravity {g}"
+            );
+            if q0 != -g / kp {
+                assert!((still - g).abs() > 0.5 * c, "from {q0}: {still}");
+            }
+        }
     }
 
     #[test]

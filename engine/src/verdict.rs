@@ -7,7 +7,7 @@
 //! segments; a label that comes back is `name #2`), over the rows where the
 //! platform *tracks* — not the engine's own motion ([`ENGINE_MOTION`]: the
 //! approach, stops, holds, pauses, underrun brakes, rejoins, parking, safe
-//! mode):
+//! mode, the tare's dither):
 //!
 //! - **relative RMSE**: translations and rotations apart, the RMS error vector
 //!   `√(Σ RMSE²)` (mm or deg) over the motion's amplitude `√(Σ A²)`, where an
@@ -42,15 +42,23 @@
 //! ```
 
 use crate::log::{
-    F_APPROACH, F_HOLD, F_PARK, F_PAUSED, F_REJOIN, F_SAFE, F_SATURATED, F_STOPPING, F_UNDERRUN,
+    F_APPROACH, F_HOLD, F_PARK, F_PAUSED, F_REJOIN, F_SAFE, F_SATURATED, F_STOPPING, F_TARE_DITHER,
+    F_UNDERRUN,
 };
 use crate::robot::{Threshold, TrackingLimits};
 use std::fmt;
 
 /// Flags of rows where the engine moves on its own (not tracking the
 /// script's target): these rows are not judged.
-pub const ENGINE_MOTION: u32 =
-    F_APPROACH | F_STOPPING | F_PARK | F_HOLD | F_SAFE | F_PAUSED | F_UNDERRUN | F_REJOIN;
+pub const ENGINE_MOTION: u32 = F_APPROACH
+    | F_STOPPING
+    | F_PARK
+    | F_HOLD
+    | F_SAFE
+    | F_PAUSED
+    | F_UNDERRUN
+    | F_REJOIN
+    | F_TARE_DITHER;
 
 /// How a segment went.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]

@@ -59,10 +59,13 @@ fn run_on(
         .producer_done
         .store(true, std::sync::atomic::Ordering::Relaxed);
     let status = StatusCell::default();
-    let cfg = ControlConfig {
+    let mut cfg = ControlConfig {
         mode,
         ..ControlConfig::from_model(model)
     };
+    // The feed-forward's own errors: a motion that holds home would get the
+    // tare's dither (`tests/identify_cli.rs` tests it), not part of them.
+    cfg.tare.dither = [0.0; 6];
     let mut ctl = Controller::new(model, cfg);
     let mut out = Vec::with_capacity(n);
     while !ctl.done() && out.len() < n + 2000 {

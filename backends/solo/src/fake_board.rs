@@ -227,6 +227,11 @@ pub struct BoardStats {
     pub errors: u64,
     /// Ticks in which at least one motor was enabled.
     pub enabled_ticks: u64,
+    /// Ticks [`run`] ran late, at once, to make good a late wake-up.
+    pub caught_up: u64,
+    /// Ticks [`run`] could not make good: a wake-up later than
+    /// [`MAX_CATCH_UP_TICKS`] (a stopped process, a starved host).
+    pub lost_ticks: u64,
 }
 
 #[derive(Clone, Copy, Debug, Default)]
@@ -813,6 +818,10 @@ impl FakeBoard {
     }
 }
 
+/// The most ticks a late wake-up of [`run`] makes good at once (ms); the
+/// rest are lost ([`BoardStats::lost_ticks`]) and the timer restarts.
+pub const MAX_CATCH_UP_TICKS: u64 = 50;
+
 /// Run `board` on a real link until `stop` is set: every ms, hand it the
 /// frames that arrived and send what it answers.
 pub fn run<T: Transport, C: Clock>(
@@ -846,22 +855,34 @@ pub fn run_with<T: Transport, C: Clock>(
             clock.sleep_us((next - now).min(200));
             continue;
         }
-        // A late wake-up does not make the board tick twice: its timer
-        // simply fires late, as the real one does under load.
-        next = (next + 1000).max(now + 500);
-        board.tick(&mut |f: &[u8]| {
-            if let Err(e) = transport.send(f) {
-                err = Some(e);
-            }
-        });
-        if let Some(e) = err.take() {
-            if e == LinkError::Closed {
-                return Err(e);
-            }
+        // The real board's timer is hardware: it never loses a tick, so its
+        // plant's time is the wall clock's. A late wake-up (this process
+        // descheduled) runs the ticks it owes at once. Every frame that
+        // queued meanwhile was read above, so each of those ticks answers
+        // the latest command: a command is never reported older than it is.
+        let mut owed = (now - next) / 1000 + 1;
+        if owed > MAX_CATCH_UP_TICKS {
+            board.stats.lost_ticks += owed - MAX_CATCH_UP_TICKS;
+            next += (owed - MAX_CATCH_UP_TICKS) * 1000;
+            owed = MAX_CATCH_UP_TICKS;
         }
-        ticks += 1;
-        if ticks % 1000 == 0 {
-            every_second(board);
+        board.stats.caught_up += owed - 1;
+        for _ in 0..owed {
+            next += 1000;
+            board.tick(&mut |f: &[u8]| {
+                if let Err(e) = transport.send(f) {
+                    err = Some(e);
+                }
+            });
+            if let Some(e) = err.take() {
+                if e == LinkError::Closed {
+                    return Err(e);
+                }
+            }
+            ticks += 1;
+            if ticks % 1000 == 0 {
+                every_second(board);
+            }
         }
     }
     Ok(())
@@ -870,6 +891,79 @@ pub fn run_with<T: Transport, C: Clock>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A link that counts what the board sends and delivers one command
+    /// (session 5, index rising) whenever asked.
+    struct Counting {
+        sent: u64,
+    }
+
+    impl Transport for Counting {
+        fn send(&mut self, _frame: &[u8]) -> Result<(), LinkError> {
+            self.sent += 1;
+            Ok(())
+        }
+        fn recv(&mut self, _buf: &mut [u8; MAX_FRAME]) -> Result<Option<usize>, LinkError> {
+            Ok(None)
+        }
+        fn mac(&self) -> [u8; 6] {
+            [0x02, 0, 0, 0, 0, 0x02]
+        }
+    }
+
+    /// Virtual time in which sleeping advances the clock, with the process
+    /// "suspended" (time jumping) at given moments; it stops the run at `end`.
+    struct Jumpy {
+        now: u64,
+        jumps: Vec<(u64, u64)>,
+        end: u64,
+        stop: &'static AtomicBool,
+    }
+
+    impl Clock for Jumpy {
+        fn now_us(&self) -> u64 {
+            self.now
+        }
+        fn sleep_us(&mut self, us: u64) {
+            let mut t = self.now + us.max(1);
+            if let Some(k) = self.jumps.iter().position(|&(at, _)| t >= at) {
+                t += self.jumps.remove(k).1;
+            }
+            self.now = t;
+            if t >= self.end {
+                self.stop.store(true, Ordering::Relaxed);
+            }
+        }
+    }
+
+    #[test]
+    fn a_late_wake_up_runs_the_owed_ticks_and_a_longer_one_is_counted_lost() {
+        let stop: &'static AtomicBool = Box::leak(Box::new(AtomicBool::new(false)));
+        let mut clock = Jumpy {
+            now: 0,
+            // 30 ms late at 20 ms (made good), 400 ms suspended at 100 ms
+            // (50 made good, the rest lost).
+            jumps: vec![(20_000, 30_000), (100_000, 400_000)],
+            end: 1_000_000,
+            stop,
+        };
+        let mut b = board(0);
+        let mut link = Counting { sent: 0 };
+        run(&mut b, &mut link, &mut clock, stop).unwrap();
+        let s = b.stats();
+        assert!(
+            s.lost_ticks.abs_diff(400 - MAX_CATCH_UP_TICKS) <= 2,
+            "{s:?}"
+        );
+        assert!(s.caught_up.abs_diff(30 + MAX_CATCH_UP_TICKS) <= 2, "{s:?}");
+        // One tick per ms of the second but for the lost stretch.
+        let expect = 1000 - s.lost_ticks;
+        assert!(
+            b.tick_count.abs_diff(expect) <= 2,
+            "{} ticks, {expect} expected",
+            b.tick_count
+        );
+    }
 
     fn board(alignment_ms: u32) -> FakeBoard {
         let m = RobotModel::default_model();

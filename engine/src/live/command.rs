@@ -85,7 +85,8 @@ pub enum Command {
     Pause,
     /// Go on after a pause.
     Resume,
-    /// Speed factor of every following motion (1 = as written).
+    /// Feed override: the speed factor of the motion playing now and of
+    /// every following one (1 = as written).
     Speed(f64),
     /// Print target, estimate and (simulator) true pose.
     Pose,

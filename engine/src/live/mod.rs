@@ -10,7 +10,8 @@
 //! owns the [`Program`] and does, forever:
 //!
 //! 1. read the control channel: `Eval`/`Jog`/`Goto` queue a job, `Stop`
-//!    empties the queue, `Speed` sets the speed of following motions,
+//!    empties the queue, `Speed` sets the feed override (the motion playing
+//!    now speeds up or slows down on a ramp, and every following one),
 //!    `Quit` ends the loop;
 //! 2. run the next job: a line of Rhai through [`Program::eval_line`] (a
 //!    `play` samples into a [`LiveSink`] and blends smoothly from the last
@@ -89,7 +90,8 @@ pub enum ControlMsg {
         target: [Option<f64>; 6],
         pace: Pace,
     },
-    /// Scale the speed of every following motion.
+    /// The feed override: the motion playing now and every following one
+    /// at this speed factor, reached on a ramp (`script::feed`).
     Speed(f64),
     /// Replace the running motion by this one, blending out of its state
     /// (velocity and acceleration included); the queue is emptied.

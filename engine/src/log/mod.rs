@@ -61,8 +61,12 @@ pub const F_JOG: u32 = 1 << 15;
 /// `control.feedforward_share` of the current limit.
 pub const F_FF_BOUNDED: u32 = 1 << 16;
 
+/// Record flag: the tare's dither is added to the script's target (the home
+/// hold at the start, `crate::tare`).
+pub const F_TARE_DITHER: u32 = 1 << 17;
+
 /// Names of the flag bits, for logs and reports.
-pub const FLAG_NAMES: [(u32, &str); 17] = [
+pub const FLAG_NAMES: [(u32, &str); 18] = [
     (F_UNDERRUN, "underrun"),
     (F_CLAMP_VEL, "clamp_vel"),
     (F_CLAMP_ACC, "clamp_acc"),
@@ -80,6 +84,7 @@ pub const FLAG_NAMES: [(u32, &str); 17] = [
     (F_IDLE, "idle"),
     (F_JOG, "jog"),
     (F_FF_BOUNDED, "ff_bounded"),
+    (F_TARE_DITHER, "tare_dither"),
 ];
 
 /// Everything one control tick saw and did. Fixed-size and `Copy`.

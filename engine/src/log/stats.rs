@@ -2,7 +2,10 @@
 //! tracking errors, peak currents, the feed-forward's share and the loop's
 //! timing ([`RunStats`]); what the run summary prints of them.
 
-use super::{TickRecord, F_APPROACH, F_FF_BOUNDED, F_HOLD, F_PARK, F_PAUSED, F_SAFE, F_STOPPING};
+use super::{
+    TickRecord, F_APPROACH, F_FF_BOUNDED, F_HOLD, F_PARK, F_PAUSED, F_SAFE, F_STOPPING,
+    F_TARE_DITHER,
+};
 use crate::robot::{ControlMode, JOINT_NAMES, NJ};
 use crate::units::coords_from_si;
 use hdrhistogram::Histogram;
@@ -80,8 +83,9 @@ pub struct RunFigures {
 }
 
 /// Ticks that move on their own (approach, stop, park, hold, safe mode,
-/// pause): not part of the tracking error.
-const MOVING_ON_ITS_OWN: u32 = F_APPROACH | F_STOPPING | F_PARK | F_HOLD | F_SAFE | F_PAUSED;
+/// pause, the tare's dither): not part of the tracking error.
+const MOVING_ON_ITS_OWN: u32 =
+    F_APPROACH | F_STOPPING | F_PARK | F_HOLD | F_SAFE | F_PAUSED | F_TARE_DITHER;
 
 /// The statistics of a run, one [`TickRecord`] at a time ([`RunStats::add`]).
 pub struct RunStats {

@@ -11,7 +11,7 @@ use super::frequency::{self, AxisResponse};
 use super::metrics::{self, CurrentStats, Lag, PoseErrors, Segment, Stats, Timing};
 use super::plot::{colors, Band, Panel, Series};
 use crate::log::read::{LogError, RunLog};
-use crate::log::{F_APPROACH, F_PARK, F_STOPPING};
+use crate::log::{F_APPROACH, F_PARK, F_STOPPING, F_TARE_DITHER};
 use crate::robot::{Leg, RobotModel, NJ};
 use crate::verdict::{SegmentTally, Verdict, ENGINE_MOTION};
 use nalgebra::Vector3;
@@ -426,8 +426,8 @@ fn is_circle(log: &RunLog) -> bool {
 }
 
 /// Shaded spans of the time axes: each labelled segment (named, alternating
-/// fills) and the engine's own motion — the approach to the start, the stops
-/// and parking (grey).
+/// fills) and the engine's own motion — the approach to the start, the
+/// tare's dither, the stops and parking (grey).
 fn time_bands(log: &RunLog, segments: &[metrics::Segment]) -> Vec<Band> {
     let mut bands: Vec<Band> = segments
         .iter()
@@ -439,7 +439,11 @@ fn time_bands(log: &RunLog, segments: &[metrics::Segment]) -> Vec<Band> {
             fill: colors::SEGMENT_FILL[k % 2],
         })
         .collect();
-    for (mask, name) in [(F_APPROACH, "approach"), (F_STOPPING | F_PARK, "stop")] {
+    for (mask, name) in [
+        (F_APPROACH, "approach"),
+        (F_TARE_DITHER, "tare"),
+        (F_STOPPING | F_PARK, "stop"),
+    ] {
         let mut i = 0;
         let n = log.len();
         while i < n {

@@ -373,6 +373,17 @@ pub struct ControlModel {
     pub tare_settle: f64,
     pub tare_window: f64,
     pub tare_tolerance: [f64; 2],
+    /// The tare's dither through the hold (`crate::tare::TareSettings::dither_at`):
+    /// amplitude per axis `[x, y, z, roll, pitch, yaw]` (m, rad; all 0 =
+    /// none) at `tare_dither_hz` (a whole number of periods in
+    /// `tare_window`). Default 1.5 mm along z at 4 Hz: at home it moves HFE
+    /// by 7.0 mrad and KFE by 13.3 mrad, more than the 4 mrad (`2c / kp`) a
+    /// joint of the stiff gains needs to slide both ways against 0.02 N·m of
+    /// dry friction; HAA by 0.85 mrad only, but HAA carries little of the
+    /// weight (the simulator's tare with 0.02 N·m on every joint, not told,
+    /// is within 0.1 %: `docs/identify.md`).
+    pub tare_dither: [f64; 6],
+    pub tare_dither_hz: f64,
 }
 
 impl Default for ControlModel {
@@ -383,6 +394,8 @@ impl Default for ControlModel {
             tare_settle: 0.5,
             tare_window: 0.5,
             tare_tolerance: [0.15, 0.1],
+            tare_dither: [0.0, 0.0, 0.0015, 0.0, 0.0, 0.0],
+            tare_dither_hz: 4.0,
         }
     }
 }

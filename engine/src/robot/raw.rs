@@ -80,6 +80,8 @@ pub struct RawControl {
     pub tare_settle: Option<f64>,
     pub tare_window: Option<f64>,
     pub tare_tolerance: Option<[f64; 2]>,
+    pub tare_dither: Option<[f64; 6]>,
+    pub tare_dither_hz: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]

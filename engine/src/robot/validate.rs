@@ -560,8 +560,50 @@ fn control(r: &RawControl, c: &Checker<'_>) -> Result<ControlModel, RobotError> 
             ],
             None => defaults.tare_tolerance,
         },
+        tare_dither: match r.tare_dither {
+            Some(a) => {
+                for (k, v) in a.iter().enumerate() {
+                    c.non_negative(&format!("control.tare_dither[{k}]"), *v)?;
+                }
+                let (pos, ang) = (a[..3].iter(), a[3..].iter());
+                if pos.clone().any(|v| *v > DITHER_MAX[0]) || ang.clone().any(|v| *v > DITHER_MAX[1]) {
+                    return Err(c.err(
+                        "control.tare_dither",
+                        format!(
+                            "is a dither, at most {} mm along an axis and {}° about one; got {a:?} (m, rad)",
+                            DITHER_MAX[0] * 1e3,
+                            DITHER_MAX[1].to_degrees()
+                        ),
+                    ));
+                }
+                a
+            }
+            None => defaults.tare_dither,
+        },
+        tare_dither_hz: match r.tare_dither_hz {
+            Some(f) => c.positive("control.tare_dither_hz", f)?,
+            None => defaults.tare_dither_hz,
+        },
+    })
+    .and_then(|m| {
+        let periods = m.tare_window * m.tare_dither_hz;
+        if m.tare_dither.iter().any(|a| *a > 0.0) && (periods - periods.round()).abs() > 1e-6 {
+            return Err(c.err(
+                "control.tare_dither_hz",
+                format!(
+                    "gives {periods:.3} periods in the {} s tare window: the dither's friction averages out over whole periods only; \
+                     give a multiple of {} Hz",
+                    m.tare_window,
+                    1.0 / m.tare_window
+                ),
+            ));
+        }
+        Ok(m)
     })
 }
+
+/// The largest tare dither: 5 mm along an axis, 3° about one.
+const DITHER_MAX: [f64; 2] = [0.005, 0.05235987755982989];
 
 /// `[sim]`: joint friction and armature per joint kind; a missing key is 0,
 /// a negative value refused.
@@ -737,6 +779,35 @@ mod tests {
     }
 
     #[test]
+    fn the_tare_dither_is_small_and_fits_whole_periods_in_the_window() {
+        let m = RobotModel::default_model();
+        assert_eq!(m.control.tare_dither, [0.0, 0.0, 0.0015, 0.0, 0.0, 0.0]);
+        assert_eq!(m.control.tare_dither_hz, 4.0);
+        let dither = "tare_dither = [0.0, 0.0, 0.0015, 0.0, 0.0, 0.0]";
+        let hz = "tare_dither_hz = 4.0";
+        assert!(DEFAULT_DESCRIPTION.contains(dither) && DEFAULT_DESCRIPTION.contains(hz));
+        let e = with(|t| t.replace(hz, "tare_dither_hz = 5.0")).unwrap_err();
+        assert_eq!(e.key, "control.tare_dither_hz");
+        assert!(
+            e.message.contains("2.500 periods") && e.message.contains("multiple of 2 Hz"),
+            "{e}"
+        );
+        let e = with(|t| t.replace(dither, "tare_dither = [0.0, 0.0, 0.006, 0.0, 0.0, 0.0]"))
+            .unwrap_err();
+        assert_eq!(e.key, "control.tare_dither");
+        let e = with(|t| t.replace(dither, "tare_dither = [0.0, 0.0, -0.001, 0.0, 0.0, 0.0]"))
+            .unwrap_err();
+        assert_eq!(e.key, "control.tare_dither[2]");
+        // Off: any frequency goes.
+        let m = with(|t| {
+            t.replace(dither, "tare_dither = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]")
+                .replace(hz, "tare_dither_hz = 5.0")
+        })
+        .unwrap();
+        assert!(m.control.tare_dither.iter().all(|a| *a == 0.0));
+    }
+
+    #[test]
     fn default_is_valid_and_maps_corners_through_the_mounting() {
         let m = RobotModel::default_model();
         assert_eq!(m.leg(Leg::HL).corner, Leg::FL);
@@ -805,7 +876,7 @@ mod tests {
         let m = with(|t| t.replace(table, "viscous = 0.05")).unwrap();
         assert_eq!(m.joints.viscous, [0.05; 3]);
         // The whole table may be left out.
-        let start = DEFAULT_DESCRIPTION.find("[sim]").unwrap();
+        let start = DEFAULT_DESCRIPTION.find("\n[sim]").unwrap() + 1;
         let end = start + DEFAULT_DESCRIPTION[start..].find("# ----").unwrap();
         let m = with(|t| t.replace(&DEFAULT_DESCRIPTION[start..end], "")).unwrap();
         assert_eq!(m.joints, JointDynamics::default());

@@ -13,6 +13,9 @@ pub struct Recipe {
     pub params: Vec<String>,
     /// Its `///` doc, without the slashes.
     pub doc: String,
+    /// A call of it as the module's self-test (`demo()`) makes it, when it
+    /// does: `figure_eight(40, 2, 2)`.
+    pub example: Option<String>,
 }
 
 /// One module of recipes.
@@ -66,11 +69,17 @@ pub fn parse(name: &str, path: &Path, text: &str) -> RecipeModule {
                     name: fname,
                     params,
                     doc: pending.join(" "),
+                    example: None,
                 });
             }
             pending.clear();
         } else if !l.is_empty() {
             pending.clear();
+        }
+    }
+    if let Some(body) = function_body(text, SELF_TEST) {
+        for r in recipes.iter_mut().filter(|r| r.name != SELF_TEST) {
+            r.example = first_call(body, &r.name);
         }
     }
     RecipeModule {
@@ -79,6 +88,67 @@ pub fn parse(name: &str, path: &Path, text: &str) -> RecipeModule {
         doc: doc.join(" ").trim().to_string(),
         recipes,
     }
+}
+
+/// The name of a module's self-test, which calls its recipes.
+pub const SELF_TEST: &str = "demo";
+
+/// The text of `fn NAME(...) { ... }`'s body (braces balanced; strings
+/// and comments are not told apart, which the stdlib's self-tests never need).
+fn function_body<'a>(text: &'a str, name: &str) -> Option<&'a str> {
+    let start = text.find(&format!("fn {name}("))?;
+    let open = start + text[start..].find('{')?;
+    let mut depth = 0usize;
+    for (k, c) in text[open..].char_indices() {
+        match c {
+            '{' => depth += 1,
+            '}' => {
+                depth -= 1;
+                if depth == 0 {
+                    return Some(&text[open + 1..open + k]);
+                }
+            }
+            _ => {}
+        }
+    }
+    None
+}
+
+/// The first call `NAME(...)` in `code` (the name a whole word, the
+/// parentheses balanced), as written.
+fn first_call(code: &str, name: &str) -> Option<String> {
+    let word = |c: char| c.is_alphanumeric() || c == '_';
+    let mut from = 0;
+    while let Some(k) = code[from..].find(name) {
+        let at = from + k;
+        let after = at + name.len();
+        from = after;
+        if code[..at]
+            .chars()
+            .next_back()
+            .is_some_and(|c| word(c) || c == '.')
+        {
+            continue;
+        }
+        if !code[after..].starts_with('(') {
+            continue;
+        }
+        let mut depth = 0usize;
+        for (j, c) in code[after..].char_indices() {
+            match c {
+                '(' => depth += 1,
+                ')' => {
+                    depth -= 1;
+                    if depth == 0 {
+                        return Some(code[at..after + j + 1].to_string());
+                    }
+                }
+                _ => {}
+            }
+        }
+        return None;
+    }
+    None
 }
 
 /// Every module (`*.rhai` with at least one documented recipe) in the
@@ -141,9 +211,37 @@ mod tests {
             vec![Recipe {
                 name: "thing".into(),
                 params: vec!["a".into(), "b".into()],
-                doc: "Does a thing: twice.".into()
+                doc: "Does a thing: twice.".into(),
+                example: None,
             }]
         );
+    }
+
+    #[test]
+    fn the_self_test_gives_each_recipe_an_example() {
+        let m = parse(
+            "m",
+            Path::new("m.rhai"),
+            "/// A.\nfn wave(a, f) { sine(#{ amplitude: a, freq: f }) }\n\
+             /// B.\nfn big_wave(a) { wave(a, 1) }\n\
+             /// C.\nfn unused() { 1 }\n\
+             /// Self-test.\nfn demo() {\n    big_wave(3).then(wave(2, max(1, 2)))\n}\n",
+        );
+        let ex: Vec<Option<&str>> = m.recipes.iter().map(|r| r.example.as_deref()).collect();
+        assert_eq!(
+            ex,
+            [Some("wave(2, max(1, 2))"), Some("big_wave(3)"), None, None]
+        );
+        // Every stdlib recipe has one.
+        for m in list(&[crate::script::config::stdlib_root()]) {
+            for r in m.recipes.iter().filter(|r| r.name != SELF_TEST) {
+                let e = r
+                    .example
+                    .as_deref()
+                    .unwrap_or_else(|| panic!("{}::{} has no example", m.name, r.name));
+                assert!(e.starts_with(&format!("{}(", r.name)), "{e}");
+            }
+        }
     }
 
     #[test]

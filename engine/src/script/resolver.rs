@@ -130,7 +130,7 @@ impl SandboxResolver {
                             "import \"{name}\" refused: {} resolves outside the module search path",
                             cand.display()
                         ),
-                        hint: "copy the module into the script's folder, stdlib/ or a folder of MPSCRIPT_PATH".into(),
+                        hint: "copy the module into the script's folder or a folder of MPSCRIPT_PATH (or MPSCRIPT_STDLIB)".into(),
                     });
                 }
                 Found::No => {}
