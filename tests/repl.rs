@@ -120,6 +120,49 @@ impl Repl {
         self.tmux(&["send-keys", "-t", "0", key]);
     }
 
+    /// The share of one core the `mpscript` process used over `d` (its user
+    /// and system time from `/proc`, against the wall clock).
+    fn cpu_share_over(&self, d: Duration) -> f64 {
+        let shell: u32 = self
+            .tmux(&["list-panes", "-t", "0", "-F", "#{pane_pid}"])
+            .trim()
+            .parse()
+            .expect("the pane's pid");
+        let pid = std::fs::read_dir("/proc")
+            .unwrap()
+            .flatten()
+            .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
+            .find(|p| {
+                std::fs::read_to_string(format!("/proc/{p}/stat")).is_ok_and(|st| {
+                    let f: Vec<&str> = st
+                        .rsplit_once(')')
+                        .map(|(_, r)| r)
+                        .unwrap_or("")
+                        .split_whitespace()
+                        .collect();
+                    f.get(1).and_then(|pp| pp.parse::<u32>().ok()) == Some(shell)
+                        && st.contains("(mpscript)")
+                })
+            })
+            .expect("the mpscript process under the pane's shell");
+        let ticks = || -> f64 {
+            let st = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap();
+            let f: Vec<&str> = st.rsplit_once(')').unwrap().1.split_whitespace().collect();
+            // utime and stime: fields 14 and 15, the 12th and 13th after the name.
+            f[11].parse::<f64>().unwrap() + f[12].parse::<f64>().unwrap()
+        };
+        // Clock ticks per second (`getconf CLK_TCK`; 100 on Linux).
+        let hz: f64 = Command::new("getconf")
+            .arg("CLK_TCK")
+            .output()
+            .ok()
+            .and_then(|o| String::from_utf8_lossy(&o.stdout).trim().parse().ok())
+            .unwrap_or(100.0);
+        let (c0, t0) = (ticks(), Instant::now());
+        std::thread::sleep(d);
+        (ticks() - c0) / hz / t0.elapsed().as_secs_f64()
+    }
+
     /// Ctrl-D, then wait for the exit status.
     fn exit(&self) -> String {
         self.key("C-d");
@@ -465,6 +508,11 @@ fn estop_ends_the_engine_in_safe_mode_and_arm_starts_another() {
     r.tmux(&["send-keys", "-t", "0", "Enter"]);
     let s = r.wait_for("`arm` starts it again", 1, 20.0);
     assert!(s.contains("stopped:    emergency stop"), "{s}");
+    // The engine's last message ends its line: the summary starts its own.
+    assert!(
+        s.lines().any(|l| l.starts_with("run summary")) && !s.contains("stoppedrun summary"),
+        "{s}"
+    );
     let log = Log::read(&r.log());
     let flags = log.col("flags");
     let safe = engine::log::F_SAFE;
@@ -779,6 +827,16 @@ fn run_goto_help_time_and_status_as_an_operator_types_them() {
     let Some(r) = Repl::start("operator") else {
         return;
     };
+    // Idle at the prompt, the control loop sleeps between ticks at rest: a
+    // small share of a core (measured 6 %; 102 % when it spun), asserted
+    // below half of one.
+    let busy = r.cpu_share_over(Duration::from_secs(2));
+    eprintln!("idle prompt: {:.1} % of a core", busy * 100.0);
+    assert!(
+        busy < 0.5,
+        "an idle prompt used {:.0} % of a core",
+        busy * 100.0
+    );
     let dir = r.path().join("work");
     std::fs::create_dir(&dir).unwrap();
     let put = |name: &str, src: &str| {
@@ -817,7 +875,18 @@ fn run_goto_help_time_and_status_as_an_operator_types_them() {
     r.wait_for(&format!("done: run {good}"), 1, 20.0);
 
     r.line("goto z 10");
-    r.wait_for("done: goto", 1, 20.0);
+    let s = r.wait_for("done: goto", 1, 20.0);
+    // The engine's message, printed while the prompt waited, lands above
+    // the prompt: the prompt is the last line, alone.
+    std::thread::sleep(Duration::from_millis(200));
+    let s = if s.lines().rev().find(|l| !l.trim().is_empty()) == Some("mp>") {
+        s
+    } else {
+        r.screen()
+    };
+    let lines: Vec<&str> = s.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(lines.last().map(|l| l.trim_end()), Some("mp>"), "{s}");
+    assert!(!s.contains("mp> done:"), "{s}");
     r.line("goto x 5 at 20");
     let s = r.wait_for("done: goto", 2, 20.0);
     let last = s.lines().rfind(|l| l.starts_with("done: goto")).unwrap();

@@ -30,8 +30,11 @@
 //! the simulator with 0.02 N·m). Without the dither (`[control]
 //! tare_dither` all 0) the tare subtracts the description's Coulomb
 //! friction along each joint's settling motion instead ([`payload_mass`]).
-//! The dither's ticks are flagged `F_TARE_DITHER` and, like the engine's
-//! other own motions, left out of the tracking errors.
+//! The dither runs only when the pose stream shows the target holding home
+//! until its fade-out ends ([`Tare::dither_lookahead`]): a motion that
+//! leaves home earlier is never dithered into. Its ticks are flagged
+//! `F_TARE_DITHER` and, like the engine's other own motions, left out of
+//! the tracking errors.
 //!
 //! The result ([`TareEstimate`]) is published once through a [`TareCell`]
 //! (atomics: the control thread never waits); `mpscript run` warns when it
