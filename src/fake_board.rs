@@ -103,14 +103,16 @@ pub fn run(args: &FakeBoardArgs) -> Result<(), Failure> {
         &mut |b| {
             let s = b.stats();
             eprintln!(
-                "{:?}: session {:#06x}, {} commands ({} lost, {} late), {} sensor packets, {} ignored",
+                "{:?}: session {:#06x}, {} commands ({} lost, {} late), {} sensor packets, {} ignored; timer: {} ticks made up late, {} ticks lost",
                 b.state(),
                 b.session(),
                 s.commands,
                 b.packet_loss(),
                 s.late,
                 s.sensors,
-                s.ignored
+                s.ignored,
+                s.caught_up,
+                s.lost_ticks
             );
         },
     )

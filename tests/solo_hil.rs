@@ -133,6 +133,20 @@ fn board(net: &VethPair, dir: &Path, extra: &[&str]) -> (Board, std::path::PathB
 /// `mpscript fake-board ARGS` on `net`'s board end, once it has written its
 /// offsets to `offsets` (it is then listening).
 fn spawn_board(net: &VethPair, offsets: &Path, args: &[&str]) -> Board {
+    spawn_board_logging(net, offsets, args, None)
+}
+
+/// [`spawn_board`], its once-a-second status lines written to `status`.
+fn spawn_board_logging(
+    net: &VethPair,
+    offsets: &Path,
+    args: &[&str],
+    status: Option<&Path>,
+) -> Board {
+    let stderr = match status {
+        Some(p) => Stdio::from(std::fs::File::create(p).unwrap()),
+        None => Stdio::null(),
+    };
     let b = Board(
         Command::new("ip")
             .args(["netns", "exec", &net.netns, BIN, "fake-board", "--iface"])
@@ -141,7 +155,7 @@ fn spawn_board(net: &VethPair, offsets: &Path, args: &[&str]) -> Board {
             .arg("--write-offsets")
             .arg(offsets)
             .stdout(Stdio::null())
-            .stderr(Stdio::null())
+            .stderr(stderr)
             .spawn()
             .unwrap(),
     );
@@ -409,22 +423,41 @@ fn hidden_robot(dir: &Path) -> PathBuf {
     robot
 }
 
+/// The ticks the fake board's timer lost so far, from the last status
+/// line it wrote to `status` ("… timer: N ticks made up late, M ticks lost").
+fn board_lost_ticks(status: &Path) -> Option<u64> {
+    let text = std::fs::read_to_string(status).unwrap_or_default();
+    text.lines().rev().find_map(|l| {
+        let (_, tail) = l.rsplit_once("made up late, ")?;
+        tail.split_whitespace().next()?.parse().ok()
+    })
+}
+
+/// What a run over the hidden board gave: the run's output and the ticks
+/// the board's timer lost during it (a wake-up later than 50 ms).
+struct HiddenRun {
+    out: std::process::Output,
+    lost_ticks: u64,
+}
+
 /// `mpscript run SCRIPT --backend solo ARGS… --log LOG` over `net` against
 /// `fake-board --sim` carrying the hidden machine ([`hidden_robot`], written
-/// to `dir`; the run is not told it). A board starved of its core on
-/// a loaded 2-core machine (load 9 measured) loses the link ("no sensor data
-/// for 50 ms"): that is the machine, not the run; up to three attempts.
+/// to `dir`; the run is not told it). A board starved of its core on a
+/// loaded 2-core machine (load 9 measured) loses the link ("no sensor data
+/// for 50 ms") or ticks of its timer: that is the machine, not the run; up
+/// to three attempts.
 fn run_on_hidden_board(
     net: &VethPair,
     dir: &Path,
     script: &Path,
     args: &[&str],
     log: &Path,
-) -> std::process::Output {
+) -> HiddenRun {
     let robot = hidden_robot(dir);
     let offsets = dir.join("offsets.toml");
+    let status = dir.join("board-status.txt");
     let robot_arg = robot.to_str().expect("a UTF-8 path");
-    let _board = spawn_board(
+    let _board = spawn_board_logging(
         net,
         &offsets,
         &[
@@ -434,18 +467,31 @@ fn run_on_hidden_board(
             "--robot",
             robot_arg,
         ],
+        Some(&status),
     );
     let mut attempt = 0;
     loop {
         attempt += 1;
+        let before = board_lost_ticks(&status).unwrap_or(0);
         let out = solo_command(net, script, &offsets, log)
             .args(args)
             .output()
             .unwrap();
-        if attempt == 3 || !text(&out.stdout).contains("link lost") {
-            return out;
+        // The board's next status line counts up to the end of the run.
+        std::thread::sleep(Duration::from_millis(1100));
+        let lost_ticks = board_lost_ticks(&status).expect("the board's status line") - before;
+        let link_lost = text(&out.stdout).contains("link lost");
+        if attempt == 3 || (!link_lost && lost_ticks == 0) {
+            return HiddenRun { out, lost_ticks };
         }
-        eprintln!("attempt {attempt}: the link was lost (machine load); again");
+        eprintln!(
+            "attempt {attempt}: {} (machine load); again",
+            if link_lost {
+                "the link was lost".to_string()
+            } else {
+                format!("the board's timer lost {lost_ticks} ticks")
+            }
+        );
         std::thread::sleep(Duration::from_millis(500));
     }
 }
@@ -478,7 +524,8 @@ fn the_tare_over_raw_ethernet_weighs_the_boards_payload() {
         &script,
         &["--control", "full", "--payload", "0"],
         &log,
-    );
+    )
+    .out;
     let (stdout, stderr) = (text(&out.stdout), text(&out.stderr));
     assert!(
         matches!(out.status.code(), Some(0) | Some(3)),
@@ -500,12 +547,11 @@ fn the_tare_over_raw_ethernet_weighs_the_boards_payload() {
 /// raw Ethernet against `fake-board --sim` whose description hides the
 /// issue's parameters (payload 1.0 kg, COM (15, 0, 30) mm, viscous 0.05,
 /// Coulomb 0.02, armature 5e-4) from the run (told a bare, frictionless
-/// platform); `identify` of its log gives the mass and viscous friction
-/// within 10 % of the plain simulator's fit of the same hidden parameters
-/// and the COM within 2 mm; the Coulomb friction and armature within the
-/// gaps of a board starved of its core (30 %, 100 %; within 10 % when the
-/// board keeps time). ≈ 40 s: the 23 s run in real time, the simulator's
-/// in ≈ 10 s.
+/// platform); `identify` of its log gives every parameter within 10 % of
+/// the plain simulator's fit of the same hidden parameters and the COM
+/// within 2 mm (a board whose timer lost ticks three attempts in a row:
+/// said, and the Coulomb friction and armature within 30 % and 100 %).
+/// ≈ 40 s: the 23 s run in real time, the simulator's in ≈ 10 s.
 #[test]
 fn identification_over_raw_ethernet_matches_the_simulator() {
     let test = "identification_over_raw_ethernet_matches_the_simulator";
@@ -515,7 +561,7 @@ fn identification_over_raw_ethernet_matches_the_simulator() {
     };
     let dir = tempfile::tempdir().unwrap();
     let log = dir.path().join("solo.csv");
-    let out = run_on_hidden_board(
+    let HiddenRun { out, lost_ticks } = run_on_hidden_board(
         &net,
         dir.path(),
         Path::new("scripts/identify.rhai"),
@@ -552,18 +598,33 @@ fn identification_over_raw_ethernet_matches_the_simulator() {
         identify_table(&plain, &[]),
     );
     eprintln!("over raw Ethernet:\n{hil}\nplain simulator:\n{sim}");
-    // Measured (docs/identify.md, *Fake-board rehearsal*), the board's
-    // clock losing ticks read in the log's positions and velocities: in
-    // three of five runs every parameter within 10 % (armature −4.5 …
-    // +9.8 %); in one whose board ran at 98.8 % of the log's clock, HFE's
-    // armature +15.5 %; in one that lost 7 % of its ticks, HAA's +63 %. The bounds
-    // of the Coulomb friction and the armature are those of a starved
-    // board, so that a loaded machine does not fail the test and a fit
-    // worse than that still does.
+    // Measured (docs/identify.md, *Fake-board rehearsal*) since the board
+    // makes good its late ticks: every parameter within 10 % of the
+    // simulator's fit in five runs, one beside two busy loops (armature
+    // HAA +3.9 … +8.0 %, HFE +5.0 … +7.8 %, KFE −3.3 … −6.3 %; the rest
+    // within 3 %). A board whose timer
+    // lost ticks (a wake-up more than 50 ms late, three attempts in a row)
+    // is not the rehearsal the test is about: it says so, and holds the
+    // Coulomb friction and the armature to what such a board gave before
+    // (+63 % on HAA's armature with 7 % of its ticks lost).
+    let starved = lost_ticks > 0;
+    if starved {
+        eprintln!(
+            "NOTE: the fake board's timer lost {lost_ticks} ticks on this machine (its process starved for \
+             more than 50 ms): Coulomb friction and armature held to 30 % and 100 %, not 10 %"
+        );
+    }
     let mut bounds = vec![("payload.mass".to_string(), 0.10)];
-    for (kind, share) in [("viscous", 0.10), ("coulomb", 0.30), ("armature", 1.0)] {
+    for (kind, share, starved_share) in [
+        ("viscous", 0.10, 0.10),
+        ("coulomb", 0.10, 0.30),
+        ("armature", 0.10, 1.0),
+    ] {
         for j in ["haa", "hfe", "kfe"] {
-            bounds.push((format!("{kind}.{j}"), share));
+            bounds.push((
+                format!("{kind}.{j}"),
+                if starved { starved_share } else { share },
+            ));
         }
     }
     for (name, share) in bounds {
