@@ -98,20 +98,8 @@ pub const SELF_TEST: &str = "demo";
 fn function_body<'a>(text: &'a str, name: &str) -> Option<&'a str> {
     let start = text.find(&format!("fn {name}("))?;
     let open = start + text[start..].find('{')?;
-    let mut depth = 0usize;
-    for (k, c) in text[open..].char_indices() {
-        match c {
-            '{' => depth += 1,
-            '}' => {
-                depth -= 1;
-                if depth == 0 {
-                    return Some(&text[open + 1..open + k]);
-                }
-            }
-            _ => {}
-        }
-    }
-    None
+    let close = open + closing(&text[open..], '{', '}')?;
+    Some(&text[open + 1..close])
 }
 
 /// The first call `NAME(...)` in `code` (the name a whole word, the
@@ -123,30 +111,31 @@ fn first_call(code: &str, name: &str) -> Option<String> {
         let at = from + k;
         let after = at + name.len();
         from = after;
-        if code[..at]
+        let part_of_a_word = code[..at]
             .chars()
             .next_back()
-            .is_some_and(|c| word(c) || c == '.')
-        {
+            .is_some_and(|c| word(c) || c == '.');
+        if part_of_a_word || !code[after..].starts_with('(') {
             continue;
         }
-        if !code[after..].starts_with('(') {
-            continue;
-        }
-        let mut depth = 0usize;
-        for (j, c) in code[after..].char_indices() {
-            match c {
-                '(' => depth += 1,
-                ')' => {
-                    depth -= 1;
-                    if depth == 0 {
-                        return Some(code[at..after + j + 1].to_string());
-                    }
-                }
-                _ => {}
+        let close = after + closing(&code[after..], '(', ')')?;
+        return Some(code[at..=close].to_string());
+    }
+    None
+}
+
+/// Where the bracket that `text` opens with closes (its byte index).
+fn closing(text: &str, open: char, close: char) -> Option<usize> {
+    let mut depth = 0usize;
+    for (k, c) in text.char_indices() {
+        if c == open {
+            depth += 1;
+        } else if c == close {
+            depth = depth.checked_sub(1)?;
+            if depth == 0 {
+                return Some(k);
             }
         }
-        return None;
     }
     None
 }
