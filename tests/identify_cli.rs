@@ -427,6 +427,14 @@ fn no_hold_no_tare() {
     let out = run_sim(&script, &log, &["--payload", "auto"]);
     let (stdout, stderr) = (text(&out.stdout), text(&out.stderr));
     assert!(stdout.contains("tare:       not measured"), "{stdout}");
+    // Nor a dither: the motion is never dithered into.
+    let run = engine::log::read::RunLog::read(&log).unwrap();
+    assert!(
+        run.flags
+            .iter()
+            .all(|f| f & engine::log::F_TARE_DITHER == 0),
+        "a motion leaving home at once was dithered"
+    );
     assert!(
         stderr.contains("--payload auto: the tare is not measured")
             && stderr.contains("keeps the description's payload"),

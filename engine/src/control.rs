@@ -1058,11 +1058,7 @@ impl Controller {
             // The approach to home at the start is the tare's hold too.
             if let Some(d) = self.tare.dither(t.now) {
                 t.flags |= F_TARE_DITHER;
-                for i in 0..6 {
-                    st.p[i] += d.p[i];
-                    st.v[i] += d.v[i];
-                    st.a[i] += d.a[i];
-                }
+                d.add_to(&mut st.p, &mut st.v, &mut st.a);
             }
             self.filter.reset(st);
             if complete {
@@ -1266,11 +1262,7 @@ impl Controller {
         }
         if let Some(d) = self.tare.dither(t.now) {
             t.flags |= F_TARE_DITHER;
-            for i in 0..6 {
-                p[i] += d.p[i];
-                v[i] += d.v[i];
-                a[i] += d.a[i];
-            }
+            d.add_to(&mut p, &mut v, &mut a);
         }
         t.goal = Some((p, v, a));
         if sp.flags & SP_END != 0 {

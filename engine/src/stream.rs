@@ -93,6 +93,28 @@ mod tests {
     use ringbuf::traits::Producer;
 
     #[test]
+    fn holds_home_looks_ahead_without_taking() {
+        let (mut p, mut c) = pose_stream(10);
+        let at = |z: f64| Setpoint {
+            pose: [0.0, 0.0, z, 0.0, 0.0, 0.0],
+            ..Setpoint::default()
+        };
+        for z in [0.0, 0.0, 0.0, 1e-3] {
+            assert!(p.try_push(at(z)).is_ok());
+        }
+        assert!(holds_home(&c, 3));
+        // The fourth leaves home; a fifth is not known yet.
+        assert!(!holds_home(&c, 4) && !holds_home(&c, 5));
+        assert_eq!(queued(&c), 4, "nothing taken");
+        let still_moving = Setpoint {
+            vel: [0.0, 0.0, 0.01, 0.0, 0.0, 0.0],
+            ..Setpoint::default()
+        };
+        assert!(!at_home_still(&still_moving));
+        assert!(take(&mut c).is_some());
+    }
+
+    #[test]
     fn bounded_fifo() {
         let (mut p, mut c) = pose_stream(3);
         for i in 0..3 {

@@ -112,6 +112,19 @@ pub struct Dither {
     pub a: [f64; 6],
 }
 
+impl Dither {
+    /// Add it to a pose, its rates and accelerations.
+    ///
+    /// # Real-time
+    pub fn add_to(&self, p: &mut [f64; 6], v: &mut [f64; 6], a: &mut [f64; 6]) {
+        for i in 0..6 {
+            p[i] += self.p[i];
+            v[i] += self.v[i];
+            a[i] += self.a[i];
+        }
+    }
+}
+
 /// Quintic smoothstep on [0, 1] and its first two derivatives in `u`.
 fn smoothstep(u: f64) -> (f64, f64, f64) {
     if u <= 0.0 {
