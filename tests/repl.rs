@@ -33,15 +33,24 @@ impl Repl {
 
     /// Same, with more options for `mpscript repl`.
     fn start_with(name: &str, extra: &str) -> Option<Repl> {
+        let r = Self::launch(
+            name,
+            &format!("repl --backend kinematic --log log.csv {extra}"),
+        )?;
+        r.wait_for("mp> ", 1, 20.0);
+        Some(r)
+    }
+
+    /// `mpscript ARGS` in a terminal of its own, in a fresh folder (the
+    /// working directory); `None` (and a message) when tmux is missing.
+    fn launch(name: &str, args: &str) -> Option<Repl> {
         testkit::prerequisite(name, testkit::have("tmux")).ok()?;
         let one_at_a_time = SESSIONS.lock().unwrap_or_else(|e| e.into_inner());
         let dir = tempfile::tempdir().expect("temp dir");
         let socket = format!("mpscript-test-{}-{name}", std::process::id());
-        let log = dir.path().join("log.csv");
         let cmd = format!(
-            "cd {d} && XDG_DATA_HOME={d}/data {BIN} repl --backend kinematic --log {log} {extra}; echo EXITED $?; sleep 600",
+            "cd {d} && XDG_DATA_HOME={d}/data {BIN} {args}; echo EXITED $?; sleep 600",
             d = dir.path().display(),
-            log = log.display()
         );
         let ok = Command::new("tmux")
             .args([
@@ -62,13 +71,11 @@ impl Repl {
         let _ = Command::new("tmux")
             .args(["-L", &socket, "set-option", "-g", "history-limit", "20000"])
             .status();
-        let r = Repl {
+        Some(Repl {
             socket,
             dir,
             _one_at_a_time: one_at_a_time,
-        };
-        r.wait_for("mp> ", 1, 20.0);
-        Some(r)
+        })
     }
 
     fn log(&self) -> PathBuf {
@@ -949,4 +956,33 @@ fn run_goto_help_time_and_status_as_an_operator_types_them() {
     r.line("resume");
     r.wait_for("done: goto", 3, 20.0);
     r.exit();
+}
+
+/// `mpscript run` on a terminal: its progress line names every axis (x, y,
+/// z, roll, pitch, yaw: "y" once stood for both y and yaw).
+#[test]
+fn the_progress_line_of_a_run_names_every_axis() {
+    let scripts = tempfile::tempdir().unwrap();
+    let script = scripts.path().join("z.rhai");
+    std::fs::write(
+        &script,
+        "play(sine(#{ axis: \"z\", amplitude: 5, freq: 1, duration: 4 }));\n",
+    )
+    .unwrap();
+    let run = format!("run {} --backend kinematic --no-log", script.display());
+    let Some(r) = Repl::launch("progress", &run) else {
+        return;
+    };
+    let s = r.wait_for("underruns", 1, 20.0);
+    let line = s
+        .lines()
+        .find(|l| l.contains("underruns"))
+        .expect("the progress line");
+    for word in [
+        " x ", " y ", " z ", " mm ", "roll ", "pitch ", "yaw ", "|I|max",
+    ] {
+        assert!(line.contains(word), "`{word}` missing from `{line}`");
+    }
+    let s = r.wait_for("EXITED", 1, 30.0);
+    assert!(s.contains("EXITED 0"), "{s}");
 }

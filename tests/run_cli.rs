@@ -390,6 +390,31 @@ fn a_script_that_computes_between_two_plays_runs_from_its_buffer() {
     assert_eq!(underruns, 0, "a {ms:.0} ms stretch ran the stream dry");
 }
 
+/// A script that computes for half a second between two plays, with no
+/// closure, run on a short ring without the dry run: the stream runs dry,
+/// the run stops, and the message names the work between plays (not only
+/// closures) and the ways out.
+#[test]
+fn a_stretch_of_work_between_plays_is_named_when_it_runs_the_stream_dry() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = write(
+        dir.path(),
+        "long_pause.rhai",
+        "play(hold(0.2));\nlet s = 0.0;\nfor i in 0..2000000 { s += i * 0.5; }\nplay(sine(#{ axis: \"z\", amplitude: 5, freq: 1, duration: 1 }));\n",
+    );
+    let log = dir.path().join("long_pause.csv");
+    let out = run_kinematic(&script, &["--no-preflight", "--ring", "20"], Some(&log));
+    let stdout = text(&out.stdout);
+    assert_eq!(out.status.code(), Some(1), "{stdout}");
+    assert!(
+        stdout.contains("the script fell behind: no setpoint for")
+            && stdout.contains("between two plays")
+            && stdout.contains("--ring"),
+        "{stdout}"
+    );
+    Log::read(&log).assert_complete();
+}
+
 /// A script error ends a real-time run where the script failed: what it
 /// produced before the error (buffered ahead) is played first, then the
 /// smooth stop.
