@@ -147,9 +147,13 @@ impl TareSettings {
         self.settle + self.window
     }
 
-    /// Whether the home hold is dithered.
+    /// Whether the home hold is dithered: an amplitude, a frequency, a
+    /// window and a settling time to fade in over.
     pub fn dithers(&self) -> bool {
-        self.window > 0.0 && self.dither_hz > 0.0 && self.dither.iter().any(|a| *a != 0.0)
+        self.window > 0.0
+            && self.settle > 0.0
+            && self.dither_hz > 0.0
+            && self.dither.iter().any(|a| *a != 0.0)
     }
 
     /// The dither's fade in and out (s): half the settling time, at most 0.25 s.
@@ -655,6 +659,9 @@ mod tests {
             ..s
         };
         assert_eq!(off.dither_at(0.7, end), None);
+        // No settling to fade in over: no dither (rather than a step).
+        let no_settle = TareSettings { settle: 0.0, ..s };
+        assert_eq!(no_settle.dither_at(0.0, 0.5), None);
     }
 
     /// One joint: a PD to the dithered reference, dry friction that sticks
