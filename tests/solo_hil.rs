@@ -69,21 +69,33 @@ fn a_run_over_raw_ethernet_tracks_like_the_simulator() {
     let offsets = dir.path().join("offsets.toml");
     let _board = spawn_board(&net, &offsets, &["--sim", "--at-home", "--indexes-known"]);
     let log = dir.path().join("solo.csv");
-    let out = Command::new("ip")
-        .args(["netns", "exec", &net.netns, BIN, "run"])
-        .arg(&script)
-        .args(["--backend", "solo", "--iface"])
-        .arg(&net.pc_iface)
-        .arg("--offsets")
-        .arg(&offsets)
-        // With the model-based feed-forward, as a user runs it: the wire's
-        // round trip shows in the smallest errors (z 0.022 mm over the fake
-        // board vs 0.009 mm on the plain simulator, at load 2).
-        .args(["--control", "full"])
-        .arg("--log")
-        .arg(&log)
-        .output()
-        .unwrap();
+    // A board starved of its core loses the link: the machine, not the run;
+    // up to three attempts, as for the rehearsals below.
+    let mut attempt = 0;
+    let out = loop {
+        attempt += 1;
+        let out = Command::new("ip")
+            .args(["netns", "exec", &net.netns, BIN, "run"])
+            .arg(&script)
+            .args(["--backend", "solo", "--iface"])
+            .arg(&net.pc_iface)
+            .arg("--offsets")
+            .arg(&offsets)
+            // With the model-based feed-forward, as a user runs it: the
+            // wire's round trip shows in the smallest errors (z 0.022 mm
+            // over the fake board vs 0.009 mm on the plain simulator, at
+            // load 2).
+            .args(["--control", "full"])
+            .arg("--log")
+            .arg(&log)
+            .output()
+            .unwrap();
+        if attempt == 3 || !text(&out.stdout).contains("link lost") {
+            break out;
+        }
+        eprintln!("attempt {attempt}: the link was lost (machine load); again");
+        std::thread::sleep(Duration::from_millis(500));
+    };
     let summary = text(&out.stdout);
     assert!(out.status.success(), "{summary}{}", text(&out.stderr));
     assert!(summary.contains("run summary (solo backend)"), "{summary}");

@@ -857,9 +857,9 @@ pub fn run_with<T: Transport, C: Clock>(
         }
         // The real board's timer is hardware: it never loses a tick, so its
         // plant's time is the wall clock's. A late wake-up (this process
-        // descheduled) runs the ticks it owes at once. Every frame that
-        // queued meanwhile was read above, so each of those ticks answers
-        // the latest command: a command is never reported older than it is.
+        // descheduled) runs the ticks it owes at once, each after reading
+        // every frame that has arrived: each answers the latest command, so
+        // no command is reported older than it is, however long the burst.
         let mut owed = (now - next) / 1000 + 1;
         if owed > MAX_CATCH_UP_TICKS {
             board.stats.lost_ticks += owed - MAX_CATCH_UP_TICKS;
@@ -867,8 +867,13 @@ pub fn run_with<T: Transport, C: Clock>(
             owed = MAX_CATCH_UP_TICKS;
         }
         board.stats.caught_up += owed - 1;
-        for _ in 0..owed {
+        for k in 0..owed {
             next += 1000;
+            if k > 0 {
+                while let Some(n) = transport.recv(&mut buf)? {
+                    board.receive(&buf[..n]);
+                }
+            }
             board.tick(&mut |f: &[u8]| {
                 if let Err(e) = transport.send(f) {
                     err = Some(e);
