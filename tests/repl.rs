@@ -139,22 +139,14 @@ impl Repl {
             .unwrap()
             .flatten()
             .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
-            .find(|p| {
-                std::fs::read_to_string(format!("/proc/{p}/stat")).is_ok_and(|st| {
-                    let f: Vec<&str> = st
-                        .rsplit_once(')')
-                        .map(|(_, r)| r)
-                        .unwrap_or("")
-                        .split_whitespace()
-                        .collect();
-                    f.get(1).and_then(|pp| pp.parse::<u32>().ok()) == Some(shell)
-                        && st.contains("(mpscript)")
+            .find(|&p| {
+                proc_stat(p).is_some_and(|(name, f)| {
+                    name == "mpscript" && f.get(1).and_then(|pp| pp.parse().ok()) == Some(shell)
                 })
             })
             .expect("the mpscript process under the pane's shell");
         let ticks = || -> f64 {
-            let st = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap();
-            let f: Vec<&str> = st.rsplit_once(')').unwrap().1.split_whitespace().collect();
+            let (_, f) = proc_stat(pid).expect("the process is running");
             // utime and stime: fields 14 and 15, the 12th and 13th after the name.
             f[11].parse::<f64>().unwrap() + f[12].parse::<f64>().unwrap()
         };
@@ -191,6 +183,15 @@ impl Repl {
         assert_eq!(nums.len(), 6, "six numbers in {line}");
         std::array::from_fn(|i| nums[i])
     }
+}
+
+/// A process's name and the fields of `/proc/PID/stat` after it (the
+/// state first), if it runs.
+fn proc_stat(pid: u32) -> Option<(String, Vec<String>)> {
+    let st = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    let (head, tail) = st.rsplit_once(')')?;
+    let name = head.split_once('(')?.1.to_string();
+    Some((name, tail.split_whitespace().map(String::from).collect()))
 }
 
 impl Drop for Repl {

@@ -69,33 +69,17 @@ fn a_run_over_raw_ethernet_tracks_like_the_simulator() {
     let offsets = dir.path().join("offsets.toml");
     let _board = spawn_board(&net, &offsets, &["--sim", "--at-home", "--indexes-known"]);
     let log = dir.path().join("solo.csv");
-    // A board starved of its core loses the link: the machine, not the run;
-    // up to three attempts, as for the rehearsals below.
-    let mut attempt = 0;
-    let out = loop {
-        attempt += 1;
-        let out = Command::new("ip")
-            .args(["netns", "exec", &net.netns, BIN, "run"])
-            .arg(&script)
-            .args(["--backend", "solo", "--iface"])
-            .arg(&net.pc_iface)
-            .arg("--offsets")
-            .arg(&offsets)
-            // With the model-based feed-forward, as a user runs it: the
-            // wire's round trip shows in the smallest errors (z 0.022 mm
-            // over the fake board vs 0.009 mm on the plain simulator, at
-            // load 2).
+    // With the model-based feed-forward, as a user runs it: the wire's round
+    // trip shows in the smallest errors (z 0.022 mm over the fake board vs
+    // 0.009 mm on the plain simulator, at load 2).
+    let out = up_to_three_attempts(|| {
+        let out = solo_command(&net, &script, &offsets, &log)
             .args(["--control", "full"])
-            .arg("--log")
-            .arg(&log)
             .output()
             .unwrap();
-        if attempt == 3 || !text(&out.stdout).contains("link lost") {
-            break out;
-        }
-        eprintln!("attempt {attempt}: the link was lost (machine load); again");
-        std::thread::sleep(Duration::from_millis(500));
-    };
+        let again = link_lost(&out).then(|| "the link was lost".to_string());
+        (out, again)
+    });
     let summary = text(&out.stdout);
     assert!(out.status.success(), "{summary}{}", text(&out.stderr));
     assert!(summary.contains("run summary (solo backend)"), "{summary}");
@@ -481,9 +465,7 @@ fn run_on_hidden_board(
         ],
         Some(&status),
     );
-    let mut attempt = 0;
-    loop {
-        attempt += 1;
+    up_to_three_attempts(|| {
         let before = board_lost_ticks(&status).unwrap_or(0);
         let out = solo_command(net, script, &offsets, log)
             .args(args)
@@ -492,20 +474,35 @@ fn run_on_hidden_board(
         // The board's next status line counts up to the end of the run.
         std::thread::sleep(Duration::from_millis(1100));
         let lost_ticks = board_lost_ticks(&status).expect("the board's status line") - before;
-        let link_lost = text(&out.stdout).contains("link lost");
-        if attempt == 3 || (!link_lost && lost_ticks == 0) {
-            return HiddenRun { out, lost_ticks };
-        }
-        eprintln!(
-            "attempt {attempt}: {} (machine load); again",
-            if link_lost {
-                "the link was lost".to_string()
-            } else {
-                format!("the board's timer lost {lost_ticks} ticks")
+        let again = if link_lost(&out) {
+            Some("the link was lost".to_string())
+        } else {
+            (lost_ticks > 0).then(|| format!("the board's timer lost {lost_ticks} ticks"))
+        };
+        (HiddenRun { out, lost_ticks }, again)
+    })
+}
+
+/// Whether a run over the wire ended with the link lost.
+fn link_lost(out: &std::process::Output) -> bool {
+    text(&out.stdout).contains("link lost")
+}
+
+/// `attempt` until it gives no reason to try again (a reason is the
+/// machine's load, not the run's doing: a starved fake board), at most
+/// three times; the last result.
+fn up_to_three_attempts<T>(mut attempt: impl FnMut() -> (T, Option<String>)) -> T {
+    for k in 1.. {
+        let (result, again) = attempt();
+        match again {
+            Some(why) if k < 3 => {
+                eprintln!("attempt {k}: {why} (machine load); again");
+                std::thread::sleep(Duration::from_millis(500));
             }
-        );
-        std::thread::sleep(Duration::from_millis(500));
+            _ => return result,
+        }
     }
+    unreachable!("the loop returns by its third attempt")
 }
 
 /// The tare over raw Ethernet (issue 16, item 4): a run told no payload

@@ -1058,7 +1058,7 @@ impl Controller {
             // The approach to home at the start is the tare's hold too.
             if let Some(d) = self.tare.dither(t.now) {
                 t.flags |= F_TARE_DITHER;
-                d.add_to(&mut st.p, &mut st.v, &mut st.a);
+                st.add(&d);
             }
             self.filter.reset(st);
             if complete {
@@ -1246,25 +1246,25 @@ impl Controller {
             self.follow = Follow::Rejoin(Rejoin::new(&self.model.limits, period, offset));
         }
         self.seen.push(sp.pose);
-        let (mut p, mut v, mut a) = (sp.pose, sp.vel, sp.acc);
+        let mut goal = AxisState {
+            p: sp.pose,
+            v: sp.vel,
+            a: sp.acc,
+        };
         if let Follow::Rejoin(blend) = &mut self.follow {
             match blend.step() {
                 Some(o) => {
                     t.flags |= F_REJOIN;
-                    for i in 0..6 {
-                        p[i] += o.p[i];
-                        v[i] += o.v[i];
-                        a[i] += o.a[i];
-                    }
+                    goal.add(&o);
                 }
                 None => self.follow = Follow::Stream,
             }
         }
         if let Some(d) = self.tare.dither(t.now) {
             t.flags |= F_TARE_DITHER;
-            d.add_to(&mut p, &mut v, &mut a);
+            goal.add(&d);
         }
-        t.goal = Some((p, v, a));
+        t.goal = Some((goal.p, goal.v, goal.a));
         if sp.flags & SP_END != 0 {
             self.end_after_tick = true;
         }

@@ -32,6 +32,19 @@ pub struct AxisState {
     pub a: [f64; 6],
 }
 
+impl AxisState {
+    /// Add an offset (a rejoin blend's, the tare's dither) to this state.
+    ///
+    /// # Real-time
+    pub fn add(&mut self, offset: &AxisState) {
+        for i in 0..6 {
+            self.p[i] += offset.p[i];
+            self.v[i] += offset.v[i];
+            self.a[i] += offset.a[i];
+        }
+    }
+}
+
 /// Time constant of the filter's position loop while it limits an axis (s):
 /// the speed it closes a small gap at is the gap over this.
 const TRACK_POSITION_TAU: f64 = 0.025;

@@ -64,6 +64,7 @@
 //! ```
 
 use crate::dynamics::Dynamics;
+use crate::filter::AxisState;
 use crate::robot::{ControlModel, Joints, NJ};
 use nalgebra::{SMatrix, SVector};
 use std::fmt;
@@ -99,28 +100,6 @@ impl Default for TareSettings {
             tolerance_kg: c.tare_tolerance[1],
             dither: c.tare_dither,
             dither_hz: c.tare_dither_hz,
-        }
-    }
-}
-
-/// A small periodic motion added to the home hold ([`TareSettings::dither_at`]):
-/// pose offset, rates and accelerations relative to the target (m, rad).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Dither {
-    pub p: [f64; 6],
-    pub v: [f64; 6],
-    pub a: [f64; 6],
-}
-
-impl Dither {
-    /// Add it to a pose, its rates and accelerations.
-    ///
-    /// # Real-time
-    pub fn add_to(&self, p: &mut [f64; 6], v: &mut [f64; 6], a: &mut [f64; 6]) {
-        for i in 0..6 {
-            p[i] += self.p[i];
-            v[i] += self.v[i];
-            a[i] += self.a[i];
         }
     }
 }
@@ -162,7 +141,8 @@ impl TareSettings {
     }
 
     /// The dither at `t` (s since the start of the run) for a hold whose
-    /// averaging ends (or was cut short) at `end`: `A · e(t) · sin(2π f (t −
+    /// averaging ends (or was cut short) at `end`, as an offset of the
+    /// target (pose, rates, accelerations in m and rad): `A · e(t) · sin(2π f (t −
     /// settle))`, `e` fading in over the ramp before the window, 1 through
     /// it, fading out over the ramp after `end` (each fade a quintic
     /// smoothstep, so the offset starts and ends with no step in position,
@@ -179,7 +159,7 @@ impl TareSettings {
     ///
     /// # Real-time
     /// A few floating-point operations.
-    pub fn dither_at(&self, t: f64, end: f64) -> Option<Dither> {
+    pub fn dither_at(&self, t: f64, end: f64) -> Option<AxisState> {
         if !self.dithers() {
             return None;
         }
@@ -197,7 +177,7 @@ impl TareSettings {
         let dde = k * k * (ddi * eo + 2.0 * di * dob + ei * ddo);
         let w = std::f64::consts::TAU * self.dither_hz;
         let (s, c) = (w * (t - self.settle)).sin_cos();
-        let mut d = Dither::default();
+        let mut d = AxisState::default();
         for i in 0..6 {
             let amp = self.dither[i];
             d.p[i] = amp * e * s;
@@ -337,7 +317,7 @@ impl Tare {
     /// dry-friction correction of [`payload_mass`].
     ///
     /// # Real-time
-    pub fn dither(&mut self, t: f64) -> Option<Dither> {
+    pub fn dither(&mut self, t: f64) -> Option<AxisState> {
         if self.dither_on != Some(true) {
             return None;
         }

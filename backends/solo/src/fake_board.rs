@@ -847,9 +847,7 @@ pub fn run_with<T: Transport, C: Clock>(
     let mut next = clock.now_us() + 1000;
     let mut err: Option<LinkError> = None;
     while !stop.load(Ordering::Relaxed) {
-        while let Some(n) = transport.recv(&mut buf)? {
-            board.receive(&buf[..n]);
-        }
+        read_arrived(board, transport, &mut buf)?;
         let now = clock.now_us();
         if now < next {
             clock.sleep_us((next - now).min(200));
@@ -870,9 +868,7 @@ pub fn run_with<T: Transport, C: Clock>(
         for k in 0..owed {
             next += 1000;
             if k > 0 {
-                while let Some(n) = transport.recv(&mut buf)? {
-                    board.receive(&buf[..n]);
-                }
+                read_arrived(board, transport, &mut buf)?;
             }
             board.tick(&mut |f: &[u8]| {
                 if let Err(e) = transport.send(f) {
@@ -889,6 +885,18 @@ pub fn run_with<T: Transport, C: Clock>(
                 every_second(board);
             }
         }
+    }
+    Ok(())
+}
+
+/// Hand `board` every frame that has arrived on `transport`.
+fn read_arrived<T: Transport>(
+    board: &mut FakeBoard,
+    transport: &mut T,
+    buf: &mut [u8; MAX_FRAME],
+) -> Result<(), LinkError> {
+    while let Some(n) = transport.recv(buf)? {
+        board.receive(&buf[..n]);
     }
     Ok(())
 }
