@@ -645,6 +645,9 @@ fn bench_remote(
     let mut opts = RunOptions::new(model);
     opts.realtime = realtime;
     opts.keep_awake = true;
+    // Spinning at rest too, as the loop without clients does: the settling
+    // second and the stale wait are then paced as the stream is.
+    opts.rest_asleep = false;
     <engine::source::TimedPoseSource as engine::source::Source>::configure(&mut opts.control);
     let period = opts.control.period;
     let pending = crate::live_engine::prepare_probed(model, opts, Some(probe.clone()));

@@ -157,6 +157,9 @@ pub struct RealtimeGrant {
     pub mlock: bool,
     /// The control core kept awake ([`KeepAwake`]).
     pub awake: bool,
+    /// The process's other threads moved off the control core (and the
+    /// threads they start after it stay off: they inherit the mask).
+    pub alone: bool,
 }
 
 impl RealtimeGrant {
@@ -171,6 +174,9 @@ impl RealtimeGrant {
                 .unwrap_or_else(|| "no".into()),
             yes_no(self.mlock)
         );
+        if self.alone {
+            s.push_str(", the core to itself");
+        }
         if self.awake {
             s.push_str(", core kept awake");
         }
@@ -208,14 +214,54 @@ pub fn realtime_thread_setup(want_fifo: bool) -> RealtimeGrant {
             .is_ok();
         }
     }
-    if let Some(cores) = core_affinity::get_core_ids() {
+    // The cores the process could use when it first asked: a later control
+    // thread (a second run in one process) starts from a thread already kept
+    // off the control core, whose own mask no longer shows it.
+    static CORES: std::sync::OnceLock<Option<Vec<core_affinity::CoreId>>> =
+        std::sync::OnceLock::new();
+    if let Some(cores) = CORES.get_or_init(core_affinity::get_core_ids) {
         if let Some(last) = cores.last() {
             if core_affinity::set_for_current(*last) {
                 grant.core = Some(last.id);
+                grant.alone = keep_others_off(cores, last.id);
             }
         }
     }
     grant
+}
+
+/// Move every other thread of the process off `core`, onto the rest of
+/// `cores` (the calling thread's before it was pinned); `false` when there
+/// is no other core or a thread refused.
+///
+/// A thread on the control core does not only wait for the SCHED_FIFO loop
+/// to yield: the kernel's work for its system calls (a socket's softirq on
+/// loopback, where the sender's core delivers the packet) runs there
+/// without preemption. A client streaming poses at 1 kHz to `serve` put
+/// tens of µs on the loop's p99 that way (docs/remote.md, *Numbers*).
+/// Threads those threads start later inherit their mask, so they stay off
+/// too; the calling thread keeps its own.
+fn keep_others_off(cores: &[core_affinity::CoreId], core: usize) -> bool {
+    use nix::sched::{sched_setaffinity, CpuSet};
+    use nix::unistd::{gettid, Pid};
+    let mut rest = CpuSet::new();
+    let mut any = false;
+    for c in cores.iter().filter(|c| c.id != core) {
+        any |= rest.set(c.id).is_ok();
+    }
+    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
+        return false;
+    };
+    let me = gettid().as_raw();
+    let mut ok = any;
+    for tid in tasks.flatten().filter_map(|e| e.file_name().to_str()?.parse::<i32>().ok()) {
+        if tid != me {
+            // A thread that ended meanwhile is no longer in the way.
+            ok &= sched_setaffinity(Pid::from_raw(tid), &rest).is_ok()
+                || !std::path::Path::new(&format!("/proc/self/task/{tid}")).exists();
+        }
+    }
+    ok
 }
 
 /// Ask for SCHED_FIFO at `priority` on the calling thread (threads it

@@ -97,6 +97,12 @@ pub struct RunOptions {
     /// ([`KeepAwake`]): on a virtual machine whose idle vCPU halts, 3 to 20
     /// times fewer late ticks (docs/engine.md).
     pub keep_awake: bool,
+    /// At rest with nothing to play (an idle prompt, `serve` with no
+    /// client moving it), wait for each deadline asleep, and let the kept
+    /// awake core idle: those ticks may start late by the kernel's wake-up
+    /// (tens of µs) without harm. `false` keeps the loop spinning as when
+    /// it moves (`bench remote` measures what clients cost the loop so).
+    pub rest_asleep: bool,
     /// Where to write the CSV log.
     pub log_path: Option<PathBuf>,
     /// Record ring depth (ticks buffered for the logger).
@@ -124,6 +130,7 @@ impl RunOptions {
             realtime: true,
             spin: 5e-4,
             keep_awake: true,
+            rest_asleep: true,
             log_path: None,
             record_depth: 8192,
             labels: None,
@@ -286,9 +293,10 @@ pub fn start(
                     }
                     let rec = ctl.tick(backend.as_mut(), &mut sp_cons, &signals, &status, late);
                     // An idle prompt's platform at rest: sleep between ticks.
-                    clock.relax(ctl.resting());
+                    let asleep = opts.rest_asleep && ctl.resting();
+                    clock.relax(asleep);
                     if let Some(k) = &awake {
-                        k.pause(ctl.resting());
+                        k.pause(asleep);
                     }
                     if !clock.hand_over(&mut rec_prod, rec) {
                         dropped += 1;
