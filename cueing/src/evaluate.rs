@@ -160,7 +160,7 @@ pub fn feel(poses: &[Target], dt: f64, s: &Settings) -> Felt {
 }
 
 /// `f` and `w` through the otolith (settled at rest: 1 g up) and the canal.
-fn perceive(
+pub fn perceive(
     f: &[Vector3<f64>],
     w: &[Vector3<f64>],
     dt: f64,
@@ -238,7 +238,7 @@ pub struct Figures {
 }
 
 /// Pearson correlation and RMSE of paired samples.
-fn compare(pairs: impl Iterator<Item = (f64, f64)> + Clone) -> (f64, f64) {
+pub fn compare(pairs: impl Iterator<Item = (f64, f64)> + Clone) -> (f64, f64) {
     let (mut n, mut sa, mut sb) = (0.0, 0.0, 0.0);
     for (a, b) in pairs.clone() {
         n += 1.0;
@@ -354,6 +354,74 @@ impl Figures {
     }
 }
 
+/// The lag (samples, `b` behind `a` positive) within ±`max_lag` at which
+/// the cross-correlation of the mean-removed `a` and `b` peaks: the delay
+/// of [`Figures::of`], one axis. 0 for empty signals.
+pub fn peak_lag(a: &[f64], b: &[f64], max_lag: usize) -> isize {
+    let n = a.len().min(b.len());
+    if n == 0 {
+        return 0;
+    }
+    let mean = |v: &[f64]| v[..n].iter().sum::<f64>() / n as f64;
+    let (ma, mb) = (mean(a), mean(b));
+    let max_lag = max_lag.min(n - 1) as isize;
+    let mut best = (f64::NEG_INFINITY, 0isize);
+    for lag in -max_lag..=max_lag {
+        let (i0, i1) = ((-lag).max(0) as usize, (n as isize - lag.max(0)) as usize);
+        let c: f64 = (i0..i1)
+            .map(|i| (a[i] - ma) * (b[(i as isize + lag) as usize] - mb))
+            .sum();
+        if c > best.0 {
+            best = (c, lag);
+        }
+    }
+    best.1
+}
+
+/// The scale at which `b` renders `a`: the least-squares gain `k` of
+/// `b − mean b ≈ k (a − mean a)` (1 = full scale, negative = the wrong
+/// way; NaN when `a` does not move).
+pub fn scale(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len()) as f64;
+    let ma = a.iter().sum::<f64>() / n;
+    let mb = b.iter().sum::<f64>() / n;
+    let (mut cab, mut caa) = (0.0, 0.0);
+    for (x, y) in a.iter().zip(b) {
+        cab += (x - ma) * (y - mb);
+        caa += (x - ma) * (x - ma);
+    }
+    if caa > 0.0 {
+        cab / caa
+    } else {
+        f64::NAN
+    }
+}
+
+/// Per sample, whether the platform's `p` is a false cue of the vehicle's
+/// `v` (both departures from rest): above `threshold` and opposite `v`'s
+/// sign — or, while `v` is below the threshold, opposite its last cue's (a
+/// washout's overshoot). [`Figures::of`]'s rule, one axis.
+pub fn false_cues(v: &[f64], p: &[f64], threshold: f64) -> Vec<bool> {
+    let mut last_sign = 0.0f64;
+    v.iter()
+        .zip(p)
+        .map(|(&v, &p)| {
+            if v.abs() >= threshold {
+                last_sign = v.signum();
+            }
+            p.abs() > threshold && p * last_sign < 0.0
+        })
+        .collect()
+}
+
+/// Whether a rotation is felt on the platform that the vehicle has not:
+/// the platform's canal output `p` above `threshold` (rad/s) while the
+/// vehicle's `v` is not — [`Figures::of`]'s false rotation cue, one axis
+/// (what a tilt coordination faster than the threshold gives).
+pub fn felt_alone(v: f64, p: f64, threshold: f64) -> bool {
+    p.abs() > threshold && v.abs() <= threshold
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -429,5 +497,24 @@ mod tests {
         let f = Figures::of(&tr, &p.workspace, &s);
         assert!(f.false_force_cues > 100, "{f:?}");
         assert!(f.force_correlation < 0.0, "{f:?}");
+    }
+
+    #[test]
+    fn the_per_axis_measures_find_a_delay_a_scale_and_a_wrong_sign() {
+        let v: Vec<f64> = (0..400).map(|i| (i as f64 * 0.05).sin()).collect();
+        // Half the vehicle's, 7 samples late.
+        let p: Vec<f64> = (0..400)
+            .map(|i| 0.5 * ((i as f64 - 7.0) * 0.05).sin())
+            .collect();
+        assert_eq!(peak_lag(&v, &p, 50), 7);
+        assert_eq!(peak_lag(&p, &v, 50), -7);
+        let k = scale(&v, &v.iter().map(|x| 0.5 * x).collect::<Vec<_>>());
+        assert!((k - 0.5).abs() < 1e-12, "{k}");
+        assert!(scale(&[1.0; 10], &v[..10]).is_nan());
+        let flipped: Vec<f64> = v.iter().map(|x| -x).collect();
+        let wrong = false_cues(&v, &flipped, 0.17);
+        assert!(wrong.iter().filter(|w| **w).count() > 300);
+        assert!(false_cues(&v, &v, 0.17).iter().all(|w| !w));
+        assert!(felt_alone(0.0, 0.1, 0.05) && !felt_alone(0.1, 0.1, 0.05));
     }
 }

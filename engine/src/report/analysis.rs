@@ -2,6 +2,7 @@
 //! [`Analysis`] (steps 1 to 6 of [`super::generate`]), with the options
 //! ([`ReportOptions`]) and the numbers ([`ReportMetrics`]) it yields.
 
+use super::cueing::{CueTraces, CueingMetrics};
 use super::currents::{self, CurrentComparison};
 use super::derive::{self, PoseRates};
 use super::error::ReportError;
@@ -98,6 +99,9 @@ pub struct ReportMetrics {
     /// IMU measured vs predicted: RMS difference of specific force (m/s²)
     /// and gyro (rad/s) per axis.
     pub imu_rms_difference: Option<([f64; 3], [f64; 3])>,
+    /// What the occupant would feel, vehicle against platform: in the log
+    /// of a cued run (its `veh_*` columns).
+    pub cueing: Option<CueingMetrics>,
 }
 
 /// What a report produced.
@@ -148,6 +152,8 @@ pub(crate) struct Analysis<'a> {
     pub estimator: Estimator,
     /// Predicted current per joint and row (A), NaN where left out.
     pub predicted_current: [Vec<f64>; NJ],
+    /// The cueing section's traces, in the report of a cued run.
+    pub cueing: Option<CueTraces>,
 }
 
 fn unwrap_deg(x: &[f64]) -> Vec<f64> {
@@ -376,6 +382,7 @@ fn analyse_rows<'a>(
         verdict,
         frequency: responses,
         imu_rms_difference,
+        cueing: None,
     };
     Ok(Analysis {
         log,
@@ -394,6 +401,7 @@ fn analyse_rows<'a>(
         bands,
         estimator,
         predicted_current,
+        cueing: None,
     })
 }
 

@@ -11,6 +11,9 @@ pub enum ReportError {
     /// The log could not be read, or is too short for the analysis.
     #[error(transparent)]
     Log(#[from] LogError),
+    /// The vehicle's columns of a cued run could not be read.
+    #[error(transparent)]
+    Vehicle(#[from] crate::log::vehicle::VehicleReadError),
     /// Filter design or filtering failed.
     #[error("{0}")]
     Filter(#[from] SmoothError),

@@ -11,7 +11,9 @@
 //!    the script (the approach, stops and holds apart: [`crate::verdict::ENGINE_MOTION`]);
 //! 6. the frequency response of each segment with broadband excitation
 //!    ([`super::frequency`]) and the tracking verdict per segment ([`crate::verdict`]);
-//! 7. figures (PNG and SVG) and the two documents.
+//! 7. in a cued run's log, what the occupant would feel, vehicle against
+//!    platform ([`super::cueing`]);
+//! 8. figures (PNG and SVG) and the two documents.
 //!
 //! Steps 1 to 6 are [`super::analysis`]; this module draws the figures and
 //! hands them to [`super::render`].
@@ -22,6 +24,7 @@ use super::metrics;
 use super::plot::{colors, Drawn, Figure, Marker, Panel, PanelKind, Rule, Series};
 use super::render;
 use crate::log::read::RunLog;
+use crate::log::VehicleColumns;
 use crate::robot::{Leg, RobotModel};
 use std::path::{Path, PathBuf};
 
@@ -54,7 +57,13 @@ pub fn generate(
             .out_dir
             .clone()
             .unwrap_or_else(|| default_out_dir(log_path));
-        generate_from_log(&log, opts, model, &out_dir)
+        // A cued run's vehicle columns, from the file when the column table
+        // does not hold them.
+        let vehicle = match super::cueing::vehicle_of(&log) {
+            Some(v) => Some(v),
+            None => crate::log::read_vehicle(log_path)?,
+        };
+        write_report(&log, vehicle.as_ref(), opts, model, &out_dir)
     })
 }
 
@@ -68,18 +77,24 @@ pub fn generate_from_log(
     std::thread::scope(|sc| {
         // (Already packing, or packed, when `generate` read the log.)
         sc.spawn(crate::view::assets::inline_modules);
-        write_report(log, opts, model, out_dir)
+        let vehicle = super::cueing::vehicle_of(log);
+        write_report(log, vehicle.as_ref(), opts, model, out_dir)
     })
 }
 
-/// [`generate_from_log`], the replay's scripts packing meanwhile.
+/// [`generate_from_log`] with the vehicle's columns of a cued run, the
+/// replay's scripts packing meanwhile.
 fn write_report(
     log: &RunLog,
+    vehicle: Option<&VehicleColumns>,
     opts: &ReportOptions,
     model: &RobotModel,
     out_dir: &Path,
 ) -> Result<ReportSummary, ReportError> {
-    let a = analyse(log, opts, model)?;
+    let mut a = analyse(log, opts, model)?;
+    if let Some(v) = vehicle {
+        a.add_cueing(v)?;
+    }
     std::fs::create_dir_all(out_dir).map_err(|e| ReportError::write(out_dir, e))?;
     let mut figures = figures(&a);
     mark_time_plots(&mut figures, &log.markers);
@@ -471,6 +486,9 @@ fn figures(a: &Analysis) -> Vec<Figure> {
         });
     }
 
+    // What the occupant would feel, vehicle against platform
+    out.extend(cueing_figures(a));
+
     // 4. paths
     if a.circle {
         let xy_panel = |kx: usize, ky: usize| {
@@ -631,6 +649,66 @@ fn worst_segment_figure(a: &Analysis) -> Option<Figure> {
         size: (1400, 800),
         panels: vec![p, e],
     })
+}
+
+/// In a cued run's report, the vehicle's and the platform's specific force
+/// and angular velocity per axis: perceived (through the otolith and canal
+/// models), and raw.
+fn cueing_figures(a: &Analysis) -> Vec<Figure> {
+    let (Some(c), Some(m)) = (&a.cueing, &a.metrics.cueing) else {
+        return Vec::new();
+    };
+    let labels = ["specific force", "angular velocity"];
+    let figure = |perceived: bool| {
+        let (v, p) = if perceived {
+            (&c.felt_vehicle, &c.felt_platform)
+        } else {
+            (&c.vehicle, &c.platform)
+        };
+        let mut panels = Vec::new();
+        for axis in 0..3 {
+            for (g, label) in labels.iter().enumerate() {
+                let k = 3 * g + axis;
+                let fig = if perceived { &m.perceived[k] } else { &m.raw[k] };
+                panels.push(a.time_panel(
+                    &format!(
+                        "{} {}: correlation {}, delay {} ms",
+                        label,
+                        super::cueing::CHANNELS[k],
+                        if fig.correlation.is_finite() {
+                            format!("{:.2}", fig.correlation)
+                        } else {
+                            "–".into()
+                        },
+                        (fig.delay_s * 1e3).round()
+                    ),
+                    &format!("{} ({})", label, super::cueing::UNITS[k]),
+                    vec![
+                        Series::time("vehicle", colors::TARGET, &c.t, &v[k]).width(2),
+                        Series::time("platform", colors::ESTIMATE, &c.t, &p[k])
+                            .dashed()
+                            .width(2),
+                    ],
+                ));
+            }
+        }
+        Figure {
+            name: if perceived { "cueing_perceived" } else { "cueing_raw" }.into(),
+            title: format!(
+                "What the occupant would feel{}: the vehicle (solid) and the platform (dashed), at the head, vehicle frame",
+                if perceived {
+                    ", through the otolith and canal models"
+                } else {
+                    ", raw"
+                }
+            ),
+            rows: 3,
+            cols: 2,
+            size: (1400, 1050),
+            panels,
+        }
+    };
+    vec![figure(true), figure(false)]
 }
 
 /// One figure per segment with a frequency response: per axis its gain,

@@ -7,7 +7,8 @@
 //! forward and backward), derives velocities, accelerations and body rates
 //! ([`derive`]), computes the tables ([`metrics`]), the frequency response
 //! of excited segments ([`frequency`]), the predicted beside the measured
-//! motor currents ([`currents`]) and the tracking verdict
+//! motor currents ([`currents`]), what the occupant of a cued run would feel
+//! ([`cueing`]) and the tracking verdict
 //! ([`crate::verdict`]), draws the figures ([`plot`]) and writes `report.md` and `report.html` ([`render`]) with
 //! its 3D replay ([`replay`]).
 //! [`synth`] writes synthetic logs with known content for tests.
@@ -24,6 +25,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod analysis;
+pub mod cueing;
 pub mod currents;
 pub mod derive;
 pub mod error;

@@ -3,6 +3,7 @@
 //! as base64 data URIs, no scripts, no external resources).
 
 use super::analysis::Analysis;
+use super::cueing::{AxisFigures, CueingMetrics};
 use super::error::ReportError;
 use super::frequency::{Bandwidth, MIN_COHERENCE};
 use super::metrics::{PoseErrors, Stats, AXES};
@@ -498,6 +499,10 @@ fn sections(a: &Analysis) -> Vec<Section> {
         });
     }
 
+    if let Some(c) = &m.cueing {
+        out.push(cueing_section(c));
+    }
+
     // Timing
     let tm = &m.timing;
     let mut t = Table::new(&["quantity", "mean", "p50", "p99", "p99.9", "max"]);
@@ -556,6 +561,105 @@ fn sections(a: &Analysis) -> Vec<Section> {
         });
     }
     out
+}
+
+/// What the occupant would feel: per axis, vehicle against platform,
+/// perceived and raw; rotation felt alone, workspace and tilt rate.
+fn cueing_section(c: &CueingMetrics) -> Section {
+    use super::cueing::{CHANNELS, UNITS};
+    let axis_table = |figs: &[AxisFigures; 6]| {
+        let mut t = Table::new(&[
+            "axis",
+            "unit",
+            "RMSE",
+            "correlation",
+            "delay (ms)",
+            "scale",
+            "false cues",
+            "false cues (% of time)",
+        ]);
+        for k in 0..6 {
+            let a = &figs[k];
+            t.row(vec![
+                CHANNELS[k].into(),
+                UNITS[k].into(),
+                f(a.rmse, 3),
+                f(a.correlation, 3),
+                f(a.delay_s * 1e3, 0),
+                f(a.scale, 3),
+                a.false_cues.to_string(),
+                f(100.0 * a.false_share, 1),
+            ]);
+        }
+        t
+    };
+    let mut perceived = axis_table(&c.perceived);
+    perceived.header[0] = "perceived".into();
+    let mut raw = axis_table(&c.raw);
+    raw.header[0] = "raw".into();
+    let mut room = Table::new(&["axis", "peak", "limit", "used (%)"]);
+    let used = c.workspace_use();
+    let (tr, rot) = (c.workspace.translation_mm, c.workspace.rotation_deg);
+    for k in 0..6 {
+        let (limit, unit) = if k < 3 {
+            (tr[k], "mm")
+        } else {
+            (rot[k - 3], "deg")
+        };
+        room.row(vec![
+            AXES[k].into(),
+            format!("{} {unit}", f(c.peak[k], 2)),
+            format!("±{} {unit}", f(limit, 0)),
+            f(100.0 * used[k], 1),
+        ]);
+    }
+    let mut tilt = Table::new(&["quantity", "value"]);
+    tilt.row(vec![
+        "largest roll or pitch rate (deg/s)".into(),
+        f(c.tilt_rate_max_deg_s, 2),
+    ]);
+    tilt.row(vec![
+        format!(
+            "time above the {} deg/s tilt-rate limit (s)",
+            f(c.tilt_rate_limit_deg_s, 1)
+        ),
+        f(c.tilt_rate_over_s, 2),
+    ]);
+    tilt.row(vec![
+        "roll or pitch rotation felt that the vehicle has not (updates)".into(),
+        c.rotation_felt_alone.to_string(),
+    ]);
+    tilt.row(vec![
+        "… share of the time (%)".into(),
+        f(100.0 * c.rotation_felt_alone_share, 1),
+    ]);
+    let th = c.thresholds;
+    let o = ::cueing::vestibular::OtolithParams::default();
+    let cn = ::cueing::vestibular::CanalParams::default();
+    Section {
+        title: "What the occupant would feel".into(),
+        text: format!(
+            "The vehicle's motion the cue took (the log's veh_* columns) against the              platform's, at the occupant's head (the platform's centre, where the cue renders              it), vehicle frame (x forward, y left, z up), over {}–{} s: from the first              vehicle sample, the rows where the platform tracks the script. The platform's              specific force f = Rᵀ(a − g) and angular velocity come from the estimated pose,              low-passed forward and backward (Butterworth, order {}, cutoff {} Hz: a second              derivative amplifies noise as f²) and differentiated twice at {} Hz. Perceived:              through the otolith (K {}, τa {} s, τL {} s, τS {} s) and canal (τ1 {} s,              adaptation {} s) models. Delay: the lag of the cross-correlation's peak, the              platform behind positive; scale: the platform's regression gain on the vehicle              (1 = full scale). A false cue is an update where the platform's cue is above the              threshold ({}, {}, {} m/s²; {}, {}, {} deg/s) and opposite the vehicle's (or,              while the vehicle's is below it, opposite its last cue); f_z from 1 g. The              workspace is the cue's default; the tilt rate counts the rotation channel's              roll and pitch too.",
+            f(c.t0, 3),
+            f(c.t1, 3),
+            c.filter_order,
+            f(c.filter_cutoff_hz, 1),
+            f(c.rate_hz, 0),
+            o.k,
+            o.tau_a,
+            o.tau_l,
+            o.tau_s,
+            cn.tau_1,
+            cn.tau_a,
+            th[0],
+            th[1],
+            th[2],
+            f(th[3].to_degrees(), 1),
+            f(th[4].to_degrees(), 1),
+            f(th[5].to_degrees(), 1),
+        ),
+        tables: vec![perceived, raw, room, tilt],
+    }
 }
 
 fn mean_finite(v: &[f64]) -> f64 {
