@@ -10,8 +10,10 @@
 //!    stop after apart);
 //! 2. the estimated pose low-passed forward and backward
 //!    ([`super::smooth::LowPass`], the report's order at its acceleration
-//!    cutoff, 10 Hz: a second derivative amplifies noise as f²), then taken
-//!    at the cueing's evaluation rate, 100 Hz ([`RATE_HZ`]);
+//!    cutoff, 10 Hz: a second derivative amplifies noise as f²; the log's
+//!    first and last 1/cutoff s, where the filter's edges bend the second
+//!    derivative, left out), then taken at the cueing's evaluation rate,
+//!    100 Hz ([`RATE_HZ`]);
 //! 3. its specific force `f = Rᵀ (a − g)` (second differences of the head's
 //!    position, gravity through the attitude: a tilt reads as a horizontal
 //!    force) and angular velocity, at the head position the cue renders
@@ -51,8 +53,8 @@
 //! # Ok::<(), engine::report::ReportError>(())
 //! ```
 
-use super::error::ReportError;
 use super::analysis::{Analysis, ReportOptions};
+use super::error::ReportError;
 use super::smooth::LowPass;
 use crate::log::read::RunLog;
 use crate::log::{VehicleColumns, VEHICLE_COLUMNS};
@@ -180,9 +182,9 @@ fn at(c: &[Vec<f64>; 3], i: usize) -> Vector3<f64> {
 }
 
 /// The cue of a log: its time `t`, the estimated pose (mm, deg, relative to
-/// home, unfiltered), which rows the platform tracks the script in and the
-/// vehicle's columns. `None` when no tracked row has a vehicle sample, or
-/// the cue is shorter than the filter's padding.
+/// home, unfiltered, finite), which rows the platform tracks the script in
+/// and the vehicle's columns. `None` when no tracked row has a vehicle
+/// sample, or the log is shorter than the filter's padding.
 pub fn analyse(
     t: &[f64],
     pose: &[Vec<f64>; 6],
@@ -191,16 +193,10 @@ pub fn analyse(
     opts: &ReportOptions,
 ) -> Result<Option<Cueing>, ReportError> {
     let n = t.len().min(vehicle.t.len()).min(tracked.len());
-    let Some(i0) = (0..n).find(|&i| tracked[i] && vehicle.f[0][i].is_finite()) else {
-        return Ok(None);
-    };
-    let Some(i1) = (i0..n).rev().find(|&i| tracked[i]).map(|i| i + 1) else {
-        return Ok(None);
-    };
-    if i1 < i0 + 2 {
+    if n < 3 {
         return Ok(None);
     }
-    let dt = (t[i1 - 1] - t[i0]) / (i1 - i0 - 1) as f64;
+    let dt = (t[n - 1] - t[0]) / (n - 1) as f64;
     let step = ((1.0 / (RATE_HZ * dt)).round() as usize).max(1);
     let dt_c = step as f64 * dt;
     let cutoff = opts
@@ -208,15 +204,28 @@ pub fn analyse(
         .min(opts.cutoff_hz)
         .min(0.4 * RATE_HZ.min(1.0 / dt));
     let filter = LowPass::new(opts.order, cutoff, 1.0 / dt)?;
-    if i1 - i0 < filter.min_len() || (i1 - i0) / step < 8 {
+    if n < filter.min_len() {
+        return Ok(None);
+    }
+    // The whole log filtered, its ends (where the zero-phase filter's
+    // extension bends the second derivative) left out.
+    let edge = ((1.0 / cutoff / dt).ceil() as usize).min(n / 2);
+    let Some(i0) = (edge..n - edge).find(|&i| tracked[i] && vehicle.f[0][i].is_finite()) else {
+        return Ok(None);
+    };
+    let Some(i1) = (i0..n - edge).rev().find(|&i| tracked[i]).map(|i| i + 1) else {
+        return Ok(None);
+    };
+    if (i1 - i0) / step < 8 {
         return Ok(None);
     }
     let mut smooth: [Vec<f64>; 6] = Default::default();
     for k in 0..6 {
-        smooth[k] = filter.apply_named(
-            &pose[k][i0..i1],
-            &format!("cue_{}", super::metrics::AXES[k]),
-        )?;
+        let mut x =
+            filter.apply_named(&pose[k][..n], &format!("cue_{}", super::metrics::AXES[k]))?;
+        x.truncate(i1);
+        x.drain(..i0);
+        smooth[k] = x;
     }
     let rows: Vec<usize> = (0..i1 - i0).step_by(step).collect();
     let poses: Vec<Target> = rows
@@ -227,7 +236,10 @@ pub fn analyse(
     // The vehicle's samples on the same rows, the last one held where a row
     // has none.
     let rest = Vector3::new(0.0, 0.0, G);
-    let (mut vf, mut vw) = (Vec::with_capacity(rows.len()), Vec::with_capacity(rows.len()));
+    let (mut vf, mut vw) = (
+        Vec::with_capacity(rows.len()),
+        Vec::with_capacity(rows.len()),
+    );
     let (mut last_f, mut last_w) = (rest, Vector3::zeros());
     for &r in &rows {
         let (f, w) = (at(&vehicle.f, i0 + r), at(&vehicle.w, i0 + r));
@@ -279,7 +291,8 @@ pub fn analyse(
     let m = rows.len();
     let figures = |v: &[Vec<f64>; 6], p: &[Vec<f64>; 6], zero: Vector3<f64>| -> [AxisFigures; 6] {
         std::array::from_fn(|k| {
-            let (correlation, rmse) = evaluate::compare(v[k].iter().copied().zip(p[k].iter().copied()));
+            let (correlation, rmse) =
+                evaluate::compare(v[k].iter().copied().zip(p[k].iter().copied()));
             // False cues compare departures from rest (the z axis's 1 g).
             let z = if k < 3 { zero[k] } else { 0.0 };
             let dv: Vec<f64> = v[k].iter().map(|x| x - z).collect();
@@ -316,7 +329,11 @@ pub fn analyse(
     let limit = WashoutParams::default().tilt_rate_deg_s;
     let rates: Vec<f64> = poses
         .windows(2)
-        .map(|w| (3..5).map(|k| (w[1][k] - w[0][k]).abs() / dt_c).fold(0.0, f64::max))
+        .map(|w| {
+            (3..5)
+                .map(|k| (w[1][k] - w[0][k]).abs() / dt_c)
+                .fold(0.0, f64::max)
+        })
         .collect();
     let peak: [f64; 6] = std::array::from_fn(|k| {
         pose[k][i0..i1]
@@ -410,7 +427,11 @@ mod tests {
             v.f[1][i] = if flip_y { -f.y } else { f.y };
             v.f[2][i] = f.z;
             // Body rates of R = Ry·Rx (no yaw): (φ', θ' cos φ, −θ' sin φ).
-            let (phi, dphi, dtheta) = (roll[0].to_radians(), roll[1].to_radians(), pitch[1].to_radians());
+            let (phi, dphi, dtheta) = (
+                roll[0].to_radians(),
+                roll[1].to_radians(),
+                pitch[1].to_radians(),
+            );
             v.w[0][i] = dphi;
             v.w[1][i] = dtheta * phi.cos();
             v.w[2][i] = -dtheta * phi.sin();
@@ -421,9 +442,15 @@ mod tests {
     #[test]
     fn a_platform_that_reproduces_the_vehicle_correlates_without_delay_or_false_cue() {
         let (t, pose, v) = exact(false);
-        let c = analyse(&t, &pose, &vec![true; t.len()], &v, &ReportOptions::default())
-            .unwrap()
-            .expect("a cue");
+        let c = analyse(
+            &t,
+            &pose,
+            &vec![true; t.len()],
+            &v,
+            &ReportOptions::default(),
+        )
+        .unwrap()
+        .expect("a cue");
         let m = &c.metrics;
         for (k, name) in CHANNELS.iter().enumerate() {
             if k != 2 {
@@ -441,10 +468,14 @@ mod tests {
         assert!(m.rotation_felt_alone_share < 0.005, "{m:?}");
         // The tilt rate from the smoothed pose against its exact value.
         let rate = |ti: f64| sine(2, ti)[1].abs().max(sine(3, ti)[1].abs());
-        let over = t.iter().filter(|ti| rate(**ti) > 3.0).count() as f64 * 1e-3;
+        let cue = || t.iter().filter(|ti| (m.t0..=m.t1).contains(*ti));
+        let over = cue().filter(|ti| rate(**ti) > 3.0).count() as f64 * 1e-3;
         assert!((m.tilt_rate_over_s - over).abs() < 0.1, "{over} s: {m:?}");
-        let max = t.iter().map(|ti| rate(*ti)).fold(0.0, f64::max);
-        assert!((m.tilt_rate_max_deg_s - max).abs() < 0.02, "{max}°/s: {m:?}");
+        let max = cue().map(|ti| rate(*ti)).fold(0.0, f64::max);
+        assert!(
+            (m.tilt_rate_max_deg_s - max).abs() < 0.02,
+            "{max}°/s: {m:?}"
+        );
         let used = m.workspace_use();
         assert!((used[0] - 0.75).abs() < 1e-3, "{used:?}");
         assert!((used[3] - 8.0 / 12.0).abs() < 1e-3, "{used:?}");
@@ -453,9 +484,15 @@ mod tests {
     #[test]
     fn a_platform_pushing_the_wrong_way_on_one_axis_gives_false_cues_on_it() {
         let (t, pose, v) = exact(true);
-        let c = analyse(&t, &pose, &vec![true; t.len()], &v, &ReportOptions::default())
-            .unwrap()
-            .expect("a cue");
+        let c = analyse(
+            &t,
+            &pose,
+            &vec![true; t.len()],
+            &v,
+            &ReportOptions::default(),
+        )
+        .unwrap()
+        .expect("a cue");
         let m = &c.metrics;
         for a in [&m.perceived[1], &m.raw[1]] {
             assert!(a.correlation < -0.99, "{a:?}");

@@ -669,7 +669,11 @@ fn cueing_figures(a: &Analysis) -> Vec<Figure> {
         for axis in 0..3 {
             for (g, label) in labels.iter().enumerate() {
                 let k = 3 * g + axis;
-                let fig = if perceived { &m.perceived[k] } else { &m.raw[k] };
+                let fig = if perceived {
+                    &m.perceived[k]
+                } else {
+                    &m.raw[k]
+                };
                 panels.push(a.time_panel(
                     &format!(
                         "{} {}: correlation {}, delay {} ms",
