@@ -109,6 +109,9 @@ pub fn run(args: &ReportArgs) -> Result<(), Failure> {
             println!("  t = {t:8.3} s  {text}");
         }
     }
+    if let Some(c) = &r.metrics.cueing {
+        print_cueing(c);
+    }
     for (k, s) in r.metrics.verdict.segments.iter().enumerate() {
         let head = if k == 0 { "verdict:" } else { "" };
         println!("{head:<9} {s}");
@@ -121,4 +124,47 @@ pub fn run(args: &ReportArgs) -> Result<(), Failure> {
         r.out_dir.display()
     );
     Ok(())
+}
+
+/// The cueing section's lines: per axis, perceived, vehicle against platform.
+fn print_cueing(c: &engine::report::cueing::CueingMetrics) {
+    use engine::report::cueing::{CHANNELS, UNITS};
+    let num = |v: f64, d: usize| {
+        if v.is_finite() {
+            format!("{v:.d$}")
+        } else {
+            "–".to_string()
+        }
+    };
+    println!(
+        "cueing {:.3}–{:.3} s, vehicle against platform at the head, perceived (estimate low-passed {} Hz, order {}):",
+        c.t0, c.t1, c.filter_cutoff_hz, c.filter_order
+    );
+    for (k, a) in c.perceived.iter().enumerate() {
+        println!(
+            "  {:<4} RMSE {} {:<6} correlation {:>6}  delay {:>5} ms  scale {:>6}  false cues {} ({} %)",
+            CHANNELS[k],
+            num(a.rmse, 3),
+            UNITS[k],
+            num(a.correlation, 3),
+            num(a.delay_s * 1e3, 0),
+            num(a.scale, 3),
+            a.false_cues,
+            num(100.0 * a.false_share, 1)
+        );
+    }
+    let used = c.workspace_use();
+    println!(
+        "  rotation felt alone {} %  tilt rate max {} deg/s, above {} deg/s for {} s  workspace used x {} %  y {} %  z {} %  roll {} %  pitch {} %  yaw {} %",
+        num(100.0 * c.rotation_felt_alone_share, 1),
+        num(c.tilt_rate_max_deg_s, 2),
+        num(c.tilt_rate_limit_deg_s, 1),
+        num(c.tilt_rate_over_s, 2),
+        num(100.0 * used[0], 0),
+        num(100.0 * used[1], 0),
+        num(100.0 * used[2], 0),
+        num(100.0 * used[3], 0),
+        num(100.0 * used[4], 0),
+        num(100.0 * used[5], 0)
+    );
 }

@@ -248,3 +248,66 @@ fn check_checks_a_recorded_drive_like_any_script() {
     assert!(out.status.success(), "{so}\n{}", text(&out.stderr));
     assert!(so.contains("ok, within every limit"), "{so}");
 }
+
+/// A cued brake on the simulator, then its report: the cueing section
+/// with a row per axis, perceived and raw, and the brake felt forward and
+/// backward the right way (a positive correlation of f_x, no false cue of
+/// the raw f_x: the washout's tilt never pushes the wrong way).
+#[test]
+fn the_report_of_a_cued_brake_says_what_the_occupant_would_feel() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = dir.path().join("brake.rhai");
+    std::fs::write(&script, "play(cue(maneuver(\"brake\")));\n").unwrap();
+    let log = dir.path().join("brake.csv");
+    let run = bin()
+        .args(["run", script.to_str().unwrap()])
+        .args(["--log", log.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}\n{}",
+        text(&run.stdout),
+        text(&run.stderr)
+    );
+    let out = bin()
+        .args(["report", log.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let so = text(&out.stdout);
+    assert!(out.status.success(), "{so}\n{}", text(&out.stderr));
+    assert!(so.contains("cueing "), "{so}");
+    let row = |name: &str| {
+        so.lines()
+            .find(|l| l.trim_start().starts_with(&format!("{name} ")))
+            .unwrap_or_else(|| panic!("no {name} row:\n{so}"))
+            .to_string()
+    };
+    for name in ["f_x", "f_y", "f_z", "ω_x", "ω_y", "ω_z"] {
+        let r = row(name);
+        assert!(r.contains("RMSE") && r.contains("false cues"), "{r}");
+    }
+    let fx = row("f_x");
+    let corr: f64 = fx
+        .split("correlation")
+        .nth(1)
+        .and_then(|s| s.split_whitespace().next())
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("no correlation in {fx}"));
+    assert!(corr > 0.2, "the brake is felt as a brake: {fx}");
+    let md = std::fs::read_to_string(dir.path().join("brake-report/report.md")).unwrap();
+    let section = md
+        .split("## What the occupant would feel")
+        .nth(1)
+        .expect("the cueing section in report.md");
+    let raw_fx = section
+        .lines()
+        .skip_while(|l| !l.starts_with("| raw "))
+        .find(|l| l.starts_with("| f_x "))
+        .expect("the raw f_x row");
+    let cells: Vec<&str> = raw_fx.split('|').map(str::trim).collect();
+    assert_eq!(cells[7], "0", "no false cue of the raw f_x: {raw_fx}");
+    assert!(md.contains("cueing_perceived.png") && md.contains("cueing_raw.png"));
+    let html = std::fs::read_to_string(dir.path().join("brake-report/report.html")).unwrap();
+    assert!(html.contains("<h2>What the occupant would feel</h2>"));
+}

@@ -42,6 +42,11 @@ fn report_writes_its_files_and_prints_the_table() {
     for f in ["report.md", "report.html", "joints_HL.png", "pose.svg"] {
         assert!(out.join(f).exists(), "{f}");
     }
+    // A log without the vehicle's columns has no cueing section.
+    assert!(!stdout.contains("cueing"), "{stdout}");
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(!md.contains("What the occupant would feel"));
+    assert!(!out.join("cueing_perceived.png").exists());
 }
 
 #[test]

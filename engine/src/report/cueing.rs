@@ -80,7 +80,8 @@ pub struct AxisFigures {
     pub rmse: f64,
     /// Pearson correlation (NaN when either does not move).
     pub correlation: f64,
-    /// The cross-correlation's peak lag (s, the platform behind positive).
+    /// The cross-correlation's peak lag (s, the platform behind positive;
+    /// NaN with the correlation).
     pub delay_s: f64,
     /// The platform's regression gain on the vehicle (1 = full scale).
     pub scale: f64,
@@ -304,7 +305,12 @@ pub fn analyse(
             AxisFigures {
                 rmse,
                 correlation,
-                delay_s: evaluate::peak_lag(&v[k], &p[k], max_lag) as f64 * dt_c,
+                // No delay between signals of which one does not move.
+                delay_s: if correlation.is_finite() {
+                    evaluate::peak_lag(&v[k], &p[k], max_lag) as f64 * dt_c
+                } else {
+                    f64::NAN
+                },
                 scale: evaluate::scale(&v[k], &p[k]),
                 false_cues,
                 false_share: false_cues as f64 / m as f64,

@@ -676,15 +676,18 @@ fn cueing_figures(a: &Analysis) -> Vec<Figure> {
                 };
                 panels.push(a.time_panel(
                     &format!(
-                        "{} {}: correlation {}, delay {} ms",
+                        "{} {}: {}",
                         label,
                         super::cueing::CHANNELS[k],
                         if fig.correlation.is_finite() {
-                            format!("{:.2}", fig.correlation)
+                            format!(
+                                "correlation {:.2}, delay {} ms",
+                                fig.correlation,
+                                (fig.delay_s * 1e3).round()
+                            )
                         } else {
-                            "–".into()
-                        },
-                        (fig.delay_s * 1e3).round()
+                            "one of the two does not move".into()
+                        }
                     ),
                     &format!("{} ({})", label, super::cueing::UNITS[k]),
                     vec![

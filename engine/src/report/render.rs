@@ -639,7 +639,21 @@ fn cueing_section(c: &CueingMetrics) -> Section {
     Section {
         title: "What the occupant would feel".into(),
         text: format!(
-            "The vehicle's motion the cue took (the log's veh_* columns) against the              platform's, at the occupant's head (the platform's centre, where the cue renders              it), vehicle frame (x forward, y left, z up), over {}–{} s: from the first              vehicle sample, the rows where the platform tracks the script. The platform's              specific force f = Rᵀ(a − g) and angular velocity come from the estimated pose,              low-passed forward and backward (Butterworth, order {}, cutoff {} Hz: a second              derivative amplifies noise as f²) and differentiated twice at {} Hz. Perceived:              through the otolith (K {}, τa {} s, τL {} s, τS {} s) and canal (τ1 {} s,              adaptation {} s) models. Delay: the lag of the cross-correlation's peak, the              platform behind positive; scale: the platform's regression gain on the vehicle              (1 = full scale). A false cue is an update where the platform's cue is above the              threshold ({}, {}, {} m/s²; {}, {}, {} deg/s) and opposite the vehicle's (or,              while the vehicle's is below it, opposite its last cue); f_z from 1 g. The              workspace is the cue's default; the tilt rate counts the rotation channel's              roll and pitch too.",
+            "The vehicle's motion the cue took (the log's veh_* columns) against the \
+             platform's, at the occupant's head (the platform's centre, where the cue renders \
+             it), vehicle frame (x forward, y left, z up), over {}–{} s: from the first \
+             vehicle sample, the rows where the platform tracks the script. The platform's \
+             specific force f = Rᵀ(a − g) and angular velocity come from the estimated pose, \
+             low-passed forward and backward (Butterworth, order {}, cutoff {} Hz: a second \
+             derivative amplifies noise as f²) and differentiated twice at {} Hz. Perceived: \
+             through the otolith (K {}, τa {} s, τL {} s, τS {} s) and canal (τ1 {} s, \
+             adaptation {} s) models. Delay: the lag of the cross-correlation's peak, the \
+             platform behind positive; scale: the platform's regression gain on the vehicle \
+             (1 = full scale). A false cue is an update where the platform's cue is above the \
+             threshold ({}, {}, {} m/s²; {}, {}, {} deg/s) and opposite the vehicle's (or, \
+             while the vehicle's is below it, opposite its last cue); f_z from 1 g. The \
+             workspace is the cue's default; the tilt rate counts the rotation channel's \
+             roll and pitch too.",
             f(c.t0, 3),
             f(c.t1, 3),
             c.filter_order,
