@@ -7,7 +7,9 @@
 //!
 //! 1. the rows of the cue: from the first with a vehicle sample, over the
 //!    rows where the platform tracks the script (the approach before and the
-//!    stop after apart);
+//!    stop after apart); the vehicle at rest where the cue renders rest (a
+//!    game paused, in a menu or a replay: `veh_flags` other than 1; a
+//!    source silent for longer than the washout holds, 1 s);
 //! 2. the estimated pose low-passed forward and backward
 //!    ([`super::smooth::LowPass`], the report's order at its acceleration
 //!    cutoff, 10 Hz: a second derivative amplifies noise as f²; the log's
@@ -78,12 +80,14 @@ pub const UNITS: [&str; 6] = ["m/s²", "m/s²", "m/s²", "rad/s", "rad/s", "rad/
 pub struct AxisFigures {
     /// Root-mean-square difference (the channel's unit).
     pub rmse: f64,
-    /// Pearson correlation (NaN when either does not move).
+    /// Pearson correlation (NaN when either does not move: varies by less
+    /// than a hundredth of the threshold).
     pub correlation: f64,
     /// The cross-correlation's peak lag (s, the platform behind positive;
     /// NaN with the correlation).
     pub delay_s: f64,
-    /// The platform's regression gain on the vehicle (1 = full scale).
+    /// The platform's regression gain on the vehicle (1 = full scale; NaN
+    /// with the correlation).
     pub scale: f64,
     /// Updates (at [`RATE_HZ`]) where the platform's cue is above the
     /// threshold and opposite the vehicle's.
@@ -177,6 +181,13 @@ pub fn vehicle_of(log: &RunLog) -> Option<VehicleColumns> {
     Some(v)
 }
 
+/// The standard deviation of `x`.
+fn std_dev(x: &[f64]) -> f64 {
+    let n = x.len() as f64;
+    let m = x.iter().sum::<f64>() / n;
+    (x.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / n).sqrt()
+}
+
 /// Vector `i` of three columns.
 fn at(c: &[Vec<f64>; 3], i: usize) -> Vector3<f64> {
     Vector3::new(c[0][i], c[1][i], c[2][i])
@@ -235,23 +246,37 @@ pub fn analyse(
         .collect();
 
     // The vehicle's samples on the same rows, the last one held where a row
-    // has none.
+    // has none. What the cue renders as rest is rest: a game paused, in a
+    // menu or a replay, and a source silent for longer than the washout
+    // holds its last sample.
     let rest = Vector3::new(0.0, 0.0, G);
+    let hold_s = WashoutParams::default().return_after_s;
     let (mut vf, mut vw) = (
         Vec::with_capacity(rows.len()),
         Vec::with_capacity(rows.len()),
     );
     let (mut last_f, mut last_w) = (rest, Vector3::zeros());
+    let (mut last_t, mut since) = (f64::NAN, t[i0]);
     for &r in &rows {
-        let (f, w) = (at(&vehicle.f, i0 + r), at(&vehicle.w, i0 + r));
+        let i = i0 + r;
+        let (f, w) = (at(&vehicle.f, i), at(&vehicle.w, i));
         if f.iter().all(|x| x.is_finite()) {
             last_f = f;
         }
         if w.iter().all(|x| x.is_finite()) {
             last_w = w;
         }
-        vf.push(last_f);
-        vw.push(last_w);
+        if vehicle.t[i] != last_t {
+            (last_t, since) = (vehicle.t[i], t[i]);
+        }
+        let drives = vehicle.flags[i] == 1;
+        if drives && t[i] - since <= hold_s {
+            vf.push(last_f);
+            vw.push(last_w);
+        } else {
+            vf.push(rest);
+            vw.push(Vector3::zeros());
+        }
     }
 
     let s = Settings {
@@ -292,8 +317,15 @@ pub fn analyse(
     let m = rows.len();
     let figures = |v: &[Vec<f64>; 6], p: &[Vec<f64>; 6], zero: Vector3<f64>| -> [AxisFigures; 6] {
         std::array::from_fn(|k| {
-            let (correlation, rmse) =
+            let (mut correlation, rmse) =
                 evaluate::compare(v[k].iter().copied().zip(p[k].iter().copied()));
+            // A signal that varies by less than a hundredth of its threshold
+            // (a float's rounding, a packet's f32) does not move: nothing to
+            // correlate, delay or scale.
+            let still = |x: &[f64]| std_dev(x) < 0.01 * thresholds[k];
+            if still(&v[k]) || still(&p[k]) {
+                correlation = f64::NAN;
+            }
             // False cues compare departures from rest (the z axis's 1 g).
             let z = if k < 3 { zero[k] } else { 0.0 };
             let dv: Vec<f64> = v[k].iter().map(|x| x - z).collect();
@@ -311,7 +343,11 @@ pub fn analyse(
                 } else {
                     f64::NAN
                 },
-                scale: evaluate::scale(&v[k], &p[k]),
+                scale: if correlation.is_finite() {
+                    evaluate::scale(&v[k], &p[k])
+                } else {
+                    f64::NAN
+                },
                 false_cues,
                 false_share: false_cues as f64 / m as f64,
             }
@@ -529,5 +565,38 @@ mod tests {
         assert!(analyse(&t, &pose, &tracked, &v, &ReportOptions::default())
             .unwrap()
             .is_none());
+    }
+
+    #[test]
+    fn a_paused_game_and_a_silent_source_read_as_the_rest_the_cue_renders() {
+        let (t, pose, mut v) = exact(false);
+        // Paused from 5 s to 8 s; silent from 12 s on (its time frozen).
+        v.flags[5000..8000].fill(3);
+        let frozen = v.t[12_000];
+        v.t[12_000..].fill(frozen);
+        for k in 0..3 {
+            let held = v.f[k][12_000];
+            v.f[k][12_000..].fill(held);
+        }
+        let c = analyse(
+            &t,
+            &pose,
+            &vec![true; t.len()],
+            &v,
+            &ReportOptions::default(),
+        )
+        .unwrap()
+        .expect("a cue");
+        let tr = &c.traces;
+        let at = |ts: f64| tr.t.iter().position(|x| *x >= ts).unwrap();
+        let fx = |i: usize| tr.vehicle[0][i];
+        assert_eq!(fx(at(6.0)), 0.0, "paused");
+        assert!(
+            fx(at(4.9)).abs() > 0.1 && fx(at(8.1)).abs() > 0.1,
+            "driving"
+        );
+        // Held for a second, then rest.
+        assert_eq!(fx(at(12.9)), v.f[0][12_000]);
+        assert_eq!((fx(at(13.1)), tr.vehicle[2][at(13.1)]), (0.0, G));
     }
 }
