@@ -155,10 +155,11 @@ fn print_cueing(c: &engine::report::cueing::CueingMetrics) {
     }
     let used = c.workspace_use();
     println!(
-        "  rotation felt alone {} %  tilt rate max {} deg/s, above {} deg/s for {} s  workspace used x {} %  y {} %  z {} %  roll {} %  pitch {} %  yaw {} %",
+        "  rotation felt alone {} %  tilt rate max {} deg/s, above {} deg/s (+{} %) for {} s  workspace used x {} %  y {} %  z {} %  roll {} %  pitch {} %  yaw {} %",
         num(100.0 * c.rotation_felt_alone_share, 1),
         num(c.tilt_rate_max_deg_s, 2),
         num(c.tilt_rate_limit_deg_s, 1),
+        num(100.0 * engine::report::cueing::TILT_RATE_MARGIN, 0),
         num(c.tilt_rate_over_s, 2),
         num(100.0 * used[0], 0),
         num(100.0 * used[1], 0),

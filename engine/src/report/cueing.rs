@@ -68,6 +68,12 @@ use nalgebra::Vector3;
 /// ([`Settings::rate_hz`]).
 pub const RATE_HZ: f64 = 100.0;
 
+/// How far above the tilt-rate limit a rate counts as an excursion (a
+/// share of the limit: 2 %). A tilt riding at the limit reads within
+/// ±0.3 % of it from the estimate differentiated (a cued brake on the
+/// simulator); the 10 Hz tracking's overshoot at a tilt's turn reads 5 %.
+pub const TILT_RATE_MARGIN: f64 = 0.02;
+
 /// The six channels compared: specific force x, y, z and angular velocity
 /// x, y, z (roll, pitch, yaw rates), vehicle frame.
 pub const CHANNELS: [&str; 6] = ["f_x", "f_y", "f_z", "ω_x", "ω_y", "ω_z"];
@@ -127,7 +133,8 @@ pub struct CueingMetrics {
     pub tilt_rate_max_deg_s: f64,
     /// The tilt-rate limit (deg/s; 3).
     pub tilt_rate_limit_deg_s: f64,
-    /// Time with the roll or pitch rate above the limit (s).
+    /// Time with the roll or pitch rate above the limit by more than
+    /// [`TILT_RATE_MARGIN`] (s).
     pub tilt_rate_over_s: f64,
 }
 
@@ -398,7 +405,11 @@ pub fn analyse(
         workspace: Workspace::default(),
         tilt_rate_max_deg_s: rates.iter().copied().fold(0.0, f64::max),
         tilt_rate_limit_deg_s: limit,
-        tilt_rate_over_s: rates.iter().filter(|r| **r > limit).count() as f64 * dt_c,
+        tilt_rate_over_s: rates
+            .iter()
+            .filter(|r| **r > limit * (1.0 + TILT_RATE_MARGIN))
+            .count() as f64
+            * dt_c,
     };
     Ok(Some(Cueing { metrics, traces }))
 }
@@ -511,7 +522,7 @@ mod tests {
         // The tilt rate from the smoothed pose against its exact value.
         let rate = |ti: f64| sine(2, ti)[1].abs().max(sine(3, ti)[1].abs());
         let cue = || t.iter().filter(|ti| (m.t0..=m.t1).contains(*ti));
-        let over = cue().filter(|ti| rate(**ti) > 3.0).count() as f64 * 1e-3;
+        let over = cue().filter(|ti| rate(**ti) > 3.06).count() as f64 * 1e-3;
         assert!((m.tilt_rate_over_s - over).abs() < 0.1, "{over} s: {m:?}");
         let max = cue().map(|ti| rate(*ti)).fold(0.0, f64::max);
         assert!(

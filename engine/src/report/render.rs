@@ -620,8 +620,9 @@ fn cueing_section(c: &CueingMetrics) -> Section {
     ]);
     tilt.row(vec![
         format!(
-            "time above the {} deg/s tilt-rate limit (s)",
-            f(c.tilt_rate_limit_deg_s, 1)
+            "time above the {} deg/s tilt-rate limit by more than {} % (s)",
+            f(c.tilt_rate_limit_deg_s, 1),
+            f(100.0 * super::cueing::TILT_RATE_MARGIN, 0)
         ),
         f(c.tilt_rate_over_s, 2),
     ]);
