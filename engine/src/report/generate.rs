@@ -700,11 +700,16 @@ fn cueing_figures(a: &Analysis) -> Vec<Figure> {
             }
         }
         Figure {
-            name: if perceived { "cueing_perceived" } else { "cueing_raw" }.into(),
+            name: if perceived {
+                "cueing_perceived"
+            } else {
+                "cueing_raw"
+            }
+            .into(),
             title: format!(
-                "What the occupant would feel{}: the vehicle (solid) and the platform (dashed), at the head, vehicle frame",
+                "What the occupant would feel{}: vehicle (solid), platform (dashed), at the head",
                 if perceived {
-                    ", through the otolith and canal models"
+                    " (otolith and canal models)"
                 } else {
                     ", raw"
                 }
