@@ -34,7 +34,6 @@
 //! ```
 //! use engine::report::cueing::{analyse, CHANNELS};
 //! use engine::log::VehicleColumns;
-//! use engine::report::ReportOptions;
 //! // Ten seconds of a platform at home and a vehicle at rest: nothing is
 //! // felt on either, and nothing false.
 //! let n = 10_000;
@@ -47,7 +46,7 @@
 //!     q: std::array::from_fn(|_| vec![f64::NAN; n]),
 //!     flags: vec![1; n],
 //! };
-//! let c = analyse(&t, &pose, &vec![true; n], &vehicle, &ReportOptions::default())?
+//! let c = analyse(&t, &pose, &vec![true; n], &vehicle, 2, 10.0)?
 //!     .expect("a cue");
 //! for (k, name) in CHANNELS.iter().enumerate() {
 //!     assert_eq!(c.metrics.perceived[k].false_cues, 0, "{name}");
@@ -55,7 +54,6 @@
 //! # Ok::<(), engine::report::ReportError>(())
 //! ```
 
-use super::analysis::{Analysis, ReportOptions};
 use super::error::ReportError;
 use super::smooth::LowPass;
 use crate::log::read::RunLog;
@@ -202,14 +200,17 @@ fn at(c: &[Vec<f64>; 3], i: usize) -> Vector3<f64> {
 
 /// The cue of a log: its time `t`, the estimated pose (mm, deg, relative to
 /// home, unfiltered, finite), which rows the platform tracks the script in
-/// and the vehicle's columns. `None` when no tracked row has a vehicle
+/// and the vehicle's columns; the estimate low-passed at `cutoff_hz`
+/// (Butterworth of `order`, zero phase; at most 40 Hz) before it is
+/// differentiated. `None` when no tracked row has a vehicle
 /// sample, or the log is shorter than the filter's padding.
 pub fn analyse(
     t: &[f64],
     pose: &[Vec<f64>; 6],
     tracked: &[bool],
     vehicle: &VehicleColumns,
-    opts: &ReportOptions,
+    order: usize,
+    cutoff_hz: f64,
 ) -> Result<Option<Cueing>, ReportError> {
     let n = t.len().min(vehicle.t.len()).min(tracked.len());
     if n < 3 {
@@ -218,11 +219,8 @@ pub fn analyse(
     let dt = (t[n - 1] - t[0]) / (n - 1) as f64;
     let step = ((1.0 / (RATE_HZ * dt)).round() as usize).max(1);
     let dt_c = step as f64 * dt;
-    let cutoff = opts
-        .accel_cutoff_hz
-        .min(opts.cutoff_hz)
-        .min(0.4 * RATE_HZ.min(1.0 / dt));
-    let filter = LowPass::new(opts.order, cutoff, 1.0 / dt)?;
+    let cutoff = cutoff_hz.min(0.4 * RATE_HZ.min(1.0 / dt));
+    let filter = LowPass::new(order, cutoff, 1.0 / dt)?;
     if n < filter.min_len() {
         return Ok(None);
     }
@@ -414,23 +412,6 @@ pub fn analyse(
     Ok(Some(Cueing { metrics, traces }))
 }
 
-impl Analysis<'_> {
-    /// The cueing section of a cued run, `vehicle` its `veh_*` columns.
-    pub(crate) fn add_cueing(&mut self, vehicle: &VehicleColumns) -> Result<(), ReportError> {
-        if let Some(c) = analyse(
-            &self.log.t,
-            &self.estimate,
-            &self.tracked,
-            vehicle,
-            self.opts,
-        )? {
-            self.metrics.cueing = Some(c.metrics);
-            self.cueing = Some(c.traces);
-        }
-        Ok(())
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -495,15 +476,9 @@ mod tests {
     #[test]
     fn a_platform_that_reproduces_the_vehicle_correlates_without_delay_or_false_cue() {
         let (t, pose, v) = exact(false);
-        let c = analyse(
-            &t,
-            &pose,
-            &vec![true; t.len()],
-            &v,
-            &ReportOptions::default(),
-        )
-        .unwrap()
-        .expect("a cue");
+        let c = analyse(&t, &pose, &vec![true; t.len()], &v, 2, 10.0)
+            .unwrap()
+            .expect("a cue");
         let m = &c.metrics;
         for (k, name) in CHANNELS.iter().enumerate() {
             if k != 2 {
@@ -537,15 +512,9 @@ mod tests {
     #[test]
     fn a_platform_pushing_the_wrong_way_on_one_axis_gives_false_cues_on_it() {
         let (t, pose, v) = exact(true);
-        let c = analyse(
-            &t,
-            &pose,
-            &vec![true; t.len()],
-            &v,
-            &ReportOptions::default(),
-        )
-        .unwrap()
-        .expect("a cue");
+        let c = analyse(&t, &pose, &vec![true; t.len()], &v, 2, 10.0)
+            .unwrap()
+            .expect("a cue");
         let m = &c.metrics;
         for a in [&m.perceived[1], &m.raw[1]] {
             assert!(a.correlation < -0.99, "{a:?}");
@@ -564,7 +533,7 @@ mod tests {
         }
         let mut tracked = vec![true; t.len()];
         tracked[18_000..].fill(false);
-        let c = analyse(&t, &pose, &tracked, &v, &ReportOptions::default())
+        let c = analyse(&t, &pose, &tracked, &v, 2, 10.0)
             .unwrap()
             .expect("a cue");
         assert_eq!((c.metrics.t0, c.metrics.t1), (3.0, 17.999));
@@ -573,9 +542,7 @@ mod tests {
         for k in 0..3 {
             v.f[k][..18_000].fill(f64::NAN);
         }
-        assert!(analyse(&t, &pose, &tracked, &v, &ReportOptions::default())
-            .unwrap()
-            .is_none());
+        assert!(analyse(&t, &pose, &tracked, &v, 2, 10.0).unwrap().is_none());
     }
 
     #[test]
@@ -589,15 +556,9 @@ mod tests {
             let held = v.f[k][12_000];
             v.f[k][12_000..].fill(held);
         }
-        let c = analyse(
-            &t,
-            &pose,
-            &vec![true; t.len()],
-            &v,
-            &ReportOptions::default(),
-        )
-        .unwrap()
-        .expect("a cue");
+        let c = analyse(&t, &pose, &vec![true; t.len()], &v, 2, 10.0)
+            .unwrap()
+            .expect("a cue");
         let tr = &c.traces;
         let at = |ts: f64| tr.t.iter().position(|x| *x >= ts).unwrap();
         let fx = |i: usize| tr.vehicle[0][i];

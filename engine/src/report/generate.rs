@@ -93,7 +93,7 @@ fn write_report(
 ) -> Result<ReportSummary, ReportError> {
     let mut a = analyse(log, opts, model)?;
     if let Some(v) = vehicle {
-        a.add_cueing(v)?;
+        add_cueing(&mut a, v)?;
     }
     std::fs::create_dir_all(out_dir).map_err(|e| ReportError::write(out_dir, e))?;
     let mut figures = figures(&a);
@@ -153,6 +153,25 @@ fn write_report(
         cut_note: log.cut_note(),
         markers: log.markers.clone(),
     })
+}
+
+/// The cueing section of a cued run, `vehicle` its `veh_*` columns: the
+/// estimate low-passed at the acceleration cutoff before it is
+/// differentiated twice.
+fn add_cueing(a: &mut Analysis, vehicle: &VehicleColumns) -> Result<(), ReportError> {
+    let cutoff = a.opts.accel_cutoff_hz.min(a.opts.cutoff_hz);
+    if let Some(c) = super::cueing::analyse(
+        &a.log.t,
+        &a.estimate,
+        &a.tracked,
+        vehicle,
+        a.opts.order,
+        cutoff,
+    )? {
+        a.metrics.cueing = Some(c.metrics);
+        a.cueing = Some(c.traces);
+    }
+    Ok(())
 }
 
 /// Markers as labelled dashed vertical lines on every panel whose x axis
