@@ -202,8 +202,8 @@ fn at(c: &[Vec<f64>; 3], i: usize) -> Vector3<f64> {
 /// home, unfiltered, finite), which rows the platform tracks the script in
 /// and the vehicle's columns; the estimate low-passed at `cutoff_hz`
 /// (Butterworth of `order`, zero phase; at most 40 Hz) before it is
-/// differentiated. `None` when no tracked row has a vehicle
-/// sample, or the log is shorter than the filter's padding.
+/// differentiated. `None` when no tracked row has a vehicle sample, or the
+/// log is shorter than the filter's padding.
 pub fn analyse(
     t: &[f64],
     pose: &[Vec<f64>; 6],
