@@ -62,6 +62,14 @@ pub struct ReplArgs {
     pub lsl: crate::common::LslArgs,
     #[command(flatten)]
     pub listen: crate::live_engine::ListenArgs,
+    /// Also be a ROS 2 node (`/mpscript`, domain `ROS_DOMAIN_ID`) sharing
+    /// the prompt's engine and its control (docs/ros2.md); serves the
+    /// protocol on loopback for it when --listen is not given.
+    #[arg(long)]
+    pub ros2: bool,
+    /// The ROS 2 node's namespace.
+    #[arg(long, value_name = "NS", default_value = "/", requires = "ros2")]
+    pub ros2_namespace: String,
 }
 
 /// Completion of commands, axes and API functions; `{` blocks continue on
@@ -822,7 +830,22 @@ fn session(
     rl: &mut Editor<ReplHelper, DefaultHistory>,
 ) -> Result<(run::RunSummary, Ending), Failure> {
     let model = model.clone();
-    let bound = args.listen.bind()?;
+    let ros2 = crate::serve::ros2_options(args.ros2, &args.ros2_namespace)?;
+    // The node is a client of the protocol's server: without --listen, one
+    // on loopback serves it.
+    let bound = match args.listen.bind()? {
+        None if ros2.is_some() => Some(crate::live_engine::bind(
+            "127.0.0.1:0",
+            None,
+            Vec::new(),
+            None,
+        )?),
+        b => b,
+    };
+    let token = match &args.listen.token_file {
+        Some(p) => Some(remote::read_token(p).map_err(|e| Failure::Setup(e.to_string()))?),
+        None => None,
+    };
     let mut opts = RunOptions::new(&model);
     args.control.apply(&model, &mut opts.control)?;
     opts.ring_depth = args.ring.max(2);
@@ -846,11 +869,22 @@ fn session(
         Some(bound) => {
             let (tx, rx) = unbounded();
             let serving = live.serve(&model, bound, controller.clone(), rx, lsl.as_ref())?;
-            crate::live_engine::say_where(&serving.server);
+            if args.listen.listen.is_some() {
+                crate::live_engine::say_where(&serving.server);
+            }
             (Some(tx), Some(serving))
         }
         None => (None, None),
     };
+    let node = match &serving {
+        Some(s) => {
+            crate::serve::start_ros2(ros2, &model, &live.handle, s.server.local_addr(), token)?
+        }
+        None => None,
+    };
+    if let Some(n) = &node {
+        println!("ROS 2:{}", n.announce().trim_start_matches(','));
+    }
     let crate::live_engine::Live {
         handle,
         control,
@@ -959,6 +993,7 @@ fn session(
     while !prompt.handle.finished() {
         std::thread::sleep(Duration::from_millis(10));
     }
+    let node_summary = node.map(|n| n.shutdown());
     let remote = serving.map(|s| {
         let summary = s.server.shutdown();
         drop(s.view);
@@ -969,6 +1004,9 @@ fn session(
     drop(lsl);
     if let Some(r) = remote {
         println!("{r}");
+    }
+    if let Some(n) = node_summary {
+        println!("{n}");
     }
     Ok((summary, ending))
 }

@@ -80,7 +80,7 @@ pub fn run(args: &ServeArgs) -> Result<(), Failure> {
         Some(p) => Some(remote::read_token(p).map_err(|e| Failure::Setup(e.to_string()))?),
         None => None,
     };
-    let ros2 = ros2_options(args)?;
+    let ros2 = ros2_options(args.ros2, &args.ros2_namespace)?;
     let bound = live_engine::bind(
         &args.listen,
         args.udp.clone(),
@@ -185,23 +185,24 @@ pub fn run(args: &ServeArgs) -> Result<(), Failure> {
 
 /// The ROS 2 node's options, checked before anything starts.
 #[cfg(feature = "ros2")]
-type Ros2Options = Option<ros2::Ros2Options>;
+pub(crate) type Ros2Options = Option<ros2::Ros2Options>;
 #[cfg(not(feature = "ros2"))]
-type Ros2Options = Option<()>;
+pub(crate) type Ros2Options = Option<()>;
 
+/// `--ros2` and `--ros2-namespace NS` (of `serve` and `repl`), checked.
 #[cfg(feature = "ros2")]
-fn ros2_options(args: &ServeArgs) -> Result<Ros2Options, Failure> {
-    if !args.ros2 {
+pub(crate) fn ros2_options(ros2: bool, namespace: &str) -> Result<Ros2Options, Failure> {
+    if !ros2 {
         return Ok(None);
     }
-    ros2::Ros2Options::from_env(&args.ros2_namespace)
+    ros2::Ros2Options::from_env(namespace)
         .map(Some)
         .map_err(|e| Failure::Setup(e.to_string()))
 }
 
 #[cfg(not(feature = "ros2"))]
-fn ros2_options(args: &ServeArgs) -> Result<Ros2Options, Failure> {
-    if args.ros2 {
+pub(crate) fn ros2_options(ros2: bool, _namespace: &str) -> Result<Ros2Options, Failure> {
+    if ros2 {
         return Err(Failure::Setup(
             "--ros2: this mpscript was built without ROS 2: build it with `--features ros2`".into(),
         ));
@@ -210,7 +211,7 @@ fn ros2_options(args: &ServeArgs) -> Result<Ros2Options, Failure> {
 }
 
 /// The running node, when `--ros2` asked for one.
-struct Ros2Node {
+pub(crate) struct Ros2Node {
     #[cfg(feature = "ros2")]
     handle: ros2::Ros2Handle,
     #[cfg(feature = "ros2")]
@@ -218,7 +219,9 @@ struct Ros2Node {
 }
 
 impl Ros2Node {
-    fn announce(&self) -> String {
+    /// `, ROS 2 node /mpscript on domain N`, for the line that says where
+    /// the engine is served.
+    pub(crate) fn announce(&self) -> String {
         #[cfg(feature = "ros2")]
         return format!(
             ", ROS 2 node {} on domain {}",
@@ -229,7 +232,8 @@ impl Ros2Node {
         String::new()
     }
 
-    fn shutdown(self) -> String {
+    /// End the node; what it saw.
+    pub(crate) fn shutdown(self) -> String {
         #[cfg(feature = "ros2")]
         return self.handle.shutdown().to_string();
         #[cfg(not(feature = "ros2"))]
@@ -237,8 +241,10 @@ impl Ros2Node {
     }
 }
 
+/// Start the node (when `opts` asks for one) as a client of the
+/// protocol's server on `server`, with its `token`.
 #[cfg(feature = "ros2")]
-fn start_ros2(
+pub(crate) fn start_ros2(
     opts: Ros2Options,
     model: &engine::robot::RobotModel,
     handle: &engine::run::RunHandle,
@@ -274,10 +280,10 @@ fn start_ros2(
 }
 
 #[cfg(not(feature = "ros2"))]
-fn start_ros2(
+pub(crate) fn start_ros2(
     _opts: Ros2Options,
     _model: &engine::robot::RobotModel,
-    _handle: &runner::RunHandle,
+    _handle: &engine::run::RunHandle,
     _server: std::net::SocketAddr,
     _token: Option<String>,
 ) -> Result<Option<Ros2Node>, Failure> {

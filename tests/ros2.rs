@@ -5,11 +5,16 @@
 
 #![cfg(feature = "ros2")]
 
-use ros2::msg::{DiagnosticStatus, Header, JointState, PoseStamped, Time};
+use ros2::msg::{
+    DiagnosticStatus, Duration as RosDuration, FollowJointTrajectoryFeedback,
+    FollowJointTrajectoryGoal, FollowJointTrajectoryResult, Header, JointState,
+    MultiDofJointTrajectory, MultiDofJointTrajectoryPoint, PoseStamped, Time, Transform,
+};
+use ros2_client::action::{ActionClient, ActionClientQosPolicies, GoalId, GoalStatusEnum};
 use ros2_client::qos::{History, WhenFull};
 use ros2_client::{
-    Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher,
-    QosProfile, Subscription,
+    ActionTypeName, Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions,
+    Publisher, QosProfile, ServiceMapping, Subscription,
 };
 use serde_json::{json, Value};
 use std::io::{BufRead, BufReader};
@@ -89,7 +94,7 @@ fn serve(dir: &Path, domain: u16) -> Serve {
 
 /// A node of the test in the same domain.
 struct Peer {
-    _context: Context,
+    context: Context,
     node: Node,
 }
 
@@ -101,10 +106,7 @@ fn peer(domain: u16, name: &str) -> Peer {
             NodeOptions::new().enable_rosout(false),
         )
         .unwrap();
-    Peer {
-        _context: context,
-        node,
-    }
+    Peer { context, node }
 }
 
 fn best_effort() -> QosProfile {
@@ -376,4 +378,251 @@ fn another_node_of_the_same_name_is_said_in_status_and_stops_the_commands() {
         newest(&status).filter(|st| st.level == DiagnosticStatus::ERROR)
     });
     assert!(st.message.contains("another node /mpscript"), "{st:?}");
+}
+
+type Trajectories = ActionClient<
+    FollowJointTrajectoryGoal,
+    FollowJointTrajectoryResult,
+    FollowJointTrajectoryFeedback,
+>;
+
+const ACTION: &str = "rq/mpscript/follow_joint_trajectory/_action/";
+
+impl Peer {
+    /// A client of `~/follow_joint_trajectory`, once the node's goal and
+    /// result services are discovered (a request sent before that is lost).
+    fn trajectories(&mut self) -> Trajectories {
+        let client = self
+            .node
+            .create_action_client(
+                ServiceMapping::Enhanced,
+                &Name::new("/mpscript", "follow_joint_trajectory").unwrap(),
+                &ActionTypeName::new("control_msgs", "FollowJointTrajectory"),
+                ActionClientQosPolicies {
+                    goal_service: reliable(),
+                    result_service: reliable(),
+                    cancel_service: reliable(),
+                    feedback_subscription: reliable(),
+                    status_subscription: reliable(),
+                },
+            )
+            .unwrap();
+        let dp = self.context.domain_participant();
+        wait_for(
+            "the action's services discovered",
+            Duration::from_secs(20),
+            || {
+                let readers: Vec<String> = dp
+                    .discovered_readers()
+                    .into_iter()
+                    .map(|r| r.subscription_topic_data.topic_name().to_string())
+                    .collect();
+                [
+                    "send_goalRequest",
+                    "get_resultRequest",
+                    "cancel_goalRequest",
+                ]
+                .iter()
+                .all(|t| readers.iter().any(|r| *r == format!("{ACTION}{t}")))
+                .then_some(())
+            },
+        );
+        // Discovery is symmetric but not simultaneous: the node's readers
+        // learn of this client's writers within a few hundred ms.
+        std::thread::sleep(Duration::from_millis(1500));
+        client
+    }
+}
+
+/// A goal of the platform's pose in `base`: `(time from start s, z above
+/// home m)` per point, x, y and the orientation at home.
+fn goal_of(home: &PoseStamped, points: &[(f64, f64)]) -> FollowJointTrajectoryGoal {
+    FollowJointTrajectoryGoal {
+        multi_dof_trajectory: MultiDofJointTrajectory {
+            header: Header {
+                stamp: Time::default(),
+                frame_id: "base".into(),
+            },
+            joint_names: vec!["platform".into()],
+            points: points
+                .iter()
+                .map(|&(t, dz)| {
+                    let mut translation = home.pose.position;
+                    translation.z += dz;
+                    MultiDofJointTrajectoryPoint {
+                        transforms: vec![Transform {
+                            translation,
+                            rotation: home.pose.orientation,
+                        }],
+                        time_from_start: RosDuration::from_secs(t),
+                        ..Default::default()
+                    }
+                })
+                .collect(),
+        },
+        ..Default::default()
+    }
+}
+
+/// Send `goal`; its id once the node answered that it has it.
+fn send_goal(client: &Trajectories, goal: FollowJointTrajectoryGoal) -> GoalId {
+    let (req, id) = client.send_goal(goal).unwrap();
+    let r = wait_for("the goal's response", Duration::from_secs(10), || {
+        client.receive_goal_response(req).ok().flatten()
+    });
+    assert!(r.accepted);
+    id
+}
+
+/// Ask for the goal's result and wait for it.
+fn result_of(
+    client: &Trajectories,
+    id: GoalId,
+    timeout: Duration,
+    mut meanwhile: impl FnMut(),
+) -> (GoalStatusEnum, FollowJointTrajectoryResult) {
+    let req = client.request_result(id).unwrap();
+    wait_for("the goal's result", timeout, || {
+        meanwhile();
+        client.receive_result(req).ok().flatten()
+    })
+}
+
+#[test]
+fn a_trajectory_goal_plays_with_feedback_and_a_canceled_one_stops_the_platform() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = serve(dir.path(), domain(3));
+    let mut p = peer(s.domain, "lab_peer");
+    let pose: Subscription<PoseStamped> = p.sub(
+        "/mpscript",
+        "pose",
+        "geometry_msgs",
+        "PoseStamped",
+        best_effort(),
+    );
+    let status: Subscription<DiagnosticStatus> = p.sub(
+        "/mpscript",
+        "status",
+        "diagnostic_msgs",
+        "DiagnosticStatus",
+        reliable(),
+    );
+    let home = wait_for("a measured pose", Duration::from_secs(20), || newest(&pose));
+    let client = p.trajectories();
+
+    // 5 mm up in a second, held half a second.
+    let id = send_goal(&client, goal_of(&home, &[(1.0, 0.005), (1.5, 0.005)]));
+    let mut feedback: Vec<FollowJointTrajectoryFeedback> = vec![];
+    let mut top = home.pose.position.z;
+    let (st, result) = result_of(&client, id, Duration::from_secs(20), || {
+        while let Ok(Some(f)) = client.receive_feedback(id) {
+            feedback.push(f);
+        }
+        while let Ok(Some((m, _))) = pose.take() {
+            top = top.max(m.pose.position.z);
+        }
+    });
+    assert_eq!(st, GoalStatusEnum::Succeeded, "{result:?}");
+    assert_eq!(result.error_code, FollowJointTrajectoryResult::SUCCESSFUL);
+    assert!(
+        top - home.pose.position.z > 0.0045,
+        "the platform rose {:.2} mm of 5",
+        (top - home.pose.position.z) * 1e3
+    );
+    assert!(top - home.pose.position.z < 0.0055);
+    assert!(!feedback.is_empty(), "feedback while it played");
+    let f = feedback.last().unwrap();
+    assert_eq!(f.multi_dof_joint_names, vec!["platform".to_string()]);
+    assert_eq!(f.header.frame_id, "base");
+    assert!(f.multi_dof_desired.time_from_start.secs() > 0.5, "{f:?}");
+    let desired_z = f.multi_dof_desired.transforms[0].translation.z;
+    assert!(desired_z - home.pose.position.z > 0.003, "{f:?}");
+    let st = wait_for(
+        "the goal counted in ~/status",
+        Duration::from_secs(3),
+        || newest(&status).filter(|st| value(st, "goals_succeeded") == "1"),
+    );
+    // The goal gave control back at its end.
+    assert_eq!(value(&st, "controller"), "", "{st:?}");
+
+    // A long one (back down over 10 s), canceled: the platform stops.
+    let id = send_goal(&client, goal_of(&home, &[(10.0, 0.0)]));
+    std::thread::sleep(Duration::from_millis(1500));
+    client.cancel_goal(id).unwrap();
+    let (st, result) = result_of(&client, id, Duration::from_secs(10), || {});
+    assert_eq!(st, GoalStatusEnum::Canceled, "{result:?}");
+    let st = wait_for("stopped in ~/status", Duration::from_secs(3), || {
+        newest(&status).filter(|st| value(st, "stopped") == "true")
+    });
+    assert_eq!(value(&st, "goals_canceled"), "1", "{st:?}");
+    // Stopped part of the way down, and held there.
+    let z0 = newest(&pose).unwrap().pose.position.z;
+    std::thread::sleep(Duration::from_millis(500));
+    let z1 = newest(&pose).unwrap().pose.position.z;
+    assert!((z1 - z0).abs() < 0.0002, "held after the stop: {z0} → {z1}");
+    assert!(
+        z1 - home.pose.position.z > 0.001,
+        "not played to its end: {z1}"
+    );
+}
+
+#[test]
+fn a_trajectory_goal_out_of_reach_is_refused_whole_and_nothing_moves() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = serve(dir.path(), domain(4));
+    let mut p = peer(s.domain, "lab_peer");
+    let pose: Subscription<PoseStamped> = p.sub(
+        "/mpscript",
+        "pose",
+        "geometry_msgs",
+        "PoseStamped",
+        best_effort(),
+    );
+    let status: Subscription<DiagnosticStatus> = p.sub(
+        "/mpscript",
+        "status",
+        "diagnostic_msgs",
+        "DiagnosticStatus",
+        reliable(),
+    );
+    let home = wait_for("a measured pose", Duration::from_secs(20), || newest(&pose));
+    let client = p.trajectories();
+
+    // Up 5 mm, then 300 mm: the second point is out of reach, so none of
+    // it plays.
+    let id = send_goal(
+        &client,
+        goal_of(&home, &[(1.0, 0.005), (2.0, 0.005), (3.0, 0.3)]),
+    );
+    let mut highest = home.pose.position.z;
+    let (st, result) = result_of(&client, id, Duration::from_secs(20), || {
+        while let Ok(Some((m, _))) = pose.take() {
+            highest = highest.max(m.pose.position.z);
+        }
+    });
+    assert_eq!(st, GoalStatusEnum::Aborted, "{result:?}");
+    assert_eq!(result.error_code, FollowJointTrajectoryResult::INVALID_GOAL);
+    // The engine's sentence: when, what, and that nothing moved.
+    assert!(
+        result.error_string.contains("nothing moved") && result.error_string.contains("t = "),
+        "{result:?}"
+    );
+    std::thread::sleep(Duration::from_millis(1000));
+    while let Ok(Some((m, _))) = pose.take() {
+        highest = highest.max(m.pose.position.z);
+    }
+    assert!(
+        highest - home.pose.position.z < 0.0002,
+        "nothing moved: {:.3} mm",
+        (highest - home.pose.position.z) * 1e3
+    );
+    let st = wait_for("the refusal in ~/status", Duration::from_secs(3), || {
+        newest(&status).filter(|st| value(st, "refused_limit") == "1")
+    });
+    assert_eq!(value(&st, "goals_aborted"), "1", "{st:?}");
+    assert!(
+        value(&st, "last_refusal").contains("nothing moved"),
+        "{st:?}"
+    );
+    assert_eq!(value(&st, "controller"), "", "{st:?}");
 }

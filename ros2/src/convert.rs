@@ -10,7 +10,10 @@
 //! - `robot`: the Solo-12's own frame, mounted upside down in `base`
 //!   (the description's mounting; on `/tf_static`).
 
-use crate::msg::{Point, Pose, PoseStamped, Quaternion, Transform, Twist};
+use crate::msg::{
+    FollowJointTrajectoryGoal, FollowJointTrajectoryResult, Point, Pose, PoseStamped, Quaternion,
+    Transform, Twist,
+};
 use engine::pose::{Coords, Pose as EnginePose};
 use engine::robot::RobotModel;
 use nalgebra::{Isometry3, Quaternion as NQuaternion, Translation3, UnitQuaternion, Vector3};
@@ -54,6 +57,9 @@ pub enum Refusal {
     /// Another node of the same name is in the domain: commands are not
     /// taken while it is.
     Duplicate,
+    /// A trajectory goal this platform cannot play as given (the sentence
+    /// is the [`GoalRefusal`]'s).
+    Goal,
 }
 
 impl Refusal {
@@ -70,11 +76,12 @@ impl Refusal {
             Refusal::Stopped => "stopped",
             Refusal::Limit => "limit",
             Refusal::Duplicate => "duplicate_node",
+            Refusal::Goal => "goal",
         }
     }
 
     /// Every key, in the order `~/status` lists them.
-    pub const KEYS: [&'static str; 10] = [
+    pub const KEYS: [&'static str; 11] = [
         "frame",
         "not_finite",
         "not_unit",
@@ -85,6 +92,7 @@ impl Refusal {
         "stopped",
         "limit",
         "duplicate_node",
+        "goal",
     ];
 
     /// Index of [`Refusal::key`] in [`Refusal::KEYS`].
@@ -126,6 +134,10 @@ impl std::fmt::Display for Refusal {
             ),
             Refusal::Stopped => write!(f, "the platform is stopped: call ~/recover to move again"),
             Refusal::Limit => write!(f, "beyond a limit: the platform holds the last good target"),
+            Refusal::Goal => write!(
+                f,
+                "the trajectory goal is not one this platform plays: nothing moved"
+            ),
             Refusal::Duplicate => write!(
                 f,
                 "another node of this name is in the domain: commands are refused until it leaves (give --ros2-namespace)"
@@ -193,6 +205,163 @@ pub fn twist_cmd(model: &RobotModel, frame_id: &str, t: &Twist) -> Result<Coords
     Ok([v.x, v.y, v.z, w.x, w.y, w.z])
 }
 
+/// The one multi-DOF joint of a trajectory goal: the platform.
+pub const PLATFORM_JOINT: &str = PLATFORM_FRAME;
+
+/// Most points a trajectory goal may have: the protocol's message (1 MiB
+/// of JSON) holds them with room to spare; resample a longer one.
+pub const MAX_GOAL_POINTS: usize = 5000;
+
+/// Why a trajectory goal is not played: the reason counted in `~/status`
+/// and the sentence of the action's result.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GoalRefusal {
+    pub reason: Refusal,
+    pub message: String,
+}
+
+impl GoalRefusal {
+    fn new(reason: Refusal, message: String) -> GoalRefusal {
+        GoalRefusal { reason, message }
+    }
+
+    fn of(reason: Refusal, at: &str) -> GoalRefusal {
+        GoalRefusal::new(reason, format!("{at}: {reason}"))
+    }
+
+    /// The result's `error_code` for this refusal.
+    pub fn error_code(&self) -> i32 {
+        match self.reason {
+            Refusal::Past(_) => FollowJointTrajectoryResult::OLD_HEADER_TIMESTAMP,
+            Refusal::Goal if self.message.contains("joint") => {
+                FollowJointTrajectoryResult::INVALID_JOINTS
+            }
+            _ => FollowJointTrajectoryResult::INVALID_GOAL,
+        }
+    }
+}
+
+impl std::fmt::Display for GoalRefusal {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.message)
+    }
+}
+
+impl std::error::Error for GoalRefusal {}
+
+/// A `FollowJointTrajectory` goal as the protocol's trajectory rows
+/// `[t, x, y, z, roll, pitch, yaw]` (s, mm, deg, relative to home).
+///
+/// The goal must carry only the multi-DOF trajectory of the one joint
+/// [`PLATFORM_JOINT`] (the pose of `platform` in `base`, one transform a
+/// point); the joint-space `trajectory` must be empty (the twelve leg
+/// joints are the engine's to solve). Times from start must increase;
+/// the points' velocities and accelerations are not used (the played
+/// motion is smooth through the poses). A first point after t = 0 is
+/// reached from `from` (the platform's target now, relative to home),
+/// which becomes the row at t = 0. `now` is this machine's clock (s since
+/// the epoch) for the header's stamp.
+pub fn trajectory_rows(
+    model: &RobotModel,
+    goal: &FollowJointTrajectoryGoal,
+    from: &Coords,
+    now: f64,
+) -> Result<Vec<[f64; 7]>, GoalRefusal> {
+    let jt = &goal.trajectory;
+    if !jt.joint_names.is_empty() || !jt.points.is_empty() {
+        return Err(GoalRefusal::new(
+            Refusal::Goal,
+            format!(
+                "`trajectory` names joints {:?}: this platform is moved by the pose of its one joint `{PLATFORM_JOINT}` in `multi_dof_trajectory`; leave `trajectory` empty",
+                jt.joint_names
+            ),
+        ));
+    }
+    let mt = &goal.multi_dof_trajectory;
+    if mt.joint_names.len() != 1 || mt.joint_names[0] != PLATFORM_JOINT {
+        return Err(GoalRefusal::new(
+            Refusal::Goal,
+            format!(
+                "`multi_dof_trajectory.joint_names` is {:?}: give the one joint [\"{PLATFORM_JOINT}\"]",
+                mt.joint_names
+            ),
+        ));
+    }
+    if mt.header.frame_id != BASE_FRAME {
+        return Err(GoalRefusal::of(
+            Refusal::Frame,
+            "multi_dof_trajectory.header.frame_id",
+        ));
+    }
+    check_stamp(mt.header.stamp.secs(), now)
+        .map_err(|r| GoalRefusal::of(r, "multi_dof_trajectory.header.stamp"))?;
+    if mt.points.is_empty() {
+        return Err(GoalRefusal::new(
+            Refusal::Goal,
+            "`multi_dof_trajectory.points` is empty: give the timed poses to play".into(),
+        ));
+    }
+    if mt.points.len() > MAX_GOAL_POINTS {
+        return Err(GoalRefusal::new(
+            Refusal::Goal,
+            format!(
+                "{} points are more than {MAX_GOAL_POINTS}: resample the trajectory (the played motion is smooth through its points)",
+                mt.points.len()
+            ),
+        ));
+    }
+    let mut rows = Vec::with_capacity(mt.points.len() + 1);
+    let mut prev = -1.0;
+    for (i, pt) in mt.points.iter().enumerate() {
+        let at = format!("point {i}");
+        if pt.transforms.len() != 1 {
+            return Err(GoalRefusal::new(
+                Refusal::Goal,
+                format!(
+                    "{at} has {} transforms: give one, the pose of the one joint `{PLATFORM_JOINT}`",
+                    pt.transforms.len()
+                ),
+            ));
+        }
+        let t = pt.time_from_start.secs();
+        if t <= prev {
+            return Err(GoalRefusal::new(
+                Refusal::Goal,
+                format!(
+                    "{at} has time_from_start {t:.3} s, not after the point before it ({prev:.3} s): times must increase"
+                ),
+            ));
+        }
+        prev = t;
+        let tr = &pt.transforms[0];
+        let pose = PoseStamped {
+            header: crate::msg::Header {
+                frame_id: BASE_FRAME.into(),
+                ..Default::default()
+            },
+            pose: Pose {
+                position: tr.translation,
+                orientation: tr.rotation,
+            },
+        };
+        let rel = pose_cmd(model, &pose).map_err(|r| GoalRefusal::of(r, &at))?;
+        let c = engine::units::coords_from_si(rel);
+        if i == 0 && t > 0.0 {
+            let f = engine::units::coords_from_si(*from);
+            rows.push([0.0, f[0], f[1], f[2], f[3], f[4], f[5]]);
+        }
+        rows.push([t, c[0], c[1], c[2], c[3], c[4], c[5]]);
+    }
+    if rows.len() < 2 {
+        return Err(GoalRefusal::new(
+            Refusal::Goal,
+            "one point at time_from_start 0 is no motion: give it a time after 0 to move there"
+                .into(),
+        ));
+    }
+    Ok(rows)
+}
+
 /// The absolute pose of `platform` in `base` of coordinates relative to
 /// home (m, rad).
 pub fn absolute(model: &RobotModel, rel: &Coords) -> Pose {
@@ -214,6 +383,31 @@ pub fn iso_pose(iso: &Isometry3<f64>) -> Pose {
             y: q.j,
             z: q.k,
             w: q.w,
+        },
+    }
+}
+
+/// How far `desired` is from `actual`, both in `base`: the translation's
+/// difference and the rotation taking `actual`'s orientation to
+/// `desired`'s (both expressed in `base`).
+pub fn pose_error(desired: &Pose, actual: &Pose) -> Pose {
+    let q = |p: &Pose| {
+        let o = p.orientation;
+        UnitQuaternion::from_quaternion(NQuaternion::new(o.w, o.x, o.y, o.z))
+    };
+    let r = q(desired) * q(actual).inverse();
+    let (d, a) = (desired.position, actual.position);
+    Pose {
+        position: Point {
+            x: d.x - a.x,
+            y: d.y - a.y,
+            z: d.z - a.z,
+        },
+        orientation: Quaternion {
+            x: r.i,
+            y: r.j,
+            z: r.k,
+            w: r.w,
         },
     }
 }
@@ -322,6 +516,94 @@ mod tests {
         assert_eq!(twist_cmd(&m, "base", &bad), Err(Refusal::NotFinite));
     }
 
+    fn goal(points: &[(f64, f64)]) -> FollowJointTrajectoryGoal {
+        use crate::msg::{Duration, MultiDofJointTrajectory, MultiDofJointTrajectoryPoint};
+        let m = model();
+        let home = iso_pose(&m.home.0);
+        FollowJointTrajectoryGoal {
+            multi_dof_trajectory: MultiDofJointTrajectory {
+                header: Header {
+                    stamp: Time::default(),
+                    frame_id: "base".into(),
+                },
+                joint_names: vec!["platform".into()],
+                points: points
+                    .iter()
+                    .map(|&(t, dz)| {
+                        let mut p = home;
+                        p.position.z += dz;
+                        MultiDofJointTrajectoryPoint {
+                            transforms: vec![transform(&p)],
+                            time_from_start: Duration::from_secs(t),
+                            ..Default::default()
+                        }
+                    })
+                    .collect(),
+            },
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn a_goal_becomes_rows_relative_to_home_from_where_the_platform_is() {
+        let m = model();
+        let from = [0.0, 0.0, 0.002, 0.0, 0.0, 0.0];
+        let rows = trajectory_rows(&m, &goal(&[(1.0, 0.005), (2.0, 0.005)]), &from, 0.0).unwrap();
+        assert_eq!(rows.len(), 3);
+        // The first point after 0 is reached from the platform's target.
+        assert_eq!(rows[0][0], 0.0);
+        assert!((rows[0][3] - 2.0).abs() < 1e-9, "{rows:?}");
+        assert!((rows[1][0] - 1.0).abs() < 1e-9);
+        assert!((rows[1][3] - 5.0).abs() < 1e-9, "{rows:?}");
+        // Starting at 0, the goal's own first point is the first row.
+        let rows = trajectory_rows(&m, &goal(&[(0.0, 0.0), (1.0, 0.005)]), &from, 0.0).unwrap();
+        assert_eq!(rows.len(), 2);
+        assert!(rows[0][3].abs() < 1e-9, "{rows:?}");
+    }
+
+    #[test]
+    fn bad_goals_are_refused_with_their_reason() {
+        let m = model();
+        let from = [0.0; 6];
+        let refuse =
+            |g: &FollowJointTrajectoryGoal| trajectory_rows(&m, g, &from, 1000.0).unwrap_err();
+        let mut g = goal(&[(1.0, 0.0)]);
+        g.multi_dof_trajectory.joint_names = vec!["tool0".into()];
+        let r = refuse(&g);
+        assert_eq!(r.reason, Refusal::Goal);
+        assert_eq!(r.error_code(), FollowJointTrajectoryResult::INVALID_JOINTS);
+        assert!(r.message.contains("tool0"), "{r}");
+        let mut g = goal(&[(1.0, 0.0)]);
+        g.trajectory.joint_names = vec!["FL_HAA".into()];
+        assert_eq!(refuse(&g).reason, Refusal::Goal);
+        let mut g = goal(&[(1.0, 0.0)]);
+        g.multi_dof_trajectory.header.frame_id = "world".into();
+        assert_eq!(refuse(&g).reason, Refusal::Frame);
+        let mut g = goal(&[(1.0, 0.0)]);
+        g.multi_dof_trajectory.header.stamp = Time::from_secs(900.0);
+        let r = refuse(&g);
+        assert!(matches!(r.reason, Refusal::Past(_)), "{r:?}");
+        assert_eq!(
+            r.error_code(),
+            FollowJointTrajectoryResult::OLD_HEADER_TIMESTAMP
+        );
+        let mut g = goal(&[(1.0, 0.0), (2.0, 0.0)]);
+        g.multi_dof_trajectory.points[1].transforms[0].rotation.w = 0.5;
+        let r = refuse(&g);
+        assert!(matches!(r.reason, Refusal::NotUnit(_)), "{r:?}");
+        assert!(r.message.starts_with("point 1"), "{r}");
+        let mut g = goal(&[(1.0, 0.0)]);
+        g.multi_dof_trajectory.points[0].transforms[0].translation.x = f64::NAN;
+        assert_eq!(refuse(&g).reason, Refusal::NotFinite);
+        let r = refuse(&goal(&[(1.0, 0.0), (1.0, 0.001)]));
+        assert!(r.message.contains("must increase"), "{r}");
+        assert!(refuse(&goal(&[])).message.contains("empty"));
+        assert!(refuse(&goal(&[(0.0, 0.0)])).message.contains("no motion"));
+        let mut g = goal(&[(1.0, 0.0)]);
+        g.multi_dof_trajectory.points[0].transforms.clear();
+        assert!(refuse(&g).message.contains("0 transforms"));
+    }
+
     #[test]
     fn every_refusal_has_a_key_and_a_sentence() {
         for r in [
@@ -335,6 +617,7 @@ mod tests {
             Refusal::Stopped,
             Refusal::Limit,
             Refusal::Duplicate,
+            Refusal::Goal,
         ] {
             assert_eq!(Refusal::KEYS[r.index()], r.key());
             assert!(r.to_string().len() > 20);

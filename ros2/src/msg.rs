@@ -8,7 +8,9 @@
 //! Only what the node publishes or takes is here: `builtin_interfaces`,
 //! `std_msgs/Header`, `geometry_msgs` (`PoseStamped`, `TwistStamped`,
 //! `TransformStamped`), `tf2_msgs/TFMessage`, `sensor_msgs/JointState`,
-//! `diagnostic_msgs` and `std_srvs/Trigger`.
+//! `diagnostic_msgs`, `std_srvs/Trigger`, and the goal, result and
+//! feedback of `control_msgs/action/FollowJointTrajectory` (Jazzy's,
+//! control_msgs 5.8) with the `trajectory_msgs` they carry.
 
 use ros2_client::Message;
 use serde::{Deserialize, Serialize};
@@ -201,6 +203,132 @@ pub struct TriggerResponse {
     pub message: String,
 }
 impl Message for TriggerResponse {}
+
+/// `builtin_interfaces/Duration`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Duration {
+    pub sec: i32,
+    pub nanosec: u32,
+}
+
+impl Duration {
+    /// From seconds (not negative).
+    pub fn from_secs(s: f64) -> Duration {
+        let t = Time::from_secs(s.max(0.0));
+        Duration {
+            sec: t.sec,
+            nanosec: t.nanosec,
+        }
+    }
+
+    /// In seconds.
+    pub fn secs(&self) -> f64 {
+        self.sec as f64 + self.nanosec as f64 * 1e-9
+    }
+}
+
+/// `trajectory_msgs/JointTrajectoryPoint`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct JointTrajectoryPoint {
+    pub positions: Vec<f64>,
+    pub velocities: Vec<f64>,
+    pub accelerations: Vec<f64>,
+    pub effort: Vec<f64>,
+    pub time_from_start: Duration,
+}
+
+/// `trajectory_msgs/JointTrajectory`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct JointTrajectory {
+    pub header: Header,
+    pub joint_names: Vec<String>,
+    pub points: Vec<JointTrajectoryPoint>,
+}
+
+/// `trajectory_msgs/MultiDOFJointTrajectoryPoint`: one transform (and
+/// twists) per joint.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct MultiDofJointTrajectoryPoint {
+    pub transforms: Vec<Transform>,
+    pub velocities: Vec<Twist>,
+    pub accelerations: Vec<Twist>,
+    pub time_from_start: Duration,
+}
+
+/// `trajectory_msgs/MultiDOFJointTrajectory`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct MultiDofJointTrajectory {
+    pub header: Header,
+    pub joint_names: Vec<String>,
+    pub points: Vec<MultiDofJointTrajectoryPoint>,
+}
+
+/// `control_msgs/JointTolerance`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct JointTolerance {
+    pub name: String,
+    pub position: f64,
+    pub velocity: f64,
+    pub acceleration: f64,
+}
+
+/// `control_msgs/JointComponentTolerance`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct JointComponentTolerance {
+    pub joint_name: String,
+    /// `X_AXIS` 1, `Y_AXIS` 2, `Z_AXIS` 3, `TRANSLATION` 4, `ROTATION` 5.
+    pub component: u16,
+    pub position: f64,
+    pub velocity: f64,
+    pub acceleration: f64,
+}
+
+/// `control_msgs/action/FollowJointTrajectory` goal.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct FollowJointTrajectoryGoal {
+    pub trajectory: JointTrajectory,
+    pub multi_dof_trajectory: MultiDofJointTrajectory,
+    pub path_tolerance: Vec<JointTolerance>,
+    pub component_path_tolerance: Vec<JointComponentTolerance>,
+    pub goal_tolerance: Vec<JointTolerance>,
+    pub component_goal_tolerance: Vec<JointComponentTolerance>,
+    pub goal_time_tolerance: Duration,
+}
+impl Message for FollowJointTrajectoryGoal {}
+
+/// `control_msgs/action/FollowJointTrajectory` result.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct FollowJointTrajectoryResult {
+    /// [`SUCCESSFUL`](FollowJointTrajectoryResult::SUCCESSFUL) or a
+    /// negative code.
+    pub error_code: i32,
+    pub error_string: String,
+}
+impl Message for FollowJointTrajectoryResult {}
+
+impl FollowJointTrajectoryResult {
+    pub const SUCCESSFUL: i32 = 0;
+    pub const INVALID_GOAL: i32 = -1;
+    pub const INVALID_JOINTS: i32 = -2;
+    pub const OLD_HEADER_TIMESTAMP: i32 = -3;
+    pub const PATH_TOLERANCE_VIOLATED: i32 = -4;
+    pub const GOAL_TOLERANCE_VIOLATED: i32 = -5;
+}
+
+/// `control_msgs/action/FollowJointTrajectory` feedback.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct FollowJointTrajectoryFeedback {
+    pub header: Header,
+    pub joint_names: Vec<String>,
+    pub desired: JointTrajectoryPoint,
+    pub actual: JointTrajectoryPoint,
+    pub error: JointTrajectoryPoint,
+    pub multi_dof_joint_names: Vec<String>,
+    pub multi_dof_desired: MultiDofJointTrajectoryPoint,
+    pub multi_dof_actual: MultiDofJointTrajectoryPoint,
+    pub multi_dof_error: MultiDofJointTrajectoryPoint,
+}
+impl Message for FollowJointTrajectoryFeedback {}
 
 #[cfg(test)]
 mod tests {
@@ -401,6 +529,138 @@ mod tests {
         want.extend(b"held\0");
         assert_eq!(cdr(&r), want);
         assert_eq!(back::<TriggerResponse>(&want), r);
+    }
+
+    fn platform_at(z: f64) -> Transform {
+        Transform {
+            translation: Point { x: 0.0, y: 0.0, z },
+            rotation: Quaternion::default(),
+        }
+    }
+
+    #[test]
+    fn follow_joint_trajectory_goal_is_its_action_definition() {
+        let goal = FollowJointTrajectoryGoal {
+            multi_dof_trajectory: MultiDofJointTrajectory {
+                header: header(1, 2, "base"),
+                joint_names: vec!["platform".into()],
+                points: vec![MultiDofJointTrajectoryPoint {
+                    transforms: vec![platform_at(0.25)],
+                    time_from_start: Duration {
+                        sec: 2,
+                        nanosec: 500_000_000,
+                    },
+                    ..Default::default()
+                }],
+            },
+            component_goal_tolerance: vec![JointComponentTolerance {
+                joint_name: "platform".into(),
+                component: 4,
+                position: 0.001,
+                velocity: 0.0,
+                acceleration: 0.0,
+            }],
+            ..Default::default()
+        };
+        // trajectory: an empty header, no joints, no points.
+        let mut want = vec![0; 8]; // stamp
+        want.extend([1, 0, 0, 0, 0]); // frame_id "", ends at 13
+        want.extend([0; 3]);
+        want.extend([0; 4]); // joint_names: none, at 16
+        want.extend([0; 4]); // points: none, at 20
+                             // multi_dof_trajectory, at 24.
+        want.extend(HEADER_BASE); // ends at 41
+        want.extend([0; 3]);
+        want.extend([1, 0, 0, 0]); // one joint name, at 44
+        want.extend([9, 0, 0, 0]);
+        want.extend(b"platform\0"); // ends at 61
+        want.extend([0; 3]);
+        want.extend([1, 0, 0, 0]); // one point, at 64
+        want.extend([1, 0, 0, 0]); // one transform, at 68; its f64s at 72
+        want.extend(f64s(&[0.0, 0.0, 0.25, 0.0, 0.0, 0.0, 1.0])); // ends at 128
+        want.extend([0; 4]); // velocities: none
+        want.extend([0; 4]); // accelerations: none
+        want.extend(2i32.to_le_bytes()); // time_from_start, at 136
+        want.extend(500_000_000u32.to_le_bytes());
+        want.extend([0; 4]); // path_tolerance, at 144
+        want.extend([0; 4]); // component_path_tolerance
+        want.extend([0; 4]); // goal_tolerance
+        want.extend([1, 0, 0, 0]); // component_goal_tolerance: one, at 156
+        want.extend([9, 0, 0, 0]);
+        want.extend(b"platform\0"); // ends at 173
+        want.extend([0]); // the u16 at 174
+        want.extend(4u16.to_le_bytes());
+        want.extend(f64s(&[0.001, 0.0, 0.0])); // at 176
+        want.extend([0; 8]); // goal_time_tolerance, at 200
+        assert_eq!(cdr(&goal), want);
+        assert_eq!(back::<FollowJointTrajectoryGoal>(&want), goal);
+
+        // `_SendGoal_Request`: the goal's 16-byte UUID, then the goal (at
+        // 16, already aligned: the same bytes).
+        let uuid: Vec<u8> = (1..=16).collect();
+        let goal_id: ros2_client::action::GoalId = back(&uuid);
+        let req = ros2_client::action::SendGoalRequest { goal_id, goal };
+        let mut wrapped = uuid.clone();
+        wrapped.extend(&want);
+        assert_eq!(cdr(&req), wrapped);
+    }
+
+    #[test]
+    fn follow_joint_trajectory_result_is_its_action_definition() {
+        let r = FollowJointTrajectoryResult {
+            error_code: FollowJointTrajectoryResult::INVALID_GOAL,
+            error_string: "no".into(),
+        };
+        let mut want = (-1i32).to_le_bytes().to_vec();
+        want.extend([3, 0, 0, 0]);
+        want.extend(b"no\0");
+        assert_eq!(cdr(&r), want);
+        assert_eq!(back::<FollowJointTrajectoryResult>(&want), r);
+        // `_GetResult_Response`: the status as an int8 (ABORTED 6), then
+        // the result aligned to 4.
+        let resp = ros2_client::action::GetResultResponse {
+            status: ros2_client::action::GoalStatusEnum::Aborted,
+            result: r,
+        };
+        let mut wrapped = vec![6, 0, 0, 0];
+        wrapped.extend(&want);
+        assert_eq!(cdr(&resp), wrapped);
+    }
+
+    #[test]
+    fn follow_joint_trajectory_feedback_is_its_action_definition() {
+        let f = FollowJointTrajectoryFeedback {
+            header: header(1, 2, "base"),
+            multi_dof_joint_names: vec!["platform".into()],
+            multi_dof_desired: MultiDofJointTrajectoryPoint {
+                transforms: vec![platform_at(0.25)],
+                time_from_start: Duration {
+                    sec: 1,
+                    nanosec: 500_000_000,
+                },
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let mut want = HEADER_BASE.to_vec();
+        want.extend([0; 3]);
+        want.extend([0; 4]); // joint_names: none, at 20
+                             // desired, actual, error: four empty sequences and a zero
+                             // duration each (24 bytes), at 24, 48, 72.
+        want.extend([0; 72]);
+        want.extend([1, 0, 0, 0]); // multi_dof_joint_names, at 96
+        want.extend([9, 0, 0, 0]);
+        want.extend(b"platform\0"); // ends at 113
+        want.extend([0; 3]);
+        want.extend([1, 0, 0, 0]); // multi_dof_desired: one transform, at 116
+        want.extend(f64s(&[0.0, 0.0, 0.25, 0.0, 0.0, 0.0, 1.0])); // at 120
+        want.extend([0; 8]); // no velocities, no accelerations
+        want.extend(1i32.to_le_bytes()); // time_from_start, at 184
+        want.extend(500_000_000u32.to_le_bytes());
+        want.extend([0; 20]); // multi_dof_actual: empty, at 192
+        want.extend([0; 20]); // multi_dof_error: empty, at 212
+        assert_eq!(cdr(&f), want);
+        assert_eq!(back::<FollowJointTrajectoryFeedback>(&want), f);
     }
 
     #[test]

@@ -6,29 +6,42 @@
 //!    the newest valid one waits to be forwarded), check frame, numbers,
 //!    quaternion, stamp and commander ([`crate::convert`]);
 //! 2. take service requests (`~/acquire`, `~/release`, `~/stop`,
-//!    `~/recover`) and forward them as protocol requests;
-//! 3. read the server's answers: replies to the services, errors,
-//!    events, the 10 Hz `state` that names the controller;
+//!    `~/recover`) and forward them as protocol requests; take the
+//!    trajectory action's goals (forwarded whole as the protocol's
+//!    `trajectory`, which the server dry-runs before anything moves),
+//!    cancel requests (a stop) and result requests;
+//! 3. read the server's answers: replies to the services, the goal's
+//!    `accepted`, `done` or refusal, errors, events, the 10 Hz `state`
+//!    that names the controller;
 //! 4. forward the waiting pose or twist (at most one a millisecond, the
 //!    protocol's rate), acquiring control first when nobody holds it;
 //!    release it after a second of quiet;
 //! 5. at each 4 ms deadline, publish `/joint_states`, `/tf`, `~/pose`,
-//!    `~/target`; every tenth of a second `~/status` and `/diagnostics`.
+//!    `~/target`; every 40 ms the playing goal's feedback; every tenth of
+//!    a second `~/status` and `/diagnostics`.
 
 use crate::convert::{self, Refusal, BASE_FRAME, PLATFORM_FRAME, ROBOT_FRAME};
 use crate::link::{Link, LinkError};
 use crate::msg::{
-    DiagnosticArray, DiagnosticStatus, Header, JointState, KeyValue, PoseStamped, TfMessage, Time,
-    TransformStamped, TriggerRequest, TriggerResponse, TwistStamped,
+    DiagnosticArray, DiagnosticStatus, Duration as RosDuration, FollowJointTrajectoryFeedback,
+    FollowJointTrajectoryGoal, FollowJointTrajectoryResult, Header, JointState, KeyValue,
+    MultiDofJointTrajectoryPoint, PoseStamped, TfMessage, Time, TransformStamped, TriggerRequest,
+    TriggerResponse, TwistStamped,
 };
 use engine::pose::Coords;
 use engine::robot::{RobotModel, JOINT_NAMES, NJ};
 use engine::status::StatusCell;
+use ros2_client::action::{
+    ActionServer, ActionServerQosPolicies, CancelGoalResponse, GetResultResponse, GoalId, GoalInfo,
+    GoalStatusEnum, SendGoalResponse,
+};
+use ros2_client::action_msgs::{CancelGoalResponseEnum, GoalStatus, GoalStatusArray};
 use ros2_client::dds::rustdds::mio1::{Events, Interest, Poll, Token};
 use ros2_client::qos::{Durability, History, WhenFull};
 use ros2_client::{
-    Context, ContextOptions, Gid, MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher,
-    QosProfile, RmwRequestId, Server, ServiceMapping, ServiceTypeName, Subscription,
+    ActionTypeName, Context, ContextOptions, Gid, MessageTypeName, Name, Node, NodeName,
+    NodeOptions, Publisher, QosProfile, RmwRequestId, Server, ServiceMapping, ServiceTypeName,
+    Subscription,
 };
 use serde_json::json;
 use std::collections::BTreeMap;
@@ -49,6 +62,12 @@ pub const STATUS_EVERY: u64 = 25;
 pub const QUIET_RELEASE: Duration = Duration::from_secs(1);
 /// At most one forwarded command a millisecond (the protocol's 1000/s).
 pub const FORWARD_GAP: Duration = Duration::from_millis(1);
+/// The playing goal's feedback goes out every this many state periods (25 Hz).
+pub const FEEDBACK_EVERY: u64 = 10;
+/// The action's name, private to the node (`~/follow_joint_trajectory`).
+pub const ACTION_NAME: &str = "follow_joint_trajectory";
+/// Ended goals whose results are kept for a late `get_result`.
+const KEPT_RESULTS: usize = 16;
 
 /// What starting the node can fail with.
 #[derive(Debug, thiserror::Error)]
@@ -124,6 +143,12 @@ pub struct Ros2Summary {
     pub states: u64,
     /// Stale timeouts the server counted (last seen).
     pub stale: u64,
+    /// Trajectory goals played to their end.
+    pub goals_succeeded: u64,
+    /// Trajectory goals refused (checks or the dry run) or cut short.
+    pub goals_aborted: u64,
+    /// Trajectory goals canceled (a stop).
+    pub goals_canceled: u64,
 }
 
 impl Ros2Summary {
@@ -152,7 +177,16 @@ impl std::fmt::Display for Ros2Summary {
         if !parts.is_empty() {
             write!(f, " ({})", parts.join(", "))?;
         }
-        write!(f, "; {} states published", self.states)
+        write!(f, "; {} states published", self.states)?;
+        let goals = self.goals_succeeded + self.goals_aborted + self.goals_canceled;
+        if goals > 0 {
+            write!(
+                f,
+                "; trajectory goals: {} played, {} aborted, {} canceled",
+                self.goals_succeeded, self.goals_aborted, self.goals_canceled
+            )?;
+        }
+        Ok(())
     }
 }
 
@@ -271,6 +305,8 @@ enum Hold {
     /// `~/acquire` took control: held until `~/release` (the first
     /// stream's publisher becomes the commander).
     Service { gid: Option<Gid> },
+    /// A trajectory goal took control: held until it ends.
+    Goal,
 }
 
 /// A command waiting to be forwarded.
@@ -285,6 +321,31 @@ struct Servers {
     release: Server<TriggerRequest, TriggerResponse>,
     stop: Server<TriggerRequest, TriggerResponse>,
     recover: Server<TriggerRequest, TriggerResponse>,
+}
+
+/// The trajectory action's server.
+type TrajectoryServer = ActionServer<
+    FollowJointTrajectoryGoal,
+    FollowJointTrajectoryResult,
+    FollowJointTrajectoryFeedback,
+>;
+
+/// The goal being checked or played (one at a time).
+struct Goal {
+    id: GoalId,
+    /// When the node accepted it (the action's stamp).
+    accepted: ros2_client::builtin_interfaces::Time,
+    /// The protocol request's id.
+    req: u64,
+    status: GoalStatusEnum,
+    /// When the server said it plays.
+    started: Option<Instant>,
+    /// A cancel asked for (the platform was stopped).
+    cancel: bool,
+    /// The node took control for this goal (and gives it back at its end).
+    acquired: bool,
+    /// `get_result` requests waiting for its end.
+    waiting: Vec<RmwRequestId>,
 }
 
 struct Publishers {
@@ -314,6 +375,15 @@ struct NodeLoop {
     twist_cmd: Subscription<TwistStamped>,
     servers: Servers,
     publishers: Publishers,
+    action: TrajectoryServer,
+    goal: Option<Goal>,
+    /// Ended goals: id, accepted, status and result, newest last.
+    ended: Vec<(
+        GoalId,
+        ros2_client::builtin_interfaces::Time,
+        GoalStatusEnum,
+        FollowJointTrajectoryResult,
+    )>,
     hold: Hold,
     pending: Option<(Gid, Command)>,
     last_forward: Instant,
@@ -472,6 +542,22 @@ pub fn start(opts: &Ros2Options, link: NodeLink) -> Result<Ros2Handle, Ros2Error
         stop: server("stop")?,
         recover: server("recover")?,
     };
+    // QoS as rcl_action's defaults: reliable services and feedback, the
+    // status transient-local for late joiners.
+    let action: TrajectoryServer = node
+        .create_action_server(
+            ServiceMapping::Enhanced,
+            &name(ns, true, ACTION_NAME)?,
+            &ActionTypeName::new("control_msgs", "FollowJointTrajectory"),
+            ActionServerQosPolicies {
+                goal_service: reliable_qos(),
+                result_service: reliable_qos(),
+                cancel_service: reliable_qos(),
+                feedback_publisher: reliable_qos(),
+                status_publisher: static_qos(),
+            },
+        )
+        .map_err(dds)?;
 
     // The mounting, once, for late joiners too.
     let mount = convert::iso_pose(&link.model.mount);
@@ -502,6 +588,9 @@ pub fn start(opts: &Ros2Options, link: NodeLink) -> Result<Ros2Handle, Ros2Error
         pose_cmd,
         twist_cmd,
         servers,
+        action,
+        goal: None,
+        ended: Vec::new(),
         publishers: Publishers {
             joints,
             tf,
@@ -561,6 +650,12 @@ impl NodeLoop {
             .map_err(dds)?;
         r.register(&mut self.servers.recover, Token(6), Interest::READABLE)
             .map_err(dds)?;
+        r.register(self.action.goal_server(), Token(7), Interest::READABLE)
+            .map_err(dds)?;
+        r.register(self.action.cancel_server(), Token(8), Interest::READABLE)
+            .map_err(dds)?;
+        r.register(self.action.result_server(), Token(9), Interest::READABLE)
+            .map_err(dds)?;
         Ok(())
     }
 
@@ -582,6 +677,7 @@ impl NodeLoop {
                 .poll(&mut events, Some(timeout.min(Duration::from_millis(2))));
             self.take_commands();
             self.take_services();
+            self.take_goals();
             if self.read_link().is_err() {
                 // The server is gone: the process is ending.
                 break;
@@ -593,6 +689,9 @@ impl NodeLoop {
             if now >= next {
                 self.publish_state();
                 n += 1;
+                if n % FEEDBACK_EVERY == 0 {
+                    self.publish_feedback();
+                }
                 if n % STATUS_EVERY == 0 {
                     self.publish_status();
                 }
@@ -606,6 +705,13 @@ impl NodeLoop {
                 self.check_graph();
                 next_graph = now + Duration::from_secs(1);
             }
+        }
+        if self.goal.is_some() {
+            self.end_goal(
+                GoalStatusEnum::Aborted,
+                FollowJointTrajectoryResult::INVALID_GOAL,
+                "the node ended: the trajectory was not played to its end".into(),
+            );
         }
         if self.hold != Hold::None {
             let _ = self.link.send(&json!({"op": "release"}));
@@ -655,6 +761,8 @@ impl NodeLoop {
             Hold::Stream { gid: g, .. } | Hold::Service { gid: Some(g) } if g != gid => {
                 Err(Refusal::SecondCommander)
             }
+            // A trajectory goal is playing: it is the commander.
+            Hold::Goal => Err(Refusal::SecondCommander),
             Hold::None => match &self.controller {
                 Some(c) if !c.starts_with("ros2:") => Err(Refusal::Busy),
                 _ => Ok(()),
@@ -756,6 +864,9 @@ impl NodeLoop {
     fn read_link(&mut self) -> Result<(), LinkError> {
         for m in self.link.take()? {
             let op = m["op"].as_str().unwrap_or("");
+            if self.goal_reply(op, &m) {
+                continue;
+            }
             let reply = m["id"].as_u64().and_then(|id| self.asked.remove(&id));
             match (op, reply) {
                 ("state", _) => {
@@ -770,7 +881,7 @@ impl NodeLoop {
                     {
                         // The server took control back (silence, or the
                         // connection): the node holds nothing.
-                        if self.hold != Hold::None && self.asked.is_empty() {
+                        if self.hold != Hold::None && self.asked.is_empty() && self.goal.is_none() {
                             self.hold = Hold::None;
                         }
                     }
@@ -813,11 +924,24 @@ impl NodeLoop {
                     "stopped" => {
                         self.stopped = true;
                         let why = m["message"].as_str().unwrap_or("stopped").to_string();
+                        self.goal_stopped(&why);
                         for req in std::mem::take(&mut self.stops) {
                             self.answer(Service::Stop, req, true, why.clone());
                         }
                     }
-                    "control_lost" => self.hold = Hold::None,
+                    "control_lost" | "fault" => {
+                        let why = m["message"].as_str().unwrap_or("").to_string();
+                        if self.goal.is_some() {
+                            self.end_goal(
+                                GoalStatusEnum::Aborted,
+                                FollowJointTrajectoryResult::INVALID_GOAL,
+                                format!("the trajectory was cut short: {why}"),
+                            );
+                        }
+                        if m["kind"] == "control_lost" {
+                            self.hold = Hold::None;
+                        }
+                    }
                     _ => {}
                 },
                 _ => {}
@@ -849,6 +973,8 @@ impl NodeLoop {
             }
             Hold::Service { gid: None } => self.hold = Hold::Service { gid: Some(gid) },
             Hold::Service { .. } => {}
+            // Refused by `admit` while a goal plays.
+            Hold::Goal => return,
         }
         let msg = match c {
             Command::Pose { t, rel } => json!({
@@ -871,7 +997,9 @@ impl NodeLoop {
                 let _ = self.link.send(&json!({"op": "release"}));
                 self.hold = Hold::None;
             }
-            Hold::Service { .. } if self.last_ping.elapsed() >= Duration::from_millis(300) => {
+            Hold::Service { .. } | Hold::Goal
+                if self.last_ping.elapsed() >= Duration::from_millis(300) =>
+            {
                 let _ = self.link.send(&json!({"op": "ping"}));
                 self.last_ping = Instant::now();
             }
@@ -899,6 +1027,316 @@ impl NodeLoop {
             }));
         }
         self.duplicate = other;
+    }
+
+    /// Goals, cancel requests and result requests of the trajectory action.
+    fn take_goals(&mut self) {
+        while let Ok(Some((req, sg))) = self.action.receive_goal() {
+            let accepted = ros2_client::builtin_interfaces::Time::now();
+            // Every goal is accepted by the action protocol and judged
+            // next: a refused one ends aborted at once with the sentence
+            // as its result (a rejection carries no message).
+            let _ = self.action.send_goal_response(
+                req,
+                SendGoalResponse {
+                    accepted: true,
+                    stamp: accepted,
+                },
+            );
+            self.start_goal(sg.goal_id, accepted, &sg.goal);
+        }
+        while let Ok(Some((req, _))) = self.action.receive_cancel_request() {
+            // One goal at a time: a cancel request is for the goal playing.
+            let response = match self.goal.as_mut() {
+                Some(g) => {
+                    if !g.cancel {
+                        g.cancel = true;
+                        g.status = GoalStatusEnum::Canceling;
+                        let _ = self.link.send(&json!({"op": "stop"}));
+                    }
+                    CancelGoalResponse {
+                        return_code: CancelGoalResponseEnum::None,
+                        goals_canceling: vec![GoalInfo {
+                            goal_id: g.id,
+                            stamp: g.accepted,
+                        }],
+                    }
+                }
+                None => CancelGoalResponse {
+                    return_code: if self.ended.is_empty() {
+                        CancelGoalResponseEnum::UnknownGoal
+                    } else {
+                        CancelGoalResponseEnum::GoalTerminated
+                    },
+                    goals_canceling: vec![],
+                },
+            };
+            let _ = self.action.send_cancel_response(req, response);
+            self.publish_goal_statuses();
+        }
+        while let Ok(Some((req, r))) = self.action.receive_result_request() {
+            if let Some(g) = self.goal.as_mut().filter(|g| g.id == r.goal_id) {
+                g.waiting.push(req);
+                continue;
+            }
+            let (status, result) = match self.ended.iter().find(|e| e.0 == r.goal_id) {
+                Some((_, _, status, result)) => (*status, result.clone()),
+                None => (
+                    GoalStatusEnum::Unknown,
+                    FollowJointTrajectoryResult {
+                        error_code: FollowJointTrajectoryResult::INVALID_GOAL,
+                        error_string: "no such goal: send the goal first".into(),
+                    },
+                ),
+            };
+            let _ = self
+                .action
+                .send_result(req, GetResultResponse { status, result });
+        }
+    }
+
+    /// Check a goal and forward it as the protocol's `trajectory` (the
+    /// server dry-runs it whole before anything moves).
+    fn start_goal(
+        &mut self,
+        id: GoalId,
+        accepted: ros2_client::builtin_interfaces::Time,
+        goal: &FollowJointTrajectoryGoal,
+    ) {
+        let mut g = Goal {
+            id,
+            accepted,
+            req: 0,
+            status: GoalStatusEnum::Accepted,
+            started: None,
+            cancel: false,
+            acquired: false,
+            waiting: Vec::new(),
+        };
+        if self.goal.is_some() {
+            // The new goal ends at once; the one playing goes on.
+            let text = "another trajectory goal is playing: cancel it first (a cancel stops the platform), or wait for its result".to_string();
+            self.refuse(Refusal::Goal, Some(text.clone()));
+            self.count(|s| s.goals_aborted += 1);
+            self.keep_ended(
+                &g,
+                GoalStatusEnum::Aborted,
+                FollowJointTrajectoryResult {
+                    error_code: FollowJointTrajectoryResult::INVALID_GOAL,
+                    error_string: text,
+                },
+            );
+            self.publish_goal_statuses();
+            return;
+        }
+        let from = self.status.read().target;
+        let checked = convert::trajectory_rows(&self.model, goal, &from, wall()).and_then(|rows| {
+            let busy = |reason: Refusal| convert::GoalRefusal {
+                reason,
+                message: reason.to_string(),
+            };
+            if self.duplicate.is_some() {
+                return Err(busy(Refusal::Duplicate));
+            }
+            if self.stopped {
+                return Err(busy(Refusal::Stopped));
+            }
+            match (&self.hold, &self.controller) {
+                (Hold::Stream { .. }, _) => Err(busy(Refusal::SecondCommander)),
+                (Hold::None, Some(c)) if !c.starts_with("ros2:") => Err(busy(Refusal::Busy)),
+                _ => Ok(rows),
+            }
+        });
+        let rows = match checked {
+            Ok(rows) => rows,
+            Err(r) => {
+                let code = r.error_code();
+                self.goal = Some(g);
+                self.refuse(r.reason, Some(r.message.clone()));
+                self.end_goal(GoalStatusEnum::Aborted, code, r.message);
+                return;
+            }
+        };
+        if self.hold == Hold::None {
+            let _ = self.link.send(&json!({"op": "acquire"}));
+            self.hold = Hold::Goal;
+            g.acquired = true;
+        }
+        g.req = self.next_id;
+        self.next_id += 1;
+        let _ = self
+            .link
+            .send(&json!({"op": "trajectory", "id": g.req, "rows": rows}));
+        self.last_ping = Instant::now();
+        self.goal = Some(g);
+        self.publish_goal_statuses();
+    }
+
+    /// The server's answer to the goal's `trajectory`, if `m` is one.
+    fn goal_reply(&mut self, op: &str, m: &serde_json::Value) -> bool {
+        let Some(g) = self.goal.as_mut() else {
+            return false;
+        };
+        if g.req == 0 || m["id"].as_u64() != Some(g.req) {
+            return false;
+        }
+        match op {
+            "accepted" => {
+                if g.status == GoalStatusEnum::Accepted {
+                    g.status = GoalStatusEnum::Executing;
+                }
+                g.started = Some(Instant::now());
+                self.publish_goal_statuses();
+            }
+            "done" => {
+                let played = g.started.map(|t| t.elapsed().as_secs_f64()).unwrap_or(0.0);
+                self.end_goal(
+                    GoalStatusEnum::Succeeded,
+                    FollowJointTrajectoryResult::SUCCESSFUL,
+                    format!("played in {played:.3} s"),
+                );
+            }
+            "error" => {
+                let why = m["message"].as_str().unwrap_or("").to_string();
+                let reason = match m["code"].as_str().unwrap_or("") {
+                    "limit" => Refusal::Limit,
+                    "stopped" => Refusal::Stopped,
+                    "busy" | "not_in_control" => Refusal::Busy,
+                    _ => Refusal::Goal,
+                };
+                self.refuse(reason, Some(why.clone()));
+                self.end_goal(
+                    GoalStatusEnum::Aborted,
+                    FollowJointTrajectoryResult::INVALID_GOAL,
+                    why,
+                );
+            }
+            _ => return false,
+        }
+        true
+    }
+
+    /// The platform stopped: the goal ends, canceled when a cancel asked
+    /// for the stop.
+    fn goal_stopped(&mut self, why: &str) {
+        let Some(g) = self.goal.as_ref() else {
+            return;
+        };
+        if g.cancel {
+            self.end_goal(
+                GoalStatusEnum::Canceled,
+                FollowJointTrajectoryResult::SUCCESSFUL,
+                format!("canceled: {why}"),
+            );
+        } else {
+            self.end_goal(
+                GoalStatusEnum::Aborted,
+                FollowJointTrajectoryResult::INVALID_GOAL,
+                format!("the trajectory was cut short: {why}"),
+            );
+        }
+    }
+
+    /// End the goal: its result to every waiting `get_result`, control
+    /// given back when the goal took it.
+    fn end_goal(&mut self, status: GoalStatusEnum, error_code: i32, error_string: String) {
+        let Some(g) = self.goal.take() else {
+            return;
+        };
+        let result = FollowJointTrajectoryResult {
+            error_code,
+            error_string,
+        };
+        for req in &g.waiting {
+            let _ = self.action.send_result(
+                *req,
+                GetResultResponse {
+                    status,
+                    result: result.clone(),
+                },
+            );
+        }
+        match status {
+            GoalStatusEnum::Succeeded => self.count(|s| s.goals_succeeded += 1),
+            GoalStatusEnum::Canceled => self.count(|s| s.goals_canceled += 1),
+            _ => self.count(|s| s.goals_aborted += 1),
+        }
+        if g.acquired && self.hold == Hold::Goal {
+            let _ = self.link.send(&json!({"op": "release"}));
+            self.hold = Hold::None;
+        }
+        self.keep_ended(&g, status, result);
+        self.publish_goal_statuses();
+    }
+
+    fn keep_ended(
+        &mut self,
+        g: &Goal,
+        status: GoalStatusEnum,
+        result: FollowJointTrajectoryResult,
+    ) {
+        if self.ended.len() >= KEPT_RESULTS {
+            self.ended.remove(0);
+        }
+        self.ended.push((g.id, g.accepted, status, result));
+    }
+
+    fn publish_goal_statuses(&self) {
+        let mut status_list: Vec<GoalStatus> = self
+            .ended
+            .iter()
+            .map(|(id, stamp, status, _)| GoalStatus {
+                goal_info: GoalInfo {
+                    goal_id: *id,
+                    stamp: *stamp,
+                },
+                status: *status,
+            })
+            .collect();
+        if let Some(g) = &self.goal {
+            status_list.push(GoalStatus {
+                goal_info: GoalInfo {
+                    goal_id: g.id,
+                    stamp: g.accepted,
+                },
+                status: g.status,
+            });
+        }
+        let _ = self
+            .action
+            .send_goal_statuses(GoalStatusArray { status_list });
+    }
+
+    /// The playing goal's feedback: the platform's target (desired) and
+    /// measured (actual) pose in `base`, and their difference.
+    fn publish_feedback(&self) {
+        let Some(g) = self.goal.as_ref() else {
+            return;
+        };
+        let Some(started) = g.started else {
+            return;
+        };
+        let s = self.status.read();
+        let desired = convert::absolute(&self.model, &s.target);
+        let actual = convert::absolute(&self.model, &s.estimate);
+        let t = RosDuration::from_secs(started.elapsed().as_secs_f64());
+        let point = |p: &crate::msg::Pose| MultiDofJointTrajectoryPoint {
+            transforms: vec![convert::transform(p)],
+            time_from_start: t,
+            ..Default::default()
+        };
+        let error = convert::pose_error(&desired, &actual);
+        let _ = self.action.send_feedback(
+            g.id,
+            FollowJointTrajectoryFeedback {
+                header: self.header(Time::from_secs(wall()), BASE_FRAME),
+                multi_dof_joint_names: vec![convert::PLATFORM_JOINT.into()],
+                multi_dof_desired: point(&desired),
+                multi_dof_actual: point(&actual),
+                multi_dof_error: point(&error),
+                ..Default::default()
+            },
+        );
     }
 
     fn header(&self, stamp: Time, frame: &str) -> Header {
@@ -952,7 +1390,7 @@ impl NodeLoop {
             value: v,
         };
         let holder = match self.hold {
-            Hold::Stream { .. } | Hold::Service { .. } => format!("ros2:{}", self.fqn),
+            Hold::Stream { .. } | Hold::Service { .. } | Hold::Goal => format!("ros2:{}", self.fqn),
             Hold::None => self.controller.clone().unwrap_or_default(),
         };
         // The engine's time beside this machine's clock: a reader maps
@@ -969,6 +1407,19 @@ impl NodeLoop {
             kv("forwarded", sum.forwarded.to_string()),
             kv("superseded", sum.superseded.to_string()),
             kv("refused", sum.refused_total().to_string()),
+            kv(
+                "goal",
+                match self.goal.as_ref().map(|g| g.status) {
+                    Some(GoalStatusEnum::Accepted) => "accepted",
+                    Some(GoalStatusEnum::Executing) => "executing",
+                    Some(GoalStatusEnum::Canceling) => "canceling",
+                    _ => "",
+                }
+                .into(),
+            ),
+            kv("goals_succeeded", sum.goals_succeeded.to_string()),
+            kv("goals_aborted", sum.goals_aborted.to_string()),
+            kv("goals_canceled", sum.goals_canceled.to_string()),
         ];
         for (k, n) in Refusal::KEYS.iter().zip(sum.refused) {
             values.push(kv(&format!("refused_{k}"), n.to_string()));
