@@ -28,6 +28,13 @@
 //!   states delivered per second, the quiet stream's hold and release, and
 //!   the 1 kHz loop's period error beside the same loop without clients,
 //!   run first in the same sitting.
+//! - `mpscript bench ros2 [SECONDS]`: the same engine with its ROS 2 node
+//!   (`ROS_DOMAIN_ID`'s domain) and a node of this process on loopback
+//!   streaming `PoseStamped` at 250 Hz and subscribing to `/joint_states`:
+//!   a pose's arrival at the node → the first setpoint that uses it
+//!   (p50/p99/max), the joint states delivered per second of 250, and the
+//!   1 kHz loop's period error beside the same loop without the node, run
+//!   first in the same sitting.
 
 use crate::common::{Failure, RobotArgs};
 use clap::{Args, Subcommand};
@@ -99,6 +106,17 @@ pub enum BenchWhat {
     /// the 1 kHz loop (beside the loop without them).
     Remote {
         /// Seconds of streaming (and of the loop without clients).
+        #[arg(default_value_t = 20.0)]
+        seconds: f64,
+        /// Do not ask for SCHED_FIFO, core pinning and mlockall.
+        #[arg(long)]
+        no_realtime: bool,
+    },
+    /// The ROS 2 node: a `PoseStamped`'s arrival → the first setpoint
+    /// using it, `/joint_states` delivered per second, and what the node
+    /// costs the 1 kHz loop (beside the loop without it).
+    Ros2 {
+        /// Seconds of streaming (and of the loop without the node).
         #[arg(default_value_t = 20.0)]
         seconds: f64,
         /// Do not ask for SCHED_FIFO, core pinning and mlockall.
@@ -330,6 +348,10 @@ pub fn run(args: &BenchArgs) -> Result<(), Failure> {
             seconds,
             no_realtime,
         } => bench_remote(&model, seconds, !no_realtime)?,
+        BenchWhat::Ros2 {
+            seconds,
+            no_realtime,
+        } => bench_ros2(&model, seconds, !no_realtime)?,
         BenchWhat::Loop {
             seconds,
             no_realtime,
@@ -713,6 +735,198 @@ fn bench_remote(
     let (a, w) = (&alone.timing, &with.timing);
     println!(
         "  loop period error p99: {:.1} µs without clients, {:.1} µs with them ({:+.1} µs); max {:.1} / {:.1} µs; deadline misses {} / {}",
+        a.p99_us,
+        w.p99_us,
+        w.p99_us - a.p99_us,
+        a.max_us,
+        w.max_us,
+        alone.counters.deadline_misses,
+        with.counters.deadline_misses
+    );
+    Ok(())
+}
+
+#[cfg(not(feature = "ros2"))]
+fn bench_ros2(
+    _model: &engine::robot::RobotModel,
+    _seconds: f64,
+    _realtime: bool,
+) -> Result<(), Failure> {
+    Err(Failure::Setup(
+        "bench ros2: this mpscript was built without ROS 2: build it with `--features ros2`".into(),
+    ))
+}
+
+#[cfg(feature = "ros2")]
+fn bench_ros2(
+    model: &engine::robot::RobotModel,
+    seconds: f64,
+    realtime: bool,
+) -> Result<(), Failure> {
+    use ros2::msg::{Header, JointState, PoseStamped, Time};
+    use ros2::ros2_client::qos::History;
+    use ros2::ros2_client::{
+        Context, ContextOptions, MessageTypeName, Name, NodeName, NodeOptions, QosProfile,
+    };
+    use std::sync::atomic::Ordering;
+    use std::sync::Arc;
+    use std::time::{Duration, SystemTime, UNIX_EPOCH};
+    let setup = |e: String| Failure::Setup(format!("bench ros2: {e}"));
+    fn dds<E: std::fmt::Debug>(e: E) -> Failure {
+        Failure::Setup(format!("bench ros2: {e:?}"))
+    }
+    let opts_ros2 = ros2::Ros2Options::from_env("/").map_err(|e| setup(e.to_string()))?;
+    println!(
+        "bench ros2: {seconds} s of 1 kHz control on the kinematic backend without the node, then {seconds} s of `serve --ros2`'s engine (domain {}) with a node of this process streaming PoseStamped at 250 Hz and subscribing to /joint_states",
+        opts_ros2.domain
+    );
+    let (alone, _) = run_once(
+        model, None, seconds, false, realtime, None, true, None, None,
+    )?;
+
+    let probe = Arc::new(engine::live::StreamProbe::default());
+    let mut opts = RunOptions::new(model);
+    opts.realtime = realtime;
+    opts.keep_awake = true;
+    <engine::source::TimedPoseSource as engine::source::Source>::configure(&mut opts.control);
+    let period = opts.control.period;
+    let pending = crate::live_engine::prepare_probed(model, opts, Some(probe.clone()));
+    let bound = crate::live_engine::bind("127.0.0.1:0", None, Vec::new(), None)?;
+    let live = pending.arm_on(
+        model,
+        Box::new(KinematicBackend::new(model, model.home_joints())),
+    )?;
+    // The node stamps the probe as it takes each pose; the server does not.
+    let serving = crate::live_engine::serve(
+        model,
+        &live.handle,
+        bound,
+        crate::live_engine::Link {
+            control: Some(live.control.clone()),
+            stop_flag: live.stop_flag.clone(),
+            events: live.events.clone(),
+            controller: remote::Controller::new(),
+            budget: Some(live.budget),
+            on_stop: None,
+            probe: None,
+        },
+        None,
+    )?;
+    let node = ros2::start(
+        &opts_ros2,
+        ros2::NodeLink {
+            server: serving.server.local_addr(),
+            token: None,
+            model: model.clone(),
+            status: live.handle.status.clone(),
+            probe: Some(probe.clone()),
+        },
+    )
+    .map_err(|e| setup(e.to_string()))?;
+
+    let context =
+        Context::with_options(ContextOptions::new().domain_id(opts_ros2.domain)).map_err(dds)?;
+    let mut peer = context
+        .new_node(
+            NodeName::new("/", "bench_peer").map_err(|e| setup(format!("{e:?}")))?,
+            NodeOptions::new().enable_rosout(false),
+        )
+        .map_err(dds)?;
+    let sensor = QosProfile::subscription_default()
+        .reliability_best_effort()
+        .history(History::KeepLast { depth: 100 });
+    let name = |ns: &str, base: &str| Name::new(ns, base).map_err(|e| setup(format!("{e:?}")));
+    let t = peer
+        .create_topic(
+            &name("/", "joint_states")?,
+            MessageTypeName::new("sensor_msgs", "JointState"),
+            &sensor,
+        )
+        .map_err(dds)?;
+    let joints = peer
+        .create_subscription::<JointState>(&t, None)
+        .map_err(dds)?;
+    let t = peer
+        .create_topic(
+            &name("/mpscript", "pose_cmd")?,
+            MessageTypeName::new("geometry_msgs", "PoseStamped"),
+            &sensor,
+        )
+        .map_err(dds)?;
+    let cmd = peer
+        .create_publisher::<PoseStamped>(&t, None)
+        .map_err(dds)?;
+    // Discovery, and the engine settled at home: what is measured is a
+    // stream into a running engine.
+    std::thread::sleep(Duration::from_secs(2));
+    while let Ok(Some(_)) = joints.take() {}
+
+    let home = ros2::convert::absolute(model, &[0.0; 6]);
+    let t0 = Instant::now();
+    let (mut sent, mut states) = (0u64, 0u64);
+    let mut first_state: Option<Instant> = None;
+    let mut last_state = t0;
+    while t0.elapsed().as_secs_f64() < seconds {
+        let due = t0 + Duration::from_micros(4000 * sent);
+        while Instant::now() < due {
+            while let Ok(Some(_)) = joints.take() {
+                let now = Instant::now();
+                first_state.get_or_insert(now);
+                last_state = now;
+                states += 1;
+            }
+            std::thread::sleep(Duration::from_micros(200));
+        }
+        let t = t0.elapsed().as_secs_f64();
+        let mut pose = home;
+        pose.position.z += 0.005 * (2.0 * std::f64::consts::PI * 0.5 * t).sin();
+        let stamp = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map(|d| d.as_secs_f64())
+            .unwrap_or(0.0);
+        let _ = cmd.publish(PoseStamped {
+            header: Header {
+                stamp: Time::from_secs(stamp),
+                frame_id: "base".into(),
+            },
+            pose,
+        });
+        sent += 1;
+    }
+    let node_summary = node.shutdown();
+    let _ = serving.server.shutdown();
+    live.stop_flag.store(true, Ordering::SeqCst);
+    let _ = live.control.send(engine::live::ControlMsg::Quit);
+    let crate::live_engine::Live { handle, .. } = live;
+    let with = handle.join();
+    drop(serving.view);
+
+    let mut lat: Vec<f64> = probe
+        .samples()
+        .iter()
+        .map(|s| s.latency(period) * 1e3)
+        .collect();
+    lat.sort_by(f64::total_cmp);
+    let span = first_state.map_or(0.0, |f| last_state.duration_since(f).as_secs_f64());
+    let rate = if states > 1 {
+        (states - 1) as f64 / span.max(1e-9)
+    } else {
+        0.0
+    };
+    println!("  {}", with.grant.describe());
+    println!("  {node_summary}");
+    println!(
+        "  PoseStamped arrival → the first setpoint that uses it ({} of {} poses; the ring's lead included): p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms",
+        lat.len(),
+        sent,
+        percentile(&lat, 0.5),
+        percentile(&lat, 0.99),
+        lat.last().copied().unwrap_or(f64::NAN)
+    );
+    println!("  /joint_states received: {rate:.1} /s of 250 ({states} in {span:.3} s)");
+    let (a, w) = (&alone.timing, &with.timing);
+    println!(
+        "  loop period error p99: {:.1} µs without the node, {:.1} µs with it ({:+.1} µs); max {:.1} / {:.1} µs; deadline misses {} / {}",
         a.p99_us,
         w.p99_us,
         w.p99_us - a.p99_us,

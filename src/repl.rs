@@ -883,7 +883,7 @@ fn session(
         None => None,
     };
     if let Some(n) = &node {
-        println!("ROS 2:{}", n.announce().trim_start_matches(','));
+        println!("{}", n.announce().trim_start_matches(", "));
     }
     let crate::live_engine::Live {
         handle,

@@ -270,6 +270,7 @@ pub(crate) fn start_ros2(
             token,
             model: model.clone(),
             status: handle.status.clone(),
+            probe: None,
         },
     )
     .map_err(|e| Failure::Setup(e.to_string()))?;

@@ -44,12 +44,18 @@ impl Repl {
     /// `mpscript ARGS` in a terminal of its own, in a fresh folder (the
     /// working directory); `None` (and a message) when tmux is missing.
     fn launch(name: &str, args: &str) -> Option<Repl> {
+        Self::launch_env(name, "", args)
+    }
+
+    /// [`Repl::launch`] with `env` (`VAR=value …`) in the process's
+    /// environment.
+    fn launch_env(name: &str, env: &str, args: &str) -> Option<Repl> {
         testkit::prerequisite(name, testkit::have("tmux")).ok()?;
         let one_at_a_time = SESSIONS.lock().unwrap_or_else(|e| e.into_inner());
         let dir = tempfile::tempdir().expect("temp dir");
         let socket = format!("mpscript-test-{}-{name}", std::process::id());
         let cmd = format!(
-            "cd {d} && XDG_DATA_HOME={d}/data {BIN} {args}; echo EXITED $?; sleep 600",
+            "cd {d} && XDG_DATA_HOME={d}/data {env} {BIN} {args}; echo EXITED $?; sleep 600",
             d = dir.path().display(),
         );
         let ok = Command::new("tmux")
@@ -1132,4 +1138,142 @@ fn listen_shares_control_between_the_prompt_and_a_client() {
         out.contains("control     the prompt") && out.contains("control     experiment"),
         "the summary says who had control when: {out}"
     );
+}
+
+/// `repl --ros2`: the node shares the prompt's control token; `~/status`
+/// names the prompt while it holds it, the prompt's `status` names the node.
+#[cfg(feature = "ros2")]
+#[test]
+fn ros2_shares_control_with_the_prompt() {
+    use ros2::msg::{DiagnosticStatus, PoseStamped, Time};
+    use ros2_client::qos::{History, WhenFull};
+    use ros2_client::{
+        Context, ContextOptions, MessageTypeName, Name, NodeName, NodeOptions, QosProfile,
+    };
+    // A domain of its own (tests/ros2.rs uses 100–219).
+    let domain = 225 + (std::process::id() % 8) as u16;
+    let Some(r) = Repl::launch_env(
+        "ros2",
+        &format!("ROS_DOMAIN_ID={domain}"),
+        "repl --backend kinematic --log log.csv --ros2",
+    ) else {
+        return;
+    };
+    let screen = r.wait_for("mp> ", 1, 30.0);
+    assert!(
+        screen.contains(&format!("ROS 2 node /mpscript on domain {domain}")),
+        "{screen}"
+    );
+    let context = Context::with_options(ContextOptions::new().domain_id(domain)).unwrap();
+    let mut node = context
+        .new_node(
+            NodeName::new("/", "lab_peer").unwrap(),
+            NodeOptions::new().enable_rosout(false),
+        )
+        .unwrap();
+    let reliable = QosProfile::publisher_default()
+        .reliability_reliable(WhenFull::DEFAULT)
+        .history(History::KeepLast { depth: 20 });
+    let best_effort = QosProfile::subscription_default()
+        .reliability_best_effort()
+        .history(History::KeepLast { depth: 100 });
+    let topic = |node: &mut ros2_client::Node, base: &str, pkg: &str, ty: &str, q: &QosProfile| {
+        node.create_topic(
+            &Name::new("/mpscript", base).unwrap(),
+            MessageTypeName::new(pkg, ty),
+            q,
+        )
+        .unwrap()
+    };
+    let t = topic(
+        &mut node,
+        "status",
+        "diagnostic_msgs",
+        "DiagnosticStatus",
+        &reliable,
+    );
+    let status = node
+        .create_subscription::<DiagnosticStatus>(&t, None)
+        .unwrap();
+    let t = topic(
+        &mut node,
+        "pose",
+        "geometry_msgs",
+        "PoseStamped",
+        &best_effort,
+    );
+    let pose = node.create_subscription::<PoseStamped>(&t, None).unwrap();
+    let t = topic(
+        &mut node,
+        "pose_cmd",
+        "geometry_msgs",
+        "PoseStamped",
+        &reliable,
+    );
+    let cmd = node.create_publisher::<PoseStamped>(&t, None).unwrap();
+    let newest_status = |want: &dyn Fn(&DiagnosticStatus) -> bool, what: &str| {
+        let t0 = Instant::now();
+        loop {
+            while let Ok(Some((st, _))) = status.take() {
+                if want(&st) {
+                    return st;
+                }
+            }
+            assert!(t0.elapsed() < Duration::from_secs(20), "{what} within 20 s");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    };
+    let value = |st: &DiagnosticStatus, k: &str| st.value(k).unwrap_or("").to_string();
+    let home = {
+        let t0 = Instant::now();
+        loop {
+            if let Ok(Some((m, _))) = pose.take() {
+                break m;
+            }
+            assert!(t0.elapsed() < Duration::from_secs(20), "a measured pose");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    };
+    let stream = |dz: f64, for_ms: u64| {
+        let mut up = home.clone();
+        up.pose.position.z += dz;
+        let t0 = Instant::now();
+        while t0.elapsed() < Duration::from_millis(for_ms) {
+            up.header.stamp = Time::from_secs(
+                std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .unwrap()
+                    .as_secs_f64(),
+            );
+            cmd.publish(up.clone()).unwrap();
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    };
+
+    // The prompt moves: it holds control, and ~/status says so.
+    r.line("jog z +2");
+    r.wait_for("done: jog z +2", 1, 10.0);
+    newest_status(
+        &|st| value(st, "controller") == "the prompt",
+        "the prompt named",
+    );
+    // The node's stream is refused while the prompt holds control.
+    stream(0.005, 500);
+    let st = newest_status(&|st| value(st, "refused_busy") != "0", "busy counted");
+    assert_eq!(value(&st, "forwarded"), "0", "{st:?}");
+
+    // Released at the prompt: the stream takes control and moves.
+    let s = r.line("release");
+    assert!(s.contains("released control"), "{s}");
+    let z0 = r.estimate()[2];
+    stream(0.005, 1500);
+    let s = r.line("status");
+    assert!(s.contains("control: ros2:/mpscript"), "{s}");
+    let z1 = r.estimate()[2];
+    assert!(
+        z1 - z0 > 2.0,
+        "the stream moved the platform: z {z0:.2} → {z1:.2} mm"
+    );
+    let out = r.exit();
+    assert!(out.contains("ros2 node /mpscript"), "{out}");
 }

@@ -537,13 +537,16 @@ fn a_trajectory_goal_plays_with_feedback_and_a_canceled_one_stops_the_platform()
     assert!(f.multi_dof_desired.time_from_start.secs() > 0.5, "{f:?}");
     let desired_z = f.multi_dof_desired.transforms[0].translation.z;
     assert!(desired_z - home.pose.position.z > 0.003, "{f:?}");
-    let st = wait_for(
-        "the goal counted in ~/status",
-        Duration::from_secs(3),
-        || newest(&status).filter(|st| value(st, "goals_succeeded") == "1"),
-    );
     // The goal gave control back at its end.
-    assert_eq!(value(&st, "controller"), "", "{st:?}");
+    wait_for(
+        "the goal counted, control given back",
+        Duration::from_secs(3),
+        || {
+            newest(&status).filter(|st| {
+                value(st, "goals_succeeded") == "1" && value(st, "controller").is_empty()
+            })
+        },
+    );
 
     // A long one (back down over 10 s), canceled: the platform stops.
     let id = send_goal(&client, goal_of(&home, &[(10.0, 0.0)]));
@@ -617,12 +620,107 @@ fn a_trajectory_goal_out_of_reach_is_refused_whole_and_nothing_moves() {
         (highest - home.pose.position.z) * 1e3
     );
     let st = wait_for("the refusal in ~/status", Duration::from_secs(3), || {
-        newest(&status).filter(|st| value(st, "refused_limit") == "1")
+        newest(&status)
+            .filter(|st| value(st, "refused_limit") == "1" && value(st, "controller").is_empty())
     });
     assert_eq!(value(&st, "goals_aborted"), "1", "{st:?}");
     assert!(
         value(&st, "last_refusal").contains("nothing moved"),
         "{st:?}"
     );
-    assert_eq!(value(&st, "controller"), "", "{st:?}");
+}
+
+#[test]
+fn a_second_commanding_publisher_is_refused_and_a_flood_is_counted() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = serve(dir.path(), domain(5));
+    let mut p = peer(s.domain, "lab_peer");
+    let mut other = peer(s.domain, "other_peer");
+    let pose: Subscription<PoseStamped> = p.sub(
+        "/mpscript",
+        "pose",
+        "geometry_msgs",
+        "PoseStamped",
+        best_effort(),
+    );
+    let status: Subscription<DiagnosticStatus> = p.sub(
+        "/mpscript",
+        "status",
+        "diagnostic_msgs",
+        "DiagnosticStatus",
+        reliable(),
+    );
+    let cmd: Publisher<PoseStamped> = p.publisher(
+        "/mpscript",
+        "pose_cmd",
+        "geometry_msgs",
+        "PoseStamped",
+        reliable(),
+    );
+    let second: Publisher<PoseStamped> = other.publisher(
+        "/mpscript",
+        "pose_cmd",
+        "geometry_msgs",
+        "PoseStamped",
+        reliable(),
+    );
+    let home = wait_for("a measured pose", Duration::from_secs(20), || newest(&pose));
+    let at = |dz: f64| {
+        let mut m = home.clone();
+        m.pose.position.z += dz;
+        m.header.stamp = now_stamp();
+        m
+    };
+    // Discovery: the node's reader learns of both publishers.
+    std::thread::sleep(Duration::from_millis(1500));
+
+    // The first publisher's stream holds control; the second's poses
+    // (10 mm up) are refused while it does.
+    let t0 = Instant::now();
+    while t0.elapsed() < Duration::from_millis(1000) {
+        cmd.publish(at(0.003)).unwrap();
+        if t0.elapsed() > Duration::from_millis(300) {
+            second.publish(at(0.010)).unwrap();
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let st = wait_for(
+        "the second commander counted",
+        Duration::from_secs(3),
+        || newest(&status).filter(|st| value(st, "refused_second_commander") != "0"),
+    );
+    assert!(
+        value(&st, "last_refusal").contains("one commanding node"),
+        "{st:?}"
+    );
+    let top = wait_for("the first stream's pose", Duration::from_secs(3), || {
+        newest(&pose).filter(|m| m.pose.position.z - home.pose.position.z > 0.0025)
+    });
+    assert!(
+        top.pose.position.z - home.pose.position.z < 0.0035,
+        "the second publisher moved nothing: {:?}",
+        top.pose.position
+    );
+
+    // A flood: 3000 poses as fast as they go. The newest wins, the others
+    // are counted as superseded; at most one a millisecond is forwarded.
+    let before: u64 = value(&st, "forwarded").parse().unwrap();
+    let t0 = Instant::now();
+    for _ in 0..3000 {
+        cmd.publish(at(0.004)).unwrap();
+    }
+    let flood = t0.elapsed();
+    let st = wait_for("the flood counted", Duration::from_secs(3), || {
+        newest(&status).filter(|st| value(st, "superseded") != "0")
+    });
+    let forwarded: u64 = value(&st, "forwarded").parse().unwrap();
+    assert!(
+        forwarded - before < 3000,
+        "{} forwarded of 3000 in {flood:?}: {st:?}",
+        forwarded - before
+    );
+    let held = wait_for("the flood's pose", Duration::from_secs(3), || {
+        newest(&pose).filter(|m| (m.pose.position.z - home.pose.position.z - 0.004).abs() < 0.0003)
+    });
+    assert!(held.pose.position.z.is_finite());
 }

@@ -37,3 +37,6 @@ pub use convert::Refusal;
 pub use node::{
     parse_domain, start, NodeLink, Ros2Error, Ros2Handle, Ros2Options, Ros2Summary, NODE_NAME,
 };
+/// The ROS 2 library the node is built on (a peer of the node in the same
+/// process: `mpscript bench ros2`).
+pub use ros2_client;

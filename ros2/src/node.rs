@@ -125,6 +125,10 @@ pub struct NodeLink {
     pub model: RobotModel,
     /// The run's status cell (the measured state).
     pub status: Arc<StatusCell>,
+    /// Stamped as each pose is forwarded, in the pass that took it
+    /// (`mpscript bench ros2`: arrival → the first setpoint using it);
+    /// the server is then given none.
+    pub probe: Option<Arc<engine::live::StreamProbe>>,
 }
 
 /// Counts of what the node saw.
@@ -257,11 +261,13 @@ fn static_qos() -> QosProfile {
 
 /// QoS the command subscriptions request: best-effort (a reliable reader
 /// would not match a best-effort publisher; a best-effort reader matches
-/// both), keeping only the newest.
+/// both), keeping the last 64: every sample of a burst is taken, so the
+/// newest wins and the others are counted (`superseded`), not dropped
+/// unseen by the reader's history.
 fn command_qos() -> QosProfile {
     QosProfile::subscription_default()
         .reliability_best_effort()
-        .history(History::KeepLast { depth: 1 })
+        .history(History::KeepLast { depth: 64 })
 }
 
 /// Wall-clock seconds since the Unix epoch.
@@ -369,6 +375,7 @@ struct NodeLoop {
     status_topic: String,
     model: RobotModel,
     status: Arc<StatusCell>,
+    probe: Option<Arc<engine::live::StreamProbe>>,
     link: Link,
     poll: Poll,
     pose_cmd: Subscription<PoseStamped>,
@@ -581,6 +588,7 @@ pub fn start(opts: &Ros2Options, link: NodeLink) -> Result<Ros2Handle, Ros2Error
         status_topic,
         model: link.model,
         status: link.status,
+        probe: link.probe,
         phase: ws.welcome["phase"].as_str().unwrap_or("").to_string(),
         controller: ws.welcome["controller"].as_str().map(String::from),
         link: ws,
@@ -975,6 +983,9 @@ impl NodeLoop {
             Hold::Service { .. } => {}
             // Refused by `admit` while a goal plays.
             Hold::Goal => return,
+        }
+        if let (Some(p), Command::Pose { .. }) = (&self.probe, c) {
+            p.arrived();
         }
         let msg = match c {
             Command::Pose { t, rel } => json!({
