@@ -765,6 +765,11 @@ impl NodeLoop {
         if self.stopped {
             return Err(Refusal::Stopped);
         }
+        if self.goal.is_some() {
+            // A trajectory goal is checked or playing: it is the commander,
+            // under its own hold or an `~/acquire`'s.
+            return Err(Refusal::SecondCommander);
+        }
         match self.hold {
             Hold::Stream { gid: g, .. } | Hold::Service { gid: Some(g) } if g != gid => {
                 Err(Refusal::SecondCommander)
