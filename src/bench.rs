@@ -791,6 +791,9 @@ fn bench_ros2(
     let mut opts = RunOptions::new(model);
     opts.realtime = realtime;
     opts.keep_awake = true;
+    // Spinning at rest too, as the loop without the node does (see
+    // `bench_remote`).
+    opts.rest_asleep = false;
     <engine::source::TimedPoseSource as engine::source::Source>::configure(&mut opts.control);
     let period = opts.control.period;
     let pending = crate::live_engine::prepare_probed(model, opts, Some(probe.clone()));
