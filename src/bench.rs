@@ -144,7 +144,7 @@ fn run_once(
     spin: Option<f64>,
     keep_awake: bool,
     log: Option<std::path::PathBuf>,
-    view: Option<engine::view::ViewServer>,
+    view: Option<view::ViewServer>,
 ) -> Result<(RunSummary, f64), Failure> {
     let backend = Box::new(KinematicBackend::new(model, model.home_joints()));
     run_on(
@@ -164,7 +164,7 @@ fn run_on(
     spin: Option<f64>,
     keep_awake: bool,
     log: Option<std::path::PathBuf>,
-    view: Option<engine::view::ViewServer>,
+    view: Option<view::ViewServer>,
 ) -> Result<(RunSummary, f64), Failure> {
     let mut opts = RunOptions::new(model);
     opts.keep_awake = keep_awake;

@@ -263,7 +263,7 @@ impl ControlArgs {
 pub struct ViewArgs {
     /// Serve a live 3D view of the platform at ADDR (default 127.0.0.1:8600):
     /// open http://ADDR/ in a browser. Read-only; loopback only unless --view-remote.
-    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = engine::view::DEFAULT_ADDR)]
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = view::DEFAULT_ADDR)]
     pub view: Option<String>,
     /// Allow --view on an address other than loopback (the page is then visible from the network).
     #[arg(long, requires = "view")]
@@ -272,11 +272,11 @@ pub struct ViewArgs {
 
 impl ViewArgs {
     /// Bind the view's port, before anything moves (a port in use is a setup error).
-    pub fn bind(&self) -> Result<Option<engine::view::ViewServer>, Failure> {
+    pub fn bind(&self) -> Result<Option<view::ViewServer>, Failure> {
         let Some(addr) = &self.view else {
             return Ok(None);
         };
-        engine::view::ViewServer::bind(addr, self.view_remote)
+        view::ViewServer::bind(addr, self.view_remote)
             .map(Some)
             .map_err(|e| Failure::Setup(e.to_string()))
     }
@@ -284,13 +284,14 @@ impl ViewArgs {
 
 /// Start serving a bound view of a run, and say where.
 pub fn serve_view(
-    server: Option<engine::view::ViewServer>,
+    server: Option<view::ViewServer>,
     model: &engine::robot::RobotModel,
     handle: &engine::run::RunHandle,
-) -> Option<engine::view::ViewHandle> {
+) -> Option<view::ViewHandle> {
     let server = server?;
+    let addr = server.local_addr();
     let view = server.serve(model, handle.status.clone(), handle.labels.clone());
-    eprintln!("view: http://{}/", view.local_addr());
+    eprintln!("view: http://{addr}/");
     Some(view)
 }
 

@@ -111,7 +111,7 @@ pub struct Live {
 /// `GET /`; dropped in this order.
 pub struct Serving {
     pub server: ServeHandle,
-    pub view: engine::view::ViewHandle,
+    pub view: view::ViewHandle,
 }
 
 impl Live {
@@ -156,7 +156,7 @@ pub struct Link {
 }
 
 /// Serve the protocol on `bound` for the run `handle`, with its live view
-/// on an inner loopback port (`GET /` is passed to it) and the markers
+/// on the same port (every request but `/control`) and the markers
 /// written into the log (and sent to LSL).
 pub fn serve(
     model: &RobotModel,
@@ -165,9 +165,7 @@ pub fn serve(
     link: Link,
     lsl: Option<&lsl::LslHandle>,
 ) -> Result<Serving, Failure> {
-    let view = engine::view::ViewServer::bind("127.0.0.1:0", false)
-        .map_err(|e| Failure::Setup(e.to_string()))?;
-    let view = view.serve(model, handle.status.clone(), handle.labels.clone());
+    let view = view::View::start(model, handle.status.clone(), handle.labels.clone());
     let lsl_markers = lsl.map(|l| l.markers());
     let markers = handle.markers();
     let server = bound.serve(EngineLink {
@@ -181,7 +179,7 @@ pub fn serve(
         labels: handle.labels.clone(),
         budget: link.budget,
         probe: link.probe,
-        view: Some(view.local_addr()),
+        view: Some(view.view()),
         mark: Some(Box::new(move |text: &str| {
             markers.mark(text);
             if let Some(m) = &lsl_markers {

@@ -1,8 +1,9 @@
 //! The engine's layout, checked from its source: no import cycle between
 //! its modules (at every level of the module tree), and no function on the
 //! real-time path (a doc comment with a `# Real-time` section) longer than
-//! [`HOT_FN_MAX_LINES`], and no engine function returns its error as a bare
-//! `String`.
+//! [`HOT_FN_MAX_LINES`], no engine function returns its error as a bare
+//! `String`, and the engine serves nothing over TCP (its servers are the
+//! crates above it).
 //!
 //! The scan reads `engine/src`: a reference is `crate::a::b`, a `use
 //! crate::{a, b}` group or `super::x`; comments, `#[cfg(test)]` items and
@@ -600,4 +601,40 @@ fn the_real_time_core_links_no_script_host_report_or_view() {
          behind the feature of its room (engine/Cargo.toml [features])"
     );
     assert!(core.contains("mpscript-engine") && core.contains("ringbuf"));
+}
+
+/// Whether `code` opens a TCP server (a listener, or a connection it was given).
+fn serves_tcp(code: &str) -> bool {
+    ["TcpListener", "TcpStream", "tungstenite"]
+        .iter()
+        .any(|n| code.contains(n))
+}
+
+#[test]
+fn the_engine_carries_no_web_server() {
+    // The scan sees one when there is one.
+    assert!(serves_tcp("let l = std::net::TcpListener::bind(addr)?;"));
+    assert!(!serves_tcp("let s = std::net::UdpSocket::bind(addr)?;"));
+    let found: Vec<String> = sources_of("engine")
+        .iter()
+        .filter(|s| serves_tcp(&s.code))
+        .map(|s| s.file.display().to_string())
+        .collect();
+    assert!(
+        found.is_empty(),
+        "the engine serves over TCP in {found:?}: a server belongs in a crate above the \
+         engine (the live view's is `view/`, the remote-control protocol's `remote/`)"
+    );
+    let Some(full) = engine_tree(true) else {
+        println!("SKIPPED: `cargo` cannot be run here to list the engine's dependencies");
+        assert!(
+            std::env::var("CI").as_deref() != Ok("true"),
+            "CI=true: cargo must run"
+        );
+        return;
+    };
+    assert!(
+        !full.contains("tungstenite"),
+        "the engine links tungstenite: {full:?}"
+    );
 }

@@ -3,11 +3,12 @@
 //!
 //! Threads, none of them the control thread:
 //!
-//! 1. the **acceptor** gives each connection a thread that looks at its
-//!    request line: `/control` is upgraded to the protocol's WebSocket
-//!    (at most [`MAX_CLIENTS`] at once; more are answered 503), anything
-//!    else is passed to the live view's own server (the page, its assets
-//!    and its frame stream) when the run has one;
+//! 1. the **acceptor** gives each connection a thread that reads its
+//!    request head (tungstenite's parser, [`view::http::peek_head`]):
+//!    `/control` is upgraded to the protocol's WebSocket (at most
+//!    [`MAX_CLIENTS`] at once; more are answered 503), anything else is
+//!    answered by the run's live view on the same connection
+//!    ([`view::View::answer`]: the page, its assets and its frame stream);
 //! 2. one **client** thread per WebSocket reads its frames (waking at
 //!    once on a frame, at least every 10 ms), answers them, and writes
 //!    what is queued for it and its `state` messages at its rate. Its
@@ -39,14 +40,15 @@ use engine::status::StatusCell;
 use rustix::event::{PollFd, PollFlags, Timespec};
 use serde_json::{json, Value};
 use std::collections::BTreeMap;
-use std::io::{ErrorKind, Read, Write};
-use std::net::{IpAddr, Shutdown, SocketAddr, TcpListener, TcpStream, ToSocketAddrs, UdpSocket};
+use std::io::ErrorKind;
+use std::net::{IpAddr, SocketAddr, TcpListener, TcpStream, ToSocketAddrs, UdpSocket};
 use std::os::fd::AsFd;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
+use tungstenite::http::StatusCode;
 use tungstenite::protocol::WebSocketConfig;
 use tungstenite::{Message, WebSocket};
 
@@ -296,8 +298,8 @@ pub struct EngineLink {
     pub labels: Labels,
     /// The motor-current budget the dry run checks requests against.
     pub budget: Option<BudgetConfig>,
-    /// The live view's own server, which `GET /` is passed to.
-    pub view: Option<SocketAddr>,
+    /// The run's live view, which answers every request but `/control`.
+    pub view: Option<view::View>,
     /// Writes a marker into the run log at the current tick.
     pub mark: Option<MarkFn>,
     /// Stamps each streamed pose's arrival (`mpscript bench remote`).
@@ -521,101 +523,41 @@ fn accept(shared: Arc<Shared>, listener: TcpListener) {
     }
 }
 
-/// The request line's path, peeked (nothing is consumed).
-fn peek_path(stream: &TcpStream) -> Option<String> {
-    let deadline = Instant::now() + Duration::from_secs(2);
-    let _ = stream.set_read_timeout(Some(Duration::from_millis(50)));
-    let mut buf = [0u8; 2048];
-    loop {
-        match stream.peek(&mut buf) {
-            Ok(0) => return None,
-            Ok(n) => {
-                if let Some(end) = buf[..n].iter().position(|b| *b == b'\n') {
-                    let line = String::from_utf8_lossy(&buf[..end]);
-                    let path = line.split_whitespace().nth(1)?;
-                    return Some(path.split('?').next().unwrap_or("").to_string());
-                }
-                if n == buf.len() {
-                    return None;
-                }
+fn connection(shared: Arc<Shared>, mut stream: TcpStream, peer: SocketAddr) {
+    let head = match view::http::peek_head(&stream) {
+        Ok(head) => head,
+        Err(bad) => {
+            if let Some((status, text)) = bad.answer() {
+                view::http::answer(stream, status, text);
             }
-            Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {}
-            Err(_) => return None,
+            return;
         }
-        if Instant::now() > deadline {
-            return None;
-        }
-        std::thread::sleep(Duration::from_millis(2));
-    }
-}
-
-fn http_answer(mut stream: TcpStream, status: &str, body: &str) {
-    // One write: the status line, the headers and the body reach the client
-    // together (a client that reads the head alone would miss the sentence).
-    let answer = format!(
-        "HTTP/1.1 {status}\r\nContent-Type: text/plain; charset=utf-8\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
-        body.len()
-    );
-    let _ = stream.write_all(answer.as_bytes());
-    let _ = stream.flush();
-    let _ = stream.shutdown(Shutdown::Write);
-    // Let the client read the answer before the socket closes.
-    let _ = stream.set_read_timeout(Some(Duration::from_millis(200)));
-    let mut sink = [0u8; 4096];
-    let _ = stream.read(&mut sink);
-}
-
-fn connection(shared: Arc<Shared>, stream: TcpStream, peer: SocketAddr) {
-    let Some(path) = peek_path(&stream) else {
-        return;
     };
-    if path == "/control" {
+    if head.path() == "/control" {
         let n = shared.connections.fetch_add(1, Ordering::SeqCst);
         if n >= MAX_CLIENTS {
             shared.connections.fetch_sub(1, Ordering::SeqCst);
             shared.hub().summary.turned_away += 1;
-            http_answer(
+            head.consume(&mut stream);
+            view::http::answer(
                 stream,
-                "503 Service Unavailable",
+                StatusCode::SERVICE_UNAVAILABLE,
                 &format!("{MAX_CLIENTS} clients are connected, the most this server takes: try again when one has left\n"),
             );
             return;
         }
         client(&shared, stream, peer);
         shared.connections.fetch_sub(1, Ordering::SeqCst);
-    } else if let Some(view) = shared.link.view {
-        proxy(stream, view);
+    } else if let Some(view) = &shared.link.view {
+        view.answer(stream, &head);
     } else {
-        http_answer(
+        head.consume(&mut stream);
+        view::http::answer(
             stream,
-            "404 Not Found",
+            StatusCode::NOT_FOUND,
             "the control protocol is at ws://HOST:PORT/control\n",
         );
     }
-}
-
-/// Pass a connection to the live view's own server, both ways.
-fn proxy(client: TcpStream, view: SocketAddr) {
-    let Ok(up) = TcpStream::connect_timeout(&view, Duration::from_secs(1)) else {
-        http_answer(
-            client,
-            "503 Service Unavailable",
-            "the live view is not running\n",
-        );
-        return;
-    };
-    let _ = client.set_read_timeout(None);
-    let (Ok(mut c2), Ok(mut u2)) = (client.try_clone(), up.try_clone()) else {
-        return;
-    };
-    let back = std::thread::spawn(move || {
-        let _ = std::io::copy(&mut u2, &mut c2);
-        let _ = c2.shutdown(Shutdown::Write);
-    });
-    let (mut c, mut u) = (client, up);
-    let _ = std::io::copy(&mut c, &mut u);
-    let _ = u.shutdown(Shutdown::Write);
-    let _ = back.join();
 }
 
 /// What a client's message leads to.
