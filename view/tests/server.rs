@@ -130,10 +130,10 @@ fn bad_requests_get_an_http_error_and_the_assets_their_bytes() {
     let answer = text(&http(addr, b"GET /stream HTTP/1.1\r\nHost: x\r\n\r\n"));
     assert!(answer.starts_with("HTTP/1.1 400 Bad Request\r\n"), "{answer}");
     assert!(answer.contains("open it as a WebSocket"), "{answer}");
-    // A head that never ends.
+    // A head over 8 KiB (20 headers of 500 bytes).
     let mut long = b"GET / HTTP/1.1\r\n".to_vec();
     while long.len() < 10_000 {
-        long.extend_from_slice(b"X-Filler: aaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaa\r\n");
+        long.extend_from_slice(format!("X-Filler: {}\r\n", "a".repeat(500)).as_bytes());
     }
     let answer = text(&http(addr, &long));
     assert!(answer.starts_with("HTTP/1.1 431 "), "{answer}");
