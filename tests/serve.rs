@@ -754,3 +754,47 @@ fn a_100_mb_frame_is_refused_and_the_connection_stays() {
         "the frame is not echoed as a marker"
     );
 }
+
+#[test]
+fn the_live_view_streams_on_the_protocols_port() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = serve(dir.path(), &[]);
+    // The view's frame stream, through the same server as the protocol.
+    let (mut page, response) =
+        tungstenite::connect(format!("ws://{}/stream", s.addr)).expect("the view's stream");
+    assert_eq!(response.status(), 101);
+    if let MaybeTlsStream::Plain(t) = page.get_ref() {
+        t.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+    }
+    let mut texts = Vec::new();
+    while texts.len() < 3 {
+        match page.read().expect("the view's messages") {
+            Message::Text(t) => texts.push(t.to_string()),
+            Message::Close(c) => panic!("the view closed: {c:?}"),
+            _ => {}
+        }
+    }
+    assert!(texts[0].starts_with("{\"scene\":"), "{}", texts[0]);
+    assert!(texts[1].starts_with("{\"t\":"), "{}", texts[1]);
+    assert!(texts[2].contains("\"state\":\""), "{}", texts[2]);
+    // A controlling client beside it is served as ever.
+    let (mut c, _) = s.client("beside-the-view");
+    send(&mut c, json!({"op":"ping"}));
+    next(&mut c, "pong");
+    // The page's assets and the view's answers to bad requests.
+    let js = http_get(&s.addr, "/view.js");
+    assert!(
+        js.starts_with("HTTP/1.1 200") && js.contains("createView"),
+        "{}",
+        &js[..js.len().min(200)]
+    );
+    let nothing = http_get(&s.addr, "/../Cargo.toml");
+    assert!(nothing.starts_with("HTTP/1.1 404"), "{nothing}");
+    let garbage = http_request(&s.addr, "\x16\x03\x01garbage\r\n\r\n");
+    assert!(garbage.starts_with("HTTP/1.1 400"), "{garbage}");
+    let post = http_request(&s.addr, "POST /control HTTP/1.1\r\nHost: x\r\n\r\n");
+    assert!(post.starts_with("HTTP/1.1 405"), "{post}");
+    drop(page);
+    let (code, out) = s.finish();
+    assert_eq!(code, 0, "{out}");
+}

@@ -134,7 +134,10 @@ fn head(status: StatusCode, content_type: &str, len: usize) -> Response<()> {
         header::CACHE_CONTROL,
         header::HeaderValue::from_static("no-store"),
     );
-    h.insert(header::CONNECTION, header::HeaderValue::from_static("close"));
+    h.insert(
+        header::CONNECTION,
+        header::HeaderValue::from_static("close"),
+    );
     r
 }
 
@@ -157,7 +160,12 @@ pub fn respond(
 /// Answer with a sentence and close the connection: the client reads the
 /// whole answer up to the end of the connection.
 pub fn answer(mut stream: TcpStream, status: StatusCode, text: &str) {
-    let _ = respond(&mut stream, status, "text/plain; charset=utf-8", text.as_bytes());
+    let _ = respond(
+        &mut stream,
+        status,
+        "text/plain; charset=utf-8",
+        text.as_bytes(),
+    );
     close(stream);
 }
 

@@ -365,7 +365,9 @@ fn close(ws: &mut WebSocket<TcpStream>, code: CloseCode, reason: &'static str) {
 /// Write queued frames to one page and read what it sends, until it
 /// closes, breaks the protocol or stalls.
 fn stream_page(mut ws: WebSocket<TcpStream>, rx: Receiver<Utf8Bytes>, shared: &Shared) {
-    let _ = ws.get_ref().set_read_timeout(Some(Duration::from_millis(1)));
+    let _ = ws
+        .get_ref()
+        .set_read_timeout(Some(Duration::from_millis(1)));
     let _ = ws.get_ref().set_write_timeout(Some(Duration::from_secs(1)));
     let _ = ws.get_ref().set_nodelay(true);
     loop {
@@ -403,7 +405,8 @@ fn stream_page(mut ws: WebSocket<TcpStream>, rx: Receiver<Utf8Bytes>, shared: &S
                     while ws.flush().is_ok() && ws.read().is_ok() {}
                     return;
                 }
-                Ok(Message::Text(_) | Message::Binary(_)) | Err(tungstenite::Error::Capacity(_)) => {
+                Ok(Message::Text(_) | Message::Binary(_))
+                | Err(tungstenite::Error::Capacity(_)) => {
                     shared.dropped.fetch_add(1, Ordering::Relaxed);
                     return close(&mut ws, CloseCode::Policy, "the view takes no messages");
                 }
@@ -455,15 +458,13 @@ fn snapshot_loop(model: &RobotModel, status: &StatusCell, labels: &Labels, share
             target: s.target,
         };
         let text: Utf8Bytes = f.json(model, Some(wall)).into();
-        shared
-            .pages()
-            .retain(|tx| match tx.try_send(text.clone()) {
-                Ok(()) => true,
-                Err(TrySendError::Full(_)) => {
-                    shared.dropped.fetch_add(1, Ordering::Relaxed);
-                    false
-                }
-                Err(TrySendError::Disconnected(_)) => false,
-            });
+        shared.pages().retain(|tx| match tx.try_send(text.clone()) {
+            Ok(()) => true,
+            Err(TrySendError::Full(_)) => {
+                shared.dropped.fetch_add(1, Ordering::Relaxed);
+                false
+            }
+            Err(TrySendError::Disconnected(_)) => false,
+        });
     }
 }

@@ -118,17 +118,26 @@ fn a_page_gets_the_scene_then_frames_and_may_ping_but_not_talk() {
 fn bad_requests_get_an_http_error_and_the_assets_their_bytes() {
     let (_handle, addr) = view();
     let answer = text(&http(addr, b"\x16\x03\x01garbage\r\n\r\n"));
-    assert!(answer.starts_with("HTTP/1.1 400 Bad Request\r\n"), "{answer}");
+    assert!(
+        answer.starts_with("HTTP/1.1 400 Bad Request\r\n"),
+        "{answer}"
+    );
     let answer = text(&http(addr, b"POST /stream HTTP/1.1\r\nHost: x\r\n\r\n"));
     assert!(
         answer.starts_with("HTTP/1.1 405 Method Not Allowed\r\n"),
         "{answer}"
     );
-    let answer = text(&http(addr, b"GET /../Cargo.toml HTTP/1.1\r\nHost: x\r\n\r\n"));
+    let answer = text(&http(
+        addr,
+        b"GET /../Cargo.toml HTTP/1.1\r\nHost: x\r\n\r\n",
+    ));
     assert!(answer.starts_with("HTTP/1.1 404 Not Found\r\n"), "{answer}");
     // The stream without the upgrade: told how to open it.
     let answer = text(&http(addr, b"GET /stream HTTP/1.1\r\nHost: x\r\n\r\n"));
-    assert!(answer.starts_with("HTTP/1.1 400 Bad Request\r\n"), "{answer}");
+    assert!(
+        answer.starts_with("HTTP/1.1 400 Bad Request\r\n"),
+        "{answer}"
+    );
     assert!(answer.contains("open it as a WebSocket"), "{answer}");
     // A head over 8 KiB (20 headers of 500 bytes).
     let mut long = b"GET / HTTP/1.1\r\n".to_vec();
