@@ -301,7 +301,13 @@ fn the_stream_feeds_pages_and_the_run_goes_on_unharmed() {
             break;
         }
     }
-    assert_eq!(closed.as_deref(), Some(&1008u16.to_be_bytes()[..]));
+    // Its close: code 1008, then the reason in words.
+    let closed = closed.expect("a close frame");
+    assert_eq!(closed[..2], 1008u16.to_be_bytes());
+    assert_eq!(
+        String::from_utf8_lossy(&closed[2..]),
+        "the view takes no messages"
+    );
     // Garbage and writes: an HTTP error, never a command.
     assert!(http(&addr, "\x16\x03\x01garbage\r\n\r\n").starts_with("HTTP/1.1 4"));
     assert!(http(&addr, "POST /stream HTTP/1.1\r\n\r\n").contains("405"));
