@@ -14,15 +14,6 @@ use std::path::{Path, PathBuf};
 /// The longest a real-time function may be (lines from `fn` to its brace).
 const HOT_FN_MAX_LINES: usize = 80;
 
-/// Real-time functions of the backends already longer than
-/// [`HOT_FN_MAX_LINES`] when the scan grew from the engine to every crate,
-/// with their length then: they may not grow, and are to be split into
-/// named steps (file, function, lines).
-const LONG_BACKEND_FNS: [(&str, &str, usize); 2] = [
-    ("backends/solo/src/backend.rs", "update", 86),
-    ("backends/solo/src/fake_board.rs", "tick", 92),
-];
-
 /// One source file: its module path (`["script", "producer"]`) and its text
 /// without comments and test-only items.
 struct Source {
@@ -475,18 +466,7 @@ fn real_time_functions_are_short() {
                 seen += 1;
                 let rest: String = code[i..].join("\n");
                 let len = rest[..item_end(&rest)].lines().count();
-                let name: String = code[i]
-                    .split("fn ")
-                    .nth(1)
-                    .unwrap_or("")
-                    .chars()
-                    .take_while(|c| c.is_alphanumeric() || *c == '_')
-                    .collect();
-                let known = LONG_BACKEND_FNS
-                    .iter()
-                    .find(|(f, n, _)| s.file == Path::new(f) && *n == name)
-                    .map_or(HOT_FN_MAX_LINES, |k| k.2);
-                if len > known {
+                if len > HOT_FN_MAX_LINES {
                     long.push(format!("{}:{}: {len} lines", s.file.display(), i + 1));
                 }
             }

@@ -615,11 +615,29 @@ impl<T: Transport, C: Timebase> SoloBackend<T, C> {
         }
     }
 
-    /// Read the latest packet into `self.state`, latching faults.
+    /// Read the latest packet into `self.state`, latching faults, in named
+    /// steps: poll the wire, watch for another client, notice a silent
+    /// link, then take the packet's drivers and joints in.
     ///
     /// # Real-time
     fn update(&mut self) {
-        // After arming, packets may have queued while the engine started.
+        let fresh = self.poll();
+        self.state.link = self.session.stats();
+        self.watch_intruder();
+        if fresh == 0 {
+            self.watch_silence();
+            return;
+        }
+        let s = *self.session.latest().expect("fresh packet");
+        let failed = self.take_driver_errors(&s);
+        self.take_joints(&s, failed);
+    }
+
+    /// Poll the wire for sensor packets (after arming, the ones queued
+    /// while the engine started too): how many fresh ones came.
+    ///
+    /// # Real-time
+    fn poll(&mut self) -> u32 {
         let max = if self.first_read { 4096 } else { 64 };
         self.first_read = false;
         let draining = max > 64;
@@ -633,29 +651,43 @@ impl<T: Transport, C: Timebase> SoloBackend<T, C> {
             self.session.quality.start(now);
             self.session.skip_next_gap = true;
         }
-        self.state.link = self.session.stats();
+        fresh
+    }
+
+    /// Another client is on the wire: whatever the packets say next, the
+    /// board is not (or soon not) this run's.
+    ///
+    /// # Real-time
+    fn watch_intruder(&mut self) {
         if let Some(intruder) = self.session.intruder() {
-            // Another client is on the wire: whatever the packets say next,
-            // the board is not (or soon not) this run's.
             if self.armed && self.fault.is_none() {
                 self.fault = Some(Fault::TakenOver {
                     session: intruder.session,
                 });
             }
         }
-        if fresh == 0 {
-            if self.armed && self.fault.is_none() {
-                let silence = self.session.silence_us(self.armed_at_us);
-                if silence > self.options.link_timeout_ms as u64 * 1000 {
-                    self.fault = Some(Fault::LinkLost {
-                        ms: (silence / 1000) as u32,
-                    });
-                }
+    }
+
+    /// No packet this tick: an armed link silent beyond
+    /// `link_timeout_ms` is lost.
+    ///
+    /// # Real-time
+    fn watch_silence(&mut self) {
+        if self.armed && self.fault.is_none() {
+            let silence = self.session.silence_us(self.armed_at_us);
+            if silence > self.options.link_timeout_ms as u64 * 1000 {
+                self.fault = Some(Fault::LinkLost {
+                    ms: (silence / 1000) as u32,
+                });
             }
-            return;
         }
-        let s = *self.session.latest().expect("fresh packet");
-        let r = self.conv.decode_sensor(&s);
+    }
+
+    /// The drivers of packet `s` that report an error, one bit each; the
+    /// first error latches as the fault of an armed run.
+    ///
+    /// # Real-time
+    fn take_driver_errors(&mut self, s: &SensorPacket) -> u8 {
         let mut failed = 0u8;
         for (i, d) in s.drivers.iter().enumerate() {
             let code = d.error();
@@ -669,6 +701,16 @@ impl<T: Transport, C: Timebase> SoloBackend<T, C> {
                 }
             }
         }
+        failed
+    }
+
+    /// The joints of packet `s` into `self.state` (a failed driver's
+    /// zeroed block keeps the last good values); an armed run latches a
+    /// limp motor, a joint beyond its limits or an overspeed as its fault.
+    ///
+    /// # Real-time
+    fn take_joints(&mut self, s: &SensorPacket, failed: u8) {
+        let r = self.conv.decode_sensor(s);
         for j in 0..NJ {
             let (d, slot) = self.conv.wiring.driver_slot(j);
             if failed & (1 << d) != 0 {

@@ -501,7 +501,10 @@ impl FakeBoard {
         }
     }
 
-    /// One 1 ms board tick; frames for the PC go to `send`.
+    /// One 1 ms board tick; frames for the PC go to `send`. In named steps:
+    /// the answer to a mismatched Init, the state machine (and the command
+    /// the drivers get), the SPI exchange and the drivers, what the board
+    /// sends.
     ///
     /// # Real-time
     pub fn tick(&mut self, send: &mut dyn FnMut(&[u8])) {
@@ -510,6 +513,17 @@ impl FakeBoard {
         if stalled {
             self.faults.stall_ms -= 1;
         }
+        self.answer_mismatch(stalled, send);
+        let command = self.step_state();
+        self.spi_exchange(command.as_ref());
+        self.run_drivers();
+        self.send_for_state(stalled, send);
+    }
+
+    /// An Init of another version is answered once with the board's own.
+    ///
+    /// # Real-time
+    fn answer_mismatch(&mut self, stalled: bool, send: &mut dyn FnMut(&[u8])) {
         if let Some(init) = self.mismatch_ack.take() {
             let ack = AckPacket {
                 version: self.config.version,
@@ -520,8 +534,12 @@ impl FakeBoard {
             ack.encode(&mut p);
             self.send_payload(&p, stalled, send);
         }
+    }
 
-        // The state machine, then what the drivers get this tick.
+    /// The state machine's step: the command the drivers get this tick.
+    ///
+    /// # Real-time
+    fn step_state(&mut self) -> Option<CommandPacket> {
         let mut command: Option<CommandPacket> = None;
         match self.state {
             BoardState::Waiting => {}
@@ -560,10 +578,13 @@ impl FakeBoard {
             },
             BoardState::Error => {}
         }
-        self.spi_exchange(command.as_ref());
-        self.run_drivers();
+        command
+    }
 
-        // What the board sends this tick.
+    /// What the board sends this tick, by its state.
+    ///
+    /// # Real-time
+    fn send_for_state(&mut self, stalled: bool, send: &mut dyn FnMut(&[u8])) {
         match self.state {
             BoardState::Waiting => {}
             BoardState::Autodetect { .. } | BoardState::Error => {
