@@ -417,7 +417,7 @@ fn the_tare_warns_before_the_motion_and_auto_uses_it() {
     // The dither: flagged through the window, 1.5 mm along z, gone before the motion.
     let log = engine::log::read::RunLog::read(&untold).unwrap();
     let flagged: Vec<f64> = (0..log.len())
-        .filter(|&k| log.flags[k] & engine::log::F_TARE_DITHER != 0)
+        .filter(|&k| log.flags[k].intersects(engine::log::TickFlags::TARE_DITHER))
         .map(|k| log.t[k])
         .collect();
     let (first, last) = (flagged[0], flagged[flagged.len() - 1]);
@@ -459,7 +459,7 @@ fn no_hold_no_tare() {
     assert!(
         run.flags
             .iter()
-            .all(|f| f & engine::log::F_TARE_DITHER == 0),
+            .all(|f| !f.intersects(engine::log::TickFlags::TARE_DITHER)),
         "a motion leaving home at once was dithered"
     );
     assert!(

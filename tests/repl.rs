@@ -560,7 +560,7 @@ fn estop_ends_the_engine_in_safe_mode_and_arm_starts_another() {
     );
     let log = Log::read(&r.log());
     let flags = log.col("flags");
-    let safe = engine::log::F_SAFE;
+    let safe = engine::log::TickFlags::SAFE.bits();
     assert!(
         flags.iter().any(|f| *f as u32 & safe != 0),
         "no tick in safe mode"
@@ -675,11 +675,17 @@ fn continuous_jog_moves_while_a_key_is_held_and_stops_on_release() {
     let flags = log.col("flags");
     let underruns = flags
         .iter()
-        .filter(|f| **f as u32 & engine::log::F_UNDERRUN != 0)
+        .filter(|f| {
+            engine::log::TickFlags::from_bits(**f as u32)
+                .intersects(engine::log::TickFlags::UNDERRUN)
+        })
         .count();
     assert_eq!(underruns, 0, "underruns during a jog");
     assert!(
-        flags.iter().any(|f| *f as u32 & engine::log::F_JOG != 0),
+        flags
+            .iter()
+            .any(|f| engine::log::TickFlags::from_bits(*f as u32)
+                .intersects(engine::log::TickFlags::JOG)),
         "the control thread made the jog"
     );
 }

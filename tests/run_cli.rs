@@ -64,7 +64,10 @@ impl Log {
     fn underruns(&self) -> usize {
         self.col("flags")
             .iter()
-            .filter(|f| **f as u32 & engine::log::F_UNDERRUN != 0)
+            .filter(|f| {
+                engine::log::TickFlags::from_bits(**f as u32)
+                    .intersects(engine::log::TickFlags::UNDERRUN)
+            })
             .count()
     }
 
@@ -107,7 +110,9 @@ fn wave_on_the_kinematic_backend_gives_a_complete_log() {
         let est = l.col(&format!("est_{axis}"));
         let target = l.col(&format!("target_{axis}"));
         for k in 1..est.len() {
-            if flags[k] as u32 & (engine::log::F_STOPPING | engine::log::F_HOLD) == 0 {
+            if !engine::log::TickFlags::from_bits(flags[k] as u32)
+                .intersects(engine::log::TickFlags::STOPPING | engine::log::TickFlags::HOLD)
+            {
                 assert!((est[k] - target[k - 1]).abs() < 1e-6, "{axis} at {k}");
             }
         }
@@ -482,7 +487,7 @@ fn a_script_that_falls_behind_underruns_then_stops() {
     let underruns = l.underruns();
     assert!(underruns >= 50, "{underruns} underrun ticks");
     // The stop itself is jerk-limited (limits.stop_jerk = 2e6 mm/s³).
-    let stop = engine::log::F_STOPPING | engine::log::F_HOLD;
+    let stop = (engine::log::TickFlags::STOPPING | engine::log::TickFlags::HOLD).bits();
     assert!(
         l.max_jerk_where("z_mm", stop) < 2.5e6,
         "{}",
@@ -568,7 +573,10 @@ fn signal_mid_run(sig: nix::sys::signal::Signal, code: i32, said: &str) {
     let stopping = l
         .col("flags")
         .iter()
-        .filter(|f| **f as u32 & engine::log::F_STOPPING != 0)
+        .filter(|f| {
+            engine::log::TickFlags::from_bits(**f as u32)
+                .intersects(engine::log::TickFlags::STOPPING)
+        })
         .count();
     assert!(stopping > 0);
     assert!(l.max_jerk("z_mm") < 2.5e6);
@@ -785,7 +793,10 @@ fn a_saturating_step_on_the_simulator_shows_in_the_log() {
     let saturated = l
         .col("flags")
         .iter()
-        .filter(|f| **f as u32 & engine::log::F_SATURATED != 0)
+        .filter(|f| {
+            engine::log::TickFlags::from_bits(**f as u32)
+                .intersects(engine::log::TickFlags::SATURATED)
+        })
         .count();
     assert!(saturated > 0, "no tick at the current limit");
     for name in engine::robot::JOINT_NAMES {
@@ -1097,7 +1108,10 @@ fn a_one_sample_step_without_preflight_is_jerk_limited_on_the_simulator() {
     let clamped = l
         .col("flags")
         .iter()
-        .filter(|f| **f as u32 & (engine::log::F_CLAMP_ACC | engine::log::F_CLAMP_VEL) != 0)
+        .filter(|f| {
+            engine::log::TickFlags::from_bits(**f as u32)
+                .intersects(engine::log::TickFlags::CLAMP_ACC | engine::log::TickFlags::CLAMP_VEL)
+        })
         .count();
     assert!(clamped > 0, "the step is limited");
     let dt = 1e-3;
@@ -1206,7 +1220,7 @@ fn an_open_ended_violation_beyond_the_horizon_is_refused_ahead_of_the_platform()
     let l = Log::read(&log);
     l.assert_complete();
     let flags = l.col("flags");
-    let rejected = engine::log::F_REJECTED;
+    let rejected = engine::log::TickFlags::REJECTED.bits();
     assert!(
         flags.iter().all(|f| *f as u32 & rejected == 0),
         "a pose rejected"
@@ -1214,7 +1228,8 @@ fn an_open_ended_violation_beyond_the_horizon_is_refused_ahead_of_the_platform()
     assert!(
         flags
             .iter()
-            .any(|f| *f as u32 & engine::log::F_STOPPING != 0),
+            .any(|f| engine::log::TickFlags::from_bits(*f as u32)
+                .intersects(engine::log::TickFlags::STOPPING)),
         "no smooth stop"
     );
     // It came to rest before the refused pose's time (the motion starts at

@@ -44,7 +44,7 @@
 use crate::dynamics::{body, Dynamics, Theta, N_THETA, THETA_NAMES};
 use crate::log::read::LogError;
 use crate::log::read::RunLog;
-use crate::log::{F_FAULT, F_SAFE};
+use crate::log::TickFlags;
 use crate::report::smooth::{LowPass, SmoothError};
 use crate::robot::{Joints, RobotModel, NJ};
 use nalgebra::{DMatrix, DVector, SMatrix, SVector, Vector3};
@@ -538,7 +538,7 @@ pub fn identify(
     let n = log.len();
     let rows: Vec<usize> = (edge..n.saturating_sub(edge))
         .step_by(opts.decimate.max(1))
-        .filter(|&k| log.flags[k] & (F_SAFE | F_FAULT) == 0)
+        .filter(|&k| !log.flags[k].intersects(TickFlags::SAFE | TickFlags::FAULT))
         .collect();
     let seconds = rows.len() as f64 * opts.decimate.max(1) as f64 * dt;
     if seconds < opts.min_seconds || n < 3 * edge {

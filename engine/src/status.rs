@@ -6,6 +6,7 @@
 //! same even number before and after copying. No locks, no allocation, no
 //! `unsafe`.
 
+use crate::log::TickFlags;
 use crate::robot::{Joints, NJ};
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -97,8 +98,8 @@ pub struct Status {
     pub worst_late: f64,
     /// Worst tick compute time so far (s).
     pub worst_compute: f64,
-    /// The last tick's record flags (`log::F_*`).
-    pub flags: u32,
+    /// The last tick's record flags.
+    pub flags: TickFlags,
     /// The setpoint's segment label id (0 = none; names in the run's label table).
     pub label: u16,
 }
@@ -157,7 +158,7 @@ impl StatusCell {
             s.rejected,
             s.clamps,
             s.deadline_misses,
-            s.flags as u64,
+            s.flags.bits() as u64,
             s.label as u64,
         ];
         for (cell, v) in self.u.iter().zip(u) {
@@ -201,7 +202,7 @@ impl StatusCell {
                 rejected: u[4],
                 clamps: u[5],
                 deadline_misses: u[6],
-                flags: u[7] as u32,
+                flags: TickFlags::from_bits(u[7] as u32),
                 label: u[8] as u16,
             };
         }
@@ -227,7 +228,7 @@ mod tests {
             q: [0.25; NJ],
             underruns: 3,
             worst_late: 1e-5,
-            flags: 0b101,
+            flags: TickFlags::from_bits(0b101),
             label: 3,
             ..Status::default()
         };

@@ -33,7 +33,7 @@
 //! The dither runs only when the pose stream shows the target holding home
 //! until its fade-out ends ([`Tare::dither_lookahead`]): a motion that
 //! leaves home earlier is never dithered into. Its ticks are flagged
-//! `F_TARE_DITHER` and, like the engine's other own motions, left out of
+//! `TickFlags::TARE_DITHER` and, like the engine's other own motions, left out of
 //! the tracking errors.
 //!
 //! The result ([`TareEstimate`]) is published once through a [`TareCell`]

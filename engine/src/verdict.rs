@@ -41,24 +41,21 @@
 //! assert_eq!(v.segments[0].grade, Grade::Good); // 0.2 mm on ±20 mm
 //! ```
 
-use crate::log::{
-    F_APPROACH, F_HOLD, F_PARK, F_PAUSED, F_REJOIN, F_SAFE, F_SATURATED, F_STOPPING, F_TARE_DITHER,
-    F_UNDERRUN,
-};
+use crate::log::TickFlags;
 use crate::robot::{Threshold, TrackingLimits};
 use std::fmt;
 
 /// Flags of rows where the engine moves on its own (not tracking the
 /// script's target): these rows are not judged.
-pub const ENGINE_MOTION: u32 = F_APPROACH
-    | F_STOPPING
-    | F_PARK
-    | F_HOLD
-    | F_SAFE
-    | F_PAUSED
-    | F_UNDERRUN
-    | F_REJOIN
-    | F_TARE_DITHER;
+pub const ENGINE_MOTION: TickFlags = TickFlags::APPROACH
+    .union(TickFlags::STOPPING)
+    .union(TickFlags::PARK)
+    .union(TickFlags::HOLD)
+    .union(TickFlags::SAFE)
+    .union(TickFlags::PAUSED)
+    .union(TickFlags::UNDERRUN)
+    .union(TickFlags::REJOIN)
+    .union(TickFlags::TARE_DITHER);
 
 /// How a segment went.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
@@ -204,17 +201,17 @@ impl Acc {
         }
     }
 
-    fn add(&mut self, t: f64, target: &[f64; 6], estimate: &[f64; 6], flags: u32) {
+    fn add(&mut self, t: f64, target: &[f64; 6], estimate: &[f64; 6], flags: TickFlags) {
         self.rows += 1;
         self.t1 = t;
-        if flags & ENGINE_MOTION != 0 {
+        if flags.intersects(ENGINE_MOTION) {
             return;
         }
         if !(target.iter().chain(estimate).all(|v| v.is_finite())) {
             return;
         }
         self.tracked += 1;
-        if flags & F_SATURATED != 0 {
+        if flags.intersects(TickFlags::SATURATED) {
             self.saturated += 1;
         }
         for a in 0..6 {
@@ -303,7 +300,7 @@ impl SegmentTally {
     }
 
     /// One row: label id (0 = none) and its name, time (s), target and
-    /// estimate relative to home (mm, deg), the row's `F_*` flags.
+    /// estimate relative to home (mm, deg), the row's flags.
     pub fn add(
         &mut self,
         label: u32,
@@ -311,7 +308,7 @@ impl SegmentTally {
         t: f64,
         target: &[f64; 6],
         estimate: &[f64; 6],
-        flags: u32,
+        flags: TickFlags,
     ) {
         self.whole
             .get_or_insert_with(|| Acc::new(0, "whole run".into(), t))
@@ -391,7 +388,7 @@ mod tests {
             let mut est = [0.0; 6];
             target[axis] = s;
             est[axis] = gain * s;
-            t.add(label, name, i as f64 * 1e-3, &target, &est, 0);
+            t.add(label, name, i as f64 * 1e-3, &target, &est, TickFlags::NONE);
         }
     }
 
@@ -434,12 +431,16 @@ mod tests {
         // an approach with a huge error is not judged
         for i in 0..500 {
             let e = [30.0, 0.0, 0.0, 0.0, 0.0, 0.0];
-            t.add(1, "s", i as f64 * 1e-3, &[0.0; 6], &e, F_APPROACH);
+            t.add(1, "s", i as f64 * 1e-3, &[0.0; 6], &e, TickFlags::APPROACH);
         }
         // a still target, 1 mm off: 1 mm over the 2 mm floor is 0.5, not above the fail level
         for i in 0..1000 {
             let e = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0];
-            let f = if i < 50 { F_SATURATED } else { 0 };
+            let f = if i < 50 {
+                TickFlags::SATURATED
+            } else {
+                TickFlags::NONE
+            };
             t.add(1, "s", 0.5 + i as f64 * 1e-3, &[0.0; 6], &e, f);
         }
         let v = t.finish();

@@ -7,9 +7,7 @@
 
 use engine::backend::{Backend, KinematicBackend};
 use engine::control::{ControlConfig, Controller, Counters, StopReason};
-use engine::log::{
-    TickRecord, F_CLAMP_ACC, F_CLAMP_VEL, F_PAUSED, F_REJOIN, F_STOPPING, F_UNDERRUN,
-};
+use engine::log::{TickFlags, TickRecord};
 use engine::robot::RobotModel;
 use engine::signals::Signals;
 use engine::status::StatusCell;
@@ -211,8 +209,8 @@ impl Run {
         (0..6).all(|a| (r.setpoint[a] - r.target[a]).abs() <= 1e-12)
     }
 
-    fn flagged(&self, i: usize, flag: u32) -> bool {
-        self.recs[i].flags & flag != 0
+    fn flagged(&self, i: usize, flag: TickFlags) -> bool {
+        self.recs[i].flags.intersects(flag)
     }
 
     /// After event `e`: the number of rejoin ticks before the commanded pose
@@ -228,13 +226,16 @@ impl Run {
             .map(|s| s.0)
             .unwrap_or(self.recs.len());
         let end = (start..end)
-            .find(|i| self.flagged(*i, F_STOPPING))
+            .find(|i| self.flagged(*i, TickFlags::STOPPING))
             .unwrap_or(end);
         let back = (start..end)
             .find(|i| self.exact(*i))
             .unwrap_or_else(|| panic!("event {e}: the stream was never rejoined"));
         for i in start..back {
-            assert!(self.flagged(i, F_REJOIN), "tick {i} rejoins: flagged");
+            assert!(
+                self.flagged(i, TickFlags::REJOIN),
+                "tick {i} rejoins: flagged"
+            );
         }
         if back > start {
             // Tick `start + n − 1` commands the offset at n·dt, zero from T on.
@@ -253,7 +254,10 @@ impl Run {
                 self.recs[i].setpoint,
                 self.recs[i].target
             );
-            assert!(!self.flagged(i, F_REJOIN), "tick {i} follows the stream");
+            assert!(
+                !self.flagged(i, TickFlags::REJOIN),
+                "tick {i} follows the stream"
+            );
         }
         back - start
     }
@@ -284,7 +288,10 @@ fn stutters_in_motion_hold_and_rejoin_with_bounded_jerk() {
     assert_eq!(run.counters.underruns, 65);
     for (e, &(from, to)) in run.spans.iter().enumerate() {
         for i in from..to {
-            assert!(run.flagged(i, F_UNDERRUN), "event {e}: tick {i} underruns");
+            assert!(
+                run.flagged(i, TickFlags::UNDERRUN),
+                "event {e}: tick {i} underruns"
+            );
         }
         // The platform was moving when the stream stopped.
         let v = (run.recs[from - 1].setpoint[2] - run.recs[from - 2].setpoint[2]) / DT;
@@ -314,7 +321,7 @@ fn a_gap_during_a_rejoin_holds_again_from_where_it_is() {
     assert_eq!(run.counters.underruns, 40);
     let (_, back) = run.spans[0];
     for i in back..back + 8 {
-        assert!(run.flagged(i, F_REJOIN), "tick {i} rejoins");
+        assert!(run.flagged(i, TickFlags::REJOIN), "tick {i} rejoins");
     }
     run.rejoin_ticks(1);
     run.assert_jerk_bounded();
@@ -338,7 +345,7 @@ fn pause_and_resume_in_motion_stay_jerk_limited() {
     assert_eq!(run.reason, Some(StopReason::EndOfScript));
     assert_eq!(run.counters.underruns, 0, "a pause is no underrun");
     let (from, to) = run.spans[0];
-    assert!(run.flagged(from, F_PAUSED) && run.flagged(to - 1, F_PAUSED));
+    assert!(run.flagged(from, TickFlags::PAUSED) && run.flagged(to - 1, TickFlags::PAUSED));
     let z = |i: usize| run.recs[i].setpoint[2];
     assert_eq!(z(to - 1), z(to - 2), "at rest by the end of the pause");
     for (e, event) in events.iter().enumerate() {
@@ -365,10 +372,10 @@ fn a_gap_longer_than_the_timeout_stops_on_the_hold_ramp() {
     assert_eq!(ms, timeout_ms + 1);
     let (from, _) = run.spans[0];
     let stop = (from..run.recs.len())
-        .find(|i| run.flagged(*i, F_STOPPING))
+        .find(|i| run.flagged(*i, TickFlags::STOPPING))
         .expect("a stop ramp");
     assert_eq!(stop - from, ms as usize - 1, "the stop starts on that tick");
-    assert!(run.flagged(stop, F_UNDERRUN));
+    assert!(run.flagged(stop, TickFlags::UNDERRUN));
     assert_eq!(run.counters.underruns, ms as u64);
     run.assert_jerk_bounded();
     // It comes to rest and stays there.
@@ -402,7 +409,7 @@ fn stutters_in_a_fast_motion_stay_jerk_limited() {
     // which the filter limits until it has caught up, well before the
     // first gap.
     let clamped: Vec<usize> = (0..run.recs.len())
-        .filter(|i| run.flagged(*i, F_CLAMP_VEL | F_CLAMP_ACC))
+        .filter(|i| run.flagged(*i, TickFlags::CLAMP_VEL | TickFlags::CLAMP_ACC))
         .collect();
     assert!(!clamped.is_empty() && clamped[0] < 3, "{clamped:?}");
     assert!(clamped.windows(2).all(|w| w[1] == w[0] + 1), "{clamped:?}");

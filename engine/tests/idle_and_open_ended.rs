@@ -6,7 +6,7 @@
 
 use engine::backend::{Backend, KinematicBackend};
 use engine::control::{ControlConfig, Controller, StopReason};
-use engine::log::{TickRecord, F_IDLE, F_JOG, F_REJOIN, F_UNDERRUN};
+use engine::log::{TickFlags, TickRecord};
 use engine::robot::RobotModel;
 use engine::signals::Signals;
 use engine::status::StatusCell;
@@ -80,8 +80,11 @@ impl Rig {
         sp
     }
 
-    fn count(&self, flag: u32) -> usize {
-        self.recs.iter().filter(|r| r.flags & flag != 0).count()
+    fn count(&self, flag: TickFlags) -> usize {
+        self.recs
+            .iter()
+            .filter(|r| r.flags.intersects(flag))
+            .count()
     }
 }
 
@@ -103,7 +106,7 @@ fn an_idle_producer_is_held_without_underruns_and_the_next_motion_follows_at_onc
         "still running: {:?}",
         r.ctl.reason()
     );
-    assert!(r.count(F_IDLE) >= 2000);
+    assert!(r.count(TickFlags::IDLE) >= 2000);
     // A motion: its first setpoint is commanded on the tick it arrives.
     let n = 1000;
     let first = Rig::sample(1, n, 0);
@@ -141,11 +144,11 @@ fn an_open_ended_run_holds_through_a_long_gap_and_rejoins() {
             continue;
         }
         assert!(r.ctl.reason().is_none(), "{:?}", r.ctl.reason());
-        assert_eq!(r.count(F_UNDERRUN), 500, "counted, every tick");
+        assert_eq!(r.count(TickFlags::UNDERRUN), 500, "counted, every tick");
         for k in 300..=n {
             r.tick(Some(Rig::sample(k, n, if k == n { SP_END } else { 0 })));
         }
-        assert!(r.count(F_REJOIN) > 0, "rejoined the stream");
+        assert!(r.count(TickFlags::REJOIN) > 0, "rejoined the stream");
         while !r.ctl.done() {
             r.tick(None);
         }
@@ -168,20 +171,22 @@ fn a_jog_starts_only_from_the_idle_hold_and_ends_where_the_cell_says() {
     r.signals.jog.command([0.02, 0.0, 0.0, 0.0, 0.0, 0.0]);
     for k in 0..=n {
         let rec = r.tick(Some(Rig::sample(k, n, if k == n { SP_IDLE } else { 0 })));
-        assert_eq!(rec.flags & F_JOG, 0, "no jog while the stream plays");
+        assert!(
+            !rec.flags.intersects(TickFlags::JOG),
+            "no jog while the stream plays"
+        );
     }
     for _ in 0..200 {
         let rec = r.tick(None);
-        assert_eq!(
-            rec.flags & F_JOG,
-            0,
+        assert!(
+            !rec.flags.intersects(TickFlags::JOG),
             "a command older than its lease is none"
         );
     }
     // A fresh one from the idle hold: the control thread makes the motion.
     r.signals.jog.command([0.02, 0.0, 0.0, 0.0, 0.0, 0.0]);
     let rec = r.tick(None);
-    assert_ne!(rec.flags & F_JOG, 0);
+    assert!(rec.flags.intersects(TickFlags::JOG));
     assert!(r.signals.jog.active());
     r.signals.paused.store(true, Ordering::Relaxed);
     // A pause brakes the jog on its own profile; it ends, and is told.

@@ -6,7 +6,7 @@
 
 use engine::backend::{Backend, KinematicBackend};
 use engine::control::{ControlConfig, ControlMode, Controller};
-use engine::log::{F_PAUSED, F_REJOIN};
+use engine::log::TickFlags;
 use engine::robot::RobotModel;
 use engine::signals::Signals;
 use engine::status::StatusCell;
@@ -77,7 +77,7 @@ fn ten_thousand_ticks_allocate_nothing() {
     let mut ctl = Controller::new(&model, cfg);
     let mut sum = 0.0;
     let mut ff: f64 = 0.0;
-    let mut flags = 0;
+    let mut flags = TickFlags::NONE;
 
     let (ticks, alloc) = testkit::count_allocations(|| {
         let mut ticks = 0;
@@ -105,8 +105,8 @@ fn ten_thousand_ticks_allocate_nothing() {
         "the loop ran through the motion ({ticks} ticks)"
     );
     assert!(ctl.done(), "the stop ramp and the hold ran too");
-    assert_ne!(flags & F_PAUSED, 0, "the hold ramp ran");
-    assert_ne!(flags & F_REJOIN, 0, "the rejoin ran");
+    assert!(flags.intersects(TickFlags::PAUSED), "the hold ramp ran");
+    assert!(flags.intersects(TickFlags::REJOIN), "the rejoin ran");
     assert!(
         matches!(signals.tare.get(), engine::tare::TareState::Done(_)),
         "the tare ran: {:?}",

@@ -496,7 +496,7 @@ fn a_chirp_gives_the_frequency_response_and_the_start_up_stays_apart() {
     s.has_imu = true;
     // the approach: a jump of 5 mm in z, smoothed over 20 ms (≈ 50 m/s²)
     for i in 0..approach {
-        s.flags[i] = engine::log::F_APPROACH;
+        s.flags[i] = engine::log::TickFlags::APPROACH;
         let t = s.t[i];
         let r = ((t - 0.5) / 0.02).clamp(0.0, 1.0);
         s.target[2][i] = -5.0 + 5.0 * (3.0 * r * r - 2.0 * r * r * r);

@@ -5,7 +5,7 @@
 use engine::backend::KinematicBackend;
 use engine::control::StopReason;
 use engine::log::read::RunLog;
-use engine::log::{F_HOLD, F_STOPPING};
+use engine::log::TickFlags;
 use engine::robot::RobotModel;
 use engine::run::{start, ProducerContext, RunOptions, RunSummary, ScriptBody};
 use engine::stream::{Setpoint, SP_END};
@@ -98,7 +98,7 @@ fn kinematic_run_tracks_exactly_and_logs_every_tick() {
     l.assert_complete();
     assert_eq!(l.len() as u64, s.ticks);
     // The state read at tick k answers the command written at tick k − 1.
-    let tracking = |i: usize| l.flags[i] & (F_STOPPING | F_HOLD) == 0;
+    let tracking = |i: usize| !l.flags[i].intersects(TickFlags::STOPPING | TickFlags::HOLD);
     for i in (1..l.len()).filter(|i| tracking(*i)) {
         for a in 0..6 {
             let e = l.estimate[a][i] - l.target[a][i - 1];
@@ -182,7 +182,7 @@ fn interrupt_mid_run_ramps_to_rest_and_keeps_the_log() {
     let l = read_log(&log);
     l.assert_complete();
     let stopping = (0..l.len())
-        .filter(|i| l.flags[*i] & F_STOPPING != 0)
+        .filter(|i| l.flags[*i].intersects(TickFlags::STOPPING))
         .count();
     assert!(stopping > 0, "a stop ramp ran");
     // The ramp is jerk-limited (limits.stop_jerk = 2000 m/s³ = 2e6 mm/s³,
@@ -266,7 +266,7 @@ fn pause_brakes_to_rest_and_resume_goes_on() {
     let l = read_log(&log);
     l.assert_complete();
     let paused: Vec<usize> = (0..l.len())
-        .filter(|i| l.flags[*i] & engine::log::F_PAUSED != 0)
+        .filter(|i| l.flags[*i].intersects(TickFlags::PAUSED))
         .collect();
     assert!(paused.len() > 300, "{} paused ticks", paused.len());
     // At rest by the end of the pause, reached with bounded jerk.

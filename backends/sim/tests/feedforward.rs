@@ -10,7 +10,7 @@ mod common;
 
 use common::*;
 use engine::control::ControlMode;
-use engine::log::{TickRecord, F_APPROACH, F_FF_BOUNDED, F_HOLD, F_STOPPING};
+use engine::log::{TickFlags, TickRecord};
 use engine::motion::{Motion, SineSpec};
 use engine::robot::RobotModel;
 use sim::SimConfig;
@@ -42,11 +42,11 @@ fn run_on(
 /// Worst |true − previous target| per axis (m, rad) over the ticks that
 /// tracked the stream from `from` s on.
 fn worst_error(recs: &[TickRecord], from: f64) -> [f64; 6] {
-    let own = F_APPROACH | F_STOPPING | F_HOLD;
+    let own = TickFlags::APPROACH | TickFlags::STOPPING | TickFlags::HOLD;
     let mut worst = [0.0f64; 6];
     for w in recs.windows(2) {
         let (prev, r) = (&w[0], &w[1]);
-        if r.flags & own != 0 || prev.flags & own != 0 || r.t < from {
+        if r.flags.intersects(own) || prev.flags.intersects(own) || r.t < from {
             continue;
         }
         for i in 0..6 {
@@ -59,11 +59,11 @@ fn worst_error(recs: &[TickRecord], from: f64) -> [f64; 6] {
 /// RMS |true − previous target| per axis (m, rad) over the ticks that
 /// tracked the stream.
 fn rms_error(recs: &[TickRecord]) -> [f64; 6] {
-    let own = F_APPROACH | F_STOPPING | F_HOLD;
+    let own = TickFlags::APPROACH | TickFlags::STOPPING | TickFlags::HOLD;
     let (mut sum, mut n) = ([0.0f64; 6], 0usize);
     for w in recs.windows(2) {
         let (prev, r) = (&w[0], &w[1]);
-        if r.flags & own != 0 || prev.flags & own != 0 {
+        if r.flags.intersects(own) || prev.flags.intersects(own) {
             continue;
         }
         for i in 0..6 {
@@ -129,7 +129,10 @@ fn full_feed_forward_tracks_the_b1_x_sine_where_the_pd_swings() {
             .iter()
             .flat_map(|r| r.i_ff.iter())
             .fold(0.0f64, |m, i| m.max(i.abs()));
-        let bounded = recs.iter().filter(|r| r.flags & F_FF_BOUNDED != 0).count();
+        let bounded = recs
+            .iter()
+            .filter(|r| r.flags.intersects(TickFlags::FF_BOUNDED))
+            .count();
         println!(
             "{mode:>7}: worst x {:.3} mm, y {:.3} mm, z {:.3} mm, roll {:.3}°, pitch {:.3}°, yaw {:.3}°; peak i_ff {peak_ff:.2} A, bounded on {bounded} ticks",
             e[0] * 1e3,

@@ -8,7 +8,7 @@ mod common;
 use common::*;
 use engine::backend::{Backend, BackendState};
 use engine::control::ControlMode;
-use engine::log::{TickRecord, F_APPROACH, F_HOLD, F_STOPPING};
+use engine::log::{TickFlags, TickRecord};
 use engine::motion::{CircleSpec, Motion, SineSpec};
 use engine::robot::{RobotModel, NJ};
 use sim::{ProfileError, SimConfig, SimEngine, SimProfile};
@@ -189,16 +189,16 @@ fn benchmark(name: &str) -> (Motion, f64, [(f64, f64); 6]) {
 /// Per axis the RMSE of target − true pose over its own segment (the
 /// report's table, the same row's target), and the peak |current|.
 fn table_row(recs: &[TickRecord], seg: &[(f64, f64); 6]) -> ([f64; 6], f64) {
-    let own = F_APPROACH | F_STOPPING | F_HOLD;
+    let own = TickFlags::APPROACH | TickFlags::STOPPING | TickFlags::HOLD;
     let (mut sum, mut n) = ([0.0f64; 6], [0usize; 6]);
     let t0 = recs
         .iter()
-        .find(|r| r.flags & own == 0)
+        .find(|r| !r.flags.intersects(own))
         .map_or(0.0, |r| r.t);
     for r in recs {
         for a in 0..6 {
             let t = r.t - t0;
-            if r.flags & own == 0 && t >= seg[a].0 && t < seg[a].1 {
+            if !r.flags.intersects(own) && t >= seg[a].0 && t < seg[a].1 {
                 sum[a] += (r.true_pose[a] - r.target[a]).powi(2);
                 n[a] += 1;
             }

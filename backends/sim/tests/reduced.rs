@@ -14,7 +14,7 @@ mod common;
 use common::*;
 use engine::backend::{Backend, BackendState, JointCommand};
 use engine::control::ControlMode;
-use engine::log::{TickRecord, F_APPROACH, F_HOLD, F_STOPPING};
+use engine::log::{TickFlags, TickRecord};
 use engine::motion::{CircleSpec, Motion, SineSpec};
 use engine::robot::{RobotModel, NJ};
 use nalgebra::{SVector, Vector3};
@@ -228,12 +228,12 @@ fn b1_short(per_axis: f64) -> Motion {
 /// segment with [`Segments::PerAxis`], the report's layout for B1); and the
 /// peak |current| of the run.
 fn figures(recs: &[TickRecord], seg: Segments) -> ([f64; 6], f64) {
-    let own = F_APPROACH | F_STOPPING | F_HOLD;
+    let own = TickFlags::APPROACH | TickFlags::STOPPING | TickFlags::HOLD;
     let (mut sum, mut n) = ([0.0f64; 6], [0usize; 6]);
     let mut t0 = None;
     for w in recs.windows(2) {
         let (prev, r) = (&w[0], &w[1]);
-        if r.flags & own != 0 || prev.flags & own != 0 {
+        if r.flags.intersects(own) || prev.flags.intersects(own) {
             continue;
         }
         let start = *t0.get_or_insert(prev.t);

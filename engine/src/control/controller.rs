@@ -285,7 +285,7 @@ impl Controller {
         // the kernel's wake-up, harmless while the platform holds still.
         if !std::mem::take(&mut self.resting) {
             if late > self.cfg.period {
-                t.flags |= F_DEADLINE_MISS;
+                t.flags.insert(TickFlags::DEADLINE_MISS);
                 self.counters.deadline_misses += 1;
             }
             self.worst_late = self.worst_late.max(late);
@@ -317,11 +317,11 @@ impl Controller {
     /// # Real-time
     fn read(&mut self, backend: &mut dyn Backend, t: &mut TickState) {
         if let Err(fault) = backend.read(&mut self.state) {
-            t.flags |= F_FAULT;
+            t.flags.insert(TickFlags::FAULT);
             self.begin_safe(StopReason::Fault(fault));
         }
         if let Some(fault) = backend.fault() {
-            t.flags |= F_FAULT;
+            t.flags.insert(TickFlags::FAULT);
             self.begin_safe(StopReason::Fault(fault));
         }
     }
@@ -342,10 +342,10 @@ impl Controller {
             }
             t.exact = !clamp.any();
             if clamp.velocity {
-                t.flags |= F_CLAMP_VEL;
+                t.flags.insert(TickFlags::CLAMP_VEL);
             }
             if clamp.acceleration {
-                t.flags |= F_CLAMP_ACC;
+                t.flags.insert(TickFlags::CLAMP_ACC);
             }
         }
     }
@@ -382,7 +382,7 @@ impl Controller {
     fn profiles(&mut self, t: &mut TickState) {
         match &mut self.flow {
             Flow::Stopping(ramp) => {
-                t.flags |= F_STOPPING;
+                t.flags.insert(TickFlags::STOPPING);
                 let at_rest = ramp.step();
                 let st = ramp.state;
                 self.filter.reset(st);
@@ -391,7 +391,7 @@ impl Controller {
                 }
             }
             Flow::Park(mv) => {
-                t.flags |= F_PARK;
+                t.flags.insert(TickFlags::PARK);
                 let (st, complete) = mv.step();
                 self.filter.reset(st);
                 if complete {
@@ -400,7 +400,7 @@ impl Controller {
                 }
             }
             Flow::Hold { until } => {
-                t.flags |= F_HOLD;
+                t.flags.insert(TickFlags::HOLD);
                 self.filter.state.v = [0.0; 6];
                 self.filter.state.a = [0.0; 6];
                 if self.tick >= *until {
@@ -457,7 +457,7 @@ impl Controller {
             }
             Err(error) => {
                 // Never command a rejected pose: hold the last good joints.
-                t.flags |= F_REJECTED;
+                t.flags.insert(TickFlags::REJECTED);
                 self.counters.rejected += 1;
                 self.cmd.q = self.last_q;
                 self.cmd.v = [0.0; NJ];
@@ -481,7 +481,9 @@ impl Controller {
     /// Jacobian: fixed-size arithmetic only.
     fn dynamics(&mut self, t: &mut TickState) {
         self.cmd.i_ff = [0.0; NJ];
-        if matches!(self.flow, Flow::Safe { .. } | Flow::Done) || t.flags & F_REJECTED != 0 {
+        if matches!(self.flow, Flow::Safe { .. } | Flow::Done)
+            || t.flags.intersects(TickFlags::REJECTED)
+        {
             return;
         }
         let Some(torques) = feedforward(
@@ -500,7 +502,7 @@ impl Controller {
         let bound = self.cfg.feedforward_bound();
         for (out, i) in self.cmd.i_ff.iter_mut().zip(torques.current) {
             if i.abs() > bound {
-                t.flags |= F_FF_BOUNDED;
+                t.flags.insert(TickFlags::FF_BOUNDED);
             }
             *out = i.clamp(-bound, bound);
         }
@@ -518,7 +520,7 @@ impl Controller {
     /// # Real-time
     fn write(&mut self, backend: &mut dyn Backend, t: &mut TickState) {
         if let Flow::Safe { until } = self.flow {
-            t.flags |= F_SAFE;
+            t.flags.insert(TickFlags::SAFE);
             backend.safe();
             if self.tick >= until {
                 self.flow = self.flow.on(Event::Elapsed);
@@ -529,7 +531,7 @@ impl Controller {
         self.cmd.kd = [self.cfg.kd; NJ];
         self.cmd.i_max = [self.cfg.i_max; NJ];
         if let Err(fault) = backend.write(&self.cmd) {
-            t.flags |= F_FAULT;
+            t.flags.insert(TickFlags::FAULT);
             self.begin_safe(StopReason::Fault(fault));
         }
     }
@@ -553,7 +555,7 @@ impl Controller {
         }
         let still = self.target.p.iter().all(|x| x.abs() < 1e-9)
             && self.target.v.iter().all(|x| x.abs() < 1e-9)
-            && t.flags & (F_FAULT | F_SAFE) == 0;
+            && !t.flags.intersects(TickFlags::FAULT | TickFlags::SAFE);
         let at_home = match self.flow {
             // Not started yet: nothing commanded but home.
             Flow::Start => true,
@@ -587,7 +589,7 @@ impl Controller {
         let applied = backend.applied();
         let saturated = (0..NJ).any(|j| self.state.current[j].abs() >= applied.i_max[j] * 0.999);
         if saturated {
-            t.flags |= F_SATURATED;
+            t.flags.insert(TickFlags::SATURATED);
             self.counters.saturated_ticks += 1;
         }
         let flags = t.flags;
@@ -645,7 +647,7 @@ impl Controller {
             tick: self.tick,
             t: rec.t,
             phase: match self.phase() {
-                Phase::Track if rec.flags & F_PAUSED != 0 => Phase::Paused,
+                Phase::Track if rec.flags.intersects(TickFlags::PAUSED) => Phase::Paused,
                 p => p,
             },
             target: rec.target,

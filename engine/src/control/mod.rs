@@ -30,7 +30,7 @@
 //!    payload's mass from the gravity currents (averaged while the target
 //!    dithers about home so the joints' dry friction averages out: the
 //!    dither is added to the script's target at stage 2, and to the start's
-//!    approach, flagged `F_TARE_DITHER`), published in
+//!    approach, flagged `TickFlags::TARE_DITHER`), published in
 //!    [`Signals::tare`] (and, with [`ControlConfig::payload_auto`], taken
 //!    into the feed-forward's mass model) before the motion starts;
 //! 9. **record** — a fixed-size [`TickRecord`] and the [`Status`] snapshot.
@@ -55,7 +55,7 @@
 //! poses through [`PoseHistory::state`], so no seam adds a jerk spike.
 //!
 //! - **Hold.** When the stream runs dry while tracking (an underrun, flag
-//!   `F_UNDERRUN`) or the operator pauses (`F_PAUSED`), the commanded pose
+//!   `TickFlags::UNDERRUN`) or the operator pauses (`TickFlags::PAUSED`), the commanded pose
 //!   brakes on one jerk-limited [`StopRamp`] (`limits.stop_acceleration`,
 //!   `limits.stop_jerk`) from its present state, reaches rest and stays
 //!   there for as long as the hold lasts. A stop during a hold (the underrun
@@ -65,7 +65,7 @@
 //!   zero along a quintic ([`Rejoin`]) whose duration keeps the offset within
 //!   the stop ramp's acceleration and jerk limits; each tick commands the
 //!   stream's pose plus the offset, through the safety filter as usual
-//!   (`F_REJOIN`). After the blend the stream passes exactly again. Another
+//!   (`TickFlags::REJOIN`). After the blend the stream passes exactly again. Another
 //!   gap during a rejoin starts a new hold from where the pose is.
 //!
 //! So the commanded jerk is at most `limits.stop_jerk` on top of the script's
@@ -97,7 +97,7 @@
 //! half-period difference in pose changes the torques by far less).
 //!
 //! Each joint's `i_ff` is clamped to `±control.feedforward_share · i_max`,
-//! keeping the rest of the current for the feedback (`F_FF_BOUNDED` marks
+//! keeping the rest of the current for the feedback (`TickFlags::FF_BOUNDED` marks
 //! such a tick); a singular Jacobian (which the IK refuses before) gives no
 //! feed-forward at all. `gravity` and `full` give the same current at rest.
 //!

@@ -1,6 +1,7 @@
 //! The tick's stages, their timing and the run's counters; what one tick
 //! carries from stage to stage.
 
+use crate::log::TickFlags;
 use crate::pose::State;
 use std::time::Instant;
 
@@ -91,8 +92,8 @@ impl StageTimes {
 
 /// What one tick carries from stage to stage.
 pub(super) struct TickState {
-    /// `F_*` bits gathered so far.
-    pub(super) flags: u32,
+    /// The flags gathered so far.
+    pub(super) flags: TickFlags,
     /// Script location and motion time of the setpoint taken.
     pub(super) origin: u32,
     pub(super) sp_time: f64,
@@ -111,7 +112,7 @@ impl TickState {
     pub(super) fn new(now: f64) -> Self {
         let start = Instant::now();
         TickState {
-            flags: 0,
+            flags: TickFlags::NONE,
             origin: 0,
             sp_time: now,
             now,

@@ -40,11 +40,11 @@ impl Controller {
         if matches!(self.flow, Flow::Start) {
             self.start(stream, signals, t);
         } else if let Flow::Approach { mv, .. } = &mut self.flow {
-            t.flags |= F_APPROACH;
+            t.flags.insert(TickFlags::APPROACH);
             let (mut st, complete) = mv.step();
             // The approach to home at the start is the tare's hold too.
             if let Some(d) = self.tare.dither(t.now) {
-                t.flags |= F_TARE_DITHER;
+                t.flags.insert(TickFlags::TARE_DITHER);
                 st.add(&d);
             }
             self.filter.reset(st);
@@ -60,7 +60,7 @@ impl Controller {
         if paused {
             // Brake to rest on the hold ramp (a jog on its own profile); the
             // stream waits (backpressure).
-            t.flags |= F_PAUSED;
+            t.flags.insert(TickFlags::PAUSED);
             if matches!(follow, Follow::Jog(_)) {
                 self.step_jog(true, &signals.jog, t);
             } else {
@@ -77,7 +77,7 @@ impl Controller {
         // the rejoin offset after a hold. A held tick sets the filter's state
         // itself. The approach's last tick does not consume the stream.
         t.goal = Some(self.target);
-        if t.flags & F_APPROACH != 0 {
+        if t.flags.intersects(TickFlags::APPROACH) {
             return;
         }
         let Some(tr) = self.flow.tracking_mut() else {
@@ -99,7 +99,7 @@ impl Controller {
     ///
     /// # Real-time
     fn idle_tick(&mut self, signals: &Signals, t: &mut TickState) {
-        t.flags |= F_IDLE;
+        t.flags.insert(TickFlags::IDLE);
         t.goal = None;
         if self.jog_input.moving(self.tick) {
             let period = self.cfg.period;
@@ -130,7 +130,7 @@ impl Controller {
     /// # Real-time
     fn underrun_tick(&mut self, t: &mut TickState) {
         let period = self.cfg.period;
-        t.flags |= F_UNDERRUN;
+        t.flags.insert(TickFlags::UNDERRUN);
         self.counters.underruns += 1;
         self.underrun_ticks += 1;
         self.lag_ticks += 1;
@@ -184,7 +184,7 @@ impl Controller {
                     )
                 });
                 if approach.is_some() {
-                    t.flags |= F_APPROACH;
+                    t.flags.insert(TickFlags::APPROACH);
                 }
                 self.flow = self.flow.on(Event::First { sp, approach });
             }
@@ -209,7 +209,7 @@ impl Controller {
         t.sp_time = sp.t;
         self.label = sp.label;
         if !sp.pose.iter().all(|v| v.is_finite()) {
-            t.flags |= F_REJECTED;
+            t.flags.insert(TickFlags::REJECTED);
             self.counters.rejected += 1;
             self.begin_stop(StopReason::NonFinite {
                 t: sp.t,
@@ -218,7 +218,7 @@ impl Controller {
             return;
         }
         if let Err(err) = check_workspace(&self.model, &sp.pose) {
-            t.flags |= F_REJECTED;
+            t.flags.insert(TickFlags::REJECTED);
             self.counters.rejected += 1;
             self.target.p = sp.pose;
             self.begin_stop(StopReason::Unreachable {
@@ -246,7 +246,7 @@ impl Controller {
             if let Follow::Rejoin(blend) = &mut tr.follow {
                 match blend.step() {
                     Some(o) => {
-                        t.flags |= F_REJOIN;
+                        t.flags.insert(TickFlags::REJOIN);
                         goal.add(&o);
                     }
                     None => tr.follow = Follow::Stream,
@@ -254,7 +254,7 @@ impl Controller {
             }
         }
         if let Some(d) = self.tare.dither(t.now) {
-            t.flags |= F_TARE_DITHER;
+            t.flags.insert(TickFlags::TARE_DITHER);
             goal.add(&d);
         }
         t.goal = Some(goal);
@@ -337,7 +337,7 @@ impl Controller {
         if step.blocked {
             cell.count_blocked();
         }
-        t.flags |= F_JOG;
+        t.flags.insert(TickFlags::JOG);
         self.target = st;
         self.seen.push(st.p);
         if paused {

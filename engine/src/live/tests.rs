@@ -369,7 +369,8 @@ fn a_jog_moves_while_refreshed_and_stops_short_of_a_limit() {
     // exactly). Log columns are mm.
     let l = crate::log::read::RunLog::read(&log).unwrap();
     let lim = model.limits;
-    let jog_or_idle = |k: usize| l.flags[k] & (crate::log::F_JOG | crate::log::F_IDLE) != 0;
+    let jog_or_idle =
+        |k: usize| l.flags[k].intersects(crate::log::TickFlags::JOG | crate::log::TickFlags::IDLE);
     let mut jog_ticks = 0;
     for col in [&l.target[2], &l.setpoint[2]] {
         for k in 3..col.len() {
@@ -426,7 +427,7 @@ fn a_slow_line_at_the_prompt_neither_starves_the_platform_nor_ends_the_session()
     // underrun. (A loaded machine may starve the script thread during the
     // sine itself: those underruns are the sine's, before this stretch.)
     let l = crate::log::read::RunLog::read(&log).unwrap();
-    let idle = |f: &u32| f & crate::log::F_IDLE != 0;
+    let idle = |f: &crate::log::TickFlags| f.intersects(crate::log::TickFlags::IDLE);
     // The jog rises to 2 mm: its first half is the last stretch below 1 mm,
     // and the tick before it the last of the hold.
     let half = l.target[2].iter().rposition(|z| *z < 1.0).expect("the jog");

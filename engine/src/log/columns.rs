@@ -14,7 +14,7 @@
 //! and read when the header has its first name, so logs without it still
 //! read.
 
-use super::TickRecord;
+use super::{TickFlags, TickRecord};
 use crate::robot::{JOINT_NAMES, NJ};
 use crate::units::coords_from_si;
 
@@ -96,7 +96,7 @@ pub enum Kind {
     Tick,
     /// The setpoint's label, text ([`RunLog::label`]).
     Label,
-    /// The `F_*` flag bits, an integer ([`RunLog::flags`]).
+    /// The tick's flags, an integer of their bits ([`RunLog::flags`]).
     Flags,
 }
 
@@ -377,7 +377,7 @@ pub static COLUMNS: &[Group] = &[
         unit: "",
         kind: Kind::Flags,
         presence: Presence::Always,
-        write: |r, _, o| o[0] = r.flags as f64,
+        write: |r, _, o| o[0] = r.flags.bits() as f64,
         place: Place::Own,
     },
     Group {
@@ -514,7 +514,7 @@ pub struct RunLog {
     /// logs of a backend that talks over a wire.
     pub link: Option<[Vec<f64>; 5]>,
     /// `F_*` flag bits.
-    pub flags: Vec<u32>,
+    pub flags: Vec<TickFlags>,
     /// Tick start lateness (µs).
     pub period_error_us: Vec<f64>,
     /// Tick compute time (µs).
@@ -546,7 +546,7 @@ impl RunLog {
         let k = g.names.position(name)?;
         match (g.kind, g.place) {
             (Kind::Tick, _) => Some(self.tick.iter().map(|&t| t as f64).collect()),
-            (Kind::Flags, _) => Some(self.flags.iter().map(|&f| f as f64).collect()),
+            (Kind::Flags, _) => Some(self.flags.iter().map(|f| f.bits() as f64).collect()),
             (Kind::Label, _) | (_, Place::Own) => None,
             (_, Place::Field { get, .. }) => Some(get(self).columns()?[k].clone()),
             (_, Place::Kept) => self
@@ -607,7 +607,7 @@ impl RunLog {
                     }
                     Kind::Label => s.push_str(&self.label_names[self.label[i] as usize]),
                     Kind::Flags => {
-                        let _ = write!(s, "{}", self.flags[i]);
+                        let _ = write!(s, "{}", self.flags[i].bits());
                     }
                     Kind::Number | Kind::Count => {
                         for (k, c) in cols.iter().enumerate() {
@@ -650,7 +650,7 @@ impl RunLog {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::log::F_JOG;
+    use crate::log::TickFlags;
 
     fn header_names(r: &TickRecord) -> Vec<String> {
         header_for(r)
@@ -676,11 +676,11 @@ mod tests {
             layout.index("flags").map(|f| f - 3)
         );
         assert!(layout.index("q_XX_KFE_rad").is_none());
-        r.flags = F_JOG;
+        r.flags = TickFlags::JOG;
         let mut out = [0.0; GROUP_MAX];
         let flags = COLUMNS.iter().find(|g| g.kind == Kind::Flags).unwrap();
         (flags.write)(&r, false, &mut out);
-        assert_eq!(out[0], F_JOG as f64);
+        assert_eq!(out[0], TickFlags::JOG.bits() as f64);
     }
 
     #[test]

@@ -9,6 +9,7 @@
 //! spaced (one row per tick), and its spacing gives the sample rate.
 
 use super::columns::{Group, Kind, Layout, Place, COLUMNS};
+use super::TickFlags;
 use std::collections::HashMap;
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -569,10 +570,10 @@ fn parse_rows(
                         Slot::Tick => log.tick.push(
                             field_integer(f).ok_or_else(|| not_a("a non-negative integer", f))?,
                         ),
-                        Slot::Flags => log.flags.push(
+                        Slot::Flags => log.flags.push(TickFlags::from_bits(
                             field_integer(f).ok_or_else(|| not_a("a non-negative integer", f))?
                                 as u32,
-                        ),
+                        )),
                         _ => {
                             let id = if f.is_empty() {
                                 0
@@ -884,7 +885,7 @@ mod tests {
             s.current[7][i] = f64::MAX / (x + 1.0);
             s.true_pose[2][i] = 5e-324 * (i % 3) as f64;
             s.imu[1][i] = -9.80665 + 1e-9 * x;
-            s.flags[i] = (i % 5) as u32 * 1024;
+            s.flags[i] = TickFlags::from_bits((i % 5) as u32 * 1024);
         }
         let csv = s.to_csv();
         let log = RunLog::from_reader(csv.as_bytes(), "mem").unwrap();

@@ -2,10 +2,7 @@
 //! tracking errors, peak currents, the feed-forward's share and the loop's
 //! timing ([`RunStats`]); what the run summary prints of them.
 
-use super::{
-    TickRecord, F_APPROACH, F_FF_BOUNDED, F_HOLD, F_PARK, F_PAUSED, F_SAFE, F_STOPPING,
-    F_TARE_DITHER,
-};
+use super::{TickFlags, TickRecord};
 use crate::robot::{ControlMode, JOINT_NAMES, NJ};
 use crate::units::coords_from_si;
 use hdrhistogram::Histogram;
@@ -43,7 +40,7 @@ pub struct FeedForwardStats {
     pub rms: f64,
     /// `rms(i_ff) / rms(i)`: the share of the measured current that is feed-forward.
     pub rms_share: f64,
-    /// Ticks whose feed-forward was bounded (`F_FF_BOUNDED`).
+    /// Ticks whose feed-forward was bounded (`TickFlags::FF_BOUNDED`).
     pub bounded_ticks: u64,
 }
 
@@ -84,8 +81,13 @@ pub struct RunFigures {
 
 /// Ticks that move on their own (approach, stop, park, hold, safe mode,
 /// pause, the tare's dither): not part of the tracking error.
-const MOVING_ON_ITS_OWN: u32 =
-    F_APPROACH | F_STOPPING | F_PARK | F_HOLD | F_SAFE | F_PAUSED | F_TARE_DITHER;
+const MOVING_ON_ITS_OWN: TickFlags = TickFlags::APPROACH
+    .union(TickFlags::STOPPING)
+    .union(TickFlags::PARK)
+    .union(TickFlags::HOLD)
+    .union(TickFlags::SAFE)
+    .union(TickFlags::PAUSED)
+    .union(TickFlags::TARE_DITHER);
 
 /// The statistics of a run, one [`TickRecord`] at a time ([`RunStats::add`]).
 pub struct RunStats {
@@ -134,7 +136,7 @@ impl RunStats {
         // The state read at tick k answers the command of tick k − 1:
         // errors compare it with the previous tick's target.
         if let Some(prev) = self.prev_target {
-            if r.flags & MOVING_ON_ITS_OWN == 0 {
+            if !r.flags.intersects(MOVING_ON_ITS_OWN) {
                 self.n_track += 1;
                 let e = coords_from_si(std::array::from_fn(|i| r.estimate[i] - prev[i]));
                 for i in 0..6 {
@@ -153,7 +155,7 @@ impl RunStats {
         for j in 0..NJ {
             self.peak[j / 3] = self.peak[j / 3].max(r.current[j].abs());
         }
-        if r.flags & (F_HOLD | F_SAFE) == 0 {
+        if !r.flags.intersects(TickFlags::HOLD | TickFlags::SAFE) {
             self.n_ff += 1;
             for j in 0..NJ {
                 if r.i_ff[j].abs() > self.ff.peak {
@@ -164,7 +166,7 @@ impl RunStats {
                 self.sq_i += r.current[j] * r.current[j];
             }
         }
-        if r.flags & F_FF_BOUNDED != 0 {
+        if r.flags.intersects(TickFlags::FF_BOUNDED) {
             self.ff.bounded_ticks += 1;
         }
         self.period_hist

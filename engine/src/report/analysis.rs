@@ -11,7 +11,7 @@ use super::metrics::{self, CurrentStats, Lag, PoseErrors, Segment, Stats, Timing
 use super::plot::{colors, Band, Panel, Series};
 use super::smooth::LowPass;
 use crate::log::read::{LogError, RunLog};
-use crate::log::{F_APPROACH, F_PARK, F_STOPPING, F_TARE_DITHER};
+use crate::log::TickFlags;
 use crate::robot::{Leg, RobotModel, NJ};
 use crate::verdict::{SegmentTally, Verdict, ENGINE_MOTION};
 use nalgebra::Vector3;
@@ -242,7 +242,11 @@ fn analyse_rows<'a>(
         ),
         None => (None, None),
     };
-    let tracked: Vec<bool> = log.flags.iter().map(|f| f & ENGINE_MOTION == 0).collect();
+    let tracked: Vec<bool> = log
+        .flags
+        .iter()
+        .map(|f| !f.intersects(ENGINE_MOTION))
+        .collect();
     // Second derivatives from a lower cutoff: the acceleration's noise grows as f².
     let accel_filter = LowPass::new(
         opts.order,
@@ -444,19 +448,19 @@ fn time_bands(log: &RunLog, segments: &[metrics::Segment]) -> Vec<Band> {
         })
         .collect();
     for (mask, name) in [
-        (F_APPROACH, "approach"),
-        (F_TARE_DITHER, "tare"),
-        (F_STOPPING | F_PARK, "stop"),
+        (TickFlags::APPROACH, "approach"),
+        (TickFlags::TARE_DITHER, "tare"),
+        (TickFlags::STOPPING | TickFlags::PARK, "stop"),
     ] {
         let mut i = 0;
         let n = log.len();
         while i < n {
-            if log.flags[i] & mask == 0 {
+            if !log.flags[i].intersects(mask) {
                 i += 1;
                 continue;
             }
             let mut j = i;
-            while j + 1 < n && log.flags[j + 1] & mask != 0 {
+            while j + 1 < n && log.flags[j + 1].intersects(mask) {
                 j += 1;
             }
             bands.push(Band {

@@ -32,7 +32,7 @@ use crate::control::{feedforward, ControlMode};
 use crate::dynamics::Dynamics;
 use crate::kinematics::{inverse, jacobian};
 use crate::log::read::RunLog;
-use crate::log::{F_FAULT, F_FF_BOUNDED, F_SAFE};
+use crate::log::TickFlags;
 use crate::pose::{Pose, State};
 use crate::robot::{Joints, RobotModel, NJ};
 use crate::units::coords_to_si;
@@ -127,8 +127,8 @@ impl CurrentComparison {
 }
 
 /// Rows where the law applies (not safe mode, no fault).
-fn counted(flags: u32) -> bool {
-    flags & (F_SAFE | F_FAULT) == 0
+fn counted(flags: TickFlags) -> bool {
+    !flags.intersects(TickFlags::SAFE | TickFlags::FAULT)
 }
 
 /// The `full` law at row `i` of `log` (sample period `dt`), from the logged
@@ -188,7 +188,10 @@ pub fn compare(log: &RunLog, model: &RobotModel, dt: f64) -> (CurrentComparison,
     let spot: Vec<usize> = (0..SPOT_ROWS)
         .map(|k| (k * n + n / 2) / SPOT_ROWS)
         .filter(|&i| {
-            i > 0 && i + 1 < n && counted(log.flags[i]) && log.flags[i] & F_FF_BOUNDED == 0
+            i > 0
+                && i + 1 < n
+                && counted(log.flags[i])
+                && !log.flags[i].intersects(TickFlags::FF_BOUNDED)
         })
         .collect();
     let is_law = logged.is_some_and(|iff| {
@@ -212,7 +215,7 @@ pub fn compare(log: &RunLog, model: &RobotModel, dt: f64) -> (CurrentComparison,
                 if !counted(log.flags[i]) {
                     continue;
                 }
-                if log.flags[i] & F_FF_BOUNDED != 0 {
+                if log.flags[i].intersects(TickFlags::FF_BOUNDED) {
                     recomputed += 1;
                     if let Some(c) = law(i) {
                         for j in 0..NJ {
@@ -402,7 +405,7 @@ mod tests {
         s.i_ff = law.clone();
         // Two rows where the controller bounded the feed-forward.
         for i in [700, 701] {
-            s.flags[i] |= F_FF_BOUNDED;
+            s.flags[i] |= TickFlags::FF_BOUNDED;
             for j in 0..NJ {
                 s.i_ff[j][i] = 0.5 * law[j][i];
             }
@@ -428,7 +431,9 @@ mod tests {
         assert!(c.predicted_peak.iter().sum::<f64>() < c.measured_peak.iter().sum::<f64>());
         // Safe-mode rows are left out.
         let mut s2 = s.clone();
-        s2.flags[10..60].iter_mut().for_each(|f| *f |= F_SAFE);
+        s2.flags[10..60]
+            .iter_mut()
+            .for_each(|f| *f |= TickFlags::SAFE);
         let (c, predicted) = compare(&read(&s2), &model, 0.001);
         assert_eq!(c.rows, 1950);
         assert!(predicted[0][30].is_nan());

@@ -10,7 +10,7 @@
 //! - [`CurrentStats`], [`Timing`]: peak/RMS current, time at the current
 //!   limit, and statistics of the loop's period error and compute time.
 
-use crate::log::{FLAG_NAMES, F_SATURATED};
+use crate::log::TickFlags;
 use crate::robot::NJ;
 pub use crate::units::axis_error;
 
@@ -191,7 +191,12 @@ pub struct CurrentStats {
 }
 
 /// Current statistics with the actuator's `limit` (A), sample period `dt` (s).
-pub fn current_stats(current: &[Vec<f64>; NJ], flags: &[u32], limit: f64, dt: f64) -> CurrentStats {
+pub fn current_stats(
+    current: &[Vec<f64>; NJ],
+    flags: &[TickFlags],
+    limit: f64,
+    dt: f64,
+) -> CurrentStats {
     let mut peak = [0.0; NJ];
     let mut rms = [0.0; NJ];
     let mut at = [0.0; NJ];
@@ -215,7 +220,10 @@ pub fn current_stats(current: &[Vec<f64>; NJ], flags: &[u32], limit: f64, dt: f6
         };
         at[j] = k as f64 * dt;
     }
-    let sat = flags.iter().filter(|f| *f & F_SATURATED != 0).count();
+    let sat = flags
+        .iter()
+        .filter(|f| f.intersects(TickFlags::SATURATED))
+        .count();
     CurrentStats {
         peak,
         rms,
@@ -399,14 +407,19 @@ pub struct Timing {
 }
 
 /// Timing statistics of a run.
-pub fn timing(period: f64, period_error_us: &[f64], compute_us: &[f64], flags: &[u32]) -> Timing {
+pub fn timing(
+    period: f64,
+    period_error_us: &[f64],
+    compute_us: &[f64],
+    flags: &[TickFlags],
+) -> Timing {
     Timing {
         period,
         period_error_us: Stats::of(period_error_us),
         compute_us: Stats::of(compute_us),
-        flag_counts: FLAG_NAMES
+        flag_counts: TickFlags::NAMES
             .iter()
-            .map(|(bit, name)| (*name, flags.iter().filter(|f| *f & bit != 0).count()))
+            .map(|(bit, name)| (*name, flags.iter().filter(|f| f.intersects(*bit)).count()))
             .collect(),
     }
 }
@@ -477,7 +490,7 @@ mod tests {
         assert_eq!((s.count, s.min, s.p50, s.max), (3, 1.0, 2.0, 3.0));
         let mut cur: [Vec<f64>; NJ] = std::array::from_fn(|_| vec![0.0; 10]);
         cur[4] = vec![12.0, -12.0, 3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
-        let flags = vec![F_SATURATED, F_SATURATED, 0, 0, 0, 0, 0, 0, 0, 0];
+        let flags = [vec![TickFlags::SATURATED; 2], vec![TickFlags::NONE; 8]].concat();
         let c = current_stats(&cur, &flags, 12.0, 0.001);
         assert_eq!(c.peak[4], 12.0);
         assert!((c.time_at_limit[4] - 0.002).abs() < 1e-15);

@@ -15,6 +15,7 @@
 //! ```
 
 use crate::log::read::RunLog;
+use crate::log::TickFlags;
 use crate::log::COLUMNS;
 use crate::robot::{Joints, NJ};
 use std::path::Path;
@@ -40,7 +41,7 @@ pub struct SyntheticLog {
     pub true_pose: [Vec<f64>; 6],
     pub has_imu: bool,
     pub imu: [Vec<f64>; 6],
-    pub flags: Vec<u32>,
+    pub flags: Vec<TickFlags>,
     pub period_error_us: Vec<f64>,
     pub compute_us: Vec<f64>,
 }
@@ -65,7 +66,7 @@ impl SyntheticLog {
             true_pose: std::array::from_fn(|_| z()),
             has_imu: false,
             imu: std::array::from_fn(|_| z()),
-            flags: vec![0; n],
+            flags: vec![TickFlags::NONE; n],
             period_error_us: z(),
             compute_us: z(),
         }

@@ -10,7 +10,7 @@
 //! `(1 − limits.current_margin) · i_max` is refused. With `gravity` or
 //! `full`, the samples at which the mode's feed-forward would exceed the
 //! controller's `feedforward_share · i_max` bound (and be clamped,
-//! `F_FF_BOUNDED` in a run's log) are counted.
+//! `TickFlags::FF_BOUNDED` in a run's log) are counted.
 //!
 //! [`Budget::sample`] takes the IK joints and Jacobian the checker has
 //! already solved for, so a sample costs one inverse dynamics.

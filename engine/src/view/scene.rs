@@ -4,6 +4,7 @@
 //! messages (docs/view.md describes every field).
 
 use crate::kinematics::leg_points;
+use crate::log::TickFlags;
 use crate::pose::Pose;
 use crate::robot::{Joint, Joints, RobotModel, NJ};
 use nalgebra::Isometry3;
@@ -160,23 +161,22 @@ impl Frame {
     }
 }
 
-/// The state's name in a frame, from a log row's `F_*` flags (the live
+/// The state's name in a frame, from a log row's flags (the live
 /// stream uses the control phase's own name).
-pub fn state_of_flags(flags: u32) -> &'static str {
-    use crate::log::*;
-    if flags & F_SAFE != 0 {
+pub fn state_of_flags(flags: TickFlags) -> &'static str {
+    if flags.intersects(TickFlags::SAFE) {
         "safe"
-    } else if flags & F_STOPPING != 0 {
+    } else if flags.intersects(TickFlags::STOPPING) {
         "stopping"
-    } else if flags & F_HOLD != 0 {
+    } else if flags.intersects(TickFlags::HOLD) {
         "hold"
-    } else if flags & F_PARK != 0 {
+    } else if flags.intersects(TickFlags::PARK) {
         "park"
-    } else if flags & F_APPROACH != 0 {
+    } else if flags.intersects(TickFlags::APPROACH) {
         "approach"
-    } else if flags & F_IDLE != 0 {
+    } else if flags.intersects(TickFlags::IDLE) {
         "idle"
-    } else if flags & F_PAUSED != 0 {
+    } else if flags.intersects(TickFlags::PAUSED) {
         "paused"
     } else {
         "track"

@@ -6,7 +6,7 @@
 //! `fault: …`, `pause`, `resume`, and `marker: TEXT` for those sent by other
 //! parts of the program ([`crate::MarkerSender`]).
 
-use engine::log::{F_FAULT, F_REJECTED};
+use engine::log::TickFlags;
 use engine::signals::Signals;
 use engine::status::{Phase, Status};
 use std::sync::atomic::Ordering;
@@ -50,7 +50,7 @@ impl MarkerTracker {
             }
             self.label = s.label;
         }
-        let fault = s.flags & F_FAULT != 0;
+        let fault = s.flags.intersects(TickFlags::FAULT);
         if fault && !self.fault {
             out.push("fault: the backend latched a fault (the run's summary says which)".into());
         }
@@ -71,7 +71,7 @@ impl MarkerTracker {
 
 /// Why the platform stopped, as far as the status and the run's signals say.
 fn stop_reason(s: &Status, signals: Option<&Signals>) -> String {
-    if s.flags & F_FAULT != 0 {
+    if s.flags.intersects(TickFlags::FAULT) {
         return "backend fault".into();
     }
     if let Some(g) = signals {
@@ -92,7 +92,7 @@ fn stop_reason(s: &Status, signals: Option<&Signals>) -> String {
             return "script error".into();
         }
     }
-    if s.flags & F_REJECTED != 0 {
+    if s.flags.intersects(TickFlags::REJECTED) {
         return "a setpoint beyond a limit was rejected".into();
     }
     match signals {
@@ -107,7 +107,7 @@ mod tests {
     use super::*;
     use engine::names::NameTable;
 
-    fn status(phase: Phase, label: u16, flags: u32) -> Status {
+    fn status(phase: Phase, label: u16, flags: TickFlags) -> Status {
         Status {
             phase,
             label,
@@ -126,45 +126,50 @@ mod tests {
         let mut t = MarkerTracker::new();
         let mut out = Vec::new();
         t.observe(
-            &status(Phase::Approach, 0, 0),
+            &status(Phase::Approach, 0, TickFlags::NONE),
             &names,
             Some(&signals),
             &mut out,
         );
         t.observe(
-            &status(Phase::Track, wave, 0),
+            &status(Phase::Track, wave, TickFlags::NONE),
             &names,
             Some(&signals),
             &mut out,
         );
         t.observe(
-            &status(Phase::Track, wave, 0),
+            &status(Phase::Track, wave, TickFlags::NONE),
             &names,
             Some(&signals),
             &mut out,
         );
         t.observe(
-            &status(Phase::Paused, wave, 0),
+            &status(Phase::Paused, wave, TickFlags::NONE),
             &names,
             Some(&signals),
             &mut out,
         );
         t.observe(
-            &status(Phase::Track, nod, 0),
+            &status(Phase::Track, nod, TickFlags::NONE),
             &names,
             Some(&signals),
             &mut out,
         );
         signals.producer_done.store(true, Ordering::Relaxed);
-        t.observe(&status(Phase::Hold, 0, 0), &names, Some(&signals), &mut out);
         t.observe(
-            &status(Phase::Hold, 0, F_FAULT),
+            &status(Phase::Hold, 0, TickFlags::NONE),
             &names,
             Some(&signals),
             &mut out,
         );
         t.observe(
-            &status(Phase::Hold, 0, F_FAULT),
+            &status(Phase::Hold, 0, TickFlags::FAULT),
+            &names,
+            Some(&signals),
+            &mut out,
+        );
+        t.observe(
+            &status(Phase::Hold, 0, TickFlags::FAULT),
             &names,
             Some(&signals),
             &mut out,
@@ -192,26 +197,36 @@ mod tests {
         let mut out = Vec::new();
         let mut t = MarkerTracker::new();
         t.observe(
-            &status(Phase::Track, 0, 0),
+            &status(Phase::Track, 0, TickFlags::NONE),
             &names,
             Some(&signals),
             &mut out,
         );
         signals.interrupts.store(1, Ordering::Relaxed);
         t.observe(
-            &status(Phase::Stopping, 0, 0),
+            &status(Phase::Stopping, 0, TickFlags::NONE),
             &names,
             Some(&signals),
             &mut out,
         );
         // Stopping, then holding: one stop.
-        t.observe(&status(Phase::Hold, 0, 0), &names, Some(&signals), &mut out);
+        t.observe(
+            &status(Phase::Hold, 0, TickFlags::NONE),
+            &names,
+            Some(&signals),
+            &mut out,
+        );
         assert_eq!(out, ["stop: interrupted (Ctrl-C)"]);
         let mut t = MarkerTracker::new();
         out.clear();
-        t.observe(&status(Phase::Track, 0, 0), &names, None, &mut out);
         t.observe(
-            &status(Phase::Stopping, 0, F_REJECTED),
+            &status(Phase::Track, 0, TickFlags::NONE),
+            &names,
+            None,
+            &mut out,
+        );
+        t.observe(
+            &status(Phase::Stopping, 0, TickFlags::REJECTED),
             &names,
             None,
             &mut out,
