@@ -8,15 +8,18 @@
 //! reader, [`super::read`], fills it from a file).
 //!
 //! A new column is one [`Group`] here (and the [`TickRecord`] field it
-//! reads). A group the report does not read yet may keep its values by name
-//! ([`Place::Kept`], read back with [`RunLog::column`]); an optional group
-//! ([`Presence::When`]) is written only when the run's first record has it,
-//! and read when the header has its first name, so logs without it still
-//! read.
+//! reads, or what else a [`Row`] carries). A group the report does not read
+//! yet may keep its values by name ([`Place::Kept`], read back with
+//! [`RunLog::column`]); an optional group ([`Presence::When`]) is written
+//! only when the run's first record has it, one the run asks for
+//! ([`Presence::Asked`]: the vehicle's `veh_*` columns, the `marker`
+//! column) only when it asks, and either is read when the header has its
+//! first name, so logs without it still read.
 
 use super::{TickFlags, TickRecord};
 use crate::robot::{JOINT_NAMES, NJ};
 use crate::units::coords_from_si;
+use cueing::{Flags, VehicleState};
 
 /// The six pose axes of a pose group's names (`target_x_mm`, …), relative
 /// to home in mm and degrees.
@@ -98,6 +101,23 @@ pub enum Kind {
     Label,
     /// The tick's flags, an integer of their bits ([`RunLog::flags`]).
     Flags,
+    /// Numbers of a sample a row may not have (a vehicle's, before its
+    /// first): NaN is written as an empty field, which reads as NaN.
+    Sample,
+    /// An integer of such a sample (its flag bits), empty where NaN.
+    SampleBits,
+    /// The row's marker text ([`Row::marker`], [`RunLog::markers`]).
+    Marker,
+}
+
+impl Kind {
+    /// Whether the reader takes its fields as numbers.
+    pub fn numeric(self) -> bool {
+        matches!(
+            self,
+            Kind::Number | Kind::Count | Kind::Sample | Kind::SampleBits
+        )
+    }
 }
 
 /// Which logs have a group.
@@ -109,6 +129,33 @@ pub enum Presence {
     Since,
     /// A log whose run's first record has it (the backend provides it).
     When(fn(&TickRecord) -> bool),
+    /// A log whose run asks for it ([`Asked`]).
+    Asked(fn(&Asked) -> bool),
+}
+
+/// The optional columns a run asks for, beside those its records bring.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Asked {
+    /// The `marker` column ([`crate::run::RunOptions::markers`]).
+    pub marker: bool,
+    /// The vehicle's `veh_*` columns ([`crate::run::RunOptions::vehicle`]).
+    pub vehicle: bool,
+}
+
+/// What one row of the log is written from: the tick's record and what the
+/// logger thread adds to it.
+#[derive(Clone, Copy, Debug)]
+pub struct Row<'a> {
+    pub record: &'a TickRecord,
+    /// A run on the virtual clock: its timing is written 0, so that its log
+    /// is reproducible.
+    pub fast: bool,
+    /// The setpoint's label.
+    pub label: &'a str,
+    /// The newest vehicle sample due by this tick, if one came yet.
+    pub vehicle: Option<&'a VehicleState>,
+    /// The markers stamped by this tick, joined.
+    pub marker: Option<&'a str>,
 }
 
 /// The columns of a group in a [`RunLog`], whichever shape the field has:
@@ -191,19 +238,21 @@ pub struct Group {
     pub unit: &'static str,
     pub kind: Kind,
     pub presence: Presence,
-    /// The group's values in the log's units from one record, into
-    /// `out[..names.len()]`; `fast` is a run on the virtual clock (its
-    /// timing is written 0, so that its log is reproducible).
-    pub write: fn(r: &TickRecord, fast: bool, out: &mut [f64; GROUP_MAX]),
+    /// The group's values in the log's units from one row, into
+    /// `out[..names.len()]` (a text group's, [`Kind::Label`] and
+    /// [`Kind::Marker`], are the row's own text).
+    pub write: fn(row: &Row, out: &mut [f64; GROUP_MAX]),
     pub place: Place,
 }
 
 impl Group {
-    /// Whether a log whose first record is `r` has this group.
-    pub fn written_for(&self, r: &TickRecord) -> bool {
+    /// Whether a log whose first record is `r`, of a run that asks for
+    /// `asked`, has this group.
+    pub fn written_for(&self, r: &TickRecord, asked: &Asked) -> bool {
         match self.presence {
             Presence::Always | Presence::Since => true,
             Presence::When(has) => has(r),
+            Presence::Asked(has) => has(asked),
         }
     }
 
@@ -230,6 +279,53 @@ pub const IMU_AXES: [&str; 6] = [
     "imu_gz_rad_s",
 ];
 
+/// The header name of the marker column, the log's last.
+pub const MARKER_COLUMN: &str = "marker";
+
+/// The vehicle's sample columns: its time (s), specific force (m/s²),
+/// angular velocity (rad/s) and attitude quaternion (w, x, y, z; empty when
+/// the source has none), in the body frame x forward, y left, z up.
+pub const VEHICLE_SAMPLE: [&str; 11] = [
+    "veh_t_s", "veh_fx", "veh_fy", "veh_fz", "veh_wx", "veh_wy", "veh_wz", "veh_qw", "veh_qx",
+    "veh_qy", "veh_qz",
+];
+
+/// The vehicle's flags column (bit 0 in control, 1 paused, 2 replay).
+pub const VEHICLE_FLAGS: &str = "veh_flags";
+
+/// The vehicle's columns, before the `marker` column, in a cued run's log:
+/// [`VEHICLE_SAMPLE`], then [`VEHICLE_FLAGS`].
+pub const VEHICLE_COLUMNS: [&str; 12] = {
+    let mut all = [VEHICLE_FLAGS; 12];
+    let mut k = 0;
+    while k < VEHICLE_SAMPLE.len() {
+        all[k] = VEHICLE_SAMPLE[k];
+        k += 1;
+    }
+    all
+};
+
+/// The flags as the `veh_flags` bits.
+pub fn flag_bits(f: &Flags) -> u32 {
+    f.in_control as u32 | (f.paused as u32) << 1 | (f.replay as u32) << 2
+}
+
+/// A vehicle sample's [`VEHICLE_SAMPLE`] values, NaN (empty) without one
+/// and for an attitude the source does not give.
+fn vehicle(out: &mut [f64; GROUP_MAX], s: Option<&VehicleState>) {
+    out[..VEHICLE_SAMPLE.len()].fill(f64::NAN);
+    let Some(s) = s else { return };
+    out[0] = s.t;
+    for i in 0..3 {
+        out[1 + i] = s.specific_force[i];
+        out[4 + i] = s.angular_velocity[i];
+    }
+    if let Some(q) = s.attitude {
+        let c = q.quaternion();
+        out[7..11].copy_from_slice(&[c.w, c.i, c.j, c.k]);
+    }
+}
+
 pub const LINK_COLUMNS: [&str; 5] = [
     "link_sent",
     "link_received",
@@ -245,7 +341,7 @@ pub static COLUMNS: &[Group] = &[
         unit: "",
         kind: Kind::Tick,
         presence: Presence::Always,
-        write: |r, _, o| o[0] = r.tick as f64,
+        write: |w, o| o[0] = w.record.tick as f64,
         place: Place::Own,
     },
     Group {
@@ -253,7 +349,7 @@ pub static COLUMNS: &[Group] = &[
         unit: "s",
         kind: Kind::Number,
         presence: Presence::Always,
-        write: |r, _, o| o[0] = r.t,
+        write: |w, o| o[0] = w.record.t,
         place: field!(t),
     },
     Group {
@@ -261,7 +357,7 @@ pub static COLUMNS: &[Group] = &[
         unit: "",
         kind: Kind::Label,
         presence: Presence::Always,
-        write: |_, _, _| {},
+        write: |_, _| {},
         place: Place::Own,
     },
     Group {
@@ -269,7 +365,7 @@ pub static COLUMNS: &[Group] = &[
         unit: "mm, deg",
         kind: Kind::Number,
         presence: Presence::Always,
-        write: |r, _, o| pose(o, r.target),
+        write: |w, o| pose(o, w.record.target),
         place: field!(target),
     },
     Group {
@@ -277,7 +373,7 @@ pub static COLUMNS: &[Group] = &[
         unit: "mm, deg",
         kind: Kind::Number,
         presence: Presence::Always,
-        write: |r, _, o| pose(o, r.setpoint),
+        write: |w, o| pose(o, w.record.setpoint),
         place: field!(setpoint),
     },
     Group {
@@ -285,7 +381,7 @@ pub static COLUMNS: &[Group] = &[
         unit: "rad",
         kind: Kind::Number,
         presence: Presence::Always,
-        write: |r, _, o| joints(o, &r.q_ref),
+        write: |w, o| joints(o, &w.record.q_ref),
         place: field!(q_ref),
     },
     Group {
@@ -293,7 +389,7 @@ pub static COLUMNS: &[Group] = &[
         unit: "rad",
         kind: Kind::Number,
         presence: Presence::Always,
-        write: |r, _, o| joints(o, &r.q),
+        write: |w, o| joints(o, &w.record.q),
         place: field!(q),
     },
     Group {
@@ -301,7 +397,7 @@ pub static COLUMNS: &[Group] = &[
         unit: "rad/s",
         kind: Kind::Number,
         presence: Presence::Always,
-        write: |r, _, o| joints(o, &r.v),
+        write: |w, o| joints(o, &w.record.v),
         place: field!(v),
     },
     Group {
@@ -309,7 +405,7 @@ pub static COLUMNS: &[Group] = &[
         unit: "A",
         kind: Kind::Number,
         presence: Presence::Always,
-        write: |r, _, o| joints(o, &r.current),
+        write: |w, o| joints(o, &w.record.current),
         place: field!(current),
     },
     Group {
@@ -317,7 +413,7 @@ pub static COLUMNS: &[Group] = &[
         unit: "A",
         kind: Kind::Number,
         presence: Presence::Since,
-        write: |r, _, o| joints(o, &r.i_ff),
+        write: |w, o| joints(o, &w.record.i_ff),
         place: field!(i_ff),
     },
     Group {
@@ -325,7 +421,7 @@ pub static COLUMNS: &[Group] = &[
         unit: "mm, deg",
         kind: Kind::Number,
         presence: Presence::Always,
-        write: |r, _, o| pose(o, r.estimate),
+        write: |w, o| pose(o, w.record.estimate),
         place: field!(estimate),
     },
     Group {
@@ -333,7 +429,7 @@ pub static COLUMNS: &[Group] = &[
         unit: "mm",
         kind: Kind::Number,
         presence: Presence::Always,
-        write: |r, _, o| o[0] = r.residual * 1e3,
+        write: |w, o| o[0] = w.record.residual * 1e3,
         place: field!(residual_mm),
     },
     Group {
@@ -341,7 +437,7 @@ pub static COLUMNS: &[Group] = &[
         unit: "mm, deg",
         kind: Kind::Number,
         presence: Presence::When(|r| r.has_true),
-        write: |r, _, o| pose(o, r.true_pose),
+        write: |w, o| pose(o, w.record.true_pose),
         place: field!(true_pose),
     },
     Group {
@@ -349,7 +445,7 @@ pub static COLUMNS: &[Group] = &[
         unit: "m/s², rad/s",
         kind: Kind::Number,
         presence: Presence::When(|r| r.has_imu),
-        write: |r, _, o| o[..6].copy_from_slice(&r.imu),
+        write: |w, o| o[..6].copy_from_slice(&w.record.imu),
         place: field!(imu),
     },
     Group {
@@ -357,8 +453,8 @@ pub static COLUMNS: &[Group] = &[
         unit: "",
         kind: Kind::Count,
         presence: Presence::When(|r| r.has_link),
-        write: |r, _, o| {
-            let l = &r.link;
+        write: |w, o| {
+            let l = &w.record.link;
             let counts = [
                 l.sent,
                 l.received,
@@ -377,7 +473,7 @@ pub static COLUMNS: &[Group] = &[
         unit: "",
         kind: Kind::Flags,
         presence: Presence::Always,
-        write: |r, _, o| o[0] = r.flags.bits() as f64,
+        write: |w, o| o[0] = w.record.flags.bits() as f64,
         place: Place::Own,
     },
     Group {
@@ -385,7 +481,13 @@ pub static COLUMNS: &[Group] = &[
         unit: "µs",
         kind: Kind::Number,
         presence: Presence::Always,
-        write: |r, fast, o| o[0] = if fast { 0.0 } else { r.period_error * 1e6 },
+        write: |w, o| {
+            o[0] = if w.fast {
+                0.0
+            } else {
+                w.record.period_error * 1e6
+            }
+        },
         place: field!(period_error_us),
     },
     Group {
@@ -393,8 +495,32 @@ pub static COLUMNS: &[Group] = &[
         unit: "µs",
         kind: Kind::Number,
         presence: Presence::Always,
-        write: |r, fast, o| o[0] = if fast { 0.0 } else { r.compute * 1e6 },
+        write: |w, o| o[0] = if w.fast { 0.0 } else { w.record.compute * 1e6 },
         place: field!(compute_us),
+    },
+    Group {
+        names: Names::List(&VEHICLE_SAMPLE),
+        unit: "s, m/s², rad/s",
+        kind: Kind::Sample,
+        presence: Presence::Asked(|a| a.vehicle),
+        write: |w, o| vehicle(o, w.vehicle),
+        place: Place::Kept,
+    },
+    Group {
+        names: Names::One(VEHICLE_FLAGS),
+        unit: "",
+        kind: Kind::SampleBits,
+        presence: Presence::Asked(|a| a.vehicle),
+        write: |w, o| o[0] = w.vehicle.map_or(f64::NAN, |s| flag_bits(&s.flags) as f64),
+        place: Place::Kept,
+    },
+    Group {
+        names: Names::One(MARKER_COLUMN),
+        unit: "",
+        kind: Kind::Marker,
+        presence: Presence::Asked(|a| a.marker),
+        write: |_, _| {},
+        place: Place::Own,
     },
 ];
 
@@ -407,9 +533,10 @@ pub fn header_of(table: &[Group], has: impl Fn(&Group) -> bool) -> Vec<String> {
         .collect()
 }
 
-/// The header of the log whose first record is `r`.
+/// The header of the log whose first record is `r` (of a run that asks
+/// for no optional column).
 pub fn header_for(r: &TickRecord) -> Vec<String> {
-    header_of(COLUMNS, |g| g.written_for(r))
+    header_of(COLUMNS, |g| g.written_for(r, &Asked::default()))
 }
 
 /// Where each group of `table` is in a header: its columns' indices, `None`
@@ -513,14 +640,14 @@ pub struct RunLog {
     /// `link_commands_lost`, `link_sensors_lost`, `link_latency_ticks`), in
     /// logs of a backend that talks over a wire.
     pub link: Option<[Vec<f64>; 5]>,
-    /// `F_*` flag bits.
+    /// The flags of each tick.
     pub flags: Vec<TickFlags>,
     /// Tick start lateness (µs).
     pub period_error_us: Vec<f64>,
     /// Tick compute time (µs).
     pub compute_us: Vec<f64>,
-    /// The markers of a log with the `marker` column
-    /// ([`super::marker::MARKER_COLUMN`]): `(t_s, text)`, in order.
+    /// The markers of a log with the `marker` column ([`MARKER_COLUMN`]):
+    /// `(t_s, text)` of every row with a text, in order.
     pub markers: Vec<(f64, String)>,
     /// The file ended in the middle of a row (the writer was killed, the
     /// disk filled, the power went): the line of that partial row. The rows
@@ -547,7 +674,7 @@ impl RunLog {
         match (g.kind, g.place) {
             (Kind::Tick, _) => Some(self.tick.iter().map(|&t| t as f64).collect()),
             (Kind::Flags, _) => Some(self.flags.iter().map(|f| f.bits() as f64).collect()),
-            (Kind::Label, _) | (_, Place::Own) => None,
+            (Kind::Label | Kind::Marker, _) | (_, Place::Own) => None,
             (_, Place::Field { get, .. }) => Some(get(self).columns()?[k].clone()),
             (_, Place::Kept) => self
                 .kept
@@ -563,6 +690,7 @@ impl RunLog {
     pub fn to_csv(&self) -> String {
         use std::fmt::Write as _;
         let has = |g: &Group| match g.place {
+            Place::Own if g.kind == Kind::Marker => !self.markers.is_empty(),
             Place::Own => true,
             Place::Field { get, .. } => get(self).columns().is_some(),
             Place::Kept => self.kept.iter().any(|(n, _)| *n == g.names.name(0)),
@@ -596,6 +724,7 @@ impl RunLog {
         let mut s = String::with_capacity(self.len() * 1200 + 2000);
         s.push_str(&header.join(","));
         s.push('\n');
+        let mut markers = self.markers.iter().peekable();
         for i in 0..self.len() {
             for (n, (kind, cols)) in groups.iter().enumerate() {
                 if n > 0 {
@@ -609,15 +738,25 @@ impl RunLog {
                     Kind::Flags => {
                         let _ = write!(s, "{}", self.flags[i].bits());
                     }
-                    Kind::Number | Kind::Count => {
+                    Kind::Marker => {
+                        if let Some((_, text)) = markers.next_if(|(t, _)| *t == self.t[i]) {
+                            // Quoted as the writer's CSV quotes it: when needed.
+                            if text.contains([',', '"', '\n', '\r']) {
+                                let _ = write!(s, "\"{}\"", text.replace('"', "\"\""));
+                            } else {
+                                s.push_str(text);
+                            }
+                        }
+                    }
+                    Kind::Number | Kind::Count | Kind::Sample | Kind::SampleBits => {
                         for (k, c) in cols.iter().enumerate() {
                             if k > 0 {
                                 s.push(',');
                             }
-                            let _ = if *kind == Kind::Count {
-                                write!(s, "{}", c[i] as u64)
-                            } else {
-                                write!(s, "{}", c[i])
+                            let _ = match kind {
+                                Kind::Sample | Kind::SampleBits if c[i].is_nan() => Ok(()),
+                                Kind::Count | Kind::SampleBits => write!(s, "{}", c[i] as u64),
+                                _ => write!(s, "{}", c[i]),
                             };
                         }
                     }
@@ -679,7 +818,14 @@ mod tests {
         r.flags = TickFlags::JOG;
         let mut out = [0.0; GROUP_MAX];
         let flags = COLUMNS.iter().find(|g| g.kind == Kind::Flags).unwrap();
-        (flags.write)(&r, false, &mut out);
+        let row = Row {
+            record: &r,
+            fast: false,
+            label: "",
+            vehicle: None,
+            marker: None,
+        };
+        (flags.write)(&row, &mut out);
         assert_eq!(out[0], TickFlags::JOG.bits() as f64);
     }
 
@@ -704,7 +850,7 @@ mod tests {
     fn a_group_added_to_the_table_alone_is_written_and_read_back() {
         use crate::log::writer::CsvLog;
         let mut table = COLUMNS.to_vec();
-        let at = table.len() - 3;
+        let at = table.len() - 6;
         table.insert(
             at,
             Group {
@@ -712,9 +858,9 @@ mod tests {
                 unit: "m",
                 kind: Kind::Number,
                 presence: Presence::When(|r| r.has_imu),
-                write: |r, _, o| {
-                    o[0] = r.t * 2.0;
-                    o[1] = -r.residual;
+                write: |w, o| {
+                    o[0] = w.record.t * 2.0;
+                    o[1] = -w.record.residual;
                 },
                 place: Place::Kept,
             },
@@ -727,7 +873,7 @@ mod tests {
                 has_imu,
                 ..TickRecord::default()
             };
-            let mut log = CsvLog::open_table(table, &path, &r, false, false).unwrap();
+            let mut log = CsvLog::open_table(table, &path, &r, Asked::default()).unwrap();
             for k in 0..5 {
                 r.tick = k;
                 r.t = k as f64 * 1e-3;

@@ -1,5 +1,7 @@
 //! Markers: text another program writes into the run log at the current
-//! tick (`mpscript serve`'s `marker`), in the log's last column, `marker`.
+//! tick (`mpscript serve`'s `marker`), in the log's last column, `marker`
+//! (a group of the column table, [`super::columns::MARKER_COLUMN`]; the
+//! reader puts the markers in [`super::read::RunLog::markers`]).
 //!
 //! A run started with [`crate::run::RunOptions::markers`] has the
 //! column; [`Markers::mark`] stamps a text with the control thread's tick
@@ -9,9 +11,6 @@
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
-
-/// The header name of the marker column.
-pub const MARKER_COLUMN: &str = "marker";
 
 /// The markers of a run: written by anyone, read by the logger.
 #[derive(Clone)]
@@ -65,51 +64,5 @@ impl Markers {
     /// Whatever is left (the run ended before its tick was logged).
     pub(crate) fn take_all(&self) -> Option<String> {
         self.take_until(u64::MAX)
-    }
-}
-/// The markers of a log's data rows (`body`: the bytes after the header
-/// line), whose last column is [`MARKER_COLUMN`]: `(t_s, text)` of every
-/// row with a text, in order. A row without a marker ends with its comma
-/// and is skipped unparsed.
-pub(crate) fn read_column(body: &[u8]) -> Vec<(f64, String)> {
-    let mut out = Vec::new();
-    for line in body.split(|&b| b == b'\n') {
-        let line = line.strip_suffix(b"\r").unwrap_or(line);
-        if line.is_empty() || line.ends_with(b",") {
-            continue;
-        }
-        let mut rdr = csv::ReaderBuilder::new()
-            .has_headers(false)
-            .flexible(true)
-            .from_reader(line);
-        let Some(Ok(rec)) = rdr.records().next() else {
-            continue;
-        };
-        let t = rec.get(1).and_then(|t| t.trim().parse::<f64>().ok());
-        let text = rec.get(rec.len().saturating_sub(1)).unwrap_or("");
-        if let (Some(t), false) = (t, text.is_empty()) {
-            out.push((t, text.to_string()));
-        }
-    }
-    out
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_marker_column_is_read_back_with_its_times() {
-        let body = b"0,0.000,0,1.5,\n\
-                     1,0.001,0,1.5,trial 1 start\n\
-                     2,0.002,0,1.5,\n\
-                     3,0.003,0,1.5,\"a, b | c\"\n";
-        assert_eq!(
-            read_column(body),
-            vec![
-                (0.001, "trial 1 start".to_string()),
-                (0.003, "a, b | c".to_string())
-            ]
-        );
     }
 }

@@ -6,10 +6,10 @@
 //! One row per tick, nothing skipped. Units are in the header names. Pose
 //! columns are relative to home in mm and degrees; joints in rad and rad/s,
 //! robot joint names; currents in A. Optional column groups (true pose, IMU)
-//! are present only when the backend provides them, the last column
-//! (`marker`, [`marker`]) only in a run that takes markers; a reader finds
-//! columns by name ([`Layout`]). A new column is one entry of
-//! [`columns::COLUMNS`].
+//! are present only when the backend provides them, the vehicle's
+//! (`veh_*`, [`vehicle`]) only in a cued run and the last column (`marker`,
+//! [`marker`]) only in a run that takes markers; a reader finds columns by
+//! name ([`Layout`]). A new column is one entry of [`columns::COLUMNS`].
 
 pub mod columns;
 pub mod flags;
@@ -19,9 +19,9 @@ pub mod stats;
 pub mod vehicle;
 pub mod writer;
 
-pub use columns::{header_for, Layout, MissingColumn, COLUMNS};
+pub use columns::{header_for, Layout, MissingColumn, COLUMNS, MARKER_COLUMN};
 pub use flags::TickFlags;
-pub use marker::{Markers, MARKER_COLUMN};
+pub use marker::Markers;
 pub use vehicle::{read_vehicle, VehicleColumns, VehicleTrack, VEHICLE_COLUMNS};
 pub use writer::{check_log, LogWriteError, SideLog, SideLogError};
 

@@ -171,9 +171,6 @@ impl RunLog {
         }
         let mut log = Self::parse_body(body, &cols, &names, source)?;
         log.cut_at_line = cut_at_line;
-        if names.last() == Some(&super::marker::MARKER_COLUMN) {
-            log.markers = super::marker::read_column(body);
-        }
         Ok(log)
     }
 
@@ -243,6 +240,7 @@ impl RunLog {
         self.label
             .extend(other.label.iter().map(|&l| remap[l as usize]));
         self.flags.append(&mut other.flags);
+        self.markers.append(&mut other.markers);
         for g in self.table {
             if let Place::Field { get_mut, .. } = g.place {
                 let (d, s) = (
@@ -367,6 +365,7 @@ enum Slot {
     Tick,
     Label,
     Flags,
+    Marker,
     /// A number, into numeric column `k` (the table's order).
     Number(usize),
 }
@@ -384,7 +383,8 @@ fn slots(cols: &Layout) -> (Vec<Slot>, usize, Option<usize>) {
                 Kind::Tick => Slot::Tick,
                 Kind::Label => Slot::Label,
                 Kind::Flags => Slot::Flags,
-                Kind::Number | Kind::Count => {
+                Kind::Marker => Slot::Marker,
+                Kind::Number | Kind::Count | Kind::Sample | Kind::SampleBits => {
                     if g.names.name(n) == "t_s" {
                         time = Some(k);
                     }
@@ -401,7 +401,7 @@ fn slots(cols: &Layout) -> (Vec<Slot>, usize, Option<usize>) {
 fn distribute(log: &mut RunLog, cols: &Layout, data: Vec<Vec<f64>>) {
     let mut it = data.into_iter();
     for (g, c) in cols.table.iter().zip(&cols.groups) {
-        if c.is_none() || !matches!(g.kind, Kind::Number | Kind::Count) {
+        if c.is_none() || !g.kind.numeric() {
             continue;
         }
         match g.place {
@@ -469,6 +469,9 @@ fn parse_rows(
     let mut label_ids: HashMap<Vec<u8>, u32> = HashMap::new();
     let mut last_label: (Vec<u8>, u32) = (Vec::new(), 0);
     let mut quoted_field: Vec<u8> = Vec::new();
+    // The markers, by row, until the rows' times are known.
+    let mut markers: Vec<(usize, String)> = Vec::new();
+    let mut rows = 0usize;
     let (mut pos, mut line) = (0, first_line);
     while pos < b.len() {
         // a blank line
@@ -486,6 +489,7 @@ fn parse_rows(
             _ => {}
         }
         let (row, row_line) = (pos, line);
+        rows += 1;
         let short = |line: u64| {
             invalid(format!(
                 "line {line} has {} fields but the header has {width}: the log is damaged there, \
@@ -570,6 +574,11 @@ fn parse_rows(
                         Slot::Tick => log.tick.push(
                             field_integer(f).ok_or_else(|| not_a("a non-negative integer", f))?,
                         ),
+                        Slot::Marker => {
+                            if !f.is_empty() {
+                                markers.push((rows - 1, String::from_utf8_lossy(f).into_owned()));
+                            }
+                        }
                         Slot::Flags => log.flags.push(TickFlags::from_bits(
                             field_integer(f).ok_or_else(|| not_a("a non-negative integer", f))?
                                 as u32,
@@ -617,6 +626,10 @@ fn parse_rows(
         }
     }
     distribute(&mut log, cols, data);
+    log.markers = markers
+        .into_iter()
+        .filter_map(|(row, text)| Some((*log.t.get(row)?, text)))
+        .collect();
     Ok(log)
 }
 

@@ -7,38 +7,18 @@
 //! the setpoint made from it (the tick now plus the setpoints queued ahead);
 //! the logger thread writes, in each row, the newest sample due by that
 //! row's tick (empty fields before the first). Never touched by the
-//! control thread. [`read_vehicle`] reads the columns back (`None` for a
-//! log without them: every older log).
+//! control thread. The columns are groups of the log's column table
+//! ([`super::columns::COLUMNS`]); [`read_vehicle`] and [`RunLog::vehicle`]
+//! give them back from the one reader (`None` for a log without them:
+//! every older log).
 
-use cueing::{Flags, VehicleState};
+pub use super::columns::{flag_bits, VEHICLE_COLUMNS};
+use super::read::{LogError, RunLog};
+use cueing::VehicleState;
 use std::collections::VecDeque;
 use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
-
-/// The vehicle's columns: its time (s), specific force (m/s²), angular
-/// velocity (rad/s), attitude quaternion (w, x, y, z; empty when the
-/// source has none) and flags (bit 0 in control, 1 paused, 2 replay), in
-/// the body frame x forward, y left, z up.
-pub const VEHICLE_COLUMNS: [&str; 12] = [
-    "veh_t_s",
-    "veh_fx",
-    "veh_fy",
-    "veh_fz",
-    "veh_wx",
-    "veh_wy",
-    "veh_wz",
-    "veh_qw",
-    "veh_qx",
-    "veh_qy",
-    "veh_qz",
-    "veh_flags",
-];
-
-/// The flags as the `veh_flags` bits.
-pub fn flag_bits(f: &Flags) -> u32 {
-    f.in_control as u32 | (f.paused as u32) << 1 | (f.replay as u32) << 2
-}
 
 /// The vehicle samples of a run: recorded by the cue, read by the logger.
 #[derive(Clone, Default)]
@@ -94,71 +74,39 @@ pub struct VehicleColumns {
     pub flags: Vec<u32>,
 }
 
-/// Why the vehicle columns could not be read.
+/// Why the vehicle columns could not be read: the log could not.
 #[derive(Debug, thiserror::Error)]
 pub enum VehicleReadError {
-    #[error("{path}: {source}")]
-    Csv {
-        path: String,
-        #[source]
-        source: csv::Error,
-    },
-    #[error("{path}: row {row}: `{column}` is not a number: {text:?}")]
-    Number {
-        path: String,
-        row: u64,
-        column: &'static str,
-        text: String,
-    },
+    #[error(transparent)]
+    Log(#[from] LogError),
 }
 
 /// The vehicle columns of the log at `path`, `None` when it has none.
 pub fn read_vehicle(path: &Path) -> Result<Option<VehicleColumns>, VehicleReadError> {
-    let name = path.display().to_string();
-    let csv_err = |source| VehicleReadError::Csv {
-        path: name.clone(),
-        source,
-    };
-    let mut r = csv::ReaderBuilder::new()
-        .flexible(true)
-        .from_path(path)
-        .map_err(csv_err)?;
-    let header = r.headers().map_err(csv_err)?.clone();
-    let mut at = [0usize; 12];
-    for (i, c) in VEHICLE_COLUMNS.iter().enumerate() {
-        match header.iter().position(|h| h == *c) {
-            Some(k) => at[i] = k,
-            None => return Ok(None),
+    Ok(RunLog::read(path)?.vehicle())
+}
+
+impl RunLog {
+    /// The log's vehicle columns ([`VEHICLE_COLUMNS`], kept by name by the
+    /// one reader), `None` when it has none.
+    pub fn vehicle(&self) -> Option<VehicleColumns> {
+        let mut cols = Vec::with_capacity(VEHICLE_COLUMNS.len());
+        for name in VEHICLE_COLUMNS {
+            cols.push(self.column(name)?);
         }
+        let mut it = cols.into_iter();
+        let mut next = || it.next().unwrap_or_default();
+        Some(VehicleColumns {
+            t: next(),
+            f: std::array::from_fn(|_| next()),
+            w: std::array::from_fn(|_| next()),
+            q: std::array::from_fn(|_| next()),
+            flags: next()
+                .into_iter()
+                .map(|b| if b.is_finite() { b as u32 } else { 0 })
+                .collect(),
+        })
     }
-    let mut out = VehicleColumns::default();
-    for (row, rec) in r.records().enumerate() {
-        let rec = rec.map_err(csv_err)?;
-        let mut v = [f64::NAN; 12];
-        for (i, k) in at.iter().enumerate() {
-            let text = rec.get(*k).unwrap_or("");
-            if text.is_empty() {
-                continue;
-            }
-            v[i] = text.parse().map_err(|_| VehicleReadError::Number {
-                path: name.clone(),
-                row: row as u64 + 2,
-                column: VEHICLE_COLUMNS[i],
-                text: text.to_string(),
-            })?;
-        }
-        out.t.push(v[0]);
-        for i in 0..3 {
-            out.f[i].push(v[1 + i]);
-            out.w[i].push(v[4 + i]);
-        }
-        for i in 0..4 {
-            out.q[i].push(v[7 + i]);
-        }
-        out.flags
-            .push(if v[11].is_finite() { v[11] as u32 } else { 0 });
-    }
-    Ok(Some(out))
 }
 
 #[cfg(test)]
@@ -200,6 +148,62 @@ mod tests {
         assert_eq!(v.flags[4], 1);
         let log = RunLog::read(&path).unwrap();
         assert_eq!(log.len(), 5);
+    }
+
+    /// The vehicle's and the marker's columns are groups of the one column
+    /// table: written where they always were (the vehicle's before the
+    /// marker, the marker last, empty fields without a sample), read by the
+    /// one reader, and written back by `RunLog::to_csv` as they read.
+    #[test]
+    fn the_vehicle_and_marker_columns_are_the_tables() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("cued.csv");
+        let mut csv = CsvLog::open_cued(&path, &TickRecord::default(), true, true).unwrap();
+        let mut s = VehicleState::at_rest(2.0);
+        s.attitude = None;
+        for tick in 0..4 {
+            let r = TickRecord {
+                tick,
+                t: tick as f64 * 1e-3,
+                ..TickRecord::default()
+            };
+            let veh = (tick == 1).then_some(s);
+            let marker = [None, Some("trial 1"), None, Some("a, \"b\" | c")][tick as usize];
+            csv.row_cued(&r, "", true, veh, marker).unwrap();
+        }
+        csv.writer.flush().unwrap();
+        drop(csv);
+        let text = std::fs::read_to_string(&path).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        let tail = format!("{},marker", VEHICLE_COLUMNS.join(","));
+        assert!(lines[0].ends_with(&tail), "{}", lines[0]);
+        assert!(lines[1].ends_with(",0,0.0,0.0,,,,,,,,,,,,,"), "{}", lines[1]);
+        assert!(
+            lines[2].ends_with(",2.0,0.0,0.0,9.81,0.0,0.0,0.0,,,,,1,trial 1"),
+            "{}",
+            lines[2]
+        );
+        assert!(
+            lines[4].ends_with(",1,\"a, \"\"b\"\" | c\""),
+            "{}",
+            lines[4]
+        );
+        let log = RunLog::read(&path).unwrap();
+        let markers = vec![
+            (0.001, "trial 1".to_string()),
+            (0.003, "a, \"b\" | c".to_string()),
+        ];
+        assert_eq!(log.markers, markers);
+        let v = log.vehicle().expect("the columns");
+        assert!(v.t[0].is_nan() && v.q[0][2].is_nan());
+        assert_eq!(
+            (v.t[3], v.f[2][3], v.flags[0], v.flags[3]),
+            (2.0, cueing::G, 0, 1)
+        );
+        let back = RunLog::from_bytes(log.to_csv().as_bytes(), "again").unwrap();
+        assert_eq!(back.markers, markers);
+        assert_eq!(back.vehicle().unwrap().t[1..], v.t[1..]);
+        assert_eq!(back.vehicle().unwrap().flags, v.flags);
     }
 
     /// An older log has no vehicle columns: `None`, not an error.

@@ -5,7 +5,7 @@
 //! Numbers are written in Rust's shortest round-trip form, so a reader gets
 //! back exactly what the engine recorded.
 
-use super::columns::{header_of, Group, Kind, COLUMNS, GROUP_MAX};
+use super::columns::{header_of, Asked, Group, Kind, Row, COLUMNS, GROUP_MAX};
 use super::TickRecord;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -117,11 +117,7 @@ pub(crate) struct CsvLog {
     groups: Vec<&'static Group>,
     field: String,
     float: ryu::Buffer,
-    /// The log has the `marker` column.
-    marker: bool,
-    /// The log has the `veh_*` columns ([`super::vehicle`]), and the
-    /// newest sample written.
-    vehicle: bool,
+    /// The newest vehicle sample taken (a row without a new one repeats it).
     veh_last: Option<cueing::VehicleState>,
 }
 
@@ -147,34 +143,25 @@ impl CsvLog {
         marker: bool,
         vehicle: bool,
     ) -> Result<CsvLog, LogWriteError> {
-        Self::open_table(COLUMNS, path, r, marker, vehicle)
+        Self::open_table(COLUMNS, path, r, Asked { marker, vehicle })
     }
 
-    /// [`CsvLog::open_cued`] with the columns of `table`.
+    /// [`CsvLog::open_cued`] with the columns of `table`, the optional ones
+    /// the run asks for as `asked`.
     pub(crate) fn open_table(
         table: &'static [Group],
         path: &Path,
         r: &TickRecord,
-        marker: bool,
-        vehicle: bool,
+        asked: Asked,
     ) -> Result<CsvLog, LogWriteError> {
         let file = create(path)?;
         let mut writer = csv::Writer::from_writer(std::io::BufWriter::with_capacity(1 << 20, file));
-        let mut header = header_of(table, |g| g.written_for(r));
-        if vehicle {
-            header.extend(super::VEHICLE_COLUMNS.iter().map(|c| c.to_string()));
-        }
-        if marker {
-            header.push(super::MARKER_COLUMN.to_string());
-        }
-        writer.write_record(header)?;
+        writer.write_record(header_of(table, |g| g.written_for(r, &asked)))?;
         Ok(CsvLog {
             writer,
-            groups: table.iter().filter(|g| g.written_for(r)).collect(),
+            groups: table.iter().filter(|g| g.written_for(r, &asked)).collect(),
             field: String::with_capacity(32),
             float: ryu::Buffer::new(),
-            marker,
-            vehicle,
             veh_last: None,
         })
     }
@@ -200,43 +187,18 @@ impl CsvLog {
         vehicle: Option<cueing::VehicleState>,
         marker: Option<&str>,
     ) -> Result<(), csv::Error> {
-        self.fields(r, label, fast)?;
-        if self.vehicle {
-            if vehicle.is_some() {
-                self.veh_last = vehicle;
-            }
-            match self.veh_last {
-                Some(s) => {
-                    self.num(s.t)?;
-                    for v in s.specific_force.iter().chain(s.angular_velocity.iter()) {
-                        self.num(*v)?;
-                    }
-                    match s.attitude {
-                        Some(q) => {
-                            let c = q.quaternion();
-                            for v in [c.w, c.i, c.j, c.k] {
-                                self.num(v)?;
-                            }
-                        }
-                        None => {
-                            for _ in 0..4 {
-                                self.writer.write_field(b"")?;
-                            }
-                        }
-                    }
-                    let bits = super::vehicle::flag_bits(&s.flags);
-                    self.writer.write_field(bits.to_string().as_bytes())?;
-                }
-                None => {
-                    for _ in 0..super::VEHICLE_COLUMNS.len() {
-                        self.writer.write_field(b"")?;
-                    }
-                }
-            }
+        if vehicle.is_some() {
+            self.veh_last = vehicle;
         }
-        if self.marker {
-            self.writer.write_field(marker.unwrap_or("").as_bytes())?;
-        }
+        let veh_last = self.veh_last;
+        let row = Row {
+            record: r,
+            fast,
+            label,
+            vehicle: veh_last.as_ref(),
+            marker,
+        };
+        self.fields(&row)?;
         self.writer.write_record(None::<&[u8]>)
     }
 
@@ -265,22 +227,35 @@ impl CsvLog {
         self.row_marked(r, label, fast, None)
     }
 
-    fn fields(&mut self, r: &TickRecord, label: &str, fast: bool) -> Result<(), csv::Error> {
+    /// The fields of one row, group by group, as the column table says.
+    fn fields(&mut self, row: &Row) -> Result<(), csv::Error> {
         let mut values = [0.0; GROUP_MAX];
         for k in 0..self.groups.len() {
             let g = self.groups[k];
-            if g.kind == Kind::Label {
-                self.writer.write_field(label.as_bytes())?;
-                continue;
+            match g.kind {
+                Kind::Label => {
+                    self.writer.write_field(row.label.as_bytes())?;
+                    continue;
+                }
+                Kind::Marker => {
+                    self.writer
+                        .write_field(row.marker.unwrap_or("").as_bytes())?;
+                    continue;
+                }
+                _ => {}
             }
-            (g.write)(r, fast, &mut values);
+            (g.write)(row, &mut values);
             for &v in &values[..g.names.len()] {
-                if g.kind == Kind::Number {
-                    self.num(v)?;
-                } else {
-                    self.field.clear();
-                    let _ = write!(self.field, "{}", v as u64);
-                    self.writer.write_field(self.field.as_bytes())?;
+                match g.kind {
+                    Kind::Sample | Kind::SampleBits if v.is_nan() => {
+                        self.writer.write_field(b"")?;
+                    }
+                    Kind::Number | Kind::Sample => self.num(v)?,
+                    _ => {
+                        self.field.clear();
+                        let _ = write!(self.field, "{}", v as u64);
+                        self.writer.write_field(self.field.as_bytes())?;
+                    }
                 }
             }
         }
