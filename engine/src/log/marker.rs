@@ -8,6 +8,7 @@
 //! count and the logger thread writes it in that tick's row (several in
 //! one tick are joined by ` | `). Never touched by the control thread.
 
+pub use super::columns::MARKER_COLUMN;
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};

@@ -177,7 +177,11 @@ mod tests {
         let lines: Vec<&str> = text.lines().collect();
         let tail = format!("{},marker", VEHICLE_COLUMNS.join(","));
         assert!(lines[0].ends_with(&tail), "{}", lines[0]);
-        assert!(lines[1].ends_with(",0,0.0,0.0,,,,,,,,,,,,,"), "{}", lines[1]);
+        assert!(
+            lines[1].ends_with(",0,0.0,0.0,,,,,,,,,,,,,"),
+            "{}",
+            lines[1]
+        );
         assert!(
             lines[2].ends_with(",2.0,0.0,0.0,9.81,0.0,0.0,0.0,,,,,1,trial 1"),
             "{}",
