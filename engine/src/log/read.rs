@@ -9,6 +9,7 @@
 //! spaced (one row per tick), and its spacing gives the sample rate.
 
 use super::columns::{Group, Kind, Layout, Place, COLUMNS};
+use super::TickFlags;
 use std::collections::HashMap;
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -170,9 +171,6 @@ impl RunLog {
         }
         let mut log = Self::parse_body(body, &cols, &names, source)?;
         log.cut_at_line = cut_at_line;
-        if names.last() == Some(&super::marker::MARKER_COLUMN) {
-            log.markers = super::marker::read_column(body);
-        }
         Ok(log)
     }
 
@@ -242,6 +240,7 @@ impl RunLog {
         self.label
             .extend(other.label.iter().map(|&l| remap[l as usize]));
         self.flags.append(&mut other.flags);
+        self.markers.append(&mut other.markers);
         for g in self.table {
             if let Place::Field { get_mut, .. } = g.place {
                 let (d, s) = (
@@ -366,6 +365,7 @@ enum Slot {
     Tick,
     Label,
     Flags,
+    Marker,
     /// A number, into numeric column `k` (the table's order).
     Number(usize),
 }
@@ -383,7 +383,8 @@ fn slots(cols: &Layout) -> (Vec<Slot>, usize, Option<usize>) {
                 Kind::Tick => Slot::Tick,
                 Kind::Label => Slot::Label,
                 Kind::Flags => Slot::Flags,
-                Kind::Number | Kind::Count => {
+                Kind::Marker => Slot::Marker,
+                Kind::Number | Kind::Count | Kind::Sample | Kind::SampleBits => {
                     if g.names.name(n) == "t_s" {
                         time = Some(k);
                     }
@@ -400,7 +401,7 @@ fn slots(cols: &Layout) -> (Vec<Slot>, usize, Option<usize>) {
 fn distribute(log: &mut RunLog, cols: &Layout, data: Vec<Vec<f64>>) {
     let mut it = data.into_iter();
     for (g, c) in cols.table.iter().zip(&cols.groups) {
-        if c.is_none() || !matches!(g.kind, Kind::Number | Kind::Count) {
+        if c.is_none() || !g.kind.numeric() {
             continue;
         }
         match g.place {
@@ -468,6 +469,9 @@ fn parse_rows(
     let mut label_ids: HashMap<Vec<u8>, u32> = HashMap::new();
     let mut last_label: (Vec<u8>, u32) = (Vec::new(), 0);
     let mut quoted_field: Vec<u8> = Vec::new();
+    // The markers, by row, until the rows' times are known.
+    let mut markers: Vec<(usize, String)> = Vec::new();
+    let mut rows = 0usize;
     let (mut pos, mut line) = (0, first_line);
     while pos < b.len() {
         // a blank line
@@ -485,6 +489,7 @@ fn parse_rows(
             _ => {}
         }
         let (row, row_line) = (pos, line);
+        rows += 1;
         let short = |line: u64| {
             invalid(format!(
                 "line {line} has {} fields but the header has {width}: the log is damaged there, \
@@ -569,10 +574,15 @@ fn parse_rows(
                         Slot::Tick => log.tick.push(
                             field_integer(f).ok_or_else(|| not_a("a non-negative integer", f))?,
                         ),
-                        Slot::Flags => log.flags.push(
+                        Slot::Marker => {
+                            if !f.is_empty() {
+                                markers.push((rows - 1, String::from_utf8_lossy(f).into_owned()));
+                            }
+                        }
+                        Slot::Flags => log.flags.push(TickFlags::from_bits(
                             field_integer(f).ok_or_else(|| not_a("a non-negative integer", f))?
                                 as u32,
-                        ),
+                        )),
                         _ => {
                             let id = if f.is_empty() {
                                 0
@@ -616,6 +626,10 @@ fn parse_rows(
         }
     }
     distribute(&mut log, cols, data);
+    log.markers = markers
+        .into_iter()
+        .filter_map(|(row, text)| Some((*log.t.get(row)?, text)))
+        .collect();
     Ok(log)
 }
 
@@ -884,7 +898,7 @@ mod tests {
             s.current[7][i] = f64::MAX / (x + 1.0);
             s.true_pose[2][i] = 5e-324 * (i % 3) as f64;
             s.imu[1][i] = -9.80665 + 1e-9 * x;
-            s.flags[i] = (i % 5) as u32 * 1024;
+            s.flags[i] = TickFlags::from_bits((i % 5) as u32 * 1024);
         }
         let csv = s.to_csv();
         let log = RunLog::from_reader(csv.as_bytes(), "mem").unwrap();
