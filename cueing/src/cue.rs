@@ -11,6 +11,7 @@
 //! assert_eq!(c.step(Some(&at_rest)), [0.0; 6]);
 //! ```
 
+use crate::optimal::OptimalCueing;
 use crate::vehicle::VehicleState;
 use crate::washout::ClassicalWashout;
 pub use crate::washout::{Mode, Target};
@@ -59,5 +60,29 @@ impl Cueing for ClassicalWashout {
 
     fn name(&self) -> &'static str {
         "classical"
+    }
+}
+
+impl Cueing for OptimalCueing {
+    /// Not real-time: an update solves four small programs (see
+    /// [`crate::optimal`]); the engine steps it on the script thread.
+    fn step(&mut self, sample: Option<&VehicleState>) -> Target {
+        OptimalCueing::step(self, sample)
+    }
+
+    fn rate_hz(&self) -> f64 {
+        OptimalCueing::rate_hz(self)
+    }
+
+    fn mode(&self) -> Mode {
+        OptimalCueing::mode(self)
+    }
+
+    fn spikes(&self) -> u64 {
+        OptimalCueing::spikes(self)
+    }
+
+    fn name(&self) -> &'static str {
+        "optimal"
     }
 }

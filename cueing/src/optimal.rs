@@ -559,6 +559,11 @@ impl OptimalCueing {
         &self.p
     }
 
+    /// The rate it is stepped at (Hz).
+    pub fn rate_hz(&self) -> f64 {
+        1.0 / self.dt
+    }
+
     /// Updates that solved their programs.
     pub fn solves(&self) -> u64 {
         self.solves

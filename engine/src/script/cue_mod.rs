@@ -10,9 +10,11 @@
 //!   writes), found beside the script like a `trajectory` file;
 //! - `cue(source)`, `cue(source, #{ … })`: the cue of a source, played by
 //!   `play(cue)`. Options: a `preset` ("car", "rally", "flight"; their
-//!   values in `stdlib/cueing.rhai`), the `algorithm` ("classical", or
-//!   "optimal"), each block's parameters (see [`CUE_KEYS`]) and, for a
-//!   live source, `end_after_silence` (s).
+//!   values in `stdlib/cueing.rhai`), the `algorithm` ("classical", the
+//!   washout at the control rate, or "optimal", the model-predictive
+//!   cueing at [`OPTIMAL_HZ`] with the robot's own velocity and
+//!   acceleration limits as its constraints), each block's parameters
+//!   (see [`CUE_KEYS`]) and, for a live source, `end_after_silence` (s).
 //!
 //! `play(cue)` runs the cue source ([`crate::source::cue`]): a recorded
 //! drive plays on its own clock (a motion of known length that `check`
@@ -32,7 +34,10 @@ use crate::pose::State;
 use crate::robot::{PoseLimits, RobotModel};
 use crate::source::{CueSource, LiveVehicle, RecordedVehicle};
 use crate::source::{PlayError, Sampler, Stop, MAX_PROGRAM_DURATION};
-use cueing::{ClassicalWashout, Cueing, Game, VehicleState, WashoutParams};
+use cueing::{
+    ClassicalWashout, Cueing, EngineLimits, Game, OptimalCueing, OptimalParams, VehicleState,
+    WashoutParams,
+};
 use rhai::{Dynamic, Engine, FuncRegistration, ImmutableString, Map, Module, NativeCallContext};
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -40,6 +45,14 @@ use std::time::{Duration, Instant};
 
 /// Setpoints a live cue keeps queued ahead of the platform: 2 ms.
 pub const LIVE_LEAD: usize = 2;
+
+/// Setpoints a live optimal cue keeps queued: 20 ms, room for an update's
+/// four programs at their time limit (2 ms each) and a loaded machine.
+pub const LIVE_LEAD_OPTIMAL: usize = 20;
+
+/// The optimal cueing's update rate (Hz): an update every 10 control
+/// periods; the cue source's smoothing and tracking interpolate to 1 kHz.
+pub const OPTIMAL_HZ: f64 = 100.0;
 
 /// How long a recorded drive's cue may take to settle at neutral after
 /// its last sample (s): the washout's hold and return take 3.1 s.
@@ -93,7 +106,15 @@ pub enum Algorithm {
 pub struct ScriptCue {
     pub source: VehicleSource,
     pub algorithm: Algorithm,
+    /// The washout's parameters: the classical algorithm's, and the
+    /// optimal one's safety state machine, conditioning, workspace, tilt
+    /// limit and rate.
     pub params: WashoutParams,
+    /// The optimal cueing's own scales (its other parameters are
+    /// [`OptimalParams::default`]'s; its washout is `params`, its limits
+    /// the robot's).
+    pub optimal_force_scale: f64,
+    pub optimal_rate_scale: f64,
     /// A live cue ends after this much silence (s); `None`: on a stop only.
     pub end_after_silence: Option<f64>,
 }
@@ -109,6 +130,8 @@ pub const CUE_KEYS: &[&str] = &[
     "rotation",
     "force_scale",
     "rate_scale",
+    "optimal_force_scale",
+    "optimal_rate_scale",
     "translation_gain",
     "translation_hp",
     "translation_zeta",
@@ -308,6 +331,11 @@ fn cue(source: VehicleSource, opts: Option<&Map>) -> HostResult<ScriptCue> {
     }
     set!("force_scale", 0.0, 2.0, "", p.force_scale);
     set!("rate_scale", 0.0, 2.0, "", p.rate_scale);
+    let o_defaults = OptimalParams::default();
+    let mut optimal_force_scale = o_defaults.force_scale;
+    let mut optimal_rate_scale = o_defaults.rate_scale;
+    set!("optimal_force_scale", 0.0, 2.0, "", optimal_force_scale);
+    set!("optimal_rate_scale", 0.0, 2.0, "", optimal_rate_scale);
     set!(
         "translation_hp",
         0.1,
@@ -373,6 +401,7 @@ fn cue(source: VehicleSource, opts: Option<&Map>) -> HostResult<ScriptCue> {
     }
     if flag(o, "rotation")? == Some(false) {
         p.rate_scale = 0.0;
+        optimal_rate_scale = 0.0;
     }
     let end_after_silence = ranged(o, "end_after_silence", 0.0, 86_400.0, " s")?;
     if end_after_silence.is_some() && matches!(source, VehicleSource::Recorded { .. }) {
@@ -384,18 +413,43 @@ fn cue(source: VehicleSource, opts: Option<&Map>) -> HostResult<ScriptCue> {
         source,
         algorithm,
         params: p,
+        optimal_force_scale,
+        optimal_rate_scale,
         end_after_silence,
     })
 }
 
-/// The algorithm of `c`, stepped `rate_hz` times a second.
-fn algorithm(c: &ScriptCue, rate_hz: f64) -> Result<Box<dyn Cueing>, PlayError> {
+/// The algorithm of `c`: the classical washout stepped at the control
+/// rate `control_hz`, or the optimal cueing at [`OPTIMAL_HZ`] within the
+/// robot's velocity and acceleration `limits`.
+fn algorithm(
+    c: &ScriptCue,
+    control_hz: f64,
+    limits: &PoseLimits,
+) -> Result<Box<dyn Cueing>, PlayError> {
     match c.algorithm {
-        Algorithm::Classical => Ok(Box::new(ClassicalWashout::new(c.params, rate_hz))),
-        Algorithm::Optimal => Err(Stop::Refused(
-            "cue: the optimal (model-predictive) cueing is not built into this mpscript: use algorithm \"classical\"".into(),
-        )
-        .into()),
+        Algorithm::Classical => Ok(Box::new(ClassicalWashout::new(c.params, control_hz))),
+        Algorithm::Optimal => {
+            let p = optimal_params(c, limits);
+            let cue = OptimalCueing::new(p, OPTIMAL_HZ.min(control_hz))
+                .map_err(|e| Stop::Refused(format!("cue: {e}")))?;
+            Ok(Box::new(cue))
+        }
+    }
+}
+
+/// The optimal cueing's parameters for `c`: its washout, its scales and
+/// the robot's own limits of the pose.
+pub fn optimal_params(c: &ScriptCue, limits: &PoseLimits) -> OptimalParams {
+    OptimalParams {
+        washout: c.params,
+        limits: EngineLimits {
+            velocity: limits.velocity,
+            acceleration: limits.acceleration,
+        },
+        force_scale: c.optimal_force_scale,
+        rate_scale: c.optimal_rate_scale,
+        ..OptimalParams::default()
     }
 }
 
@@ -437,14 +491,15 @@ fn play_cue(
     origin: u32,
 ) -> Result<(), PlayError> {
     let dt = p.dt();
-    let algo = algorithm(c, 1.0 / dt)?;
+    let limits = limits_of(session);
+    let algo = algorithm(c, 1.0 / dt, &limits)?;
     let last = p.last();
     let from = State {
         p: last.p,
         v: last.v,
         a: last.a,
     };
-    let mut src = CueSource::new(algo, &limits_of(session), dt, from);
+    let mut src = CueSource::new(algo, &limits, dt, from);
     session
         .played_cue
         .store(true, std::sync::atomic::Ordering::Relaxed);
@@ -522,7 +577,7 @@ fn play_cue(
 }
 
 /// The live cue's loop: take what arrived, keep the ring [`LIVE_LEAD`]
-/// deep (or, for a sink without a ring, one setpoint per period of the
+/// deep ([`LIVE_LEAD_OPTIMAL`] for the optimal cueing) (or, for a sink without a ring, one setpoint per period of the
 /// wall clock), say what is wrong once a second, end on silence.
 fn play_live(
     p: &mut Sampler,
@@ -534,6 +589,10 @@ fn play_live(
     origin: u32,
 ) -> Result<(), PlayError> {
     let dt = p.dt();
+    let lead = match c.algorithm {
+        Algorithm::Classical => LIVE_LEAD,
+        Algorithm::Optimal => LIVE_LEAD_OPTIMAL,
+    };
     let start = Instant::now();
     let mut last_motion = start;
     let mut arrived = Vec::with_capacity(64);
@@ -552,7 +611,7 @@ fn play_live(
             silent_said = false;
         }
         let due = match p.queued() {
-            Some(q) => LIVE_LEAD.saturating_sub(q) as u64,
+            Some(q) => lead.saturating_sub(q) as u64,
             None => ((start.elapsed().as_secs_f64() / dt) as u64).saturating_sub(pushed),
         };
         for _ in 0..due {
@@ -706,6 +765,36 @@ mod tests {
         }
     }
 
+    /// The optimal cueing plays a recorded brake from a script: nose down
+    /// (positive pitch) within its tilt limit and the workspace, its
+    /// setpoints continuous, and back at home at the end.
+    #[test]
+    fn an_optimal_brake_pitches_nose_down_within_the_workspace_and_ends_at_home() {
+        let sink = run("play(cue(maneuver(\"brake\"), #{ algorithm: \"optimal\" }));").unwrap();
+        let sps = &sink.setpoints;
+        let peak = sps.iter().map(|s| s.pose[4]).fold(f64::MIN, f64::max);
+        assert!(peak > 2f64.to_radians(), "pitch peaked at {peak} rad");
+        let ws = cueing::Workspace::default();
+        for s in sps {
+            for a in 0..3 {
+                assert!(
+                    s.pose[a].abs() <= ws.translation_mm[a] * 1e-3 + 1e-6,
+                    "{:?}",
+                    s.pose
+                );
+                assert!(
+                    s.pose[3 + a].abs() <= ws.rotation_deg[a].to_radians() + 1e-6,
+                    "{:?}",
+                    s.pose
+                );
+            }
+        }
+        assert!(sps.last().unwrap().pose.iter().all(|v| v.abs() < 1e-5));
+        if let Some((i, what)) = crate::source::discontinuity(sps, 1e-3, 1e-6, 1e-3) {
+            panic!("jump at {i}: {what}");
+        }
+    }
+
     /// The stdlib's presets are the engine's: `cue(src, cueing::car())`
     /// plays exactly what `cue(src, #{ preset: "car" })` does.
     #[test]
@@ -760,8 +849,12 @@ mod tests {
                 "is not an IP address",
             ),
             (
-                "play(cue(maneuver(\"brake\"), #{ algorithm: \"optimal\" }));",
-                "optimal (model-predictive) cueing is not built",
+                "play(cue(maneuver(\"brake\"), #{ algorithm: \"mpc\" }));",
+                "unknown algorithm \"mpc\": \"classical\" (the washout, the default) or \"optimal\"",
+            ),
+            (
+                "play(cue(maneuver(\"brake\"), #{ optimal_force_scale: 3 }));",
+                "optimal_force_scale = 3 is out of range",
             ),
             ("play(cue(vehicle(\"missing.csv\")));", "vehicle:"),
         ] {
