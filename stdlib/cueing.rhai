@@ -46,6 +46,17 @@ fn car() {
         return_after: 1.0,
         return_time: 2.0,
         ramp: 2.0,
+        // Additive effects, 1–10 Hz heave and roll added after the cueing
+        // (0 switches one off; `effects: false` all of them):
+        // road texture from the suspension travel (mm of platform per mm
+        // of travel in the band), kerbs from the rumble strips (mm of
+        // vibration per unit of rumble, at kerb_hz Hz), engine vibration
+        // from the engine speed (mm at engine_rpm_max rev/min, 2 to 10 Hz).
+        road_gain: 0.3,
+        kerb_gain: 0.3,
+        kerb_hz: 8.0,
+        engine_gain: 0.05,
+        engine_rpm_max: 8000.0,
     }
 }
 
@@ -58,6 +69,8 @@ fn rally() {
     o.translation_gain = [0.15, 0.15, 0.15];
     o.tilt_lp = 4.0;
     o.force_spike = 12.0;
+    o.road_gain = 0.5;
+    o.kerb_gain = 0.4;
     o
 }
 
@@ -71,6 +84,9 @@ fn flight() {
     o.rotation_hp = 0.5;
     o.tilt_max = 12.0;
     o.translation_hp = 4.0;
+    o.road_gain = 0.2;
+    o.kerb_gain = 0.0;
+    o.engine_gain = 0.03;
     o
 }
 

@@ -248,3 +248,85 @@ fn check_checks_a_recorded_drive_like_any_script() {
     assert!(out.status.success(), "{so}\n{}", text(&out.stderr));
     assert!(so.contains("ok, within every limit"), "{so}");
 }
+
+/// The peak |value| of `column` in the log `logged`.
+fn peak_of(logged: &str, column: &str) -> f64 {
+    let header: Vec<&str> = logged.lines().next().unwrap().split(',').collect();
+    let i = header.iter().position(|h| *h == column).unwrap();
+    logged
+        .lines()
+        .skip(1)
+        .filter_map(|l| l.split(',').nth(i)?.parse::<f64>().ok())
+        .fold(0.0f64, |m, v| m.max(v.abs()))
+}
+
+/// A recorded brake cued by the optimal (model-predictive) cueing runs end
+/// to end on the kinematic backend: exit 0, the nose pitched down, every
+/// setpoint within the cue's workspace (±20 mm, ±12°); `check` finds it
+/// within every limit.
+#[test]
+fn an_optimal_brake_runs_end_to_end_within_the_limits() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = dir.path().join("brake.rhai");
+    std::fs::write(
+        &script,
+        "play(cue(maneuver(\"brake\"), #{ preset: \"car\", algorithm: \"optimal\" }));\n",
+    )
+    .unwrap();
+    let log = dir.path().join("brake.csv");
+    let out = bin()
+        .args([
+            "run",
+            script.to_str().unwrap(),
+            "--backend",
+            "kinematic",
+            "--fast",
+        ])
+        .args(["--log", log.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let (so, se) = (text(&out.stdout), text(&out.stderr));
+    assert_eq!(out.status.code(), Some(0), "{so}\n{se}");
+    let logged = std::fs::read_to_string(&log).unwrap();
+    let pitch = peak_of(&logged, "setpoint_pitch_deg");
+    assert!(pitch > 2.0, "the brake pitches the platform: {pitch}°");
+    for (c, max) in [
+        ("setpoint_x_mm", 20.0),
+        ("setpoint_y_mm", 20.0),
+        ("setpoint_z_mm", 20.0),
+        ("setpoint_roll_deg", 12.0),
+        ("setpoint_pitch_deg", 12.0),
+        ("setpoint_yaw_deg", 12.0),
+    ] {
+        let p = peak_of(&logged, c);
+        assert!(p <= max + 1e-3, "{c}: {p}");
+    }
+    let out = bin()
+        .args(["check", script.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let so = text(&out.stdout);
+    assert!(out.status.success(), "{so}\n{}", text(&out.stderr));
+    assert!(so.contains("ok, within every limit"), "{so}");
+}
+
+/// The additive effects at their largest gains over the kerbs maneuver
+/// are checked like any motion, and stay within every limit of the
+/// platform.
+#[test]
+fn the_largest_effects_over_kerbs_stay_within_every_limit() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = dir.path().join("kerbs.rhai");
+    std::fs::write(
+        &script,
+        "play(cue(maneuver(\"kerbs\"), #{ preset: \"rally\", road_gain: 2, kerb_gain: 2, engine_gain: 1 }));\n",
+    )
+    .unwrap();
+    let out = bin()
+        .args(["check", script.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let so = text(&out.stdout);
+    assert!(out.status.success(), "{so}\n{}", text(&out.stderr));
+    assert!(so.contains("ok, within every limit"), "{so}");
+}

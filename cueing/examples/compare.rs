@@ -3,11 +3,18 @@
 //! packets at 60/s, the cueing at 100 Hz, the same workspace), offline —
 //! the platform follows each pose target exactly — and what the occupant
 //! would feel compared with the vehicle's motion scaled to the platform's
-//! reach (0.3; `--scale S` to change it). `--classical-scale S` sets the
-//! classical washout's force scale (its default is 0.6). Prints a Markdown
-//! table.
+//! reach (0.3; `--scale S` to change it). Prints a Markdown table.
 //!
-//! `cargo run --release -p mpscript-cueing --example compare`
+//! The cueings' parameters are their defaults (the "car" preset's), or:
+//! `--classical-scale S` the classical washout's force scale (0.6),
+//! `--tilt-lp W` its tilt low-pass corner (rad/s; 3), `--translation-gain G`
+//! its translation gain (0.1), `--translation-hp W` its translation
+//! high-pass corner (rad/s; 5), `--optimal-scale S` the optimal cueing's
+//! force scale (0.15). docs/cueing.md's second table is
+//! `--classical-scale 0.05 --tilt-lp 15 --translation-gain 0.3
+//! --translation-hp 4 --optimal-scale 0.05`.
+//!
+//! `cargo run --release -p mpscript-cueing --example compare [-- FLAGS]`
 
 use cueing::evaluate::{run, Figures, Settings};
 use cueing::maneuver::Maneuver;
@@ -16,13 +23,23 @@ use cueing::{ClassicalWashout, OptimalCueing, OptimalParams};
 fn main() {
     let mut args = std::env::args().skip(1);
     let mut scale = 0.3;
-    let mut classical_scale = None;
+    let mut p = OptimalParams {
+        // Offline: the solver has the time it needs (the time per update
+        // is the benchmark's).
+        solver_time_limit_s: f64::INFINITY,
+        ..OptimalParams::default()
+    };
+    let mut classical = p.washout;
     while let Some(a) = args.next() {
         match (a.as_str(), args.next().map(|v| v.parse::<f64>())) {
             ("--scale", Some(Ok(v))) if v > 0.0 => scale = v,
-            ("--classical-scale", Some(Ok(v))) if v > 0.0 => classical_scale = Some(v),
+            ("--classical-scale", Some(Ok(v))) if v > 0.0 => classical.force_scale = v,
+            ("--tilt-lp", Some(Ok(v))) if v > 0.0 => classical.tilt_lp_rad_s = v,
+            ("--translation-gain", Some(Ok(v))) if v >= 0.0 => classical.translation_gain = [v; 3],
+            ("--translation-hp", Some(Ok(v))) if v > 0.0 => classical.translation_hp_rad_s = v,
+            ("--optimal-scale", Some(Ok(v))) if v > 0.0 => p.force_scale = v,
             _ => {
-                eprintln!("usage: compare [--scale S] [--classical-scale S] (S > 0: the vehicle's motion the platform's is compared with; the classical washout's force scale)");
+                eprintln!("usage: compare [--scale S] [--classical-scale S] [--tilt-lp W] [--translation-gain G] [--translation-hp W] [--optimal-scale S] (S > 0: the vehicle's scale the platform is compared with, the classical washout's and the optimal cueing's force scales; W rad/s)");
                 std::process::exit(2);
             }
         }
@@ -31,20 +48,14 @@ fn main() {
         vehicle_scale: scale,
         ..Settings::default()
     };
-    // Offline: the solver has the time it needs (the time per update is
-    // the benchmark's).
-    let p = OptimalParams {
-        solver_time_limit_s: f64::INFINITY,
-        ..OptimalParams::default()
-    };
-    let mut classical = p.washout;
-    if let Some(v) = classical_scale {
-        classical.force_scale = v;
-    }
     let ws = &p.washout.workspace;
     println!(
-        "vehicle scale {scale}, classical force scale {}",
-        classical.force_scale
+        "vehicle scale {scale}; classical force scale {}, tilt low-pass {} rad/s, translation gain {}, translation high-pass {} rad/s; optimal force scale {}",
+        classical.force_scale,
+        classical.tilt_lp_rad_s,
+        classical.translation_gain[0],
+        classical.translation_hp_rad_s,
+        p.force_scale
     );
     println!("perceived specific force x and y (otolith), angular velocity (canal)\n");
     println!("| maneuver | cueing | correlation | RMSE (m/s²) | delay (ms) | false cues: force / rotation | tilt rate max (°/s) | workspace use | rate RMSE (°/s) |");

@@ -11,6 +11,8 @@
 //! - [`filter`]: the filter blocks (second-order sections, rate limiter);
 //! - [`condition`]: the input clamp and the per-axis spike limiter;
 //! - [`cue`]: the [`Cueing`] trait every cueing algorithm meets;
+//! - [`effects`]: the additive effects (road texture, kerbs, engine
+//!   vibration) added after the algorithm;
 //! - [`washout`]: the classical washout with its safety state machine;
 //! - [`optimal`]: the optimal (model-predictive) cueing inside the same
 //!   safety state machine;
@@ -37,6 +39,7 @@ pub mod condition;
 pub mod cue;
 pub mod decoders;
 pub mod drive;
+pub mod effects;
 pub mod evaluate;
 pub mod f1;
 pub mod filter;
@@ -52,6 +55,7 @@ pub mod xplane;
 pub use adapter::{Adapter, DecodeError, Game, Tally};
 pub use cue::Cueing;
 pub use decoders::decoder;
+pub use effects::{EffectParams, EffectRenderer};
 pub use optimal::{EngineLimits, OptimalCueing, OptimalParams};
 pub use vehicle::{Effects, Flags, VehicleState, G};
 pub use washout::{ClassicalWashout, Target, WashoutParams, Workspace};

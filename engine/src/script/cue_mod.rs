@@ -14,7 +14,9 @@
 //!   washout at the control rate, or "optimal", the model-predictive
 //!   cueing at [`OPTIMAL_HZ`] with the robot's own velocity and
 //!   acceleration limits as its constraints), each block's parameters
-//!   (see [`CUE_KEYS`]) and, for a live source, `end_after_silence` (s).
+//!   (see [`CUE_KEYS`]), the additive effects' gains (`road_gain`,
+//!   `kerb_gain`, `engine_gain`; `effects: false` switches them off) and,
+//!   for a live source, `end_after_silence` (s).
 //!
 //! `play(cue)` runs the cue source ([`crate::source::cue`]): a recorded
 //! drive plays on its own clock (a motion of known length that `check`
@@ -35,8 +37,8 @@ use crate::robot::{PoseLimits, RobotModel};
 use crate::source::{CueSource, LiveVehicle, RecordedVehicle};
 use crate::source::{PlayError, Sampler, Stop, MAX_PROGRAM_DURATION};
 use cueing::{
-    ClassicalWashout, Cueing, EngineLimits, Game, OptimalCueing, OptimalParams, VehicleState,
-    WashoutParams,
+    ClassicalWashout, Cueing, EffectParams, EngineLimits, Game, OptimalCueing, OptimalParams,
+    VehicleState, WashoutParams,
 };
 use rhai::{Dynamic, Engine, FuncRegistration, ImmutableString, Map, Module, NativeCallContext};
 use std::net::SocketAddr;
@@ -115,6 +117,8 @@ pub struct ScriptCue {
     /// the robot's).
     pub optimal_force_scale: f64,
     pub optimal_rate_scale: f64,
+    /// The additive effects added after the algorithm.
+    pub effects: EffectParams,
     /// A live cue ends after this much silence (s); `None`: on a stop only.
     pub end_after_silence: Option<f64>,
 }
@@ -153,6 +157,12 @@ pub const CUE_KEYS: &[&str] = &[
     "return_after",
     "return_time",
     "ramp",
+    "effects",
+    "road_gain",
+    "kerb_gain",
+    "kerb_hz",
+    "engine_gain",
+    "engine_rpm_max",
 ];
 
 fn game_of(name: &str) -> HostResult<Game> {
@@ -302,16 +312,18 @@ fn cue(source: VehicleSource, opts: Option<&Map>) -> HostResult<ScriptCue> {
     let empty = Map::new();
     let o = opts.unwrap_or(&empty);
     check_keys(o, CUE_KEYS, "cue")?;
-    let mut p = match opt_str(o, "preset", "cue")? {
-        None => WashoutParams::default(),
-        Some(name) => WashoutParams::preset(&name).map_or_else(
-            || {
-                err(format!(
-                    "cue: unknown preset \"{name}\": the presets are \"car\", \"rally\" and \"flight\" (stdlib/cueing.rhai lists their values)"
-                ))
-            },
-            Ok,
-        )?,
+    let (mut p, mut fx) = match opt_str(o, "preset", "cue")? {
+        None => (WashoutParams::default(), EffectParams::default()),
+        Some(name) => WashoutParams::preset(&name)
+            .zip(EffectParams::preset(&name))
+            .map_or_else(
+                || {
+                    err(format!(
+                        "cue: unknown preset \"{name}\": the presets are \"car\", \"rally\" and \"flight\" (stdlib/cueing.rhai lists their values)"
+                    ))
+                },
+                Ok,
+            )?,
     };
     let algorithm = match opt_str(o, "algorithm", "cue")?.as_deref() {
         None | Some("classical") => Algorithm::Classical,
@@ -366,6 +378,25 @@ fn cue(source: VehicleSource, opts: Option<&Map>) -> HostResult<ScriptCue> {
     set!("return_after", 0.1, 10.0, " s", p.return_after_s);
     set!("return_time", 1.0, 10.0, " s", p.return_s);
     set!("ramp", 1.0, 10.0, " s", p.ramp_s);
+    set!("road_gain", 0.0, 2.0, " mm/mm", fx.road_gain);
+    set!("kerb_gain", 0.0, 2.0, " mm", fx.kerb_mm);
+    set!("kerb_hz", 1.0, 10.0, " Hz", fx.kerb_hz);
+    set!("engine_gain", 0.0, 1.0, " mm", fx.engine_mm);
+    set!(
+        "engine_rpm_max",
+        1000.0,
+        25000.0,
+        " rev/min",
+        fx.engine_rpm_max
+    );
+    if flag(o, "effects")? == Some(false) {
+        fx = EffectParams {
+            road_gain: 0.0,
+            kerb_mm: 0.0,
+            engine_mm: 0.0,
+            ..fx
+        };
+    }
     if let Some(v) = o.get("translation_gain") {
         let g = three(v, "cue: translation_gain")?;
         if g.iter().any(|g| !(0.0..=1.0).contains(g)) {
@@ -415,6 +446,7 @@ fn cue(source: VehicleSource, opts: Option<&Map>) -> HostResult<ScriptCue> {
         params: p,
         optimal_force_scale,
         optimal_rate_scale,
+        effects: fx,
         end_after_silence,
     })
 }
@@ -499,7 +531,7 @@ fn play_cue(
         v: last.v,
         a: last.a,
     };
-    let mut src = CueSource::new(algo, &limits, dt, from);
+    let mut src = CueSource::new(algo, &limits, dt, from).with_effects(c.effects);
     session
         .played_cue
         .store(true, std::sync::atomic::Ordering::Relaxed);
@@ -792,6 +824,46 @@ mod tests {
         assert!(sps.last().unwrap().pose.iter().all(|v| v.abs() < 1e-5));
         if let Some((i, what)) = crate::source::discontinuity(sps, 1e-3, 1e-6, 1e-3) {
             panic!("jump at {i}: {what}");
+        }
+    }
+
+    /// The amplitude (m) of `x`'s component at `f` Hz (1 kHz samples).
+    fn amplitude_at(x: &[f64], f: f64) -> f64 {
+        let (mut c, mut s) = (0.0, 0.0);
+        for (k, v) in x.iter().enumerate() {
+            let ph = std::f64::consts::TAU * f * k as f64 * 1e-3;
+            c += v * ph.cos();
+            s += v * ph.sin();
+        }
+        2.0 * (c * c + s * s).sqrt() / x.len() as f64
+    }
+
+    /// The kerbs maneuver's first kerb (3 s to 4 s) vibrates the platform
+    /// vertically at the kerb effect's 8 Hz, within the 1–10 Hz band, by
+    /// about its gain (0.3 mm; 0.28 after the 30 Hz filter); with the gain
+    /// 0 nothing is there, and before the kerb neither.
+    #[test]
+    fn a_kerb_vibrates_the_platform_at_its_frequency_and_with_no_gain_not_at_all() {
+        let z_of = |opts: &str| -> Vec<f64> {
+            let sink = run(&format!("play(cue(maneuver(\"kerbs\"), #{{ {opts} }}));")).unwrap();
+            sink.setpoints.iter().map(|s| s.pose[2]).collect()
+        };
+        let on = z_of("road_gain: 0, engine_gain: 0");
+        let off = z_of("kerb_gain: 0, road_gain: 0, engine_gain: 0");
+        let kerb = |z: &[f64]| amplitude_at(&z[3100..3900], 8.0);
+        assert!((0.2e-3..0.35e-3).contains(&kerb(&on)), "{} m", kerb(&on));
+        assert!(kerb(&off) < 0.01e-3, "{} m", kerb(&off));
+        assert!(
+            amplitude_at(&on[1000..2900], 8.0) < 0.01e-3,
+            "none before the kerb"
+        );
+        // Within the band: nothing at 15 Hz or above from the kerb effect.
+        let diff: Vec<f64> = on.iter().zip(&off).map(|(a, b)| a - b).collect();
+        for f in [15.0, 30.0, 60.0] {
+            assert!(
+                amplitude_at(&diff[3100..3900], f) < 0.1 * kerb(&on),
+                "{f} Hz"
+            );
         }
     }
 

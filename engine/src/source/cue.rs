@@ -24,6 +24,15 @@
 //!    last one's plus the mean of their velocities over the period (what
 //!    the engine's continuity checks expect of a motion); it stays within
 //!    half a period's motion of the tracking's own pose.
+//! 6. **Additive effects** ([`CueSource::with_effects`],
+//!    [`cueing::effects`]): road texture, kerbs and engine vibration
+//!    (1–10 Hz, heave and roll) rendered every control period from the
+//!    newest sample's effect inputs, on only while the algorithm is active,
+//!    followed by a critically damped second-order filter at [`SMOOTH_HZ`]
+//!    integrated by the trapezoid (an 8 Hz vibration keeps 93 % of its
+//!    amplitude), and added to the setpoint — after the 10 Hz tracking,
+//!    which would halve them. The sum goes to the engine's limits and
+//!    safety filter like any setpoint.
 //!
 //! A cue of a live source is open-ended and not checked ahead by a dry run
 //! ([`CueSource::OPEN_ENDED`], [`CueSource::BRAKE_AHEAD`]); a recorded drive's
@@ -59,7 +68,7 @@ use crate::pose::State;
 use crate::robot::PoseLimits;
 use crate::units::coords_to_si;
 use cueing::cue::{Mode, Target};
-use cueing::{Cueing, VehicleState};
+use cueing::{Cueing, EffectParams, EffectRenderer, VehicleState};
 
 /// Corner of the smoothing low-pass (Hz).
 pub const SMOOTH_HZ: f64 = 30.0;
@@ -83,6 +92,33 @@ impl Smooth {
     }
 }
 
+/// A critically damped second-order low-pass at [`SMOOTH_HZ`] per axis,
+/// integrated by the trapezoid: each step's pose is the last one's plus the
+/// mean of their velocities (the setpoints' own rule), exactly.
+#[derive(Clone, Copy, Debug, Default)]
+struct Follow {
+    s: State,
+}
+
+impl Follow {
+    fn step(&mut self, x: &[f64; 6], dt: f64) -> State {
+        let w = 2.0 * std::f64::consts::PI * SMOOTH_HZ;
+        let s = &mut self.s;
+        for i in 0..6 {
+            let (p0, v0, a0) = (s.p[i], s.v[i], s.a[i]);
+            // a₁ = w²(x − p₁) − 2w v₁ with p₁, v₁ the trapezoid's of a₀, a₁.
+            let rhs = w * w * (x[i] - p0 - dt * v0 - 0.25 * dt * dt * a0)
+                - 2.0 * w * (v0 + 0.5 * dt * a0);
+            let a1 = rhs / (1.0 + w * dt + 0.25 * w * w * dt * dt);
+            let v1 = v0 + 0.5 * dt * (a0 + a1);
+            s.p[i] = p0 + 0.5 * dt * (v0 + v1);
+            s.v[i] = v1;
+            s.a[i] = a1;
+        }
+        *s
+    }
+}
+
 /// A cueing algorithm's poses as setpoints (see the module's front page).
 pub struct CueSource {
     algo: Box<dyn Cueing>,
@@ -103,6 +139,8 @@ pub struct CueSource {
     out: State,
     offered: u64,
     superseded: u64,
+    /// The additive effects and their filter's state, when any is on.
+    effects: Option<(EffectRenderer, Follow)>,
 }
 
 impl CueSource {
@@ -130,7 +168,17 @@ impl CueSource {
             out: from,
             offered: 0,
             superseded: 0,
+            effects: None,
         }
+    }
+
+    /// The cue with additive effects `p` (none when every gain is 0),
+    /// added after the tracking (the front page's step 6).
+    pub fn with_effects(mut self, p: EffectParams) -> Self {
+        self.effects = p
+            .any()
+            .then(|| (EffectRenderer::new(p, self.dt), Follow::default()));
+        self
     }
 
     /// A motion sample arrived: the next algorithm step takes it (or a
@@ -149,8 +197,11 @@ impl CueSource {
         if self.ticks % self.every == 0 {
             let s = self.pending.take();
             self.took = s.is_some();
-            if s.is_some() {
-                self.taken = s;
+            if let Some(s) = &s {
+                self.taken = Some(*s);
+                if let Some((fx, _)) = &mut self.effects {
+                    fx.offer(s);
+                }
             }
             self.target = self.algo.step(s.as_ref());
         }
@@ -167,15 +218,31 @@ impl CueSource {
             o.v[i] = v;
             o.a[i] = a[i];
         }
-        SourceStep {
-            state: self.out,
-            ..step
+        let mut state = self.out;
+        if let Some((fx, follow)) = &mut self.effects {
+            let on = self.algo.mode() == Mode::Active;
+            let e = follow.step(&coords_to_si(fx.step(on)), self.dt);
+            for i in 0..6 {
+                state.p[i] += e.p[i];
+                state.v[i] += e.v[i];
+                state.a[i] += e.a[i];
+            }
         }
+        SourceStep { state, ..step }
     }
 
-    /// The last setpoint's state (m, m/s, m/s²; rad, …, relative to home).
+    /// The last setpoint's state (m, m/s, m/s²; rad, …, relative to home),
+    /// the effects included.
     pub fn output(&self) -> State {
-        self.out
+        let mut s = self.out;
+        if let Some((_, f)) = &self.effects {
+            for i in 0..6 {
+                s.p[i] += f.s.p[i];
+                s.v[i] += f.s.v[i];
+                s.a[i] += f.s.a[i];
+            }
+        }
+        s
     }
 
     /// The algorithm's pose target now (mm, deg).
@@ -232,7 +299,7 @@ impl CueSource {
     /// target is home, and the setpoints have come to rest there (within
     /// 1 µm, 1 µm/s).
     pub fn settled(&self) -> bool {
-        let out = self.out;
+        let out = self.output();
         matches!(self.algo.mode(), Mode::Neutral | Mode::Waiting)
             && self.target.iter().all(|v| v.abs() < 1e-9)
             && self.smooth.p.iter().all(|v| v.abs() < 1e-7)
