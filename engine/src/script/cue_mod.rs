@@ -846,7 +846,11 @@ mod tests {
     fn a_kerb_vibrates_the_platform_at_its_frequency_and_with_no_gain_not_at_all() {
         let z_of = |opts: &str| -> Vec<f64> {
             let sink = run(&format!("play(cue(maneuver(\"kerbs\"), #{{ {opts} }}));")).unwrap();
-            sink.setpoints.iter().map(|s| s.pose[2]).collect()
+            let sps = &sink.setpoints;
+            if let Some((i, what)) = crate::source::discontinuity(sps, 1e-3, 1e-6, 1e-3) {
+                panic!("{opts}: jump at {i}: {what}");
+            }
+            sps.iter().map(|s| s.pose[2]).collect()
         };
         let on = z_of("road_gain: 0, engine_gain: 0");
         let off = z_of("kerb_gain: 0, road_gain: 0, engine_gain: 0");

@@ -60,8 +60,9 @@
 //! ```
 //!
 //! # Real-time
-//! Stepping is plain arithmetic on fixed-size state (it runs on the script
-//! thread all the same).
+//! Stepping is plain arithmetic on fixed-size state with the classical
+//! washout (it runs on the script thread all the same); the optimal
+//! cueing's updates solve and allocate.
 
 use super::timed::{SourceStep, TimedPoseSource};
 use crate::pose::State;
