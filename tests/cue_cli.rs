@@ -330,3 +330,34 @@ fn the_largest_effects_over_kerbs_stay_within_every_limit() {
     assert!(out.status.success(), "{so}\n{}", text(&out.stderr));
     assert!(so.contains("ok, within every limit"), "{so}");
 }
+
+/// `telemetry fake forza --maneuver kerbs` exercises the kerb effect live:
+/// over the first kerb (3 s to 4 s of the fake) the platform heaves by
+/// about the kerb gain (0.3 mm at 8 Hz; the washout's own heave of the
+/// kerb's 15 Hz texture is below 0.05 mm), and with `effects: false` it
+/// does not.
+#[test]
+fn a_fake_forza_over_kerbs_vibrates_the_platform_live() {
+    let heave = |extra: &str| -> f64 {
+        let dir = tempfile::tempdir().unwrap();
+        let port = free_port();
+        let script = write_script(dir.path(), port, extra);
+        let log = dir.path().join("kerbs.csv");
+        let run = spawn_run(&script, &log);
+        std::thread::sleep(Duration::from_millis(1500));
+        let to = format!("127.0.0.1:{port}");
+        let fake = bin()
+            .args(["telemetry", "fake", "forza", "--maneuver", "kerbs"])
+            .args(["--to", &to, "--seconds", "5"])
+            .output()
+            .unwrap();
+        assert!(fake.status.success(), "{}", text(&fake.stderr));
+        let out = wait(run, 120);
+        assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+        peak_of(&std::fs::read_to_string(&log).unwrap(), "setpoint_z_mm")
+    };
+    let on = heave("");
+    let off = heave(", effects: false");
+    assert!(on > 0.2, "the kerb heaves the platform: {on} mm");
+    assert!(off < 0.1, "no effects, no kerb: {off} mm");
+}
