@@ -332,10 +332,11 @@ fn the_largest_effects_over_kerbs_stay_within_every_limit() {
 }
 
 /// `telemetry fake forza --maneuver kerbs` exercises the kerb effect live:
-/// over the first kerb (3 s to 4 s of the fake) the platform heaves by
-/// about the kerb gain (0.3 mm at 8 Hz; the washout's own heave of the
-/// kerb's 15 Hz texture is below 0.05 mm), and with `effects: false` it
-/// does not.
+/// over the first kerb (3 s to 4 s of the fake) the platform vibrates by
+/// about the kerb gain (0.3 mm at 8 Hz), and with `effects: false` it
+/// does not. Measured on the heave less its mean over one 8 Hz period
+/// (125 ticks): the vibration whole, the washout's slower heave (its
+/// onset, its return) mostly gone.
 #[test]
 fn a_fake_forza_over_kerbs_vibrates_the_platform_live() {
     let heave = |extra: &str| -> f64 {
@@ -354,10 +355,20 @@ fn a_fake_forza_over_kerbs_vibrates_the_platform_live() {
         assert!(fake.status.success(), "{}", text(&fake.stderr));
         let out = wait(run, 120);
         assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
-        peak_of(&std::fs::read_to_string(&log).unwrap(), "setpoint_z_mm")
+        let logged = std::fs::read_to_string(&log).unwrap();
+        let header: Vec<&str> = logged.lines().next().unwrap().split(',').collect();
+        let i = header.iter().position(|h| *h == "setpoint_z_mm").unwrap();
+        let z: Vec<f64> = logged
+            .lines()
+            .skip(1)
+            .filter_map(|l| l.split(',').nth(i)?.parse::<f64>().ok())
+            .collect();
+        z.windows(125)
+            .map(|w| (w[62] - w.iter().sum::<f64>() / 125.0).abs())
+            .fold(0.0f64, f64::max)
     };
     let on = heave("");
     let off = heave(", effects: false");
-    assert!(on > 0.2, "the kerb heaves the platform: {on} mm");
-    assert!(off < 0.1, "no effects, no kerb: {off} mm");
+    assert!(on > 0.2, "the kerb vibrates the platform: {on} mm");
+    assert!(off < 0.1, "no effects, no vibration: {off} mm");
 }
