@@ -609,8 +609,9 @@ fn play_cue(
 }
 
 /// The live cue's loop: take what arrived, keep the ring [`LIVE_LEAD`]
-/// deep ([`LIVE_LEAD_OPTIMAL`] for the optimal cueing) (or, for a sink without a ring, one setpoint per period of the
-/// wall clock), say what is wrong once a second, end on silence.
+/// deep, [`LIVE_LEAD_OPTIMAL`] for the optimal cueing (or, for a sink
+/// without a ring, one setpoint per period of the wall clock), say what is
+/// wrong once a second, end on silence.
 fn play_live(
     p: &mut Sampler,
     session: &Session,
