@@ -471,8 +471,13 @@ fn algorithm(
 }
 
 /// The optimal cueing's parameters for `c`: its washout, its scales and
-/// the robot's own limits of the pose.
+/// the robot's own limits of the pose. A recorded drive's programs have no
+/// time limit (only the iteration limit): its cue is the same motion in a
+/// dry run and in a run, however loaded the machine; a live one keeps the
+/// 2 ms limit and its fallback.
 pub fn optimal_params(c: &ScriptCue, limits: &PoseLimits) -> OptimalParams {
+    let d = OptimalParams::default();
+    let live = matches!(c.source, VehicleSource::Live { .. });
     OptimalParams {
         washout: c.params,
         limits: EngineLimits {
@@ -481,7 +486,12 @@ pub fn optimal_params(c: &ScriptCue, limits: &PoseLimits) -> OptimalParams {
         },
         force_scale: c.optimal_force_scale,
         rate_scale: c.optimal_rate_scale,
-        ..OptimalParams::default()
+        solver_time_limit_s: if live {
+            d.solver_time_limit_s
+        } else {
+            f64::INFINITY
+        },
+        ..d
     }
 }
 
@@ -825,6 +835,13 @@ mod tests {
         assert!(sps.last().unwrap().pose.iter().all(|v| v.abs() < 1e-5));
         if let Some((i, what)) = crate::source::discontinuity(sps, 1e-3, 1e-6, 1e-3) {
             panic!("jump at {i}: {what}");
+        }
+        // A recorded drive's optimal cue is the same motion every time
+        // (no solver time limit to fall back on under load).
+        let again = run("play(cue(maneuver(\"brake\"), #{ algorithm: \"optimal\" }));").unwrap();
+        assert_eq!(again.setpoints.len(), sps.len());
+        for (a, b) in sps.iter().zip(&again.setpoints) {
+            assert_eq!(a.pose, b.pose);
         }
     }
 
