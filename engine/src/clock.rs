@@ -254,7 +254,10 @@ fn keep_others_off(cores: &[core_affinity::CoreId], core: usize) -> bool {
     };
     let me = gettid().as_raw();
     let mut ok = any;
-    for tid in tasks.flatten().filter_map(|e| e.file_name().to_str()?.parse::<i32>().ok()) {
+    for tid in tasks
+        .flatten()
+        .filter_map(|e| e.file_name().to_str()?.parse::<i32>().ok())
+    {
         if tid != me {
             // A thread that ended meanwhile is no longer in the way.
             ok &= sched_setaffinity(Pid::from_raw(tid), &rest).is_ok()

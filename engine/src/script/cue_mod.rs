@@ -10,9 +10,13 @@
 //!   writes), found beside the script like a `trajectory` file;
 //! - `cue(source)`, `cue(source, #{ … })`: the cue of a source, played by
 //!   `play(cue)`. Options: a `preset` ("car", "rally", "flight"; their
-//!   values in `stdlib/cueing.rhai`), the `algorithm` ("classical", or
-//!   "optimal"), each block's parameters (see [`CUE_KEYS`]) and, for a
-//!   live source, `end_after_silence` (s).
+//!   values in `stdlib/cueing.rhai`), the `algorithm` ("classical", the
+//!   washout at the control rate, or "optimal", the model-predictive
+//!   cueing at [`OPTIMAL_HZ`] with the robot's own velocity and
+//!   acceleration limits as its constraints), each block's parameters
+//!   (see [`CUE_KEYS`]), the additive effects' gains (`road_gain`,
+//!   `kerb_gain`, `engine_gain`; `effects: false` switches them off) and,
+//!   for a live source, `end_after_silence` (s).
 //!
 //! `play(cue)` runs the cue source ([`crate::source::cue`]): a recorded
 //! drive plays on its own clock (a motion of known length that `check`
@@ -32,7 +36,10 @@ use crate::pose::State;
 use crate::robot::{PoseLimits, RobotModel};
 use crate::source::{CueSource, LiveVehicle, RecordedVehicle};
 use crate::source::{PlayError, Sampler, Stop, MAX_PROGRAM_DURATION};
-use cueing::{ClassicalWashout, Cueing, Game, VehicleState, WashoutParams};
+use cueing::{
+    ClassicalWashout, Cueing, EffectParams, EngineLimits, Game, OptimalCueing, OptimalParams,
+    VehicleState, WashoutParams,
+};
 use rhai::{Dynamic, Engine, FuncRegistration, ImmutableString, Map, Module, NativeCallContext};
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -40,6 +47,14 @@ use std::time::{Duration, Instant};
 
 /// Setpoints a live cue keeps queued ahead of the platform: 2 ms.
 pub const LIVE_LEAD: usize = 2;
+
+/// Setpoints a live optimal cue keeps queued: 20 ms, room for an update's
+/// four programs at their time limit (2 ms each) and a loaded machine.
+pub const LIVE_LEAD_OPTIMAL: usize = 20;
+
+/// The optimal cueing's update rate (Hz): an update every 10 control
+/// periods; the cue source's smoothing and tracking interpolate to 1 kHz.
+pub const OPTIMAL_HZ: f64 = 100.0;
 
 /// How long a recorded drive's cue may take to settle at neutral after
 /// its last sample (s): the washout's hold and return take 3.1 s.
@@ -93,7 +108,17 @@ pub enum Algorithm {
 pub struct ScriptCue {
     pub source: VehicleSource,
     pub algorithm: Algorithm,
+    /// The washout's parameters: the classical algorithm's, and the
+    /// optimal one's safety state machine, conditioning, workspace, tilt
+    /// limit and rate.
     pub params: WashoutParams,
+    /// The optimal cueing's own scales (its other parameters are
+    /// [`OptimalParams::default`]'s; its washout is `params`, its limits
+    /// the robot's).
+    pub optimal_force_scale: f64,
+    pub optimal_rate_scale: f64,
+    /// The additive effects added after the algorithm.
+    pub effects: EffectParams,
     /// A live cue ends after this much silence (s); `None`: on a stop only.
     pub end_after_silence: Option<f64>,
 }
@@ -109,6 +134,8 @@ pub const CUE_KEYS: &[&str] = &[
     "rotation",
     "force_scale",
     "rate_scale",
+    "optimal_force_scale",
+    "optimal_rate_scale",
     "translation_gain",
     "translation_hp",
     "translation_zeta",
@@ -130,6 +157,12 @@ pub const CUE_KEYS: &[&str] = &[
     "return_after",
     "return_time",
     "ramp",
+    "effects",
+    "road_gain",
+    "kerb_gain",
+    "kerb_hz",
+    "engine_gain",
+    "engine_rpm_max",
 ];
 
 fn game_of(name: &str) -> HostResult<Game> {
@@ -279,16 +312,18 @@ fn cue(source: VehicleSource, opts: Option<&Map>) -> HostResult<ScriptCue> {
     let empty = Map::new();
     let o = opts.unwrap_or(&empty);
     check_keys(o, CUE_KEYS, "cue")?;
-    let mut p = match opt_str(o, "preset", "cue")? {
-        None => WashoutParams::default(),
-        Some(name) => WashoutParams::preset(&name).map_or_else(
-            || {
-                err(format!(
-                    "cue: unknown preset \"{name}\": the presets are \"car\", \"rally\" and \"flight\" (stdlib/cueing.rhai lists their values)"
-                ))
-            },
-            Ok,
-        )?,
+    let (mut p, mut fx) = match opt_str(o, "preset", "cue")? {
+        None => (WashoutParams::default(), EffectParams::default()),
+        Some(name) => WashoutParams::preset(&name)
+            .zip(EffectParams::preset(&name))
+            .map_or_else(
+                || {
+                    err(format!(
+                        "cue: unknown preset \"{name}\": the presets are \"car\", \"rally\" and \"flight\" (stdlib/cueing.rhai lists their values)"
+                    ))
+                },
+                Ok,
+            )?,
     };
     let algorithm = match opt_str(o, "algorithm", "cue")?.as_deref() {
         None | Some("classical") => Algorithm::Classical,
@@ -308,6 +343,11 @@ fn cue(source: VehicleSource, opts: Option<&Map>) -> HostResult<ScriptCue> {
     }
     set!("force_scale", 0.0, 2.0, "", p.force_scale);
     set!("rate_scale", 0.0, 2.0, "", p.rate_scale);
+    let o_defaults = OptimalParams::default();
+    let mut optimal_force_scale = o_defaults.force_scale;
+    let mut optimal_rate_scale = o_defaults.rate_scale;
+    set!("optimal_force_scale", 0.0, 2.0, "", optimal_force_scale);
+    set!("optimal_rate_scale", 0.0, 2.0, "", optimal_rate_scale);
     set!(
         "translation_hp",
         0.1,
@@ -338,6 +378,25 @@ fn cue(source: VehicleSource, opts: Option<&Map>) -> HostResult<ScriptCue> {
     set!("return_after", 0.1, 10.0, " s", p.return_after_s);
     set!("return_time", 1.0, 10.0, " s", p.return_s);
     set!("ramp", 1.0, 10.0, " s", p.ramp_s);
+    set!("road_gain", 0.0, 2.0, " mm/mm", fx.road_gain);
+    set!("kerb_gain", 0.0, 2.0, " mm", fx.kerb_mm);
+    set!("kerb_hz", 1.0, 10.0, " Hz", fx.kerb_hz);
+    set!("engine_gain", 0.0, 1.0, " mm", fx.engine_mm);
+    set!(
+        "engine_rpm_max",
+        1000.0,
+        25000.0,
+        " rev/min",
+        fx.engine_rpm_max
+    );
+    if flag(o, "effects")? == Some(false) {
+        fx = EffectParams {
+            road_gain: 0.0,
+            kerb_mm: 0.0,
+            engine_mm: 0.0,
+            ..fx
+        };
+    }
     if let Some(v) = o.get("translation_gain") {
         let g = three(v, "cue: translation_gain")?;
         if g.iter().any(|g| !(0.0..=1.0).contains(g)) {
@@ -373,6 +432,7 @@ fn cue(source: VehicleSource, opts: Option<&Map>) -> HostResult<ScriptCue> {
     }
     if flag(o, "rotation")? == Some(false) {
         p.rate_scale = 0.0;
+        optimal_rate_scale = 0.0;
     }
     let end_after_silence = ranged(o, "end_after_silence", 0.0, 86_400.0, " s")?;
     if end_after_silence.is_some() && matches!(source, VehicleSource::Recorded { .. }) {
@@ -384,18 +444,54 @@ fn cue(source: VehicleSource, opts: Option<&Map>) -> HostResult<ScriptCue> {
         source,
         algorithm,
         params: p,
+        optimal_force_scale,
+        optimal_rate_scale,
+        effects: fx,
         end_after_silence,
     })
 }
 
-/// The algorithm of `c`, stepped `rate_hz` times a second.
-fn algorithm(c: &ScriptCue, rate_hz: f64) -> Result<Box<dyn Cueing>, PlayError> {
+/// The algorithm of `c`: the classical washout stepped at the control
+/// rate `control_hz`, or the optimal cueing at [`OPTIMAL_HZ`] within the
+/// robot's velocity and acceleration `limits`.
+fn algorithm(
+    c: &ScriptCue,
+    control_hz: f64,
+    limits: &PoseLimits,
+) -> Result<Box<dyn Cueing>, PlayError> {
     match c.algorithm {
-        Algorithm::Classical => Ok(Box::new(ClassicalWashout::new(c.params, rate_hz))),
-        Algorithm::Optimal => Err(Stop::Refused(
-            "cue: the optimal (model-predictive) cueing is not built into this mpscript: use algorithm \"classical\"".into(),
-        )
-        .into()),
+        Algorithm::Classical => Ok(Box::new(ClassicalWashout::new(c.params, control_hz))),
+        Algorithm::Optimal => {
+            let p = optimal_params(c, limits);
+            let cue = OptimalCueing::new(p, OPTIMAL_HZ.min(control_hz))
+                .map_err(|e| Stop::Refused(format!("cue: {e}")))?;
+            Ok(Box::new(cue))
+        }
+    }
+}
+
+/// The optimal cueing's parameters for `c`: its washout, its scales and
+/// the robot's own limits of the pose. A recorded drive's programs have no
+/// time limit (only the iteration limit): its cue is the same motion in a
+/// dry run and in a run, however loaded the machine; a live one keeps the
+/// 2 ms limit and its fallback.
+pub fn optimal_params(c: &ScriptCue, limits: &PoseLimits) -> OptimalParams {
+    let d = OptimalParams::default();
+    let live = matches!(c.source, VehicleSource::Live { .. });
+    OptimalParams {
+        washout: c.params,
+        limits: EngineLimits {
+            velocity: limits.velocity,
+            acceleration: limits.acceleration,
+        },
+        force_scale: c.optimal_force_scale,
+        rate_scale: c.optimal_rate_scale,
+        solver_time_limit_s: if live {
+            d.solver_time_limit_s
+        } else {
+            f64::INFINITY
+        },
+        ..d
     }
 }
 
@@ -437,14 +533,15 @@ fn play_cue(
     origin: u32,
 ) -> Result<(), PlayError> {
     let dt = p.dt();
-    let algo = algorithm(c, 1.0 / dt)?;
+    let limits = limits_of(session);
+    let algo = algorithm(c, 1.0 / dt, &limits)?;
     let last = p.last();
     let from = State {
         p: last.p,
         v: last.v,
         a: last.a,
     };
-    let mut src = CueSource::new(algo, &limits_of(session), dt, from);
+    let mut src = CueSource::new(algo, &limits, dt, from).with_effects(c.effects);
     session
         .played_cue
         .store(true, std::sync::atomic::Ordering::Relaxed);
@@ -522,8 +619,9 @@ fn play_cue(
 }
 
 /// The live cue's loop: take what arrived, keep the ring [`LIVE_LEAD`]
-/// deep (or, for a sink without a ring, one setpoint per period of the
-/// wall clock), say what is wrong once a second, end on silence.
+/// deep, [`LIVE_LEAD_OPTIMAL`] for the optimal cueing (or, for a sink
+/// without a ring, one setpoint per period of the wall clock), say what is
+/// wrong once a second, end on silence.
 fn play_live(
     p: &mut Sampler,
     session: &Session,
@@ -534,6 +632,10 @@ fn play_live(
     origin: u32,
 ) -> Result<(), PlayError> {
     let dt = p.dt();
+    let lead = match c.algorithm {
+        Algorithm::Classical => LIVE_LEAD,
+        Algorithm::Optimal => LIVE_LEAD_OPTIMAL,
+    };
     let start = Instant::now();
     let mut last_motion = start;
     let mut arrived = Vec::with_capacity(64);
@@ -552,7 +654,7 @@ fn play_live(
             silent_said = false;
         }
         let due = match p.queued() {
-            Some(q) => LIVE_LEAD.saturating_sub(q) as u64,
+            Some(q) => lead.saturating_sub(q) as u64,
             None => ((start.elapsed().as_secs_f64() / dt) as u64).saturating_sub(pushed),
         };
         for _ in 0..due {
@@ -706,6 +808,87 @@ mod tests {
         }
     }
 
+    /// The optimal cueing plays a recorded brake from a script: nose down
+    /// (positive pitch) within its tilt limit and the workspace, its
+    /// setpoints continuous, and back at home at the end.
+    #[test]
+    fn an_optimal_brake_pitches_nose_down_within_the_workspace_and_ends_at_home() {
+        let sink = run("play(cue(maneuver(\"brake\"), #{ algorithm: \"optimal\" }));").unwrap();
+        let sps = &sink.setpoints;
+        let peak = sps.iter().map(|s| s.pose[4]).fold(f64::MIN, f64::max);
+        assert!(peak > 2f64.to_radians(), "pitch peaked at {peak} rad");
+        let ws = cueing::Workspace::default();
+        for s in sps {
+            for a in 0..3 {
+                assert!(
+                    s.pose[a].abs() <= ws.translation_mm[a] * 1e-3 + 1e-6,
+                    "{:?}",
+                    s.pose
+                );
+                assert!(
+                    s.pose[3 + a].abs() <= ws.rotation_deg[a].to_radians() + 1e-6,
+                    "{:?}",
+                    s.pose
+                );
+            }
+        }
+        assert!(sps.last().unwrap().pose.iter().all(|v| v.abs() < 1e-5));
+        if let Some((i, what)) = crate::source::discontinuity(sps, 1e-3, 1e-6, 1e-3) {
+            panic!("jump at {i}: {what}");
+        }
+        // A recorded drive's optimal cue is the same motion every time
+        // (no solver time limit to fall back on under load).
+        let again = run("play(cue(maneuver(\"brake\"), #{ algorithm: \"optimal\" }));").unwrap();
+        assert_eq!(again.setpoints.len(), sps.len());
+        for (a, b) in sps.iter().zip(&again.setpoints) {
+            assert_eq!(a.pose, b.pose);
+        }
+    }
+
+    /// The amplitude (m) of `x`'s component at `f` Hz (1 kHz samples).
+    fn amplitude_at(x: &[f64], f: f64) -> f64 {
+        let (mut c, mut s) = (0.0, 0.0);
+        for (k, v) in x.iter().enumerate() {
+            let ph = std::f64::consts::TAU * f * k as f64 * 1e-3;
+            c += v * ph.cos();
+            s += v * ph.sin();
+        }
+        2.0 * (c * c + s * s).sqrt() / x.len() as f64
+    }
+
+    /// The kerbs maneuver's first kerb (3 s to 4 s) vibrates the platform
+    /// vertically at the kerb effect's 8 Hz, within the 1–10 Hz band, by
+    /// about its gain (0.3 mm; 0.28 after the 30 Hz filter); with the gain
+    /// 0 nothing is there, and before the kerb neither.
+    #[test]
+    fn a_kerb_vibrates_the_platform_at_its_frequency_and_with_no_gain_not_at_all() {
+        let z_of = |opts: &str| -> Vec<f64> {
+            let sink = run(&format!("play(cue(maneuver(\"kerbs\"), #{{ {opts} }}));")).unwrap();
+            let sps = &sink.setpoints;
+            if let Some((i, what)) = crate::source::discontinuity(sps, 1e-3, 1e-6, 1e-3) {
+                panic!("{opts}: jump at {i}: {what}");
+            }
+            sps.iter().map(|s| s.pose[2]).collect()
+        };
+        let on = z_of("road_gain: 0, engine_gain: 0");
+        let off = z_of("kerb_gain: 0, road_gain: 0, engine_gain: 0");
+        let kerb = |z: &[f64]| amplitude_at(&z[3100..3900], 8.0);
+        assert!((0.2e-3..0.35e-3).contains(&kerb(&on)), "{} m", kerb(&on));
+        assert!(kerb(&off) < 0.01e-3, "{} m", kerb(&off));
+        assert!(
+            amplitude_at(&on[1000..2900], 8.0) < 0.01e-3,
+            "none before the kerb"
+        );
+        // Within the band: nothing at 15 Hz or above from the kerb effect.
+        let diff: Vec<f64> = on.iter().zip(&off).map(|(a, b)| a - b).collect();
+        for f in [15.0, 30.0, 60.0] {
+            assert!(
+                amplitude_at(&diff[3100..3900], f) < 0.1 * kerb(&on),
+                "{f} Hz"
+            );
+        }
+    }
+
     /// The stdlib's presets are the engine's: `cue(src, cueing::car())`
     /// plays exactly what `cue(src, #{ preset: "car" })` does.
     #[test]
@@ -760,8 +943,12 @@ mod tests {
                 "is not an IP address",
             ),
             (
-                "play(cue(maneuver(\"brake\"), #{ algorithm: \"optimal\" }));",
-                "optimal (model-predictive) cueing is not built",
+                "play(cue(maneuver(\"brake\"), #{ algorithm: \"mpc\" }));",
+                "unknown algorithm \"mpc\": \"classical\" (the washout, the default) or \"optimal\"",
+            ),
+            (
+                "play(cue(maneuver(\"brake\"), #{ optimal_force_scale: 3 }));",
+                "optimal_force_scale = 3 is out of range",
             ),
             ("play(cue(vehicle(\"missing.csv\")));", "vehicle:"),
         ] {
