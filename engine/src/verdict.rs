@@ -27,6 +27,7 @@
 //! the two verdicts agree line for line.
 //!
 //! ```
+//! use engine::log::TickFlags;
 //! use engine::verdict::{Grade, SegmentTally};
 //! use engine::robot::RobotModel;
 //! let limits = RobotModel::default_model().limits.tracking;
@@ -35,7 +36,7 @@
 //!     let x = 20.0 * (i as f64 * 0.0126).sin(); // mm
 //!     let target = [x, 0.0, 0.0, 0.0, 0.0, 0.0];
 //!     let estimate = [x + 0.2, 0.0, 0.0, 0.0, 0.0, 0.0];
-//!     tally.add(1, "x sine", i as f64 * 1e-3, &target, &estimate, 0);
+//!     tally.add(1, "x sine", i as f64 * 1e-3, &target, &estimate, TickFlags::default());
 //! }
 //! let v = tally.finish();
 //! assert_eq!(v.segments[0].grade, Grade::Good); // 0.2 mm on ±20 mm
