@@ -373,7 +373,11 @@ fn another_node_of_the_same_name_is_said_in_status_and_stops_the_commands() {
         "DiagnosticStatus",
         reliable(),
     );
-    let st = wait_for("the duplicate named", Duration::from_secs(10), || {
+    // Margin: the node hears of the twin when discovery pairs the two
+    // participants (1–3 s on a quiet machine); the other tests' participants
+    // announce themselves meanwhile, so a loaded machine may take several
+    // times that.
+    let st = wait_for("the duplicate named", Duration::from_secs(40), || {
         let _ = twin_status.publish(DiagnosticStatus::default());
         newest(&status).filter(|st| st.level == DiagnosticStatus::ERROR)
     });
