@@ -20,7 +20,7 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::io::Write;
-use std::sync::atomic::{AtomicI64, AtomicU64, Ordering};
+use std::sync::atomic::Ordering;
 
 /// Whether the tests run under continuous integration (`CI=true`).
 pub fn ci() -> bool {
@@ -73,14 +73,23 @@ pub fn root(for_what: &str) -> Result<(), String> {
     }
 }
 
+// Per thread, counters included: tests run in parallel threads of one
+// process, and one counting beside another (rapier's step allocates) must
+// not add to its counts.
 thread_local! {
     static COUNTING: Cell<bool> = const { Cell::new(false) };
+    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
+    static GROWN: Cell<i64> = const { Cell::new(0) };
 }
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
-static GROWN: AtomicI64 = AtomicI64::new(0);
 
 fn counted() -> bool {
     COUNTING.try_with(Cell::get).unwrap_or(false)
+}
+
+/// Add to this thread's counts (while it counts).
+fn tally(allocations: u64, grown: i64) {
+    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + allocations));
+    let _ = GROWN.try_with(|c| c.set(c.get() + grown));
 }
 
 /// A global allocator that forwards to the system's and counts the
@@ -95,13 +104,12 @@ fn counted() -> bool {
 pub struct CountingAlloc;
 
 // SAFETY: every call forwards the caller's pointer and layout unchanged to
-// the system allocator; the counters are atomics and a const thread-local
-// `Cell`, none of which allocates.
+// the system allocator; the counters are const thread-local `Cell`s,
+// none of which allocates.
 unsafe impl GlobalAlloc for CountingAlloc {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
         if counted() {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-            GROWN.fetch_add(layout.size() as i64, Ordering::Relaxed);
+            tally(1, layout.size() as i64);
         }
         // SAFETY: forwarding the caller's layout to the system allocator.
         unsafe { System.alloc(layout) }
@@ -109,7 +117,7 @@ unsafe impl GlobalAlloc for CountingAlloc {
 
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         if counted() {
-            GROWN.fetch_sub(layout.size() as i64, Ordering::Relaxed);
+            tally(0, -(layout.size() as i64));
         }
         // SAFETY: `ptr` came from `System.alloc` with this layout.
         unsafe { System.dealloc(ptr, layout) }
@@ -117,8 +125,7 @@ unsafe impl GlobalAlloc for CountingAlloc {
 
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
         if counted() {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-            GROWN.fetch_add(new_size as i64 - layout.size() as i64, Ordering::Relaxed);
+            tally(1, new_size as i64 - layout.size() as i64);
         }
         // SAFETY: `ptr` came from `System.alloc` with this layout.
         unsafe { System.realloc(ptr, layout, new_size) }
@@ -140,14 +147,14 @@ pub struct Allocations {
 /// count would pass every test).
 pub fn count_allocations<R>(f: impl FnOnce() -> R) -> (R, Allocations) {
     fn measure(f: &mut dyn FnMut()) -> Allocations {
-        ALLOCATIONS.store(0, Ordering::SeqCst);
-        GROWN.store(0, Ordering::SeqCst);
+        ALLOCATIONS.with(|c| c.set(0));
+        GROWN.with(|c| c.set(0));
         COUNTING.with(|c| c.set(true));
         f();
         COUNTING.with(|c| c.set(false));
         Allocations {
-            count: ALLOCATIONS.swap(0, Ordering::SeqCst),
-            grown: GROWN.swap(0, Ordering::SeqCst),
+            count: ALLOCATIONS.with(|c| c.replace(0)),
+            grown: GROWN.with(|c| c.replace(0)),
         }
     }
     let probe = measure(&mut || drop(std::hint::black_box(Box::new([0u8; 64]))));
