@@ -649,26 +649,27 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
     sorted[((sorted.len() - 1) as f64 * q).round() as usize]
 }
 
-fn bench_remote(
+/// `serve`'s engine armed at home on the kinematic backend, probed, and
+/// its server's sockets on loopback, for the benches of its transports:
+/// the engine, where it listens, the probe and the control period (s). It
+/// spins at rest too, as the loop without clients does: the settling second
+/// and the stale wait are then paced as a stream is.
+fn served_engine(
     model: &engine::robot::RobotModel,
-    seconds: f64,
     realtime: bool,
-) -> Result<(), Failure> {
-    use std::sync::atomic::Ordering;
-    use std::sync::Arc;
-    println!(
-        "bench remote: {seconds} s of 1 kHz control on the kinematic backend without clients, then {seconds} s of `serve`'s engine with a client streaming poses at 1 kHz, one subscribing at 250 Hz and one that never reads"
-    );
-    let (alone, _) = run_once(
-        model, None, seconds, false, realtime, None, true, None, None,
-    )?;
-
-    let probe = Arc::new(engine::live::StreamProbe::default());
+) -> Result<
+    (
+        crate::live_engine::Live,
+        remote::Bound,
+        std::sync::Arc<engine::live::StreamProbe>,
+        f64,
+    ),
+    Failure,
+> {
+    let probe = std::sync::Arc::new(engine::live::StreamProbe::default());
     let mut opts = RunOptions::new(model);
     opts.realtime = realtime;
     opts.keep_awake = true;
-    // Spinning at rest too, as the loop without clients does: the settling
-    // second and the stale wait are then paced as the stream is.
     opts.rest_asleep = false;
     <engine::source::TimedPoseSource as engine::source::Source>::configure(&mut opts.control);
     let period = opts.control.period;
@@ -678,6 +679,22 @@ fn bench_remote(
         model,
         Box::new(KinematicBackend::new(model, model.home_joints())),
     )?;
+    Ok((live, bound, probe, period))
+}
+
+fn bench_remote(
+    model: &engine::robot::RobotModel,
+    seconds: f64,
+    realtime: bool,
+) -> Result<(), Failure> {
+    use std::sync::atomic::Ordering;
+    println!(
+        "bench remote: {seconds} s of 1 kHz control on the kinematic backend without clients, then {seconds} s of `serve`'s engine with a client streaming poses at 1 kHz, one subscribing at 250 Hz and one that never reads"
+    );
+    let (alone, _) = run_once(
+        model, None, seconds, false, realtime, None, true, None, None,
+    )?;
+    let (live, bound, probe, period) = served_engine(model, realtime)?;
     let serving = live.serve(
         model,
         bound,
@@ -772,7 +789,6 @@ fn bench_ros2(
         Context, ContextOptions, MessageTypeName, Name, NodeName, NodeOptions, QosProfile,
     };
     use std::sync::atomic::Ordering;
-    use std::sync::Arc;
     use std::time::{Duration, SystemTime, UNIX_EPOCH};
     let setup = |e: String| Failure::Setup(format!("bench ros2: {e}"));
     fn dds<E: std::fmt::Debug>(e: E) -> Failure {
@@ -787,21 +803,7 @@ fn bench_ros2(
         model, None, seconds, false, realtime, None, true, None, None,
     )?;
 
-    let probe = Arc::new(engine::live::StreamProbe::default());
-    let mut opts = RunOptions::new(model);
-    opts.realtime = realtime;
-    opts.keep_awake = true;
-    // Spinning at rest too, as the loop without the node does (see
-    // `bench_remote`).
-    opts.rest_asleep = false;
-    <engine::source::TimedPoseSource as engine::source::Source>::configure(&mut opts.control);
-    let period = opts.control.period;
-    let pending = crate::live_engine::prepare_probed(model, opts, Some(probe.clone()));
-    let bound = crate::live_engine::bind("127.0.0.1:0", None, Vec::new(), None)?;
-    let live = pending.arm_on(
-        model,
-        Box::new(KinematicBackend::new(model, model.home_joints())),
-    )?;
+    let (live, bound, probe, period) = served_engine(model, realtime)?;
     // The node stamps the probe as it takes each pose; the server does not.
     let serving = crate::live_engine::serve(
         model,
