@@ -237,9 +237,9 @@ pub fn realtime_thread_setup(want_fifo: bool) -> RealtimeGrant {
 /// A thread on the control core does not only wait for the SCHED_FIFO loop
 /// to yield: the kernel's work for its system calls (a socket's softirq on
 /// loopback, where the sender's core delivers the packet) runs there
-/// without preemption. A client streaming poses at 1 kHz to `serve` put
-/// tens of µs on the loop's p99 that way (docs/remote.md, *Numbers*).
-/// Threads those threads start later inherit their mask, so they stay off
+/// without preemption. (With `bench remote`'s clients at 1 kHz the p99
+/// did not measurably change either way on a 2-core VM: docs/remote.md,
+/// *Numbers*.) Threads those threads start later inherit their mask, so they stay off
 /// too; the calling thread keeps its own.
 fn keep_others_off(cores: &[core_affinity::CoreId], core: usize) -> bool {
     use nix::sched::{sched_setaffinity, CpuSet};
