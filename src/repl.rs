@@ -584,7 +584,7 @@ impl Prompt {
                 return false;
             }
             Command::Speed(k) => {
-                self.send(ControlMsg::Speed(k));
+                self.handle.feed(k);
                 println!(
                     "speed {:.0}%: the motion playing now ramps to it over {} s, the following ones start at it",
                     k * 100.0,

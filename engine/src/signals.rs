@@ -1,6 +1,6 @@
 //! The flags and cells the threads of a run share: the operator's and the
 //! process's requests (stop, pause, estop, Ctrl-C, SIGTERM), the producer's
-//! and the logger's news, the jog command and the tare. The control tick
+//! and the logger's news, the jog command, the feed override and the tare. The control tick
 //! reads them once per tick ([`crate::control::Controller::tick`]); the
 //! producer, the logger, the prompt and the servers write them.
 //!
@@ -44,6 +44,10 @@ pub struct Signals {
     /// The operator's continuous-jog velocity ([`crate::jog`]): followed
     /// while the producer is idle.
     pub jog: DriveCell,
+    /// The operator's feed override ([`crate::source::feed`]): the speed
+    /// factor the live engine plays at, set through
+    /// [`RunControl::feed`](crate::run::RunControl::feed).
+    pub feed: FeedCell,
     /// The tare of the home hold, once measured (or missed).
     pub tare: TareCell,
     /// Ticks the control loop has run: the engine's time is this × the period.
@@ -63,5 +67,54 @@ impl Signals {
         let _ = self
             .terminate
             .compare_exchange(0, signal, Ordering::SeqCst, Ordering::SeqCst);
+    }
+}
+
+/// The feed override: a speed factor (1 = as written) that one thread sets
+/// and another reads, stored as the bits of an `f64`.
+///
+/// # Real-time
+/// One atomic load or store: it never locks or blocks.
+#[derive(Debug)]
+pub struct FeedCell(AtomicU64);
+
+impl Default for FeedCell {
+    /// As written: 1.
+    fn default() -> Self {
+        FeedCell(AtomicU64::new(1.0f64.to_bits()))
+    }
+}
+
+impl FeedCell {
+    /// Set the factor `k`; `false` (and the factor unchanged) unless it is
+    /// finite and positive.
+    pub fn set(&self, k: f64) -> bool {
+        let ok = k.is_finite() && k > 0.0;
+        if ok {
+            self.0.store(k.to_bits(), Ordering::SeqCst);
+        }
+        ok
+    }
+
+    /// The factor now.
+    pub fn get(&self) -> f64 {
+        f64::from_bits(self.0.load(Ordering::SeqCst))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_feed_starts_as_written_and_keeps_only_positive_factors() {
+        let f = FeedCell::default();
+        assert_eq!(f.get(), 1.0);
+        assert!(f.set(0.25));
+        assert_eq!(f.get(), 0.25);
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            assert!(!f.set(bad), "{bad}");
+        }
+        assert_eq!(f.get(), 0.25);
     }
 }

@@ -10,9 +10,10 @@
 //! owns the [`Program`] and does, forever:
 //!
 //! 1. read the control channel: `Eval`/`Jog`/`Goto` queue a job, `Stop`
-//!    empties the queue, `Speed` sets the feed override (the motion playing
-//!    now speeds up or slows down on a ramp, and every following one),
-//!    `Quit` ends the loop;
+//!    empties the queue, `Quit` ends the loop (the feed override is no
+//!    message: the prompt sets it with [`crate::run::RunControl::feed`], and
+//!    the sink reads it at every setpoint, so the motion playing now speeds
+//!    up or slows down on a ramp, and every following one);
 //! 2. run the next job: a line of Rhai through [`Program::eval_line`] (a
 //!    `play` samples into a [`LiveSink`] and blends smoothly from the last
 //!    pushed state), a jog or goto as a minimum-jerk move whose target was
@@ -91,9 +92,6 @@ pub enum ControlMsg {
         target: [Option<f64>; 6],
         pace: Pace,
     },
-    /// The feed override: the motion playing now and every following one
-    /// at this speed factor, reached on a ramp (`source::feed`).
-    Speed(f64),
     /// A streamed pose `[x, y, z, roll, pitch, yaw]` relative to home (m,
     /// rad), with the sender's time `t` (s) if it gave one: followed by the
     /// timed-pose source ([`crate::source::TimedPoseSource`]) from where the
@@ -227,7 +225,7 @@ impl Live {
         let Some(sink) = self.sink.take() else {
             return;
         };
-        let (last, speed, before) = (sink.last, sink.speed, sink.pushed);
+        let (last, speed, before) = (sink.last, sink.speed(), sink.pushed);
         self.program.attach(sink);
         self.program.set_state(last);
         self.program.set_speed(speed);
@@ -302,9 +300,10 @@ impl Live {
         };
         if duration > 0.0 {
             let limits = &s.model.limits;
-            let played = duration / s.speed;
+            let speed = s.speed();
+            let played = duration / speed;
             let why = crate::script::play_mod::too_fast(
-                limits, &s.last, &target, played, s.period, s.speed,
+                limits, &s.last, &target, played, s.period, speed,
             );
             if let Some(why) = why {
                 self.send(refuse(why));
@@ -420,7 +419,6 @@ impl Live {
             }
             // Read by the sink's poll; never queued.
             ControlMsg::Stop
-            | ControlMsg::Speed(_)
             | ControlMsg::Quit
             | ControlMsg::Now(_)
             | ControlMsg::Pose { .. }

@@ -46,7 +46,6 @@ pub struct LiveSink {
     pub(super) last: Kin,
     pub(super) pushed: u64,
     pub(super) period: f64,
-    pub(super) speed: f64,
     pub(super) stop: bool,
     /// A `Now` message arrived: end the running motion without braking.
     pub(super) replace: bool,
@@ -64,7 +63,8 @@ pub struct LiveSink {
     /// Seconds of a played motion checked before any of it is pushed
     /// ([`LiveConfig::check_ahead`](super::LiveConfig::check_ahead)).
     pub(super) check_ahead: f64,
-    /// The run's signals: the engine's tick count (`time()`).
+    /// The run's signals: the engine's tick count (`time()`), the feed
+    /// override ([`LiveSink::speed`]).
     pub(super) signals: Option<std::sync::Arc<crate::signals::Signals>>,
 }
 
@@ -85,7 +85,6 @@ impl LiveSink {
             last: Kin::default(),
             pushed: 0,
             period: 1e-3,
-            speed: 1.0,
             stop: false,
             replace: false,
             quit: false,
@@ -96,6 +95,12 @@ impl LiveSink {
             check_ahead: CHECK_AHEAD_SECONDS,
             signals: None,
         }
+    }
+
+    /// The operator's feed override ([`crate::run::RunControl::feed`]);
+    /// 1 (as written) without the run's signals.
+    pub(super) fn speed(&self) -> f64 {
+        self.signals.as_ref().map_or(1.0, |s| s.feed.get())
     }
 
     /// Whether the last pushed state moves (velocity or acceleration).
@@ -118,11 +123,6 @@ impl LiveSink {
                 self.stream_in.clear();
             }
             ControlMsg::Quit => self.quit = true,
-            ControlMsg::Speed(k) => {
-                if k.is_finite() && k > 0.0 {
-                    self.speed = k;
-                }
-            }
             ControlMsg::Now(msg) => {
                 self.replace = true;
                 self.dropped += self.queue.len();
@@ -309,7 +309,7 @@ impl SetpointSink for LiveSink {
 
     /// The operator's `speed`: it acts on the motion playing now as well.
     fn feed(&self) -> Option<f64> {
-        Some(self.speed)
+        Some(self.speed())
     }
 
     /// Checked from where the pushed stream is, in its time; the stream

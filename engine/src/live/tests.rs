@@ -662,7 +662,7 @@ fn a_partial_goto_keeps_the_other_axes_and_at_sets_its_speed() {
         }
         e => panic!("not an error: {e}"),
     }
-    h.control.send(ControlMsg::Speed(3.0)).unwrap();
+    assert!(h.feed(3.0));
     h.control.send(fast()).unwrap();
     match next(&events) {
         LiveEvent::Error(e) => {
@@ -720,7 +720,7 @@ fn speed_acts_on_the_motion_playing_now() {
         std::thread::sleep(Duration::from_millis(5));
     }
     std::thread::sleep(Duration::from_millis(1000));
-    h.control.send(ControlMsg::Speed(2.0)).unwrap();
+    assert!(h.feed(2.0));
     match next(&events) {
         LiveEvent::Done { seconds, .. } => {
             assert!(

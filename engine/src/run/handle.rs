@@ -117,6 +117,21 @@ impl RunControl {
         self.signals.jog.command(v);
     }
 
+    /// The feed override: the live engine plays the motion playing now and
+    /// every following one at the speed factor `k` (1 = as written), the
+    /// one playing reaching it on a ramp ([`crate::source::feed`]); a move
+    /// checked after this call is checked at `k`. `false` (nothing changed)
+    /// unless `k` is finite and positive. A script run's producer plays at
+    /// the factor it was started with and does not read it.
+    pub fn feed(&self, k: f64) -> bool {
+        self.signals.feed.set(k)
+    }
+
+    /// The feed override now ([`feed`](Self::feed)).
+    pub fn feed_factor(&self) -> f64 {
+        self.signals.feed.get()
+    }
+
     /// Whether a smooth stop was asked for (by [`stop`](Self::stop), the
     /// link, a failed log).
     pub fn stopping(&self) -> bool {
@@ -179,6 +194,16 @@ impl RunHandle {
     /// [`RunControl::jog`].
     pub fn jog(&self, v: [f64; 6]) {
         self.control.jog(v)
+    }
+
+    /// [`RunControl::feed`].
+    pub fn feed(&self, k: f64) -> bool {
+        self.control.feed(k)
+    }
+
+    /// [`RunControl::feed_factor`].
+    pub fn feed_factor(&self) -> f64 {
+        self.control.feed_factor()
     }
 
     /// [`RunControl::stopping`].
@@ -356,6 +381,17 @@ mod tests {
             15,
             "the first signal is kept"
         );
+    }
+
+    #[test]
+    fn the_feed_is_set_through_the_control_and_a_bad_factor_is_refused() {
+        let (c, flag) = control();
+        assert_eq!(c.feed_factor(), 1.0);
+        assert!(c.clone().feed(0.5));
+        assert_eq!(c.signals.feed.get(), 0.5, "one cell for every copy");
+        assert!(!c.feed(0.0) && !c.feed(f64::NAN));
+        assert_eq!(c.feed_factor(), 0.5);
+        assert!(!flag.load(Ordering::SeqCst) && !c.stopping(), "no stop");
     }
 
     #[test]
