@@ -57,6 +57,18 @@ impl State {
         }
     }
 
+    /// The state `dt` later at constant acceleration (a state already
+    /// reached, moved on by one sample).
+    ///
+    /// # Real-time
+    pub fn advanced(&self, dt: f64) -> State {
+        State {
+            p: std::array::from_fn(|i| self.p[i] + self.v[i] * dt + 0.5 * self.a[i] * dt * dt),
+            v: std::array::from_fn(|i| self.v[i] + self.a[i] * dt),
+            a: self.a,
+        }
+    }
+
     /// Add an offset (a rejoin blend's, the tare's dither) to this state.
     ///
     /// # Real-time
@@ -187,6 +199,19 @@ pub fn coord_rates_to_twist(c: &Coords, dc: &Coords) -> [f64; 6] {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_state_advances_at_constant_acceleration() {
+        let s = State {
+            p: [1.0, 0.0, 0.0, 0.0, 0.0, 0.5],
+            v: [0.5, 0.0, 0.0, 0.0, 0.0, -1.0],
+            a: [2.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        };
+        let n = s.advanced(0.1);
+        assert!((n.p[0] - (1.0 + 0.05 + 0.01)).abs() < 1e-15, "{:?}", n.p);
+        assert!((n.p[5] - 0.4).abs() < 1e-15 && (n.v[0] - 0.7).abs() < 1e-15);
+        assert_eq!((n.v[5], n.a), (-1.0, s.a));
+    }
 
     #[test]
     fn euler_convention_is_fixed_xyz() {

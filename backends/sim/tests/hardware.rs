@@ -9,7 +9,7 @@ use common::*;
 use engine::backend::{Backend, BackendState};
 use engine::control::ControlMode;
 use engine::log::{TickFlags, TickRecord};
-use engine::motion::{CircleSpec, Motion, SineSpec};
+use engine::motion::{CircleSpec, Hold, Motion, SineSpec};
 use engine::robot::{RobotModel, NJ};
 use sim::{ProfileError, SimConfig, SimEngine, SimProfile};
 
@@ -134,9 +134,11 @@ fn rapier_and_a_description_without_the_table_refuse_the_profile() {
 /// (0.1 s ramps), every one after the 2 s hold at home. Per axis, the
 /// times `[t0, t1)` of its own segment.
 fn benchmark(name: &str) -> (Motion, f64, [(f64, f64); 6]) {
-    let hold = |d: f64| Motion::Hold {
-        pose: Some([0.0; 6]),
-        duration: d,
+    let hold = |d: f64| {
+        Motion::prim(Hold {
+            pose: Some([0.0; 6]),
+            duration: d,
+        })
     };
     match name {
         "B1" => {
@@ -170,7 +172,7 @@ fn benchmark(name: &str) -> (Motion, f64, [(f64, f64); 6]) {
                 ramp: 1.0,
             };
             let d = c.duration();
-            (hold(2.0).then(&Motion::Circle(c)), 1.2, [(2.0, 2.0 + d); 6])
+            (hold(2.0).then(&Motion::prim(c)), 1.2, [(2.0, 2.0 + d); 6])
         }
         _ => {
             let s = Motion::sine(SineSpec {

@@ -264,7 +264,7 @@ fn figures(recs: &[TickRecord], seg: Segments) -> ([f64; 6], f64) {
 /// B2 shortened: the circle and wobble (radius 30 mm, 15°, 2 Hz, clockwise
 /// both) for 3 rounds with 0.5 s ramps instead of 20 with 1 s. 2.5 s.
 fn b2_short() -> Motion {
-    Motion::Circle(CircleSpec {
+    Motion::prim(CircleSpec {
         radius: 0.030,
         angle: 15f64.to_radians(),
         freq: 2.0,

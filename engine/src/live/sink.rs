@@ -7,7 +7,6 @@ use super::ControlMsg;
 use crate::filter::StopRamp;
 use crate::kinematics::why_unreachable;
 use crate::motion::Kin;
-use crate::pose::State;
 use crate::robot::{PoseLimits, RobotModel};
 use crate::script::lookahead::{LookAhead, Snapshot};
 use crate::source::{RingSink, SetpointSink, Stop, CHECK_AHEAD_SECONDS};
@@ -198,11 +197,8 @@ impl LiveSink {
         self.pushed += 1;
         self.idle = sp.flags & SP_IDLE != 0;
         self.last = Kin {
-            p: sp.pose,
-            v: sp.vel,
-            a: sp.acc,
             label: sp.label,
-            step: false,
+            ..Kin::new(sp.pose, sp.vel, sp.acc)
         };
         Ok(())
     }
@@ -228,9 +224,8 @@ impl LiveSink {
         self.end_ahead();
         self.look.rest_at(p);
         self.last = Kin {
-            p,
             label: self.last.label,
-            ..Kin::default()
+            ..Kin::rest(p)
         };
     }
 
@@ -244,15 +239,7 @@ impl LiveSink {
         if !self.moving() {
             return;
         }
-        let mut ramp = StopRamp::new(
-            &self.model.limits,
-            self.period,
-            State {
-                p: self.last.p,
-                v: self.last.v,
-                a: self.last.a,
-            },
-        );
+        let mut ramp = StopRamp::new(&self.model.limits, self.period, self.last.state);
         for _ in 0..100_000 {
             let at_rest = ramp.step();
             let s = ramp.state;

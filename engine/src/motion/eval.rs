@@ -2,10 +2,10 @@
 //! combinators' rules (sequence, sum, scale, repeat, speed, reverse, blend,
 //! about, label) over their parts' evaluations, and what else is asked of a
 //! motion at a time (the table row it plays, a stretch at rest, a leading
-//! `step`). The primitives evaluate themselves in `primitive.rs`.
+//! `step`). The primitives evaluate themselves (`primitive/`).
 
 use super::profile::{add6, min_jerk, pivot_offset, scale6};
-use super::{track, Coords, Kin, Motion, MotionError, STEP_WINDOW};
+use super::{track, Coords, Kin, Motion, MotionError, State};
 use nalgebra::Vector3;
 
 impl Motion {
@@ -62,9 +62,11 @@ impl Motion {
                     kb
                 };
                 Kin {
-                    p: add6(&ka.p, &kb.p),
-                    v: add6(&ka.v, &kb.v),
-                    a: add6(&ka.a, &kb.a),
+                    state: State {
+                        p: add6(&ka.p, &kb.p),
+                        v: add6(&ka.v, &kb.v),
+                        a: add6(&ka.a, &kb.a),
+                    },
                     label: if ka.label != 0 { ka.label } else { kb.label },
                     step: ka.step || kb.step,
                 }
@@ -72,9 +74,11 @@ impl Motion {
             Motion::Scale(m, s) => {
                 let k = m.eval_in(t)?;
                 Kin {
-                    p: scale6(&k.p, *s),
-                    v: scale6(&k.v, *s),
-                    a: scale6(&k.a, *s),
+                    state: State {
+                        p: scale6(&k.p, *s),
+                        v: scale6(&k.v, *s),
+                        a: scale6(&k.a, *s),
+                    },
                     ..k
                 }
             }
@@ -92,15 +96,21 @@ impl Motion {
             Motion::Speed(m, s) => {
                 let k = m.eval_in((t * s).min(m.duration()))?;
                 Kin {
-                    v: scale6(&k.v, *s),
-                    a: scale6(&k.a, s * s),
+                    state: State {
+                        v: scale6(&k.v, *s),
+                        a: scale6(&k.a, s * s),
+                        ..k.state
+                    },
                     ..k
                 }
             }
             Motion::Reverse(m) => {
                 let k = m.eval_in((m.duration() - t).max(0.0))?;
                 Kin {
-                    v: scale6(&k.v, -1.0),
+                    state: State {
+                        v: scale6(&k.v, -1.0),
+                        ..k.state
+                    },
                     step: false,
                     ..k
                 }
@@ -158,7 +168,7 @@ impl Motion {
                 }
             }
             Motion::Relative(m) => m.eval_in(t)?,
-            primitive => primitive.eval_primitive(t)?,
+            Motion::Prim(p) => p.eval(t)?,
         })
     }
 
@@ -168,7 +178,7 @@ impl Motion {
     /// at `t` names beside the script's line. `None` where no table plays.
     pub fn table_row_at(&self, t: f64) -> Option<track::TableRow> {
         match self {
-            Motion::Track(track) => track.row_at(t),
+            Motion::Prim(p) => p.table_row_at(t),
             Motion::Seq(parts) => {
                 let (m, start, d) = part_at(parts, t)?;
                 m.table_row_at((t - start).clamp(0.0, d))
@@ -204,15 +214,6 @@ impl Motion {
                     b.table_row_at((t - t0).min(b.duration()))
                 }
             }
-            Motion::Hold { .. }
-            | Motion::Sine(_)
-            | Motion::Circle(_)
-            | Motion::Chirp(_)
-            | Motion::Step { .. }
-            | Motion::MoveTo { .. }
-            | Motion::Waypoints { .. }
-            | Motion::Quintic { .. }
-            | Motion::Custom { .. } => None,
         }
     }
 
@@ -223,11 +224,7 @@ impl Motion {
     /// `eval(t)` again. For a resolved motion.
     pub fn rest_until(&self, t: f64) -> Option<f64> {
         match self {
-            Motion::Hold {
-                pose: Some(_),
-                duration,
-            } => (t < *duration).then_some(*duration),
-            Motion::Step { hold, .. } => (t >= STEP_WINDOW && t < *hold).then_some(*hold),
+            Motion::Prim(p) => p.rest_until(t),
             Motion::Label(m, ..) | Motion::Scale(m, _) | Motion::Relative(m) => m.rest_until(t),
             Motion::Speed(m, k) => m.rest_until(t * k).map(|e| e / k),
             Motion::Seq(parts) => {
@@ -242,7 +239,7 @@ impl Motion {
     /// Does the motion begin with a `step` (an intended jump)?
     pub fn starts_with_step(&self) -> bool {
         match self {
-            Motion::Step { .. } => true,
+            Motion::Prim(p) => p.starts_with_step(),
             Motion::Seq(p) => p.first().is_some_and(|m| m.starts_with_step()),
             Motion::Chain(l) => l.iter().last().is_some_and(|f| f.part.starts_with_step()),
             Motion::Scale(m, _)
@@ -261,8 +258,7 @@ impl Motion {
 /// After its end a part of a sum holds its end pose.
 fn at_rest_end(k: Kin) -> Kin {
     Kin {
-        v: [0.0; 6],
-        a: [0.0; 6],
+        state: State::rest(k.p),
         step: false,
         ..k
     }

@@ -8,17 +8,21 @@
 //!
 //! Poses are offsets relative to home, `[x, y, z, roll, pitch, yaw]` in m and
 //! rad ([`Coords`]); [`Motion::eval`] returns the pose with its first and
-//! second time derivatives ([`Kin`]).
+//! second time derivatives, a [`State`], in a [`Kin`] that adds the label
+//! in force and whether it is a `step`'s jump.
 //!
 //! ## Where things are
 //!
-//! - `value.rs` — the [`Motion`] tree and its primitives' parameters, the
-//!   chain `then` builds, durations and names;
-//! - `primitive.rs` — each primitive's evaluation (one arm per primitive);
+//! - `value.rs` — the [`Motion`] tree, the chain `then` builds, durations
+//!   and names;
+//! - `primitive/` — the [`Primitive`] trait and one file per primitive
+//!   (`hold`, `sine`, `circle`, `chirp`, `step`, `move_to`, `waypoints`,
+//!   `track` for tables of timed poses, `quintic` for joins, `custom` for
+//!   closures): its parameters, duration, name and evaluation, listed in
+//!   one table in `primitive/mod.rs`;
 //! - `eval.rs` — [`Motion::eval`], the combinators' rules, and what else is
 //!   asked at a time (the table row played, a stretch at rest, a leading step);
 //! - `resolve.rs` — [`Motion::resolve`]: relative starts bound, joins inserted;
-//! - `waypoints.rs`, `track.rs` — waypoints, and tables of timed poses;
 //! - `profile.rs` — [`min_jerk`], the quintic, envelopes, the pivot offset.
 //!
 //! ## Derivatives
@@ -47,24 +51,21 @@
 //! ```
 
 mod eval;
-mod primitive;
+pub mod primitive;
 mod profile;
 mod resolve;
-pub mod track;
 mod value;
-mod waypoints;
 
-pub use crate::pose::Coords;
+pub use crate::pose::{Coords, State};
+pub use primitive::track;
+pub use primitive::{
+    ChirpSpec, CircleSpec, Custom, CustomFn, Hold, Memo, MoveTo, Primitive, Quintic, SineSpec,
+    Step, WaypointShape, Waypoints,
+};
 pub use profile::min_jerk;
 pub(crate) use profile::{quintic, quintic_coefficients};
 pub use resolve::{states_meet, transition, JoinConfig};
-pub use value::{ChirpSpec, CircleSpec, Link, Memo, Motion, SineSpec};
-pub use waypoints::WaypointShape;
-
-use std::sync::Arc;
-
-/// A user callback: motion time (s, in `[0, duration]`) → pose offset (m, rad).
-pub type CustomFn = Arc<dyn Fn(f64) -> Result<Coords, MotionError> + Send + Sync>;
+pub use value::{Link, Motion};
 
 /// Step of the closure's finite differences (s).
 pub const CLOSURE_H: f64 = 1e-3;
@@ -113,38 +114,66 @@ pub enum MotionError {
 /// bound on the memory a `play` takes, whatever the script nests.
 pub const MAX_RESOLVED_PARTS: usize = 1_000_000;
 
-/// Pose, velocity and acceleration of a motion at one instant.
+/// A motion's sample: its [`State`] at one instant (pose, velocity and
+/// acceleration) with what the motion says of that instant, the label in
+/// force and whether it is a `step`'s jump.
+///
+/// It dereferences to its state (`k.p` is `k.state.p`): the samples are
+/// read as states at every use (blends, checks, sinks), and the two tags
+/// travel with them untouched; one state type, with no second copy of its
+/// fields.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Kin {
-    /// Pose offset (m, rad).
-    pub p: Coords,
-    /// Coordinate rates (m/s, rad/s).
-    pub v: Coords,
-    /// Coordinate accelerations (m/s², rad/s²).
-    pub a: Coords,
+    /// Pose offset (m, rad), coordinate rates (m/s, rad/s) and
+    /// accelerations (m/s², rad/s²).
+    pub state: State,
     /// Innermost label id in force (0 = none).
     pub label: u16,
     /// First sample of a `step` (an intended jump).
     pub step: bool,
 }
 
+impl std::ops::Deref for Kin {
+    type Target = State;
+    fn deref(&self) -> &State {
+        &self.state
+    }
+}
+
+impl std::ops::DerefMut for Kin {
+    fn deref_mut(&mut self) -> &mut State {
+        &mut self.state
+    }
+}
+
+impl From<State> for Kin {
+    /// The state, unlabelled, no jump.
+    fn from(state: State) -> Kin {
+        Kin {
+            state,
+            ..Kin::default()
+        }
+    }
+}
+
 impl Kin {
-    /// The state `dt` later at constant acceleration (a state already
-    /// reached, moved on by one sample).
+    /// The state `p`, `v`, `a`, unlabelled, no jump.
+    pub fn new(p: Coords, v: Coords, a: Coords) -> Kin {
+        Kin::from(State { p, v, a })
+    }
+
+    /// The sample `dt` later at constant acceleration ([`State::advanced`]),
+    /// its tags kept.
     pub fn advanced(&self, dt: f64) -> Kin {
         Kin {
-            p: std::array::from_fn(|i| self.p[i] + self.v[i] * dt + 0.5 * self.a[i] * dt * dt),
-            v: std::array::from_fn(|i| self.v[i] + self.a[i] * dt),
+            state: self.state.advanced(dt),
             ..*self
         }
     }
 
     /// At rest at `p`.
     pub fn rest(p: Coords) -> Kin {
-        Kin {
-            p,
-            ..Kin::default()
-        }
+        Kin::from(State::rest(p))
     }
 
     fn check_finite(&self, t: f64) -> Result<(), MotionError> {

@@ -3,7 +3,7 @@
 //! not meet with a minimum-jerk (quintic) transition.
 
 use super::profile::scale6;
-use super::{Coords, Kin, Motion, MotionError, MAX_RESOLVED_PARTS};
+use super::{Coords, Kin, Motion, MotionError, Quintic, State, MAX_RESOLVED_PARTS};
 use std::sync::Arc;
 
 /// How `resolve` joins parts that do not meet: limits of the inserted
@@ -62,31 +62,7 @@ impl Motion {
             limit: MAX_RESOLVED_PARTS,
         })?;
         Ok(match self {
-            Motion::Hold {
-                pose: None,
-                duration,
-            } => Motion::Hold {
-                pose: Some(start.p),
-                duration: *duration,
-            },
-            Motion::MoveTo {
-                from: None,
-                target,
-                duration,
-            } => Motion::MoveTo {
-                from: Some(start.p),
-                target: *target,
-                duration: *duration,
-            },
-            Motion::Waypoints {
-                from: None,
-                points,
-                shape,
-            } => Motion::Waypoints {
-                from: Some(start.p),
-                points: points.clone(),
-                shape: *shape,
-            },
+            Motion::Prim(p) => p.bind(start.p).unwrap_or_else(|| self.clone()),
             Motion::Seq(parts) => Motion::Seq(Arc::new(resolve_seq(
                 parts.iter().cloned(),
                 start,
@@ -112,9 +88,11 @@ impl Motion {
             Motion::Scale(m, k) => {
                 let s = if *k != 0.0 {
                     Kin {
-                        p: scale6(&start.p, 1.0 / k),
-                        v: scale6(&start.v, 1.0 / k),
-                        a: scale6(&start.a, 1.0 / k),
+                        state: State {
+                            p: scale6(&start.p, 1.0 / k),
+                            v: scale6(&start.v, 1.0 / k),
+                            a: scale6(&start.a, 1.0 / k),
+                        },
                         ..*start
                     }
                 } else {
@@ -124,8 +102,11 @@ impl Motion {
             }
             Motion::Speed(m, k) => {
                 let s = Kin {
-                    v: scale6(&start.v, 1.0 / k),
-                    a: scale6(&start.a, 1.0 / (k * k)),
+                    state: State {
+                        v: scale6(&start.v, 1.0 / k),
+                        a: scale6(&start.a, 1.0 / (k * k)),
+                        ..start.state
+                    },
                     ..*start
                 };
                 Motion::Speed(Arc::new(m.resolve_in(&s, cfg, budget)?), *k)
@@ -146,7 +127,10 @@ impl Motion {
                 // The inner motion starts at offset zero, moving as the
                 // platform moves; the start pose is added for good.
                 let from_here = Kin {
-                    p: [0.0; 6],
+                    state: State {
+                        p: [0.0; 6],
+                        ..start.state
+                    },
                     ..*start
                 };
                 Motion::Sum(
@@ -154,7 +138,6 @@ impl Motion {
                     Arc::new(Motion::offset(start.p)),
                 )
             }
-            other => other.clone(),
         })
     }
 }
@@ -185,16 +168,11 @@ pub fn transition(from: &Kin, to: &Kin, cfg: &JoinConfig) -> Option<Motion> {
             .max(2.0 * dv / cfg.accel[i]);
     }
     let d = (d / cfg.dt - 1e-9).ceil() * cfg.dt;
-    let strip = |k: &Kin| Kin {
-        label: 0,
-        step: false,
-        ..*k
-    };
-    Some(Motion::Quintic {
-        from: Box::new(strip(from)),
-        to: Box::new(strip(to)),
+    Some(Motion::prim(Quintic {
+        from: from.state,
+        to: to.state,
         duration: d,
-    })
+    }))
 }
 
 fn resolve_seq(

@@ -7,6 +7,7 @@ use super::*;
 use crate::pose::Pose;
 use nalgebra::{Rotation3, Vector3};
 use std::f64::consts::PI;
+use std::sync::Arc;
 
 const TOL: f64 = 1e-12;
 
@@ -141,7 +142,7 @@ fn about_with_three_angles_matches_finite_differences() {
 
 #[test]
 fn chirp_matches_closed_form() {
-    let m = Motion::Chirp(ChirpSpec {
+    let m = Motion::prim(ChirpSpec {
         axis: 1,
         amplitude: 0.005,
         f0: 1.0,
@@ -167,7 +168,7 @@ fn circle_matches_closed_form() {
         rotate: 1.0,
         ramp: 1.0,
     };
-    let m = Motion::Circle(spec.clone());
+    let m = Motion::prim(spec.clone());
     assert!((m.duration() - 12.0).abs() < TOL);
     let w = 4.0 * PI;
     for t in [1.0, 2.3, 5.55, 10.9] {
@@ -179,7 +180,7 @@ fn circle_matches_closed_form() {
         assert!((k.p[4] - th * (w * t).cos()).abs() < TOL);
         assert!(k.p[2].abs() < TOL && k.p[5].abs() < TOL);
     }
-    let ccw = Motion::Circle(CircleSpec {
+    let ccw = Motion::prim(CircleSpec {
         translate: -1.0,
         rotate: 0.0,
         ..spec
@@ -197,11 +198,11 @@ fn circle_matches_closed_form() {
 #[test]
 fn move_to_is_minimum_jerk() {
     let target = [0.01, 0.0, 0.02, 0.0, 0.1, 0.0];
-    let m = Motion::MoveTo {
+    let m = Motion::prim(MoveTo {
         from: None,
         target,
         duration: 2.0,
-    };
+    });
     for t in [0.0, 0.5, 1.0, 1.7, 2.0] {
         let u: f64 = t / 2.0;
         let s = 10.0 * u.powi(3) - 15.0 * u.powi(4) + 6.0 * u.powi(5);
@@ -246,10 +247,12 @@ fn monotone_waypoints_never_leave_the_range_of_their_neighbours() {
                 (c, 0.2 + rnd())
             })
             .collect();
-        let shaped = |shape| Motion::Waypoints {
-            from: Some([0.0; 6]),
-            points: Arc::new(pts.clone()),
-            shape,
+        let shaped = |shape| {
+            Motion::prim(Waypoints {
+                from: Some([0.0; 6]),
+                points: Arc::new(pts.clone()),
+                shape,
+            })
         };
         let (mono, cr) = (
             shaped(WaypointShape::Monotone),
@@ -287,25 +290,25 @@ fn monotone_waypoints_never_leave_the_range_of_their_neighbours() {
 #[test]
 fn step_hold_and_waypoints() {
     let target = [0.0, 0.0, 0.01, 0.0, 0.0, 0.0];
-    let st = Motion::Step { target, hold: 1.0 };
+    let st = Motion::prim(Step { target, hold: 1.0 });
     let k = st.eval(0.0).unwrap();
     assert!(k.step && k.p == target);
     assert!(!st.eval(0.5).unwrap().step);
-    let h = Motion::Hold {
+    let h = Motion::prim(Hold {
         pose: None,
         duration: 1.0,
-    }
+    })
     .resolve(&Kin::rest(target), &JoinConfig::default())
     .unwrap();
     assert_eq!(h.eval(0.3).unwrap(), Kin::rest(target));
 
     let a = [0.01, 0.0, 0.0, 0.0, 0.0, 0.0];
     let b = [0.01, 0.01, 0.0, 0.0, 0.0, 0.0];
-    let w = Motion::Waypoints {
+    let w = Motion::prim(Waypoints {
         from: None,
         points: Arc::new(vec![(a, 1.0), (b, 2.0)]),
         shape: WaypointShape::CatmullRom,
-    };
+    });
     assert!((w.duration() - 3.0).abs() < TOL);
     assert!(w.eval(0.0).unwrap().p.iter().all(|x| x.abs() < TOL));
     let k1 = w.eval(1.0).unwrap();
@@ -358,10 +361,10 @@ fn combinators() {
 
 #[test]
 fn blend_is_smooth() {
-    let a = Motion::Hold {
+    let a = Motion::prim(Hold {
         pose: Some([0.01, 0.0, 0.0, 0.0, 0.0, 0.0]),
         duration: 2.0,
-    };
+    });
     let b = Motion::sine(SineSpec {
         axis: 2,
         amplitude: 0.01,
@@ -378,11 +381,11 @@ fn blend_is_smooth() {
 
 #[test]
 fn sequences_join_continuously() {
-    let a = Motion::MoveTo {
+    let a = Motion::prim(MoveTo {
         from: None,
         target: [0.01, 0.0, 0.0, 0.0, 0.0, 0.0],
         duration: 1.0,
-    };
+    });
     // b starts at home: resolving inserts a transition back.
     let b = Motion::sine(SineSpec {
         axis: 2,
@@ -406,10 +409,10 @@ fn sequences_join_continuously() {
         }
     }
     // A step is not smoothed.
-    let st = Motion::Step {
+    let st = Motion::prim(Step {
         target: [0.0, 0.0, 0.005, 0.0, 0.0, 0.0],
         hold: 1.0,
-    };
+    });
     let r = a.then(&st).resolve(&Kin::default(), &cfg).unwrap();
     let Motion::Seq(parts) = &r else { panic!() };
     assert_eq!(parts.len(), 2);
@@ -417,17 +420,16 @@ fn sequences_join_continuously() {
 
 #[test]
 fn quintic_meets_both_states() {
-    let from = Kin {
-        p: [0.01, 0.0, 0.0, 0.0, 0.0, 0.1],
-        v: [0.05, 0.0, 0.0, 0.0, 0.0, -0.2],
-        a: [1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-        ..Kin::default()
-    };
-    let to = Kin {
-        p: [0.0, 0.02, 0.0, 0.0, 0.0, 0.0],
-        v: [0.0, 0.03, 0.0, 0.0, 0.0, 0.0],
-        ..Kin::default()
-    };
+    let from = Kin::new(
+        [0.01, 0.0, 0.0, 0.0, 0.0, 0.1],
+        [0.05, 0.0, 0.0, 0.0, 0.0, -0.2],
+        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    let to = Kin::new(
+        [0.0, 0.02, 0.0, 0.0, 0.0, 0.0],
+        [0.0, 0.03, 0.0, 0.0, 0.0, 0.0],
+        [0.0; 6],
+    );
     let m = transition(&from, &to, &JoinConfig::default()).unwrap();
     let (k0, k1) = (m.eval(0.0).unwrap(), m.end().unwrap());
     for i in 0..6 {
@@ -465,4 +467,64 @@ fn closure_derivatives_by_differences() {
         bad.eval(0.5),
         Err(MotionError::NotFinite { what: "pose", .. })
     ));
+}
+
+/// A primitive made outside the table: the combinators, the joins and the
+/// messages take it through the trait alone.
+#[test]
+fn a_new_primitive_is_one_impl_of_the_trait() {
+    /// z rising at 0.01 m/s from where it is bound.
+    struct Rise {
+        from: Option<Coords>,
+        duration: f64,
+    }
+    impl Primitive for Rise {
+        fn duration(&self) -> f64 {
+            self.duration
+        }
+        fn name(&self) -> String {
+            "rise".into()
+        }
+        fn eval(&self, t: f64) -> Result<Kin, MotionError> {
+            let mut k = Kin::rest(self.from.unwrap_or_default());
+            k.p[2] += 0.01 * t;
+            k.v[2] = 0.01;
+            Ok(k)
+        }
+        fn bind(&self, from: Coords) -> Option<Motion> {
+            self.from.is_none().then(|| {
+                Motion::prim(Rise {
+                    from: Some(from),
+                    duration: self.duration,
+                })
+            })
+        }
+    }
+    let rise = Motion::prim(Rise {
+        from: None,
+        duration: 2.0,
+    });
+    assert_eq!(format!("{rise:?}"), "rise, 2.000 s");
+    let start = Kin::rest([0.0, 0.0, 0.005, 0.0, 0.0, 0.0]);
+    let r = rise.resolve(&start, &JoinConfig::default()).unwrap();
+    assert!((r.eval(1.0).unwrap().p[2] - 0.015).abs() < TOL, "bound");
+
+    // After a hold at rest, a join brings the platform up to its speed.
+    let hold = Motion::prim(Hold {
+        pose: Some([0.0; 6]),
+        duration: 1.0,
+    });
+    let m = hold
+        .then(&rise)
+        .resolve(&Kin::default(), &JoinConfig::default());
+    let Motion::Seq(parts) = &m.unwrap() else {
+        panic!("not a sequence")
+    };
+    assert_eq!(parts.len(), 3, "{parts:?}");
+    assert!(parts[1].describe().starts_with("join"), "{:?}", parts[1]);
+    let end = parts[1].end().unwrap();
+    assert!((end.v[2] - 0.01).abs() < TOL && end.a == [0.0; 6]);
+    let fast = Motion::Speed(Arc::new(rise), 2.0);
+    assert!((fast.duration() - 1.0).abs() < TOL);
+    assert!((fast.eval(0.5).unwrap().v[2] - 0.02).abs() < TOL);
 }

@@ -16,7 +16,8 @@ use super::value::{
     positive, HostResult, ScriptMotion, ScriptPose,
 };
 use crate::motion::{
-    ChirpSpec, CircleSpec, CustomFn, Motion, MotionError, SineSpec, WaypointShape,
+    ChirpSpec, CircleSpec, CustomFn, Hold, Motion, MotionError, MoveTo, SineSpec, Step,
+    WaypointShape, Waypoints,
 };
 use rhai::{
     Array, Dynamic, Engine, EvalAltResult, FnPtr, FuncRegistration, GlobalRuntimeState,
@@ -139,7 +140,7 @@ pub fn chirp(p: &Map) -> HostResult<Motion> {
     } else {
         amplitude.to_radians()
     };
-    Ok(Motion::Chirp(ChirpSpec {
+    Ok(Motion::prim(ChirpSpec {
         axis,
         amplitude,
         f0,
@@ -186,7 +187,7 @@ pub fn circle(p: &Map) -> HostResult<Motion> {
         Some(v) => non_negative(v, "circle: ramp")?,
         None => 1.0,
     };
-    HostResult::Ok(Motion::Circle(CircleSpec {
+    HostResult::Ok(Motion::prim(CircleSpec {
         radius,
         angle,
         freq,
@@ -215,11 +216,11 @@ fn waypoints(list: &Array, shape: WaypointShape) -> HostResult<Motion> {
         let t = positive(&pair[1], &format!("{what}: seconds"))?;
         pts.push((p.0, t));
     }
-    HostResult::Ok(Motion::Waypoints {
+    HostResult::Ok(Motion::prim(Waypoints {
         from: None,
         points: Arc::new(pts),
         shape,
-    })
+    }))
 }
 
 /// The options of `waypoints(points, #{ shape })`.
@@ -261,7 +262,7 @@ fn trajectory(session: &Session, name: &str, opts: Option<&Map>) -> HostResult<M
     let track = crate::motion::track::Track::parse(&text, &home, rate)
         .map_err(|e| format!("trajectory: {name}: {e}"))
         .or_else(err)?;
-    Ok(Motion::Track(Arc::new(track.named(name))))
+    Ok(Motion::prim(track.named(name)))
 }
 
 /// `motion + pose`: the motion shifted by the pose.
@@ -426,21 +427,21 @@ pub fn module(session: &Arc<Session>) -> Module {
         "step",
         ["target: Pose", "hold: s", "Motion"],
         "Jump to target (an intended step) and hold it for `hold` s. The dry run refuses a jump beyond the robot's velocity, acceleration or jerk limit (any but a tiny one): use move_to(target, 0.05) for the fastest smooth step.",
-        |target: Dynamic, hold: Dynamic| wrap(Motion::Step {
+        |target: Dynamic, hold: Dynamic| wrap(Motion::prim(Step {
             target: pose_of(&target, "step: target")?.0,
             hold: positive(&hold, "step: hold")?,
-        })
+        }))
     );
     reg!(
         m_,
         "move_to",
         ["target: Pose", "duration: s", "Motion"],
         "Minimum-jerk move from where the platform is to target.",
-        |target: Dynamic, d: Dynamic| wrap(Motion::MoveTo {
+        |target: Dynamic, d: Dynamic| wrap(Motion::prim(MoveTo {
             from: None,
             target: pose_of(&target, "move_to: target")?.0,
             duration: positive(&d, "move_to: duration")?,
-        })
+        }))
     );
     reg!(
         m_,
@@ -461,20 +462,20 @@ pub fn module(session: &Arc<Session>) -> Module {
         "hold",
         ["duration: s", "Motion"],
         "Stay where the platform is.",
-        |d: Dynamic| wrap(Motion::Hold {
+        |d: Dynamic| wrap(Motion::prim(Hold {
             pose: None,
             duration: non_negative(&d, "hold: duration")?,
-        })
+        }))
     );
     reg!(
         m_,
         "hold",
         ["pose: Pose", "duration: s", "Motion"],
         "Stay at a pose (joined smoothly from where the platform is).",
-        |p: Dynamic, d: Dynamic| wrap(Motion::Hold {
+        |p: Dynamic, d: Dynamic| wrap(Motion::prim(Hold {
             pose: Some(pose_of(&p, "hold: pose")?.0),
             duration: non_negative(&d, "hold: duration")?,
-        })
+        }))
     );
     let s = session.clone();
     reg!(

@@ -355,10 +355,10 @@ pub fn module(session: &Arc<Session>) -> Module {
                 &ctx,
                 &s,
                 "wait",
-                &Motion::Hold {
+                &Motion::prim(crate::motion::Hold {
                     pose: None,
                     duration: d,
-                },
+                }),
             )
         });
     let s = session.clone();

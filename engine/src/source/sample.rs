@@ -14,7 +14,7 @@
 
 use super::feed::Feed;
 use super::sink::{AnySink, Stop};
-use crate::motion::{transition, Coords, JoinConfig, Kin, Motion, MotionError};
+use crate::motion::{transition, Coords, JoinConfig, Kin, Motion, MotionError, Quintic, State};
 use crate::stream::{Setpoint, SP_END, SP_SEGMENT_START, SP_STEP};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -115,8 +115,11 @@ impl Warp {
             return kin;
         }
         Kin {
-            v: kin.v.map(|v| v * self.r),
-            a: std::array::from_fn(|i| kin.a[i] * self.r * self.r + kin.v[i] * self.dr),
+            state: State {
+                v: kin.v.map(|v| v * self.r),
+                a: std::array::from_fn(|i| kin.a[i] * self.r * self.r + kin.v[i] * self.dr),
+                ..kin.state
+            },
             ..kin
         }
     }
@@ -223,16 +226,11 @@ impl Sampler {
     ) -> Result<(), PlayError> {
         self.within_duration(duration)?;
         let d = (duration / self.dt).round().max(1.0) * self.dt;
-        let from = Kin {
-            label: 0,
-            step: false,
-            ..self.last
-        };
-        let m = Motion::Quintic {
-            from: Box::new(from),
-            to: Box::new(Kin::rest(target)),
+        let m = Motion::prim(Quintic {
+            from: self.last.state,
+            to: State::rest(target),
             duration: d,
-        };
+        });
         self.check_ahead(&[&m], origin)?;
         self.sample(&m, origin)
     }
@@ -491,13 +489,7 @@ impl Sampler {
         };
         self.sink.push(sp)?;
         self.k += 1;
-        self.last = Kin {
-            p,
-            v,
-            a,
-            label: 0,
-            step: false,
-        };
+        self.last = Kin::new(p, v, a);
         self.last_origin = origin;
         Ok(())
     }

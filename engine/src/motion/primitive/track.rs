@@ -35,7 +35,8 @@
 //! assert!((k.p[2] - 0.005).abs() < 1e-12);
 //! ```
 
-use super::{quintic, Kin};
+use super::super::{quintic, Kin, MotionError};
+use super::Primitive;
 use crate::pose::{Coords, Pose};
 use crate::units::coords_to_si;
 use std::sync::Arc;
@@ -377,6 +378,26 @@ impl Track {
             k.a[j] = a;
         }
         k
+    }
+}
+
+/// A table played: absolute poses (relative to home), as a `move_to`
+/// target is.
+impl Primitive for Track {
+    fn duration(&self) -> f64 {
+        Track::duration(self)
+    }
+
+    fn name(&self) -> String {
+        format!("trajectory({} rows)", self.len())
+    }
+
+    fn eval(&self, t: f64) -> Result<Kin, MotionError> {
+        Ok(Track::eval(self, t))
+    }
+
+    fn table_row_at(&self, t: f64) -> Option<TableRow> {
+        self.row_at(t)
     }
 }
 

@@ -1,8 +1,49 @@
-//! Waypoints: quintic Hermite segments through timed poses, the knot
+//! `waypoints`: quintic Hermite segments through timed poses, the knot
 //! velocities by [`WaypointShape`].
 
-use super::profile::quintic;
-use super::{Coords, Kin};
+use super::super::profile::quintic;
+use super::{Coords, Kin, Motion, MotionError, Primitive};
+use std::sync::Arc;
+
+/// Through waypoints, each reached after its segment time, with smooth
+/// blends (quintic Hermite segments; the knot velocities by `shape`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Waypoints {
+    /// Start pose (`None`: where the motion starts).
+    pub from: Option<Coords>,
+    /// Waypoints and the time to reach each from the previous (s).
+    pub points: Arc<Vec<(Coords, f64)>>,
+    /// How the velocity at an inner waypoint is chosen.
+    pub shape: WaypointShape,
+}
+
+impl Primitive for Waypoints {
+    fn duration(&self) -> f64 {
+        self.points.iter().map(|p| p.1).sum()
+    }
+
+    fn name(&self) -> String {
+        format!("waypoints({} points)", self.points.len())
+    }
+
+    fn eval(&self, t: f64) -> Result<Kin, MotionError> {
+        Ok(waypoints_eval(
+            self.from.unwrap_or_default(),
+            &self.points,
+            self.shape,
+            t,
+        ))
+    }
+
+    fn bind(&self, from: Coords) -> Option<Motion> {
+        self.from.is_none().then(|| {
+            Motion::prim(Waypoints {
+                from: Some(from),
+                ..self.clone()
+            })
+        })
+    }
+}
 
 /// How `waypoints` chooses the velocity at an inner waypoint, per coordinate.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -25,7 +66,7 @@ pub enum WaypointShape {
 /// neighbouring secant (see [`WaypointShape::Monotone`]).
 const MONOTONE_SLOPE_BOUND: f64 = 2.0;
 
-pub(super) fn waypoints_eval(
+fn waypoints_eval(
     from: Coords,
     points: &[(Coords, f64)],
     shape: WaypointShape,
