@@ -522,8 +522,11 @@ fn a_new_primitive_is_one_impl_of_the_trait() {
     };
     assert_eq!(parts.len(), 3, "{parts:?}");
     assert!(parts[1].describe().starts_with("join"), "{:?}", parts[1]);
-    let end = parts[1].end().unwrap();
-    assert!((end.v[2] - 0.01).abs() < TOL && end.a == [0.0; 6]);
+    // The join ends where the new primitive starts (a quintic evaluated at
+    // its end: within rounding).
+    let (end, start) = (parts[1].end().unwrap(), parts[2].eval(0.0).unwrap());
+    assert!((start.v[2] - 0.01).abs() < TOL, "{start:?}");
+    assert!(states_meet(&end, &start, &JoinConfig::default()), "{end:?}");
     let fast = Motion::Speed(Arc::new(rise), 2.0);
     assert!((fast.duration() - 1.0).abs() < TOL);
     assert!((fast.eval(0.5).unwrap().v[2] - 0.02).abs() < TOL);
