@@ -6,25 +6,34 @@
 
 /// A road or race car: sustained forces by tilt (up to 10°, at 3°/s),
 /// onsets by translation (±20 mm), the yaw and roll rates at half scale.
+/// The tuning docs/cueing.md measures: a car's 4–7 m/s² felt as 0.18–0.32
+/// m/s² (above the 0.17 m/s² threshold), shape and timing kept.
 fn car() {
     #{
         preset: "car",
-        // Scale of the vehicle's specific force (dimensionless).
-        force_scale: 0.6,
+        // Scale of the vehicle's specific force (dimensionless): 0.045 keeps
+        // a car's forces a tilt of 1–2° that 3°/s follows; larger is a
+        // stronger cue the rate limit delays.
+        force_scale: 0.045,
         // Scale of its angular velocity (dimensionless).
         rate_scale: 0.5,
         // Translation channel: gain (dimensionless, per axis x, y, z),
         // high-pass corner (rad/s) and damping, third-order break (rad/s).
-        translation_gain: [0.1, 0.1, 0.1],
-        translation_hp: 5.0,
+        translation_gain: [0.3, 0.3, 0.3],
+        translation_hp: 4.0,
         translation_zeta: 1.0,
         translation_break: 0.3,
         // Tilt coordination: low-pass corner (rad/s) and damping, largest
         // tilt (deg), tilt rate limit (deg/s: at or below 3, not felt as rotation).
-        tilt_lp: 3.0,
-        tilt_zeta: 1.0,
+        // The rate limit keeps the tilt unfelt; the low-pass only delays.
+        tilt_lp: 15.0,
+        tilt_zeta: 0.7,
         tilt_max: 10.0,
         tilt_rate: 3.0,
+        // The optimal cueing's (algorithm: "optimal") scales of the specific
+        // force and the angular velocity (dimensionless).
+        optimal_force_scale: 0.045,
+        optimal_rate_scale: 0.3,
         // Rotation channel: high-pass corner (rad/s) and damping.
         rotation_hp: 1.0,
         rotation_zeta: 1.0,
@@ -60,30 +69,30 @@ fn car() {
     }
 }
 
-/// A rally car: rough roads and hard landings — less force scale, more
-/// translation, a higher spike threshold, a quicker tilt low-pass.
+/// A rally car: rough roads and hard landings — more translation, a
+/// higher spike threshold, a quicker tilt low-pass.
 fn rally() {
     let o = car();
     o.preset = "rally";
-    o.force_scale = 0.5;
-    o.translation_gain = [0.15, 0.15, 0.15];
-    o.tilt_lp = 4.0;
+    o.translation_gain = [0.4, 0.4, 0.4];
+    o.tilt_lp = 20.0;
     o.force_spike = 12.0;
     o.road_gain = 0.5;
     o.kerb_gain = 0.4;
     o
 }
 
-/// An aircraft: small sustained forces, more of the rotation (rates at
-/// 0.8 scale, a slower rotation high-pass), up to 12° of tilt.
+/// An aircraft: smaller sustained forces, more of the rotation (rates at
+/// 0.8 scale, a slower rotation high-pass), up to 12° of tilt, a slower
+/// translation high-pass.
 fn flight() {
     let o = car();
     o.preset = "flight";
-    o.force_scale = 0.4;
+    o.force_scale = 0.035;
     o.rate_scale = 0.8;
     o.rotation_hp = 0.5;
     o.tilt_max = 12.0;
-    o.translation_hp = 4.0;
+    o.translation_hp = 3.0;
     o.road_gain = 0.2;
     o.kerb_gain = 0.0;
     o.engine_gain = 0.03;

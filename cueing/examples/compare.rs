@@ -2,17 +2,16 @@
 //! cueing side by side on the brake, slalom and lap maneuvers (their
 //! packets at 60/s, the cueing at 100 Hz, the same workspace), offline —
 //! the platform follows each pose target exactly — and what the occupant
-//! would feel compared with the vehicle's motion scaled to the platform's
-//! reach (0.3; `--scale S` to change it). Prints a Markdown table.
+//! would feel compared with the vehicle's motion scaled as the cueings
+//! scale it (their default force scale, 0.045; `--scale S` to change it).
+//! Prints a Markdown table.
 //!
 //! The cueings' parameters are their defaults (the "car" preset's), or:
-//! `--classical-scale S` the classical washout's force scale (0.6),
-//! `--tilt-lp W` its tilt low-pass corner (rad/s; 3), `--translation-gain G`
-//! its translation gain (0.1), `--translation-hp W` its translation
-//! high-pass corner (rad/s; 5), `--optimal-scale S` the optimal cueing's
-//! force scale (0.15). docs/cueing.md's second table is
-//! `--classical-scale 0.05 --tilt-lp 15 --translation-gain 0.3
-//! --translation-hp 4 --optimal-scale 0.05`.
+//! `--classical-scale S` the classical washout's force scale (0.045),
+//! `--tilt-lp W` its tilt low-pass corner (rad/s; 15), `--tilt-zeta Z` its
+//! damping (0.7), `--translation-gain G` its translation gain (0.3),
+//! `--translation-hp W` its translation high-pass corner (rad/s; 4),
+//! `--optimal-scale S` the optimal cueing's force scale (0.045).
 //!
 //! `cargo run --release -p mpscript-cueing --example compare [-- FLAGS]`
 
@@ -22,7 +21,6 @@ use cueing::{ClassicalWashout, OptimalCueing, OptimalParams};
 
 fn main() {
     let mut args = std::env::args().skip(1);
-    let mut scale = 0.3;
     let mut p = OptimalParams {
         // Offline: the solver has the time it needs (the time per update
         // is the benchmark's).
@@ -30,16 +28,18 @@ fn main() {
         ..OptimalParams::default()
     };
     let mut classical = p.washout;
+    let mut scale = p.force_scale;
     while let Some(a) = args.next() {
         match (a.as_str(), args.next().map(|v| v.parse::<f64>())) {
             ("--scale", Some(Ok(v))) if v > 0.0 => scale = v,
             ("--classical-scale", Some(Ok(v))) if v > 0.0 => classical.force_scale = v,
             ("--tilt-lp", Some(Ok(v))) if v > 0.0 => classical.tilt_lp_rad_s = v,
+            ("--tilt-zeta", Some(Ok(v))) if v > 0.0 => classical.tilt_zeta = v,
             ("--translation-gain", Some(Ok(v))) if v >= 0.0 => classical.translation_gain = [v; 3],
             ("--translation-hp", Some(Ok(v))) if v > 0.0 => classical.translation_hp_rad_s = v,
             ("--optimal-scale", Some(Ok(v))) if v > 0.0 => p.force_scale = v,
             _ => {
-                eprintln!("usage: compare [--scale S] [--classical-scale S] [--tilt-lp W] [--translation-gain G] [--translation-hp W] [--optimal-scale S] (S > 0: the vehicle's scale the platform is compared with, the classical washout's and the optimal cueing's force scales; W rad/s)");
+                eprintln!("usage: compare [--scale S] [--classical-scale S] [--tilt-lp W] [--tilt-zeta Z] [--translation-gain G] [--translation-hp W] [--optimal-scale S] (S > 0: the vehicle's scale the platform is compared with, the classical washout's and the optimal cueing's force scales; W rad/s)");
                 std::process::exit(2);
             }
         }
@@ -50,9 +50,10 @@ fn main() {
     };
     let ws = &p.washout.workspace;
     println!(
-        "vehicle scale {scale}; classical force scale {}, tilt low-pass {} rad/s, translation gain {}, translation high-pass {} rad/s; optimal force scale {}",
+        "vehicle scale {scale}; classical force scale {}, tilt low-pass {} rad/s at damping {}, translation gain {}, translation high-pass {} rad/s; optimal force scale {}",
         classical.force_scale,
         classical.tilt_lp_rad_s,
+        classical.tilt_zeta,
         classical.translation_gain[0],
         classical.translation_hp_rad_s,
         p.force_scale

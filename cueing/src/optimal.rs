@@ -108,9 +108,9 @@ pub struct OptimalParams {
     /// Canal model in the cost.
     pub canal: CanalParams,
     /// Scale of the vehicle's specific force the platform aims at
-    /// (dimensionless; 0.15: a car's 6 m/s² braking as 0.9 m/s², a 5.3°
-    /// tilt the 3°/s rate reaches in 1.8 s — felt closer, and sooner, than
-    /// aiming at the tilt's whole 1.7 m/s² at 3.3 s).
+    /// (dimensionless; 0.045, the classical washout's: a car's 6 m/s²
+    /// braking as 0.27 m/s², above the 0.17 m/s² threshold, a 1.6° tilt
+    /// the 3°/s rate reaches in 0.5 s).
     pub force_scale: f64,
     /// Scale of the vehicle's angular velocity (dimensionless; 0.3).
     pub rate_scale: f64,
@@ -154,7 +154,7 @@ impl Default for OptimalParams {
             limits: EngineLimits::default(),
             otolith: OtolithParams::default(),
             canal: CanalParams::default(),
-            force_scale: 0.15,
+            force_scale: 0.045,
             rate_scale: 0.3,
             step_s: 0.1,
             blocks: [1, 1, 2, 3, 6, 8],

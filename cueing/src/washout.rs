@@ -76,12 +76,15 @@ impl Default for Workspace {
 pub struct WashoutParams {
     /// Input clamp and spike limiter.
     pub condition: ConditionParams,
-    /// Scale of the specific force (dimensionless; 0.3–1).
+    /// Scale of the specific force (dimensionless; 0.045: a car's 4–7 m/s²
+    /// felt as 0.18–0.32 m/s², above the 0.17 m/s² threshold, by a tilt of
+    /// 1–2° that the 3°/s rate follows; larger scales are stronger cues
+    /// the rate limit delays, docs/cueing.md).
     pub force_scale: f64,
     /// Scale of the angular velocity (dimensionless; 0.3–1).
     pub rate_scale: f64,
-    /// Gain of the translation channel, per axis (dimensionless; ≈ 0.1 for
-    /// ±20 mm).
+    /// Gain of the translation channel, per axis (dimensionless; 0.3 of
+    /// the scaled force keeps ±20 mm at the car's scale).
     pub translation_gain: [f64; 3],
     /// Translation high-pass corner ω (rad/s; 1–7).
     pub translation_hp_rad_s: f64,
@@ -89,9 +92,11 @@ pub struct WashoutParams {
     pub translation_zeta: f64,
     /// Third-order break ωb (rad/s; 0.1–0.5).
     pub translation_break_rad_s: f64,
-    /// Tilt low-pass corner (rad/s; 2–5).
+    /// Tilt low-pass corner (rad/s; 15: the rate limit keeps the tilt
+    /// unfelt, the low-pass only delays; the literature's 2–5 goes with
+    /// larger scales).
     pub tilt_lp_rad_s: f64,
-    /// Tilt low-pass damping (0.7–1).
+    /// Tilt low-pass damping (0.7: less delay than 1 for the same corner).
     pub tilt_zeta: f64,
     /// Tilt rate limit (deg/s; 3).
     pub tilt_rate_deg_s: f64,
@@ -117,14 +122,14 @@ impl Default for WashoutParams {
     fn default() -> Self {
         Self {
             condition: ConditionParams::default(),
-            force_scale: 0.6,
+            force_scale: 0.045,
             rate_scale: 0.5,
-            translation_gain: [0.1, 0.1, 0.1],
-            translation_hp_rad_s: 5.0,
+            translation_gain: [0.3, 0.3, 0.3],
+            translation_hp_rad_s: 4.0,
             translation_zeta: 1.0,
             translation_break_rad_s: 0.3,
-            tilt_lp_rad_s: 3.0,
-            tilt_zeta: 1.0,
+            tilt_lp_rad_s: 15.0,
+            tilt_zeta: 0.7,
             tilt_rate_deg_s: 3.0,
             tilt_max_deg: 10.0,
             rotation_hp_rad_s: 1.0,
@@ -145,10 +150,11 @@ impl WashoutParams {
     /// A preset by name (`stdlib/cueing.rhai` documents each value):
     /// - "car": the defaults — a road or race car, sustained cues by tilt,
     ///   onsets by translation;
-    /// - "rally": rougher roads and harder inputs — less force scale, more
-    ///   translation, a higher spike threshold, a faster tilt low-pass;
-    /// - "flight": an aircraft — small sustained forces, more rotation
-    ///   (rates scaled 0.8, a slower rotation high-pass), up to 12° of tilt.
+    /// - "rally": rougher roads and harder inputs — more translation, a
+    ///   higher spike threshold, a faster tilt low-pass;
+    /// - "flight": an aircraft — smaller sustained forces, more rotation
+    ///   (rates scaled 0.8, a slower rotation high-pass), up to 12° of
+    ///   tilt, a slower translation high-pass.
     pub fn preset(name: &str) -> Option<WashoutParams> {
         let car = WashoutParams::default();
         match name {
@@ -158,17 +164,16 @@ impl WashoutParams {
                     force_spike: 12.0,
                     ..car.condition
                 },
-                force_scale: 0.5,
-                translation_gain: [0.15, 0.15, 0.15],
-                tilt_lp_rad_s: 4.0,
+                translation_gain: [0.4, 0.4, 0.4],
+                tilt_lp_rad_s: 20.0,
                 ..car
             }),
             "flight" => Some(WashoutParams {
-                force_scale: 0.4,
+                force_scale: 0.035,
                 rate_scale: 0.8,
                 rotation_hp_rad_s: 0.5,
                 tilt_max_deg: 12.0,
-                translation_hp_rad_s: 4.0,
+                translation_hp_rad_s: 3.0,
                 ..car
             }),
             _ => None,

@@ -14,6 +14,15 @@ fn offline() -> OptimalParams {
     }
 }
 
+/// [`offline`] with a strong cue (force scale 0.15): the vehicle's
+/// 8–12 m/s² a tilt at its limit, what the tests of the limits need.
+fn strong() -> OptimalParams {
+    OptimalParams {
+        force_scale: 0.15,
+        ..offline()
+    }
+}
+
 /// Step `cue` at 100 Hz for `seconds` on `sample(t)` at 60 Hz.
 fn drive(
     seconds: f64,
@@ -57,7 +66,7 @@ fn max_steps(out: &[Target]) -> Target {
 
 #[test]
 fn a_sustained_braking_tilts_to_the_limit_at_the_tilt_rate_with_no_false_cue() {
-    let mut cue = OptimalCueing::new(offline(), RATE).unwrap();
+    let mut cue = OptimalCueing::new(strong(), RATE).unwrap();
     let out = drive(15.0, |s| cue.step(s), steady(-12.0, 0.0));
     let end = out.last().unwrap();
     assert!((end[4] - 10.0).abs() < 0.05, "the tilt's limit: {end:?}");
@@ -141,7 +150,7 @@ fn a_failing_solver_falls_back_to_the_classical_washout_without_a_jump() {
 
 #[test]
 fn a_pause_mid_corner_goes_to_neutral_and_resumes_without_a_jump() {
-    let mut cue = OptimalCueing::new(offline(), RATE).unwrap();
+    let mut cue = OptimalCueing::new(strong(), RATE).unwrap();
     let mut turn = steady(-8.0, 8.0);
     let out = drive(
         20.0,
@@ -215,20 +224,32 @@ fn bad_parameters_are_refused_with_their_name() {
 }
 
 /// The comparison of docs/cueing.md: on brake, slalom and lap, the vehicle
-/// scaled to the platform's reach (0.3), the optimal cueing is felt closer
-/// than the classical washout with its default parameters.
+/// scaled as both cueings scale it (their default, the "car" preset's),
+/// the optimal cueing is felt closer than the classical washout; both
+/// correlate (≥ 0.8 classical, ≥ 0.9 optimal), the brake and the slalom
+/// within 100 ms (the lap's corners are not: docs/cueing.md says why).
 #[test]
 fn the_optimal_cueing_is_felt_closer_than_the_classical_washout() {
+    let p = offline();
+    assert_eq!(p.force_scale, p.washout.force_scale, "one scale for both");
     let s = Settings {
-        vehicle_scale: 0.3,
+        vehicle_scale: p.force_scale,
         ..Settings::default()
     };
-    let p = offline();
     for m in [Maneuver::Brake, Maneuver::Slalom, Maneuver::Lap] {
         let mut w = ClassicalWashout::new(p.washout, s.rate_hz);
         let c = Figures::of(&run(m, |v| w.step(v), &s), &p.washout.workspace, &s);
         let mut o = OptimalCueing::new(p, s.rate_hz).unwrap();
         let f = Figures::of(&run(m, |v| o.step(v), &s), &p.washout.workspace, &s);
+        assert!(c.force_correlation >= 0.8, "{m:?}: classical {c:?}");
+        assert!(f.force_correlation >= 0.9, "{m:?}: optimal {f:?}");
+        if m != Maneuver::Lap {
+            assert!(c.force_delay_s <= 0.1 + 1e-9, "{m:?}: classical {c:?}");
+            assert!(f.force_delay_s <= 0.1 + 1e-9, "{m:?}: optimal {f:?}");
+        }
+        assert!(c.tilt_rate_max_deg_s <= 3.0 + 1e-6, "{m:?}: {c:?}");
+        assert_eq!(c.false_force_cues, 0, "{m:?}: classical {c:?}");
+        assert_eq!(f.false_force_cues, 0, "{m:?}: optimal {f:?}");
         assert!(
             f.force_rmse <= 0.85 * c.force_rmse,
             "{m:?}: optimal {f:?}, classical {c:?}"
@@ -241,7 +262,8 @@ fn the_optimal_cueing_is_felt_closer_than_the_classical_washout() {
         assert!(f.workspace_use <= 1.0, "{m:?}: {f:?}");
         assert_eq!(o.fallbacks(), 0, "{m:?}");
         if m == Maneuver::Brake {
-            assert_eq!(f.false_force_cues, 0, "{f:?}");
+            assert_eq!(c.false_rotation_cues, 0, "{c:?}");
+            assert_eq!(f.false_rotation_cues, 0, "{f:?}");
         }
     }
 }

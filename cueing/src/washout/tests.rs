@@ -41,6 +41,17 @@ fn steady(fx: f64, fy: f64, wz: f64) -> impl FnMut(f64) -> Option<VehicleState> 
     }
 }
 
+/// The defaults with a strong cue (force scale 0.6, translation gain 0.1
+/// to keep ±20 mm): the tilts of a 1.5 m/s² turn are several degrees,
+/// what a mode change must not jump.
+fn strong() -> WashoutParams {
+    WashoutParams {
+        force_scale: 0.6,
+        translation_gain: [0.1; 3],
+        ..Default::default()
+    }
+}
+
 /// Largest change per step of each axis.
 fn max_steps(out: &[Target]) -> Target {
     let mut m = [0.0f64; 6];
@@ -56,6 +67,7 @@ fn max_steps(out: &[Target]) -> Target {
 fn a_sustained_braking_tilts_until_gravity_renders_it_at_the_tilt_rate() {
     let p = WashoutParams {
         force_scale: 1.0,
+        translation_gain: [0.1; 3],
         ..Default::default()
     };
     let (out, _, w) = run(p, 20.0, steady(-1.5, 0.0, 0.0));
@@ -104,7 +116,8 @@ fn a_brake_maneuver_gives_no_false_cue_and_stays_in_the_workspace() {
         }
     }
     assert_eq!(false_cues, 0);
-    assert!(strongest < -1.0, "the brake is felt: {strongest} m/s²");
+    // 6 m/s² at the scale 0.045: 0.27 m/s², above the 0.17 m/s² threshold.
+    assert!(strongest < -0.2, "the brake is felt: {strongest} m/s²");
     for pose in &out {
         assert!(pose[..3].iter().all(|v| v.abs() <= 20.0), "{pose:?}");
         assert!(pose[3..].iter().all(|v| v.abs() <= 12.0), "{pose:?}");
@@ -130,7 +143,7 @@ fn a_lap_stays_in_the_workspace_with_the_tilt_rate_kept() {
 fn stale_holds_then_returns_to_neutral_and_a_resume_ramps_in_without_a_jump() {
     // A left turn, silent from 6 s to 10 s, then again.
     let mut turn = steady(0.0, 1.5, 0.2);
-    let (out, _, _) = run(WashoutParams::default(), 18.0, |t| {
+    let (out, _, _) = run(strong(), 18.0, |t| {
         if (6.0..10.0).contains(&t) {
             None
         } else {
@@ -168,7 +181,7 @@ fn stale_holds_then_returns_to_neutral_and_a_resume_ramps_in_without_a_jump() {
 #[test]
 fn a_pause_mid_corner_goes_to_neutral_and_nothing_jumps_on_unpause() {
     let mut turn = steady(-1.0, 1.5, 0.0);
-    let (out, _, w) = run(WashoutParams::default(), 20.0, |t| {
+    let (out, _, w) = run(strong(), 20.0, |t| {
         let mut s = turn(t)?;
         s.flags.paused = (6.0..12.0).contains(&t);
         Some(s)
