@@ -352,7 +352,8 @@ fn an_optimal_brake_runs_end_to_end_within_the_limits() {
     assert_eq!(out.status.code(), Some(0), "{so}\n{se}");
     let logged = std::fs::read_to_string(&log).unwrap();
     let pitch = peak_of(&logged, "setpoint_pitch_deg");
-    assert!(pitch > 2.0, "the brake pitches the platform: {pitch}°");
+    // 6 m/s² at the "car" scale, 0.045: g·sin(pitch) = 0.27 m/s², 1.6°.
+    assert!(pitch > 1.0, "the brake pitches the platform: {pitch}°");
     for (c, max) in [
         ("setpoint_x_mm", 20.0),
         ("setpoint_y_mm", 20.0),
