@@ -797,7 +797,8 @@ mod tests {
         let sink = run("play(cue(maneuver(\"brake\"), #{ preset: \"car\" }));").unwrap();
         let sps = &sink.setpoints;
         let peak = sps.iter().map(|s| s.pose[4]).fold(f64::MIN, f64::max);
-        assert!(peak > 2f64.to_radians(), "pitch peaked at {peak} rad");
+        // 6 m/s² at the "car" scale, 0.045: g·sin(pitch) = 0.27 m/s², 1.6°.
+        assert!(peak > 1f64.to_radians(), "pitch peaked at {peak} rad");
         let end = sps.last().unwrap();
         assert!(end.pose.iter().all(|v| v.abs() < 1e-5), "{:?}", end.pose);
         // 10 s of drive, then the hold and the return (≈ 3.1 s) and the tracking's settling.
@@ -816,7 +817,8 @@ mod tests {
         let sink = run("play(cue(maneuver(\"brake\"), #{ algorithm: \"optimal\" }));").unwrap();
         let sps = &sink.setpoints;
         let peak = sps.iter().map(|s| s.pose[4]).fold(f64::MIN, f64::max);
-        assert!(peak > 2f64.to_radians(), "pitch peaked at {peak} rad");
+        // 6 m/s² at the "car" scale, 0.045: g·sin(pitch) = 0.27 m/s², 1.6°.
+        assert!(peak > 1f64.to_radians(), "pitch peaked at {peak} rad");
         let ws = cueing::Workspace::default();
         for s in sps {
             for a in 0..3 {
