@@ -15,7 +15,7 @@ fn offline() -> OptimalParams {
 }
 
 /// [`offline`] with a strong cue (force scale 0.15): the vehicle's
-/// 8–12 m/s² a tilt at its limit, what the tests of the limits need.
+/// 8–12 m/s² at the tilt's limit, as the tests of the limits need.
 fn strong() -> OptimalParams {
     OptimalParams {
         force_scale: 0.15,
