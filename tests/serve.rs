@@ -82,6 +82,15 @@ fn listening(mut cmd: Command) -> Serve {
     }
 }
 
+/// A test that fails leaves no server behind (a spinning engine would
+/// starve the tests after it).
+impl Drop for Serve {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
 impl Serve {
     fn connect(&self) -> Ws {
         let (ws, _) = tungstenite::connect(format!("ws://{}/control", self.addr)).expect("connect");
@@ -660,7 +669,7 @@ fn run_listen_serves_the_read_only_part() {
     ])
     .arg(&log)
     .arg(&script);
-    let s = listening(cmd);
+    let mut s = listening(cmd);
     let (mut a, w) = s.client("eeg");
     let holder = w["controller"].as_str().expect("the script holds control");
     assert!(
@@ -700,12 +709,9 @@ fn run_listen_serves_the_read_only_part() {
     std::thread::sleep(Duration::from_millis(50));
     send(&mut a, json!({"op":"stop"}));
     next_event(&mut a, "stopped");
-    let Serve {
-        mut child, lines, ..
-    } = s;
     let deadline = Instant::now() + Duration::from_secs(20);
     let status = loop {
-        if let Some(st) = child.try_wait().unwrap() {
+        if let Some(st) = s.child.try_wait().unwrap() {
             break st;
         }
         assert!(
@@ -715,7 +721,7 @@ fn run_listen_serves_the_read_only_part() {
         std::thread::sleep(Duration::from_millis(50));
     };
     let mut out = String::new();
-    while let Ok(l) = lines.recv_timeout(Duration::from_secs(2)) {
+    while let Ok(l) = s.lines.recv_timeout(Duration::from_secs(2)) {
         out.push_str(&l);
         out.push('\n');
     }
