@@ -725,20 +725,34 @@ fn bench_remote(
     let with = handle.join();
     drop(serving.view);
 
-    let mut lat: Vec<f64> = probe
-        .samples()
-        .iter()
-        .map(|s| s.latency(period) * 1e3)
-        .collect();
+    let samples = probe.samples();
+    let mut lat: Vec<f64> = samples.iter().map(|s| s.latency(period) * 1e3).collect();
     lat.sort_by(f64::total_cmp);
+    // The older measure beside it: the push plus a period per setpoint
+    // queued ahead (it leaves out the wait for the next tick).
+    let mut pushed: Vec<f64> = samples
+        .iter()
+        .map(|s| (s.to_push + s.ahead as f64 * period) * 1e3)
+        .collect();
+    pushed.sort_by(f64::total_cmp);
+    let timed = samples.iter().filter(|s| s.to_take.is_some()).count();
     println!("  {}", with.grant.describe());
     println!(
-        "  pose arrival → the first setpoint that uses it ({} of {} poses; the ring's lead included): p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms",
+        "  pose arrival → the control thread takes the first setpoint that uses it ({} of {} poses, {timed} timed by the take clock): p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms",
         lat.len(),
         streamed.sent,
         percentile(&lat, 0.5),
         percentile(&lat, 0.99),
         lat.last().copied().unwrap_or(f64::NAN)
+    );
+    println!(
+        "  (arrival → its push, plus a period per setpoint queued ahead: p50 {:.3} ms, p99 {:.3} ms)",
+        percentile(&pushed, 0.5),
+        percentile(&pushed, 0.99),
+    );
+    println!(
+        "  underruns (the control thread found the ring empty and held): {} in {} ticks",
+        with.counters.underruns, with.ticks
     );
     println!("  subscribe at 250 Hz: {rate:.1} states/s");
     println!(

@@ -37,7 +37,12 @@ pub trait Clock: Send {
     fn relax(&mut self, _on: bool) {}
 }
 
-fn now_ns() -> i64 {
+/// The monotonic clock now (ns, `CLOCK_MONOTONIC`): the wall clock's
+/// deadlines and the take clock's stamps ([`crate::stream::TakeClock`]).
+///
+/// # Real-time
+/// A clock read (the vDSO, no system call).
+pub fn now_ns() -> i64 {
     let t = clock_gettime(ClockId::CLOCK_MONOTONIC).expect("CLOCK_MONOTONIC is always there");
     t.tv_sec() * 1_000_000_000 + t.tv_nsec()
 }
@@ -283,6 +288,22 @@ pub fn fifo_thread(priority: u8) -> bool {
         )
         .is_ok()
     })
+}
+
+/// Back to the ordinary scheduler (SCHED_OTHER, nice 0) on the calling
+/// thread, after [`fifo_thread`]; `false` when refused.
+pub fn normal_thread() -> bool {
+    use thread_priority::{
+        set_thread_priority_and_policy, thread_native_id, NormalThreadSchedulePolicy,
+        ThreadPriority, ThreadPriorityOsValue, ThreadSchedulePolicy,
+    };
+    // The OS's own value 0: nice 0 (the cross-platform scale maps 0 to nice 19).
+    set_thread_priority_and_policy(
+        thread_native_id(),
+        ThreadPriority::Os(ThreadPriorityOsValue::default()),
+        ThreadSchedulePolicy::Normal(NormalThreadSchedulePolicy::Other),
+    )
+    .is_ok()
 }
 
 /// Lock the whole process's memory, present and future (`mlockall`); `false`

@@ -48,6 +48,9 @@ pub struct Signals {
     pub tare: TareCell,
     /// Ticks the control loop has run: the engine's time is this × the period.
     pub ticks: AtomicU64,
+    /// The control loop's takes from the stream: when a live producer
+    /// pushes its next setpoint ([`crate::stream::push_due_in`]).
+    pub takes: crate::stream::TakeClock,
 }
 
 impl Signals {

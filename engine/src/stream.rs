@@ -5,10 +5,17 @@
 //! The ring's depth sets the latency from script to motion (default 20
 //! setpoints ≈ 20 ms at 1 kHz). The producer blocks politely when it is full
 //! (backpressure); the consumer only ever calls `try_pop`.
+//!
+//! A live producer (a stream, a live cue) keeps the ring shallow instead,
+//! and pushes each setpoint just before the control thread takes it: the
+//! control thread stamps each take on the run's [`TakeClock`] (one atomic
+//! word), and [`push_due_in`] says, from the last take, when the next
+//! setpoint must be in the ring for a given lead.
 
 use crate::pose::State;
 use ringbuf::traits::{Consumer, Observer, Split};
 use ringbuf::{HeapCons, HeapProd, HeapRb};
+use std::sync::atomic::{AtomicU64, Ordering};
 
 /// Setpoint flag: a velocity step here is intended (a `step` motion).
 pub const SP_STEP: u8 = 1 << 0;
@@ -101,6 +108,95 @@ pub fn queued(cons: &SetpointConsumer) -> usize {
     cons.occupied_len()
 }
 
+/// Bits of the take count in a [`TakeClock`]'s word (the rest: µs).
+const COUNT_BITS: u32 = 20;
+const COUNT_MASK: u64 = (1 << COUNT_BITS) - 1;
+const US_MASK: u64 = (1 << (64 - COUNT_BITS)) - 1;
+
+/// How long before its take a live producer pushes a setpoint (s), beyond
+/// its lead: its wake-up and the setpoint's making (a limit check with two
+/// inverse kinematics) on a loaded machine.
+pub const PUSH_MARGIN: f64 = 300e-6;
+
+/// The control thread's takes from the stream, for a producer that pushes
+/// just in time: the monotonic time of the last one and how many there
+/// have been, in one atomic word (µs modulo 2⁴⁴, about 200 days; the count
+/// modulo 2²⁰, read back against the producer's own count of pushes).
+#[derive(Debug, Default)]
+pub struct TakeClock {
+    word: AtomicU64,
+    /// Takes so far (written by the control thread only).
+    count: AtomicU64,
+}
+
+/// The last take, as a producer reads it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Take {
+    /// When (ns, `CLOCK_MONOTONIC`).
+    pub at_ns: i64,
+    /// Setpoints taken so far, that one included.
+    pub taken: u64,
+}
+
+impl TakeClock {
+    /// The control thread took a setpoint from the stream, now.
+    ///
+    /// # Real-time
+    /// A clock read and two atomic stores: never blocks.
+    pub fn took(&self) {
+        self.stamp(crate::clock::now_ns());
+    }
+
+    /// [`TakeClock::took`] at `now_ns` (ns, `CLOCK_MONOTONIC`).
+    ///
+    /// # Real-time
+    pub fn stamp(&self, now_ns: i64) {
+        let n = self.count.load(Ordering::Relaxed) + 1;
+        self.count.store(n, Ordering::Relaxed);
+        let us = (now_ns.max(0) as u64 / 1000) & US_MASK;
+        self.word
+            .store((us << COUNT_BITS) | (n & COUNT_MASK), Ordering::Release);
+    }
+
+    /// The last take (`None` before the first), read at `now_ns` by the
+    /// producer that has pushed `pushed` setpoints so far (never fewer than
+    /// were taken, nor 2²⁰ more).
+    pub fn last(&self, pushed: u64, now_ns: i64) -> Option<Take> {
+        let w = self.word.load(Ordering::Acquire);
+        if w == 0 {
+            return None;
+        }
+        let taken = pushed - (pushed.wrapping_sub(w & COUNT_MASK) & COUNT_MASK);
+        let now_us = now_ns.max(0) as u64 / 1000;
+        let ago_us = now_us.wrapping_sub(w >> COUNT_BITS) & US_MASK;
+        Some(Take {
+            at_ns: now_ns - (ago_us * 1000) as i64,
+            taken,
+        })
+    }
+}
+
+impl Take {
+    /// When the control thread takes the setpoint pushed next, after
+    /// `pushed` others (ns): one period after the last take for each
+    /// setpoint between, as it takes one a period while it follows the
+    /// stream (an idle or held control thread takes it at its next tick,
+    /// earlier than this says).
+    pub fn next_ns(&self, pushed: u64, period: f64) -> i64 {
+        let between = pushed.saturating_sub(self.taken) + 1;
+        self.at_ns + (between as f64 * period * 1e9).round() as i64
+    }
+}
+
+/// Seconds from `now_ns` until a producer that keeps `lead` setpoints
+/// queued when the control thread takes one (`lead` ≥ 1) must push its
+/// next, after `pushed` others: `lead − 1` periods and [`PUSH_MARGIN`]
+/// before that setpoint's take. Zero or less: now.
+pub fn push_due_in(take: &Take, pushed: u64, lead: usize, period: f64, now_ns: i64) -> f64 {
+    let ahead = (lead.max(1) - 1) as f64 * period + PUSH_MARGIN;
+    (take.next_ns(pushed, period) - now_ns) as f64 * 1e-9 - ahead
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -126,6 +222,47 @@ mod tests {
         };
         assert!(!at_home_still(&still_moving));
         assert!(take(&mut c).is_some());
+    }
+
+    #[test]
+    fn the_take_clock_says_when_the_next_setpoint_is_taken() {
+        let c = TakeClock::default();
+        assert_eq!(c.last(0, 5_000_000), None, "nothing taken yet");
+        let period = 1e-3;
+        // Three pushed, the first two taken, the last at 7.000 ms.
+        c.stamp(6_000_000);
+        c.stamp(7_000_000);
+        let now = 7_400_000;
+        let take = c.last(3, now).unwrap();
+        assert_eq!(
+            take,
+            Take {
+                at_ns: 7_000_000,
+                taken: 2
+            }
+        );
+        // The third is taken at 8 ms, the fourth (pushed next) at 9 ms.
+        assert_eq!(take.next_ns(3, period), 9_000_000);
+        // A lead of 1: pushed a margin before its take; of 2, a period more.
+        let due1 = push_due_in(&take, 3, 1, period, now);
+        let due2 = push_due_in(&take, 3, 2, period, now);
+        assert!((due1 - (1.6e-3 - PUSH_MARGIN)).abs() < 1e-9, "{due1}");
+        assert!((due2 - (0.6e-3 - PUSH_MARGIN)).abs() < 1e-9, "{due2}");
+        // Once the next take is closer than the margin, it is due now.
+        assert!(push_due_in(&take, 2, 1, period, 7_800_000) <= 0.0);
+    }
+
+    #[test]
+    fn the_take_clocks_count_survives_its_wrap() {
+        let c = TakeClock::default();
+        let n = (1u64 << COUNT_BITS) + 5;
+        for k in 0..n {
+            c.stamp(1_000_000 + k as i64 * 1_000_000);
+        }
+        let now = 1_000_000 + n as i64 * 1_000_000;
+        let t = c.last(n + 1, now).unwrap();
+        assert_eq!(t.taken, n);
+        assert_eq!(t.at_ns, now - 1_000_000);
     }
 
     #[test]

@@ -201,3 +201,34 @@ fn a_jog_starts_only_from_the_idle_hold_and_ends_where_the_cell_says() {
     assert!(rest[0] > 0.0 && rest[0] < 0.001, "{rest:?}");
     assert_eq!(r.ctl.counters.underruns, 0);
 }
+
+/// The control thread stamps each setpoint it takes from the stream on the
+/// run's take clock (what a live producer times its pushes by), and none
+/// while it holds through a gap of an open-ended run (each tick counted
+/// as an underrun); the stream back, it is taken and stamped again.
+#[test]
+fn each_take_is_stamped_on_the_take_clock_and_a_hold_stamps_none() {
+    use engine::clock::now_ns;
+    use engine::stream::queued;
+    let mut r = Rig::new(true);
+    let n = 1000;
+    for k in 0..100 {
+        r.tick(Some(Rig::sample(k, n, 0)));
+    }
+    let pushed = 100;
+    let took = r.signals.takes.last(pushed, now_ns()).expect("stamped");
+    assert_eq!(took.taken, pushed - queued(&r.cons) as u64);
+    let underruns = r.ctl.counters.underruns;
+    for _ in 0..20 {
+        r.tick(None);
+    }
+    assert_eq!(r.ctl.counters.underruns, underruns + 20, "held, counted");
+    let held = r.signals.takes.last(pushed, now_ns()).unwrap();
+    assert_eq!(held.taken, took.taken, "nothing taken while held");
+    // Within the clock's 1 µs grain: the same take.
+    assert!((held.at_ns - took.at_ns).abs() < 1_000, "{held:?} {took:?}");
+    r.tick(Some(Rig::sample(100, n, 0)));
+    let back = r.signals.takes.last(pushed + 1, now_ns()).unwrap();
+    assert_eq!(back.taken, pushed + 1 - queued(&r.cons) as u64);
+    assert!(back.at_ns > took.at_ns);
+}

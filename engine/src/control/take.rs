@@ -84,7 +84,14 @@ impl Controller {
             return;
         };
         let idle = tr.idle;
-        match tr.pending.take().or_else(|| take(stream)) {
+        let sp = tr.pending.take().or_else(|| {
+            let sp = take(stream);
+            if sp.is_some() {
+                signals.takes.took();
+            }
+            sp
+        });
+        match sp {
             Some(sp) => self.follow_setpoint(sp, t),
             None if signals.producer_done.load(Ordering::Relaxed) => {
                 self.begin_stop(end_reason(signals));
@@ -169,6 +176,7 @@ impl Controller {
         self.sent = PoseHistory::at(here);
         match take(stream) {
             Some(sp) => {
+                signals.takes.took();
                 self.target.p = sp.pose;
                 // The approach ends at rest on this pose.
                 self.seen = PoseHistory::at(sp.pose);

@@ -752,3 +752,53 @@ fn speed_acts_on_the_motion_playing_now() {
         "peak {v} m/s"
     );
 }
+
+/// Poses streamed on the wall clock, each stamped on arrival: every one
+/// reaches a setpoint, each such setpoint timed by the take clock (pushed
+/// just before the control thread takes it) with never more than one
+/// beyond [`STREAM_LEAD`] queued ahead of it, and the platform follows the
+/// stream to its last pose, near which the quiet stream holds.
+#[test]
+fn a_streamed_pose_is_taken_within_the_lead() {
+    let probe = Arc::new(StreamProbe::default());
+    let cfg = LiveConfig {
+        probe: Some(probe.clone()),
+        ..LiveConfig::default()
+    };
+    let (h, events, _) = live_run_with(None, cfg);
+    // The engine settled at home, idle (its first take is stamped).
+    std::thread::sleep(Duration::from_millis(300));
+    let n = 300;
+    for k in 1..=n {
+        let z = 2e-3 * k as f64 / n as f64;
+        probe.arrived();
+        h.control
+            .send(ControlMsg::Pose {
+                t: Some(k as f64 * 1e-3),
+                pose: [0.0, 0.0, z, 0.0, 0.0, 0.0],
+            })
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    loop {
+        match next(&events) {
+            LiveEvent::Stale => break,
+            LiveEvent::Warning(_) => {}
+            e => panic!("not the stale hold: {e}"),
+        }
+    }
+    // The quiet stream brakes to rest near the last pose (the tracking
+    // was within a fraction of a millimetre of it when it went stale).
+    std::thread::sleep(Duration::from_millis(500));
+    let z = h.status.read().target[2];
+    assert!((z - 2e-3).abs() < 5e-4, "z = {z} m");
+    h.control.send(ControlMsg::Quit).unwrap();
+    h.h.join();
+    let samples = probe.samples();
+    assert_eq!(samples.len(), n, "every pose reached a setpoint");
+    for s in &samples {
+        assert!(s.ahead <= STREAM_LEAD, "{s:?}");
+        let to_take = s.to_take.expect("timed by the take clock");
+        assert!(to_take >= s.to_push, "{s:?}");
+    }
+}

@@ -24,8 +24,9 @@
 //! open-ended — it ends when the game, once heard, has been silent for
 //! `end_after_silence` seconds (and the cue is back at neutral), or on a
 //! stop (Ctrl-C). The live source
-//! keeps the run's ring [`LIVE_LEAD`] setpoints deep, so a packet reaches
-//! the control thread within a few periods of its arrival. A dry run
+//! keeps [`LIVE_LEAD`] setpoints queued when the control thread takes one,
+//! each pushed just before its take, so a packet reaches the control
+//! thread within about a period of its arrival. A dry run
 //! does not listen: it holds where the cue starts and says the cue is
 //! checked live.
 
@@ -45,8 +46,10 @@ use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-/// Setpoints a live cue keeps queued ahead of the platform: 2 ms.
-pub const LIVE_LEAD: usize = 2;
+/// Setpoints a live cue keeps queued when the control thread takes one: on
+/// the wall clock each is pushed [`PUSH_MARGIN`](crate::stream::PUSH_MARGIN)
+/// before its take, with the packets that arrived until then.
+pub const LIVE_LEAD: usize = 1;
 
 /// Setpoints a live optimal cue keeps queued: 20 ms, room for an update's
 /// four programs at their time limit (2 ms each) and a loaded machine.
@@ -653,11 +656,21 @@ fn play_live(
             last_motion = a.at;
             silent_said = false;
         }
-        let due = match p.queued() {
-            Some(q) => lead.saturating_sub(q) as u64,
-            None => ((start.elapsed().as_secs_f64() / dt) as u64).saturating_sub(pushed),
-        };
-        for _ in 0..due {
+        // On the wall clock each setpoint is pushed just before its take
+        // (`lead` queued at each take), with what arrived until then.
+        let mut next_in = None;
+        loop {
+            let due = match (p.queued(), p.push_due_in(lead)) {
+                (Some(q), Some(d)) => {
+                    next_in = Some(d);
+                    q <= lead && d <= 0.0
+                }
+                (Some(q), None) => q < lead,
+                (None, _) => ((start.elapsed().as_secs_f64() / dt) as u64) > pushed,
+            };
+            if !due {
+                break;
+            }
             step_into(p, src, track, origin, pushed == 0)?;
             pushed += 1;
         }
@@ -705,9 +718,13 @@ fn play_live(
         {
             return Ok(());
         }
-        std::thread::sleep(Duration::from_micros(100));
+        let nap = next_in.map_or(POLL, |d| d.clamp(0.0, POLL));
+        std::thread::sleep(Duration::from_secs_f64(nap));
     }
 }
+
+/// The live cue's longest sleep between looks at the socket's samples (s).
+const POLL: f64 = 100e-6;
 
 fn game_name(c: &ScriptCue) -> &'static str {
     match &c.source {

@@ -98,6 +98,15 @@ pub trait SetpointSink: Send {
         None
     }
 
+    /// Seconds until a live source keeping `lead` setpoints queued at each
+    /// take must push its next one (zero or less: now), `period` the control
+    /// period, when the sink knows the control thread's takes (a run's ring
+    /// on the wall clock, once one was taken: [`crate::stream::push_due_in`]).
+    /// Default `None`: keep the ring `lead` deep.
+    fn push_due_in(&self, _lead: usize, _period: f64) -> Option<f64> {
+        None
+    }
+
     /// Whether the sink is a dry run (`check`, a preflight): nothing moves,
     /// so a live source is not listened to. Default `false`.
     fn dry_run(&self) -> bool {
@@ -165,6 +174,8 @@ pub struct RingSink {
     prod: SetpointProducer,
     signals: Arc<Signals>,
     fast: bool,
+    /// The run asked for real-time scheduling ([`RingSink::real_time`]).
+    realtime: bool,
     pushed: u64,
 }
 
@@ -180,8 +191,39 @@ impl RingSink {
             prod,
             signals,
             fast,
+            realtime: false,
             pushed: 0,
         }
+    }
+
+    /// The run asked for real-time scheduling: a live producer may raise
+    /// its thread to SCHED_FIFO while it streams.
+    pub fn with_real_time(mut self, on: bool) -> Self {
+        self.realtime = on;
+        self
+    }
+
+    /// Whether the run asked for real-time scheduling (and is paced by the
+    /// wall clock).
+    pub fn real_time(&self) -> bool {
+        self.realtime && !self.fast
+    }
+
+    /// [`SetpointSink::push_due_in`]: `None` under the virtual clock (it
+    /// waits for the producer) or before the first take.
+    pub fn push_due_in(&self, lead: usize, period: f64) -> Option<f64> {
+        if self.fast {
+            return None;
+        }
+        let now = crate::clock::now_ns();
+        let take = self.signals.takes.last(self.pushed, now)?;
+        Some(crate::stream::push_due_in(
+            &take,
+            self.pushed,
+            lead,
+            period,
+            now,
+        ))
     }
 
     /// Push one setpoint, waiting while the ring is full. Returns `Err(Stopped)`
@@ -272,5 +314,9 @@ impl SetpointSink for RingSink {
 
     fn next_tick(&self) -> Option<u64> {
         Some(self.signals.ticks.load(Ordering::Relaxed) + RingSink::queued(self) as u64)
+    }
+
+    fn push_due_in(&self, lead: usize, period: f64) -> Option<f64> {
+        RingSink::push_due_in(self, lead, period)
     }
 }
