@@ -24,8 +24,9 @@
 //! - `mpscript bench remote [SECONDS]`: `serve`'s engine in this process
 //!   on the kinematic backend with a client streaming poses at 1 kHz, one
 //!   subscribing at 250 Hz and one that subscribes and never reads: a
-//!   pose's arrival → the first setpoint that uses it (p50/p99/max), the
-//!   states delivered per second, the quiet stream's hold and release, and
+//!   pose's arrival → the control thread's take of the first setpoint that
+//!   uses it (p50/p99/max), the underruns (ticks that found the ring
+//!   empty), the states delivered per second, the quiet stream's hold and release, and
 //!   the 1 kHz loop's period error beside the same loop without clients,
 //!   run first in the same sitting.
 //! - `mpscript bench ros2 [SECONDS]`: the same engine with its ROS 2 node

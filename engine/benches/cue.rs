@@ -11,7 +11,9 @@
 //!    sleep until then or 100 µs) steps a [`CueSource`] into a ring; a
 //!    control thread takes one setpoint per millisecond of the wall clock
 //!    (sleeping until 300 µs before each deadline, then spinning) and
-//!    stamps each take on a [`TakeClock`], as the engine's does. Measured
+//!    stamps each take on a [`TakeClock`], as the engine's does; as in a
+//!    real-time run, when permitted, the control thread runs at SCHED_FIFO
+//!    80 on the last core and the classical cue's loop at [`LIVE_PRIORITY`]. Measured
 //!    per packet: its arrival (the socket thread's read) → the control
 //!    thread taking the first setpoint made after the cue took it. Printed:
 //!    p50, p99, max (µs) and the ticks that found the ring empty
@@ -31,7 +33,7 @@ use engine::pose::State;
 use engine::robot::RobotModel;
 use engine::script::cue_mod::{LIVE_LEAD, LIVE_LEAD_OPTIMAL, OPTIMAL_HZ};
 use engine::source::{CueSource, LiveVehicle};
-use engine::stream::{push_due_in, TakeClock};
+use engine::stream::{push_due_in, TakeClock, LIVE_PRIORITY};
 use ringbuf::traits::{Consumer, Observer, Producer, Split};
 use ringbuf::HeapRb;
 use std::net::UdpSocket;
@@ -77,6 +79,8 @@ fn latency(name: &str, algo: Box<dyn Cueing>, lead: usize) {
         let control_done = control_done.clone();
         let takes = takes.clone();
         std::thread::spawn(move || {
+            // As the engine's control thread, when permitted.
+            let grant = engine::clock::realtime_thread_setup(true);
             let mut lat = Vec::new();
             let mut underruns = 0u64;
             let mut started = false;
@@ -104,9 +108,12 @@ fn latency(name: &str, algo: Box<dyn Cueing>, lead: usize) {
                     None => {}
                 }
             }
-            (lat, underruns, k)
+            (lat, underruns, k, grant.fifo)
         })
     };
+    // As the engine's live classical cue in a real-time run, when permitted
+    // (the optimal's solves stay ordinary).
+    let raised = lead == LIVE_LEAD && engine::clock::fifo_thread(LIVE_PRIORITY);
     let mut src = CueSource::new(algo, &limits, PERIOD, State::default());
     let mut arrived = Vec::new();
     let mut waiting: Option<Instant> = None;
@@ -143,14 +150,17 @@ fn latency(name: &str, algo: Box<dyn Cueing>, lead: usize) {
         let nap = next_in.map_or(100e-6, |d| d.clamp(0.0, 100e-6));
         std::thread::sleep(Duration::from_secs_f64(nap));
     }
+    if raised {
+        engine::clock::normal_thread();
+    }
     std::thread::sleep(Duration::from_millis(50));
     control_done.store(true, Ordering::SeqCst);
     sender.join().unwrap();
-    let (mut lat, underruns, ticks) = control.join().unwrap();
+    let (mut lat, underruns, ticks, fifo) = control.join().unwrap();
     lat.sort_by(f64::total_cmp);
     let q = |p: f64| lat[((lat.len() - 1) as f64 * p).round() as usize];
     println!(
-        "cue latency, {name} (lead {lead}), packet arrival → the control thread takes the first setpoint using it ({} packets at 60/s): p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs; underruns {underruns} of {ticks} ticks",
+        "cue latency, {name} (lead {lead}), packet arrival → the control thread takes the first setpoint using it ({} packets at 60/s): p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs; underruns {underruns} of {ticks} ticks; SCHED_FIFO control {fifo}, cue {raised}",
         lat.len(),
         q(0.5),
         q(0.99),

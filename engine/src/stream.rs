@@ -118,6 +118,12 @@ const US_MASK: u64 = (1 << (64 - COUNT_BITS)) - 1;
 /// inverse kinematics) on a loaded machine.
 pub const PUSH_MARGIN: f64 = 300e-6;
 
+/// A live producer's SCHED_FIFO priority while it plays in a real-time run
+/// (a stream, a live cue): below the control thread's (80) and the arming
+/// thread's (70), above every ordinary thread, so that a loaded machine's
+/// builds do not make it late for its push.
+pub const LIVE_PRIORITY: u8 = 60;
+
 /// The control thread's takes from the stream, for a producer that pushes
 /// just in time: the monotonic time of the last one and how many there
 /// have been, in one atomic word (µs modulo 2⁴⁴, about 200 days; the count

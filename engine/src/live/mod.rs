@@ -56,7 +56,7 @@ use crate::script::{Program, ScriptConfig};
 use crate::script::{SetpointSink, Stop};
 use crate::signals::Signals;
 use crate::source::{StreamState, TimedPoseSource};
-use crate::stream::{Setpoint, PUSH_MARGIN};
+use crate::stream::{Setpoint, LIVE_PRIORITY, PUSH_MARGIN};
 use crate::units::coords_from_si;
 pub use command::Pace;
 use crossbeam::channel::Sender;
@@ -329,7 +329,7 @@ impl Live {
     /// comes. On the wall clock each setpoint is made just in time: pushed
     /// [`PUSH_MARGIN`](crate::stream::PUSH_MARGIN) before the control
     /// thread takes it, with what arrived until then ([`STREAM_LEAD`] queued
-    /// at each take), at SCHED_FIFO [`STREAM_PRIORITY`] while it streams if
+    /// at each take), at SCHED_FIFO [`LIVE_PRIORITY`](crate::stream::LIVE_PRIORITY) while it streams if
     /// the run is real-time and it is permitted; without the take clock
     /// (the virtual clock, before the first take) the ring is kept
     /// `STREAM_LEAD + 1` deep, woken by each message.
@@ -342,7 +342,7 @@ impl Live {
             a: s.last.a,
         };
         let period = s.period;
-        let raised = s.ring.real_time() && crate::clock::fifo_thread(STREAM_PRIORITY);
+        let raised = s.ring.real_time() && crate::clock::fifo_thread(LIVE_PRIORITY);
         let mut src = TimedPoseSource::new(&limits, period, limits.stale, from);
         let events = self.events.clone();
         let probe = self.probe.clone();
@@ -560,9 +560,6 @@ const STREAM_POLL_S: f64 = 300e-6;
 /// plus [`PUSH_MARGIN`](crate::stream::PUSH_MARGIN) after its arrival,
 /// plus `STREAM_LEAD − 1` periods.
 pub const STREAM_LEAD: usize = 1;
-/// The stream's SCHED_FIFO priority while it plays in a real-time run:
-/// below the control thread's (80) and the arming thread's (70).
-pub const STREAM_PRIORITY: u8 = 60;
 
 /// Build the script thread's body for a live, open-ended run, and the
 /// sender of its control messages.

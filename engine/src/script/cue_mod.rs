@@ -639,6 +639,34 @@ fn play_live(
         Algorithm::Classical => LIVE_LEAD,
         Algorithm::Optimal => LIVE_LEAD_OPTIMAL,
     };
+    // A live classical cue keeps time as a stream does: at SCHED_FIFO
+    // below the control thread while it plays, in a real-time run, when
+    // permitted. The optimal cueing's solves (up to 8 ms an update) stay
+    // ordinary: they would take the other core from the sockets' threads,
+    // and its lead leaves them room.
+    let raised = matches!(c.algorithm, Algorithm::Classical)
+        && p.real_time()
+        && crate::clock::fifo_thread(crate::stream::LIVE_PRIORITY);
+    let r = play_live_loop(p, session, c, live, src, track, origin, lead, dt);
+    if raised {
+        crate::clock::normal_thread();
+    }
+    r
+}
+
+/// [`play_live`]'s loop.
+#[allow(clippy::too_many_arguments)]
+fn play_live_loop(
+    p: &mut Sampler,
+    session: &Session,
+    c: &ScriptCue,
+    live: &LiveVehicle,
+    src: &mut CueSource,
+    track: Option<&crate::log::VehicleTrack>,
+    origin: u32,
+    lead: usize,
+    dt: f64,
+) -> Result<(), PlayError> {
     let start = Instant::now();
     let mut last_motion = start;
     let mut arrived = Vec::with_capacity(64);

@@ -107,6 +107,13 @@ pub trait SetpointSink: Send {
         None
     }
 
+    /// Whether the run asked for real-time scheduling and is paced by the
+    /// wall clock: a live source may raise its thread to SCHED_FIFO while
+    /// it plays ([`crate::stream::LIVE_PRIORITY`]). Default `false`.
+    fn real_time(&self) -> bool {
+        false
+    }
+
     /// Whether the sink is a dry run (`check`, a preflight): nothing moves,
     /// so a live source is not listened to. Default `false`.
     fn dry_run(&self) -> bool {
@@ -318,5 +325,9 @@ impl SetpointSink for RingSink {
 
     fn push_due_in(&self, lead: usize, period: f64) -> Option<f64> {
         RingSink::push_due_in(self, lead, period)
+    }
+
+    fn real_time(&self) -> bool {
+        RingSink::real_time(self)
     }
 }
