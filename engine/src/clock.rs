@@ -290,22 +290,6 @@ pub fn fifo_thread(priority: u8) -> bool {
     })
 }
 
-/// Back to the ordinary scheduler (SCHED_OTHER, nice 0) on the calling
-/// thread, after [`fifo_thread`]; `false` when refused.
-pub fn normal_thread() -> bool {
-    use thread_priority::{
-        set_thread_priority_and_policy, thread_native_id, NormalThreadSchedulePolicy,
-        ThreadPriority, ThreadPriorityOsValue, ThreadSchedulePolicy,
-    };
-    // The OS's own value 0: nice 0 (the cross-platform scale maps 0 to nice 19).
-    set_thread_priority_and_policy(
-        thread_native_id(),
-        ThreadPriority::Os(ThreadPriorityOsValue::default()),
-        ThreadSchedulePolicy::Normal(NormalThreadSchedulePolicy::Other),
-    )
-    .is_ok()
-}
-
 /// Lock the whole process's memory, present and future (`mlockall`); `false`
 /// when refused. Slow: every mapped page is faulted in (35 to 50 ms for a
 /// run, mostly the script thread's stack, on a 2-core machine), and on a

@@ -6,11 +6,12 @@
 //! setpoints ≈ 20 ms at 1 kHz). The producer blocks politely when it is full
 //! (backpressure); the consumer only ever calls `try_pop`.
 //!
-//! A live producer (a stream, a live cue) keeps the ring shallow instead,
-//! and pushes each setpoint just before the control thread takes it: the
-//! control thread stamps each take on the run's [`TakeClock`] (one atomic
-//! word), and [`push_due_in`] says, from the last take, when the next
-//! setpoint must be in the ring for a given lead.
+//! A live producer (a stream, a live cue) keeps the ring shallow instead.
+//! The control thread stamps each take on the run's [`TakeClock`] (one
+//! atomic word): from the last take, [`Take::next_ns`] says when the next
+//! setpoint pushed will be taken (the stream's latency probe), and
+//! [`push_due_in`] when a producer that pushes just in time for a given
+//! lead must push it.
 
 use crate::pose::State;
 use ringbuf::traits::{Consumer, Observer, Split};
@@ -117,12 +118,6 @@ const US_MASK: u64 = (1 << (64 - COUNT_BITS)) - 1;
 /// its lead: its wake-up and the setpoint's making (a limit check with two
 /// inverse kinematics) on a loaded machine.
 pub const PUSH_MARGIN: f64 = 300e-6;
-
-/// A live producer's SCHED_FIFO priority while it plays in a real-time run
-/// (a stream, a live cue): below the control thread's (80) and the arming
-/// thread's (70), above every ordinary thread, so that a loaded machine's
-/// builds do not make it late for its push.
-pub const LIVE_PRIORITY: u8 = 60;
 
 /// The control thread's takes from the stream, for a producer that pushes
 /// just in time: the monotonic time of the last one and how many there

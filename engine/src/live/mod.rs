@@ -56,7 +56,7 @@ use crate::script::{Program, ScriptConfig};
 use crate::script::{SetpointSink, Stop};
 use crate::signals::Signals;
 use crate::source::{StreamState, TimedPoseSource};
-use crate::stream::{Setpoint, LIVE_PRIORITY, PUSH_MARGIN};
+use crate::stream::Setpoint;
 use crate::units::coords_from_si;
 pub use command::Pace;
 use crossbeam::channel::Sender;
@@ -324,15 +324,10 @@ impl Live {
         self.eval(&src, what);
     }
 
-    /// Follow streamed poses or velocities through the timed-pose source
-    /// until the stream is stale and at rest, a job is queued, or a stop
-    /// comes. On the wall clock each setpoint is made just in time: pushed
-    /// [`PUSH_MARGIN`](crate::stream::PUSH_MARGIN) before the control
-    /// thread takes it, with what arrived until then ([`STREAM_LEAD`] queued
-    /// at each take), at SCHED_FIFO [`LIVE_PRIORITY`](crate::stream::LIVE_PRIORITY) while it streams if
-    /// the run is real-time and it is permitted; without the take clock
-    /// (the virtual clock, before the first take) the ring is kept
-    /// `STREAM_LEAD + 1` deep, woken by each message.
+    /// Follow streamed poses or velocities through the timed-pose source,
+    /// keeping the ring [`STREAM_LEAD`] setpoints deep (a pose reaches the
+    /// control thread within that many periods of its arrival), until the
+    /// stream is stale and at rest, a job is queued, or a stop comes.
     fn stream(&mut self) {
         let s = self.sink();
         let limits = s.model.limits;
@@ -341,9 +336,7 @@ impl Live {
             v: s.last.v,
             a: s.last.a,
         };
-        let period = s.period;
-        let raised = s.ring.real_time() && crate::clock::fifo_thread(LIVE_PRIORITY);
-        let mut src = TimedPoseSource::new(&limits, period, limits.stale, from);
+        let mut src = TimedPoseSource::new(&limits, s.period, limits.stale, from);
         let events = self.events.clone();
         let probe = self.probe.clone();
         let mut stamps = Vec::new();
@@ -362,12 +355,9 @@ impl Live {
                 }
             }
             if s.interrupted() || !s.queue.is_empty() {
-                break;
+                return;
             }
-            let mut due = s.ring.push_due_in(STREAM_LEAD, period);
-            // Never more than one beyond the lead queued (a control thread
-            // that stopped taking, a pause, a jog).
-            while s.ring.queued() <= STREAM_LEAD && due.is_none_or(|d| d <= 0.0) {
+            while s.ring.queued() < STREAM_LEAD {
                 let step = src.step();
                 if step.went_stale {
                     let _ = events.send(LiveEvent::Stale);
@@ -381,7 +371,11 @@ impl Live {
                     ..Setpoint::default()
                 };
                 let ahead = s.ring.queued();
-                let taken_in = s.ring.push_due_in(1, period).map(|d| d + PUSH_MARGIN);
+                // When the control thread takes it, by the take clock.
+                let taken_in = s
+                    .ring
+                    .push_due_in(1, s.period)
+                    .map(|d| d + crate::stream::PUSH_MARGIN);
                 match s.push(sp) {
                     Ok(()) => {
                         if let Some(p) = &probe {
@@ -392,35 +386,15 @@ impl Live {
                         s.brake();
                         let _ = events.send(LiveEvent::StreamRefused(why));
                         s.stream_in.clear();
-                        if raised {
-                            crate::clock::normal_thread();
-                        }
                         return;
                     }
-                    Err(_) => {
-                        if raised {
-                            crate::clock::normal_thread();
-                        }
-                        return;
-                    }
+                    Err(_) => return,
                 }
-                due = s.ring.push_due_in(STREAM_LEAD, period);
             }
             if src.stream() == StreamState::Stale && s.stream_in.is_empty() {
-                break;
+                return;
             }
-            match due.filter(|_| s.ring.queued() <= STREAM_LEAD) {
-                // Asleep until the next is due; what arrives meanwhile
-                // waits in the channel for it.
-                Some(d) => {
-                    std::thread::sleep(Duration::from_secs_f64(d.clamp(0.0, STREAM_POLL_S)));
-                    s.poll();
-                }
-                None => s.wait_message(STREAM_POLL),
-            }
-        }
-        if raised {
-            crate::clock::normal_thread();
+            s.wait_message(STREAM_POLL);
         }
     }
 
@@ -551,15 +525,11 @@ impl Live {
 const IDLE_POLL: Duration = Duration::from_millis(20);
 /// The same while a jog moves.
 const JOG_POLL: Duration = Duration::from_millis(2);
-/// The same while a stream plays without the take clock (a message wakes
-/// it at once), and the longest it sleeps with it.
+/// The same while a stream plays (a message wakes it at once).
 const STREAM_POLL: Duration = Duration::from_micros(300);
-const STREAM_POLL_S: f64 = 300e-6;
-/// Setpoints a stream keeps queued when the control thread takes one: a
-/// pose reaches the control thread at the next push, at most a period
-/// plus [`PUSH_MARGIN`](crate::stream::PUSH_MARGIN) after its arrival,
-/// plus `STREAM_LEAD − 1` periods.
-pub const STREAM_LEAD: usize = 1;
+/// Setpoints a stream keeps in the ring: its latency to the control thread
+/// in periods, and its margin against a late wake-up of this thread.
+pub const STREAM_LEAD: usize = 2;
 
 /// Build the script thread's body for a live, open-ended run, and the
 /// sender of its control messages.

@@ -189,7 +189,7 @@ pub fn start(
 
     let script_thread = {
         let ctx = ProducerContext {
-            sink: RingSink::new(sp_prod, signals.clone(), opts.fast).with_real_time(realtime),
+            sink: RingSink::new(sp_prod, signals.clone(), opts.fast),
             labels: labels.clone(),
             signals: signals.clone(),
         };

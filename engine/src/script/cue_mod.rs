@@ -24,9 +24,8 @@
 //! open-ended — it ends when the game, once heard, has been silent for
 //! `end_after_silence` seconds (and the cue is back at neutral), or on a
 //! stop (Ctrl-C). The live source
-//! keeps [`LIVE_LEAD`] setpoints queued when the control thread takes one,
-//! each pushed just before its take, so a packet reaches the control
-//! thread within about a period of its arrival. A dry run
+//! keeps the run's ring [`LIVE_LEAD`] setpoints deep, so a packet reaches
+//! the control thread within a few periods of its arrival. A dry run
 //! does not listen: it holds where the cue starts and says the cue is
 //! checked live.
 
@@ -46,10 +45,8 @@ use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-/// Setpoints a live cue keeps queued when the control thread takes one: on
-/// the wall clock each is pushed [`PUSH_MARGIN`](crate::stream::PUSH_MARGIN)
-/// before its take, with the packets that arrived until then.
-pub const LIVE_LEAD: usize = 1;
+/// Setpoints a live cue keeps queued ahead of the platform: 2 ms.
+pub const LIVE_LEAD: usize = 2;
 
 /// Setpoints a live optimal cue keeps queued: 20 ms, room for an update's
 /// four programs at their time limit (2 ms each) and a loaded machine.
@@ -639,34 +636,6 @@ fn play_live(
         Algorithm::Classical => LIVE_LEAD,
         Algorithm::Optimal => LIVE_LEAD_OPTIMAL,
     };
-    // A live classical cue keeps time as a stream does: at SCHED_FIFO
-    // below the control thread while it plays, in a real-time run, when
-    // permitted. The optimal cueing's solves (up to 8 ms an update) stay
-    // ordinary: they would take the other core from the sockets' threads,
-    // and its lead leaves them room.
-    let raised = matches!(c.algorithm, Algorithm::Classical)
-        && p.real_time()
-        && crate::clock::fifo_thread(crate::stream::LIVE_PRIORITY);
-    let r = play_live_loop(p, session, c, live, src, track, origin, lead, dt);
-    if raised {
-        crate::clock::normal_thread();
-    }
-    r
-}
-
-/// [`play_live`]'s loop.
-#[allow(clippy::too_many_arguments)]
-fn play_live_loop(
-    p: &mut Sampler,
-    session: &Session,
-    c: &ScriptCue,
-    live: &LiveVehicle,
-    src: &mut CueSource,
-    track: Option<&crate::log::VehicleTrack>,
-    origin: u32,
-    lead: usize,
-    dt: f64,
-) -> Result<(), PlayError> {
     let start = Instant::now();
     let mut last_motion = start;
     let mut arrived = Vec::with_capacity(64);
@@ -684,21 +653,11 @@ fn play_live_loop(
             last_motion = a.at;
             silent_said = false;
         }
-        // On the wall clock each setpoint is pushed just before its take
-        // (`lead` queued at each take), with what arrived until then.
-        let mut next_in = None;
-        loop {
-            let due = match (p.queued(), p.push_due_in(lead)) {
-                (Some(q), Some(d)) => {
-                    next_in = Some(d);
-                    q <= lead && d <= 0.0
-                }
-                (Some(q), None) => q < lead,
-                (None, _) => ((start.elapsed().as_secs_f64() / dt) as u64) > pushed,
-            };
-            if !due {
-                break;
-            }
+        let due = match p.queued() {
+            Some(q) => lead.saturating_sub(q) as u64,
+            None => ((start.elapsed().as_secs_f64() / dt) as u64).saturating_sub(pushed),
+        };
+        for _ in 0..due {
             step_into(p, src, track, origin, pushed == 0)?;
             pushed += 1;
         }
@@ -746,13 +705,9 @@ fn play_live_loop(
         {
             return Ok(());
         }
-        let nap = next_in.map_or(POLL, |d| d.clamp(0.0, POLL));
-        std::thread::sleep(Duration::from_secs_f64(nap));
+        std::thread::sleep(Duration::from_micros(100));
     }
 }
-
-/// The live cue's longest sleep between looks at the socket's samples (s).
-const POLL: f64 = 100e-6;
 
 fn game_name(c: &ScriptCue) -> &'static str {
     match &c.source {

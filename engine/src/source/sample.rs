@@ -458,11 +458,6 @@ impl Sampler {
         self.sink.push_due_in(lead, self.dt)
     }
 
-    /// Whether the run is real-time on the wall clock ([`SetpointSink::real_time`]).
-    pub fn real_time(&self) -> bool {
-        self.sink.real_time()
-    }
-
     /// The control tick of the next setpoint ([`SetpointSink::next_tick`]).
     pub fn next_tick(&self) -> Option<u64> {
         self.sink.next_tick()

@@ -107,13 +107,6 @@ pub trait SetpointSink: Send {
         None
     }
 
-    /// Whether the run asked for real-time scheduling and is paced by the
-    /// wall clock: a live source may raise its thread to SCHED_FIFO while
-    /// it plays ([`crate::stream::LIVE_PRIORITY`]). Default `false`.
-    fn real_time(&self) -> bool {
-        false
-    }
-
     /// Whether the sink is a dry run (`check`, a preflight): nothing moves,
     /// so a live source is not listened to. Default `false`.
     fn dry_run(&self) -> bool {
@@ -181,8 +174,6 @@ pub struct RingSink {
     prod: SetpointProducer,
     signals: Arc<Signals>,
     fast: bool,
-    /// The run asked for real-time scheduling ([`RingSink::real_time`]).
-    realtime: bool,
     pushed: u64,
 }
 
@@ -198,22 +189,8 @@ impl RingSink {
             prod,
             signals,
             fast,
-            realtime: false,
             pushed: 0,
         }
-    }
-
-    /// The run asked for real-time scheduling: a live producer may raise
-    /// its thread to SCHED_FIFO while it streams.
-    pub fn with_real_time(mut self, on: bool) -> Self {
-        self.realtime = on;
-        self
-    }
-
-    /// Whether the run asked for real-time scheduling (and is paced by the
-    /// wall clock).
-    pub fn real_time(&self) -> bool {
-        self.realtime && !self.fast
     }
 
     /// [`SetpointSink::push_due_in`]: `None` under the virtual clock (it
@@ -325,9 +302,5 @@ impl SetpointSink for RingSink {
 
     fn push_due_in(&self, lead: usize, period: f64) -> Option<f64> {
         RingSink::push_due_in(self, lead, period)
-    }
-
-    fn real_time(&self) -> bool {
-        RingSink::real_time(self)
     }
 }
