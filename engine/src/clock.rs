@@ -37,7 +37,12 @@ pub trait Clock: Send {
     fn relax(&mut self, _on: bool) {}
 }
 
-fn now_ns() -> i64 {
+/// The monotonic clock now (ns, `CLOCK_MONOTONIC`): the wall clock's
+/// deadlines and the take clock's stamps ([`crate::stream::TakeClock`]).
+///
+/// # Real-time
+/// A clock read (the vDSO, no system call).
+pub fn now_ns() -> i64 {
     let t = clock_gettime(ClockId::CLOCK_MONOTONIC).expect("CLOCK_MONOTONIC is always there");
     t.tv_sec() * 1_000_000_000 + t.tv_nsec()
 }

@@ -370,10 +370,15 @@ impl Live {
                     ..Setpoint::default()
                 };
                 let ahead = s.ring.queued();
+                // When the control thread takes it, by the take clock.
+                let taken_in = s
+                    .ring
+                    .push_due_in(1, s.period)
+                    .map(|d| d + crate::stream::PUSH_MARGIN);
                 match s.push(sp) {
                     Ok(()) => {
                         if let Some(p) = &probe {
-                            p.pushed(&mut stamps, ahead);
+                            p.pushed(&mut stamps, ahead, taken_in);
                         }
                     }
                     Err(Stop::Refused(why)) => {
