@@ -61,7 +61,7 @@ fn dump(path: &PathBuf, r: &CheckReport, labels: &[String]) -> Result<(), Failur
     head.extend(JOINT_NAMES.iter().map(|n| format!("i_{n}_A")));
     w.write_record(&head).map_err(io)?;
     for (k, sp) in r.samples.iter().enumerate() {
-        let c = engine::units::coords_from_si(sp.pose);
+        let c = engine::units::coords_from_si(sp.state.p);
         let mut rec: Vec<String> = vec![format!("{:.3}", sp.t)];
         rec.extend(c.iter().map(|v| format!("{v:.6}")));
         rec.push(labels.get(sp.label as usize).cloned().unwrap_or_default());

@@ -109,9 +109,11 @@ fn ticks(model: &RobotModel, mode: ControlMode, iters: u64) -> Duration {
             let (r, rv, ra) = sine(5f64.to_radians(), 1.0, t);
             let sp = Setpoint {
                 t,
-                pose: [0.0, 0.0, z, r, 0.0, 0.0],
-                vel: [0.0, 0.0, zv, rv, 0.0, 0.0],
-                acc: [0.0, 0.0, za, ra, 0.0, 0.0],
+                state: engine::pose::State {
+                    p: [0.0, 0.0, z, r, 0.0, 0.0],
+                    v: [0.0, 0.0, zv, rv, 0.0, 0.0],
+                    a: [0.0, 0.0, za, ra, 0.0, 0.0],
+                },
                 label: 1,
                 ..Setpoint::default()
             };

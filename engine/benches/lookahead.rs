@@ -37,9 +37,9 @@ fn b1(k: u64) -> Setpoint {
         t,
         ..Setpoint::default()
     };
-    sp.pose[axis] = amp * (1.0 - c);
-    sp.vel[axis] = amp * w * s;
-    sp.acc[axis] = amp * w * w * c;
+    sp.state.p[axis] = amp * (1.0 - c);
+    sp.state.v[axis] = amp * w * s;
+    sp.state.a[axis] = amp * w * w * c;
     sp
 }
 

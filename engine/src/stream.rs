@@ -24,37 +24,21 @@ pub const SP_IDLE: u8 = 1 << 3;
 
 /// One platform setpoint, sampled by the script thread at the control rate.
 ///
-/// Poses are relative to home, `[x, y, z, roll, pitch, yaw]` in m and rad;
-/// `vel` and `acc` are the time derivatives of those coordinates.
+/// Its [`State`] is relative to home, `[x, y, z, roll, pitch, yaw]` in m and
+/// rad, with the time derivatives of those coordinates.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Setpoint {
     /// Motion time (s) since the start of the script.
     pub t: f64,
-    /// Pose relative to home (m, rad).
-    pub pose: [f64; 6],
-    /// Coordinate rates (m/s, rad/s).
-    pub vel: [f64; 6],
-    /// Coordinate accelerations (m/s², rad/s²).
-    pub acc: [f64; 6],
+    /// Pose relative to home (m, rad), its rates (m/s, rad/s) and
+    /// accelerations (m/s², rad/s²).
+    pub state: State,
     /// Label id (index in the run's label table; 0 = no label).
     pub label: u16,
     /// Script location id (index in the run's location table; 0 = unknown).
     pub origin: u32,
     /// `SP_*` bits.
     pub flags: u8,
-}
-
-impl Setpoint {
-    /// Its pose with its rates and accelerations.
-    ///
-    /// # Real-time
-    pub fn state(&self) -> State {
-        State {
-            p: self.pose,
-            v: self.vel,
-            a: self.acc,
-        }
-    }
 }
 
 /// Producer half of the pose stream.
@@ -78,7 +62,7 @@ pub fn take(cons: &mut SetpointConsumer) -> Option<Setpoint> {
 
 /// Whether `sp` holds home, still (pose and rates within 1e-9).
 pub fn at_home_still(sp: &Setpoint) -> bool {
-    sp.pose.iter().chain(&sp.vel).all(|x| x.abs() < 1e-9)
+    sp.state.p.iter().chain(&sp.state.v).all(|x| x.abs() < 1e-9)
 }
 
 /// Whether the next `n` setpoints are queued and each holds home, still.
@@ -110,7 +94,7 @@ mod tests {
     fn holds_home_looks_ahead_without_taking() {
         let (mut p, mut c) = pose_stream(10);
         let at = |z: f64| Setpoint {
-            pose: [0.0, 0.0, z, 0.0, 0.0, 0.0],
+            state: State::rest([0.0, 0.0, z, 0.0, 0.0, 0.0]),
             ..Setpoint::default()
         };
         for z in [0.0, 0.0, 0.0, 1e-3] {
@@ -121,7 +105,10 @@ mod tests {
         assert!(!holds_home(&c, 4) && !holds_home(&c, 5));
         assert_eq!(queued(&c), 4, "nothing taken");
         let still_moving = Setpoint {
-            vel: [0.0, 0.0, 0.01, 0.0, 0.0, 0.0],
+            state: State {
+                v: [0.0, 0.0, 0.01, 0.0, 0.0, 0.0],
+                ..State::default()
+            },
             ..Setpoint::default()
         };
         assert!(!at_home_still(&still_moving));

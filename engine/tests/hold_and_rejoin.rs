@@ -8,6 +8,7 @@
 use engine::backend::{Backend, KinematicBackend};
 use engine::control::{ControlConfig, Controller, Counters, StopReason};
 use engine::log::{TickFlags, TickRecord};
+use engine::pose::State;
 use engine::robot::RobotModel;
 use engine::signals::Signals;
 use engine::status::StatusCell;
@@ -64,22 +65,25 @@ fn sample(k: usize, n: usize, f: f64) -> Setpoint {
     let w = std::f64::consts::TAU * f;
     Setpoint {
         t,
-        pose: [
-            0.0,
-            0.0,
-            Z_AMP * (1.0 - (w * t).cos()),
-            ROLL_AMP * (1.0 - (0.5 * w * t).cos()),
-            0.0,
-            0.0,
-        ],
-        vel: [
-            0.0,
-            0.0,
-            Z_AMP * w * (w * t).sin(),
-            ROLL_AMP * 0.5 * w * (0.5 * w * t).sin(),
-            0.0,
-            0.0,
-        ],
+        state: State {
+            p: [
+                0.0,
+                0.0,
+                Z_AMP * (1.0 - (w * t).cos()),
+                ROLL_AMP * (1.0 - (0.5 * w * t).cos()),
+                0.0,
+                0.0,
+            ],
+            v: [
+                0.0,
+                0.0,
+                Z_AMP * w * (w * t).sin(),
+                ROLL_AMP * 0.5 * w * (0.5 * w * t).sin(),
+                0.0,
+                0.0,
+            ],
+            ..State::default()
+        },
         label: 1,
         flags: if k == n { SP_END } else { 0 },
         ..Setpoint::default()

@@ -74,9 +74,9 @@ impl Rig {
             flags,
             ..Setpoint::default()
         };
-        sp.pose[2] = 0.0025 * (1.0 - (w * t).cos());
-        sp.vel[2] = 0.0025 * w * (w * t).sin();
-        sp.acc[2] = 0.0025 * w * w * (w * t).cos();
+        sp.state.p[2] = 0.0025 * (1.0 - (w * t).cos());
+        sp.state.v[2] = 0.0025 * w * (w * t).sin();
+        sp.state.a[2] = 0.0025 * w * w * (w * t).cos();
         sp
     }
 
@@ -111,7 +111,7 @@ fn an_idle_producer_is_held_without_underruns_and_the_next_motion_follows_at_onc
     let n = 1000;
     let first = Rig::sample(1, n, 0);
     let rec = r.tick(Some(first));
-    assert_eq!(rec.setpoint, first.pose, "no latency, no blend");
+    assert_eq!(rec.setpoint, first.state.p, "no latency, no blend");
     for k in 2..=n {
         let rec = r.tick(Some(Rig::sample(k, n, if k == n { SP_END } else { 0 })));
         assert_eq!(rec.setpoint, rec.target, "tick {k}: passed exactly");

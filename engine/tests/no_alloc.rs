@@ -7,6 +7,7 @@
 use engine::backend::{Backend, KinematicBackend};
 use engine::control::{ControlConfig, ControlMode, Controller};
 use engine::log::TickFlags;
+use engine::pose::State;
 use engine::robot::RobotModel;
 use engine::signals::Signals;
 use engine::status::StatusCell;
@@ -31,30 +32,32 @@ fn ten_thousand_ticks_allocate_nothing() {
         let w = std::f64::consts::TAU * 2.0;
         let mut sp = Setpoint {
             t,
-            pose: [
-                0.0,
-                0.0,
-                0.01 * (1.0 - (w * t).cos()),
-                0.05 * (1.0 - (w * t).cos()),
-                0.0,
-                0.0,
-            ],
-            vel: [
-                0.0,
-                0.0,
-                0.01 * w * (w * t).sin(),
-                0.05 * w * (w * t).sin(),
-                0.0,
-                0.0,
-            ],
-            acc: [
-                0.0,
-                0.0,
-                0.01 * w * w * (w * t).cos(),
-                0.05 * w * w * (w * t).cos(),
-                0.0,
-                0.0,
-            ],
+            state: State {
+                p: [
+                    0.0,
+                    0.0,
+                    0.01 * (1.0 - (w * t).cos()),
+                    0.05 * (1.0 - (w * t).cos()),
+                    0.0,
+                    0.0,
+                ],
+                v: [
+                    0.0,
+                    0.0,
+                    0.01 * w * (w * t).sin(),
+                    0.05 * w * (w * t).sin(),
+                    0.0,
+                    0.0,
+                ],
+                a: [
+                    0.0,
+                    0.0,
+                    0.01 * w * w * (w * t).cos(),
+                    0.05 * w * w * (w * t).cos(),
+                    0.0,
+                    0.0,
+                ],
+            },
             label: 1,
             ..Setpoint::default()
         };

@@ -6,6 +6,7 @@ use engine::backend::KinematicBackend;
 use engine::control::StopReason;
 use engine::log::read::RunLog;
 use engine::log::TickFlags;
+use engine::pose::State;
 use engine::robot::RobotModel;
 use engine::run::{start, ProducerContext, RunOptions, RunSummary, ScriptBody};
 use engine::stream::{Setpoint, SP_END};
@@ -33,8 +34,11 @@ fn producer(duration: f64, amp: f64, f: f64, poison: fn(f64) -> Option<[f64; 6]>
             }
             let sp = Setpoint {
                 t,
-                pose,
-                vel: [0.0, 0.0, amp * w * (w * t).sin(), 0.0, 0.0, 0.0],
+                state: State {
+                    p: pose,
+                    v: [0.0, 0.0, amp * w * (w * t).sin(), 0.0, 0.0, 0.0],
+                    ..State::default()
+                },
                 label,
                 flags: if k == n { SP_END } else { 0 },
                 ..Setpoint::default()
@@ -133,7 +137,7 @@ fn stalled_script_underruns_then_stops_smoothly() {
             let t = k as f64 * 1e-3;
             let sp = Setpoint {
                 t,
-                pose: [0.0, 0.0, 0.01 * (1.0 - (w * t).cos()), 0.0, 0.0, 0.0],
+                state: State::rest([0.0, 0.0, 0.01 * (1.0 - (w * t).cos()), 0.0, 0.0, 0.0]),
                 ..Setpoint::default()
             };
             if ctx.sink.push(sp).is_err() {

@@ -169,15 +169,15 @@ impl Controller {
         self.sent = PoseHistory::at(here);
         match take(stream) {
             Some(sp) => {
-                self.target.p = sp.pose;
+                self.target.p = sp.state.p;
                 // The approach ends at rest on this pose.
-                self.seen = PoseHistory::at(sp.pose);
-                let approach = (MinJerkMove::distance(&here, &sp.pose) > 1e-7
-                    && sp.pose.iter().all(|v| v.is_finite()))
+                self.seen = PoseHistory::at(sp.state.p);
+                let approach = (MinJerkMove::distance(&here, &sp.state.p) > 1e-7
+                    && sp.state.p.iter().all(|v| v.is_finite()))
                 .then(|| {
                     MinJerkMove::new(
                         here,
-                        sp.pose,
+                        sp.state.p,
                         &self.model.limits.park_speed,
                         self.cfg.approach_min,
                         self.cfg.period,
@@ -208,7 +208,7 @@ impl Controller {
         t.origin = sp.origin;
         t.sp_time = sp.t;
         self.label = sp.label;
-        if !sp.pose.iter().all(|v| v.is_finite()) {
+        if !sp.state.p.iter().all(|v| v.is_finite()) {
             t.flags.insert(TickFlags::REJECTED);
             self.counters.rejected += 1;
             self.begin_stop(StopReason::NonFinite {
@@ -217,10 +217,10 @@ impl Controller {
             });
             return;
         }
-        if let Err(err) = check_workspace(&self.model, &sp.pose) {
+        if let Err(err) = check_workspace(&self.model, &sp.state.p) {
             t.flags.insert(TickFlags::REJECTED);
             self.counters.rejected += 1;
-            self.target.p = sp.pose;
+            self.target.p = sp.state.p;
             self.begin_stop(StopReason::Unreachable {
                 error: err,
                 t: sp.t,
@@ -229,7 +229,7 @@ impl Controller {
             return;
         }
         let period = self.cfg.period;
-        self.target = sp.state();
+        self.target = sp.state;
         if matches!(self.flow.follow(), Some(Follow::Hold(_))) {
             // Data again after a hold: the offset of the commanded poses from
             // the stream's, decaying to zero within the stop ramp's limits.
@@ -240,8 +240,8 @@ impl Controller {
                 offset,
             )));
         }
-        self.seen.push(sp.pose);
-        let mut goal = sp.state();
+        self.seen.push(sp.state.p);
+        let mut goal = sp.state;
         if let Some(tr) = self.flow.tracking_mut() {
             if let Follow::Rejoin(blend) = &mut tr.follow {
                 match blend.step() {

@@ -49,7 +49,7 @@ pub mod sink;
 mod tests;
 
 use crate::kinematics::why_unreachable;
-use crate::pose::{State, AXES};
+use crate::pose::AXES;
 use crate::robot::RobotModel;
 use crate::run::ProducerContext;
 use crate::script::lookahead::LookAhead;
@@ -330,11 +330,7 @@ impl Live {
     fn stream(&mut self) {
         let s = self.sink();
         let limits = s.model.limits;
-        let from = State {
-            p: s.last.p,
-            v: s.last.v,
-            a: s.last.a,
-        };
+        let from = s.last.state;
         let mut src = TimedPoseSource::new(&limits, s.period, limits.stale, from);
         let events = self.events.clone();
         let probe = self.probe.clone();
@@ -361,11 +357,8 @@ impl Live {
                 if step.went_stale {
                     let _ = events.send(LiveEvent::Stale);
                 }
-                let st = step.state;
                 let sp = Setpoint {
-                    pose: st.p,
-                    vel: st.v,
-                    acc: st.a,
+                    state: step.state,
                     label: s.last.label,
                     ..Setpoint::default()
                 };

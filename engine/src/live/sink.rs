@@ -7,6 +7,7 @@ use super::ControlMsg;
 use crate::filter::StopRamp;
 use crate::kinematics::why_unreachable;
 use crate::motion::Kin;
+use crate::pose::State;
 use crate::robot::{PoseLimits, RobotModel};
 use crate::script::lookahead::{LookAhead, Snapshot};
 use crate::source::{RingSink, SetpointSink, Stop, CHECK_AHEAD_SECONDS};
@@ -198,7 +199,7 @@ impl LiveSink {
         self.idle = sp.flags & SP_IDLE != 0;
         self.last = Kin {
             label: sp.label,
-            ..Kin::new(sp.pose, sp.vel, sp.acc)
+            ..Kin::from(sp.state)
         };
         Ok(())
     }
@@ -211,7 +212,7 @@ impl LiveSink {
             return;
         }
         let _ = self.push_raw(Setpoint {
-            pose: self.last.p,
+            state: State::rest(self.last.p),
             label: self.last.label,
             flags: SP_IDLE,
             ..Setpoint::default()
@@ -242,11 +243,8 @@ impl LiveSink {
         let mut ramp = StopRamp::new(&self.model.limits, self.period, self.last.state);
         for _ in 0..100_000 {
             let at_rest = ramp.step();
-            let s = ramp.state;
             let sp = Setpoint {
-                pose: s.p,
-                vel: s.v,
-                acc: s.a,
+                state: ramp.state,
                 label: self.last.label,
                 ..Setpoint::default()
             };
@@ -261,10 +259,16 @@ impl LiveSink {
 
 /// Where a stop ramp on `limits` from `sp` comes to rest (m, rad).
 fn rest_of(limits: &PoseLimits, period: f64, sp: &Setpoint) -> [f64; 6] {
-    if sp.vel.iter().chain(&sp.acc).all(|x| x.abs() <= 1e-12) {
-        return sp.pose;
+    if sp
+        .state
+        .v
+        .iter()
+        .chain(&sp.state.a)
+        .all(|x| x.abs() <= 1e-12)
+    {
+        return sp.state.p;
     }
-    StopRamp::new(limits, period, sp.state()).rest(100_000)
+    StopRamp::new(limits, period, sp.state).rest(100_000)
 }
 
 impl SetpointSink for LiveSink {

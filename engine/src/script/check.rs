@@ -279,14 +279,14 @@ impl CheckSink {
             r.samples.push(sp);
         }
         for i in 0..6 {
-            r.range[i].0 = r.range[i].0.min(sp.pose[i]);
-            r.range[i].1 = r.range[i].1.max(sp.pose[i]);
+            r.range[i].0 = r.range[i].0.min(sp.state.p[i]);
+            r.range[i].1 = r.range[i].1.max(sp.state.p[i]);
         }
-        let twist = coord_rates_to_twist(&sp.pose, &sp.vel);
+        let twist = coord_rates_to_twist(&sp.state.p, &sp.state.v);
         r.peak_speed.0 = r.peak_speed.0.max(norm3(&twist[..3]));
         r.peak_speed.1 = r.peak_speed.1.max(norm3(&twist[3..]));
-        r.peak_accel.0 = r.peak_accel.0.max(norm3(&sp.acc[..3]));
-        r.peak_accel.1 = r.peak_accel.1.max(norm3(&sp.acc[3..]));
+        r.peak_accel.0 = r.peak_accel.0.max(norm3(&sp.state.a[..3]));
+        r.peak_accel.1 = r.peak_accel.1.max(norm3(&sp.state.a[3..]));
         let c = match self.look.check(&sp) {
             Ok(c) => c,
             Err(v) => {

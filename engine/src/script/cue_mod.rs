@@ -32,7 +32,6 @@
 use super::play_mod::with_producer;
 use super::session::Session;
 use super::value::{check_keys, err, finite, opt_num, opt_str, type_name, HostResult};
-use crate::pose::State;
 use crate::robot::{PoseLimits, RobotModel};
 use crate::source::{CueSource, LiveVehicle, RecordedVehicle};
 use crate::source::{PlayError, Sampler, Stop, MAX_PROGRAM_DURATION};
@@ -522,7 +521,7 @@ fn step_into(
     if let (Some(track), Some(s)) = (track, src.took()) {
         track.record(p.next_tick().unwrap_or(p.count()), s);
     }
-    p.push_state(st.p, st.v, st.a, origin, first)
+    p.push_state(st, origin, first)
 }
 
 /// `play(cue)`.
@@ -536,11 +535,7 @@ fn play_cue(
     let limits = limits_of(session);
     let algo = algorithm(c, 1.0 / dt, &limits)?;
     let last = p.last();
-    let from = State {
-        p: last.p,
-        v: last.v,
-        a: last.a,
-    };
+    let from = last.state;
     let mut src = CueSource::new(algo, &limits, dt, from).with_effects(c.effects);
     session
         .played_cue
@@ -796,10 +791,14 @@ mod tests {
     fn a_recorded_brake_pitches_nose_down_and_ends_at_home() {
         let sink = run("play(cue(maneuver(\"brake\"), #{ preset: \"car\" }));").unwrap();
         let sps = &sink.setpoints;
-        let peak = sps.iter().map(|s| s.pose[4]).fold(f64::MIN, f64::max);
+        let peak = sps.iter().map(|s| s.state.p[4]).fold(f64::MIN, f64::max);
         assert!(peak > 2f64.to_radians(), "pitch peaked at {peak} rad");
         let end = sps.last().unwrap();
-        assert!(end.pose.iter().all(|v| v.abs() < 1e-5), "{:?}", end.pose);
+        assert!(
+            end.state.p.iter().all(|v| v.abs() < 1e-5),
+            "{:?}",
+            end.state.p
+        );
         // 10 s of drive, then the hold and the return (≈ 3.1 s) and the tracking's settling.
         let secs = sps.len() as f64 * 1e-3;
         assert!((12.0..=21.0).contains(&secs), "{secs} s");
@@ -815,24 +814,24 @@ mod tests {
     fn an_optimal_brake_pitches_nose_down_within_the_workspace_and_ends_at_home() {
         let sink = run("play(cue(maneuver(\"brake\"), #{ algorithm: \"optimal\" }));").unwrap();
         let sps = &sink.setpoints;
-        let peak = sps.iter().map(|s| s.pose[4]).fold(f64::MIN, f64::max);
+        let peak = sps.iter().map(|s| s.state.p[4]).fold(f64::MIN, f64::max);
         assert!(peak > 2f64.to_radians(), "pitch peaked at {peak} rad");
         let ws = cueing::Workspace::default();
         for s in sps {
             for a in 0..3 {
                 assert!(
-                    s.pose[a].abs() <= ws.translation_mm[a] * 1e-3 + 1e-6,
+                    s.state.p[a].abs() <= ws.translation_mm[a] * 1e-3 + 1e-6,
                     "{:?}",
-                    s.pose
+                    s.state.p
                 );
                 assert!(
-                    s.pose[3 + a].abs() <= ws.rotation_deg[a].to_radians() + 1e-6,
+                    s.state.p[3 + a].abs() <= ws.rotation_deg[a].to_radians() + 1e-6,
                     "{:?}",
-                    s.pose
+                    s.state.p
                 );
             }
         }
-        assert!(sps.last().unwrap().pose.iter().all(|v| v.abs() < 1e-5));
+        assert!(sps.last().unwrap().state.p.iter().all(|v| v.abs() < 1e-5));
         if let Some((i, what)) = crate::source::discontinuity(sps, 1e-3, 1e-6, 1e-3) {
             panic!("jump at {i}: {what}");
         }
@@ -841,7 +840,7 @@ mod tests {
         let again = run("play(cue(maneuver(\"brake\"), #{ algorithm: \"optimal\" }));").unwrap();
         assert_eq!(again.setpoints.len(), sps.len());
         for (a, b) in sps.iter().zip(&again.setpoints) {
-            assert_eq!(a.pose, b.pose);
+            assert_eq!(a.state.p, b.state.p);
         }
     }
 
@@ -868,7 +867,7 @@ mod tests {
             if let Some((i, what)) = crate::source::discontinuity(sps, 1e-3, 1e-6, 1e-3) {
                 panic!("{opts}: jump at {i}: {what}");
             }
-            sps.iter().map(|s| s.pose[2]).collect()
+            sps.iter().map(|s| s.state.p[2]).collect()
         };
         let on = z_of("road_gain: 0, engine_gain: 0");
         let off = z_of("kerb_gain: 0, road_gain: 0, engine_gain: 0");
@@ -904,7 +903,7 @@ mod tests {
             .unwrap();
             assert_eq!(by_name.setpoints.len(), by_map.setpoints.len(), "{name}");
             for (a, b) in by_name.setpoints.iter().zip(&by_map.setpoints) {
-                assert_eq!(a.pose, b.pose, "{name}");
+                assert_eq!(a.state.p, b.state.p, "{name}");
             }
         }
     }
@@ -991,8 +990,8 @@ mod tests {
         let wall = started.elapsed().as_secs_f64();
         assert!((1.0..30.0).contains(&wall), "{wall} s");
         let sps = &sink.setpoints;
-        let peak = sps.iter().map(|s| s.pose[4]).fold(0.0f64, f64::max);
+        let peak = sps.iter().map(|s| s.state.p[4]).fold(0.0f64, f64::max);
         assert!(peak > 0.0, "the braking pitched the platform");
-        assert!(sps.last().unwrap().pose.iter().all(|v| v.abs() < 1e-5));
+        assert!(sps.last().unwrap().state.p.iter().all(|v| v.abs() < 1e-5));
     }
 }

@@ -179,7 +179,7 @@ impl LookAhead {
 
     fn accept(&mut self, sp: &Setpoint) {
         let [p1, p2, _] = self.history;
-        self.history = [sp.pose, p1, p2];
+        self.history = [sp.state.p, p1, p2];
         self.last_t = Some(sp.t);
     }
 
@@ -229,7 +229,7 @@ impl LookAhead {
 
     /// The checks of [`check`](Self::check); `Err` says what is broken.
     fn check_limits(&mut self, sp: &Setpoint) -> Result<Checked, Broken> {
-        let pose = Pose::from_relative(&self.model.home, sp.pose);
+        let pose = Pose::from_relative(&self.model.home, sp.state.p);
         let margins = kinematics::check(&self.model, &pose)
             .map_err(|e| Broken(format!("is out of reach: {e}")))?;
         self.setpoint_rates(sp)?;
@@ -237,7 +237,7 @@ impl LookAhead {
         // `check` has verified every limit of this pose: solve once more for q.
         let q = kinematics::inverse_unchecked(&self.model, &pose)
             .map_err(|e| Broken(format!("is out of reach: {e}")))?;
-        let twist = coord_rates_to_twist(&sp.pose, &sp.vel);
+        let twist = coord_rates_to_twist(&sp.state.p, &sp.state.v);
         let qd = kinematics::joint_velocities(&self.model, &pose, &q, &twist);
         let mut joint_speed = (0.0, 0);
         for (j, v) in qd.iter().enumerate() {
@@ -267,19 +267,19 @@ impl LookAhead {
         let lim = self.model.limits;
         for (i, axis) in AXES.iter().enumerate() {
             let (unit, k) = unit_of(i);
-            if sp.vel[i].abs() > lim.velocity[i] {
+            if sp.state.v[i].abs() > lim.velocity[i] {
                 return Err(Broken(format!(
                     "moves {} at {:.1} {unit}/s, beyond its velocity limit {:.1} {unit}/s: lower the amplitude or the frequency",
                     axis,
-                    sp.vel[i].abs() * k,
+                    sp.state.v[i].abs() * k,
                     lim.velocity[i] * k
                 )));
             }
-            if sp.acc[i].abs() > lim.acceleration[i] {
+            if sp.state.a[i].abs() > lim.acceleration[i] {
                 return Err(Broken(format!(
                     "accelerates {} at {:.0} {unit}/s², beyond its acceleration limit {:.0} {unit}/s²: lower the amplitude or the frequency",
                     axis,
-                    sp.acc[i].abs() * k,
+                    sp.state.a[i].abs() * k,
                     lim.acceleration[i] * k
                 )));
             }
@@ -300,7 +300,7 @@ impl LookAhead {
         let dt = self.dt;
         let [p1, p2, p3] = self.history;
         for i in 0..6 {
-            let v = (sp.pose[i] - p1[i]) / dt;
+            let v = (sp.state.p[i] - p1[i]) / dt;
             let v1 = (p1[i] - p2[i]) / dt;
             let v2 = (p2[i] - p3[i]) / dt;
             let (dv, dv1) = (v - v1, v1 - v2);
@@ -309,7 +309,7 @@ impl LookAhead {
             if v.abs() > lim.velocity[i] {
                 return Err(Broken(format!(
                     "moves {axis} by {:.3} {unit} in one sample: that needs {:.0} {unit}/s, beyond its velocity limit {:.0} {unit}/s: a step or a move too short for its distance; give it more time",
-                    (sp.pose[i] - p1[i]) * k,
+                    (sp.state.p[i] - p1[i]) * k,
                     v.abs() * k,
                     lim.velocity[i] * k
                 )));
@@ -351,8 +351,7 @@ impl LookAhead {
             return Ok(None);
         };
         let jq = kinematics::jacobian(&self.model, pose, q);
-        let m = sp.state();
-        match b.sample(&m, q, &jq, sp.t, sp.label, sp.origin, 1) {
+        match b.sample(&sp.state, q, &jq, sp.t, sp.label, sp.origin, 1) {
             Ok(i) => Ok(Some(i)),
             Err(e) => {
                 let c = b.report.config;
@@ -473,7 +472,7 @@ mod tests {
             t,
             ..Setpoint::default()
         };
-        sp.pose[2] = z;
+        sp.state.p[2] = z;
         sp
     }
 
@@ -500,7 +499,7 @@ mod tests {
         let mut slow = LookAhead::new(&model, None).unwrap();
         for k in 0..3 {
             let mut sp = at(k as f64 * 1e-3, 0.0);
-            sp.pose[2] = 1e-7 * (k * k) as f64;
+            sp.state.p[2] = 1e-7 * (k * k) as f64;
             slow.check(&sp).unwrap();
         }
         let held = slow.history[0];

@@ -253,7 +253,7 @@ fn plays_are_joined_without_jumps() {
             >= 8
     );
     // The unramped sine started with a velocity: a transition was inserted from rest.
-    assert_eq!(sps[0].vel, [0.0; 6]);
+    assert_eq!(sps[0].state.v, [0.0; 6]);
     // Labels and origins.
     let labels = {
         let mut p = Program::compile("test.rhai", src, ScriptConfig::default()).unwrap();
@@ -277,7 +277,7 @@ fn sampled_sine_is_the_closed_form() {
     assert_eq!(sps.len(), 3001);
     let w = 4.0 * std::f64::consts::PI;
     for sp in &sps[500..2500] {
-        assert!((sp.pose[2] - 0.02 * (w * sp.t).sin()).abs() < 1e-12);
+        assert!((sp.state.p[2] - 0.02 * (w * sp.t).sin()).abs() < 1e-12);
     }
 }
 
@@ -291,7 +291,7 @@ fn relative_motions_start_where_the_one_before_ends() {
             .iter()
             .find(|s| s.t >= t - 1e-9)
             .expect("a sample at t");
-        (sp.pose[2] * 1e3, sp.pose[3].to_degrees())
+        (sp.state.p[2] * 1e3, sp.state.p[3].to_degrees())
     };
     let up = "let up = move_to(pose(#{ z: 15 }), 0.5);";
     let tilt =
@@ -312,7 +312,7 @@ fn relative_motions_start_where_the_one_before_ends() {
         let peak = sink
             .setpoints
             .iter()
-            .map(|s| s.pose[3].to_degrees().abs())
+            .map(|s| s.state.p[3].to_degrees().abs())
             .fold(0.0, f64::max);
         assert!((peak - 5.0).abs() < 1e-3, "{src}: roll ±{peak}°");
     }
@@ -334,7 +334,7 @@ fn waypoints_do_not_overshoot_unless_told_to() {
         r.unwrap();
         sink.setpoints
             .iter()
-            .map(|s| s.pose[5].to_degrees())
+            .map(|s| s.state.p[5].to_degrees())
             .fold(f64::INFINITY, f64::min)
     };
     let default = lowest_yaw_deg(format!("play(waypoints({path}));"));
@@ -357,7 +357,7 @@ fn a_circle_wobbles_only_when_asked() {
         let tilt = |p: &[f64; 6]| p[3].abs().max(p[4].abs());
         sink.setpoints
             .iter()
-            .map(|s| tilt(&s.pose))
+            .map(|s| tilt(&s.state.p))
             .fold(0.0, f64::max)
             .to_degrees()
     };
@@ -397,7 +397,7 @@ fn lines_share_scope_functions_and_sink() {
     assert_eq!((e.file.as_str(), e.line, e.col), ("<input>", 1, 9));
     let sink: VecSink = p.detach().unwrap();
     let last = sink.setpoints.last().unwrap();
-    assert!((last.pose[2] - 0.005 * 0.999).abs() < 1e-9, "{last:?}");
+    assert!((last.state.p[2] - 0.005 * 0.999).abs() < 1e-9, "{last:?}");
 }
 
 #[test]
@@ -805,8 +805,8 @@ fn sampled_motion_that_passes_check_passes_the_filter_unaltered() {
         assert!(r.violation.is_none(), "{src}: {:?}", r.violation);
         let mut f = crate::filter::SafetyFilter::new(&model.limits, 1e-3, [0.0; 6]);
         for sp in &r.samples {
-            assert!(!f.step(&sp.pose).any(), "{src}: clamped at t = {}", sp.t);
-            assert_eq!(f.state.p, sp.pose);
+            assert!(!f.step(&sp.state.p).any(), "{src}: clamped at t = {}", sp.t);
+            assert_eq!(f.state.p, sp.state.p);
         }
     }
 }
@@ -1030,8 +1030,8 @@ fn a_feed_change_warps_the_motion_playing() {
     assert_eq!(discontinuity(&sps, 1e-3, 1e-8, 2e-7), None);
     let end = sps.last().unwrap();
     assert_eq!(end.flags, SP_END);
-    assert!((end.pose[2] - 0.040).abs() < 1e-12 && end.vel[2] == 0.0);
-    let peak = |s: &[Setpoint]| s.iter().map(|sp| sp.vel[2]).fold(0.0, f64::max);
+    assert!((end.state.p[2] - 0.040).abs() < 1e-12 && end.state.v[2] == 0.0);
+    let peak = |s: &[Setpoint]| s.iter().map(|sp| sp.state.v[2]).fold(0.0, f64::max);
     let ratio = peak(&sps) / peak(&plain);
     assert!((ratio - 2.0).abs() < 1e-3, "peak speed ×{ratio}");
 }
@@ -1054,7 +1054,7 @@ fn a_slower_feed_stretches_moves_and_holds_alike() {
     let tail = &sps[sps.len() - 1900..];
     assert!(tail
         .iter()
-        .all(|sp| (sp.pose[2] - 0.010).abs() < 1e-12 && sp.vel[2] == 0.0));
+        .all(|sp| (sp.state.p[2] - 0.010).abs() < 1e-12 && sp.state.v[2] == 0.0));
 }
 
 // ---------------------------------------------------------------------------
@@ -1103,7 +1103,7 @@ type Sample = (f64, [f64; 6], [f64; 6], [f64; 6]);
 fn samples(sink: &VecSink) -> Vec<Sample> {
     sink.setpoints
         .iter()
-        .map(|s| (s.t, s.pose, s.vel, s.acc))
+        .map(|s| (s.t, s.state.p, s.state.v, s.state.a))
         .collect()
 }
 
@@ -1157,7 +1157,11 @@ fn a_module_closure_plays_as_the_same_closure_in_the_script() {
     }
     // The bounce itself: 5 mm high at t = 1 s into it.
     let (sink, _) = run_with("import \"lib1\" as l;\nplay(l::bounce(5, 2));\n", cfg);
-    let top = sink.setpoints.iter().map(|s| s.pose[2]).fold(0.0, f64::max);
+    let top = sink
+        .setpoints
+        .iter()
+        .map(|s| s.state.p[2])
+        .fold(0.0, f64::max);
     assert!((top - 0.005).abs() < 1e-6, "{top}");
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -341,9 +341,7 @@ impl Sampler {
         }
         Ok(Setpoint {
             t: k as f64 * self.dt,
-            pose: kin.p,
-            vel: kin.v,
-            acc: kin.a,
+            state: kin.state,
             label: kin.label,
             origin,
             flags,
@@ -470,26 +468,17 @@ impl Sampler {
     /// state, at the program's next sample time. The next motion joins
     /// the last one pushed. Not scaled by the speed factor (a source keeps
     /// its own time).
-    pub fn push_state(
-        &mut self,
-        p: Coords,
-        v: Coords,
-        a: Coords,
-        origin: u32,
-        first: bool,
-    ) -> Result<(), PlayError> {
+    pub fn push_state(&mut self, state: State, origin: u32, first: bool) -> Result<(), PlayError> {
         let sp = Setpoint {
             t: self.time(),
-            pose: p,
-            vel: v,
-            acc: a,
+            state,
             label: 0,
             origin,
             flags: if first { SP_SEGMENT_START } else { 0 },
         };
         self.sink.push(sp)?;
         self.k += 1;
-        self.last = Kin::new(p, v, a);
+        self.last = Kin::from(state);
         self.last_origin = origin;
         Ok(())
     }
@@ -501,9 +490,7 @@ impl Sampler {
         let n = (seconds / self.dt).round().max(0.0) as u64;
         let sp = Setpoint {
             t: self.time(),
-            pose: self.last.p,
-            vel: [0.0; 6],
-            acc: [0.0; 6],
+            state: State::rest(self.last.p),
             label: 0,
             origin,
             flags: SP_SEGMENT_START,
@@ -526,9 +513,7 @@ impl Sampler {
         let end = self.played();
         let sp = Setpoint {
             t: self.time(),
-            pose: end.p,
-            vel: end.v,
-            acc: end.a,
+            state: end.state,
             label: end.label,
             origin,
             flags: SP_END,
@@ -571,8 +556,8 @@ pub fn discontinuity(
             continue;
         }
         for j in 0..6 {
-            let dp = b.pose[j] - a.pose[j] - 0.5 * (a.vel[j] + b.vel[j]) * dt;
-            let dv = b.vel[j] - a.vel[j] - 0.5 * (a.acc[j] + b.acc[j]) * dt;
+            let dp = b.state.p[j] - a.state.p[j] - 0.5 * (a.state.v[j] + b.state.v[j]) * dt;
+            let dv = b.state.v[j] - a.state.v[j] - 0.5 * (a.state.a[j] + b.state.a[j]) * dt;
             if dp.abs() > tol_pos || dv.abs() > tol_vel {
                 return Some((
                     i,

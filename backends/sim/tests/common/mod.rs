@@ -144,9 +144,7 @@ pub fn controlled_with(
         let kin = motion.eval(t).unwrap();
         let sp = Setpoint {
             t,
-            pose: kin.p,
-            vel: kin.v,
-            acc: kin.a,
+            state: kin.state,
             flags: if k + 1 == n { SP_END } else { 0 },
             ..Setpoint::default()
         };
