@@ -259,16 +259,11 @@ impl LiveSink {
 
 /// Where a stop ramp on `limits` from `sp` comes to rest (m, rad).
 fn rest_of(limits: &PoseLimits, period: f64, sp: &Setpoint) -> [f64; 6] {
-    if sp
-        .state
-        .v
-        .iter()
-        .chain(&sp.state.a)
-        .all(|x| x.abs() <= 1e-12)
-    {
-        return sp.state.p;
+    let s = sp.state;
+    if s.v.iter().chain(&s.a).all(|x| x.abs() <= 1e-12) {
+        return s.p;
     }
-    StopRamp::new(limits, period, sp.state).rest(100_000)
+    StopRamp::new(limits, period, s).rest(100_000)
 }
 
 impl SetpointSink for LiveSink {
