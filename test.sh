@@ -18,12 +18,4 @@ if [ ${#missing[@]} -gt 0 ]; then
     echo "test.sh: ${missing[*]} missing and not root: the tests that need them will say SKIPPED (and fail under CI=true)" >&2
   fi
 fi
-# Every test target is built first (benches too, so that a lint of the
-# build sees them; they are not run), then tests/run_all.py runs the test
-# binaries a few at a time (MPSCRIPT_TEST_JOBS), and the doctests.
-# Arguments go to every test binary: `./test.sh repl` runs the tests whose
-# name holds "repl".
-msgs=$(mktemp)
-trap 'rm -f "$msgs"' EXIT
-cargo test --workspace --locked --all-targets --no-run --message-format=json-render-diagnostics >"$msgs"
-python3 tests/run_all.py "$@" <"$msgs"
+cargo test --workspace --locked

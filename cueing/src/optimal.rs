@@ -53,7 +53,8 @@
 //!     braking.t = i as f64 / 100.0;
 //!     pose = cue.step(Some(&braking));
 //! }
-//! assert!(pose[4] > 4.0, "a sustained braking pitches the nose down: {pose:?}");
+//! // 6 m/s² at the force scale 0.045: g·sin(pitch) = 0.27 m/s², 1.6°.
+//! assert!(pose[4] > 1.0, "a sustained braking pitches the nose down: {pose:?}");
 //! // Each step solved, or (on a loaded machine, past the time limit) fell back.
 //! assert_eq!(cue.solves() + cue.fallbacks(), 600);
 //! ```

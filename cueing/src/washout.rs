@@ -30,13 +30,14 @@
 //! use cueing::{ClassicalWashout, VehicleState, WashoutParams};
 //! let mut w = ClassicalWashout::new(WashoutParams::default(), 100.0);
 //! let mut braking = VehicleState::at_rest(0.0);
-//! braking.specific_force.x = -1.0;
+//! braking.specific_force.x = -6.0;
 //! let mut pose = [0.0; 6];
 //! for i in 0..1000 {
 //!     braking.t = i as f64 / 100.0;
 //!     pose = w.step(Some(&braking));
 //! }
-//! assert!(pose[4] > 2.0, "a sustained braking pitches the nose down: {pose:?}");
+//! // 6 m/s² at the force scale 0.045: g·sin(pitch) = 0.27 m/s², 1.6°.
+//! assert!(pose[4] > 1.0, "a sustained braking pitches the nose down: {pose:?}");
 //! ```
 //!
 //! # Real-time
