@@ -33,7 +33,7 @@
 //! let mut sp = Setpoint::default();
 //! assert!(look.check(&sp).is_ok());
 //! sp.t = 0.001;
-//! sp.pose[2] = 0.010; // 10 mm in one sample: 10 m/s
+//! sp.state.p[2] = 0.010; // 10 mm in one sample: 10 m/s
 //! let v = look.check(&sp).unwrap_err();
 //! assert!(v.message.starts_with("pose at t = 0.001 s"), "{}", v.message);
 //! assert!(v.message.contains("beyond its velocity limit"), "{}", v.message);

@@ -55,8 +55,9 @@
 //!     }
 //!     cue.step();
 //! }
-//! // Sustained braking: the nose pitched down (positive pitch).
-//! assert!(cue.output().p[4] > 5f64.to_radians(), "{:?}", cue.output().p);
+//! // Sustained braking: the nose pitched down (positive pitch); 4 m/s² at
+//! // the "car" force scale 0.045 is g·sin(pitch) = 0.18 m/s², 1.05°.
+//! assert!(cue.output().p[4] > 0.8f64.to_radians(), "{:?}", cue.output().p);
 //! ```
 //!
 //! # Real-time
