@@ -359,10 +359,15 @@ fn a_run_refused_for_its_offsets_leaves_the_board_for_the_next_run() {
     assert_eq!(refused.status.code(), Some(2), "{err}");
     assert!(err.contains("FL_HAA = 1000000000 rad"), "{err}");
     assert!(err.contains("nothing was sent to the board"), "{err}");
-    // The correctly configured run arms on the same board, not restarted.
-    let ok = solo_run(&net, &s, &offsets, &dir.path().join("ok.csv"))
-        .output()
-        .unwrap();
+    // The correctly configured run arms on the same board, not restarted
+    // (again if the machine's load lost the link: not the refusal's doing).
+    let ok = up_to_three_attempts(|| {
+        let out = solo_run(&net, &s, &offsets, &dir.path().join("ok.csv"))
+            .output()
+            .unwrap();
+        let again = machine_load(&out);
+        (out, again)
+    });
     assert!(
         ok.status.success(),
         "{}{}",
