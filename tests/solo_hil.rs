@@ -387,6 +387,22 @@ fn fitted(table: &str, name: &str) -> f64 {
         .unwrap_or_else(|| panic!("no {name} in\n{table}"))
 }
 
+/// The local range of the joints' own time against the log's clock, in %,
+/// from `identify`'s "time base: … (A to B % locally; …)" line.
+fn local_time_base(table: &str) -> (f64, f64) {
+    let line = table
+        .lines()
+        .find(|l| l.starts_with("time base:"))
+        .unwrap_or_else(|| panic!("no time base in\n{table}"));
+    let range = line
+        .split_once('(')
+        .and_then(|(_, r)| r.split_once(" % locally"))
+        .map(|(r, _)| r)
+        .unwrap_or_else(|| panic!("no local range in `{line}`"));
+    let (a, b) = range.split_once(" to ").expect("`A to B`");
+    (a.trim().parse().unwrap(), b.trim().parse().unwrap())
+}
+
 /// `mpscript identify LOG --payload 0`: its table, which must succeed.
 fn identify_table(log: &Path, extra: &[&str]) -> String {
     let out = Command::new(BIN)
@@ -579,8 +595,9 @@ fn the_tare_over_raw_ethernet_weighs_the_boards_payload() {
 /// Coulomb 0.02, armature 5e-4) from the run (told a bare, frictionless
 /// platform); `identify` of its log gives every parameter within 10 % of
 /// the plain simulator's fit of the same hidden parameters and the COM
-/// within 2 mm (a board whose timer lost ticks three attempts in a row:
-/// said, and the Coulomb friction and armature within 30 % and 100 %).
+/// within 2 mm (a board whose timer lost ticks three attempts in a row, or
+/// whose time fell more than 5 % behind the log's: said, and the Coulomb
+/// friction and armature within 30 % and 100 %).
 /// ≈ 40 s: the 23 s run in real time, the simulator's in ≈ 10 s.
 #[test]
 fn identification_over_raw_ethernet_matches_the_simulator() {
@@ -637,11 +654,19 @@ fn identification_over_raw_ethernet_matches_the_simulator() {
     // is not the rehearsal the test is about: it says so, and holds the
     // Coulomb friction and the armature to what such a board gave before
     // (+63 % on HAA's armature with 7 % of its ticks lost).
-    let starved = lost_ticks > 0;
+    // A board whose time fell more than 5 % behind the log's clock for a
+    // moment is the same, though it lost no tick: its plant ran the
+    // accelerations in time the fit can only read on average (92.14 %
+    // locally on the CI's loaded machine, armature KFE then 10.05 % off;
+    // 98.8 % in a run that fitted within 5 %). Ahead of the clock is the
+    // board making good its late ticks, as designed (104.7 % in that run).
+    let (slow, fast) = local_time_base(&hil);
+    let starved = lost_ticks > 0 || slow < 95.0;
     if starved {
         eprintln!(
-            "NOTE: the fake board's timer lost {lost_ticks} ticks on this machine (its process starved for \
-             more than 50 ms): Coulomb friction and armature held to 30 % and 100 %, not 10 %"
+            "NOTE: the fake board's process starved on this machine (its timer lost {lost_ticks} ticks, \
+             its time ran at {slow:.2} to {fast:.2} % of the log's locally): Coulomb friction and \
+             armature held to 30 % and 100 %, not 10 %"
         );
     }
     let mut bounds = vec![("payload.mass".to_string(), 0.10)];
