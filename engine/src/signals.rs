@@ -52,8 +52,8 @@ pub struct Signals {
     pub tare: TareCell,
     /// Ticks the control loop has run: the engine's time is this × the period.
     pub ticks: AtomicU64,
-    /// The control loop's takes from the stream: when a live producer
-    /// pushes its next setpoint ([`crate::stream::push_due_in`]).
+    /// The control loop's takes from the stream: when the setpoint a live
+    /// producer pushes next is taken ([`crate::source::RingSink::taken_in`]).
     pub takes: crate::stream::TakeClock,
 }
 

@@ -9,9 +9,7 @@
 //! A live producer (a stream, a live cue) keeps the ring shallow instead.
 //! The control thread stamps each take on the run's [`TakeClock`] (one
 //! atomic word): from the last take, [`Take::next_ns`] says when the next
-//! setpoint pushed will be taken (the stream's latency probe), and
-//! [`push_due_in`] when a producer that pushes just in time for a given
-//! lead must push it.
+//! setpoint pushed will be taken (the stream's latency probe).
 
 use crate::pose::State;
 use ringbuf::traits::{Consumer, Observer, Split};
@@ -98,11 +96,6 @@ const COUNT_BITS: u32 = 20;
 const COUNT_MASK: u64 = (1 << COUNT_BITS) - 1;
 const US_MASK: u64 = (1 << (64 - COUNT_BITS)) - 1;
 
-/// How long before its take a live producer pushes a setpoint (s), beyond
-/// its lead: its wake-up and the setpoint's making (a limit check with two
-/// inverse kinematics) on a loaded machine.
-pub const PUSH_MARGIN: f64 = 300e-6;
-
 /// The control thread's takes from the stream, for a producer that pushes
 /// just in time: the monotonic time of the last one and how many there
 /// have been, in one atomic word (µs modulo 2⁴⁴, about 200 days; the count
@@ -173,15 +166,6 @@ impl Take {
     }
 }
 
-/// Seconds from `now_ns` until a producer that keeps `lead` setpoints
-/// queued when the control thread takes one (`lead` ≥ 1) must push its
-/// next, after `pushed` others: `lead − 1` periods and [`PUSH_MARGIN`]
-/// before that setpoint's take. Zero or less: now.
-pub fn push_due_in(take: &Take, pushed: u64, lead: usize, period: f64, now_ns: i64) -> f64 {
-    let ahead = (lead.max(1) - 1) as f64 * period + PUSH_MARGIN;
-    (take.next_ns(pushed, period) - now_ns) as f64 * 1e-9 - ahead
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -231,13 +215,8 @@ mod tests {
         );
         // The third is taken at 8 ms, the fourth (pushed next) at 9 ms.
         assert_eq!(take.next_ns(3, period), 9_000_000);
-        // A lead of 1: pushed a margin before its take; of 2, a period more.
-        let due1 = push_due_in(&take, 3, 1, period, now);
-        let due2 = push_due_in(&take, 3, 2, period, now);
-        assert!((due1 - (1.6e-3 - PUSH_MARGIN)).abs() < 1e-9, "{due1}");
-        assert!((due2 - (0.6e-3 - PUSH_MARGIN)).abs() < 1e-9, "{due2}");
-        // Once the next take is closer than the margin, it is due now.
-        assert!(push_due_in(&take, 2, 1, period, 7_800_000) <= 0.0);
+        // With none pushed beyond the two taken, the next is the next tick's.
+        assert_eq!(take.next_ns(2, period), 8_000_000);
     }
 
     #[test]

@@ -364,10 +364,7 @@ impl Live {
                 };
                 let ahead = s.ring.queued();
                 // When the control thread takes it, by the take clock.
-                let taken_in = s
-                    .ring
-                    .push_due_in(1, s.period)
-                    .map(|d| d + crate::stream::PUSH_MARGIN);
+                let taken_in = s.ring.taken_in(s.period);
                 match s.push(sp) {
                     Ok(()) => {
                         if let Some(p) = &probe {

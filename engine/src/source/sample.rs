@@ -448,12 +448,6 @@ impl Sampler {
         self.sink.queued()
     }
 
-    /// Seconds until a live source keeping `lead` setpoints queued must
-    /// push its next ([`SetpointSink::push_due_in`]).
-    pub fn push_due_in(&self, lead: usize) -> Option<f64> {
-        self.sink.push_due_in(lead, self.dt)
-    }
-
     /// The control tick of the next setpoint ([`SetpointSink::next_tick`]).
     pub fn next_tick(&self) -> Option<u64> {
         self.sink.next_tick()

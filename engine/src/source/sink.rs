@@ -98,15 +98,6 @@ pub trait SetpointSink: Send {
         None
     }
 
-    /// Seconds until a live source keeping `lead` setpoints queued at each
-    /// take must push its next one (zero or less: now), `period` the control
-    /// period, when the sink knows the control thread's takes (a run's ring
-    /// on the wall clock, once one was taken: [`crate::stream::push_due_in`]).
-    /// Default `None`: keep the ring `lead` deep.
-    fn push_due_in(&self, _lead: usize, _period: f64) -> Option<f64> {
-        None
-    }
-
     /// Whether the sink is a dry run (`check`, a preflight): nothing moves,
     /// so a live source is not listened to. Default `false`.
     fn dry_run(&self) -> bool {
@@ -193,21 +184,17 @@ impl RingSink {
         }
     }
 
-    /// [`SetpointSink::push_due_in`]: `None` under the virtual clock (it
-    /// waits for the producer) or before the first take.
-    pub fn push_due_in(&self, lead: usize, period: f64) -> Option<f64> {
+    /// Seconds until the control thread takes the setpoint pushed next,
+    /// `period` the control period, by the take clock
+    /// ([`crate::stream::Take::next_ns`]): `None` under the virtual clock
+    /// (it waits for the producer) or before the first take.
+    pub fn taken_in(&self, period: f64) -> Option<f64> {
         if self.fast {
             return None;
         }
         let now = crate::clock::now_ns();
         let take = self.signals.takes.last(self.pushed, now)?;
-        Some(crate::stream::push_due_in(
-            &take,
-            self.pushed,
-            lead,
-            period,
-            now,
-        ))
+        Some((take.next_ns(self.pushed, period) - now) as f64 * 1e-9)
     }
 
     /// Push one setpoint, waiting while the ring is full. Returns `Err(Stopped)`
@@ -298,9 +285,5 @@ impl SetpointSink for RingSink {
 
     fn next_tick(&self) -> Option<u64> {
         Some(self.signals.ticks.load(Ordering::Relaxed) + RingSink::queued(self) as u64)
-    }
-
-    fn push_due_in(&self, lead: usize, period: f64) -> Option<f64> {
-        RingSink::push_due_in(self, lead, period)
     }
 }
