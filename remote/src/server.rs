@@ -37,12 +37,12 @@ use engine::script::budget::BudgetConfig;
 use engine::script::check::check_program;
 use engine::script::{Program, ScriptConfig};
 use engine::status::StatusCell;
-use rustix::event::{PollFd, PollFlags, Timespec};
+use rustix::event::{EventfdFlags, PollFd, PollFlags, Timespec};
 use serde_json::{json, Value};
 use std::collections::BTreeMap;
 use std::io::ErrorKind;
 use std::net::{IpAddr, SocketAddr, TcpListener, TcpStream, ToSocketAddrs, UdpSocket};
-use std::os::fd::AsFd;
+use std::os::fd::{AsFd, OwnedFd};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -444,7 +444,34 @@ impl ServeHandle {
 struct Client {
     name: String,
     tx: Sender<String>,
+    /// Rung after each message queued on `tx`.
+    bell: Arc<Doorbell>,
     last_msg: Instant,
+}
+
+/// A connection's doorbell (an eventfd): the hub rings it when it queues a
+/// message for the client, so that the connection's poll wakes at once, not
+/// at its next 10 ms timeout (an event to a client that sends nothing, such
+/// as `stale` after its last pose, went out up to 10 ms late).
+struct Doorbell(OwnedFd);
+
+impl Doorbell {
+    fn new() -> std::io::Result<Self> {
+        Ok(Doorbell(rustix::event::eventfd(
+            0,
+            EventfdFlags::NONBLOCK | EventfdFlags::CLOEXEC,
+        )?))
+    }
+
+    fn ring(&self) {
+        let _ = rustix::io::write(&self.0, &1u64.to_ne_bytes());
+    }
+
+    /// Reset it after a wake-up (nonblocking: nothing to read is fine).
+    fn clear(&self) {
+        let mut count = [0u8; 8];
+        let _ = rustix::io::read(&self.0, &mut count);
+    }
 }
 
 #[derive(Default)]
@@ -459,8 +486,10 @@ struct Hub {
 impl Hub {
     fn send_to(&mut self, id: u64, text: String) {
         if let Some(c) = self.clients.get(&id) {
-            if let Err(TrySendError::Full(_)) = c.tx.try_send(text) {
-                self.summary.dropped += 1;
+            match c.tx.try_send(text) {
+                Ok(()) => c.bell.ring(),
+                Err(TrySendError::Full(_)) => self.summary.dropped += 1,
+                Err(TrySendError::Disconnected(_)) => {}
             }
         }
     }
@@ -468,8 +497,10 @@ impl Hub {
     fn broadcast(&mut self, text: &str) {
         let mut dropped = 0;
         for c in self.clients.values() {
-            if let Err(TrySendError::Full(_)) = c.tx.try_send(text.to_string()) {
-                dropped += 1;
+            match c.tx.try_send(text.to_string()) {
+                Ok(()) => c.bell.ring(),
+                Err(TrySendError::Full(_)) => dropped += 1,
+                Err(TrySendError::Disconnected(_)) => {}
             }
         }
         self.summary.dropped += dropped;
@@ -609,6 +640,9 @@ fn client(shared: &Arc<Shared>, stream: TcpStream, peer: SocketAddr) {
     let Ok(mut ws) = tungstenite::accept_with_config(stream, Some(cfg)) else {
         return;
     };
+    let Ok(bell) = Doorbell::new().map(Arc::new) else {
+        return;
+    };
     let id = shared.link.controller.register();
     let (tx, rx) = bounded::<String>(QUEUE);
     let now = Instant::now();
@@ -631,6 +665,7 @@ fn client(shared: &Arc<Shared>, stream: TcpStream, peer: SocketAddr) {
             Client {
                 name: conn.name.clone(),
                 tx,
+                bell: bell.clone(),
                 last_msg: now,
             },
         );
@@ -648,7 +683,8 @@ fn client(shared: &Arc<Shared>, stream: TcpStream, peer: SocketAddr) {
             let _ = ws.flush();
             break;
         }
-        // Wait for a frame, or until the next state is due (10 ms at most).
+        // Wait for a frame, a message queued for the client, or until the
+        // next state is due (10 ms at most).
         let wait = match conn.period {
             Some(_) => conn
                 .next_state
@@ -658,13 +694,17 @@ fn client(shared: &Arc<Shared>, stream: TcpStream, peer: SocketAddr) {
         };
         if !wait.is_zero() {
             let fd = ws.get_ref().as_fd();
-            let mut fds = [PollFd::from_borrowed_fd(fd, PollFlags::IN)];
+            let mut fds = [
+                PollFd::from_borrowed_fd(fd, PollFlags::IN),
+                PollFd::new(&bell.0, PollFlags::IN),
+            ];
             let timeout = Timespec {
                 tv_sec: 0,
                 tv_nsec: wait.as_nanos() as _,
             };
             let _ = rustix::event::poll(&mut fds, Some(&timeout));
         }
+        bell.clear();
         // Every frame that has arrived.
         loop {
             let flow = match ws.read() {
@@ -1375,5 +1415,52 @@ fn datagrams(shared: Arc<Shared>, sock: UdpSocket) {
             Err(Refusal::Controlled) => u.controlled += 1,
             Err(Refusal::Stopped | Refusal::Limit) => u.refused += 1,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Whether `bell` is readable, polled without waiting.
+    fn rung(bell: &Doorbell) -> bool {
+        let mut fds = [PollFd::new(&bell.0, PollFlags::IN)];
+        let now = Timespec {
+            tv_sec: 0,
+            tv_nsec: 0,
+        };
+        rustix::event::poll(&mut fds, Some(&now)).unwrap() == 1
+    }
+
+    #[test]
+    fn a_queued_message_rings_the_connections_doorbell_until_it_wakes() {
+        let bell = Arc::new(Doorbell::new().unwrap());
+        let (tx, rx) = bounded::<String>(2);
+        let mut hub = Hub::default();
+        hub.clients.insert(
+            7,
+            Client {
+                name: "a".into(),
+                tx,
+                bell: bell.clone(),
+                last_msg: Instant::now(),
+            },
+        );
+        assert!(!rung(&bell), "nothing queued yet");
+        hub.send_to(7, "one".into());
+        hub.broadcast("two");
+        assert!(rung(&bell));
+        bell.clear();
+        assert!(!rung(&bell), "one wake-up for both");
+        assert_eq!(rx.try_iter().collect::<Vec<_>>(), ["one", "two"]);
+        // A full queue drops the message, counted.
+        hub.broadcast("three");
+        hub.broadcast("four");
+        hub.broadcast("five");
+        assert_eq!(hub.summary.dropped, 1);
+        bell.clear();
+        let _ = rx.try_recv();
+        hub.broadcast("six");
+        assert!(rung(&bell), "room again: rung");
     }
 }
