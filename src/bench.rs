@@ -924,12 +924,10 @@ fn bench_ros2(
     let with = handle.join();
     drop(serving.view);
 
-    let mut lat: Vec<f64> = probe
-        .samples()
-        .iter()
-        .map(|s| s.latency(period) * 1e3)
-        .collect();
+    let samples = probe.samples();
+    let mut lat: Vec<f64> = samples.iter().map(|s| s.latency(period) * 1e3).collect();
     lat.sort_by(f64::total_cmp);
+    let timed = samples.iter().filter(|s| s.to_take.is_some()).count();
     let span = first_state.map_or(0.0, |f| last_state.duration_since(f).as_secs_f64());
     let rate = if states > 1 {
         (states - 1) as f64 / span.max(1e-9)
@@ -939,7 +937,7 @@ fn bench_ros2(
     println!("  {}", with.grant.describe());
     println!("  {node_summary}");
     println!(
-        "  PoseStamped arrival → the first setpoint that uses it ({} of {} poses; the ring's lead included): p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms",
+        "  PoseStamped arrival → the control thread takes the first setpoint that uses it ({} of {} poses, {timed} timed by the take clock): p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms",
         lat.len(),
         sent,
         percentile(&lat, 0.5),
