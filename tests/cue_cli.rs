@@ -312,6 +312,78 @@ fn the_report_of_a_cued_brake_says_what_the_occupant_would_feel() {
     assert!(html.contains("<h2>What the occupant would feel</h2>"));
 }
 
+/// A cued log's vehicle columns are the samples the platform's motion was
+/// made from, row by row: under the virtual clock the script runs seconds
+/// ahead of the control thread, and while the control thread approaches
+/// the first pose it takes nothing. No approach row has a sample, and from
+/// the first row with one to the drive's last sample the vehicle's time
+/// advances with the log's (within a packet's 1/60 s and a tick). The samples were once filed by
+/// the tick the script thread guessed when it made them, the approach
+/// left out: a brake logged 0.5 s before the motion it caused.
+#[test]
+fn a_cued_logs_vehicle_columns_keep_time_with_its_motion() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = dir.path().join("brake.rhai");
+    std::fs::write(
+        &script,
+        "play(cue(maneuver(\"brake\"), #{ preset: \"car\", algorithm: \"classical\" }));\n",
+    )
+    .unwrap();
+    let log = dir.path().join("brake.csv");
+    let run = bin()
+        .args(["run", script.to_str().unwrap(), "--fast"])
+        .args(["--log", log.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}\n{}",
+        text(&run.stdout),
+        text(&run.stderr)
+    );
+    let logged = std::fs::read_to_string(&log).unwrap();
+    let header: Vec<&str> = logged.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (t_i, veh_i, flags_i) = (col("t_s"), col("veh_t_s"), col("flags"));
+    const APPROACH: u64 = 1024;
+    let mut first: Option<(f64, f64)> = None;
+    let last_sample = logged
+        .lines()
+        .skip(1)
+        .filter_map(|l| l.split(',').nth(veh_i)?.parse::<f64>().ok())
+        .fold(f64::MIN, f64::max);
+    let mut rows = 0;
+    for line in logged.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        let t: f64 = f[t_i].parse().unwrap();
+        let flags: u64 = f[flags_i].parse().unwrap();
+        let Ok(veh) = f[veh_i].parse::<f64>() else {
+            continue;
+        };
+        assert!(
+            flags & APPROACH == 0,
+            "a vehicle sample (t {veh} s) on an approach row at {t} s"
+        );
+        let (t0, v0) = *first.get_or_insert((t, veh));
+        if veh >= last_sample {
+            // The drive is over: its last sample holds while the cue settles.
+            continue;
+        }
+        let drift = (veh - v0) - (t - t0);
+        assert!(
+            drift.abs() <= 1.0 / 60.0 + 2e-3,
+            "at {t:.3} s the vehicle's time is {veh:.3} s: {drift:+.3} s from the log's since the first sample ({v0:.3} s at {t0:.3} s)"
+        );
+        rows += 1;
+    }
+    let (t0, _) = first.expect("vehicle samples in the log");
+    assert!(t0 > 0.1, "the first sample after the approach: {t0} s");
+    assert!(
+        rows > 9_000,
+        "{rows} rows with a sample over the 10 s drive"
+    );
+}
+
 /// The peak |value| of `column` in the log `logged`.
 fn peak_of(logged: &str, column: &str) -> f64 {
     let header: Vec<&str> = logged.lines().next().unwrap().split(',').collect();

@@ -66,6 +66,8 @@ pub struct Controller {
     pub(super) lag_ticks: u64,
     pub(super) reason: Option<StopReason>,
     pub(super) tick: u64,
+    /// Setpoints taken from the stream so far.
+    pub(super) taken: u64,
     pub counters: Counters,
     pub stages: StageTimes,
     pub(super) worst_late: f64,
@@ -99,6 +101,7 @@ impl Controller {
             lag_ticks: 0,
             reason: None,
             tick: 0,
+            taken: 0,
             counters: Counters::default(),
             stages: StageTimes::default(),
             worst_late: 0.0,
@@ -613,6 +616,7 @@ impl Controller {
         };
         let rec = TickRecord {
             tick: self.tick,
+            taken: self.taken,
             t: t.now,
             label: self.label,
             target: self.target.p,

@@ -87,6 +87,7 @@ impl Controller {
         let sp = tr.pending.take().or_else(|| {
             let sp = take(stream);
             if sp.is_some() {
+                self.taken += 1;
                 signals.takes.took();
             }
             sp
@@ -176,6 +177,7 @@ impl Controller {
         self.sent = PoseHistory::at(here);
         match take(stream) {
             Some(sp) => {
+                self.taken += 1;
                 signals.takes.took();
                 self.target.p = sp.state.p;
                 // The approach ends at rest on this pose.

@@ -293,6 +293,10 @@ impl SetpointSink for LiveSink {
         self.check_ahead
     }
 
+    fn next_take(&self) -> Option<u64> {
+        SetpointSink::next_take(&self.ring)
+    }
+
     /// The operator's `speed`: it acts on the motion playing now as well.
     fn feed(&self) -> Option<f64> {
         Some(self.speed())

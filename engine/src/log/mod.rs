@@ -33,6 +33,10 @@ use crate::robot::Joints;
 pub struct TickRecord {
     /// Tick number from 0.
     pub tick: u64,
+    /// Setpoints the control thread has taken from the stream so far, this
+    /// tick's included: what the script's samples are matched to (a cue's
+    /// vehicle track), whatever the ticks between (an approach, a hold).
+    pub taken: u64,
     /// Time since the start of the run (s): `tick · period`.
     pub t: f64,
     /// Label id of the setpoint (0 = none).

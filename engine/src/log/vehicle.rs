@@ -36,21 +36,23 @@ impl std::fmt::Debug for VehicleTrack {
 }
 
 impl VehicleTrack {
-    /// Record `s`, due at control tick `tick`.
-    pub fn record(&self, tick: u64, s: &VehicleState) {
+    /// Record `s`, due with the stream's take `take` (the setpoint made
+    /// from it: [`TickRecord::taken`](super::TickRecord::taken)).
+    pub fn record(&self, take: u64, s: &VehicleState) {
         let mut q = self.queue.lock().unwrap_or_else(|e| e.into_inner());
-        q.push_back((tick, *s));
+        q.push_back((take, *s));
         self.waiting.store(q.len(), Ordering::Release);
     }
 
-    /// The newest sample due by `tick`, if any came since the last call.
-    pub(crate) fn take_until(&self, tick: u64) -> Option<VehicleState> {
+    /// The newest sample due by the stream's take `take`, if any came
+    /// since the last call.
+    pub(crate) fn take_until(&self, take: u64) -> Option<VehicleState> {
         if self.waiting.load(Ordering::Acquire) == 0 {
             return None;
         }
         let mut q = self.queue.lock().unwrap_or_else(|e| e.into_inner());
         let mut out = None;
-        while q.front().is_some_and(|m| m.0 <= tick) {
+        while q.front().is_some_and(|m| m.0 <= take) {
             out = q.pop_front().map(|m| m.1);
         }
         self.waiting.store(q.len(), Ordering::Release);

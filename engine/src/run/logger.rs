@@ -144,7 +144,13 @@ impl Logger {
                     m.take_until(r.tick)
                 }
             });
-            let veh = self.vehicle.as_ref().and_then(|v| v.take_until(r.tick));
+            // The approach plays toward the first setpoint, not from the
+            // vehicle: its rows have no sample.
+            let veh = self
+                .vehicle
+                .as_ref()
+                .filter(|_| !r.flags.intersects(crate::log::TickFlags::APPROACH))
+                .and_then(|v| v.take_until(r.taken));
             if let Err(e) = c.row_cued(r, label, self.fast, veh, marker.as_deref()) {
                 let e = format!("writing the log failed at t = {:.3} s: {e}", r.t);
                 // Said at once, and the motion stops smoothly: a run

@@ -519,7 +519,7 @@ fn step_into(
 ) -> Result<(), PlayError> {
     let st = src.step().state;
     if let (Some(track), Some(s)) = (track, src.took()) {
-        track.record(p.next_tick().unwrap_or(p.count()), s);
+        track.record(p.next_take().unwrap_or(p.count() + 1), s);
     }
     p.push_state(st, origin, first)
 }

@@ -458,8 +458,8 @@ impl SetpointSink for LookAheadSink {
         self.ring.brake_ahead();
     }
 
-    fn next_tick(&self) -> Option<u64> {
-        SetpointSink::next_tick(&self.ring)
+    fn next_take(&self) -> Option<u64> {
+        SetpointSink::next_take(&self.ring)
     }
 }
 

@@ -448,9 +448,9 @@ impl Sampler {
         self.sink.queued()
     }
 
-    /// The control tick of the next setpoint ([`SetpointSink::next_tick`]).
-    pub fn next_tick(&self) -> Option<u64> {
-        self.sink.next_tick()
+    /// The stream's take of the next setpoint ([`SetpointSink::next_take`]).
+    pub fn next_take(&self) -> Option<u64> {
+        self.sink.next_take()
     }
 
     /// Whether the sink is a dry run ([`SetpointSink::dry_run`]).

@@ -92,9 +92,11 @@ pub trait SetpointSink: Send {
     /// Default: nothing to tell.
     fn brake_ahead(&mut self) {}
 
-    /// The control tick that will take the next setpoint pushed (a run's
-    /// ring: the tick now plus the setpoints queued), when the sink knows.
-    fn next_tick(&self) -> Option<u64> {
+    /// The stream's take at which the control thread takes the next
+    /// setpoint pushed (its count of setpoints taken then,
+    /// [`TickRecord::taken`](crate::log::TickRecord::taken): a run's ring,
+    /// the setpoints pushed so far plus one), when the sink feeds a run.
+    fn next_take(&self) -> Option<u64> {
         None
     }
 
@@ -283,7 +285,7 @@ impl SetpointSink for RingSink {
         RingSink::brake_ahead(self);
     }
 
-    fn next_tick(&self) -> Option<u64> {
-        Some(self.signals.ticks.load(Ordering::Relaxed) + RingSink::queued(self) as u64)
+    fn next_take(&self) -> Option<u64> {
+        Some(self.pushed + 1)
     }
 }
