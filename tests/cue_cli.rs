@@ -312,6 +312,20 @@ fn the_report_of_a_cued_brake_says_what_the_occupant_would_feel() {
     assert!(html.contains("<h2>What the occupant would feel</h2>"));
 }
 
+/// `dir/brake.rhai`: `maneuver("brake")` cued at the "car" preset by
+/// `algorithm` ("classical" or "optimal").
+fn brake_script(dir: &Path, algorithm: &str) -> std::path::PathBuf {
+    let script = dir.join("brake.rhai");
+    std::fs::write(
+        &script,
+        format!(
+            "play(cue(maneuver(\"brake\"), #{{ preset: \"car\", algorithm: \"{algorithm}\" }}));\n"
+        ),
+    )
+    .unwrap();
+    script
+}
+
 /// A cued log's vehicle columns are the samples the platform's motion was
 /// made from, row by row: under the virtual clock the script runs seconds
 /// ahead of the control thread, and while the control thread approaches
@@ -323,12 +337,7 @@ fn the_report_of_a_cued_brake_says_what_the_occupant_would_feel() {
 #[test]
 fn a_cued_logs_vehicle_columns_keep_time_with_its_motion() {
     let dir = tempfile::tempdir().unwrap();
-    let script = dir.path().join("brake.rhai");
-    std::fs::write(
-        &script,
-        "play(cue(maneuver(\"brake\"), #{ preset: \"car\", algorithm: \"classical\" }));\n",
-    )
-    .unwrap();
+    let script = brake_script(dir.path(), "classical");
     let log = dir.path().join("brake.csv");
     let run = bin()
         .args(["run", script.to_str().unwrap(), "--fast"])
@@ -402,12 +411,7 @@ fn peak_of(logged: &str, column: &str) -> f64 {
 #[test]
 fn an_optimal_brake_runs_end_to_end_within_the_limits() {
     let dir = tempfile::tempdir().unwrap();
-    let script = dir.path().join("brake.rhai");
-    std::fs::write(
-        &script,
-        "play(cue(maneuver(\"brake\"), #{ preset: \"car\", algorithm: \"optimal\" }));\n",
-    )
-    .unwrap();
+    let script = brake_script(dir.path(), "optimal");
     let log = dir.path().join("brake.csv");
     let out = bin()
         .args([
