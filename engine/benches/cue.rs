@@ -4,11 +4,13 @@
 //! 1. **Latency**: a sender thread sends Forza Sled packets to a
 //!    [`LiveVehicle`] on 127.0.0.1 at 60 packets/s for 20 s; the script
 //!    thread's loop of a live cue (take what arrived, keep the ring
-//!    [`LIVE_LEAD`] setpoints deep, sleep 100 µs) steps a [`CueSource`]
+//!    [`LIVE_LEAD`] setpoint deep, deeper by its [`Lead`] while the control
+//!    thread keeps finding it empty, sleep 100 µs) steps a [`CueSource`]
 //!    into the run's pose stream; a control thread takes one setpoint per
 //!    millisecond of the wall clock. Measured per packet: its arrival (the
 //!    socket thread's read) → the control thread taking the first setpoint
-//!    made after the cue took it. Printed: p50, p99, max (µs). Wall-clock
+//!    made after the cue took it. Printed: p50, p99, max (µs), the
+//!    underruns and the lead at the end. Wall-clock
 //!    on a shared machine: the figures include the waits for a core.
 //! 2. **No staircase**: the `slalom` maneuver at 60 samples/s through the
 //!    cue at 1 kHz (no sockets): the setpoints' acceleration's 60 Hz
@@ -19,12 +21,12 @@ use cueing::maneuver::{Maneuver, ManeuverRun};
 use cueing::{ClassicalWashout, Game, WashoutParams};
 use engine::pose::State;
 use engine::robot::RobotModel;
-use engine::script::cue_mod::LIVE_LEAD;
-use engine::source::{CueSource, LiveVehicle};
+use engine::script::cue_mod::{LIVE_LEAD, LIVE_LEAD_MAX};
+use engine::source::{CueSource, Lead, LiveVehicle};
 use ringbuf::traits::{Consumer, Observer, Producer, Split};
 use ringbuf::HeapRb;
 use std::net::UdpSocket;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -60,8 +62,10 @@ fn latency() {
     // first to use (if it is).
     let (mut prod, mut cons) = HeapRb::<Option<Instant>>::new(64).split();
     let control_done = Arc::new(AtomicBool::new(false));
+    let underruns = Arc::new(AtomicU64::new(0));
     let control = {
         let control_done = control_done.clone();
+        let underruns = underruns.clone();
         std::thread::spawn(move || {
             let mut lat = Vec::new();
             let start = Instant::now();
@@ -76,8 +80,15 @@ fn latency() {
                         }
                     }
                 }
-                if let Some(Some(at)) = cons.try_pop() {
-                    lat.push(Instant::now().duration_since(at).as_secs_f64() * 1e6);
+                match cons.try_pop() {
+                    Some(Some(at)) => {
+                        lat.push(Instant::now().duration_since(at).as_secs_f64() * 1e6)
+                    }
+                    Some(None) => {}
+                    None if k > 100 => {
+                        underruns.fetch_add(1, Ordering::Relaxed);
+                    }
+                    None => {}
                 }
             }
             lat
@@ -87,13 +98,19 @@ fn latency() {
     let mut src = CueSource::new(Box::new(w), &limits, 1e-3, State::default());
     let mut arrived = Vec::new();
     let mut waiting: Option<Instant> = None;
+    let mut lead = Lead::new(LIVE_LEAD, LIVE_LEAD_MAX);
+    let start = Instant::now();
     while !done.load(Ordering::Relaxed) {
+        lead.watch(
+            underruns.load(Ordering::Relaxed),
+            start.elapsed().as_secs_f64(),
+        );
         live.poll_into(&mut arrived);
         for a in &arrived {
             src.offer(a.state);
             waiting.get_or_insert(a.at);
         }
-        while prod.occupied_len() < LIVE_LEAD {
+        while prod.occupied_len() < lead.depth() {
             src.step();
             let tag = if src.took().is_some() {
                 waiting.take()
@@ -111,11 +128,13 @@ fn latency() {
     lat.sort_by(f64::total_cmp);
     let q = |p: f64| lat[((lat.len() - 1) as f64 * p).round() as usize];
     println!(
-        "cue latency, packet arrival → the control thread takes the first setpoint using it ({} packets at 60/s): p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs",
+        "cue latency, packet arrival → the control thread takes the first setpoint using it ({} packets at 60/s): p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs; {} underruns, the lead {} at the end",
         lat.len(),
         q(0.5),
         q(0.99),
-        lat[lat.len() - 1]
+        lat[lat.len() - 1],
+        underruns.load(Ordering::Relaxed),
+        lead.depth()
     );
 }
 

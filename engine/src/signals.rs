@@ -50,6 +50,10 @@ pub struct Signals {
     pub feed: FeedCell,
     /// The tare of the home hold, once measured (or missed).
     pub tare: TareCell,
+    /// Ticks the control thread found the stream empty while it followed
+    /// it (underruns): a live source deepens its lead when they keep
+    /// coming ([`crate::source::Lead`]).
+    pub underruns: AtomicU64,
     /// Ticks the control loop has run: the engine's time is this × the period.
     pub ticks: AtomicU64,
     /// The control loop's takes from the stream: when the setpoint a live

@@ -98,7 +98,10 @@ impl Controller {
                 self.begin_stop(end_reason(signals));
             }
             None if idle => self.idle_tick(signals, t),
-            None => self.underrun_tick(t),
+            None => {
+                signals.underruns.fetch_add(1, Ordering::Relaxed);
+                self.underrun_tick(t);
+            }
         }
     }
 

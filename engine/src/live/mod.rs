@@ -56,7 +56,7 @@ use crate::script::lookahead::LookAhead;
 use crate::script::{Program, ScriptConfig};
 use crate::script::{SetpointSink, Stop};
 use crate::signals::Signals;
-use crate::source::{StreamState, TimedPoseSource};
+use crate::source::{Lead, StreamState, TimedPoseSource};
 use crate::stream::Setpoint;
 use crate::units::coords_from_si;
 pub use command::Pace;
@@ -325,8 +325,10 @@ impl Live {
 
     /// Follow streamed poses or velocities through the timed-pose source,
     /// keeping the ring [`STREAM_LEAD`] setpoints deep (a pose reaches the
-    /// control thread within that many periods of its arrival), until the
-    /// stream is stale and at rest, a job is queued, or a stop comes.
+    /// control thread within one period more than that of its arrival),
+    /// deeper while the control thread keeps finding it empty ([`Lead`], up
+    /// to [`STREAM_LEAD_MAX`]), until the stream is stale and at rest, a job
+    /// is queued, or a stop comes.
     fn stream(&mut self) {
         let s = self.sink();
         let limits = s.model.limits;
@@ -335,6 +337,8 @@ impl Live {
         let events = self.events.clone();
         let probe = self.probe.clone();
         let mut stamps = Vec::new();
+        let mut lead = Lead::new(STREAM_LEAD, STREAM_LEAD_MAX);
+        let start = std::time::Instant::now();
         loop {
             let s = self.sink();
             while let Some(msg) = s.stream_in.pop_front() {
@@ -352,7 +356,11 @@ impl Live {
             if s.interrupted() || !s.queue.is_empty() {
                 return;
             }
-            while s.ring.queued() < STREAM_LEAD {
+            lead.watch(
+                SetpointSink::underruns(&s.ring).unwrap_or(0),
+                start.elapsed().as_secs_f64(),
+            );
+            while s.ring.queued() < lead.depth() {
                 let step = src.step();
                 if step.went_stale {
                     let _ = events.send(LiveEvent::Stale);
@@ -516,8 +524,12 @@ const JOG_POLL: Duration = Duration::from_millis(2);
 /// The same while a stream plays (a message wakes it at once).
 const STREAM_POLL: Duration = Duration::from_micros(300);
 /// Setpoints a stream keeps in the ring: its latency to the control thread
-/// in periods, and its margin against a late wake-up of this thread.
-pub const STREAM_LEAD: usize = 2;
+/// in periods, less one (the wait for the tick after the push), and its
+/// margin against a late wake-up of this thread.
+pub const STREAM_LEAD: usize = 1;
+/// The deepest a stream's lead grows on a machine that keeps waking this
+/// thread late ([`Lead`]).
+pub const STREAM_LEAD_MAX: usize = 4;
 
 /// Build the script thread's body for a live, open-ended run, and the
 /// sender of its control messages.

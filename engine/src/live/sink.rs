@@ -297,6 +297,10 @@ impl SetpointSink for LiveSink {
         SetpointSink::next_take(&self.ring)
     }
 
+    fn underruns(&self) -> Option<u64> {
+        SetpointSink::underruns(&self.ring)
+    }
+
     /// The operator's `speed`: it acts on the motion playing now as well.
     fn feed(&self) -> Option<f64> {
         Some(self.speed())

@@ -755,8 +755,8 @@ fn speed_acts_on_the_motion_playing_now() {
 
 /// Poses streamed on the wall clock, each stamped on arrival: every one
 /// reaches a setpoint, each such setpoint timed by the take clock (when
-/// the control thread takes it) with fewer than [`STREAM_LEAD`] queued
-/// ahead of it, and the platform follows the stream to its last pose,
+/// the control thread takes it) with fewer than the deepest lead
+/// ([`STREAM_LEAD_MAX`]) queued ahead of it, and the platform follows the stream to its last pose,
 /// near which the quiet stream holds.
 #[test]
 fn a_streamed_pose_is_taken_within_the_lead() {
@@ -797,7 +797,7 @@ fn a_streamed_pose_is_taken_within_the_lead() {
     let samples = probe.samples();
     assert_eq!(samples.len(), n, "every pose reached a setpoint");
     for s in &samples {
-        assert!(s.ahead < STREAM_LEAD, "{s:?}");
+        assert!(s.ahead < STREAM_LEAD_MAX, "{s:?}");
         let to_take = s.to_take.expect("timed by the take clock");
         assert!(to_take >= s.to_push, "{s:?}");
     }

@@ -24,8 +24,9 @@
 //! open-ended — it ends when the game, once heard, has been silent for
 //! `end_after_silence` seconds (and the cue is back at neutral), or on a
 //! stop (Ctrl-C). The live source
-//! keeps the run's ring [`LIVE_LEAD`] setpoints deep, so a packet reaches
-//! the control thread within a few periods of its arrival. A dry run
+//! keeps the run's ring [`LIVE_LEAD`] setpoint deep (deeper on a machine
+//! that keeps waking it late), so a packet reaches the control thread
+//! within two periods of its arrival. A dry run
 //! does not listen: it holds where the cue starts and says the cue is
 //! checked live.
 
@@ -44,8 +45,15 @@ use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-/// Setpoints a live cue keeps queued ahead of the platform: 2 ms.
-pub const LIVE_LEAD: usize = 2;
+/// Setpoints a live cue keeps queued ahead of the platform: a packet
+/// reaches the control thread within one period more than that; deeper
+/// while the control thread keeps finding the ring empty
+/// ([`Lead`](crate::source::Lead), up to [`LIVE_LEAD_MAX`]).
+pub const LIVE_LEAD: usize = 1;
+
+/// The deepest a live cue's lead grows on a machine that keeps waking the
+/// script thread late.
+pub const LIVE_LEAD_MAX: usize = 4;
 
 /// Setpoints a live optimal cue keeps queued: 20 ms, room for an update's
 /// four programs at their time limit (2 ms each) and a loaded machine.
@@ -614,7 +622,7 @@ fn play_cue(
 }
 
 /// The live cue's loop: take what arrived, keep the ring [`LIVE_LEAD`]
-/// deep, [`LIVE_LEAD_OPTIMAL`] for the optimal cueing (or, for a sink
+/// deep (deeper while it keeps running dry), [`LIVE_LEAD_OPTIMAL`] for the optimal cueing (or, for a sink
 /// without a ring, one setpoint per period of the wall clock), say what is
 /// wrong once a second, end on silence.
 fn play_live(
@@ -627,9 +635,9 @@ fn play_live(
     origin: u32,
 ) -> Result<(), PlayError> {
     let dt = p.dt();
-    let lead = match c.algorithm {
-        Algorithm::Classical => LIVE_LEAD,
-        Algorithm::Optimal => LIVE_LEAD_OPTIMAL,
+    let mut lead = match c.algorithm {
+        Algorithm::Classical => crate::source::Lead::new(LIVE_LEAD, LIVE_LEAD_MAX),
+        Algorithm::Optimal => crate::source::Lead::fixed(LIVE_LEAD_OPTIMAL),
     };
     let start = Instant::now();
     let mut last_motion = start;
@@ -648,8 +656,11 @@ fn play_live(
             last_motion = a.at;
             silent_said = false;
         }
+        if let Some(n) = p.underruns() {
+            lead.watch(n, start.elapsed().as_secs_f64());
+        }
         let due = match p.queued() {
-            Some(q) => lead.saturating_sub(q) as u64,
+            Some(q) => lead.depth().saturating_sub(q) as u64,
             None => ((start.elapsed().as_secs_f64() / dt) as u64).saturating_sub(pushed),
         };
         for _ in 0..due {

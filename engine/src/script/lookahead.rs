@@ -461,6 +461,10 @@ impl SetpointSink for LookAheadSink {
     fn next_take(&self) -> Option<u64> {
         SetpointSink::next_take(&self.ring)
     }
+
+    fn underruns(&self) -> Option<u64> {
+        SetpointSink::underruns(&self.ring)
+    }
 }
 
 #[cfg(test)]

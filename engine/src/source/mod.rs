@@ -11,6 +11,9 @@
 //!   irregular rates from another program, turned into 1 kHz setpoints with
 //!   consistent velocity and acceleration; a quiet stream brakes to a hold.
 //!
+//! - [`lead`]: [`Lead`], how many setpoints a live source keeps queued
+//!   ahead of the platform (one, more while the control thread keeps
+//!   finding the ring empty);
 //! - [`vehicle`]: a vehicle's motion samples, live from a game's telemetry
 //!   ([`LiveVehicle`]) or from a recorded drive ([`RecordedVehicle`]);
 //! - [`cue`]: [`CueSource`], those samples through a cueing algorithm and
@@ -31,12 +34,14 @@
 
 pub mod cue;
 pub mod feed;
+pub mod lead;
 pub mod sample;
 pub mod sink;
 pub mod timed;
 pub mod vehicle;
 
 pub use cue::CueSource;
+pub use lead::Lead;
 pub use sample::{
     discontinuity, duration_words, PlayError, ProducerConfig, Sampler, CHECK_AHEAD_SECONDS,
     MAX_PROGRAM_DURATION,

@@ -453,6 +453,11 @@ impl Sampler {
         self.sink.next_take()
     }
 
+    /// The run's underruns so far ([`SetpointSink::underruns`]).
+    pub fn underruns(&self) -> Option<u64> {
+        self.sink.underruns()
+    }
+
     /// Whether the sink is a dry run ([`SetpointSink::dry_run`]).
     pub fn dry_run(&self) -> bool {
         self.sink.dry_run()

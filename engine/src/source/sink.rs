@@ -100,6 +100,12 @@ pub trait SetpointSink: Send {
         None
     }
 
+    /// Ticks the control thread has found the ring empty so far, when the
+    /// sink feeds a run ([`Signals::underruns`](crate::signals::Signals::underruns)).
+    fn underruns(&self) -> Option<u64> {
+        None
+    }
+
     /// Whether the sink is a dry run (`check`, a preflight): nothing moves,
     /// so a live source is not listened to. Default `false`.
     fn dry_run(&self) -> bool {
@@ -287,5 +293,9 @@ impl SetpointSink for RingSink {
 
     fn next_take(&self) -> Option<u64> {
         Some(self.pushed + 1)
+    }
+
+    fn underruns(&self) -> Option<u64> {
+        Some(self.signals.underruns.load(Ordering::Relaxed))
     }
 }
