@@ -98,10 +98,7 @@ impl Controller {
                 self.begin_stop(end_reason(signals));
             }
             None if idle => self.idle_tick(signals, t),
-            None => {
-                signals.underruns.fetch_add(1, Ordering::Relaxed);
-                self.underrun_tick(t);
-            }
+            None => self.underrun_tick(signals, t),
         }
     }
 
@@ -134,15 +131,18 @@ impl Controller {
         self.resting
     }
 
-    /// The stream ran dry: brake on the hold ramp from the commanded state
-    /// (a stop for the underrun continues that ramp), and stop when the
-    /// underrun or the total lag is beyond the description's limits.
+    /// The stream ran dry: count it (here and in `signals`), brake on the
+    /// hold ramp from the commanded state (a stop for the underrun
+    /// continues that ramp), and stop when the underrun or the total lag is
+    /// beyond the description's limits.
     ///
     /// # Real-time
-    fn underrun_tick(&mut self, t: &mut TickState) {
+    fn underrun_tick(&mut self, signals: &Signals, t: &mut TickState) {
         let period = self.cfg.period;
         t.flags.insert(TickFlags::UNDERRUN);
         self.counters.underruns += 1;
+        // A live producer deepens its lead when these keep coming.
+        signals.underruns.fetch_add(1, Ordering::Relaxed);
         self.underrun_ticks += 1;
         self.lag_ticks += 1;
         self.start_hold();

@@ -5,11 +5,13 @@
 //! it, at the occupant's head and in the vehicle's frame (x forward, y left,
 //! z up):
 //!
-//! 1. the rows of the cue: from the first with a vehicle sample, over the
-//!    rows where the platform tracks the script (the approach before and the
-//!    stop after apart); the vehicle at rest where the cue renders rest (a
-//!    game paused, in a menu or a replay: `veh_flags` other than 1; a
-//!    source silent for longer than the washout holds, 1 s);
+//! 1. the rows of the cue: from the first with a vehicle sample to the row
+//!    of its last (past it nothing is known of the vehicle: the platform's
+//!    hold and return to neutral are the cue ending), over the rows where
+//!    the platform tracks the script (the approach before and the stop
+//!    after apart); the vehicle at rest where the cue renders rest (a game
+//!    paused, in a menu or a replay: `veh_flags` other than 1; a source
+//!    silent for longer than the washout holds, 1 s);
 //! 2. the estimated pose low-passed forward and backward
 //!    ([`super::smooth::LowPass`], the report's order at its acceleration
 //!    cutoff, 10 Hz: a second derivative amplifies noise as f²; the log's
@@ -233,6 +235,14 @@ pub fn analyse(
     let Some(i1) = (i0..n - edge).rev().find(|&i| tracked[i]).map(|i| i + 1) else {
         return Ok(None);
     };
+    // Up to the vehicle's last sample: past it nothing is known of the
+    // vehicle, and the platform's hold and return to neutral are the cue
+    // ending, not a rendering of it.
+    let last_sample = (i0 + 1..i1)
+        .rev()
+        .find(|&i| vehicle.t[i].is_finite() && vehicle.t[i] != vehicle.t[i - 1])
+        .unwrap_or(i0);
+    let i1 = i1.min(last_sample + 1);
     if (i1 - i0) / step < 8 {
         return Ok(None);
     }
@@ -545,16 +555,39 @@ mod tests {
         assert!(analyse(&t, &pose, &tracked, &v, 2, 10.0).unwrap().is_none());
     }
 
+    /// The cue ends at the vehicle's last sample: the platform's hold and
+    /// return to neutral after it are left out.
+    #[test]
+    fn the_cue_ends_at_the_vehicles_last_sample() {
+        let (t, mut pose, mut v) = exact(false);
+        // The drive's samples end at 15 s; the platform then fades home.
+        let frozen = v.t[15_000];
+        v.t[15_000..].fill(frozen);
+        for k in 0..6 {
+            let from = pose[k][15_000];
+            for i in 15_000..t.len() {
+                pose[k][i] = from * (1.0 - (i - 15_000) as f64 / 5000.0);
+            }
+        }
+        let c = analyse(&t, &pose, &vec![true; t.len()], &v, 2, 10.0)
+            .unwrap()
+            .expect("a cue");
+        assert!((c.metrics.t1 - 15.0).abs() < 1e-9, "{:?}", c.metrics);
+        let fx = &c.metrics.perceived[0];
+        assert!(fx.correlation > 0.99 && fx.delay_s.abs() < 0.011, "{fx:?}");
+    }
+
     #[test]
     fn a_paused_game_and_a_silent_source_read_as_the_rest_the_cue_renders() {
         let (t, pose, mut v) = exact(false);
-        // Paused from 5 s to 8 s; silent from 12 s on (its time frozen).
+        // Paused from 5 s to 8 s; silent from 12 s to 15 s (its time
+        // frozen), then driving again.
         v.flags[5000..8000].fill(3);
         let frozen = v.t[12_000];
-        v.t[12_000..].fill(frozen);
+        v.t[12_000..15_000].fill(frozen);
         for k in 0..3 {
             let held = v.f[k][12_000];
-            v.f[k][12_000..].fill(held);
+            v.f[k][12_000..15_000].fill(held);
         }
         let c = analyse(&t, &pose, &vec![true; t.len()], &v, 2, 10.0)
             .unwrap()
