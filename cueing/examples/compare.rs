@@ -15,7 +15,8 @@
 //!
 //! `cargo run --release -p mpscript-cueing --example compare [-- FLAGS]`
 
-use cueing::evaluate::{run, Figures, Settings};
+use cueing::cue::Preview;
+use cueing::evaluate::{run, samples, Figures, Settings};
 use cueing::maneuver::Maneuver;
 use cueing::{ClassicalWashout, OptimalCueing, OptimalParams};
 
@@ -66,7 +67,15 @@ fn main() {
         let c = Figures::of(&run(m, |v| w.step(v), &s), ws, &s);
         let mut o = OptimalCueing::new(p, s.rate_hz).expect("valid parameters");
         let f = Figures::of(&run(m, |v| o.step(v), &s), ws, &s);
-        for (name, x) in [("classical", &c), ("optimal", &f)] {
+        let mut ahead = OptimalCueing::new(p, s.rate_hz)
+            .expect("valid parameters")
+            .with_preview(Preview::new(samples(m, &s)));
+        let a = Figures::of(&run(m, |v| ahead.step(v), &s), ws, &s);
+        for (name, x) in [
+            ("classical", &c),
+            ("optimal", &f),
+            ("optimal, the drive ahead", &a),
+        ] {
             println!(
                 "| {} | {name} | {:.2} | {:.3} | {:.0} | {} / {} | {:.2} | {:.0} % | {:.2} |",
                 m.name(),
@@ -81,9 +90,10 @@ fn main() {
             );
         }
         println!(
-            "| {} | optimal vs classical | | {:+.0} % | | | | | |",
+            "| {} | optimal vs classical | | {:+.0} % (the drive ahead {:+.0} %) | | | | | |",
             m.name(),
             100.0 * (f.force_rmse / c.force_rmse - 1.0),
+            100.0 * (a.force_rmse / c.force_rmse - 1.0),
         );
         if o.fallbacks() > 0 {
             eprintln!("{}: {} fallbacks", m.name(), o.fallbacks());

@@ -175,6 +175,14 @@ pub fn perceive(
     )
 }
 
+/// The samples [`run`] drives `maneuver` with: its packets at
+/// `packet_hz` for its duration (a recorded drive of it, for a preview).
+pub fn samples(maneuver: Maneuver, s: &Settings) -> Vec<VehicleState> {
+    let mut car = ManeuverRun::new(maneuver);
+    let n = (maneuver.duration_s() * s.packet_hz).ceil() as usize;
+    (0..n).map(|_| car.step(1.0 / s.packet_hz)).collect()
+}
+
 /// Drive `maneuver` (its packets at `packet_hz`, for its duration) through
 /// `cue` stepped at `rate_hz`; the platform follows the poses exactly.
 pub fn run(

@@ -63,6 +63,7 @@
 //! `cargo bench -p mpscript-cueing --bench mpc`, docs/cueing.md); it runs on
 //! the script thread.
 
+use crate::cue::Preview;
 use crate::filter::smoothstep;
 use crate::vehicle::{VehicleState, G};
 use crate::vestibular::{CanalParams, OtolithParams};
@@ -260,7 +261,8 @@ struct Axis {
     nu: usize,
     /// The update's step `(Ad, Bd, Ed)`.
     step: (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>),
-    /// `q = qx x₀ + qw w`.
+    /// `q = qx x₀ + qw w`, `w` the references of the horizon's steps
+    /// stacked.
     qx: DMatrix<f64>,
     qw: DMatrix<f64>,
     /// State-bound rows: `G x_k = gx x₀ + gw w + (…) U`, each `≤ g_max`.
@@ -310,14 +312,16 @@ impl Axis {
             .collect();
         let nr = bounded.len();
         let mut pm = DMatrix::<f64>::zeros(nb, nb);
+        // The reference is one per step (`w_k` over step k, stacked): a
+        // drive's preview, or the newest sample held (constant prediction).
         let mut qx = DMatrix::<f64>::zeros(nb, nx);
-        let mut qw = DMatrix::<f64>::zeros(nb, nw);
+        let mut qw = DMatrix::<f64>::zeros(nb, n * nw);
         let mut gu = DMatrix::<f64>::zeros(nr, nb);
         let mut gx = DMatrix::<f64>::zeros(nr, nx);
-        let mut gw = DMatrix::<f64>::zeros(nr, nw);
+        let mut gw = DMatrix::<f64>::zeros(nr, n * nw);
         let mut phi = DMatrix::<f64>::identity(nx, nx);
         let mut gamma = DMatrix::<f64>::zeros(nx, nb);
-        let mut psi = DMatrix::<f64>::zeros(nx, nw);
+        let mut psi = DMatrix::<f64>::zeros(nx, n * nw);
         let wy = DMatrix::from_diagonal(&DVector::from_column_slice(&m.wy));
         let mut row = 0;
         for (k, &j) in block_of.iter().enumerate() {
@@ -330,13 +334,18 @@ impl Axis {
             gamma = ad * &gamma;
             let mut cols = gamma.columns_mut(j * nu, nu);
             cols += bd;
-            psi = ad * &psi + ed;
-            // The cost's outputs at the step's end, with the step's input.
+            psi = ad * &psi;
+            let mut cols = psi.columns_mut(k * nw, nw);
+            cols += ed;
+            // The cost's outputs at the step's end, with the step's input
+            // and reference.
             let mut gy = &m.c * &gamma;
             let mut cols = gy.columns_mut(j * nu, nu);
             cols += &m.d;
             let hx = &m.c * &phi;
-            let hw = &m.c * &psi + &m.f;
+            let mut hw = &m.c * &psi;
+            let mut cols = hw.columns_mut(k * nw, nw);
+            cols += &m.f;
             let gyw = gy.transpose() * &wy * h;
             pm += &gyw * &gy;
             qx += &gyw * hx;
@@ -436,8 +445,9 @@ impl Axis {
         0.0
     }
 
-    /// Solve from the model's state toward reference `w`, apply the first
-    /// input for one update; `false` when the solver failed (the last
+    /// Solve from the model's state toward the references `w` (one per
+    /// step of the horizon, stacked), apply the first input for one update
+    /// under the first reference; `false` when the solver failed (the last
     /// plan's next input applied instead).
     fn update(&mut self, w: &DVector<f64>) -> bool {
         self.q.gemv(1.0, &self.qx, &self.x, 0.0);
@@ -465,7 +475,8 @@ impl Axis {
         let u = DVector::from_fn(self.nu, |i, _| self.planned(i));
         self.plan_age += self.dt;
         let (ad, bd, ed) = &self.step;
-        self.x = ad * &self.x + bd * u + ed * w;
+        let nw = ed.ncols();
+        self.x = ad * &self.x + bd * u + ed * w.rows(0, nw);
         ok
     }
 }
@@ -481,7 +492,13 @@ pub struct OptimalCueing {
     washout: ClassicalWashout,
     /// Surge + pitch, sway + roll, heave, yaw.
     axes: [Axis; 4],
+    /// The references over the horizon, per step (stacked).
     refs: [DVector<f64>; 4],
+    /// Each step's end after now (s).
+    ends: Vec<f64>,
+    /// A recorded drive's samples ahead, and the drive's time now (s).
+    preview: Option<Preview>,
+    now: f64,
     /// 0: the optimal output; 1: the fallback's.
     mix: f64,
     solves: u64,
@@ -527,6 +544,7 @@ impl OptimalCueing {
             "input weights > 0 (a strictly convex program)",
         )?;
         let dt = 1.0 / rate_hz;
+        let steps: usize = p.blocks.iter().sum();
         let axes = [
             Axis::new(pair(&p, 0), &p, dt)?,
             Axis::new(pair(&p, 1), &p, dt)?,
@@ -539,15 +557,27 @@ impl OptimalCueing {
             washout: ClassicalWashout::new(p.washout, rate_hz),
             axes,
             refs: [
-                DVector::zeros(2),
-                DVector::zeros(2),
-                DVector::zeros(1),
-                DVector::zeros(1),
+                DVector::zeros(2 * steps),
+                DVector::zeros(2 * steps),
+                DVector::zeros(steps),
+                DVector::zeros(steps),
             ],
+            ends: (0..steps).map(|k| dt + k as f64 * p.step_s).collect(),
+            preview: None,
+            now: 0.0,
             mix: 0.0,
             solves: 0,
             fallbacks: 0,
         })
+    }
+
+    /// Plan toward a recorded drive's samples ahead (perfect prediction)
+    /// instead of the newest one held over the horizon. The samples go
+    /// through the input clamp, not the spike limiter; past the drive's
+    /// end the newest sample is held.
+    pub fn with_preview(mut self, preview: Preview) -> Self {
+        self.preview = Some(preview);
+        self
     }
 
     /// What it is doing (the safety state machine's mode).
@@ -585,12 +615,19 @@ impl OptimalCueing {
     pub fn step(&mut self, sample: Option<&VehicleState>) -> Target {
         let resuming = matches!(self.washout.mode(), Mode::Waiting | Mode::Neutral)
             && sample.is_some_and(|s| s.is_finite() && s.flags.drives());
+        match sample {
+            Some(s) => self.now = s.t,
+            None => self.now += self.dt,
+        }
         let Self {
             p,
             dt,
             washout,
             axes,
             refs,
+            ends,
+            preview,
+            now,
             mix,
             solves,
             fallbacks,
@@ -600,12 +637,27 @@ impl OptimalCueing {
                 axes.iter_mut().for_each(Axis::reset);
                 *mix = 0.0;
             }
-            let f = f * p.force_scale;
-            let w: Vector3<f64> = w * p.rate_scale;
-            refs[0].copy_from_slice(&[f.x, w.y]);
-            refs[1].copy_from_slice(&[f.y, w.x]);
-            refs[2][0] = f.z - G * p.force_scale;
-            refs[3][0] = w.z;
+            let c = &p.washout.condition;
+            let clamp = |v: Vector3<f64>, max: f64| v.map(|x| x.clamp(-max, max));
+            for (k, end) in ends.iter().enumerate() {
+                let ahead = preview
+                    .as_ref()
+                    .and_then(|d| d.at(*now + end))
+                    .filter(|s| s.is_finite() && s.flags.drives());
+                let (f, w) = match ahead {
+                    Some(s) => (
+                        clamp(s.specific_force, c.force_max),
+                        clamp(s.angular_velocity, c.rate_max),
+                    ),
+                    None => (f, w),
+                };
+                let f = f * p.force_scale;
+                let w: Vector3<f64> = w * p.rate_scale;
+                refs[0].rows_mut(2 * k, 2).copy_from_slice(&[f.x, w.y]);
+                refs[1].rows_mut(2 * k, 2).copy_from_slice(&[f.y, w.x]);
+                refs[2][k] = f.z - G * p.force_scale;
+                refs[3][k] = w.z;
+            }
             let mut ok = true;
             for (axis, r) in axes.iter_mut().zip(refs.iter()) {
                 ok &= axis.update(r);

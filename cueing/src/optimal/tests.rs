@@ -1,5 +1,5 @@
 use super::*;
-use crate::evaluate::{run, Figures, Settings};
+use crate::evaluate::{run, samples, Figures, Settings};
 use crate::maneuver::{Maneuver, ManeuverRun};
 
 const RATE: f64 = 100.0;
@@ -265,5 +265,42 @@ fn the_optimal_cueing_is_felt_closer_than_the_classical_washout() {
             assert_eq!(c.false_rotation_cues, 0, "{c:?}");
             assert_eq!(f.false_rotation_cues, 0, "{f:?}");
         }
+    }
+}
+
+/// With the drive ahead (a recorded drive's [`Preview`]), the optimal
+/// cueing tilts before the vehicle's change instead of after it: every
+/// maneuver, the lap's corners included, within 100 ms either way, felt
+/// closer than with the newest sample held, no rotation felt alone, the
+/// tilt within 3°/s; no false cue of force on the brake and the slalom,
+/// and on the lap at most 0.1 % of its updates (where the tilt sets off
+/// ahead of a change).
+#[test]
+fn the_drive_ahead_brings_the_laps_corners_within_100_ms() {
+    let p = offline();
+    let s = Settings {
+        vehicle_scale: p.force_scale,
+        ..Settings::default()
+    };
+    for m in [Maneuver::Brake, Maneuver::Slalom, Maneuver::Lap] {
+        let mut held = OptimalCueing::new(p, s.rate_hz).unwrap();
+        let f = Figures::of(&run(m, |v| held.step(v), &s), &p.washout.workspace, &s);
+        let mut ahead = OptimalCueing::new(p, s.rate_hz)
+            .unwrap()
+            .with_preview(Preview::new(samples(m, &s)));
+        let tr = run(m, |v| ahead.step(v), &s);
+        let a = Figures::of(&tr, &p.washout.workspace, &s);
+        assert!(a.force_delay_s.abs() <= 0.1 + 1e-9, "{m:?}: {a:?}");
+        assert!(a.force_rmse < f.force_rmse, "{m:?}: {a:?} against {f:?}");
+        assert!(a.force_correlation >= 0.9, "{m:?}: {a:?}");
+        assert_eq!(a.false_rotation_cues, 0, "{m:?}: {a:?}");
+        assert!(a.tilt_rate_max_deg_s <= 3.0 + 1e-6, "{m:?}: {a:?}");
+        assert!(a.workspace_use <= 1.0, "{m:?}: {a:?}");
+        let share = a.false_force_cues as f64 / tr.t.len() as f64;
+        match m {
+            Maneuver::Lap => assert!(share <= 1e-3, "{a:?}"),
+            _ => assert_eq!(a.false_force_cues, 0, "{m:?}: {a:?}"),
+        }
+        assert_eq!(ahead.fallbacks(), 0, "{m:?}");
     }
 }

@@ -16,7 +16,10 @@
 //!   acceleration limits as its constraints), each block's parameters
 //!   (see [`CUE_KEYS`]), the additive effects' gains (`road_gain`,
 //!   `kerb_gain`, `engine_gain`; `effects: false` switches them off) and,
-//!   for a live source, `end_after_silence` (s).
+//!   for a live source, `end_after_silence` (s); for a recorded drive's
+//!   optimal cueing, `preview` (default true: it plans toward the drive's
+//!   samples ahead over its horizon; false: the newest sample held, as
+//!   live).
 //!
 //! `play(cue)` runs the cue source ([`crate::source::cue`]): a recorded
 //! drive plays on its own clock (a motion of known length that `check`
@@ -128,6 +131,10 @@ pub struct ScriptCue {
     pub effects: EffectParams,
     /// A live cue ends after this much silence (s); `None`: on a stop only.
     pub end_after_silence: Option<f64>,
+    /// The optimal cueing of a recorded drive plans toward the drive's
+    /// samples ahead ([`cueing::cue::Preview`]); off, it holds the newest
+    /// sample over its horizon as a live cue must.
+    pub preview: bool,
 }
 
 /// The options `cue(source, #{ … })` takes, each a parameter of
@@ -136,6 +143,7 @@ pub const CUE_KEYS: &[&str] = &[
     "preset",
     "algorithm",
     "end_after_silence",
+    "preview",
     "translation",
     "tilt",
     "rotation",
@@ -447,6 +455,22 @@ fn cue(source: VehicleSource, opts: Option<&Map>) -> HostResult<ScriptCue> {
             "cue: end_after_silence is for a live source (telemetry(...)); a recorded drive ends with its last sample",
         );
     }
+    let recorded = matches!(source, VehicleSource::Recorded { .. });
+    let optimal = matches!(algorithm, Algorithm::Optimal);
+    let preview = match flag(o, "preview")? {
+        Some(true) if !recorded => {
+            return err(
+                "cue: preview is for a recorded drive (vehicle(...), maneuver(...)): a live game's motion ahead is unknown",
+            )
+        }
+        Some(true) if !optimal => {
+            return err(
+                "cue: preview is the optimal cueing's (algorithm: \"optimal\"): the classical washout has no horizon to plan over",
+            )
+        }
+        Some(on) => on,
+        None => recorded && optimal,
+    };
     Ok(ScriptCue {
         source,
         algorithm,
@@ -455,6 +479,7 @@ fn cue(source: VehicleSource, opts: Option<&Map>) -> HostResult<ScriptCue> {
         optimal_rate_scale,
         effects: fx,
         end_after_silence,
+        preview,
     })
 }
 
@@ -470,8 +495,11 @@ fn algorithm(
         Algorithm::Classical => Ok(Box::new(ClassicalWashout::new(c.params, control_hz))),
         Algorithm::Optimal => {
             let p = optimal_params(c, limits);
-            let cue = OptimalCueing::new(p, OPTIMAL_HZ.min(control_hz))
+            let mut cue = OptimalCueing::new(p, OPTIMAL_HZ.min(control_hz))
                 .map_err(|e| Stop::Refused(format!("cue: {e}")))?;
+            if let (true, VehicleSource::Recorded { states, .. }) = (c.preview, &c.source) {
+                cue = cue.with_preview(cueing::cue::Preview::new(states.to_vec()));
+            }
             Ok(Box::new(cue))
         }
     }
@@ -758,7 +786,7 @@ pub fn module(session: &Arc<Session>) -> Module {
     FuncRegistration::new("cue")
         .with_params_info(["source: VehicleSource", "options: Map", "Cue"])
         .with_comments([
-            "/// The cue of a vehicle source: `preset` (\"car\", \"rally\", \"flight\"), `algorithm` (\"classical\", \"optimal\"), the blocks' parameters (stdlib/cueing.rhai documents each with its unit) and, live, `end_after_silence` (s).",
+            "/// The cue of a vehicle source: `preset` (\"car\", \"rally\", \"flight\"), `algorithm` (\"classical\", \"optimal\"), the blocks' parameters (stdlib/cueing.rhai documents each with its unit), live, `end_after_silence` (s), and for a recorded drive's optimal cueing `preview` (true by default: it plans toward the drive ahead).",
         ])
         .set_into_module(&mut m, |src: VehicleSource, o: Map| cue(src, Some(&o)));
     let s = session.clone();
@@ -855,6 +883,32 @@ mod tests {
         for (a, b) in sps.iter().zip(&again.setpoints) {
             assert_eq!(a.state.p, b.state.p);
         }
+    }
+
+    /// A recorded drive's optimal cue plans toward the drive ahead unless
+    /// told not to: the brake's pitch sets off sooner than with the newest
+    /// sample held (`preview: false`). `preview` on a live source, or with
+    /// the classical washout, is refused, saying why.
+    #[test]
+    fn a_recorded_drives_optimal_cue_tilts_ahead_of_the_brake_unless_told_not_to() {
+        let sets_off = |src: &str| {
+            let sink = run(src).unwrap();
+            let k = sink
+                .setpoints
+                .iter()
+                .position(|s| s.state.p[4] > 0.05f64.to_radians());
+            k.expect("the brake pitches the nose down") as f64 * 1e-3
+        };
+        let ahead = sets_off("play(cue(maneuver(\"brake\"), #{ algorithm: \"optimal\" }));");
+        let held = sets_off(
+            "play(cue(maneuver(\"brake\"), #{ algorithm: \"optimal\", preview: false }));",
+        );
+        assert!(ahead < held - 0.05, "ahead {ahead} s, held {held} s");
+        let e = run("play(cue(telemetry(\"forza\"), #{ algorithm: \"optimal\", preview: true }));")
+            .unwrap_err();
+        assert!(e.contains("preview is for a recorded drive"), "{e}");
+        let e = run("play(cue(maneuver(\"brake\"), #{ preview: true }));").unwrap_err();
+        assert!(e.contains("the classical washout has no horizon"), "{e}");
     }
 
     /// The amplitude (m) of `x`'s component at `f` Hz (1 kHz samples).
