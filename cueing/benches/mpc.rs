@@ -7,7 +7,8 @@
 //! - then the distribution over a whole lap (4000 updates at 100 Hz): p50,
 //!   p99 and the largest wall time per update, the mean CPU time of the
 //!   thread per update (`/proc/thread-self/schedstat`: on a loaded machine
-//!   the wall time includes waiting for a core), and the fallbacks.
+//!   the wall time includes waiting for a core), and the fallbacks; once
+//!   holding the newest sample, once planning toward the drive ahead.
 //!
 //! The solver's time limit is lifted here, so that every program is timed
 //! to its solution.
@@ -15,7 +16,9 @@
 //! `cargo bench -p mpscript-cueing --bench mpc` (docs/cueing.md).
 
 use criterion::Criterion;
+use cueing::evaluate::{samples, Settings};
 use cueing::maneuver::{Maneuver, ManeuverRun};
+use cueing::preview::Preview;
 use cueing::{OptimalCueing, OptimalParams, VehicleState};
 use std::time::{Duration, Instant};
 
@@ -72,9 +75,15 @@ fn bench(c: &mut Criterion) {
     assert_eq!(cue.fallbacks(), 0, "no program failed");
 }
 
-/// Every update of a whole lap, timed one by one.
-fn distribution() {
+/// Every update of a whole lap, timed one by one: holding the newest
+/// sample (a live cue), or planning toward the drive ahead (a recorded
+/// one).
+fn distribution(ahead: bool) {
     let mut cue = OptimalCueing::new(params(), RATE).expect("valid parameters");
+    if ahead {
+        let s = Settings::default();
+        cue = cue.with_preview(Preview::new(samples(Maneuver::Lap, &s)));
+    }
     let mut packets = Packets::new();
     let n = (Maneuver::Lap.duration_s() * RATE) as usize;
     let mut times: Vec<Duration> = Vec::with_capacity(n);
@@ -92,7 +101,8 @@ fn distribution() {
     times.sort();
     let at = |q: f64| times[((n - 1) as f64 * q) as usize];
     println!(
-        "optimal cueing, one lap ({n} updates): wall p50 {:?}, p99 {:?}, max {:?}; CPU mean {cpu}; {} solved, {} fallbacks",
+        "optimal cueing{}, one lap ({n} updates): wall p50 {:?}, p99 {:?}, max {:?}; CPU mean {cpu}; {} solved, {} fallbacks",
+        if ahead { " with the drive ahead" } else { "" },
         at(0.5),
         at(0.99),
         times[n - 1],
@@ -104,6 +114,7 @@ fn distribution() {
 fn main() {
     let mut c = Criterion::default().configure_from_args();
     bench(&mut c);
-    distribution();
+    distribution(false);
+    distribution(true);
     c.final_summary();
 }

@@ -15,9 +15,9 @@
 //!
 //! `cargo run --release -p mpscript-cueing --example compare [-- FLAGS]`
 
-use cueing::cue::Preview;
 use cueing::evaluate::{run, samples, Figures, Settings};
 use cueing::maneuver::Maneuver;
+use cueing::preview::Preview;
 use cueing::{ClassicalWashout, OptimalCueing, OptimalParams};
 
 fn main() {

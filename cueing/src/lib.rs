@@ -47,6 +47,7 @@ pub mod forza;
 pub mod maneuver;
 pub mod optimal;
 pub mod outsim;
+pub mod preview;
 pub mod vehicle;
 pub mod vestibular;
 pub mod washout;

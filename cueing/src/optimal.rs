@@ -63,8 +63,8 @@
 //! `cargo bench -p mpscript-cueing --bench mpc`, docs/cueing.md); it runs on
 //! the script thread.
 
-use crate::cue::Preview;
 use crate::filter::smoothstep;
+use crate::preview::Preview;
 use crate::vehicle::{VehicleState, G};
 use crate::vestibular::{CanalParams, OtolithParams};
 use crate::washout::{ClassicalWashout, Mode, Target, WashoutParams};

@@ -132,7 +132,7 @@ pub struct ScriptCue {
     /// A live cue ends after this much silence (s); `None`: on a stop only.
     pub end_after_silence: Option<f64>,
     /// The optimal cueing of a recorded drive plans toward the drive's
-    /// samples ahead ([`cueing::cue::Preview`]); off, it holds the newest
+    /// samples ahead ([`cueing::preview::Preview`]); off, it holds the newest
     /// sample over its horizon as a live cue must.
     pub preview: bool,
 }
@@ -498,7 +498,7 @@ fn algorithm(
             let mut cue = OptimalCueing::new(p, OPTIMAL_HZ.min(control_hz))
                 .map_err(|e| Stop::Refused(format!("cue: {e}")))?;
             if let (true, VehicleSource::Recorded { states, .. }) = (c.preview, &c.source) {
-                cue = cue.with_preview(cueing::cue::Preview::new(states.to_vec()));
+                cue = cue.with_preview(cueing::preview::Preview::new(states.to_vec()));
             }
             Ok(Box::new(cue))
         }
