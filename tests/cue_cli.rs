@@ -30,16 +30,21 @@ fn free_port() -> u16 {
         .port()
 }
 
+/// `dir/name`, written with `text`.
+fn write_in(dir: &Path, name: &str, text: &str) -> std::path::PathBuf {
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
 fn write_script(dir: &Path, port: u16, extra: &str) -> std::path::PathBuf {
-    let script = dir.join("cue.rhai");
-    std::fs::write(
-        &script,
-        format!(
+    write_in(
+        dir,
+        "cue.rhai",
+        &format!(
             "let car = telemetry(\"forza\", #{{ port: {port}, address: \"127.0.0.1\" }});\nplay(cue(car, #{{ preset: \"car\", end_after_silence: 1{extra} }}));\n"
         ),
     )
-    .unwrap();
-    script
 }
 
 fn spawn_run(script: &Path, log: &Path) -> Child {
@@ -315,15 +320,13 @@ fn the_report_of_a_cued_brake_says_what_the_occupant_would_feel() {
 /// `dir/brake.rhai`: `maneuver("brake")` cued at the "car" preset by
 /// `algorithm` ("classical" or "optimal").
 fn brake_script(dir: &Path, algorithm: &str) -> std::path::PathBuf {
-    let script = dir.join("brake.rhai");
-    std::fs::write(
-        &script,
-        format!(
+    write_in(
+        dir,
+        "brake.rhai",
+        &format!(
             "play(cue(maneuver(\"brake\"), #{{ preset: \"car\", algorithm: \"{algorithm}\" }}));\n"
         ),
     )
-    .unwrap();
-    script
 }
 
 /// A cued log's vehicle columns are the samples the platform's motion was

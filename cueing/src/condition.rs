@@ -86,6 +86,21 @@ impl SpikeLimiter {
     }
 }
 
+impl ConditionParams {
+    /// The input clamp alone: the specific force within `force_max` (the
+    /// vertical about 1 g), the angular velocity within `rate_max`.
+    ///
+    /// # Real-time
+    pub fn clamp(&self, f: Vector3<f64>, w: Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+        let fc = Vector3::new(
+            f.x.clamp(-self.force_max, self.force_max),
+            f.y.clamp(-self.force_max, self.force_max),
+            f.z.clamp(G - self.force_max, G + self.force_max),
+        );
+        (fc, w.map(|v| v.clamp(-self.rate_max, self.rate_max)))
+    }
+}
+
 /// The clamp and six spike limiters (f x, y, z; ω x, y, z).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Conditioner {
@@ -104,12 +119,7 @@ impl Conditioner {
         w: Vector3<f64>,
         dt: f64,
     ) -> (Vector3<f64>, Vector3<f64>) {
-        let fc = Vector3::new(
-            f.x.clamp(-p.force_max, p.force_max),
-            f.y.clamp(-p.force_max, p.force_max),
-            f.z.clamp(G - p.force_max, G + p.force_max),
-        );
-        let wc = w.map(|v| v.clamp(-p.rate_max, p.rate_max));
+        let (fc, wc) = p.clamp(f, w);
         let mut fo = fc;
         let mut wo = wc;
         for i in 0..3 {

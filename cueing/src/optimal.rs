@@ -637,18 +637,16 @@ impl OptimalCueing {
                 axes.iter_mut().for_each(Axis::reset);
                 *mix = 0.0;
             }
-            let c = &p.washout.condition;
-            let clamp = |v: Vector3<f64>, max: f64| v.map(|x| x.clamp(-max, max));
             for (k, end) in ends.iter().enumerate() {
                 let ahead = preview
                     .as_ref()
                     .and_then(|d| d.at(*now + end))
                     .filter(|s| s.is_finite() && s.flags.drives());
                 let (f, w) = match ahead {
-                    Some(s) => (
-                        clamp(s.specific_force, c.force_max),
-                        clamp(s.angular_velocity, c.rate_max),
-                    ),
+                    Some(s) => p
+                        .washout
+                        .condition
+                        .clamp(s.specific_force, s.angular_velocity),
                     None => (f, w),
                 };
                 let f = f * p.force_scale;

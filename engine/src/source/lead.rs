@@ -84,14 +84,6 @@ impl Lead {
         self.depth
     }
 
-    /// Back to the minimum (a new stream).
-    pub fn reset(&mut self) {
-        *self = Lead {
-            seen: self.seen,
-            ..Lead::new(self.min, self.max)
-        };
-    }
-
     /// The run's underrun count `underruns`, read at `now` (s, any
     /// monotonic clock): deepen the lead when the control thread keeps
     /// finding the ring empty.
@@ -132,8 +124,7 @@ mod tests {
 
     /// One late wake-up a second (a quiet machine) keeps the lead;
     /// [`GROW_AFTER`] in a second deepen it by one, never past the maximum;
-    /// [`SHRINK_AFTER`] quiet seconds in a row give one back; a new stream
-    /// starts at the minimum.
+    /// [`SHRINK_AFTER`] quiet seconds in a row give one back.
     #[test]
     fn the_lead_deepens_only_while_underruns_keep_coming() {
         let mut lead = Lead::new(1, 3);
@@ -168,14 +159,6 @@ mod tests {
         assert_eq!(lead.depth(), 2, "{lead:?}");
         quiet(&mut lead, &mut n, 40.0, 3 * SHRINK_AFTER);
         assert_eq!(lead.depth(), 1, "{lead:?}");
-        lead.reset();
-        assert_eq!(lead.depth(), 1);
-        lead.watch(n, 60.0);
-        assert_eq!(
-            lead.depth(),
-            1,
-            "what was counted before the reset is not news"
-        );
         assert_eq!(Lead::fixed(20).depth(), 20);
     }
 }
