@@ -65,14 +65,18 @@ fn main() {
     for m in [Maneuver::Brake, Maneuver::Slalom, Maneuver::Lap] {
         let mut w = ClassicalWashout::new(classical, s.rate_hz);
         let c = Figures::of(&run(m, |v| w.step(v), &s), ws, &s);
+        let drive = Preview::new(samples(m, &s));
+        let mut w = ClassicalWashout::new(classical, s.rate_hz).with_preview(&drive);
+        let ca = Figures::of(&run(m, |v| w.step(v), &s), ws, &s);
         let mut o = OptimalCueing::new(p, s.rate_hz).expect("valid parameters");
         let f = Figures::of(&run(m, |v| o.step(v), &s), ws, &s);
         let mut ahead = OptimalCueing::new(p, s.rate_hz)
             .expect("valid parameters")
-            .with_preview(Preview::new(samples(m, &s)));
+            .with_preview(drive);
         let a = Figures::of(&run(m, |v| ahead.step(v), &s), ws, &s);
         for (name, x) in [
             ("classical", &c),
+            ("classical, the drive ahead", &ca),
             ("optimal", &f),
             ("optimal, the drive ahead", &a),
         ] {
@@ -90,10 +94,10 @@ fn main() {
             );
         }
         println!(
-            "| {} | optimal vs classical | | {:+.0} % (the drive ahead {:+.0} %) | | | | | |",
+            "| {} | optimal vs classical | | {:+.0} % (the drive ahead, each: {:+.0} %) | | | | | |",
             m.name(),
             100.0 * (f.force_rmse / c.force_rmse - 1.0),
-            100.0 * (a.force_rmse / c.force_rmse - 1.0),
+            100.0 * (a.force_rmse / ca.force_rmse - 1.0),
         );
         if o.fallbacks() > 0 {
             eprintln!("{}: {} fallbacks", m.name(), o.fallbacks());

@@ -26,6 +26,11 @@ impl Preview {
         Preview { samples }
     }
 
+    /// The drive's samples, oldest first.
+    pub fn samples(&self) -> &[VehicleState] {
+        &self.samples
+    }
+
     /// The sample that holds at drive time `t` (s): the last one at or
     /// before it; `None` before the first and past the last one's period.
     pub fn at(&self, t: f64) -> Option<&VehicleState> {

@@ -13,7 +13,9 @@
 //! 4. tilt coordination: the horizontal specific force through a 2nd-order
 //!    low-pass (`tilt_lp_rad_s`, `tilt_zeta`), `pitch = asin(−f_x/g)`,
 //!    `roll = asin(f_y/g)`, within `tilt_max_deg`, rate-limited to
-//!    `tilt_rate_deg_s` (3°/s: below what is felt as rotation);
+//!    `tilt_rate_deg_s` (3°/s: below what is felt as rotation); on a
+//!    recorded drive ([`ClassicalWashout::with_preview`]) half of each
+//!    tilt the rate limit stretches out starts before the change it cues;
 //! 5. rotation: the angular velocity through `s/(s² + 2ζω s + ω²)`
 //!    (`rotation_hp_rad_s`, `rotation_zeta`) — high-passed and integrated;
 //! 6. sum, and a soft limit into the [`Workspace`].
@@ -41,10 +43,11 @@
 //! ```
 //!
 //! # Real-time
-//! [`ClassicalWashout::step`] is allocation-free; the type is `Copy`.
+//! [`ClassicalWashout::step`] is allocation-free.
 
 use crate::condition::{ConditionParams, Conditioner};
 use crate::filter::{rate_limit, smoothstep, soft_limit, Tf2};
+use crate::preview::Preview;
 use crate::vehicle::{VehicleState, G};
 use nalgebra::Vector3;
 
@@ -257,9 +260,94 @@ impl Channels {
     }
 }
 
+/// A recorded drive's tilt, planned over the whole drive: each sample's
+/// tilt target (the input clamp, the force scale, `tilt_max_deg`; no
+/// low-pass, which would only delay) rate-limited forward in time (behind
+/// each change) and backward (ahead of it), each at twice the tilt rate,
+/// and the two averaged; then the same forward and backward at the tilt
+/// rate. The result is centred on each change: a step's tilt is a ramp at
+/// the tilt rate, half of it before the step and half after, and it never
+/// turns faster than the tilt rate.
+#[derive(Clone, Debug)]
+struct TiltAhead {
+    /// Drive time (s) and roll, pitch (deg), times rising.
+    path: Vec<(f64, [f64; 2])>,
+}
+
+impl TiltAhead {
+    fn new(p: &WashoutParams, drive: &Preview) -> Self {
+        let t: Vec<f64> = drive.samples().iter().map(|s| s.t).collect();
+        let targets: Vec<[f64; 2]> = drive
+            .samples()
+            .iter()
+            .map(|s| {
+                if s.is_finite() && s.flags.drives() {
+                    let (f, _) = p.condition.clamp(s.specific_force, s.angular_velocity);
+                    tilt_of(p, f.x * p.force_scale, f.y * p.force_scale)
+                } else {
+                    [0.0; 2]
+                }
+            })
+            .collect();
+        let centred = |v: &[[f64; 2]], rate: f64| {
+            let (behind, ahead) = (limited(&t, v, rate, true), limited(&t, v, rate, false));
+            behind
+                .iter()
+                .zip(&ahead)
+                .map(|(b, a)| [0.5 * (b[0] + a[0]), 0.5 * (b[1] + a[1])])
+                .collect::<Vec<_>>()
+        };
+        let r = p.tilt_rate_deg_s;
+        let path = centred(&centred(&targets, 2.0 * r), r);
+        Self {
+            path: t.into_iter().zip(path).collect(),
+        }
+    }
+
+    /// The tilt at drive time `t`, linearly between samples; `None`
+    /// outside the drive.
+    fn at(&self, t: f64) -> Option<[f64; 2]> {
+        let n = self.path.partition_point(|(ts, _)| *ts <= t);
+        if n == 0 || n == self.path.len() {
+            return None;
+        }
+        let ((t0, a), (t1, b)) = (self.path[n - 1], self.path[n]);
+        let x = if t1 > t0 { (t - t0) / (t1 - t0) } else { 1.0 };
+        Some(std::array::from_fn(|i| a[i] + (b[i] - a[i]) * x))
+    }
+}
+
+/// `v` (at times `t`, rising) rate-limited to `rate` per second, forward
+/// in time (each change followed) or backward (each change led).
+fn limited(t: &[f64], v: &[[f64; 2]], rate: f64, forward: bool) -> Vec<[f64; 2]> {
+    let mut out = v.to_vec();
+    let n = out.len();
+    for k in 1..n {
+        let (from, to) = if forward {
+            (k - 1, k)
+        } else {
+            (n - k, n - k - 1)
+        };
+        let step = rate * (t[from] - t[to]).abs();
+        let last = out[from];
+        for (x, l) in out[to].iter_mut().zip(last) {
+            *x = x.clamp(l - step, l + step);
+        }
+    }
+    out
+}
+
+/// Roll and pitch (deg) that render the scaled horizontal specific force
+/// `fx`, `fy` (m/s²) by gravity, within `tilt_max_deg`.
+fn tilt_of(p: &WashoutParams, fx: f64, fy: f64) -> [f64; 2] {
+    let max = p.tilt_max_deg.to_radians().sin() * G;
+    let (fx, fy) = (fx.clamp(-max, max), fy.clamp(-max, max));
+    [(fy / G).asin().to_degrees(), (-fx / G).asin().to_degrees()]
+}
+
 /// The classical washout and its safety state machine, stepped at a fixed
 /// rate.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 pub struct ClassicalWashout {
     p: WashoutParams,
     dt: f64,
@@ -279,6 +367,9 @@ pub struct ClassicalWashout {
     tilt_target: [f64; 2],
     /// Roll, pitch of tilt coordination (deg).
     tilt: [f64; 2],
+    /// A recorded drive's tilt, and the drive's time now (s).
+    ahead: Option<TiltAhead>,
+    now: f64,
     out: Target,
 }
 
@@ -302,8 +393,19 @@ impl ClassicalWashout {
             gain: Blend::at(0.0),
             tilt_target: [0.0; 2],
             tilt: [0.0; 2],
+            ahead: None,
+            now: 0.0,
             out: [0.0; 6],
         }
+    }
+
+    /// Tilt as a recorded drive asks, planned over the drive: half of each
+    /// tilt that the rate limit stretches out comes before its change, half
+    /// after, where a live cue can only start it at the change. Past the
+    /// drive's end, as live.
+    pub fn with_preview(mut self, drive: &Preview) -> Self {
+        self.ahead = Some(TiltAhead::new(&self.p, drive));
+        self
     }
 
     /// What it is doing.
@@ -348,6 +450,10 @@ impl ClassicalWashout {
         law: impl FnOnce((Vector3<f64>, Vector3<f64>), &mut Target, &mut [f64; 2]),
     ) -> Target {
         self.since_sample += self.dt;
+        match sample {
+            Some(s) => self.now = s.t,
+            None => self.now += self.dt,
+        }
         let sample = sample.filter(|s| s.is_finite());
         match sample {
             Some(s) if s.flags.drives() => {
@@ -423,10 +529,12 @@ impl ClassicalWashout {
             let (second, first) = &mut self.ch.translation[i];
             self.dynamic[i] = 1000.0 * second.step(first.step(p.translation_gain[i] * ai));
         }
-        let max = p.tilt_max_deg.to_radians().sin() * G;
-        let fx = self.ch.tilt_lp[0].step(f.x).clamp(-max, max);
-        let fy = self.ch.tilt_lp[1].step(f.y).clamp(-max, max);
-        self.tilt_target = [(fy / G).asin().to_degrees(), (-fx / G).asin().to_degrees()];
+        let fx = self.ch.tilt_lp[0].step(f.x);
+        let fy = self.ch.tilt_lp[1].step(f.y);
+        self.tilt_target = tilt_of(p, fx, fy);
+        if let Some(planned) = self.ahead.as_ref().and_then(|a| a.at(self.now)) {
+            self.tilt_target = planned;
+        }
         for i in 0..3 {
             self.dynamic[3 + i] = self.ch.rotation[i].step(w[i]).to_degrees();
         }

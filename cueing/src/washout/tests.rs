@@ -252,3 +252,65 @@ fn non_finite_samples_are_ignored_and_read_as_silence() {
     assert_eq!(w.mode(), Mode::Neutral);
     assert!(max_steps(&out).iter().all(|v| *v < 0.1));
 }
+
+/// A recorded drive's tilt is centred on each change: a 4 m/s² brake
+/// (1.05° at the force scale) starting at 3 s has half its pitch at the
+/// step, where a live cue has none, and every maneuver then feels within
+/// 100 ms of the vehicle (the lap's corners included, 250 ms live), closer
+/// than live, with no false cue on the brake and the tilt within 3°/s.
+#[test]
+fn the_drive_ahead_centres_the_tilt_on_each_change() {
+    let braking = |t: f64| {
+        let mut s = VehicleState::at_rest(t);
+        s.specific_force.x = if t >= 3.0 { -4.0 } else { 0.0 };
+        s
+    };
+    let drive: Vec<VehicleState> = (0..600).map(|k| braking(k as f64 / 60.0)).collect();
+    let preview = Preview::new(drive.clone());
+    let pitch_at_step = |ahead: bool| {
+        let mut w = ClassicalWashout::new(WashoutParams::default(), RATE);
+        if ahead {
+            w = w.with_preview(&preview);
+        }
+        let mut next = 0;
+        let mut pitch = 0.0;
+        for i in 0..(3.0 * RATE) as usize {
+            let t = i as f64 * DT;
+            let s = (next < drive.len() && drive[next].t <= t + 1e-9).then(|| {
+                next += 1;
+                drive[next - 1]
+            });
+            pitch = w.step(s.as_ref())[4];
+        }
+        pitch
+    };
+    let full = (4.0 * 0.045 / G).asin().to_degrees();
+    let (live, ahead) = (pitch_at_step(false), pitch_at_step(true));
+    assert!(live.abs() < 0.05 * full, "live {live}°");
+    assert!(
+        (ahead - 0.5 * full).abs() < 0.1 * full,
+        "ahead {ahead}° of {full}°"
+    );
+
+    use crate::evaluate::{run, samples, Figures, Settings};
+    let p = WashoutParams::default();
+    let s = Settings {
+        vehicle_scale: p.force_scale,
+        ..Settings::default()
+    };
+    for m in [Maneuver::Brake, Maneuver::Slalom, Maneuver::Lap] {
+        let mut live = ClassicalWashout::new(p, s.rate_hz);
+        let l = Figures::of(&run(m, |v| live.step(v), &s), &p.workspace, &s);
+        let mut ahead =
+            ClassicalWashout::new(p, s.rate_hz).with_preview(&Preview::new(samples(m, &s)));
+        let a = Figures::of(&run(m, |v| ahead.step(v), &s), &p.workspace, &s);
+        assert!(a.force_delay_s.abs() <= 0.1 + 1e-9, "{m:?}: {a:?}");
+        assert!(a.force_rmse < l.force_rmse, "{m:?}: {a:?} against {l:?}");
+        assert!(a.force_correlation >= 0.8, "{m:?}: {a:?}");
+        assert!(a.tilt_rate_max_deg_s <= 3.0 + 1e-6, "{m:?}: {a:?}");
+        assert!(a.workspace_use <= 1.0, "{m:?}: {a:?}");
+        if m == Maneuver::Brake {
+            assert_eq!(a.false_force_cues, 0, "{a:?}");
+        }
+    }
+}

@@ -17,9 +17,10 @@
 //!   (see [`CUE_KEYS`]), the additive effects' gains (`road_gain`,
 //!   `kerb_gain`, `engine_gain`; `effects: false` switches them off) and,
 //!   for a live source, `end_after_silence` (s); for a recorded drive's
-//!   optimal cueing, `preview` (default true: it plans toward the drive's
-//!   samples ahead over its horizon; false: the newest sample held, as
-//!   live).
+//!   cue, `preview` (default true: the optimal cueing plans toward the
+//!   drive's samples ahead over its horizon, the classical washout starts
+//!   half of each long tilt ahead of its change; false: as live, the
+//!   newest sample held).
 //!
 //! `play(cue)` runs the cue source ([`crate::source::cue`]): a recorded
 //! drive plays on its own clock (a motion of known length that `check`
@@ -39,6 +40,7 @@ use super::value::{check_keys, err, finite, opt_num, opt_str, type_name, HostRes
 use crate::robot::{PoseLimits, RobotModel};
 use crate::source::{CueSource, LiveVehicle, RecordedVehicle};
 use crate::source::{PlayError, Sampler, Stop, MAX_PROGRAM_DURATION};
+use cueing::preview::Preview;
 use cueing::{
     ClassicalWashout, Cueing, EffectParams, EngineLimits, Game, OptimalCueing, OptimalParams,
     VehicleState, WashoutParams,
@@ -131,9 +133,10 @@ pub struct ScriptCue {
     pub effects: EffectParams,
     /// A live cue ends after this much silence (s); `None`: on a stop only.
     pub end_after_silence: Option<f64>,
-    /// The optimal cueing of a recorded drive plans toward the drive's
-    /// samples ahead ([`cueing::preview::Preview`]); off, it holds the newest
-    /// sample over its horizon as a live cue must.
+    /// A recorded drive's cue knows the drive ahead ([`Preview`]): the
+    /// optimal cueing plans toward its samples, the classical washout tilts
+    /// ahead of its changes ([`ClassicalWashout::with_preview`]); off, both
+    /// cue as a live cue must.
     pub preview: bool,
 }
 
@@ -456,20 +459,14 @@ fn cue(source: VehicleSource, opts: Option<&Map>) -> HostResult<ScriptCue> {
         );
     }
     let recorded = matches!(source, VehicleSource::Recorded { .. });
-    let optimal = matches!(algorithm, Algorithm::Optimal);
     let preview = match flag(o, "preview")? {
         Some(true) if !recorded => {
             return err(
                 "cue: preview is for a recorded drive (vehicle(...), maneuver(...)): a live game's motion ahead is unknown",
             )
         }
-        Some(true) if !optimal => {
-            return err(
-                "cue: preview is the optimal cueing's (algorithm: \"optimal\"): the classical washout has no horizon to plan over",
-            )
-        }
         Some(on) => on,
-        None => recorded && optimal,
+        None => recorded,
     };
     Ok(ScriptCue {
         source,
@@ -492,13 +489,19 @@ fn algorithm(
     limits: &PoseLimits,
 ) -> Result<Box<dyn Cueing>, PlayError> {
     match c.algorithm {
-        Algorithm::Classical => Ok(Box::new(ClassicalWashout::new(c.params, control_hz))),
+        Algorithm::Classical => {
+            let mut cue = ClassicalWashout::new(c.params, control_hz);
+            if let (true, VehicleSource::Recorded { states, .. }) = (c.preview, &c.source) {
+                cue = cue.with_preview(&Preview::new(states.to_vec()));
+            }
+            Ok(Box::new(cue))
+        }
         Algorithm::Optimal => {
             let p = optimal_params(c, limits);
             let mut cue = OptimalCueing::new(p, OPTIMAL_HZ.min(control_hz))
                 .map_err(|e| Stop::Refused(format!("cue: {e}")))?;
             if let (true, VehicleSource::Recorded { states, .. }) = (c.preview, &c.source) {
-                cue = cue.with_preview(cueing::preview::Preview::new(states.to_vec()));
+                cue = cue.with_preview(Preview::new(states.to_vec()));
             }
             Ok(Box::new(cue))
         }
@@ -786,7 +789,7 @@ pub fn module(session: &Arc<Session>) -> Module {
     FuncRegistration::new("cue")
         .with_params_info(["source: VehicleSource", "options: Map", "Cue"])
         .with_comments([
-            "/// The cue of a vehicle source: `preset` (\"car\", \"rally\", \"flight\"), `algorithm` (\"classical\", \"optimal\"), the blocks' parameters (stdlib/cueing.rhai documents each with its unit), live, `end_after_silence` (s), and for a recorded drive's optimal cueing `preview` (true by default: it plans toward the drive ahead).",
+            "/// The cue of a vehicle source: `preset` (\"car\", \"rally\", \"flight\"), `algorithm` (\"classical\", \"optimal\"), the blocks' parameters (stdlib/cueing.rhai documents each with its unit), live, `end_after_silence` (s), and for a recorded drive `preview` (true by default: the cue knows the drive ahead).",
         ])
         .set_into_module(&mut m, |src: VehicleSource, o: Map| cue(src, Some(&o)));
     let s = session.clone();
@@ -885,12 +888,12 @@ mod tests {
         }
     }
 
-    /// A recorded drive's optimal cue plans toward the drive ahead unless
-    /// told not to: the brake's pitch sets off sooner than with the newest
-    /// sample held (`preview: false`). `preview` on a live source, or with
-    /// the classical washout, is refused, saying why.
+    /// A recorded drive's cue knows the drive ahead unless told not to:
+    /// with either algorithm the brake's pitch sets off sooner than as a
+    /// live cue would (`preview: false`). `preview` on a live source is
+    /// refused, saying why.
     #[test]
-    fn a_recorded_drives_optimal_cue_tilts_ahead_of_the_brake_unless_told_not_to() {
+    fn a_recorded_drives_cue_tilts_ahead_of_the_brake_unless_told_not_to() {
         let sets_off = |src: &str| {
             let sink = run(src).unwrap();
             let k = sink
@@ -899,16 +902,18 @@ mod tests {
                 .position(|s| s.state.p[4] > 0.05f64.to_radians());
             k.expect("the brake pitches the nose down") as f64 * 1e-3
         };
-        let ahead = sets_off("play(cue(maneuver(\"brake\"), #{ algorithm: \"optimal\" }));");
-        let held = sets_off(
-            "play(cue(maneuver(\"brake\"), #{ algorithm: \"optimal\", preview: false }));",
-        );
-        assert!(ahead < held - 0.05, "ahead {ahead} s, held {held} s");
+        for algorithm in ["optimal", "classical"] {
+            let ahead = sets_off(&format!(
+                "play(cue(maneuver(\"brake\"), #{{ algorithm: \"{algorithm}\" }}));"
+            ));
+            let held = sets_off(&format!(
+                "play(cue(maneuver(\"brake\"), #{{ algorithm: \"{algorithm}\", preview: false }}));"
+            ));
+            assert!(ahead < held - 0.05, "{algorithm}: ahead {ahead} s, held {held} s");
+        }
         let e = run("play(cue(telemetry(\"forza\"), #{ algorithm: \"optimal\", preview: true }));")
             .unwrap_err();
         assert!(e.contains("preview is for a recorded drive"), "{e}");
-        let e = run("play(cue(maneuver(\"brake\"), #{ preview: true }));").unwrap_err();
-        assert!(e.contains("the classical washout has no horizon"), "{e}");
     }
 
     /// The amplitude (m) of `x`'s component at `f` Hz (1 kHz samples).

@@ -17,7 +17,9 @@
 //! 4. **Timed poses**: each step's pose, stamped with its step's time,
 //!    goes into a [`TimedPoseSource`], whose critically damped 10 Hz
 //!    tracking makes position, velocity and acceleration consistent and
-//!    joins the stream to the platform where it is. Together the two
+//!    joins the stream to the platform where it is; on roll and pitch its
+//!    velocity feed-forward is a third ([`TRACK_FEEDFORWARD`]), so the
+//!    platform never tilts faster than the cue's tilt rate. Together the two
 //!    attenuate a 60 packet/s input's 60 Hz content about 1000 times.
 //! 5. **Setpoints**: the tracking's acceleration integrated by the
 //!    trapezoid into velocity and pose, so that each setpoint's pose is the
@@ -74,6 +76,13 @@ use cueing::{Cueing, EffectParams, EffectRenderer, VehicleState};
 
 /// Corner of the smoothing low-pass (Hz).
 pub const SMOOTH_HZ: f64 = 30.0;
+
+/// The tracking's velocity feed-forward per axis
+/// ([`TimedPoseSource::with_feedforward`]): whole on translation and yaw
+/// (onsets with no lag), a third on roll and pitch, where the tilt runs at
+/// its rate limit: the platform then never turns faster than the cue asks
+/// (the tilt's 3°/s), at 32 ms of lag.
+pub const TRACK_FEEDFORWARD: [f64; 6] = [1.0, 1.0, 1.0, 1.0 / 3.0, 1.0 / 3.0, 1.0];
 
 /// A critically damped second-order low-pass per axis, stepped at `dt`.
 #[derive(Clone, Copy, Debug, Default)]
@@ -160,7 +169,8 @@ impl CueSource {
             algo,
             every,
             dt,
-            timed: TimedPoseSource::new(limits, dt, limits.stale, from),
+            timed: TimedPoseSource::new(limits, dt, limits.stale, from)
+                .with_feedforward(TRACK_FEEDFORWARD),
             ticks: 0,
             pending: None,
             taken: None,
@@ -364,6 +374,27 @@ mod tests {
             assert!(
                 buzz <= 0.01 * rms,
                 "axis {axis}: 60 Hz {buzz:.3e} against RMS {rms:.3e}"
+            );
+        }
+    }
+
+    /// The platform never turns faster than the washout's tilt (3°/s) on
+    /// a brake or a lap, whose tilts run at that rate: the roll and pitch
+    /// tracking's feed-forward is a third ([`TRACK_FEEDFORWARD`]), which
+    /// never overshoots a rate, where the whole one overshoots the rate
+    /// limit's corners by 15 %.
+    #[test]
+    fn the_setpoints_tilt_no_faster_than_the_washouts_tilt_rate() {
+        for m in [Maneuver::Brake, Maneuver::Lap] {
+            let fastest = play(m, 60.0, m.duration_s())
+                .iter()
+                .map(|s| s.v[3].abs().max(s.v[4].abs()))
+                .fold(0.0, f64::max)
+                .to_degrees();
+            let limit = WashoutParams::default().tilt_rate_deg_s;
+            assert!(
+                fastest <= limit * 1.0001 && fastest > 0.95 * limit,
+                "{m:?}: {fastest}°/s"
             );
         }
     }

@@ -144,6 +144,9 @@ pub struct TimedPoseSource {
     twist_pose: [f64; 6],
     /// The tracking filter's state.
     track: State,
+    /// The tracking's velocity feed-forward per axis (1: none of the
+    /// reference's rate lost, [`TimedPoseSource::with_feedforward`]).
+    feedforward: [f64; 6],
     /// The join from where the platform was onto the filter.
     rejoin: Option<Rejoin>,
     /// The brake to rest of a quiet stream.
@@ -184,6 +187,7 @@ impl TimedPoseSource {
             reference: Reference::Poses,
             twist_pose: from.p,
             track: from,
+            feedforward: [1.0; 6],
             rejoin: None,
             ramp: None,
             out: from,
@@ -199,7 +203,8 @@ impl TimedPoseSource {
     /// # Real-time
     pub fn reset(&mut self, from: State) {
         let (late, stale, now, ticks) = (self.late, self.stale, self.now, self.ticks);
-        *self = TimedPoseSource::new(&self.limits, self.dt, self.stale_after, from);
+        *self = TimedPoseSource::new(&self.limits, self.dt, self.stale_after, from)
+            .with_feedforward(self.feedforward);
         self.late = late;
         self.stale = stale;
         self.now = now;
@@ -343,13 +348,47 @@ impl TimedPoseSource {
         }
     }
 
+    /// The tracking with its velocity feed-forward scaled per axis by
+    /// `gains` (0 to 1). At 1, the default, a ramp is followed with no lag,
+    /// but the rate overshoots where the reference's rate turns (by 15 %
+    /// at a rate limit's corner); at 1/3 the tracking is a critically
+    /// damped second order from rate to rate, `ω²/(s + ω)²`, which never
+    /// overshoots a rate (to the integration's 0.01 %), and lags `2/ω`
+    /// (32 ms). At 0, `3/ω` (48 ms).
+    ///
+    /// ```
+    /// use engine::pose::State;
+    /// use engine::robot::RobotModel;
+    /// use engine::source::TimedPoseSource;
+    /// let limits = RobotModel::default_model().limits;
+    /// let fastest = |gain: f64| {
+    ///     let mut src = TimedPoseSource::new(&limits, 1e-3, 0.1, State::default())
+    ///         .with_feedforward([gain; 6]);
+    ///     let mut v = 0.0f64;
+    ///     for k in 0..1000 {
+    ///         // 0.05 rad/s of roll for 0.3 s, then held.
+    ///         src.pose(None, [0.0, 0.0, 0.0, 5e-5 * k.min(300) as f64, 0.0, 0.0]);
+    ///         v = v.max(src.step().state.v[3]);
+    ///     }
+    ///     v
+    /// };
+    /// assert!(fastest(1.0) > 0.055, "the full feed-forward overshoots the rate");
+    /// // (to the integration's 0.01 %)
+    /// assert!(fastest(1.0 / 3.0) <= 0.05 * 1.0001, "a third never does");
+    /// ```
+    pub fn with_feedforward(mut self, gains: [f64; 6]) -> Self {
+        self.feedforward = gains;
+        self
+    }
+
     /// One step of the tracking filter towards `(p_ref, v_ref)`.
     fn track(&mut self, p_ref: [f64; 6], v_ref: [f64; 6]) {
         let w = TRACK_BANDWIDTH;
         let dt = self.dt;
         let s = &mut self.track;
         for i in 0..6 {
-            let jerk = w * w * w * (p_ref[i] - s.p[i]) + 3.0 * w * w * (v_ref[i] - s.v[i])
+            let jerk = w * w * w * (p_ref[i] - s.p[i])
+                + 3.0 * w * w * (self.feedforward[i] * v_ref[i] - s.v[i])
                 - 3.0 * w * s.a[i];
             let a_max = self.limits.acceleration[i];
             let v_max = self.limits.velocity[i];
