@@ -94,7 +94,7 @@ fn main() {
             );
         }
         println!(
-            "| {} | optimal vs classical | | {:+.0} % (the drive ahead, each: {:+.0} %) | | | | | |",
+            "| {} | optimal vs classical | | {:+.1} % (the drive ahead, each: {:+.1} %) | | | | | |",
             m.name(),
             100.0 * (f.force_rmse / c.force_rmse - 1.0),
             100.0 * (a.force_rmse / ca.force_rmse - 1.0),

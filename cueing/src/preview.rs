@@ -1,11 +1,13 @@
 //! What is known of the vehicle ahead: a recorded drive's samples, for a
-//! cueing that plans over a horizon ([`crate::optimal::OptimalCueing::with_preview`]).
+//! cueing that plans toward them ([`crate::optimal::OptimalCueing::with_preview`],
+//! [`crate::ClassicalWashout::with_preview`]).
 
 use crate::vehicle::VehicleState;
 
 /// What is known of the vehicle ahead of now: a recorded drive's samples,
 /// on their own clock. The optimal cueing plans toward them over its
-/// horizon instead of holding the newest sample (constant prediction).
+/// horizon instead of holding the newest sample (constant prediction); the
+/// classical washout plans its tilt over the whole drive.
 ///
 /// ```
 /// use cueing::preview::Preview;

@@ -271,10 +271,11 @@ fn the_optimal_cueing_is_felt_closer_than_the_classical_washout() {
 /// With the drive ahead (a recorded drive's [`Preview`]), the optimal
 /// cueing tilts before the vehicle's change instead of after it: every
 /// maneuver, the lap's corners included, within 100 ms either way, felt
-/// closer than with the newest sample held, no rotation felt alone, the
-/// tilt within 3°/s; no false cue of force on the brake and the slalom,
-/// and on the lap at most 0.1 % of its updates (where the tilt sets off
-/// ahead of a change).
+/// closer than with the newest sample held, and at least 15 % closer than
+/// the classical washout with the drive ahead too; no rotation felt alone,
+/// the tilt within 3°/s; no false cue of force on the brake and the
+/// slalom, and on the lap at most 0.1 % of its updates (where the tilt
+/// sets off ahead of a change).
 #[test]
 fn the_drive_ahead_brings_the_laps_corners_within_100_ms() {
     let p = offline();
@@ -290,8 +291,15 @@ fn the_drive_ahead_brings_the_laps_corners_within_100_ms() {
             .with_preview(Preview::new(samples(m, &s)));
         let tr = run(m, |v| ahead.step(v), &s);
         let a = Figures::of(&tr, &p.washout.workspace, &s);
+        let mut classical =
+            ClassicalWashout::new(p.washout, s.rate_hz).with_preview(&Preview::new(samples(m, &s)));
+        let c = Figures::of(&run(m, |v| classical.step(v), &s), &p.washout.workspace, &s);
         assert!(a.force_delay_s.abs() <= 0.1 + 1e-9, "{m:?}: {a:?}");
         assert!(a.force_rmse < f.force_rmse, "{m:?}: {a:?} against {f:?}");
+        assert!(
+            a.force_rmse <= 0.85 * c.force_rmse,
+            "{m:?}: {a:?} against the classical {c:?}"
+        );
         assert!(a.force_correlation >= 0.9, "{m:?}: {a:?}");
         assert_eq!(a.false_rotation_cues, 0, "{m:?}: {a:?}");
         assert!(a.tilt_rate_max_deg_s <= 3.0 + 1e-6, "{m:?}: {a:?}");

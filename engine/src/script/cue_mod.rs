@@ -909,7 +909,10 @@ mod tests {
             let held = sets_off(&format!(
                 "play(cue(maneuver(\"brake\"), #{{ algorithm: \"{algorithm}\", preview: false }}));"
             ));
-            assert!(ahead < held - 0.05, "{algorithm}: ahead {ahead} s, held {held} s");
+            assert!(
+                ahead < held - 0.05,
+                "{algorithm}: ahead {ahead} s, held {held} s"
+            );
         }
         let e = run("play(cue(telemetry(\"forza\"), #{ algorithm: \"optimal\", preview: true }));")
             .unwrap_err();
