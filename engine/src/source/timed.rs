@@ -15,8 +15,9 @@
 //!    never extrapolated further, and a quiet stream holds what was sent. A twist's reference is its velocity,
 //!    integrated, inside the workspace box.
 //! 3. **Tracking**: a critically damped third-order filter (three poles at
-//!    [`TRACK_BANDWIDTH`]) follows the reference within `limits.velocity`
-//!    and `limits.acceleration`. It is integrated so that the pose's finite
+//!    [`TRACK_BANDWIDTH`]), the reference's velocity fed forward (whole by
+//!    default, per axis [`TimedPoseSource::with_feedforward`]), follows the
+//!    reference within `limits.velocity` and `limits.acceleration`. It is integrated so that the pose's finite
 //!    differences *are* the velocity and acceleration it reports: each
 //!    tick's velocity is the pose's change over the period, each tick's
 //!    acceleration the velocity's.
