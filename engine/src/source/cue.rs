@@ -17,9 +17,10 @@
 //! 4. **Timed poses**: each step's pose, stamped with its step's time,
 //!    goes into a [`TimedPoseSource`], whose critically damped 10 Hz
 //!    tracking makes position, velocity and acceleration consistent and
-//!    joins the stream to the platform where it is; on roll and pitch its
-//!    velocity feed-forward is a third ([`TRACK_FEEDFORWARD`]), so the
-//!    platform never tilts faster than the cue's tilt rate. Together the two
+//!    joins the stream to the platform where it is; on roll and pitch it
+//!    runs at 20 Hz ([`TRACK_BANDWIDTH_PER_AXIS`]) with a third of its
+//!    velocity feed-forward ([`TRACK_FEEDFORWARD`]), so the platform never
+//!    tilts faster than the cue's tilt rate. Together the two
 //!    attenuate a 60 packet/s input's 60 Hz content about 1000 times.
 //! 5. **Setpoints**: the tracking's acceleration integrated by the
 //!    trapezoid into velocity and pose, so that each setpoint's pose is the
@@ -78,11 +79,20 @@ use cueing::{Cueing, EffectParams, EffectRenderer, VehicleState};
 pub const SMOOTH_HZ: f64 = 30.0;
 
 /// The tracking's velocity feed-forward per axis
-/// ([`TimedPoseSource::with_feedforward`]): whole on translation and yaw
+/// ([`TimedPoseSource::with_tracking`]): whole on translation and yaw
 /// (onsets with no lag), a third on roll and pitch, where the tilt runs at
 /// its rate limit: the platform then never turns faster than the cue asks
-/// (the tilt's 3°/s), at 32 ms of lag.
+/// (the tilt's 3°/s), at a lag of `2/ω` ([`TRACK_BANDWIDTH_PER_AXIS`]).
 pub const TRACK_FEEDFORWARD: [f64; 6] = [1.0, 1.0, 1.0, 1.0 / 3.0, 1.0 / 3.0, 1.0];
+
+/// The tracking's bandwidth per axis (rad/s): the timed source's 10 Hz, and
+/// twice it on roll and pitch, whose lag `2/ω` is then 16 ms (the
+/// tracking there, a second order with no zero, takes out a 60 packet/s
+/// input's steps better than the whole feed-forward's at 10 Hz).
+pub const TRACK_BANDWIDTH_PER_AXIS: [f64; 6] = {
+    let w = super::timed::TRACK_BANDWIDTH;
+    [w, w, w, 2.0 * w, 2.0 * w, w]
+};
 
 /// A critically damped second-order low-pass per axis, stepped at `dt`.
 #[derive(Clone, Copy, Debug, Default)]
@@ -170,7 +180,7 @@ impl CueSource {
             every,
             dt,
             timed: TimedPoseSource::new(limits, dt, limits.stale, from)
-                .with_feedforward(TRACK_FEEDFORWARD),
+                .with_tracking(TRACK_BANDWIDTH_PER_AXIS, TRACK_FEEDFORWARD),
             ticks: 0,
             pending: None,
             taken: None,

@@ -15,8 +15,8 @@
 //!    never extrapolated further, and a quiet stream holds what was sent. A twist's reference is its velocity,
 //!    integrated, inside the workspace box.
 //! 3. **Tracking**: a critically damped third-order filter (three poles at
-//!    [`TRACK_BANDWIDTH`]), the reference's velocity fed forward (whole by
-//!    default, per axis [`TimedPoseSource::with_feedforward`]), follows the
+//!    [`TRACK_BANDWIDTH`] by default), the reference's velocity fed forward
+//!    (whole by default; both per axis [`TimedPoseSource::with_tracking`]), follows the
 //!    reference within `limits.velocity` and `limits.acceleration`. It is integrated so that the pose's finite
 //!    differences *are* the velocity and acceleration it reports: each
 //!    tick's velocity is the pose's change over the period, each tick's
@@ -146,8 +146,10 @@ pub struct TimedPoseSource {
     /// The tracking filter's state.
     track: State,
     /// The tracking's velocity feed-forward per axis (1: none of the
-    /// reference's rate lost, [`TimedPoseSource::with_feedforward`]).
+    /// reference's rate lost) and its bandwidth per axis (rad/s;
+    /// [`TRACK_BANDWIDTH`]): [`TimedPoseSource::with_tracking`].
     feedforward: [f64; 6],
+    bandwidth: [f64; 6],
     /// The join from where the platform was onto the filter.
     rejoin: Option<Rejoin>,
     /// The brake to rest of a quiet stream.
@@ -189,6 +191,7 @@ impl TimedPoseSource {
             twist_pose: from.p,
             track: from,
             feedforward: [1.0; 6],
+            bandwidth: [TRACK_BANDWIDTH; 6],
             rejoin: None,
             ramp: None,
             out: from,
@@ -205,7 +208,7 @@ impl TimedPoseSource {
     pub fn reset(&mut self, from: State) {
         let (late, stale, now, ticks) = (self.late, self.stale, self.now, self.ticks);
         *self = TimedPoseSource::new(&self.limits, self.dt, self.stale_after, from)
-            .with_feedforward(self.feedforward);
+            .with_tracking(self.bandwidth, self.feedforward);
         self.late = late;
         self.stale = stale;
         self.now = now;
@@ -349,22 +352,24 @@ impl TimedPoseSource {
         }
     }
 
-    /// The tracking with its velocity feed-forward scaled per axis by
-    /// `gains` (0 to 1). At 1, the default, a ramp is followed with no lag,
+    /// The tracking with its three poles at `bandwidth` (rad/s) per axis
+    /// ([`TRACK_BANDWIDTH`] by default) and its velocity feed-forward scaled
+    /// per axis by `feedforward` (0 to 1). At 1, the default, a ramp is followed with no lag,
     /// but the rate overshoots where the reference's rate turns (by 15 %
     /// at a rate limit's corner); at 1/3 the tracking is a critically
     /// damped second order from rate to rate, `ω²/(s + ω)²`, which never
     /// overshoots a rate (to the integration's 0.01 %), and lags `2/ω`
-    /// (32 ms). At 0, `3/ω` (48 ms).
+    /// (32 ms at 10 Hz). At 0, `3/ω` (48 ms).
     ///
     /// ```
     /// use engine::pose::State;
     /// use engine::robot::RobotModel;
+    /// use engine::source::timed::TRACK_BANDWIDTH;
     /// use engine::source::TimedPoseSource;
     /// let limits = RobotModel::default_model().limits;
     /// let fastest = |gain: f64| {
     ///     let mut src = TimedPoseSource::new(&limits, 1e-3, 0.1, State::default())
-    ///         .with_feedforward([gain; 6]);
+    ///         .with_tracking([TRACK_BANDWIDTH; 6], [gain; 6]);
     ///     let mut v = 0.0f64;
     ///     for k in 0..1000 {
     ///         // 0.05 rad/s of roll for 0.3 s, then held.
@@ -377,17 +382,18 @@ impl TimedPoseSource {
     /// // (to the integration's 0.01 %)
     /// assert!(fastest(1.0 / 3.0) <= 0.05 * 1.0001, "a third never does");
     /// ```
-    pub fn with_feedforward(mut self, gains: [f64; 6]) -> Self {
-        self.feedforward = gains;
+    pub fn with_tracking(mut self, bandwidth: [f64; 6], feedforward: [f64; 6]) -> Self {
+        self.bandwidth = bandwidth;
+        self.feedforward = feedforward;
         self
     }
 
     /// One step of the tracking filter towards `(p_ref, v_ref)`.
     fn track(&mut self, p_ref: [f64; 6], v_ref: [f64; 6]) {
-        let w = TRACK_BANDWIDTH;
         let dt = self.dt;
         let s = &mut self.track;
         for i in 0..6 {
+            let w = self.bandwidth[i];
             let jerk = w * w * w * (p_ref[i] - s.p[i])
                 + 3.0 * w * w * (self.feedforward[i] * v_ref[i] - s.v[i])
                 - 3.0 * w * s.a[i];
