@@ -67,12 +67,14 @@ fn a_run_over_raw_ethernet_tracks_like_the_simulator() {
     let dir = tempfile::tempdir().unwrap();
     let script = std::path::PathBuf::from("scripts/wave.rhai");
     let offsets = dir.path().join("offsets.toml");
-    let _board = spawn_board(&net, &offsets, &["--sim", "--at-home", "--indexes-known"]);
     let log = dir.path().join("solo.csv");
     // With the model-based feed-forward, as a user runs it: the wire's round
     // trip shows in the smallest errors (z 0.022 mm over the fake board vs
-    // 0.009 mm on the plain simulator, at load 2).
+    // 0.009 mm on the plain simulator, at load 2). Each attempt on a board
+    // of its own: a lost link drops the simulated platform's torque, and it
+    // sags out of the joints' limits, where no run arms.
     let out = up_to_three_attempts(|| {
+        let _board = spawn_board(&net, &offsets, &["--sim", "--at-home", "--indexes-known"]);
         let out = solo_command(&net, &script, &offsets, &log)
             .args(["--control", "full"])
             .output()
@@ -127,7 +129,8 @@ fn board(net: &VethPair, dir: &Path, extra: &[&str]) -> (Board, std::path::PathB
 }
 
 /// `mpscript fake-board ARGS` on `net`'s board end, once it has written its
-/// offsets to `offsets` (it is then listening).
+/// offsets to `offsets` (it is then listening; an older file there is
+/// removed first).
 fn spawn_board(net: &VethPair, offsets: &Path, args: &[&str]) -> Board {
     spawn_board_logging(net, offsets, args, None)
 }
@@ -143,6 +146,9 @@ fn spawn_board_logging(
         Some(p) => Stdio::from(std::fs::File::create(p).unwrap()),
         None => Stdio::null(),
     };
+    if offsets.exists() {
+        std::fs::remove_file(offsets).unwrap();
+    }
     let b = Board(
         Command::new("ip")
             .args(["netns", "exec", &net.netns, BIN, "fake-board", "--iface"])
@@ -477,24 +483,26 @@ fn run_on_hidden_board(
     let offsets = dir.join("offsets.toml");
     let status = dir.join("board-status.txt");
     let robot_arg = robot.to_str().expect("a UTF-8 path");
-    let _board = spawn_board_logging(
-        net,
-        &offsets,
-        &[
-            "--sim",
-            // rapier's joints have a true dry friction, the law the fit
-            // identifies (the reduced engine smooths it near zero speed,
-            // docs/simulator.md); its drivers run at 5 kHz.
-            "--sim-engine",
-            "rapier",
-            "--at-home",
-            "--indexes-known",
-            "--robot",
-            robot_arg,
-        ],
-        Some(&status),
-    );
+    // Each attempt on a board of its own (a lost link lets the simulated
+    // platform sag out of the joints' limits).
     up_to_three_attempts(|| {
+        let _board = spawn_board_logging(
+            net,
+            &offsets,
+            &[
+                "--sim",
+                // rapier's joints have a true dry friction, the law the fit
+                // identifies (the reduced engine smooths it near zero speed,
+                // docs/simulator.md); its drivers run at 5 kHz.
+                "--sim-engine",
+                "rapier",
+                "--at-home",
+                "--indexes-known",
+                "--robot",
+                robot_arg,
+            ],
+            Some(&status),
+        );
         let before = board_lost_ticks(&status).unwrap_or(0);
         let out = solo_command(net, script, &offsets, log)
             .args(args)
